@@ -1,0 +1,252 @@
+//! Node IDs and the bus each device sits on: configuration, with the CAN map's defaults.
+
+use serde::{Deserialize, Serialize};
+
+use crate::canopen::{COB_EMCY, COB_HEARTBEAT, COB_RPDO1, COB_SYNC, COB_TPDO1};
+
+/// The bench's devices.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Device {
+    ValveT,
+    ValveD,
+    Force,
+    PositionT,
+    PositionD,
+    Supply,
+}
+
+impl Device {
+    /// Every device, in a fixed order (index = `as usize`).
+    pub const ALL: [Device; 6] = [
+        Device::ValveT,
+        Device::ValveD,
+        Device::Force,
+        Device::PositionT,
+        Device::PositionD,
+        Device::Supply,
+    ];
+
+    /// A short name for logs and screens.
+    pub fn name(self) -> &'static str {
+        match self {
+            Device::ValveT => "valve_t",
+            Device::ValveD => "valve_d",
+            Device::Force => "force",
+            Device::PositionT => "position_t",
+            Device::PositionD => "position_d",
+            Device::Supply => "supply",
+        }
+    }
+}
+
+/// CANopen node IDs (1..=127).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NodeIds {
+    pub controller: u8,
+    pub valve_t: u8,
+    pub valve_d: u8,
+    pub force: u8,
+    pub position_t: u8,
+    pub position_d: u8,
+    pub supply: u8,
+}
+
+impl Default for NodeIds {
+    /// The IDs the DBC's COB-IDs are written for.
+    fn default() -> Self {
+        Self {
+            controller: 0x01,
+            valve_t: 0x10,
+            valve_d: 0x11,
+            force: 0x20,
+            position_t: 0x30,
+            position_d: 0x31,
+            supply: 0x40,
+        }
+    }
+}
+
+impl NodeIds {
+    /// The node ID of `dev`.
+    pub fn of(&self, dev: Device) -> u8 {
+        match dev {
+            Device::ValveT => self.valve_t,
+            Device::ValveD => self.valve_d,
+            Device::Force => self.force,
+            Device::PositionT => self.position_t,
+            Device::PositionD => self.position_d,
+            Device::Supply => self.supply,
+        }
+    }
+
+    /// Problems with the IDs: out of range or used twice.
+    pub fn validate(&self) -> Result<(), String> {
+        let all = [
+            self.controller,
+            self.valve_t,
+            self.valve_d,
+            self.force,
+            self.position_t,
+            self.position_d,
+            self.supply,
+        ];
+        for (i, &a) in all.iter().enumerate() {
+            if !(1..=127).contains(&a) {
+                return Err(format!("node ID {a} is outside 1..=127"));
+            }
+            if all[..i].contains(&a) {
+                return Err(format!("node ID {a} is used twice"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The TPDO1 COB-ID of a device.
+    pub fn tpdo(&self, dev: Device) -> u32 {
+        COB_TPDO1 + self.of(dev) as u32
+    }
+
+    /// The RPDO1 COB-ID of a valve.
+    pub fn rpdo(&self, dev: Device) -> u32 {
+        COB_RPDO1 + self.of(dev) as u32
+    }
+
+    /// The heartbeat COB-ID of a device.
+    pub fn heartbeat(&self, dev: Device) -> u32 {
+        COB_HEARTBEAT + self.of(dev) as u32
+    }
+
+    /// The EMCY COB-ID of a device.
+    pub fn emcy(&self, dev: Device) -> u32 {
+        COB_EMCY + self.of(dev) as u32
+    }
+
+    /// Every ID the controller must receive (for kernel filters).
+    pub fn controller_rx_ids(&self) -> Vec<u32> {
+        Device::ALL
+            .iter()
+            .flat_map(|&d| [self.tpdo(d), self.heartbeat(d), self.emcy(d)])
+            .collect()
+    }
+
+    /// Every ID the devices must receive (for the emulator's kernel filters).
+    pub fn device_rx_ids(&self) -> Vec<u32> {
+        vec![
+            0,
+            COB_SYNC,
+            self.rpdo(Device::ValveT),
+            self.rpdo(Device::ValveD),
+            COB_HEARTBEAT + self.controller as u32,
+        ]
+    }
+}
+
+/// Which bus (index into the configured bus list) each device sits on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BusMap {
+    pub valve_t: usize,
+    pub valve_d: usize,
+    pub force: usize,
+    pub position_t: usize,
+    pub position_d: usize,
+    pub supply: usize,
+}
+
+impl Default for BusMap {
+    /// One bus per cylinder: the tested side (valve, position, force) on bus 0, the disturbance
+    /// side and the supply unit on bus 1.
+    fn default() -> Self {
+        Self {
+            valve_t: 0,
+            valve_d: 1,
+            force: 0,
+            position_t: 0,
+            position_d: 1,
+            supply: 1,
+        }
+    }
+}
+
+impl BusMap {
+    /// Everything on one bus.
+    pub const SINGLE: BusMap = BusMap {
+        valve_t: 0,
+        valve_d: 0,
+        force: 0,
+        position_t: 0,
+        position_d: 0,
+        supply: 0,
+    };
+
+    /// The bus of `dev`.
+    pub fn of(&self, dev: Device) -> usize {
+        match dev {
+            Device::ValveT => self.valve_t,
+            Device::ValveD => self.valve_d,
+            Device::Force => self.force,
+            Device::PositionT => self.position_t,
+            Device::PositionD => self.position_d,
+            Device::Supply => self.supply,
+        }
+    }
+
+    /// How many buses the map uses.
+    pub fn bus_count(&self) -> usize {
+        Device::ALL.iter().map(|&d| self.of(d)).max().unwrap_or(0) + 1
+    }
+
+    /// The map folded onto `n` buses (a device on a missing bus goes to bus 0).
+    pub fn fit(&self, n: usize) -> BusMap {
+        let f = |b: usize| if b < n { b } else { 0 };
+        BusMap {
+            valve_t: f(self.valve_t),
+            valve_d: f(self.valve_d),
+            force: f(self.force),
+            position_t: f(self.position_t),
+            position_d: f(self.position_d),
+            supply: f(self.supply),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_ids_match_the_dbc() {
+        use crate::can_map::msg;
+        let n = NodeIds::default();
+        assert_eq!(n.tpdo(Device::ValveT), msg::valve_t_status::ID);
+        assert_eq!(n.tpdo(Device::ValveD), msg::valve_d_status::ID);
+        assert_eq!(n.rpdo(Device::ValveD), msg::valve_d_command::ID);
+        assert_eq!(n.tpdo(Device::Force), msg::force_sensor_sample::ID);
+        assert_eq!(n.tpdo(Device::PositionD), msg::position_d_sample::ID);
+        assert_eq!(n.tpdo(Device::Supply), msg::supply_unit_sample::ID);
+        assert_eq!(n.heartbeat(Device::Supply), msg::supply_unit_heartbeat::ID);
+        assert_eq!(n.emcy(Device::Force), msg::force_sensor_emcy::ID);
+        assert_eq!(
+            COB_HEARTBEAT + n.controller as u32,
+            msg::controller_heartbeat::ID
+        );
+    }
+
+    #[test]
+    fn duplicate_or_invalid_ids_are_refused() {
+        let mut n = NodeIds::default();
+        assert!(n.validate().is_ok());
+        n.force = n.valve_t;
+        assert_eq!(n.validate().unwrap_err(), "node ID 16 is used twice");
+        n.force = 0;
+        assert_eq!(n.validate().unwrap_err(), "node ID 0 is outside 1..=127");
+    }
+
+    #[test]
+    fn bus_maps_fold_onto_fewer_buses() {
+        assert_eq!(BusMap::default().bus_count(), 2);
+        assert_eq!(BusMap::default().fit(1), BusMap::SINGLE);
+    }
+}

@@ -1,0 +1,101 @@
+//! SocketCAN backend tests on a real vcan interface. They run where `HIVC_VCAN` (default
+//! `vcan0`) exists; elsewhere they print that they could not run. With `HIVC_REQUIRE_VCAN=1`
+//! (set inside the CI VM) a missing interface is a failure.
+
+use std::time::{Duration, Instant};
+
+use drivers::socketcan_bus::{RxFilter, SocketCanBus};
+use drivers::{Bus, Frame};
+
+fn iface() -> Option<String> {
+    let name = std::env::var("HIVC_VCAN").unwrap_or_else(|_| "vcan0".into());
+    match SocketCanBus::open(&name, false, &RxFilter::All) {
+        Ok(_) => Some(name),
+        Err(e) => {
+            assert!(
+                std::env::var("HIVC_REQUIRE_VCAN").is_err(),
+                "HIVC_REQUIRE_VCAN is set but {name} cannot be opened: {e}"
+            );
+            println!(
+                "NOT RUN: no SocketCAN interface {name} ({e}); these tests run in the vcan VM (tests/vcan-vm)"
+            );
+            None
+        }
+    }
+}
+
+fn soon() -> Instant {
+    Instant::now() + Duration::from_millis(500)
+}
+
+#[test]
+fn classic_frames_cross_between_two_sockets() {
+    let Some(name) = iface() else { return };
+    let mut a = SocketCanBus::open(&name, false, &RxFilter::All).unwrap();
+    let mut b = SocketCanBus::open(&name, false, &RxFilter::All).unwrap();
+    let f = Frame::classic(0x1A0, &[1, 2, 3, 4, 5, 6]).unwrap();
+    a.send(&f).unwrap();
+    let got = b.recv_until(soon()).unwrap().expect("frame");
+    assert_eq!(got.frame, f);
+    assert!(got.timestamp_ns.is_some(), "socket timestamps are enabled");
+    assert_eq!(a.counters().tx_frames, 1);
+    assert_eq!(b.counters().rx_frames, 1);
+    assert!(
+        b.recv_until(Instant::now() + Duration::from_millis(20))
+            .unwrap()
+            .is_none()
+    );
+}
+
+#[test]
+fn fd_frames_cross_on_an_fd_socket() {
+    let Some(name) = iface() else { return };
+    let mut a = SocketCanBus::open(&name, true, &RxFilter::All).unwrap();
+    let mut b = SocketCanBus::open(&name, true, &RxFilter::All).unwrap();
+    let f = Frame::fd(0x300, &[7; 48]).unwrap();
+    a.send(&f).unwrap();
+    let got = b.recv_until(soon()).unwrap().expect("fd frame");
+    assert!(got.frame.fd);
+    assert_eq!(got.frame.data(), &[7; 48]);
+    let mut classic = SocketCanBus::open(&name, false, &RxFilter::All).unwrap();
+    assert_eq!(classic.send(&f), Err(drivers::TxError::Unsupported));
+}
+
+#[test]
+fn kernel_filters_pass_only_the_bench_ids() {
+    let Some(name) = iface() else { return };
+    let mut tx = SocketCanBus::open(&name, false, &RxFilter::All).unwrap();
+    let mut rx = SocketCanBus::open(&name, false, &RxFilter::Ids(vec![0x1A0, 0x190])).unwrap();
+    for id in [0x123, 0x1A0, 0x555, 0x190] {
+        tx.send(&Frame::classic(id, &[0; 8]).unwrap()).unwrap();
+    }
+    let mut ids = Vec::new();
+    while let Some(f) = rx
+        .recv_until(Instant::now() + Duration::from_millis(50))
+        .unwrap()
+    {
+        ids.push(f.frame.id);
+    }
+    assert_eq!(ids, vec![0x1A0, 0x190]);
+}
+
+#[test]
+fn error_frames_are_counted_and_set_the_bus_state() {
+    let Some(name) = iface() else { return };
+    let mut rx = SocketCanBus::open(&name, false, &RxFilter::All).unwrap();
+    // A raw socket may inject error frames on vcan: CAN_ERR_FLAG | CAN_ERR_BUSOFF.
+    let raw = socketcan::CanSocket::open(&name).unwrap();
+    let err = socketcan::CanErrorFrame::new_error(0x40, &[0; 8]).unwrap();
+    use socketcan::Socket;
+    raw.write_frame(&socketcan::CanFrame::from(err)).unwrap();
+    let got = rx
+        .recv_until(Instant::now() + Duration::from_millis(100))
+        .unwrap();
+    assert!(got.is_none(), "error frames are not data");
+    assert_eq!(rx.counters().error_frames, 1);
+    assert_eq!(rx.state(), drivers::BusState::BusOff);
+    assert_eq!(
+        rx.send(&Frame::classic(1, &[]).unwrap()),
+        Err(drivers::TxError::BusOff)
+    );
+}
