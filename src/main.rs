@@ -1,1 +1,245 @@
-fn main() {}
+//! hivc-bench: the HIL bench controller. `run` plays a profile, `check` validates one,
+//! `busload` prints the CAN map's bus load.
+
+mod campaign;
+mod config;
+mod control;
+mod metrics;
+mod profile;
+mod record;
+mod reference;
+mod rt;
+mod run;
+mod stats;
+mod table;
+mod transport;
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use sha2::{Digest, Sha256};
+
+use config::BenchConfig;
+
+#[derive(Parser)]
+#[command(
+    name = "hivc-bench",
+    version,
+    about = "HIL test-bench controller for servo-hydraulic actuators"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Play a profile on the bench (or the in-process emulator).
+    Run {
+        profile: PathBuf,
+        #[arg(long, default_value = "bench-profiles/bench.toml")]
+        bench: PathBuf,
+        /// `sim`, or SocketCAN interfaces `IFACE[,IFACE2]`.
+        #[arg(long)]
+        bus: Option<String>,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        seed: Option<u64>,
+        #[arg(long, conflicts_with = "realtime")]
+        lockstep: bool,
+        #[arg(long)]
+        realtime: bool,
+        /// Print summary.json on stdout.
+        #[arg(long)]
+        json: bool,
+        /// Plant parameters of the in-process emulator.
+        #[arg(long, default_value = "bench-profiles/plant.toml")]
+        plant: PathBuf,
+    },
+    /// Validate a profile and the bench configuration without moving anything.
+    Check {
+        profile: PathBuf,
+        #[arg(long, default_value = "bench-profiles/bench.toml")]
+        bench: PathBuf,
+    },
+    /// Bus load of the configured CAN map.
+    Busload {
+        #[arg(long, default_value = "bench-profiles/bench.toml")]
+        bench: PathBuf,
+    },
+}
+
+fn load_bench(path: &Path) -> Result<(BenchConfig, String), String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    let cfg: BenchConfig = toml::from_str(&text).map_err(|e| {
+        let (l, c) = profile::line_col(&text, e.span().map_or(0, |s| s.start));
+        format!("{}:{l}:{c}: {}", path.display(), e.message().trim())
+    })?;
+    cfg.nodes
+        .validate()
+        .map_err(|e| format!("{}: [nodes]: {e}", path.display()))?;
+    if !(cfg.loop_.rate_hz > 0.0 && cfg.loop_.rate_hz <= 10_000.0) {
+        return Err(format!(
+            "{}: [loop] rate_hz {} must be in (0, 10000]",
+            path.display(),
+            cfg.loop_.rate_hz
+        ));
+    }
+    for name in cfg.limits.keys() {
+        if !config::LIMIT_NAMES.contains(&name.as_str()) {
+            return Err(format!(
+                "{}: [limits]: unknown limit `{name}` (known: {})",
+                path.display(),
+                config::LIMIT_NAMES.join(", ")
+            ));
+        }
+    }
+    control::Controller::new(&cfg, control::Mode::Compound)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok((cfg, text))
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.cmd {
+        Cmd::Check { profile, bench } => match load_bench(&bench)
+            .and_then(|(cfg, _)| profile::load(&profile, &cfg).map_err(|e| e.to_string()))
+        {
+            Ok(plan) => {
+                println!(
+                    "{}: ok, {} runs ({})",
+                    profile.display(),
+                    plan.runs.len(),
+                    plan.name
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(2)
+            }
+        },
+        Cmd::Busload { bench } => match load_bench(&bench) {
+            Ok((cfg, _)) => {
+                print!("{}", table::busload_report(&cfg));
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(2)
+            }
+        },
+        Cmd::Run {
+            profile,
+            bench,
+            bus,
+            out,
+            seed,
+            lockstep,
+            realtime,
+            json,
+            plant,
+        } => {
+            let prepared = (|| {
+                let (mut cfg, bench_text) = load_bench(&bench)?;
+                if let Some(b) = bus {
+                    cfg.bus.interfaces = b.split(',').map(str::to_string).collect();
+                }
+                let plan = profile::load(&profile, &cfg).map_err(|e| e.to_string())?;
+                let plant_text = std::fs::read_to_string(&plant)
+                    .map_err(|e| format!("{}: cannot read: {e}", plant.display()))?;
+                let plant_params: vcan_sim::PlantParams = toml::from_str(&plant_text)
+                    .map_err(|e| format!("{}: {}", plant.display(), e.message().trim()))?;
+                plant_params
+                    .validate()
+                    .map_err(|e| format!("{}: {e}", plant.display()))?;
+                let profile_text = std::fs::read_to_string(&profile).unwrap_or_default();
+                let mut h = Sha256::new();
+                h.update(bench_text.as_bytes());
+                h.update(profile_text.as_bytes());
+                h.update(plant_text.as_bytes());
+                let hash: String = h.finalize().iter().map(|b| format!("{b:02x}")).collect();
+                Ok::<_, String>((cfg, plan, plant_params, hash))
+            })();
+            let (cfg, plan, plant_params, hash) = match prepared {
+                Ok(x) => x,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            install_signal_handlers();
+            let lock = lockstep || (!realtime && cfg.bus.is_sim());
+            let out_dir = out.unwrap_or_else(|| {
+                PathBuf::from(format!(
+                    "runs/{}-{}",
+                    plan.name,
+                    campaign::utc_now().replace(':', "")
+                ))
+            });
+            let opts = campaign::Options {
+                out: out_dir.clone(),
+                lockstep: lock,
+                seed,
+                progress: !json,
+                plant: plant_params,
+                config_hash: hash,
+                bench_file: bench.clone(),
+            };
+            let total = plan.runs.len();
+            let mut progress = |i: usize, e: &campaign::SummaryEntry| {
+                if opts.progress {
+                    eprintln!(
+                        "[{:>3}/{total}] {:<40} {:<10} mean |e| {:>8.1} N  peak {:>8.1} N",
+                        i + 1,
+                        e.name,
+                        e.outcome,
+                        e.mean_abs_error_n,
+                        e.peak_abs_error_n
+                    );
+                }
+            };
+            match campaign::run_campaign(&plan, &cfg, &opts, &mut progress) {
+                Ok(o) => {
+                    if json {
+                        println!(
+                            "{}",
+                            serde_json::to_string_pretty(
+                                &serde_json::json!({ "profile": plan.name, "runs": o.entries })
+                            )
+                            .unwrap_or_default()
+                        );
+                    } else {
+                        print!("{}", table::results_table(&o.entries));
+                        println!("outputs: {}", out_dir.display());
+                    }
+                    if o.completed {
+                        ExitCode::SUCCESS
+                    } else {
+                        eprintln!("aborted: {}", o.reason.unwrap_or_default());
+                        ExitCode::from(1)
+                    }
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
+    }
+}
+
+extern "C" fn on_signal(_: libc::c_int) {
+    run::STOP_REQUESTED.store(true, std::sync::atomic::Ordering::Relaxed);
+}
+
+fn install_signal_handlers() {
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+    }
+}

@@ -1,0 +1,117 @@
+//! Gcf2 (paper Eq. 14): voltage compensation at the valve input proportional to the PI(D)
+//! output, U_cf2 = K_ad·U_PID / D with D = 2(p_s − p_0 − σ₂·p̂_L), σ₂ = sgn(U_PID).
+//! K_ad adapts by a gradient (MIT-rule) step on ½U_e² with leakage and projection:
+//! K_ad ← Proj[0, K_max]{K_ad + T_s(γ·U_e·U_PID/D − σ_a(K_ad − K_ad0))} (model notes §6).
+
+use crate::config::{Gcf2Config, PlantConstants};
+
+/// Gcf2's state.
+#[derive(Debug, Clone)]
+pub struct Gcf2 {
+    cfg: Gcf2Config,
+    k: PlantConstants,
+    k_adapt_pa: f64,
+}
+
+impl Gcf2 {
+    /// A compensator at its initial coefficient.
+    pub fn new(cfg: &Gcf2Config, k: &PlantConstants) -> Self {
+        Self {
+            cfg: cfg.clone(),
+            k: *k,
+            k_adapt_pa: cfg.k_adapt_initial_pa,
+        }
+    }
+
+    /// The adaptive coefficient K_ad (Pa).
+    pub fn k_adapt_pa(&self) -> f64 {
+        self.k_adapt_pa
+    }
+
+    /// One tick; adapts only when `adapt` (the mode is on and the loop closed).
+    pub fn step(
+        &mut self,
+        u_pid: f64,
+        u_e: f64,
+        p_l_pa: f64,
+        p_s_pa: f64,
+        ts: f64,
+        adapt: bool,
+    ) -> f64 {
+        let dp = p_s_pa - self.k.p_0_pa;
+        let sigma = if u_pid >= 0.0 { 1.0 } else { -1.0 };
+        let pl = p_l_pa.clamp(-0.9 * dp, 0.9 * dp);
+        let d = 2.0 * (dp - sigma * pl).max(0.1 * dp);
+        if adapt {
+            let c = &self.cfg;
+            let grad = c.gamma * u_e * u_pid / d;
+            self.k_adapt_pa +=
+                ts * (grad - c.leakage_per_s * (self.k_adapt_pa - c.k_adapt_initial_pa));
+            self.k_adapt_pa = self.k_adapt_pa.clamp(0.0, c.k_adapt_max_pa);
+        }
+        self.k_adapt_pa * u_pid / d
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn make() -> Gcf2 {
+        let c = Gcf2Config {
+            gamma: 3e15,
+            leakage_per_s: 0.5,
+            k_adapt_initial_pa: 0.0,
+            k_adapt_max_pa: 1e6,
+        };
+        let k = PlantConstants {
+            a_p_m2: 3.368e-4,
+            k_sv_m_per_v: 4.5e-4,
+            k_d: 1.248e-4,
+            p_s_pa: 1e7,
+            p_0_pa: 5e5,
+            omega_rad_s: 628.0,
+            zeta: 0.77,
+        };
+        Gcf2::new(&c, &k)
+    }
+
+    #[test]
+    fn the_coefficient_grows_with_a_persistent_error_and_stays_bounded() {
+        let mut g = make();
+        for _ in 0..100_000 {
+            g.step(0.05, 0.2, 0.0, 1e7, 1e-3, true);
+        }
+        assert_eq!(g.k_adapt_pa(), 1e6);
+        let u = g.step(0.05, 0.2, 0.0, 1e7, 1e-3, true);
+        // Eq. 14: K_ad·U_PID / (2(p_s − p_0))
+        assert!((u - 1e6 * 0.05 / (2.0 * 9.5e6)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn without_error_the_leakage_brings_it_back_and_it_never_goes_negative() {
+        let mut g = make();
+        for _ in 0..2000 {
+            g.step(0.05, 0.2, 0.0, 1e7, 1e-3, true);
+        }
+        let high = g.k_adapt_pa();
+        for _ in 0..5000 {
+            g.step(0.0, 0.0, 0.0, 1e7, 1e-3, true);
+        }
+        assert!(g.k_adapt_pa() < 0.1 * high);
+        for _ in 0..5000 {
+            g.step(0.05, -0.2, 0.0, 1e7, 1e-3, true);
+        }
+        assert_eq!(g.k_adapt_pa(), 0.0);
+    }
+
+    #[test]
+    fn the_load_pressure_raises_the_compensation_in_the_flow_direction() {
+        let mut g = make();
+        g.k_adapt_pa = 5e5;
+        let free = g.step(0.05, 0.0, 0.0, 1e7, 1e-3, false);
+        let loaded = g.step(0.05, 0.0, 4e6, 1e7, 1e-3, false);
+        assert!(loaded > free);
+        assert!((loaded / free - 9.5 / 5.5).abs() < 1e-9);
+    }
+}

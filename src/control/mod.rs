@@ -1,0 +1,241 @@
+//! The bench's control laws: the force loop of the tested cylinder with the paper's
+//! compensators, and the disturbance position loop. Pure, stateful, allocation-free steps.
+
+pub mod cross_ff;
+pub mod gcf1;
+pub mod gcf2;
+pub mod gcf3;
+pub mod pid;
+
+use serde::Serialize;
+
+use crate::config::BenchConfig;
+
+/// Compensation modes (Table 2's ①②③ and the ones beyond the paper).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    None,
+    Gcf1,
+    Gcf2Gcf3,
+    Compound,
+    /// Beyond the paper, bench-only: the disturbance valve command mirrored onto the tested
+    /// valve (both loops run here), plus Gcf2 + Gcf3.
+    CrossFf,
+}
+
+impl Mode {
+    /// Every mode this build has.
+    pub const ALL: [Mode; 5] = [
+        Mode::None,
+        Mode::Gcf1,
+        Mode::Gcf2Gcf3,
+        Mode::Compound,
+        Mode::CrossFf,
+    ];
+
+    /// The profile name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::None => "none",
+            Mode::Gcf1 => "gcf1",
+            Mode::Gcf2Gcf3 => "gcf2_gcf3",
+            Mode::Compound => "compound",
+            Mode::CrossFf => "cross_ff",
+        }
+    }
+
+    /// A mode by name; an unknown one is an error listing the modes that exist.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Self::ALL.iter().map(|m| m.name()).collect();
+                format!(
+                    "unknown compensation mode `{s}` (this build has: {})",
+                    names.join(", ")
+                )
+            })
+    }
+
+    fn uses_gcf1(self) -> bool {
+        matches!(self, Mode::Gcf1 | Mode::Compound)
+    }
+
+    fn uses_gcf2_gcf3(self) -> bool {
+        matches!(self, Mode::Gcf2Gcf3 | Mode::Compound | Mode::CrossFf)
+    }
+}
+
+/// What the control laws see in one cycle (SI units, already decoded).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ControlInputs {
+    pub force_ref_n: f64,
+    pub force_n: f64,
+    pub x_d_ref_m: f64,
+    pub v_d_ref_m_s: f64,
+    pub x_d_m: f64,
+    /// Load pressure p_A − p_B of each cylinder.
+    pub p_l_t_pa: f64,
+    pub p_l_d_pa: f64,
+    pub p_s_pa: f64,
+    /// 0..1: scales both commands during start-up enable and the final taper.
+    pub output_scale: f64,
+    /// Whether the force loop is closed (false while the valves are disabled).
+    pub closed: bool,
+}
+
+/// What they produce.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ControlOutputs {
+    pub u_t_v: f64,
+    pub u_d_v: f64,
+    pub u_pid_v: f64,
+    pub u_cf1_v: f64,
+    pub u_cf2_v: f64,
+    pub u_ff_v: f64,
+    pub kp_gain: f64,
+    pub k_adapt_pa: f64,
+}
+
+/// Both loops of the bench with the compensators of one mode.
+pub struct Controller {
+    mode: Mode,
+    ts: f64,
+    k_f: f64,
+    limit_t_v: f64,
+    force: pid::ForcePid,
+    position: pid::PositionLoop,
+    gcf1: gcf1::Gcf1,
+    gcf2: gcf2::Gcf2,
+    gcf3: gcf3::Gcf3,
+    cross: cross_ff::CrossFf,
+}
+
+impl Controller {
+    /// A controller at rest for `mode` (allocates: build it before the cycle starts).
+    pub fn new(cfg: &BenchConfig, mode: Mode) -> Result<Self, String> {
+        let ts = cfg.period_s();
+        let fl = &cfg.force_loop;
+        Ok(Self {
+            mode,
+            ts,
+            k_f: fl.k_f_v_per_n,
+            limit_t_v: fl.output_limit_v,
+            force: pid::ForcePid::new(fl.kd, fl.derivative_filter_s, ts),
+            position: pid::PositionLoop::new(&cfg.disturbance_loop, &cfg.plant_constants),
+            gcf1: gcf1::Gcf1::new(&cfg.gcf1, &cfg.plant_constants, ts)?,
+            gcf2: gcf2::Gcf2::new(&cfg.gcf2, &cfg.plant_constants),
+            gcf3: gcf3::Gcf3::new(&cfg.gcf3, [fl.kp, fl.ki, fl.kd]),
+            cross: cross_ff::CrossFf::new(&cfg.cross_ff, &cfg.plant_constants),
+        })
+    }
+
+    /// The mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// One cycle of both loops.
+    pub fn step(&mut self, i: &ControlInputs) -> ControlOutputs {
+        let u_e = self.k_f * (i.force_ref_n - i.force_n);
+        let gains = if self.mode.uses_gcf2_gcf3() && i.closed {
+            self.gcf3.step(u_e, self.ts)
+        } else {
+            self.gcf3.nominal()
+        };
+        let u_pid = self
+            .force
+            .step(u_e, self.k_f * i.force_n, gains, i.closed, self.limit_t_v);
+        let u_d = self
+            .position
+            .step(i.x_d_ref_m, i.v_d_ref_m_s, i.x_d_m, self.ts, i.closed)
+            * i.output_scale;
+        // Filters run in every mode so a mode's first cycle starts from settled states.
+        let u_cf1 = self.gcf1.step(-i.x_d_m, i.p_l_t_pa, i.p_s_pa);
+        let u_cf2 = self.gcf2.step(
+            u_pid,
+            u_e,
+            i.p_l_t_pa,
+            i.p_s_pa,
+            self.ts,
+            self.mode.uses_gcf2_gcf3() && i.closed,
+        );
+        let u_ff = self.cross.step(u_d, i.p_l_d_pa, i.p_l_t_pa, i.p_s_pa);
+        let mut out = ControlOutputs {
+            u_pid_v: u_pid,
+            kp_gain: gains[0],
+            k_adapt_pa: self.gcf2.k_adapt_pa(),
+            u_d_v: u_d,
+            ..Default::default()
+        };
+        if self.mode.uses_gcf1() {
+            out.u_cf1_v = u_cf1;
+        }
+        if self.mode.uses_gcf2_gcf3() {
+            out.u_cf2_v = u_cf2;
+        }
+        if self.mode == Mode::CrossFf {
+            out.u_ff_v = u_ff;
+        }
+        let u = if i.closed {
+            u_pid + out.u_cf1_v + out.u_cf2_v + out.u_ff_v
+        } else {
+            0.0
+        };
+        out.u_t_v = (u * i.output_scale).clamp(-self.limit_t_v, self.limit_t_v);
+        out
+    }
+}
+
+/// The flow gain K_sv·K_d·√(max(p_s − p_0 − σ·p̂_L, 0.1(p_s − p_0)) / c) of a valve whose flow
+/// goes the way of `sigma` (+1 extends), with p̂_L clipped to ±0.9(p_s − p_0).
+pub fn flow_gain(
+    k: &crate::config::PlantConstants,
+    p_s_pa: f64,
+    p_l_pa: f64,
+    sigma: f64,
+    c: f64,
+) -> f64 {
+    let dp = p_s_pa - k.p_0_pa;
+    let pl = p_l_pa.clamp(-0.9 * dp, 0.9 * dp);
+    k.k_sv_m_per_v * k.k_d * ((dp - sigma * pl).max(0.1 * dp) / c).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unknown_modes_are_an_error_that_lists_the_known_ones() {
+        assert_eq!(Mode::parse("compound"), Ok(Mode::Compound));
+        assert_eq!(
+            Mode::parse("dob").unwrap_err(),
+            "unknown compensation mode `dob` (this build has: none, gcf1, gcf2_gcf3, compound, cross_ff)"
+        );
+    }
+
+    #[test]
+    fn flow_gain_falls_with_load_pressure_in_the_flow_direction() {
+        let k = crate::config::PlantConstants {
+            a_p_m2: 3.368e-4,
+            k_sv_m_per_v: 4.5e-4,
+            k_d: 1.248e-4,
+            p_s_pa: 1e7,
+            p_0_pa: 5e5,
+            omega_rad_s: 628.0,
+            zeta: 0.77,
+        };
+        let g0 = flow_gain(&k, 1e7, 0.0, 1.0, 1.0);
+        assert!((g0 - 4.5e-4 * 1.248e-4 * 9.5e6f64.sqrt()).abs() < 1e-12);
+        assert!(flow_gain(&k, 1e7, 3e6, 1.0, 1.0) < g0);
+        assert!(flow_gain(&k, 1e7, 3e6, -1.0, 1.0) > g0);
+        // clamped where the pressure drop becomes small
+        assert_eq!(
+            flow_gain(&k, 1e7, 9.4e6, 1.0, 1.0),
+            flow_gain(&k, 1e7, 2e7, 1.0, 1.0)
+        );
+        assert!((flow_gain(&k, 1e7, 0.0, 1.0, 2.0) * 2f64.sqrt() - g0).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,139 @@
+//! The force PID (on the voltage error, derivative on the filtered measurement, anti-windup)
+//! and the disturbance position loop with velocity feed-forward.
+
+use crate::config::{DisturbanceLoopConfig, PlantConstants};
+
+/// Force PID: u = kp·U_e + ki·∫U_e − kd·d(K_F·F)/dt, the derivative through a first-order
+/// filter. The integrator stops while the output is saturated in the error's direction.
+#[derive(Debug, Clone)]
+pub struct ForcePid {
+    alpha: f64,
+    ts: f64,
+    d_filt: f64,
+    prev_y: Option<f64>,
+    integ: f64,
+}
+
+impl ForcePid {
+    /// A PID at rest; `tf_s` is the derivative filter's time constant.
+    pub fn new(_kd: f64, tf_s: f64, ts: f64) -> Self {
+        Self {
+            alpha: ts / (tf_s + ts),
+            ts,
+            d_filt: 0.0,
+            prev_y: None,
+            integ: 0.0,
+        }
+    }
+
+    /// One step: `u_e` the voltage error, `y` the measured force voltage, gains [kp, ki, kd].
+    /// With `closed` false only the filters run (no integration, output 0).
+    pub fn step(&mut self, u_e: f64, y: f64, gains: [f64; 3], closed: bool, limit_v: f64) -> f64 {
+        let dy = self.prev_y.map_or(0.0, |p| (y - p) / self.ts);
+        self.prev_y = Some(y);
+        self.d_filt += self.alpha * (dy - self.d_filt);
+        if !closed {
+            self.integ = 0.0;
+            return 0.0;
+        }
+        let [kp, ki, kd] = gains;
+        let unsat = kp * u_e + ki * self.integ - kd * self.d_filt;
+        let saturated = unsat.abs() >= limit_v && unsat.signum() == u_e.signum();
+        if !saturated {
+            self.integ += u_e * self.ts;
+        }
+        (kp * u_e + ki * self.integ - kd * self.d_filt).clamp(-limit_v, limit_v)
+    }
+}
+
+/// Disturbance position loop: u = kp·(x_ref − x) + ki·∫ + ff·v_ref / K_v, where K_v is the
+/// nominal no-load velocity gain of the valve-cylinder (m/s per V).
+#[derive(Debug, Clone)]
+pub struct PositionLoop {
+    kp: f64,
+    ki: f64,
+    ff_v_per_m_s: f64,
+    limit_v: f64,
+    integ: f64,
+}
+
+impl PositionLoop {
+    /// A loop at rest.
+    pub fn new(c: &DisturbanceLoopConfig, k: &PlantConstants) -> Self {
+        let kv = k.k_sv_m_per_v * k.k_d * (0.5 * (k.p_s_pa - k.p_0_pa)).sqrt() / k.a_p_m2;
+        Self {
+            kp: c.kp_v_per_m,
+            ki: c.ki_v_per_m_s,
+            ff_v_per_m_s: c.velocity_ff / kv,
+            limit_v: c.output_limit_v,
+            integ: 0.0,
+        }
+    }
+
+    /// One step. With `closed` false the output is 0.
+    pub fn step(&mut self, x_ref: f64, v_ref: f64, x: f64, ts: f64, closed: bool) -> f64 {
+        if !closed {
+            self.integ = 0.0;
+            return 0.0;
+        }
+        let e = x_ref - x;
+        self.integ += e * ts;
+        (self.kp * e + self.ki * self.integ + self.ff_v_per_m_s * v_ref)
+            .clamp(-self.limit_v, self.limit_v)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn proportional_part_and_derivative_on_measurement() {
+        let mut pid = ForcePid::new(3e-4, 0.002, 1e-3);
+        let u = pid.step(0.1, 0.0, [0.25, 0.0, 0.0], true, 10.0);
+        assert!((u - 0.025).abs() < 1e-15);
+        // a rising measurement pulls the output down through the derivative
+        let mut pid = ForcePid::new(3e-4, 0.002, 1e-3);
+        pid.step(0.0, 0.0, [0.0, 0.0, 3e-4], true, 10.0);
+        let u = pid.step(0.0, 0.01, [0.0, 0.0, 3e-4], true, 10.0);
+        assert!(u < 0.0);
+        // first-order filter: after one step alpha = 1/3 of the raw derivative (10 V/s)
+        assert!((u + 3e-4 * 10.0 / 3.0).abs() < 1e-12, "{u}");
+    }
+
+    #[test]
+    fn the_integrator_does_not_wind_up_in_saturation() {
+        let mut pid = ForcePid::new(0.0, 0.002, 1e-3);
+        for _ in 0..10_000 {
+            assert_eq!(pid.step(1.0, 0.0, [20.0, 5.0, 0.0], true, 10.0), 10.0);
+        }
+        // the error reverses: the output leaves saturation at once
+        let u = pid.step(-0.1, 0.0, [20.0, 5.0, 0.0], true, 10.0);
+        assert!(u < 0.0, "{u}");
+    }
+
+    #[test]
+    fn position_loop_feeds_the_reference_velocity_forward() {
+        let c = DisturbanceLoopConfig {
+            kp_v_per_m: 130.0,
+            ki_v_per_m_s: 0.0,
+            velocity_ff: 1.0,
+            output_limit_v: 10.0,
+        };
+        let k = PlantConstants {
+            a_p_m2: 3.368e-4,
+            k_sv_m_per_v: 4.5e-4,
+            k_d: 1.248e-4,
+            p_s_pa: 1e7,
+            p_0_pa: 5e5,
+            omega_rad_s: 628.0,
+            zeta: 0.77,
+        };
+        let mut l = PositionLoop::new(&c, &k);
+        let kv = 4.5e-4 * 1.248e-4 * (4.75e6f64).sqrt() / 3.368e-4;
+        let u = l.step(0.0, 0.01, 0.0, 1e-3, true);
+        assert!((u - 0.01 / kv).abs() < 1e-12);
+        assert!((l.step(1e-3, 0.0, 0.0, 1e-3, true) - 0.13).abs() < 1e-12);
+        assert_eq!(l.step(1e-3, 0.0, 0.0, 1e-3, false), 0.0);
+    }
+}

@@ -1,0 +1,52 @@
+//! The fixed-size record each cycle hands to the non-real-time side through the ring.
+
+use serde::Serialize;
+
+/// Phases of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    Startup,
+    Check,
+    Enable,
+    Ramp,
+    Settle,
+    Disturbance,
+    Taper,
+    Disable,
+    Done,
+}
+
+/// One cycle, `Copy`, no heap: the CSV row and what metrics and screens need.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CycleRecord {
+    pub cycle: u64,
+    pub time_s: f64,
+    pub phase: Phase,
+    /// Inside the evaluation window of the enhancement ratio.
+    pub window: bool,
+    pub force_ref_n: f64,
+    pub force_n: f64,
+    pub force_error_n: f64,
+    pub x_d_ref_m: f64,
+    pub x_d_m: f64,
+    pub x_t_m: f64,
+    pub p_a_t_pa: f64,
+    pub p_b_t_pa: f64,
+    pub p_a_d_pa: f64,
+    pub p_b_d_pa: f64,
+    pub p_s_pa: f64,
+    pub u_t_v: f64,
+    pub u_d_v: f64,
+    pub u_pid_v: f64,
+    pub u_cf1_v: f64,
+    pub u_cf2_v: f64,
+    pub u_ff_v: f64,
+    pub kp_gain: f64,
+    pub k_adapt_pa: f64,
+    /// Wake-up lateness (real-time mode only; 0 in lock-step so logs stay deterministic).
+    pub lateness_us: f64,
+    /// Index of the limit detector that tripped this cycle (-1: none).
+    pub limit_tripped: i32,
+    pub missing_frames: u32,
+}

@@ -1,0 +1,91 @@
+//! Real-time plumbing of the loop thread: SCHED_FIFO, mlockall, CPU pinning and
+//! absolute-deadline sleeping. Without privileges it warns once and goes on.
+
+use thread_priority::{
+    RealtimeThreadSchedulePolicy, ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy,
+    set_thread_priority_and_policy, thread_native_id,
+};
+
+/// What the real-time set-up achieved (for the manifest).
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct RtSetup {
+    pub sched_fifo: bool,
+    pub mlocked: bool,
+    pub pinned_cpu: Option<i32>,
+    pub warnings: Vec<String>,
+}
+
+/// Applies priority, memory locking and pinning to the calling thread.
+pub fn setup(priority: u8, cpu: i32, mlock: bool) -> RtSetup {
+    let mut r = RtSetup::default();
+    let prio = ThreadPriorityValue::try_from(priority.min(99)).map(ThreadPriority::Crossplatform);
+    match prio.map_err(|e| format!("{e:?}")).and_then(|p| {
+        set_thread_priority_and_policy(
+            thread_native_id(),
+            p,
+            ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+        )
+        .map_err(|e| format!("{e:?}"))
+    }) {
+        Ok(()) => r.sched_fifo = true,
+        Err(e) => r.warnings.push(format!(
+            "SCHED_FIFO priority {priority} not granted ({e}); running at normal priority"
+        )),
+    }
+    if mlock {
+        // SAFETY: mlockall has no memory-safety preconditions.
+        if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0 {
+            r.mlocked = true;
+        } else {
+            r.warnings.push(format!(
+                "mlockall failed ({}); pages may fault in the loop",
+                std::io::Error::last_os_error()
+            ));
+        }
+    }
+    if cpu >= 0 {
+        // SAFETY: a zeroed cpu_set_t is valid; CPU_SET writes inside it.
+        unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(cpu as usize, &mut set);
+            if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0 {
+                r.pinned_cpu = Some(cpu);
+            } else {
+                r.warnings.push(format!(
+                    "pinning to CPU {cpu} failed ({})",
+                    std::io::Error::last_os_error()
+                ));
+            }
+        }
+    }
+    r
+}
+
+/// CLOCK_MONOTONIC now, in nanoseconds.
+pub fn now_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: ts is a valid out-pointer.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Sleeps until the absolute CLOCK_MONOTONIC time `deadline_ns` (TIMER_ABSTIME).
+pub fn sleep_until_ns(deadline_ns: u64) {
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    };
+    // SAFETY: ts is valid; EINTR just repeats.
+    while unsafe {
+        libc::clock_nanosleep(
+            libc::CLOCK_MONOTONIC,
+            libc::TIMER_ABSTIME,
+            &ts,
+            std::ptr::null_mut(),
+        )
+    } == libc::EINTR
+    {}
+}

@@ -1,0 +1,720 @@
+//! One run: the deterministic cycle of both bench loops over a `Transport`, with the
+//! start-up / shut-down sequence, limits and watchdogs. The cycle allocates nothing, takes no
+//! lock and does no I/O but CAN; records leave through a lock-free ring.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use drivers::canopen::{self, NmtCommand, NmtState};
+use drivers::devices::{SUPPLY_SYNC_DIVIDER, ValveCommand, ValveState, control_word};
+use drivers::nodes::{BusMap, Device, NodeIds};
+use drivers::router::{ControllerRouter, RejectCounters, ToController};
+use serde::Serialize;
+
+use crate::config::{Action, BenchConfig, LIMIT_NAMES, Limit};
+use crate::control::{ControlInputs, Controller};
+use crate::profile::RunSpec;
+use crate::record::{CycleRecord, Phase};
+use crate::reference::Trajectory;
+use crate::stats::{Histogram, TimingSummary};
+use crate::transport::Transport;
+
+/// Set by SIGINT / SIGTERM; the loop turns it into a `stop`.
+pub static STOP_REQUESTED: AtomicBool = AtomicBool::new(false);
+/// Set by the operator's e-stop; the loop turns it into an `estop`.
+pub static ESTOP_REQUESTED: AtomicBool = AtomicBool::new(false);
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Trip {
+    pub source: String,
+    pub action: Action,
+    pub value: f64,
+    pub cycle: u64,
+}
+
+/// Everything the run measured, for the manifest and summary.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunResult {
+    pub completed: bool,
+    pub reason: Option<String>,
+    pub trip: Option<Trip>,
+    pub indications: Vec<Trip>,
+    pub cycles: u64,
+    pub lateness: TimingSummary,
+    pub compute: TimingSummary,
+    pub overruns: u64,
+    pub missing_frames: [u64; 6],
+    pub rejected: RejectCounters,
+    pub bus: Vec<drivers::BusCounters>,
+    pub cycles_detection_to_safe: Option<u64>,
+}
+
+/// Precompiled limit detectors (order of `LIMIT_NAMES`).
+type Limits = [Option<Limit>; 8];
+
+fn compile_limits(map: &std::collections::BTreeMap<String, Limit>) -> Limits {
+    let mut l = [None; 8];
+    for (i, n) in LIMIT_NAMES.iter().enumerate() {
+        l[i] = map.get(*n).copied();
+    }
+    l
+}
+
+fn check_limit(l: &Option<Limit>, v: f64) -> bool {
+    l.is_some_and(|l| l.max.is_some_and(|m| v > m) || l.min.is_some_and(|m| v < m))
+}
+
+/// Latest decoded measurements.
+#[derive(Debug, Clone, Copy, Default)]
+struct Sample {
+    force_n: f64,
+    x_t_m: f64,
+    x_d_m: f64,
+    p_a_t: f64,
+    p_b_t: f64,
+    p_a_d: f64,
+    p_b_d: f64,
+    p_s: f64,
+    valve_state: [Option<ValveState>; 2],
+}
+
+const DEVS: [Device; 6] = Device::ALL;
+
+/// The run's inputs that do not change during it.
+pub struct RunContext<'a> {
+    pub cfg: &'a BenchConfig,
+    pub spec: &'a RunSpec,
+    pub limits: &'a std::collections::BTreeMap<String, Limit>,
+    pub lockstep: bool,
+    pub map: BusMap,
+}
+
+/// Runs one run to its end on `tr`, pushing one record per cycle into `ring`.
+pub fn run(
+    ctx: &RunContext,
+    tr: &mut dyn Transport,
+    ring: &mut rtrb::Producer<CycleRecord>,
+) -> RunResult {
+    let cfg = ctx.cfg;
+    let ts = cfg.period_s();
+    let nodes: NodeIds = cfg.nodes;
+    let router = ControllerRouter { nodes };
+    let traj = Trajectory::new(&ctx.spec.disturbance).expect("validated by check");
+    let mut ctl = Controller::new(cfg, ctx.spec.mode).expect("validated by check");
+    let limits = compile_limits(ctx.limits);
+    let buses = tr.bus_count();
+    let period_ns = (ts * 1e9) as u64;
+    let win = window(&traj);
+
+    let mut res = RunResult {
+        completed: false,
+        reason: None,
+        trip: None,
+        indications: Vec::with_capacity(LIMIT_NAMES.len()),
+        cycles: 0,
+        lateness: TimingSummary::default(),
+        compute: TimingSummary::default(),
+        overruns: 0,
+        missing_frames: [0; 6],
+        rejected: RejectCounters::default(),
+        bus: Vec::new(),
+        cycles_detection_to_safe: None,
+    };
+    let mut lat = Histogram::default();
+    let mut comp = Histogram::default();
+    let mut s = Sample {
+        p_s: cfg.plant_constants.p_s_pa,
+        ..Default::default()
+    };
+    let mut phase = Phase::Startup;
+    let mut phase_start = 0u64;
+    let mut last_tpdo = [0u64; 6];
+    let mut last_hb: [Option<u64>; 6] = [None; 6];
+    let mut nmt: [Option<NmtState>; 6] = [None; 6];
+    let mut stale = [0u32; 6];
+    let mut silent_cycles = 0u32;
+    let mut force_ref = 0.0;
+    let mut ramp_from = 0.0;
+    let mut dist_t = 0.0; // time into the disturbance (frozen while holding)
+    let mut holding = false;
+    let mut taper_from = 1.0;
+    let mut prev_force = 0.0;
+    let mut overrun_window = [0u64; 2];
+    let mut detection_cycle: Option<u64> = None;
+    let mut indicated = [false; 8];
+    let hb_every = (cfg.timeouts.heartbeat_period_s / ts).round().max(1.0) as u64;
+    let hb_timeout_cycles = (cfg.timeouts.heartbeat_timeout_s / ts).ceil() as u64;
+    let startup_cycles = (cfg.timeouts.startup_timeout_s / ts).ceil() as u64;
+    let enable_cycles = (cfg.sequence.enable_timeout_s / ts).ceil() as u64;
+    let ramp_cycles = (cfg.sequence.ramp_s / ts).ceil().max(1.0) as u64;
+    let settle_cycles = ((ctx.spec.settle_s + ctx.spec.preload_s) / ts).ceil() as u64;
+    let dist_cycles = (traj.duration_s() / ts).ceil() as u64;
+    let taper_cycles = (cfg.sequence.taper_s / ts).ceil().max(1.0) as u64;
+    let rx_wait = if ctx.lockstep {
+        Duration::from_secs_f64(cfg.loop_.lockstep_rx_timeout_s)
+    } else {
+        Duration::from_secs_f64(ts * cfg.loop_.rx_deadline_fraction)
+    };
+    let t0 = crate::rt::now_ns();
+
+    // NMT start for every node before the first SYNC.
+    for b in 0..buses {
+        let _ = tr.send(b, &canopen::nmt_frame(NmtCommand::Start, 0));
+    }
+
+    let mut cycle = 0u64;
+    loop {
+        // ---- timing ----
+        let mut lateness_us = 0.0;
+        if !ctx.lockstep {
+            let deadline = t0 + cycle * period_ns;
+            crate::rt::sleep_until_ns(deadline);
+            let late = crate::rt::now_ns().saturating_sub(deadline);
+            lat.add(late);
+            lateness_us = late as f64 / 1e3;
+        }
+        let c_start = crate::rt::now_ns();
+        let sync = canopen::sync_counter(cycle);
+        for b in 0..buses {
+            let _ = tr.send(b, &canopen::sync_frame(sync));
+        }
+        // ---- collect the TPDO set ----
+        let supply_due = cycle.is_multiple_of(SUPPLY_SYNC_DIVIDER);
+        let mut got = [false; 6];
+        let deadline = Instant::now() + rx_wait;
+        let mut frames_this_cycle = 0u32;
+        loop {
+            let need = DEVS.iter().enumerate().any(|(i, d)| {
+                !got[i]
+                    && (*d != Device::Supply || supply_due)
+                    && nmt[i] == Some(NmtState::Operational)
+            });
+            // With the set complete, only drain what is already there.
+            let until = if need { deadline } else { Instant::now() };
+            match tr.recv_until(until) {
+                Ok(Some((_, rx))) => {
+                    frames_this_cycle += 1;
+                    match router.decode(&rx.frame, sync) {
+                        Ok(m) => apply(
+                            m,
+                            &mut s,
+                            &mut got,
+                            &mut last_hb,
+                            &mut nmt,
+                            cycle,
+                            &mut res,
+                            &mut detection_cycle,
+                        ),
+                        Err(r) => res.rejected.count(r),
+                    }
+                }
+                Ok(None) => break,
+                Err(_) => break,
+            }
+        }
+        silent_cycles = if frames_this_cycle == 0 {
+            silent_cycles + 1
+        } else {
+            0
+        };
+        let mut missing = 0u32;
+        for (i, d) in DEVS.iter().enumerate() {
+            let due = *d != Device::Supply || supply_due;
+            if got[i] {
+                last_tpdo[i] = cycle;
+                stale[i] = 0;
+            } else if due && phase != Phase::Startup {
+                stale[i] += 1;
+                missing += 1;
+                res.missing_frames[i] += 1;
+            }
+        }
+
+        // ---- watchdogs and operator requests ----
+        let mut trip: Option<Trip> = None;
+        let mk = |source: &str, action: Action, value: f64| {
+            Some(Trip {
+                source: source.to_string(),
+                action,
+                value,
+                cycle,
+            })
+        };
+        if res.trip.is_none() && phase != Phase::Startup {
+            if silent_cycles >= cfg.timeouts.tpdo_stale_cycles {
+                trip = mk(
+                    "watchdog: no frames from the bench (emulator or bus dead)",
+                    Action::Estop,
+                    silent_cycles as f64,
+                );
+            }
+            for (i, d) in DEVS.iter().enumerate() {
+                let limit = if *d == Device::Supply {
+                    cfg.timeouts.tpdo_stale_cycles as u64 * SUPPLY_SYNC_DIVIDER
+                } else {
+                    cfg.timeouts.tpdo_stale_cycles as u64
+                };
+                if trip.is_none() && cycle.saturating_sub(last_tpdo[i]) >= limit {
+                    trip = mk(
+                        watchdog_name(*d, "tpdo"),
+                        Action::Estop,
+                        (cycle - last_tpdo[i]) as f64,
+                    );
+                }
+                if trip.is_none()
+                    && last_hb[i].is_none_or(|h| cycle.saturating_sub(h) > hb_timeout_cycles)
+                {
+                    trip = mk(
+                        watchdog_name(*d, "heartbeat"),
+                        Action::Estop,
+                        last_hb[i].map_or(f64::INFINITY, |h| (cycle - h) as f64 * ts),
+                    );
+                }
+            }
+            for (i, v) in [Device::ValveT, Device::ValveD].iter().enumerate() {
+                if trip.is_none() && matches!(s.valve_state[i], Some(ValveState::Fault)) {
+                    trip = mk(
+                        if i == 0 {
+                            "valve_t: FAULT state"
+                        } else {
+                            "valve_d: FAULT state"
+                        },
+                        Action::Estop,
+                        0.0,
+                    );
+                }
+                let _ = v;
+            }
+            if trip.is_none()
+                && let Some(c) = detection_cycle
+                && c == cycle
+            {
+                trip = mk("emcy received", Action::Estop, 0.0);
+            }
+            for b in 0..buses {
+                if trip.is_none() && tr.state(b) == drivers::BusState::BusOff {
+                    trip = mk("bus-off", Action::Estop, b as f64);
+                }
+            }
+            if trip.is_none() && overrun_window[1] >= cfg.timeouts.overrun_burst as u64 {
+                trip = mk("overrun burst", Action::Stop, overrun_window[1] as f64);
+            }
+            if trip.is_none() && STOP_REQUESTED.load(Ordering::Relaxed) {
+                trip = mk("signal (SIGINT/SIGTERM)", Action::Stop, 0.0);
+            }
+            if trip.is_none() && ESTOP_REQUESTED.load(Ordering::Relaxed) {
+                trip = mk("e-stop", Action::Estop, 0.0);
+            }
+        }
+
+        // ---- limits ----
+        let mut limit_tripped = -1i32;
+        let force_rate = (s.force_n - prev_force) / ts;
+        prev_force = s.force_n;
+        if matches!(
+            phase,
+            Phase::Ramp | Phase::Settle | Phase::Disturbance | Phase::Taper
+        ) {
+            let vals = [
+                s.force_n.abs(),
+                (force_ref - s.force_n).abs(),
+                s.x_t_m.abs(),
+                s.x_d_m.abs(),
+                s.p_a_t.max(s.p_b_t).max(s.p_a_d).max(s.p_b_d),
+                s.p_s,
+                0.0,
+                force_rate.abs(),
+            ];
+            for (i, l) in limits.iter().enumerate() {
+                if check_limit(l, vals[i]) {
+                    let l = l.expect("limit");
+                    limit_tripped = i as i32;
+                    if l.action == Action::Indicate || l.action == Action::Hold {
+                        if !indicated[i] && res.indications.len() < res.indications.capacity() {
+                            indicated[i] = true;
+                            res.indications.push(Trip {
+                                source: LIMIT_NAMES[i].to_string(),
+                                action: l.action,
+                                value: vals[i],
+                                cycle,
+                            });
+                        }
+                        if l.action == Action::Hold {
+                            holding = true;
+                        }
+                    } else if trip.is_none() && res.trip.is_none() {
+                        trip = mk(LIMIT_NAMES[i], l.action, vals[i]);
+                    }
+                }
+            }
+        }
+        if let Some(t) = trip.take() {
+            detection_cycle.get_or_insert(cycle);
+            taper_from = if phase == Phase::Taper {
+                taper_from * (1.0 - (cycle - phase_start) as f64 / taper_cycles as f64)
+            } else {
+                1.0
+            };
+            phase = if t.action == Action::Estop
+                || matches!(phase, Phase::Startup | Phase::Check | Phase::Enable)
+            {
+                Phase::Disable
+            } else {
+                Phase::Taper
+            };
+            phase_start = cycle;
+            res.reason = Some(format!(
+                "{} ({}, value {}, cycle {})",
+                t.source,
+                action_name(t.action),
+                t.value,
+                t.cycle
+            ));
+            res.trip = Some(t);
+        }
+
+        // ---- sequence ----
+        let since = cycle - phase_start;
+        let next = |p: Phase, ps: &mut u64| {
+            *ps = cycle;
+            p
+        };
+        phase = match phase {
+            Phase::Startup => {
+                let all_op = nmt.iter().all(|n| *n == Some(NmtState::Operational));
+                let all_tpdo = DEVS
+                    .iter()
+                    .enumerate()
+                    .all(|(i, d)| got[i] || *d == Device::Supply);
+                if all_op && all_tpdo && cycle >= SUPPLY_SYNC_DIVIDER {
+                    next(Phase::Check, &mut phase_start)
+                } else if since >= startup_cycles {
+                    let missing: Vec<&str> = DEVS
+                        .iter()
+                        .enumerate()
+                        .filter(|(i, _)| nmt[*i] != Some(NmtState::Operational))
+                        .map(|(_, d)| d.name())
+                        .collect();
+                    res.reason = Some(format!(
+                        "startup: devices not operational after {} s: {}",
+                        cfg.timeouts.startup_timeout_s,
+                        missing.join(", ")
+                    ));
+                    next(Phase::Done, &mut phase_start)
+                } else {
+                    Phase::Startup
+                }
+            }
+            Phase::Check => match plausibility(&s, cfg) {
+                Ok(()) => next(Phase::Enable, &mut phase_start),
+                Err(e) => {
+                    res.reason = Some(format!("plausibility check: {e}"));
+                    next(Phase::Disable, &mut phase_start)
+                }
+            },
+            Phase::Enable => {
+                if s.valve_state.iter().all(|v| *v == Some(ValveState::Active)) {
+                    ramp_from = s.force_n;
+                    next(Phase::Ramp, &mut phase_start)
+                } else if since >= enable_cycles {
+                    res.reason = Some(format!(
+                        "enable: valves not ACTIVE after {} s: {:?}",
+                        cfg.sequence.enable_timeout_s, s.valve_state
+                    ));
+                    next(Phase::Disable, &mut phase_start)
+                } else {
+                    Phase::Enable
+                }
+            }
+            Phase::Ramp if since >= ramp_cycles => next(Phase::Settle, &mut phase_start),
+            Phase::Settle if since >= settle_cycles => next(Phase::Disturbance, &mut phase_start),
+            Phase::Disturbance if dist_t >= dist_cycles as f64 * ts => {
+                taper_from = 1.0;
+                next(Phase::Taper, &mut phase_start)
+            }
+            Phase::Taper if since >= taper_cycles => next(Phase::Disable, &mut phase_start),
+            Phase::Disable if since >= 3 => {
+                for b in 0..buses {
+                    let _ = tr.send(b, &canopen::nmt_frame(NmtCommand::Stop, 0));
+                }
+                if res.reason.is_none() {
+                    res.completed = true;
+                }
+                if let Some(d) = detection_cycle {
+                    res.cycles_detection_to_safe.get_or_insert(cycle - d);
+                }
+                next(Phase::Done, &mut phase_start)
+            }
+            p => p,
+        };
+        let since = cycle - phase_start;
+
+        // ---- references ----
+        let target = ctx.spec.force_setpoint.initial();
+        let (closed, scale, control) = match phase {
+            Phase::Startup | Phase::Check | Phase::Done => (false, 0.0, 0),
+            Phase::Enable => (false, 0.0, control_word::ENABLE),
+            Phase::Ramp => {
+                let k = (since as f64 / ramp_cycles as f64).min(1.0);
+                force_ref = ramp_from + k * (target - ramp_from);
+                (true, 1.0, control_word::ENABLE)
+            }
+            Phase::Settle => {
+                force_ref = target;
+                (true, 1.0, control_word::ENABLE)
+            }
+            Phase::Disturbance => {
+                if !holding {
+                    dist_t += ts;
+                }
+                force_ref = ctx.spec.force_setpoint.at(dist_t);
+                (true, 1.0, control_word::ENABLE)
+            }
+            Phase::Taper => (
+                true,
+                taper_from * (1.0 - since as f64 / taper_cycles as f64).max(0.0),
+                control_word::ENABLE,
+            ),
+            Phase::Disable => (false, 0.0, 0),
+        };
+        let r = if matches!(phase, Phase::Disturbance | Phase::Taper) {
+            traj.at(dist_t)
+        } else {
+            Default::default()
+        };
+        let v_ref = if phase == Phase::Disturbance && !holding {
+            r.v_m_s
+        } else {
+            0.0
+        };
+        let inp = ControlInputs {
+            force_ref_n: force_ref,
+            force_n: s.force_n,
+            x_d_ref_m: r.x_m,
+            v_d_ref_m_s: v_ref,
+            x_d_m: s.x_d_m,
+            p_l_t_pa: match cfg.gcf1.load_pressure {
+                crate::config::LoadPressureSource::Measured => s.p_a_t - s.p_b_t,
+                crate::config::LoadPressureSource::Force => s.force_n / cfg.plant_constants.a_p_m2,
+            },
+            p_l_d_pa: s.p_a_d - s.p_b_d,
+            p_s_pa: s.p_s,
+            output_scale: scale,
+            closed,
+        };
+        let out = ctl.step(&inp);
+
+        // ---- commands ----
+        if phase != Phase::Done {
+            let map = ctx.map;
+            for (d, u) in [(Device::ValveT, out.u_t_v), (Device::ValveD, out.u_d_v)] {
+                if let Ok(f) = (ValveCommand {
+                    control,
+                    spool_cmd_v: u,
+                })
+                .encode(nodes.rpdo(d))
+                {
+                    let _ = tr.send(map.of(d), &f);
+                }
+            }
+            if cycle.is_multiple_of(hb_every) {
+                for b in 0..buses {
+                    let _ = tr.send(
+                        b,
+                        &canopen::heartbeat_frame(nodes.controller, NmtState::Operational),
+                    );
+                }
+            }
+        }
+
+        // ---- telemetry ----
+        let in_window = phase == Phase::Disturbance && dist_t >= win.0 && dist_t < win.1;
+        let rec = CycleRecord {
+            cycle,
+            time_s: cycle as f64 * ts,
+            phase,
+            window: in_window,
+            force_ref_n: force_ref,
+            force_n: s.force_n,
+            force_error_n: force_ref - s.force_n,
+            x_d_ref_m: r.x_m,
+            x_d_m: s.x_d_m,
+            x_t_m: s.x_t_m,
+            p_a_t_pa: s.p_a_t,
+            p_b_t_pa: s.p_b_t,
+            p_a_d_pa: s.p_a_d,
+            p_b_d_pa: s.p_b_d,
+            p_s_pa: s.p_s,
+            u_t_v: out.u_t_v,
+            u_d_v: out.u_d_v,
+            u_pid_v: out.u_pid_v,
+            u_cf1_v: out.u_cf1_v,
+            u_cf2_v: out.u_cf2_v,
+            u_ff_v: out.u_ff_v,
+            kp_gain: out.kp_gain,
+            k_adapt_pa: out.k_adapt_pa,
+            lateness_us,
+            limit_tripped,
+            missing_frames: missing,
+        };
+        if ring.push(rec).is_err() && res.trip.is_none() {
+            res.trip = Some(Trip {
+                source: "log writer cannot keep up".into(),
+                action: Action::Stop,
+                value: 0.0,
+                cycle,
+            });
+            res.reason = Some(format!(
+                "log writer cannot keep up (ring full at cycle {cycle})"
+            ));
+            phase = Phase::Taper;
+            phase_start = cycle;
+        }
+        let spent = crate::rt::now_ns() - c_start;
+        comp.add(spent);
+        if !ctx.lockstep && crate::rt::now_ns() > t0 + (cycle + 1) * period_ns {
+            res.overruns += 1;
+            overrun_window[1] += 1;
+        }
+        if cycle.is_multiple_of(1000) {
+            overrun_window = [overrun_window[1], 0];
+        }
+        cycle += 1;
+        if phase == Phase::Done {
+            break;
+        }
+    }
+    res.cycles = cycle;
+    res.lateness = lat.summary();
+    res.compute = comp.summary();
+    res.bus = (0..buses).map(|b| tr.counters(b)).collect();
+    res
+}
+
+#[allow(clippy::too_many_arguments)]
+fn apply(
+    m: ToController,
+    s: &mut Sample,
+    got: &mut [bool; 6],
+    last_hb: &mut [Option<u64>; 6],
+    nmt: &mut [Option<NmtState>; 6],
+    cycle: u64,
+    res: &mut RunResult,
+    detection: &mut Option<u64>,
+) {
+    let idx = |d: Device| DEVS.iter().position(|&x| x == d).expect("device");
+    match m {
+        ToController::Valve(d, v) => {
+            got[idx(d)] = true;
+            if d == Device::ValveT {
+                (s.p_a_t, s.p_b_t, s.valve_state[0]) = (v.p_a_pa, v.p_b_pa, Some(v.state));
+            } else {
+                (s.p_a_d, s.p_b_d, s.valve_state[1]) = (v.p_a_pa, v.p_b_pa, Some(v.state));
+            }
+        }
+        ToController::Force(f) => {
+            got[idx(Device::Force)] = true;
+            s.force_n = f.force_n;
+        }
+        ToController::Position(d, p) => {
+            got[idx(d)] = true;
+            if d == Device::PositionT {
+                s.x_t_m = p.pos_m
+            } else {
+                s.x_d_m = p.pos_m
+            }
+        }
+        ToController::Supply(p) => {
+            got[idx(Device::Supply)] = true;
+            s.p_s = p.p_supply_pa;
+        }
+        ToController::Heartbeat(d, st) => {
+            last_hb[idx(d)] = Some(cycle);
+            nmt[idx(d)] = Some(st);
+        }
+        ToController::Emcy(d, e) => {
+            if e.error_code != canopen::emcy_code::NO_ERROR
+                && detection.is_none()
+                && res.trip.is_none()
+            {
+                *detection = Some(cycle);
+                res.reason = Some(format!(
+                    "EMCY from {} (error code 0x{:04X}, fault {})",
+                    d.name(),
+                    e.error_code,
+                    e.fault_code
+                ));
+            }
+        }
+    }
+}
+
+fn watchdog_name(d: Device, what: &str) -> &'static str {
+    match (d, what) {
+        (Device::ValveT, "tpdo") => "watchdog: valve_t TPDO missing",
+        (Device::ValveD, "tpdo") => "watchdog: valve_d TPDO missing",
+        (Device::Force, "tpdo") => "watchdog: force TPDO missing",
+        (Device::PositionT, "tpdo") => "watchdog: position_t TPDO missing",
+        (Device::PositionD, "tpdo") => "watchdog: position_d TPDO missing",
+        (Device::Supply, "tpdo") => "watchdog: supply TPDO missing",
+        (Device::ValveT, _) => "watchdog: valve_t heartbeat timeout",
+        (Device::ValveD, _) => "watchdog: valve_d heartbeat timeout",
+        (Device::Force, _) => "watchdog: force heartbeat timeout",
+        (Device::PositionT, _) => "watchdog: position_t heartbeat timeout",
+        (Device::PositionD, _) => "watchdog: position_d heartbeat timeout",
+        (Device::Supply, _) => "watchdog: supply heartbeat timeout",
+    }
+}
+
+/// The action's name as `bench.toml` writes it.
+pub fn action_name(a: Action) -> &'static str {
+    match a {
+        Action::Indicate => "indicate",
+        Action::Hold => "hold",
+        Action::Stop => "stop",
+        Action::Estop => "estop",
+    }
+}
+
+/// Sensor plausibility before the valves are enabled.
+fn plausibility(s: &Sample, cfg: &BenchConfig) -> Result<(), String> {
+    if s.force_n.abs() > 500.0 {
+        return Err(format!("force {} N at rest (more than 500 N)", s.force_n));
+    }
+    for (n, x) in [("position_t", s.x_t_m), ("position_d", s.x_d_m)] {
+        if x.abs() > 0.005 {
+            return Err(format!(
+                "{n} {x} m at rest (more than 5 mm from mid-stroke)"
+            ));
+        }
+    }
+    if s.p_s < 0.8 * cfg.plant_constants.p_s_pa {
+        return Err(format!(
+            "supply pressure {} Pa below 80 % of {} Pa",
+            s.p_s, cfg.plant_constants.p_s_pa
+        ));
+    }
+    Ok(())
+}
+
+/// The evaluation window inside the disturbance (s): sines over whole periods after ≥ 2 s
+/// of transient (the whole run when it is too short), steps from the step for `hold_s`.
+pub fn window(t: &Trajectory) -> (f64, f64) {
+    match *t {
+        Trajectory::Sine {
+            f_hz, duration_s, ..
+        } => {
+            let start = (2.0 * f_hz).ceil() / f_hz;
+            if start + 1.0 / f_hz <= duration_s + 1e-9 {
+                (start - 1e-9, duration_s)
+            } else {
+                (0.0, duration_s)
+            }
+        }
+        Trajectory::Step {
+            at_s, duration_s, ..
+        } => (at_s - 1e-9, duration_s),
+        _ => (0.0, t.duration_s()),
+    }
+}

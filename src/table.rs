@@ -1,0 +1,98 @@
+//! Text tables for the terminal and the README: results in the paper's layout, bus load.
+
+use std::fmt::Write;
+
+use crate::campaign::SummaryEntry;
+use crate::config::BenchConfig;
+use crate::control::Mode;
+
+fn pct(v: Option<f64>) -> String {
+    v.map_or("-".into(), |v| format!("{v:.1}"))
+}
+
+/// One line per run: condition, mode, errors, our ratios and the paper's.
+pub fn results_table(entries: &[SummaryEntry]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<34} {:<10} {:>9} {:>9} {:>7} {:>7} {:>7} {:>7}",
+        "condition", "mode", "mean|e|N", "peak|e|N", "mean%", "paper", "peak%", "paper"
+    );
+    for e in entries {
+        let cond = e
+            .name
+            .trim_end_matches(&format!("-{}", e.mode.name()))
+            .to_string();
+        let cond = if e.mode == Mode::None {
+            e.name.trim_end_matches("-none").to_string()
+        } else {
+            cond
+        };
+        let _ = writeln!(
+            s,
+            "{:<34} {:<10} {:>9.1} {:>9.1} {:>7} {:>7} {:>7} {:>7}",
+            cond.replace(&format!("-{}", e.mode.name()), ""),
+            e.mode.name(),
+            e.mean_abs_error_n,
+            e.peak_abs_error_n,
+            pct(e.mean_enhancement_pct),
+            pct(e.paper_mean_pct),
+            pct(e.peak_enhancement_pct),
+            pct(e.paper_peak_pct)
+        );
+    }
+    s
+}
+
+/// Bus load of the configured map, and the rates the map allows.
+pub fn busload_report(cfg: &BenchConfig) -> String {
+    use drivers::busload::*;
+    use drivers::nodes::BusMap;
+    let hb = 1.0 / cfg.timeouts.heartbeat_period_s;
+    let rate = cfg.loop_.rate_hz;
+    let br = cfg.bus.bitrate_bps;
+    let mut s = String::new();
+    let map = cfg.bus.map;
+    let frames = bench_frames(&map, rate, hb);
+    let _ = writeln!(
+        s,
+        "CAN map at {rate} Hz, classic CAN {} kbit/s, worst-case bit stuffing:",
+        br / 1e3
+    );
+    for f in &frames {
+        let _ = writeln!(
+            s,
+            "  bus {} {:<24} {:>2} bytes {:>7.1} Hz {:>4} bits",
+            f.bus,
+            f.name,
+            f.len,
+            f.rate_hz,
+            classic_frame_bits(f.len)
+        );
+    }
+    for (b, l) in classic_load_pct(&frames, br).iter().enumerate() {
+        let _ = writeln!(s, "  bus {b}: {l:.1} % load");
+    }
+    let two = max_loop_hz(60.0, |hz| classic_load_pct(&bench_frames(&map, hz, hb), br));
+    let one = max_loop_hz(60.0, |hz| {
+        classic_load_pct(&bench_frames(&BusMap::SINGLE, hz, hb), br)
+    });
+    let fd = max_loop_hz(60.0, |hz| fd_load_pct(&fd_packed_frames(hz, hb), 1e6, 5e6));
+    let fd_map = max_loop_hz(60.0, |hz| {
+        fd_load_pct(&bench_frames(&BusMap::SINGLE, hz, hb), 1e6, 5e6)
+    });
+    let _ = writeln!(s, "Highest loop rate at <= 60 % load per bus:");
+    let _ = writeln!(s, "  classic, one bus:              {:.0} Hz", one);
+    let _ = writeln!(s, "  classic, two buses (this map): {:.0} Hz", two);
+    let _ = writeln!(
+        s,
+        "  CAN FD 1/5 Mbit/s, one bus, same frames: {:.0} Hz",
+        fd_map
+    );
+    let _ = writeln!(
+        s,
+        "  CAN FD 1/5 Mbit/s, one bus, packed frames: {:.0} Hz",
+        fd
+    );
+    s
+}

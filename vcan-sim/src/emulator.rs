@@ -1,0 +1,591 @@
+//! The emulated bench: the plant plus every CAN device, reacting to frames per the CAN map
+//! (CANopen synchronous semantics: TPDOs sampled at SYNC, RPDOs applied at the next SYNC).
+//! It is a state machine fed with frames and time; the shell (in-process transport or the
+//! `vcan-sim` binary) moves frames between it and a bus.
+
+use drivers::canopen::{self, Emcy, NmtCommand, NmtState, emcy_code};
+use drivers::devices::{
+    ForceSample, PositionSample, SUPPLY_SYNC_DIVIDER, SupplySample, ValveCommand, ValveState,
+    ValveStatus, control_word,
+};
+use drivers::frame::Frame;
+use drivers::nodes::{BusMap, Device, NodeIds};
+use drivers::router::{DeviceRouter, RejectCounters, ToDevices};
+
+use crate::faults::{FaultKind, FaultSchedule};
+use crate::params::PlantParams;
+use crate::plant::{self, Inputs, State};
+use crate::sensors::{Readings, SensorModel};
+
+/// How the emulator is wired and timed.
+#[derive(Debug, Clone, Copy)]
+pub struct EmulatorConfig {
+    pub nodes: NodeIds,
+    pub bus_map: BusMap,
+    /// Control period: the plant advances exactly this much per SYNC in lock-step.
+    pub period_s: f64,
+    pub heartbeat_period_s: f64,
+    /// The valves go to HOLD when the controller's heartbeat is older than this.
+    pub controller_heartbeat_timeout_s: f64,
+    pub lockstep: bool,
+}
+
+impl Default for EmulatorConfig {
+    fn default() -> Self {
+        Self {
+            nodes: NodeIds::default(),
+            bus_map: BusMap::default(),
+            period_s: 1e-3,
+            heartbeat_period_s: 0.1,
+            controller_heartbeat_timeout_s: 0.35,
+            lockstep: true,
+        }
+    }
+}
+
+/// A state change worth a line of output.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Event {
+    Nmt(Device, NmtState),
+    Valve(Device, ValveState),
+    Emcy(Device, u16),
+    FaultStarted(FaultKind),
+}
+
+/// One emulated valve amplifier.
+#[derive(Debug, Clone, Copy)]
+struct ValveAmp {
+    state: ValveState,
+    /// The command received since the last SYNC, applied at the next.
+    pending: Option<ValveCommand>,
+    /// The command in force.
+    active_cmd_v: f64,
+    last_control: u16,
+    /// Held by the communication watchdog until the controller disables and re-enables.
+    watchdog_hold: bool,
+}
+
+impl ValveAmp {
+    fn new() -> Self {
+        Self {
+            state: ValveState::NotReady,
+            pending: None,
+            active_cmd_v: 0.0,
+            last_control: 0,
+            watchdog_hold: false,
+        }
+    }
+
+    /// The voltage the spool sees: the command only when ACTIVE, the fail-safe 0 V otherwise.
+    fn spool_input_v(&self) -> f64 {
+        if self.state == ValveState::Active {
+            self.active_cmd_v
+        } else {
+            0.0
+        }
+    }
+
+    /// Applies the pending RPDO at SYNC (CiA 408-like state machine).
+    fn apply_pending(&mut self) {
+        let Some(cmd) = self.pending.take() else {
+            return;
+        };
+        let rising = |bit: u16| cmd.control & bit != 0 && self.last_control & bit == 0;
+        let enable = cmd.control & control_word::ENABLE != 0;
+        self.state = match self.state {
+            ValveState::Fault if rising(control_word::FAULT_RESET) => ValveState::Disabled,
+            ValveState::Fault | ValveState::NotReady => self.state,
+            _ if !enable => {
+                self.watchdog_hold = false;
+                ValveState::Disabled
+            }
+            _ if self.watchdog_hold => ValveState::Hold,
+            _ if cmd.control & control_word::HOLD != 0 => ValveState::Hold,
+            _ => ValveState::Active,
+        };
+        self.active_cmd_v = cmd.spool_cmd_v;
+        self.last_control = cmd.control;
+    }
+}
+
+/// Outgoing frames, preallocated so the cycle does not allocate.
+const OUTBOX_CAPACITY: usize = 512;
+const LATE_RING: usize = 16;
+
+/// The emulated bench.
+pub struct Emulator {
+    cfg: EmulatorConfig,
+    params: PlantParams,
+    router: DeviceRouter,
+    state: State,
+    t_s: f64,
+    sensors: SensorModel,
+    valves: [ValveAmp; 2],
+    nmt: [NmtState; 6],
+    sync_seen: [Option<u8>; 2],
+    syncs: u64,
+    last_sync_s: f64,
+    last_controller_hb_s: Option<f64>,
+    next_heartbeat_s: f64,
+    outbox: Vec<(usize, Frame)>,
+    events: Vec<Event>,
+    faults: FaultSchedule,
+    fault_started: Vec<bool>,
+    stuck: [Option<Frame>; 6],
+    late: [[Option<Frame>; LATE_RING]; 6],
+    /// Frames the devices received that were not for them or were malformed.
+    pub rejects: RejectCounters,
+}
+
+fn dev_index(d: Device) -> usize {
+    Device::ALL.iter().position(|&x| x == d).expect("device")
+}
+
+impl Emulator {
+    /// A bench at rest: centred rods, every device booting (boot-up heartbeats queued).
+    pub fn new(params: PlantParams, cfg: EmulatorConfig, seed: u64, faults: FaultSchedule) -> Self {
+        let n = faults.faults.len();
+        let mut e = Self {
+            cfg,
+            params,
+            router: DeviceRouter { nodes: cfg.nodes },
+            state: plant::initial_state(&params),
+            t_s: 0.0,
+            sensors: SensorModel::new(seed),
+            valves: [ValveAmp::new(); 2],
+            nmt: [NmtState::BootUp; 6],
+            sync_seen: [None; 2],
+            syncs: 0,
+            last_sync_s: 0.0,
+            last_controller_hb_s: None,
+            next_heartbeat_s: cfg.heartbeat_period_s,
+            outbox: Vec::with_capacity(OUTBOX_CAPACITY),
+            events: Vec::with_capacity(64),
+            faults,
+            fault_started: vec![false; n],
+            stuck: [None; 6],
+            late: [[None; LATE_RING]; 6],
+            rejects: RejectCounters::default(),
+        };
+        for d in Device::ALL {
+            e.set_nmt(d, NmtState::BootUp);
+            e.set_nmt(d, NmtState::PreOperational);
+        }
+        e
+    }
+
+    /// Bench time (s).
+    pub fn time_s(&self) -> f64 {
+        self.t_s
+    }
+
+    /// The plant state (for tests and the in-process calibration).
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+
+    /// The plant parameters in use.
+    pub fn params(&self) -> &PlantParams {
+        &self.params
+    }
+
+    /// The number of SYNCs acted on.
+    pub fn syncs(&self) -> u64 {
+        self.syncs
+    }
+
+    /// Frames to put on the buses (bus index, frame), oldest first.
+    pub fn drain_outbox(&mut self) -> std::vec::Drain<'_, (usize, Frame)> {
+        self.outbox.drain(..)
+    }
+
+    /// State changes since the last call.
+    pub fn drain_events(&mut self) -> std::vec::Drain<'_, Event> {
+        self.events.drain(..)
+    }
+
+    fn push(&mut self, bus: usize, f: Frame) {
+        if self.outbox.len() < OUTBOX_CAPACITY {
+            self.outbox.push((bus, f));
+        }
+    }
+
+    fn event(&mut self, e: Event) {
+        if self.events.len() < self.events.capacity() {
+            self.events.push(e);
+        }
+    }
+
+    fn set_nmt(&mut self, d: Device, s: NmtState) {
+        let i = dev_index(d);
+        self.nmt[i] = s;
+        self.event(Event::Nmt(d, s));
+        if s == NmtState::BootUp || !self.silent(d) {
+            let hb = canopen::heartbeat_frame(self.cfg.nodes.of(d), s);
+            self.push(self.cfg.bus_map.of(d), hb);
+        }
+        if let Some(v) = valve_index(d) {
+            let new = match s {
+                NmtState::BootUp => ValveState::NotReady,
+                NmtState::PreOperational | NmtState::Operational => {
+                    if self.valves[v].state == ValveState::NotReady
+                        || self.valves[v].state == ValveState::Active
+                    {
+                        ValveState::Disabled
+                    } else {
+                        self.valves[v].state
+                    }
+                }
+                NmtState::Stopped => ValveState::Hold,
+            };
+            self.set_valve(d, new);
+        }
+    }
+
+    fn set_valve(&mut self, d: Device, s: ValveState) {
+        let v = valve_index(d).expect("valve");
+        if self.valves[v].state != s {
+            self.valves[v].state = s;
+            self.event(Event::Valve(d, s));
+        }
+    }
+
+    fn silent(&self, d: Device) -> bool {
+        self.faults
+            .active(FaultKind::Dropout, Some(d), self.t_s)
+            .is_some()
+    }
+
+    /// Handles one frame received on `bus`.
+    pub fn on_frame(&mut self, bus: usize, frame: &Frame) {
+        match self.router.decode(frame) {
+            Ok(ToDevices::Nmt(cmd, node)) => self.on_nmt(cmd, node),
+            Ok(ToDevices::Sync(c)) => self.on_sync_frame(bus, c),
+            Ok(ToDevices::ValveCommand(d, cmd)) => {
+                let v = valve_index(d).expect("valve");
+                if self.nmt[dev_index(d)] == NmtState::Operational {
+                    self.valves[v].pending = Some(cmd);
+                }
+            }
+            Ok(ToDevices::ControllerHeartbeat(_)) => self.last_controller_hb_s = Some(self.t_s),
+            Err(drivers::router::RejectReason::UnknownId) => {} // other devices' traffic
+            Err(r) => self.rejects.count(r),
+        }
+    }
+
+    fn on_nmt(&mut self, cmd: NmtCommand, node: u8) {
+        for d in Device::ALL {
+            if node != 0 && node != self.cfg.nodes.of(d) {
+                continue;
+            }
+            match cmd {
+                NmtCommand::Start => self.set_nmt(d, NmtState::Operational),
+                NmtCommand::Stop => self.set_nmt(d, NmtState::Stopped),
+                NmtCommand::PreOperational => self.set_nmt(d, NmtState::PreOperational),
+                NmtCommand::ResetNode | NmtCommand::ResetCommunication => {
+                    self.set_nmt(d, NmtState::BootUp);
+                    self.set_nmt(d, NmtState::PreOperational);
+                }
+            }
+        }
+    }
+
+    fn on_sync_frame(&mut self, bus: usize, counter: u8) {
+        let buses = self.cfg.bus_map.bus_count().min(2);
+        if bus >= buses {
+            return;
+        }
+        self.sync_seen[bus] = Some(counter);
+        // Act once the SYNC of this cycle has arrived on every bus: by then every RPDO of
+        // the previous cycle is in (per bus, frames keep their order).
+        if self.sync_seen[..buses].iter().all(|s| *s == Some(counter)) {
+            self.sync_seen = [None; 2];
+            self.on_sync(counter);
+        }
+    }
+
+    /// SYNC: apply the RPDOs, sample and send TPDOs, heartbeats, then (lock-step) advance
+    /// the plant one period.
+    fn on_sync(&mut self, counter: u8) {
+        self.last_sync_s = self.t_s;
+        self.start_faults();
+        for (i, d) in [Device::ValveT, Device::ValveD].into_iter().enumerate() {
+            if self.nmt[dev_index(d)] == NmtState::Operational {
+                let before = self.valves[i].state;
+                self.valves[i].apply_pending();
+                if self.valves[i].state != before {
+                    self.event(Event::Valve(d, self.valves[i].state));
+                }
+            }
+        }
+        self.watchdog();
+        self.send_tpdos(counter);
+        self.send_flood();
+        if self.t_s + 1e-12 >= self.next_heartbeat_s {
+            self.next_heartbeat_s += self.cfg.heartbeat_period_s;
+            for d in Device::ALL {
+                if !self.silent(d) {
+                    let hb = canopen::heartbeat_frame(self.cfg.nodes.of(d), self.nmt[dev_index(d)]);
+                    self.push(self.cfg.bus_map.of(d), hb);
+                }
+            }
+        }
+        self.syncs += 1;
+        if self.cfg.lockstep {
+            self.advance(self.cfg.period_s);
+        }
+    }
+
+    fn start_faults(&mut self) {
+        for i in 0..self.faults.faults.len() {
+            let f = self.faults.faults[i];
+            if !self.fault_started[i] && f.active(self.t_s) {
+                self.fault_started[i] = true;
+                self.event(Event::FaultStarted(f.kind));
+                if f.kind == FaultKind::ValveFault {
+                    for d in [Device::ValveT, Device::ValveD] {
+                        if f.hits(d) {
+                            self.set_valve(d, ValveState::Fault);
+                            self.emcy(
+                                d,
+                                Emcy {
+                                    error_code: emcy_code::HARDWARE,
+                                    error_register: 0x01,
+                                    fault_code: 1,
+                                },
+                            );
+                        }
+                    }
+                }
+                if f.kind == FaultKind::SupplyLoss {
+                    self.emcy(
+                        Device::Supply,
+                        Emcy {
+                            error_code: emcy_code::PRESSURE,
+                            error_register: 0x01,
+                            fault_code: 3,
+                        },
+                    );
+                }
+            }
+        }
+    }
+
+    fn emcy(&mut self, d: Device, e: Emcy) {
+        self.event(Event::Emcy(d, e.error_code));
+        if !self.silent(d) {
+            let f = e.frame(self.cfg.nodes.of(d));
+            self.push(self.cfg.bus_map.of(d), f);
+        }
+    }
+
+    /// The valves' own watchdog: without the controller's heartbeat they hold, fail-safe.
+    fn watchdog(&mut self) {
+        let stale = self
+            .last_controller_hb_s
+            .is_some_and(|t| self.t_s - t > self.cfg.controller_heartbeat_timeout_s);
+        if stale {
+            self.communication_lost();
+        }
+    }
+
+    /// SYNC or heartbeat lost (the shell calls this on a wall-clock SYNC timeout): every
+    /// enabled valve goes to HOLD with the fail-safe spool command and sends EMCY.
+    pub fn communication_lost(&mut self) {
+        for (i, d) in [Device::ValveT, Device::ValveD].into_iter().enumerate() {
+            if matches!(self.valves[i].state, ValveState::Active) {
+                self.valves[i].watchdog_hold = true;
+                self.set_valve(d, ValveState::Hold);
+                self.emcy(
+                    d,
+                    Emcy {
+                        error_code: emcy_code::COMMUNICATION,
+                        error_register: 0x11,
+                        fault_code: 2,
+                    },
+                );
+            }
+        }
+    }
+
+    /// Supply pressure available now (a supply-loss fault ramps it down over 50 ms).
+    fn supply_pa(&self) -> f64 {
+        let nominal = self.params.fluid.p_s_pa;
+        match self.faults.active(FaultKind::SupplyLoss, None, self.t_s) {
+            Some(f) => {
+                let low = f.value.unwrap_or(2e6).max(self.params.fluid.p_0_pa + 1e5);
+                let k = ((self.t_s - f.at_s) / 0.05).clamp(0.0, 1.0);
+                nominal + k * (low - nominal)
+            }
+            None => nominal,
+        }
+    }
+
+    fn send_tpdos(&mut self, sync: u8) {
+        let p = self.params;
+        let ps = self.supply_pa();
+        let truth = Readings::of_state(&self.state, &p, ps);
+        let scale = self
+            .faults
+            .active(FaultKind::NoiseBurst, None, self.t_s)
+            .map_or(1.0, |f| f.value.unwrap_or(50.0));
+        let r = self.sensors.sample(&truth, &p, scale);
+        let nodes = self.cfg.nodes;
+        let u_sat = p.valve.u_sat_v;
+        for (i, d) in [Device::ValveT, Device::ValveD].into_iter().enumerate() {
+            let (spool, pa, pb) = if i == 0 {
+                (r.spool_t_v, r.p_a_t_pa, r.p_b_t_pa)
+            } else {
+                (r.spool_d_v, r.p_a_d_pa, r.p_b_d_pa)
+            };
+            let v = &self.valves[i];
+            let cmd = v.spool_input_v();
+            let s = ValveStatus {
+                state: v.state,
+                limit_touched: cmd.abs() >= u_sat,
+                control_deviation: (spool - cmd.clamp(-u_sat, u_sat)).abs() > 0.5 * u_sat,
+                fail_safe: v.state != ValveState::Active,
+                sync,
+                spool_v: spool,
+                p_a_pa: pa,
+                p_b_pa: pb,
+            };
+            self.emit(d, s.encode(nodes.tpdo(d)));
+        }
+        self.emit(
+            Device::Force,
+            ForceSample {
+                force_n: r.force_n,
+                status: 0,
+                sync,
+            }
+            .encode(nodes.tpdo(Device::Force)),
+        );
+        let pos_t = PositionSample {
+            pos_m: r.pos_t_m,
+            speed_m_s: r.speed_t_m_s,
+            status: 0,
+            sync,
+        };
+        self.emit(
+            Device::PositionT,
+            pos_t.encode(nodes.tpdo(Device::PositionT)),
+        );
+        let pos_d = PositionSample {
+            pos_m: r.pos_d_m,
+            speed_m_s: r.speed_d_m_s,
+            status: 0,
+            sync,
+        };
+        self.emit(
+            Device::PositionD,
+            pos_d.encode(nodes.tpdo(Device::PositionD)),
+        );
+        if self.syncs.is_multiple_of(SUPPLY_SYNC_DIVIDER) {
+            let s = SupplySample {
+                p_supply_pa: r.p_supply_pa,
+                p_return_pa: p.fluid.p_0_pa,
+                oil_temp_c: p.fluid.oil_temp_c,
+                status: 0,
+                sync,
+            };
+            self.emit(Device::Supply, s.encode(nodes.tpdo(Device::Supply)));
+        }
+    }
+
+    /// Sends a device's TPDO through the fault filters (dropout, stuck, late, wrong DLC).
+    fn emit(&mut self, d: Device, frame: Result<Frame, drivers::devices::CodecError>) {
+        let i = dev_index(d);
+        if self.nmt[i] != NmtState::Operational || self.silent(d) {
+            return;
+        }
+        let Ok(mut f) = frame else { return };
+        let t = self.t_s;
+        if self.faults.active(FaultKind::Stuck, Some(d), t).is_some() {
+            f = *self.stuck[i].get_or_insert(f);
+        } else {
+            self.stuck[i] = None;
+        }
+        let slot = (self.syncs % LATE_RING as u64) as usize;
+        self.late[i][slot] = Some(f);
+        if let Some(late) = self.faults.active(FaultKind::LateTpdo, Some(d), t) {
+            let k = (late.value.unwrap_or(3.0) as u64).min(LATE_RING as u64 - 1);
+            let old = ((self.syncs + LATE_RING as u64 - k) % LATE_RING as u64) as usize;
+            match self.late[i][old] {
+                Some(x) => f = x,
+                None => return,
+            }
+        }
+        if self
+            .faults
+            .active(FaultKind::WrongDlc, Some(d), t)
+            .is_some()
+        {
+            f = Frame::classic(f.id, &f.data()[..f.len().saturating_sub(1)])
+                .expect("shorter frame");
+        }
+        self.push(self.cfg.bus_map.of(d), f);
+    }
+
+    fn send_flood(&mut self) {
+        if let Some(f) = self.faults.active(FaultKind::UnknownFlood, None, self.t_s) {
+            let n = f.value.unwrap_or(20.0) as usize;
+            for k in 0..n {
+                let id = 0x600 + (k as u32 % 0x7F);
+                let frame = Frame::classic(id, &[k as u8; 8]).expect("flood frame");
+                self.push(k % self.cfg.bus_map.bus_count(), frame);
+            }
+        }
+    }
+
+    /// Advances the plant by `dt_s` (whole substeps) with the valve inputs in force.
+    pub fn advance(&mut self, dt_s: f64) {
+        let p = &self.params;
+        let substeps = ((dt_s / self.cfg.period_s) * p.integrator.substeps as f64)
+            .round()
+            .max(1.0) as u32;
+        let h = dt_s / substeps as f64;
+        let mut inp = Inputs {
+            u_t_v: self.valves[0].spool_input_v(),
+            u_d_v: self.valves[1].spool_input_v(),
+            p_s_pa: self.supply_pa(),
+            x_d_imposed_m: 0.0,
+            v_d_imposed_m_s: 0.0,
+        };
+        // Paper mode: the disturbance axis is an ideal velocity source, unloaded by the force.
+        if p.paper_mode {
+            let u = inp.u_d_v.clamp(-p.valve.u_sat_v, p.valve.u_sat_v);
+            let dp = (0.5 * (inp.p_s_pa - p.fluid.p_0_pa)).max(0.0);
+            inp.v_d_imposed_m_s =
+                u * p.valve.k_sv_m_per_v * p.valve.k_d * dp.sqrt() / p.cylinder.a_p_m2;
+        }
+        let tau = p.sensors.anti_alias_tau_s;
+        for _ in 0..substeps {
+            inp.x_d_imposed_m = self.state[plant::D + plant::X] + inp.v_d_imposed_m_s * h;
+            self.state = plant::rk4_step(&self.state, &inp, &self.params, h);
+            if tau > 0.0 {
+                let truth = Readings::of_state(&self.state, &self.params, inp.p_s_pa);
+                self.sensors.track(&truth, h, tau);
+            }
+        }
+        self.t_s += dt_s;
+    }
+
+    /// Seconds of bench time since the last SYNC was acted on.
+    pub fn since_sync_s(&self) -> f64 {
+        self.t_s - self.last_sync_s
+    }
+
+    /// The valve states (tested, disturbance).
+    pub fn valve_states(&self) -> [ValveState; 2] {
+        [self.valves[0].state, self.valves[1].state]
+    }
+}
+
+fn valve_index(d: Device) -> Option<usize> {
+    match d {
+        Device::ValveT => Some(0),
+        Device::ValveD => Some(1),
+        _ => None,
+    }
+}
