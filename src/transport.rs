@@ -43,11 +43,6 @@ impl SimTransport {
         }
     }
 
-    /// The emulator (tests look at its plant).
-    pub fn emulator(&self) -> &Emulator {
-        &self.emu
-    }
-
     fn pump(&mut self) -> bool {
         let mut any = false;
         for b in 0..self.buses.len() {

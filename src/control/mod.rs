@@ -132,11 +132,6 @@ impl Controller {
         })
     }
 
-    /// The mode.
-    pub fn mode(&self) -> Mode {
-        self.mode
-    }
-
     /// One cycle of both loops.
     pub fn step(&mut self, i: &ControlInputs) -> ControlOutputs {
         let u_e = self.k_f * (i.force_ref_n - i.force_n);

@@ -155,13 +155,15 @@ mod tests {
 
     #[test]
     fn the_lag_follows_a_step_with_its_time_constant() {
-        let mut p = PlantParams::default();
-        p.sensors = crate::params::SensorParams {
-            anti_alias_tau_s: 1e-3,
-            force_sigma_n: 0.0,
-            position_sigma_m: 0.0,
-            speed_sigma_m_s: 0.0,
-            pressure_sigma_pa: 0.0,
+        let p = PlantParams {
+            sensors: crate::params::SensorParams {
+                anti_alias_tau_s: 1e-3,
+                force_sigma_n: 0.0,
+                position_sigma_m: 0.0,
+                speed_sigma_m_s: 0.0,
+                pressure_sigma_pa: 0.0,
+            },
+            ..PlantParams::default()
         };
         let mut m = SensorModel::new(1);
         m.track(&Readings::default(), 5e-5, 1e-3);
