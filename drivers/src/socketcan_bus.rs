@@ -182,6 +182,12 @@ fn error_state_from_ctrl(now: BusState, ctrl: u8) -> BusState {
     }
 }
 
+impl AsRawFd for SocketCanBus {
+    fn as_raw_fd(&self) -> RawFd {
+        self.raw_fd()
+    }
+}
+
 /// The subset of `SocketOptions` the backend uses, object-safe for both socket types.
 trait SocketOpts {
     fn set_error_filter(&self, mask: u32) -> io::Result<()>;

@@ -189,6 +189,11 @@ impl Emulator {
         &self.params
     }
 
+    /// The control period (s).
+    pub fn period_s(&self) -> f64 {
+        self.cfg.period_s
+    }
+
     /// The number of SYNCs acted on.
     pub fn syncs(&self) -> u64 {
         self.syncs
