@@ -102,7 +102,7 @@ fn make_transport(
         let t = SocketTransport::open(
             &cfg.bus.interfaces,
             cfg.bus.fd,
-            cfg.nodes.controller_rx_ids(),
+            drivers::socketcan_bus::RxFilter::Masks(drivers::nodes::NodeIds::controller_rx_masks()),
         )
         .map_err(|e| format!("cannot open {}: {e}", cfg.bus.interfaces.join(",")))?;
         Ok(Box::new(t))

@@ -158,8 +158,10 @@ pub fn run(
     };
     let t0 = crate::rt::now_ns();
 
-    // NMT start for every node before the first SYNC.
+    // Reset every node (the emulator power-cycles the bench on it), then start them all,
+    // before the first SYNC.
     for b in 0..buses {
+        let _ = tr.send(b, &canopen::nmt_frame(NmtCommand::ResetNode, 0));
         let _ = tr.send(b, &canopen::nmt_frame(NmtCommand::Start, 0));
     }
 
@@ -188,9 +190,11 @@ pub fn run(
             let need = DEVS.iter().enumerate().any(|(i, d)| {
                 !got[i]
                     && (*d != Device::Supply || supply_due)
-                    && nmt[i] == Some(NmtState::Operational)
+                    && (ctx.lockstep || nmt[i] == Some(NmtState::Operational))
             });
-            // With the set complete, only drain what is already there.
+            // Lock-step waits for every due TPDO (deterministic whatever the transport); real
+            // time only for the devices known to be operational. With the set complete, only
+            // drain what is already there.
             let until = if need { deadline } else { Instant::now() };
             match tr.recv_until(until) {
                 Ok(Some((_, rx))) => {

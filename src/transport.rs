@@ -112,9 +112,8 @@ pub struct SocketTransport {
 }
 
 impl SocketTransport {
-    /// Opens the interfaces with kernel filters for the controller's IDs.
-    pub fn open(ifaces: &[String], fd: bool, rx_ids: Vec<u32>) -> std::io::Result<Self> {
-        let filter = RxFilter::Ids(rx_ids);
+    /// Opens the interfaces with kernel filters for the controller's function codes.
+    pub fn open(ifaces: &[String], fd: bool, filter: RxFilter) -> std::io::Result<Self> {
         let buses = ifaces
             .iter()
             .map(|i| SocketCanBus::open(i, fd, &filter))

@@ -123,12 +123,14 @@ impl NodeIds {
         COB_EMCY + self.of(dev) as u32
     }
 
-    /// Every ID the controller must receive (for kernel filters).
-    pub fn controller_rx_ids(&self) -> Vec<u32> {
-        Device::ALL
-            .iter()
-            .flat_map(|&d| [self.tpdo(d), self.heartbeat(d), self.emcy(d)])
-            .collect()
+    /// The controller's kernel filter as CANopen function ranges (EMCY, TPDO1, heartbeat of
+    /// any node): frames of unknown nodes in these ranges reach the router and are counted.
+    pub fn controller_rx_masks() -> Vec<(u32, u32)> {
+        vec![
+            (COB_EMCY, 0x780),
+            (COB_TPDO1, 0x780),
+            (COB_HEARTBEAT, 0x780),
+        ]
     }
 
     /// Every ID the devices must receive (for the emulator's kernel filters).

@@ -44,6 +44,8 @@ pub enum RxFilter {
     All,
     /// Exactly these 11-bit IDs.
     Ids(Vec<u32>),
+    /// (id, mask) pairs: a frame passes when `frame_id & mask == id & mask`.
+    Masks(Vec<(u32, u32)>),
 }
 
 impl SocketCanBus {
@@ -72,6 +74,13 @@ impl SocketCanBus {
                         .collect();
                     s.set_filters(&filters)
                 }
+                RxFilter::Masks(m) => {
+                    let filters: Vec<CanFilter> = m
+                        .iter()
+                        .map(|&(id, mask)| CanFilter::new(id, mask | 0x4000_0000))
+                        .collect();
+                    s.set_filters(&filters)
+                }
             }
         })?;
         match &bus.sock {
@@ -86,6 +95,16 @@ impl SocketCanBus {
             Sock::Classic(s) => f(s),
             Sock::Fd(s) => f(s),
         }
+    }
+
+    /// Limits the socket's send buffer (the kernel's minimum applies): a full buffer makes
+    /// sends fail with a counted overflow instead of queueing without bound.
+    pub fn set_send_buffer(&self, bytes: usize) -> io::Result<()> {
+        let sock = match &self.sock {
+            Sock::Classic(s) => s.as_raw_socket(),
+            Sock::Fd(s) => s.as_raw_socket(),
+        };
+        sock.set_send_buffer_size(bytes)
     }
 
     /// The interface name.

@@ -99,3 +99,29 @@ fn error_frames_are_counted_and_set_the_bus_state() {
         Err(drivers::TxError::BusOff)
     );
 }
+
+#[test]
+fn a_full_transmit_buffer_is_a_counted_overflow_not_a_panic() {
+    let Some(name) = iface() else { return };
+    let mut tx = SocketCanBus::open(&name, false, &RxFilter::All).unwrap();
+    tx.set_send_buffer(0).unwrap(); // the kernel's minimum
+    // A reader that never reads keeps the loopback copies charged to the sender.
+    let _idle = SocketCanBus::open(&name, false, &RxFilter::All).unwrap();
+    let f = Frame::classic(0x123, &[0; 8]).unwrap();
+    let mut refused = 0u64;
+    for _ in 0..200_000 {
+        match tx.send(&f) {
+            Ok(()) => {}
+            Err(drivers::TxError::Overflow) => refused += 1,
+            Err(e) => panic!("unexpected {e}"),
+        }
+    }
+    let c = tx.counters();
+    println!("sent {} refused {}", c.tx_frames, c.tx_overflow);
+    assert_eq!(c.tx_overflow, refused);
+    assert!(
+        refused > 0,
+        "200000 back-to-back sends on a minimal send buffer never overflowed"
+    );
+    assert_eq!(c.tx_frames + refused, 200_000);
+}

@@ -123,6 +123,8 @@ pub struct Emulator {
     valves: [ValveAmp; 2],
     nmt: [NmtState; 6],
     sync_seen: [Option<u8>; 2],
+    reset_seen: [bool; 2],
+    seed: u64,
     syncs: u64,
     last_sync_s: f64,
     last_controller_hb_s: Option<f64>,
@@ -155,6 +157,8 @@ impl Emulator {
             valves: [ValveAmp::new(); 2],
             nmt: [NmtState::BootUp; 6],
             sync_seen: [None; 2],
+            reset_seen: [false; 2],
+            seed,
             syncs: 0,
             last_sync_s: 0.0,
             last_controller_hb_s: None,
@@ -264,7 +268,7 @@ impl Emulator {
     /// Handles one frame received on `bus`.
     pub fn on_frame(&mut self, bus: usize, frame: &Frame) {
         match self.router.decode(frame) {
-            Ok(ToDevices::Nmt(cmd, node)) => self.on_nmt(cmd, node),
+            Ok(ToDevices::Nmt(cmd, node)) => self.on_nmt(bus, cmd, node),
             Ok(ToDevices::Sync(c)) => self.on_sync_frame(bus, c),
             Ok(ToDevices::ValveCommand(d, cmd)) => {
                 let v = valve_index(d).expect("valve");
@@ -278,9 +282,15 @@ impl Emulator {
         }
     }
 
-    fn on_nmt(&mut self, cmd: NmtCommand, node: u8) {
+    /// NMT received on `bus` reaches the devices on that bus. A reset-node to all nodes,
+    /// once it has arrived on every bus, also power-cycles the emulated bench: plant at rest,
+    /// bench time 0, noise reseeded, faults re-armed (the start of every run).
+    fn on_nmt(&mut self, bus: usize, cmd: NmtCommand, node: u8) {
+        let buses = self.cfg.bus_map.bus_count().min(2);
         for d in Device::ALL {
-            if node != 0 && node != self.cfg.nodes.of(d) {
+            if (node != 0 && node != self.cfg.nodes.of(d))
+                || (buses > 1 && self.cfg.bus_map.of(d) != bus)
+            {
                 continue;
             }
             match cmd {
@@ -292,6 +302,34 @@ impl Emulator {
                     self.set_nmt(d, NmtState::PreOperational);
                 }
             }
+        }
+        if cmd == NmtCommand::ResetNode && node == 0 && bus < 2 {
+            self.reset_seen[bus] = true;
+            if self.reset_seen[..buses].iter().all(|&r| r) {
+                self.reset_seen = [false; 2];
+                self.power_cycle();
+            }
+        }
+    }
+
+    /// Back to the state of a freshly built emulator, but for the devices' NMT states and the
+    /// SYNC bookkeeping of the buses.
+    fn power_cycle(&mut self) {
+        self.state = plant::initial_state(&self.params);
+        self.t_s = 0.0;
+        self.syncs = 0;
+        self.last_sync_s = 0.0;
+        self.last_controller_hb_s = None;
+        self.next_heartbeat_s = self.cfg.heartbeat_period_s;
+        self.sensors = SensorModel::new(self.seed);
+        self.fault_started.iter_mut().for_each(|f| *f = false);
+        self.stuck = [None; 6];
+        self.late = [[None; LATE_RING]; 6];
+        for v in &mut self.valves {
+            v.pending = None;
+            v.active_cmd_v = 0.0;
+            v.last_control = 0;
+            v.watchdog_hold = false;
         }
     }
 

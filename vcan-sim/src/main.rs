@@ -17,7 +17,11 @@ use vcan_sim::faults::{Fault, FaultSchedule};
 use vcan_sim::{Emulator, EmulatorConfig, Event, PlantParams};
 
 #[derive(Parser)]
-#[command(name = "vcan-sim", version, about = "The two-cylinder HIVC bench emulated on SocketCAN")]
+#[command(
+    name = "vcan-sim",
+    version,
+    about = "The two-cylinder HIVC bench emulated on SocketCAN"
+)]
 struct Args {
     /// First (or only) CAN interface: the tested side.
     #[arg(long)]
@@ -80,25 +84,45 @@ fn print_event(e: &Event, t_s: f64) {
 }
 
 fn setup(args: &Args) -> Result<(Emulator, Vec<SocketCanBus>), String> {
-    let text = std::fs::read_to_string(&args.plant).map_err(|e| format!("{}: {e}", args.plant.display()))?;
-    let plant: PlantParams = toml::from_str(&text).map_err(|e| format!("{}: {}", args.plant.display(), e.message().trim()))?;
-    plant.validate().map_err(|e| format!("{}: {e}", args.plant.display()))?;
-    let ifaces: Vec<&str> = std::iter::once(args.can.as_str()).chain(args.can2.as_deref()).collect();
+    let text = std::fs::read_to_string(&args.plant)
+        .map_err(|e| format!("{}: {e}", args.plant.display()))?;
+    let plant: PlantParams = toml::from_str(&text)
+        .map_err(|e| format!("{}: {}", args.plant.display(), e.message().trim()))?;
+    plant
+        .validate()
+        .map_err(|e| format!("{}: {e}", args.plant.display()))?;
+    let ifaces: Vec<&str> = std::iter::once(args.can.as_str())
+        .chain(args.can2.as_deref())
+        .collect();
     let (nodes, map, rate) = match &args.bench {
         Some(p) => {
             let t = std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?;
-            let b: BenchPart = toml::from_str(&t).map_err(|e| format!("{}: {}", p.display(), e.message().trim()))?;
+            let b: BenchPart = toml::from_str(&t)
+                .map_err(|e| format!("{}: {}", p.display(), e.message().trim()))?;
             (b.nodes, b.bus.map, b.loop_.rate_hz)
         }
         None => (NodeIds::default(), BusMap::default(), 1000.0),
     };
     let map = map.fit(ifaces.len());
-    let faults = args.faults.iter().map(|f| Fault::parse(f)).collect::<Result<Vec<_>, _>>()?;
-    let cfg = EmulatorConfig { nodes, bus_map: map, period_s: 1.0 / rate, lockstep: !args.realtime, ..EmulatorConfig::default() };
+    let faults = args
+        .faults
+        .iter()
+        .map(|f| Fault::parse(f))
+        .collect::<Result<Vec<_>, _>>()?;
+    let cfg = EmulatorConfig {
+        nodes,
+        bus_map: map,
+        period_s: 1.0 / rate,
+        lockstep: !args.realtime,
+        ..EmulatorConfig::default()
+    };
     let emu = Emulator::new(plant, cfg, args.seed, FaultSchedule { faults });
     let buses = ifaces
         .iter()
-        .map(|i| SocketCanBus::open(i, args.fd, &RxFilter::Ids(nodes.device_rx_ids())).map_err(|e| format!("cannot open {i}: {e}")))
+        .map(|i| {
+            SocketCanBus::open(i, args.fd, &RxFilter::Ids(nodes.device_rx_ids()))
+                .map_err(|e| format!("cannot open {i}: {e}"))
+        })
         .collect::<Result<Vec<_>, _>>()?;
     Ok((emu, buses))
 }
@@ -128,7 +152,10 @@ async fn main() -> ExitCode {
     };
     // SAFETY: each SocketCanBus owns its socket; the fd stays open and unchanged for as long
     // as the AsyncFd owns the bus.
-    let buses: Result<Vec<AsyncFd<SocketCanBus>>, _> = sockets.into_iter().map(|b| unsafe { AsyncFd::register(b) }).collect();
+    let buses: Result<Vec<AsyncFd<SocketCanBus>>, _> = sockets
+        .into_iter()
+        .map(|b| unsafe { AsyncFd::register(b) })
+        .collect();
     let mut buses = match buses {
         Ok(v) => v,
         Err(e) => {
@@ -136,12 +163,28 @@ async fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let (Ok(mut term), Ok(mut int)) = (signal(SignalKind::terminate()), signal(SignalKind::interrupt())) else {
+    let (Ok(mut term), Ok(mut int)) = (
+        signal(SignalKind::terminate()),
+        signal(SignalKind::interrupt()),
+    ) else {
         eprintln!("vcan-sim: cannot install signal handlers");
         return ExitCode::from(2);
     };
-    let mode = if args.realtime { "real-time" } else { "lock-step" };
-    println!("vcan-sim: {} bus(es) [{}{}], {mode}, seed {}", buses.len(), args.can, args.can2.as_deref().map(|c| format!(", {c}")).unwrap_or_default(), args.seed);
+    let mode = if args.realtime {
+        "real-time"
+    } else {
+        "lock-step"
+    };
+    println!(
+        "vcan-sim: {} bus(es) [{}{}], {mode}, seed {}",
+        buses.len(),
+        args.can,
+        args.can2
+            .as_deref()
+            .map(|c| format!(", {c}"))
+            .unwrap_or_default(),
+        args.seed
+    );
     let mut overflow = 0u64;
     flush(&mut emu, &mut buses, &mut overflow);
     let period_s = emu.period_s();
@@ -184,9 +227,16 @@ async fn main() -> ExitCode {
             last_sync_wall = Some(Instant::now());
             comm_lost = false;
         }
-        if !comm_lost && last_sync_wall.is_some_and(|t| t.elapsed() > Duration::from_millis(args.sync_timeout_ms)) {
+        if !comm_lost
+            && last_sync_wall
+                .is_some_and(|t| t.elapsed() > Duration::from_millis(args.sync_timeout_ms))
+        {
             comm_lost = true;
-            println!("[{:9.3} s] SYNC lost for {} ms: valves to HOLD", emu.time_s(), args.sync_timeout_ms);
+            println!(
+                "[{:9.3} s] SYNC lost for {} ms: valves to HOLD",
+                emu.time_s(),
+                args.sync_timeout_ms
+            );
             emu.communication_lost();
         }
         flush(&mut emu, &mut buses, &mut overflow);
@@ -195,10 +245,22 @@ async fn main() -> ExitCode {
         .iter()
         .map(|b| {
             let (b, c) = (b.get_ref(), b.get_ref().counters());
-            format!("{} tx {} rx {} overflow {}", b.iface(), c.tx_frames, c.rx_frames, c.tx_overflow)
+            format!(
+                "{} tx {} rx {} overflow {}",
+                b.iface(),
+                c.tx_frames,
+                c.rx_frames,
+                c.tx_overflow
+            )
         })
         .collect();
-    println!("vcan-sim: stopped after {} SYNCs, {:.3} s bench time; {}; device rejects {}", emu.syncs(), emu.time_s(), c.join("; "), emu.rejects.total());
+    println!(
+        "vcan-sim: stopped after {} SYNCs, {:.3} s bench time; {}; device rejects {}",
+        emu.syncs(),
+        emu.time_s(),
+        c.join("; "),
+        emu.rejects.total()
+    );
     ExitCode::SUCCESS
 }
 

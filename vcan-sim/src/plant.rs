@@ -323,3 +323,50 @@ mod tests {
         }
     }
 }
+
+#[cfg(test)]
+mod convergence {
+    use super::*;
+
+    /// Peak sensor force of a 3 mm disturbance step under a PD force loop (the bench's
+    /// default gains, one period of command delay as over CANopen), with `substeps` RK4 steps
+    /// per 1 ms period.
+    fn peak_force_3mm(substeps: u32) -> f64 {
+        let p = PlantParams::default();
+        let (kf, kp, kd, tf, ts) = (7.7e-4, 0.25, 3e-4, 2e-3, 1e-3);
+        let mut s = initial_state(&p);
+        let (mut d, mut prev_y, mut pending, mut peak) = (0.0, 0.0, (0.0, 0.0), 0.0f64);
+        for k in 0..600 {
+            let f = coupling_force_n(&s, &p);
+            let y = kf * f;
+            d += ts / (tf + ts) * ((y - prev_y) / ts - d);
+            prev_y = y;
+            let u_t = kp * kf * -f - kd * d;
+            let x_ref = if k >= 100 { 3e-3 } else { 0.0 };
+            let u_d = 130.0 * (x_ref - s[D + X]);
+            let inp = Inputs {
+                u_t_v: pending.0,
+                u_d_v: pending.1,
+                p_s_pa: p.fluid.p_s_pa,
+                x_d_imposed_m: 0.0,
+                v_d_imposed_m_s: 0.0,
+            };
+            pending = (u_t, u_d);
+            s = advance(&s, &inp, &p, ts, substeps);
+            peak = peak.max(coupling_force_n(&s, &p).abs());
+        }
+        peak
+    }
+
+    #[test]
+    fn halving_the_step_changes_the_3mm_step_peak_by_less_than_half_a_percent() {
+        let (a, b) = (peak_force_3mm(20), peak_force_3mm(40));
+        let change = ((a - b) / b).abs();
+        assert!(a > 500.0, "a real impact: {a} N");
+        assert!(
+            change < 0.005,
+            "h = 50 us: {a} N, h = 25 us: {b} N, change {:.4} %",
+            change * 100.0
+        );
+    }
+}
