@@ -12,6 +12,8 @@ mod rt;
 mod run;
 mod stats;
 mod table;
+#[cfg(test)]
+mod test_alloc;
 mod transport;
 
 use std::path::{Path, PathBuf};

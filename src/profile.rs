@@ -68,7 +68,7 @@ impl ForceSetpoint {
                 offset_n,
                 amplitude_n,
                 frequency_hz,
-            } => offset_n + amplitude_n * (std::f64::consts::TAU * frequency_hz * t_s).sin(),
+            } => offset_n + amplitude_n * libm::sin(std::f64::consts::TAU * frequency_hz * t_s),
         }
     }
 

@@ -1,4 +1,5 @@
-//! Disturbance profiles and their trajectories: pure functions of bench time.
+//! Disturbance profiles and their trajectories: pure functions of bench time. Trigonometry
+//! comes from the `libm` crate so the references are the same bits on every CPU.
 //!
 //! Positions are the disturbance rod's displacement x_D from mid-stroke, positive toward the
 //! tested cylinder (compressing the sensor); the paper's X_L is −x_D.
@@ -296,8 +297,8 @@ impl Trajectory {
         let moving = t_s >= 0.0 && t_s <= self.duration_s();
         let p = match *self {
             Trajectory::Sine { a_m, f_hz, .. } => RefPoint {
-                x_m: a_m * (TAU * f_hz * t).sin(),
-                v_m_s: a_m * TAU * f_hz * (TAU * f_hz * t).cos(),
+                x_m: a_m * libm::sin(TAU * f_hz * t),
+                v_m_s: a_m * TAU * f_hz * libm::cos(TAU * f_hz * t),
             },
             Trajectory::Step { a_m, at_s, .. } => RefPoint {
                 x_m: if t >= at_s { a_m } else { 0.0 },
@@ -325,8 +326,8 @@ impl Trajectory {
                 let k = (f1_hz - f0_hz) / duration_s;
                 let phase = TAU * (f0_hz * t + 0.5 * k * t * t);
                 RefPoint {
-                    x_m: a_m * phase.sin(),
-                    v_m_s: a_m * TAU * (f0_hz + k * t) * phase.cos(),
+                    x_m: a_m * libm::sin(phase),
+                    v_m_s: a_m * TAU * (f0_hz + k * t) * libm::cos(phase),
                 }
             }
             Trajectory::Table { ref t_s, ref x_m } => {

@@ -176,7 +176,6 @@ pub fn run(
             lat.add(late);
             lateness_us = late as f64 / 1e3;
         }
-        let c_start = crate::rt::now_ns();
         let sync = canopen::sync_counter(cycle);
         for b in 0..buses {
             let _ = tr.send(b, &canopen::sync_frame(sync));
@@ -217,6 +216,8 @@ pub fn run(
                 Err(_) => break,
             }
         }
+        // Compute time: from the complete TPDO set to the RPDOs sent and the record pushed.
+        let c_start = crate::rt::now_ns();
         silent_cycles = if frames_this_cycle == 0 {
             silent_cycles + 1
         } else {
@@ -394,16 +395,23 @@ pub fn run(
                 if all_op && all_tpdo && cycle >= SUPPLY_SYNC_DIVIDER {
                     next(Phase::Check, &mut phase_start)
                 } else if since >= startup_cycles {
-                    let missing: Vec<&str> = DEVS
+                    let not_op: Vec<&str> = DEVS
                         .iter()
                         .enumerate()
                         .filter(|(i, _)| nmt[*i] != Some(NmtState::Operational))
                         .map(|(_, d)| d.name())
                         .collect();
+                    let no_tpdo: Vec<&str> = DEVS
+                        .iter()
+                        .enumerate()
+                        .filter(|(i, d)| !got[*i] && **d != Device::Supply)
+                        .map(|(_, d)| d.name())
+                        .collect();
                     res.reason = Some(format!(
-                        "startup: devices not operational after {} s: {}",
+                        "startup: after {} s not operational: [{}]; no TPDO for the current SYNC: [{}]",
                         cfg.timeouts.startup_timeout_s,
-                        missing.join(", ")
+                        not_op.join(", "),
+                        no_tpdo.join(", ")
                     ));
                     next(Phase::Done, &mut phase_start)
                 } else {
@@ -720,5 +728,61 @@ pub fn window(t: &Trajectory) -> (f64, f64) {
             at_s, duration_s, ..
         } => (at_s - 1e-9, duration_s),
         _ => (0.0, t.duration_s()),
+    }
+}
+
+#[cfg(test)]
+mod alloc_tests {
+    use super::*;
+    use crate::test_alloc::{allocations_on_this_thread, count_on_this_thread};
+
+    fn bench() -> BenchConfig {
+        toml::from_str(crate::config::DEFAULT_BENCH_TOML).unwrap()
+    }
+
+    /// Heap allocations made by one whole lock-step run of `cycles` sine cycles, counted on
+    /// the loop thread only (the in-process emulator runs there too).
+    fn allocations_for(cycles: u32) -> (u64, u64) {
+        let cfg = bench();
+        let text = format!(
+            "name = \"a\"\n[[runs]]\ndisturbance = {{ type = \"sine\", amplitude_mm = 2.0, frequency_hz = 1.0, cycles = {cycles} }}\nmode = \"compound\"\n"
+        );
+        let plan = crate::profile::parse(&text, std::path::Path::new("alloc.toml"), &cfg).unwrap();
+        let spec = plan.runs[0].clone();
+        let emu = vcan_sim::Emulator::new(
+            vcan_sim::PlantParams::default(),
+            vcan_sim::EmulatorConfig { bus_map: cfg.bus_map(), ..Default::default() },
+            1,
+            Default::default(),
+        );
+        let mut tr = crate::transport::SimTransport::new(emu, cfg.bus_count(), false);
+        let (mut prod, mut cons) = rtrb::RingBuffer::<CycleRecord>::new(1 << 16);
+        let ctx = RunContext { cfg: &cfg, spec: &spec, limits: &plan.limits, lockstep: true, map: cfg.bus_map() };
+        let (res, n) = std::thread::scope(|s| {
+            let h = s.spawn(|| {
+                count_on_this_thread(true);
+                let r = run(&ctx, &mut tr, &mut prod);
+                count_on_this_thread(false);
+                (r, allocations_on_this_thread())
+            });
+            h.join().unwrap()
+        });
+        assert!(res.completed, "{:?}", res.reason);
+        let mut drained = 0;
+        while cons.pop().is_ok() {
+            drained += 1;
+        }
+        assert_eq!(drained, res.cycles);
+        (n, res.cycles)
+    }
+
+    #[test]
+    fn the_cycle_allocates_nothing_after_start() {
+        let (short, c_short) = allocations_for(2);
+        let (long, c_long) = allocations_for(5);
+        assert!(c_long > c_short + 2500);
+        // set-up allocates (controller, filter, trajectory); the cycles add nothing
+        assert!(short > 0, "the counter counts");
+        assert_eq!(long, short, "{} more cycles allocated {} more times", c_long - c_short, long as i64 - short as i64);
     }
 }

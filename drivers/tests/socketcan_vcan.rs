@@ -100,16 +100,24 @@ fn error_frames_are_counted_and_set_the_bus_state() {
     );
 }
 
+/// Needs an interface whose transmit queue fills: `HIVC_VCAN_SLOW` names a vcan with a token
+/// bucket qdisc (the VM sets one up: `tc qdisc add dev vcan2 root tbf rate 8kbit burst 128
+/// limit 256`), so sends beyond the queue come back ENOBUFS.
 #[test]
-fn a_full_transmit_buffer_is_a_counted_overflow_not_a_panic() {
-    let Some(name) = iface() else { return };
+fn a_full_transmit_queue_is_a_counted_overflow_not_a_panic() {
+    let Some(_) = iface() else { return };
+    let Ok(name) = std::env::var("HIVC_VCAN_SLOW") else {
+        assert!(
+            std::env::var("HIVC_REQUIRE_VCAN").is_err(),
+            "HIVC_REQUIRE_VCAN is set but HIVC_VCAN_SLOW is not"
+        );
+        println!("NOT RUN: HIVC_VCAN_SLOW (a vcan with a rate-limiting qdisc) is not set");
+        return;
+    };
     let mut tx = SocketCanBus::open(&name, false, &RxFilter::All).unwrap();
-    tx.set_send_buffer(0).unwrap(); // the kernel's minimum
-    // A reader that never reads keeps the loopback copies charged to the sender.
-    let _idle = SocketCanBus::open(&name, false, &RxFilter::All).unwrap();
     let f = Frame::classic(0x123, &[0; 8]).unwrap();
     let mut refused = 0u64;
-    for _ in 0..200_000 {
+    for _ in 0..2_000 {
         match tx.send(&f) {
             Ok(()) => {}
             Err(drivers::TxError::Overflow) => refused += 1,
@@ -121,7 +129,7 @@ fn a_full_transmit_buffer_is_a_counted_overflow_not_a_panic() {
     assert_eq!(c.tx_overflow, refused);
     assert!(
         refused > 0,
-        "200000 back-to-back sends on a minimal send buffer never overflowed"
+        "2000 back-to-back sends into a 16-frame queue never overflowed"
     );
-    assert_eq!(c.tx_frames + refused, 200_000);
+    assert_eq!(c.tx_frames + refused, 2_000);
 }

@@ -26,7 +26,7 @@ fn main() {
                 x_d_imposed_m: 0.0,
                 v_d_imposed_m_s: 0.0,
             };
-            s = advance(&s, black_box(&inp), &p, period, p.integrator.substeps);
+            s = advance(&s, black_box(&inp), &p, period, p.substeps(period));
         }
         black_box(&s);
         let wall = start.elapsed().as_secs_f64();
@@ -38,8 +38,8 @@ fn main() {
     let median = factors[factors.len() / 2];
     println!(
         "plant: RK4, h = {:.0} us ({} substeps per 1 ms): {:.0}x real time (median of {}; min {:.0}x, max {:.0}x); 360 s campaign = {:.2} s of plant time",
-        period / p.integrator.substeps as f64 * 1e6,
-        p.integrator.substeps,
+        period / p.substeps(period) as f64 * 1e6,
+        p.substeps(period),
         median,
         factors.len(),
         factors[0],

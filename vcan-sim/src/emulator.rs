@@ -581,12 +581,10 @@ impl Emulator {
         }
     }
 
-    /// Advances the plant by `dt_s` (whole substeps) with the valve inputs in force.
+    /// Advances the plant by `dt_s` in equal RK4 steps of at most `max_step_s`, inputs held.
     pub fn advance(&mut self, dt_s: f64) {
         let p = &self.params;
-        let substeps = ((dt_s / self.cfg.period_s) * p.integrator.substeps as f64)
-            .round()
-            .max(1.0) as u32;
+        let substeps = p.substeps(dt_s);
         let h = dt_s / substeps as f64;
         let mut inp = Inputs {
             u_t_v: self.valves[0].spool_input_v(),

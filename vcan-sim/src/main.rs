@@ -46,9 +46,11 @@ struct Args {
     /// Open CAN FD sockets (the interfaces need MTU 72).
     #[arg(long)]
     fd: bool,
-    /// Valves go to HOLD when no SYNC arrives for this long (wall clock).
-    #[arg(long, default_value_t = 100)]
-    sync_timeout_ms: u64,
+    /// Valves go to HOLD when no SYNC arrives for this long (wall clock). Default: 100 ms in
+    /// real-time mode, off in lock-step (the plant cannot move without SYNC there, and a
+    /// slow host would trip it).
+    #[arg(long)]
+    sync_timeout_ms: Option<u64>,
     /// A fault: KIND[:DEVICE]@AT_S[+DURATION_S][*VALUE], e.g. dropout:position_d@3. Repeatable.
     #[arg(long = "fault")]
     faults: Vec<String>,
@@ -195,6 +197,11 @@ async fn main() -> ExitCode {
     let mut last_sync_wall: Option<Instant> = None;
     let mut syncs_seen = 0u64;
     let mut comm_lost = false;
+    let sync_timeout = args
+        .sync_timeout_ms
+        .or(args.realtime.then_some(100))
+        .filter(|&ms| ms > 0)
+        .map(Duration::from_millis);
     loop {
         let two = buses.len() > 1;
         let (first, rest) = buses.split_at_mut(1);
@@ -228,14 +235,13 @@ async fn main() -> ExitCode {
             comm_lost = false;
         }
         if !comm_lost
-            && last_sync_wall
-                .is_some_and(|t| t.elapsed() > Duration::from_millis(args.sync_timeout_ms))
+            && sync_timeout.is_some_and(|to| last_sync_wall.is_some_and(|t| t.elapsed() > to))
         {
             comm_lost = true;
             println!(
-                "[{:9.3} s] SYNC lost for {} ms: valves to HOLD",
+                "[{:9.3} s] SYNC lost for {:?}: valves to HOLD",
                 emu.time_s(),
-                args.sync_timeout_ms
+                sync_timeout.unwrap_or_default()
             );
             emu.communication_lost();
         }

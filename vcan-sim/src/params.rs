@@ -80,8 +80,8 @@ pub struct SensorParams {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct IntegratorParams {
-    /// RK4 substeps per control period (h = period / substeps).
-    pub substeps: u32,
+    /// Largest RK4 step; each control period is cut into ceil(period / max_step) equal steps.
+    pub max_step_s: f64,
 }
 
 /// Every plant parameter.
@@ -123,6 +123,11 @@ pub const OVERRIDABLE: &[&str] = &[
 ];
 
 impl PlantParams {
+    /// RK4 steps per control period of `period_s`.
+    pub fn substeps(&self, period_s: f64) -> u32 {
+        (period_s / self.integrator.max_step_s - 1e-9).ceil().max(1.0) as u32
+    }
+
     /// A mutable reference to a parameter by its dotted name.
     pub fn field_mut(&mut self, name: &str) -> Option<&mut f64> {
         Some(match name {
@@ -178,8 +183,8 @@ impl PlantParams {
         if self.fluid.p_0_pa >= self.fluid.p_s_pa {
             return Err("fluid.p_0_pa must be below fluid.p_s_pa".into());
         }
-        if self.integrator.substeps == 0 {
-            return Err("integrator.substeps must be at least 1".into());
+        if !(self.integrator.max_step_s > 0.0 && self.integrator.max_step_s <= 9e-5) {
+            return Err(format!("integrator.max_step_s {} must be in (0, 90 us] (RK4 stability limit ~92 us)", self.integrator.max_step_s));
         }
         Ok(())
     }

@@ -82,7 +82,7 @@ impl SensorModel {
         if tau_s <= 0.0 {
             return;
         }
-        let a = 1.0 - (-h_s / tau_s).exp();
+        let a = 1.0 - libm::exp(-h_s / tau_s);
         let lag = self.lagged.get_or_insert(*truth);
         let mut t = *truth;
         for (y, x) in lag.fields_mut().into_iter().zip(t.fields_mut()) {

@@ -1,0 +1,51 @@
+#!/bin/sh
+# The scenarios inside the VM. Each writes its outputs under /out; the host asserts.
+step() { echo "=== VM: $*"; }
+kill_bg() { for p in "$@"; do kill "$p" 2>/dev/null; done; for p in "$@"; do wait "$p" 2>/dev/null; done; }
+
+step "drivers SocketCAN backend tests"
+HIVC_REQUIRE_VCAN=1 HIVC_VCAN=vcan0 HIVC_VCAN_SLOW=vcan2 /bin/socketcan_vcan --test-threads=1 --nocapture > /out/socketcan-tests.txt 2>&1
+echo "exit $?" >> /out/socketcan-tests.txt
+
+step "lock-step smoke over vcan0/vcan1 with candump"
+candump -L vcan0 > /out/candump-vcan0.log &
+d0=$!
+candump -L vcan1 > /out/candump-vcan1.log &
+d1=$!
+vcan-sim --can vcan0 --can2 vcan1 --lockstep --seed 7 > /out/vcan-sim-lockstep.txt 2>&1 &
+sim=$!
+sleep 1
+hivc-bench run bench-profiles/smoke.toml --bus vcan0,vcan1 --lockstep --out /out/lockstep > /out/hivc-lockstep.txt 2>&1
+echo $? > /out/lockstep.exit
+sleep 0.5
+kill_bg $sim $d0 $d1
+
+step "real-time smoke over vcan0/vcan1"
+# The VM runs under TCG, ~20x slower than the host: the loop runs at 100 Hz here.
+vcan-sim --can vcan0 --can2 vcan1 --realtime --seed 7 --bench bench-profiles/bench-vm-realtime.toml > /out/vcan-sim-realtime.txt 2>&1 &
+sim=$!
+sleep 1
+hivc-bench run bench-profiles/smoke.toml --bench bench-profiles/bench-vm-realtime.toml --bus vcan0,vcan1 --realtime --out /out/realtime > /out/hivc-realtime.txt 2>&1
+echo $? > /out/realtime.exit
+kill_bg $sim
+
+step "vcan-sim killed mid-run"
+vcan-sim --can vcan0 --can2 vcan1 --lockstep --seed 7 > /out/vcan-sim-killed.txt 2>&1 &
+sim=$!
+hivc-bench run bench-profiles/smoke.toml --bus vcan0,vcan1 --lockstep --out /out/killed > /out/hivc-killed.txt 2>&1 &
+run=$!
+sleep 4
+kill -9 $sim
+wait $run
+echo $? > /out/killed.exit
+
+step "cangen flood of unknown IDs during a run"
+vcan-sim --can vcan0 --can2 vcan1 --lockstep --seed 7 > /out/vcan-sim-flood.txt 2>&1 &
+sim=$!
+sleep 1
+cangen vcan0 -g 0 -I 1F5 -L 8 -D i -n 100000 > /out/cangen.txt 2>&1 &
+gen=$!
+hivc-bench run bench-profiles/smoke.toml --bus vcan0,vcan1 --lockstep --out /out/flood > /out/hivc-flood.txt 2>&1
+echo $? > /out/flood.exit
+kill_bg $gen $sim
+step "done"

@@ -1,0 +1,208 @@
+//! The two-process bench on real SocketCAN inside a QEMU VM (this kernel has no CAN):
+//! `tests/vcan-vm/run.sh` boots a Debian kernel with vcan, runs vcan-sim and hivc-bench as
+//! separate processes and brings the results back; this test asserts on them.
+//! Run: `cargo test --release --features vm-tests --test vcan_vm -- --nocapture`
+//! (`.ci/run` does, after the unit tests). A VM that cannot boot fails the test.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn json(p: &Path) -> serde_json::Value {
+    serde_json::from_str(&read(p)).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn csvs(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "csv"))
+        .collect();
+    v.sort();
+    v
+}
+
+/// Frames per (CAN ID) in a `candump -L` log.
+fn candump_counts(p: &Path) -> HashMap<u32, u64> {
+    let mut m = HashMap::new();
+    for line in read(p).lines() {
+        // (1700000000.000000) vcan0 190#0102...
+        if let Some(frame) = line.split_whitespace().nth(2)
+            && let Some((id, _)) = frame.split_once('#')
+            && let Ok(id) = u32::from_str_radix(id, 16)
+        {
+            *m.entry(id).or_default() += 1;
+        }
+    }
+    m
+}
+
+#[test]
+fn two_process_bench_on_vcan_matches_in_process() {
+    let top = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let results = match std::env::var("HIVC_VM_RESULTS") {
+        Ok(d) => PathBuf::from(d),
+        Err(_) => {
+            let d = top.join("target/vcan-vm/results");
+            let st = Command::new("bash")
+                .arg(top.join("tests/vcan-vm/run.sh"))
+                .arg(&d)
+                .status()
+                .expect("run the VM harness");
+            assert!(
+                st.success(),
+                "the VM harness failed (exit {st}); see its output above"
+            );
+            d
+        }
+    };
+    println!("VM scenario log:\n{}", read(&results.join("vm-tests.log")));
+
+    // 4. the drivers' SocketCAN backend tests, inside the VM
+    let t = read(&results.join("socketcan-tests.txt"));
+    println!("{t}");
+    assert!(
+        t.contains("exit 0") && t.contains("test result: ok. 5 passed"),
+        "SocketCAN tests in the VM:\n{t}"
+    );
+    assert!(!t.contains("NOT RUN"));
+
+    // 1. the lock-step run over vcan completed and its summary is sane
+    assert_eq!(
+        read(&results.join("lockstep.exit")).trim(),
+        "0",
+        "{}",
+        read(&results.join("hivc-lockstep.txt"))
+    );
+    let vm = results.join("lockstep");
+    let summary = json(&vm.join("summary.json"));
+    let runs = summary["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 4);
+    for r in runs {
+        assert_eq!(r["outcome"], "completed");
+        assert!(r["mean_abs_error_n"].as_f64().unwrap() > 0.0);
+    }
+    assert!(runs[1]["mean_enhancement_pct"].as_f64().unwrap() > 30.0);
+    let manifest = json(&vm.join("manifest.json"));
+    assert_eq!(manifest["bus"], "vcan0,vcan1");
+    assert_eq!(manifest["clock"], "lockstep");
+
+    // 2. bit-identical to the in-process lock-step run of the same profile, config and seed
+    let host = std::env::temp_dir().join(format!("hivc-vm-host-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&host);
+    let st = Command::new(env!("CARGO_BIN_EXE_hivc-bench"))
+        .current_dir(&top)
+        .args(["run", "bench-profiles/smoke.toml", "--lockstep", "--out"])
+        .arg(&host)
+        .output()
+        .unwrap();
+    assert!(st.status.success());
+    let (a, b) = (csvs(&vm), csvs(&host));
+    assert_eq!(a.len(), 4);
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.file_name(), y.file_name());
+        assert!(
+            std::fs::read(x).unwrap() == std::fs::read(y).unwrap(),
+            "{} differs between vcan and in-process",
+            x.display()
+        );
+    }
+
+    // 3. candump: SYNC count = cycles, one TPDO per device per SYNC, RPDOs per cycle
+    let cycles: Vec<u64> = runs
+        .iter()
+        .map(|r| r["loop"]["cycles"].as_u64().unwrap())
+        .collect();
+    let total: u64 = cycles.iter().sum();
+    let supply: u64 = cycles.iter().map(|c| (c - 1) / 10 + 1).sum();
+    let c0 = candump_counts(&results.join("candump-vcan0.log"));
+    let c1 = candump_counts(&results.join("candump-vcan1.log"));
+    println!("cycles {cycles:?}; vcan0 {c0:?}; vcan1 {c1:?}");
+    for (bus, c) in [("vcan0", &c0), ("vcan1", &c1)] {
+        assert_eq!(c.get(&0x080).copied(), Some(total), "{bus}: SYNC count");
+    }
+    for id in [0x190, 0x1A0, 0x1B0] {
+        assert_eq!(c0.get(&id).copied(), Some(total), "vcan0: TPDO 0x{id:03X}");
+    }
+    for id in [0x191, 0x1B1] {
+        assert_eq!(c1.get(&id).copied(), Some(total), "vcan1: TPDO 0x{id:03X}");
+    }
+    assert_eq!(
+        c1.get(&0x1C0).copied(),
+        Some(supply),
+        "vcan1: supply TPDO every 10th SYNC"
+    );
+    let rpdo = total - runs.len() as u64;
+    assert_eq!(
+        c0.get(&0x210).copied(),
+        Some(rpdo),
+        "vcan0: RPDO valve_t (none in the final cycle)"
+    );
+    assert_eq!(c1.get(&0x211).copied(), Some(rpdo), "vcan1: RPDO valve_d");
+
+    // 5. real time over vcan completes, with loop statistics in the manifest and summary
+    assert_eq!(
+        read(&results.join("realtime.exit")).trim(),
+        "0",
+        "{}",
+        read(&results.join("hivc-realtime.txt"))
+    );
+    let rt = json(&results.join("realtime/summary.json"));
+    let rt_m = json(&results.join("realtime/manifest.json"));
+    assert_eq!(rt_m["clock"], "realtime");
+    for r in rt["runs"].as_array().unwrap() {
+        assert!(
+            r["loop"]["lateness_us"]["samples"].as_u64().unwrap() > 1000,
+            "{r}"
+        );
+        println!(
+            "real-time run {}: lateness {} compute {} overruns {}",
+            r["name"], r["loop"]["lateness_us"], r["loop"]["compute_us"], r["loop"]["overruns"]
+        );
+    }
+    assert!(rt_m["runs"][0]["rt"].is_object());
+
+    // 6a. vcan-sim killed mid-run: the watchdog stops the run, the log is complete
+    assert_eq!(
+        read(&results.join("killed.exit")).trim(),
+        "1",
+        "{}",
+        read(&results.join("hivc-killed.txt"))
+    );
+    let k = json(&results.join("killed/manifest.json"));
+    assert_eq!(k["outcome"], "aborted");
+    let reason = k["reason"].as_str().unwrap();
+    assert!(reason.contains("watchdog"), "{reason}");
+    let last_run = k["runs"].as_array().unwrap().last().unwrap();
+    let text = read(
+        &results
+            .join("killed")
+            .join(last_run["csv"].as_str().unwrap()),
+    );
+    assert!(
+        text.lines().last().unwrap().contains(",done,"),
+        "the aborted log runs to the safe state"
+    );
+
+    // 6b. a cangen flood of unknown IDs: the run completes, the frames are counted
+    assert_eq!(
+        read(&results.join("flood.exit")).trim(),
+        "0",
+        "{}",
+        read(&results.join("hivc-flood.txt"))
+    );
+    let f = json(&results.join("flood/summary.json"));
+    let unknown: u64 = f["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["loop"]["rejected_frames"]["unknown_id"].as_u64().unwrap())
+        .sum();
+    println!("flood: {unknown} unknown-ID frames rejected and counted");
+    assert!(unknown > 1000, "{unknown}");
+}
