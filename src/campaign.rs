@@ -21,7 +21,6 @@ pub struct Options {
     pub out: PathBuf,
     pub lockstep: bool,
     pub seed: Option<u64>,
-    pub progress: bool,
     pub plant: vcan_sim::PlantParams,
     pub config_hash: String,
     pub bench_file: PathBuf,

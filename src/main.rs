@@ -4,6 +4,7 @@
 mod campaign;
 mod config;
 mod control;
+mod loopbench;
 mod metrics;
 mod profile;
 mod record;
@@ -16,6 +17,7 @@ mod table;
 mod test_alloc;
 mod transport;
 
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -65,6 +67,18 @@ enum Cmd {
         profile: PathBuf,
         #[arg(long, default_value = "bench-profiles/bench.toml")]
         bench: PathBuf,
+    },
+    /// The real-time loop for N seconds on the in-process emulator: lateness and compute
+    /// time; with --cyclictest, cyclictest's latency at the same priority beside it.
+    Loopbench {
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        #[arg(long, default_value = "bench-profiles/bench.toml")]
+        bench: PathBuf,
+        #[arg(long)]
+        cyclictest: bool,
+        #[arg(long, default_value = "runs/loopbench")]
+        out: PathBuf,
     },
     /// Bus load of the configured CAN map.
     Busload {
@@ -124,6 +138,31 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
+        Cmd::Loopbench {
+            seconds,
+            bench,
+            cyclictest,
+            out,
+        } => {
+            match load_bench(&bench).and_then(|(cfg, _)| {
+                loopbench::run(
+                    &cfg,
+                    seconds,
+                    cyclictest,
+                    &out,
+                    vcan_sim::PlantParams::default(),
+                )
+            }) {
+                Ok(r) => {
+                    print!("{r}");
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
         Cmd::Busload { bench } => match load_bench(&bench) {
             Ok((cfg, _)) => {
                 print!("{}", table::busload_report(&cfg));
@@ -186,25 +225,45 @@ fn main() -> ExitCode {
                 out: out_dir.clone(),
                 lockstep: lock,
                 seed,
-                progress: !json,
                 plant: plant_params,
                 config_hash: hash,
                 bench_file: bench.clone(),
             };
             let total = plan.runs.len();
+            // A progress bar on a terminal, one line per run otherwise (CI logs).
+            let bar = (!json && std::io::stderr().is_terminal()).then(|| {
+                let b = indicatif::ProgressBar::new(total as u64);
+                b.set_style(
+                    indicatif::ProgressStyle::with_template(
+                        "{bar:30} {pos}/{len} runs  {elapsed_precise}  {msg}",
+                    )
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+                );
+                b
+            });
             let mut progress = |i: usize, e: &campaign::SummaryEntry| {
-                if opts.progress {
-                    eprintln!(
-                        "[{:>3}/{total}] {:<40} {:<10} mean |e| {:>8.1} N  peak {:>8.1} N",
-                        i + 1,
-                        e.name,
-                        e.outcome,
-                        e.mean_abs_error_n,
-                        e.peak_abs_error_n
-                    );
+                let line = format!(
+                    "[{:>3}/{total}] {:<40} {:<10} mean |e| {:>8.1} N  peak {:>8.1} N",
+                    i + 1,
+                    e.name,
+                    e.outcome,
+                    e.mean_abs_error_n,
+                    e.peak_abs_error_n
+                );
+                match &bar {
+                    Some(b) => {
+                        b.set_message(line);
+                        b.inc(1);
+                    }
+                    None if !json => eprintln!("{line}"),
+                    None => {}
                 }
             };
-            match campaign::run_campaign(&plan, &cfg, &opts, &mut progress) {
+            let result = campaign::run_campaign(&plan, &cfg, &opts, &mut progress);
+            if let Some(b) = &bar {
+                b.finish_and_clear();
+            }
+            match result {
                 Ok(o) => {
                     if json {
                         println!(

@@ -751,13 +751,22 @@ mod alloc_tests {
         let spec = plan.runs[0].clone();
         let emu = vcan_sim::Emulator::new(
             vcan_sim::PlantParams::default(),
-            vcan_sim::EmulatorConfig { bus_map: cfg.bus_map(), ..Default::default() },
+            vcan_sim::EmulatorConfig {
+                bus_map: cfg.bus_map(),
+                ..Default::default()
+            },
             1,
             Default::default(),
         );
         let mut tr = crate::transport::SimTransport::new(emu, cfg.bus_count(), false);
         let (mut prod, mut cons) = rtrb::RingBuffer::<CycleRecord>::new(1 << 16);
-        let ctx = RunContext { cfg: &cfg, spec: &spec, limits: &plan.limits, lockstep: true, map: cfg.bus_map() };
+        let ctx = RunContext {
+            cfg: &cfg,
+            spec: &spec,
+            limits: &plan.limits,
+            lockstep: true,
+            map: cfg.bus_map(),
+        };
         let (res, n) = std::thread::scope(|s| {
             let h = s.spawn(|| {
                 count_on_this_thread(true);
@@ -783,6 +792,12 @@ mod alloc_tests {
         assert!(c_long > c_short + 2500);
         // set-up allocates (controller, filter, trajectory); the cycles add nothing
         assert!(short > 0, "the counter counts");
-        assert_eq!(long, short, "{} more cycles allocated {} more times", c_long - c_short, long as i64 - short as i64);
+        assert_eq!(
+            long,
+            short,
+            "{} more cycles allocated {} more times",
+            c_long - c_short,
+            long as i64 - short as i64
+        );
     }
 }

@@ -122,7 +122,10 @@ pub struct Emulator {
     sensors: SensorModel,
     valves: [ValveAmp; 2],
     nmt: [NmtState; 6],
-    sync_seen: [Option<u8>; 2],
+    sync_counter: Option<u8>,
+    sync_done: [bool; 2],
+    readings: Readings,
+    heartbeat_due: bool,
     reset_seen: [bool; 2],
     seed: u64,
     syncs: u64,
@@ -156,7 +159,10 @@ impl Emulator {
             sensors: SensorModel::new(seed),
             valves: [ValveAmp::new(); 2],
             nmt: [NmtState::BootUp; 6],
-            sync_seen: [None; 2],
+            sync_counter: None,
+            sync_done: [false; 2],
+            readings: Readings::default(),
+            heartbeat_due: false,
             reset_seen: [false; 2],
             seed,
             syncs: 0,
@@ -304,17 +310,22 @@ impl Emulator {
             }
         }
         if cmd == NmtCommand::ResetNode && node == 0 && bus < 2 {
+            // One reset event reaches every bus; the first of its frames power-cycles.
+            if self.reset_seen[bus] || !self.reset_seen.iter().any(|&r| r) {
+                self.reset_seen = [false; 2];
+                self.power_cycle();
+            }
             self.reset_seen[bus] = true;
             if self.reset_seen[..buses].iter().all(|&r| r) {
                 self.reset_seen = [false; 2];
-                self.power_cycle();
             }
         }
     }
 
-    /// Back to the state of a freshly built emulator, but for the devices' NMT states and the
-    /// SYNC bookkeeping of the buses.
+    /// Back to the state of a freshly built emulator, but for the devices' NMT states.
     fn power_cycle(&mut self) {
+        self.sync_counter = None;
+        self.sync_done = [false; 2];
         self.state = plant::initial_state(&self.params);
         self.t_s = 0.0;
         self.syncs = 0;
@@ -333,27 +344,25 @@ impl Emulator {
         }
     }
 
+    /// SYNC on `bus`. The first SYNC of a cycle (whichever bus brings it) samples every
+    /// sensor once; each bus's devices then apply their RPDOs and send their TPDOs when their
+    /// own bus's SYNC arrives, as real devices do. In lock-step the plant advances one period
+    /// once the SYNC has arrived on every bus: by then every RPDO of the previous cycle is in
+    /// (frames keep their order per bus), whatever the interleaving of the buses.
     fn on_sync_frame(&mut self, bus: usize, counter: u8) {
         let buses = self.cfg.bus_map.bus_count().min(2);
         if bus >= buses {
             return;
         }
-        self.sync_seen[bus] = Some(counter);
-        // Act once the SYNC of this cycle has arrived on every bus: by then every RPDO of
-        // the previous cycle is in (per bus, frames keep their order).
-        if self.sync_seen[..buses].iter().all(|s| *s == Some(counter)) {
-            self.sync_seen = [None; 2];
-            self.on_sync(counter);
+        if self.sync_counter != Some(counter) {
+            self.begin_sync(counter);
         }
-    }
-
-    /// SYNC: apply the RPDOs, sample and send TPDOs, heartbeats, then (lock-step) advance
-    /// the plant one period.
-    fn on_sync(&mut self, counter: u8) {
-        self.last_sync_s = self.t_s;
-        self.start_faults();
+        if self.sync_done[bus] {
+            return; // a repeated SYNC on this bus
+        }
+        self.sync_done[bus] = true;
         for (i, d) in [Device::ValveT, Device::ValveD].into_iter().enumerate() {
-            if self.nmt[dev_index(d)] == NmtState::Operational {
+            if self.on_bus(d, bus) && self.nmt[dev_index(d)] == NmtState::Operational {
                 let before = self.valves[i].state;
                 self.valves[i].apply_pending();
                 if self.valves[i].state != before {
@@ -361,22 +370,47 @@ impl Emulator {
                 }
             }
         }
-        self.watchdog();
-        self.send_tpdos(counter);
-        self.send_flood();
-        if self.t_s + 1e-12 >= self.next_heartbeat_s {
-            self.next_heartbeat_s += self.cfg.heartbeat_period_s;
+        if bus == 0 {
+            self.watchdog();
+        }
+        self.send_tpdos(bus, counter);
+        if self.heartbeat_due {
             for d in Device::ALL {
-                if !self.silent(d) {
+                if self.on_bus(d, bus) && !self.silent(d) {
                     let hb = canopen::heartbeat_frame(self.cfg.nodes.of(d), self.nmt[dev_index(d)]);
-                    self.push(self.cfg.bus_map.of(d), hb);
+                    self.push(bus, hb);
                 }
             }
         }
-        self.syncs += 1;
-        if self.cfg.lockstep {
+        if self.sync_done[..buses].iter().all(|&d| d) && self.cfg.lockstep {
             self.advance(self.cfg.period_s);
         }
+    }
+
+    /// Whether `d` sits on `bus` (with one bus, everything does).
+    fn on_bus(&self, d: Device, bus: usize) -> bool {
+        self.cfg.bus_map.bus_count() < 2 || self.cfg.bus_map.of(d) == bus
+    }
+
+    /// The first SYNC of a cycle: faults, the one sensor sample of this SYNC, heartbeat timing.
+    fn begin_sync(&mut self, counter: u8) {
+        self.sync_counter = Some(counter);
+        self.sync_done = [false; 2];
+        self.syncs += 1;
+        self.last_sync_s = self.t_s;
+        self.start_faults();
+        let p = self.params;
+        let truth = Readings::of_state(&self.state, &p, self.supply_pa());
+        let scale = self
+            .faults
+            .active(FaultKind::NoiseBurst, None, self.t_s)
+            .map_or(1.0, |f| f.value.unwrap_or(50.0));
+        self.readings = self.sensors.sample(&truth, &p, scale);
+        self.heartbeat_due = self.t_s + 1e-12 >= self.next_heartbeat_s;
+        if self.heartbeat_due {
+            self.next_heartbeat_s += self.cfg.heartbeat_period_s;
+        }
+        self.send_flood();
     }
 
     fn start_faults(&mut self) {
@@ -464,18 +498,17 @@ impl Emulator {
         }
     }
 
-    fn send_tpdos(&mut self, sync: u8) {
+    /// The TPDOs of the devices on `bus`, from this SYNC's sample. The supply unit sends on
+    /// every 10th SYNC counter (1, 11, 21, ...), so a lost SYNC does not shift its cycle.
+    fn send_tpdos(&mut self, bus: usize, sync: u8) {
         let p = self.params;
-        let ps = self.supply_pa();
-        let truth = Readings::of_state(&self.state, &p, ps);
-        let scale = self
-            .faults
-            .active(FaultKind::NoiseBurst, None, self.t_s)
-            .map_or(1.0, |f| f.value.unwrap_or(50.0));
-        let r = self.sensors.sample(&truth, &p, scale);
+        let r = self.readings;
         let nodes = self.cfg.nodes;
         let u_sat = p.valve.u_sat_v;
         for (i, d) in [Device::ValveT, Device::ValveD].into_iter().enumerate() {
+            if !self.on_bus(d, bus) {
+                continue;
+            }
             let (spool, pa, pb) = if i == 0 {
                 (r.spool_t_v, r.p_a_t_pa, r.p_b_t_pa)
             } else {
@@ -495,36 +528,44 @@ impl Emulator {
             };
             self.emit(d, s.encode(nodes.tpdo(d)));
         }
-        self.emit(
-            Device::Force,
-            ForceSample {
-                force_n: r.force_n,
+        if self.on_bus(Device::Force, bus) {
+            self.emit(
+                Device::Force,
+                ForceSample {
+                    force_n: r.force_n,
+                    status: 0,
+                    sync,
+                }
+                .encode(nodes.tpdo(Device::Force)),
+            );
+        }
+        if self.on_bus(Device::PositionT, bus) {
+            let pos_t = PositionSample {
+                pos_m: r.pos_t_m,
+                speed_m_s: r.speed_t_m_s,
                 status: 0,
                 sync,
-            }
-            .encode(nodes.tpdo(Device::Force)),
-        );
-        let pos_t = PositionSample {
-            pos_m: r.pos_t_m,
-            speed_m_s: r.speed_t_m_s,
-            status: 0,
-            sync,
-        };
-        self.emit(
-            Device::PositionT,
-            pos_t.encode(nodes.tpdo(Device::PositionT)),
-        );
-        let pos_d = PositionSample {
-            pos_m: r.pos_d_m,
-            speed_m_s: r.speed_d_m_s,
-            status: 0,
-            sync,
-        };
-        self.emit(
-            Device::PositionD,
-            pos_d.encode(nodes.tpdo(Device::PositionD)),
-        );
-        if self.syncs.is_multiple_of(SUPPLY_SYNC_DIVIDER) {
+            };
+            self.emit(
+                Device::PositionT,
+                pos_t.encode(nodes.tpdo(Device::PositionT)),
+            );
+        }
+        if self.on_bus(Device::PositionD, bus) {
+            let pos_d = PositionSample {
+                pos_m: r.pos_d_m,
+                speed_m_s: r.speed_d_m_s,
+                status: 0,
+                sync,
+            };
+            self.emit(
+                Device::PositionD,
+                pos_d.encode(nodes.tpdo(Device::PositionD)),
+            );
+        }
+        if self.on_bus(Device::Supply, bus)
+            && u64::from(sync - 1).is_multiple_of(SUPPLY_SYNC_DIVIDER)
+        {
             let s = SupplySample {
                 p_supply_pa: r.p_supply_pa,
                 p_return_pa: p.fluid.p_0_pa,

@@ -125,7 +125,9 @@ pub const OVERRIDABLE: &[&str] = &[
 impl PlantParams {
     /// RK4 steps per control period of `period_s`.
     pub fn substeps(&self, period_s: f64) -> u32 {
-        (period_s / self.integrator.max_step_s - 1e-9).ceil().max(1.0) as u32
+        (period_s / self.integrator.max_step_s - 1e-9)
+            .ceil()
+            .max(1.0) as u32
     }
 
     /// A mutable reference to a parameter by its dotted name.
@@ -184,7 +186,10 @@ impl PlantParams {
             return Err("fluid.p_0_pa must be below fluid.p_s_pa".into());
         }
         if !(self.integrator.max_step_s > 0.0 && self.integrator.max_step_s <= 9e-5) {
-            return Err(format!("integrator.max_step_s {} must be in (0, 90 us] (RK4 stability limit ~92 us)", self.integrator.max_step_s));
+            return Err(format!(
+                "integrator.max_step_s {} must be in (0, 90 us] (RK4 stability limit ~92 us)",
+                self.integrator.max_step_s
+            ));
         }
         Ok(())
     }

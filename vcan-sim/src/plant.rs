@@ -60,7 +60,8 @@ pub fn coupling_force_n(s: &State, p: &PlantParams) -> f64 {
 fn friction_n(v: f64, p: &PlantParams) -> f64 {
     let f = &p.friction;
     let stribeck = (v / f.stribeck_m_s) * (v / f.stribeck_m_s);
-    (f.coulomb_n + (f.static_n - f.coulomb_n) * libm::exp(-stribeck)) * libm::tanh(v / f.smoothing_m_s)
+    (f.coulomb_n + (f.static_n - f.coulomb_n) * libm::exp(-stribeck))
+        * libm::tanh(v / f.smoothing_m_s)
         + f.viscous_n_s_m * v
 }
 
