@@ -11,8 +11,9 @@ use crate::config::BenchConfig;
 use crate::control::Mode;
 use crate::metrics::{self, RunMetrics};
 use crate::profile::{RunPlan, RunSpec};
-use crate::record::{CycleRecord, Phase};
+use crate::record::{CycleRecord, Phase, StatusSnapshot};
 use crate::run::{self, RunContext, RunResult};
+use crate::telemetry::{self, TuiMsg};
 use crate::transport::{SimTransport, SocketTransport, Transport};
 
 /// How to run a campaign.
@@ -24,6 +25,8 @@ pub struct Options {
     pub plant: vcan_sim::PlantParams,
     pub config_hash: String,
     pub bench_file: PathBuf,
+    /// The operator's screen, if any.
+    pub tui: Option<std::sync::mpsc::SyncSender<crate::telemetry::TuiMsg>>,
 }
 
 /// One run's entry in `summary.json`.
@@ -162,7 +165,22 @@ pub fn run_campaign(
         let csv_name = format!("run-{:03}-{}.csv", spec.index, spec.name);
         let csv_path = opts.out.join(&csv_name);
         let (mut prod, cons) = rtrb::RingBuffer::<CycleRecord>::new(1 << 16);
-        let writer = spawn_recorder(csv_path.clone(), cons)?;
+        let (mut status_prod, status_cons) = rtrb::RingBuffer::<StatusSnapshot>::new(256);
+        let with_status = opts.tui.is_some();
+        let expected_s = crate::reference::Trajectory::new(&spec.disturbance)
+            .map_or(0.0, |t| t.duration_s())
+            + spec.settle_s
+            + spec.preload_s
+            + cfg.sequence.ramp_s
+            + cfg.sequence.taper_s;
+        telemetry::send(
+            &opts.tui,
+            TuiMsg::RunStarted {
+                index: spec.index,
+                expected_s,
+            },
+        );
+        let writer = spawn_recorder(csv_path.clone(), cons, status_cons, opts.tui.clone())?;
         let ctx_cfg = cfg.clone();
         let ctx_spec = spec.clone();
         let limits = plan.limits.clone();
@@ -184,37 +202,62 @@ pub fn run_campaign(
                     lockstep,
                     map,
                 };
-                let r = run::run(&ctx, tr.as_mut(), &mut prod);
+                let r = run::run(
+                    &ctx,
+                    tr.as_mut(),
+                    &mut prod,
+                    with_status.then_some(&mut status_prod),
+                );
                 (r, setup, tr.describe())
             })
             .map_err(|e| format!("cannot start the loop thread: {e}"))?;
         let joined = handle.join();
-        let metrics = writer
-            .join()
-            .map_err(|_| "the recorder thread panicked".to_string())??;
-        let (res, setup, bus_desc) = match joined {
-            Ok(x) => x,
+        let metrics = match writer.join() {
+            Ok(Ok(m)) => m,
+            Ok(Err(e)) => {
+                campaign_reason = Some(format!(
+                    "run {} ({}): the log writer failed: {e}",
+                    spec.index, spec.name
+                ));
+                break;
+            }
             Err(_) => {
-                let reason =
-                    "the loop thread panicked; valves commanded safe by the panic hook".to_string();
-                campaign_reason = Some(reason);
+                campaign_reason = Some(format!(
+                    "run {} ({}): the log writer panicked",
+                    spec.index, spec.name
+                ));
                 break;
             }
         };
+        let (res, setup, bus_desc) = match joined {
+            Ok(x) => x,
+            Err(_) => {
+                campaign_reason = Some(format!(
+                    "run {} ({}): the loop thread panicked; the panic hook commanded the valves safe; log kept up to the panic",
+                    spec.index, spec.name
+                ));
+                break;
+            }
+        };
+        run::SKIP_REQUESTED.store(false, std::sync::atomic::Ordering::Relaxed);
         for w in &setup.warnings {
             eprintln!("warning: {w}");
         }
         manifest_runs.push(serde_json::json!({
             "index": spec.index, "name": spec.name, "csv": csv_name, "mode": spec.mode, "seed": seed,
             "disturbance": spec.disturbance, "plant_overrides": spec.plant_overrides, "faults": spec.faults,
-            "outcome": if res.completed { "completed" } else { "aborted" }, "reason": res.reason,
+            "outcome": outcome_name(&res), "reason": res.reason,
             "trip": res.trip, "indications": res.indications, "bus": bus_desc, "rt": setup,
         }));
-        let completed = res.completed;
+        let completed = res.completed || res.skipped;
         let reason = res.reason.clone();
         results.push((spec.clone(), res, metrics, csv_name));
         entries = summarize(&results);
         on_run(spec.index, entries.last().expect("entry"));
+        telemetry::send(
+            &opts.tui,
+            TuiMsg::RunFinished(Box::new(entries.last().expect("entry").clone())),
+        );
         write_json(
             &opts.out.join("summary.json"),
             &serde_json::json!({ "profile": plan.name, "runs": entries }),
@@ -240,11 +283,29 @@ pub fn run_campaign(
         "limits": plan.limits, "plant": opts.plant, "runs": manifest_runs,
     });
     write_json(&opts.out.join("manifest.json"), &manifest)?;
+    telemetry::send(
+        &opts.tui,
+        TuiMsg::CampaignDone {
+            completed,
+            reason: campaign_reason.clone(),
+            out: opts.out.display().to_string(),
+        },
+    );
     Ok(Outcome {
         entries,
         completed,
         reason: campaign_reason,
     })
+}
+
+fn outcome_name(r: &RunResult) -> &'static str {
+    if r.completed {
+        "completed"
+    } else if r.skipped {
+        "skipped"
+    } else {
+        "aborted"
+    }
 }
 
 fn summarize(results: &[(RunSpec, RunResult, RunMetrics, String)]) -> Vec<SummaryEntry> {
@@ -279,11 +340,7 @@ fn summarize(results: &[(RunSpec, RunResult, RunMetrics, String)]) -> Vec<Summar
                 },
                 mode: spec.mode,
                 plant_overrides: spec.plant_overrides.clone(),
-                outcome: if res.completed {
-                    "completed".into()
-                } else {
-                    "aborted".into()
-                },
+                outcome: outcome_name(res).into(),
                 reason: res.reason.clone(),
                 mean_abs_error_n: m.mean_abs_error_n,
                 peak_abs_error_n: m.peak_abs_error_n,
@@ -316,44 +373,71 @@ fn summarize(results: &[(RunSpec, RunResult, RunMetrics, String)]) -> Vec<Summar
 fn spawn_recorder(
     path: PathBuf,
     mut cons: rtrb::Consumer<CycleRecord>,
+    mut status: rtrb::Consumer<StatusSnapshot>,
+    tui: Option<std::sync::mpsc::SyncSender<TuiMsg>>,
 ) -> Result<std::thread::JoinHandle<Result<RunMetrics, String>>, String> {
     let file =
         fs::File::create(&path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
     std::thread::Builder::new()
         .name("hivc-recorder".into())
         .spawn(move || {
+            let fail = |e: String| {
+                run::WRITER_FAILED.store(true, std::sync::atomic::Ordering::Relaxed);
+                e
+            };
             let mut w = csv::WriterBuilder::new()
                 .has_headers(false)
                 .from_writer(std::io::BufWriter::with_capacity(1 << 20, file));
-            w.write_record(CSV_HEADER).map_err(|e| e.to_string())?;
+            w.write_record(CSV_HEADER)
+                .map_err(|e| fail(e.to_string()))?;
             let mut acc = metrics::Accumulator::default();
+            let forward = |r: &CycleRecord,
+                           acc: &metrics::Accumulator,
+                           status: &mut rtrb::Consumer<StatusSnapshot>| {
+                if tui.is_some() {
+                    while let Ok(st) = status.pop() {
+                        telemetry::send(&tui, TuiMsg::Status(st));
+                    }
+                    if r.cycle.is_multiple_of(telemetry::SAMPLE_EVERY) || r.phase == Phase::Done {
+                        telemetry::send(
+                            &tui,
+                            TuiMsg::Sample {
+                                rec: *r,
+                                running: acc.finish(),
+                            },
+                        );
+                    }
+                }
+            };
             loop {
                 match cons.pop() {
                     Ok(r) => {
                         acc.add(&r);
                         w.serialize(r)
-                            .map_err(|e| format!("{}: {e}", path.display()))?;
+                            .map_err(|e| fail(format!("{}: {e}", path.display())))?;
+                        forward(&r, &acc, &mut status);
                         if r.phase == Phase::Done {
                             break;
                         }
                     }
                     Err(_) if cons.is_abandoned() => {
-                        // the loop ended without a Done record (panic): drain what is left
+                        // the loop ended without a Done record (panic): keep what is left
                         while let Ok(r) = cons.pop() {
                             acc.add(&r);
-                            w.serialize(r).map_err(|e| e.to_string())?;
+                            w.serialize(r).map_err(|e| fail(e.to_string()))?;
                         }
                         break;
                     }
                     Err(_) => std::thread::sleep(std::time::Duration::from_micros(200)),
                 }
             }
-            w.flush().map_err(|e| format!("{}: {e}", path.display()))?;
+            w.flush()
+                .map_err(|e| fail(format!("{}: {e}", path.display())))?;
             w.into_inner()
-                .map_err(|e| e.to_string())?
+                .map_err(|e| fail(e.to_string()))?
                 .get_ref()
                 .sync_all()
-                .map_err(|e| e.to_string())?;
+                .map_err(|e| fail(e.to_string()))?;
             Ok(acc.finish())
         })
         .map_err(|e| format!("cannot start the recorder: {e}"))

@@ -110,6 +110,7 @@ pub fn run(
         plant,
         config_hash: String::new(),
         bench_file: "loopbench".into(),
+        tui: None,
     };
     let o = campaign::run_campaign(&plan, &cfg, &opts, &mut |_, _| {})?;
     let e = o.entries.first().ok_or("no run")?;

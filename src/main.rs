@@ -11,11 +11,14 @@ mod record;
 mod reference;
 mod rt;
 mod run;
+mod safety;
 mod stats;
 mod table;
+mod telemetry;
 #[cfg(test)]
 mod test_alloc;
 mod transport;
+mod tui;
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -59,6 +62,23 @@ enum Cmd {
         #[arg(long)]
         json: bool,
         /// Plant parameters of the in-process emulator.
+        #[arg(long, default_value = "bench-profiles/plant.toml")]
+        plant: PathBuf,
+    },
+    /// Play a profile with the operator's screen (same loop, logs and outputs as `run`).
+    Tui {
+        profile: PathBuf,
+        #[arg(long, default_value = "bench-profiles/bench.toml")]
+        bench: PathBuf,
+        #[arg(long)]
+        bus: Option<String>,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Lock-step instead of wall-clock pacing (the screen then shows a fast replay).
+        #[arg(long)]
+        lockstep: bool,
         #[arg(long, default_value = "bench-profiles/plant.toml")]
         plant: PathBuf,
     },
@@ -118,9 +138,88 @@ fn load_bench(path: &Path) -> Result<(BenchConfig, String), String> {
     Ok((cfg, text))
 }
 
+/// Everything a run needs, validated before anything moves: bench config (with `--bus`),
+/// the plan, the plant parameters and the hash of the three files.
+fn prepare(
+    profile: &Path,
+    bench: &Path,
+    bus: Option<String>,
+    plant: &Path,
+) -> Result<(BenchConfig, profile::RunPlan, vcan_sim::PlantParams, String), String> {
+    let (mut cfg, bench_text) = load_bench(bench)?;
+    if let Some(b) = bus {
+        cfg.bus.interfaces = b.split(',').map(str::to_string).collect();
+    }
+    let plan = profile::load(profile, &cfg).map_err(|e| e.to_string())?;
+    let plant_text = std::fs::read_to_string(plant)
+        .map_err(|e| format!("{}: cannot read: {e}", plant.display()))?;
+    let plant_params: vcan_sim::PlantParams = toml::from_str(&plant_text)
+        .map_err(|e| format!("{}: {}", plant.display(), e.message().trim()))?;
+    plant_params
+        .validate()
+        .map_err(|e| format!("{}: {e}", plant.display()))?;
+    let profile_text = std::fs::read_to_string(profile).unwrap_or_default();
+    let mut h = Sha256::new();
+    h.update(bench_text.as_bytes());
+    h.update(profile_text.as_bytes());
+    h.update(plant_text.as_bytes());
+    let hash: String = h.finalize().iter().map(|b| format!("{b:02x}")).collect();
+    Ok((cfg, plan, plant_params, hash))
+}
+
+fn default_out(plan: &profile::RunPlan) -> PathBuf {
+    PathBuf::from(format!(
+        "runs/{}-{}",
+        plan.name,
+        campaign::utc_now().replace(':', "")
+    ))
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.cmd {
+        Cmd::Tui {
+            profile,
+            bench,
+            bus,
+            out,
+            seed,
+            lockstep,
+            plant,
+        } => {
+            let (cfg, plan, plant_params, hash) = match prepare(&profile, &bench, bus, &plant) {
+                Ok(x) => x,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            install_signal_handlers();
+            safety::install_panic_hook(&cfg);
+            let out_dir = out.unwrap_or_else(|| default_out(&plan));
+            let opts = campaign::Options {
+                out: out_dir.clone(),
+                lockstep,
+                seed,
+                plant: plant_params,
+                config_hash: hash,
+                bench_file: bench.clone(),
+                tui: None,
+            };
+            match tui::run_tui(plan, cfg, opts) {
+                Ok(done) => {
+                    println!("outputs: {}", out_dir.display());
+                    match done {
+                        Some(true) | None => ExitCode::SUCCESS,
+                        Some(false) => ExitCode::from(1),
+                    }
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
         Cmd::Check { profile, bench } => match load_bench(&bench)
             .and_then(|(cfg, _)| profile::load(&profile, &cfg).map_err(|e| e.to_string()))
         {
@@ -184,27 +283,7 @@ fn main() -> ExitCode {
             json,
             plant,
         } => {
-            let prepared = (|| {
-                let (mut cfg, bench_text) = load_bench(&bench)?;
-                if let Some(b) = bus {
-                    cfg.bus.interfaces = b.split(',').map(str::to_string).collect();
-                }
-                let plan = profile::load(&profile, &cfg).map_err(|e| e.to_string())?;
-                let plant_text = std::fs::read_to_string(&plant)
-                    .map_err(|e| format!("{}: cannot read: {e}", plant.display()))?;
-                let plant_params: vcan_sim::PlantParams = toml::from_str(&plant_text)
-                    .map_err(|e| format!("{}: {}", plant.display(), e.message().trim()))?;
-                plant_params
-                    .validate()
-                    .map_err(|e| format!("{}: {e}", plant.display()))?;
-                let profile_text = std::fs::read_to_string(&profile).unwrap_or_default();
-                let mut h = Sha256::new();
-                h.update(bench_text.as_bytes());
-                h.update(profile_text.as_bytes());
-                h.update(plant_text.as_bytes());
-                let hash: String = h.finalize().iter().map(|b| format!("{b:02x}")).collect();
-                Ok::<_, String>((cfg, plan, plant_params, hash))
-            })();
+            let prepared = prepare(&profile, &bench, bus, &plant);
             let (cfg, plan, plant_params, hash) = match prepared {
                 Ok(x) => x,
                 Err(e) => {
@@ -213,6 +292,7 @@ fn main() -> ExitCode {
                 }
             };
             install_signal_handlers();
+            safety::install_panic_hook(&cfg);
             let lock = lockstep || (!realtime && cfg.bus.is_sim());
             let out_dir = out.unwrap_or_else(|| {
                 PathBuf::from(format!(
@@ -228,6 +308,7 @@ fn main() -> ExitCode {
                 plant: plant_params,
                 config_hash: hash,
                 bench_file: bench.clone(),
+                tui: None,
             };
             let total = plan.runs.len();
             // A progress bar on a terminal, one line per run otherwise (CI logs).

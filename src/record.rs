@@ -50,3 +50,25 @@ pub struct CycleRecord {
     pub limit_tripped: i32,
     pub missing_frames: u32,
 }
+
+/// What the operator's screen needs beyond the cycle records: loop, bus and device state.
+/// Sent every few cycles through its own ring; `Copy`, no heap.
+#[derive(Debug, Clone, Copy)]
+pub struct StatusSnapshot {
+    pub cycle: u64,
+    pub phase: Phase,
+    pub holding: bool,
+    pub lockstep: bool,
+    pub rate_hz: f64,
+    pub lateness: crate::stats::TimingSummary,
+    pub compute: crate::stats::TimingSummary,
+    pub overruns: u64,
+    pub buses: u8,
+    pub bus: [drivers::BusCounters; 2],
+    pub rejected: drivers::router::RejectCounters,
+    pub valve_state: [Option<drivers::devices::ValveState>; 2],
+    pub nmt: [Option<drivers::canopen::NmtState>; 6],
+    pub heartbeat_age_cycles: [u64; 6],
+    pub limit_tripped: i32,
+    pub estop: bool,
+}

@@ -14,7 +14,7 @@ use serde::Serialize;
 use crate::config::{Action, BenchConfig, LIMIT_NAMES, Limit};
 use crate::control::{ControlInputs, Controller};
 use crate::profile::RunSpec;
-use crate::record::{CycleRecord, Phase};
+use crate::record::{CycleRecord, Phase, StatusSnapshot};
 use crate::reference::Trajectory;
 use crate::stats::{Histogram, TimingSummary};
 use crate::transport::Transport;
@@ -23,6 +23,15 @@ use crate::transport::Transport;
 pub static STOP_REQUESTED: AtomicBool = AtomicBool::new(false);
 /// Set by the operator's e-stop; the loop turns it into an `estop`.
 pub static ESTOP_REQUESTED: AtomicBool = AtomicBool::new(false);
+/// Set by the operator: freeze the disturbance profile, keep the force loop.
+pub static HOLD_REQUESTED: AtomicBool = AtomicBool::new(false);
+/// Set by the operator: stop this run safely and go on with the next.
+pub static SKIP_REQUESTED: AtomicBool = AtomicBool::new(false);
+/// Set by the recorder when it cannot write: the run stops with that reason.
+pub static WRITER_FAILED: AtomicBool = AtomicBool::new(false);
+
+/// A status snapshot leaves the loop every this many cycles (50 Hz at 1 kHz).
+const STATUS_EVERY: u64 = 20;
 
 /// How a run ended.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -48,6 +57,8 @@ pub struct RunResult {
     pub rejected: RejectCounters,
     pub bus: Vec<drivers::BusCounters>,
     pub cycles_detection_to_safe: Option<u64>,
+    /// The operator skipped this run (`n`): not a campaign abort.
+    pub skipped: bool,
 }
 
 /// Precompiled limit detectors (order of `LIMIT_NAMES`).
@@ -95,6 +106,7 @@ pub fn run(
     ctx: &RunContext,
     tr: &mut dyn Transport,
     ring: &mut rtrb::Producer<CycleRecord>,
+    mut status: Option<&mut rtrb::Producer<StatusSnapshot>>,
 ) -> RunResult {
     let cfg = ctx.cfg;
     let ts = cfg.period_s();
@@ -120,6 +132,7 @@ pub fn run(
         rejected: RejectCounters::default(),
         bus: Vec::new(),
         cycles_detection_to_safe: None,
+        skipped: false,
     };
     let mut lat = Histogram::default();
     let mut comp = Histogram::default();
@@ -137,7 +150,8 @@ pub fn run(
     let mut force_ref = 0.0;
     let mut ramp_from = 0.0;
     let mut dist_t = 0.0; // time into the disturbance (frozen while holding)
-    let mut holding = false;
+    let mut limit_hold = false;
+    let mut holding;
     let mut taper_from = 1.0;
     let mut prev_force = 0.0;
     let mut overrun_window = [0u64; 2];
@@ -306,10 +320,21 @@ pub fn run(
                 trip = mk("overrun burst", Action::Stop, overrun_window[1] as f64);
             }
             if trip.is_none() && STOP_REQUESTED.load(Ordering::Relaxed) {
-                trip = mk("signal (SIGINT/SIGTERM)", Action::Stop, 0.0);
+                trip = mk(
+                    "stop requested (SIGINT/SIGTERM or the operator)",
+                    Action::Stop,
+                    0.0,
+                );
             }
             if trip.is_none() && ESTOP_REQUESTED.load(Ordering::Relaxed) {
                 trip = mk("e-stop", Action::Estop, 0.0);
+            }
+            if trip.is_none() && WRITER_FAILED.load(Ordering::Relaxed) {
+                trip = mk("the log writer failed", Action::Stop, 0.0);
+            }
+            if trip.is_none() && SKIP_REQUESTED.load(Ordering::Relaxed) {
+                trip = mk("skipped by the operator", Action::Stop, 0.0);
+                res.skipped = true;
             }
         }
 
@@ -346,7 +371,7 @@ pub fn run(
                             });
                         }
                         if l.action == Action::Hold {
-                            holding = true;
+                            limit_hold = true;
                         }
                     } else if trip.is_none() && res.trip.is_none() {
                         trip = mk(LIMIT_NAMES[i], l.action, vals[i]);
@@ -462,6 +487,7 @@ pub fn run(
         };
         let since = cycle - phase_start;
 
+        holding = limit_hold || HOLD_REQUESTED.load(Ordering::Relaxed);
         // ---- references ----
         let target = ctx.spec.force_setpoint.initial();
         let (closed, scale, control) = match phase {
@@ -591,6 +617,35 @@ pub fn run(
         }
         if cycle.is_multiple_of(1000) {
             overrun_window = [overrun_window[1], 0];
+        }
+        if let Some(st) = status.as_deref_mut()
+            && (cycle.is_multiple_of(STATUS_EVERY) || phase == Phase::Done)
+        {
+            let mut snap = StatusSnapshot {
+                cycle,
+                phase,
+                holding,
+                lockstep: ctx.lockstep,
+                rate_hz: cfg.loop_.rate_hz,
+                lateness: lat.summary(),
+                compute: comp.summary(),
+                overruns: res.overruns,
+                buses: buses.min(2) as u8,
+                bus: [drivers::BusCounters::default(); 2],
+                rejected: res.rejected,
+                valve_state: s.valve_state,
+                nmt,
+                heartbeat_age_cycles: [0; 6],
+                limit_tripped,
+                estop: res.trip.as_ref().is_some_and(|t| t.action == Action::Estop),
+            };
+            for b in 0..buses.min(2) {
+                snap.bus[b] = tr.counters(b);
+            }
+            for (age, hb) in snap.heartbeat_age_cycles.iter_mut().zip(&last_hb) {
+                *age = hb.map_or(u64::MAX, |h| cycle - h);
+            }
+            let _ = st.push(snap);
         }
         cycle += 1;
         if phase == Phase::Done {
@@ -770,7 +825,7 @@ mod alloc_tests {
         let (res, n) = std::thread::scope(|s| {
             let h = s.spawn(|| {
                 count_on_this_thread(true);
-                let r = run(&ctx, &mut tr, &mut prod);
+                let r = run(&ctx, &mut tr, &mut prod, None);
                 count_on_this_thread(false);
                 (r, allocations_on_this_thread())
             });

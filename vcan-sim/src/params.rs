@@ -185,9 +185,9 @@ impl PlantParams {
         if self.fluid.p_0_pa >= self.fluid.p_s_pa {
             return Err("fluid.p_0_pa must be below fluid.p_s_pa".into());
         }
-        if !(self.integrator.max_step_s > 0.0 && self.integrator.max_step_s <= 9e-5) {
+        if !(self.integrator.max_step_s > 0.0 && self.integrator.max_step_s <= 1e-3) {
             return Err(format!(
-                "integrator.max_step_s {} must be in (0, 90 us] (RK4 stability limit ~92 us)",
+                "integrator.max_step_s {} must be in (0, 1 ms]; with the default friction smoothing RK4 is stable only up to ~92 us",
                 self.integrator.max_step_s
             ));
         }

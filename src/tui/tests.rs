@@ -1,0 +1,243 @@
+//! Layout tests on ratatui's TestBackend, driven by a scripted telemetry sequence.
+
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+
+use super::state::TuiState;
+use super::view;
+use crate::campaign::{LoopStats, SummaryEntry};
+use crate::control::Mode;
+use crate::metrics::RunMetrics;
+use crate::telemetry::TuiMsg;
+
+const PROFILE: &str = r#"
+name = "tui-test"
+[[matrix]]
+disturbance = "sine"
+amplitude_mm = [1.0, 2.0]
+frequency_hz = [0.5]
+duration_s = 4.0
+mode = ["none", "gcf1", "compound"]
+[[paper]]
+disturbance = "sine"
+amplitude_mm = 1.0
+frequency_hz = 0.5
+mode = "compound"
+mean_pct = 74.4
+peak_pct = 78.3
+"#;
+
+fn state() -> TuiState {
+    let cfg: crate::config::BenchConfig =
+        toml::from_str(crate::config::DEFAULT_BENCH_TOML).unwrap();
+    let plan = crate::profile::parse(PROFILE, std::path::Path::new("t.toml"), &cfg).unwrap();
+    TuiState::new(&plan, vec![54.8, 44.6])
+}
+
+fn entry(index: usize, mode: Mode, mean: f64, peak: f64) -> TuiMsg {
+    TuiMsg::RunFinished(Box::new(SummaryEntry {
+        index,
+        name: format!("run{index}"),
+        disturbance: "sine".into(),
+        amplitude_mm: Some(1.0),
+        frequency_hz: Some(0.5),
+        mode,
+        plant_overrides: Default::default(),
+        outcome: "completed".into(),
+        reason: None,
+        mean_abs_error_n: mean,
+        peak_abs_error_n: peak,
+        mean_enhancement_pct: None,
+        peak_enhancement_pct: None,
+        paper_mean_pct: None,
+        paper_peak_pct: None,
+        csv: String::new(),
+        loop_stats: LoopStats {
+            cycles: 0,
+            lateness_us: Default::default(),
+            compute_us: Default::default(),
+            overruns: 0,
+            missing_frames: Default::default(),
+            rejected_frames: Default::default(),
+            bus: Vec::new(),
+            cycles_detection_to_safe: None,
+        },
+    }))
+}
+
+fn screen(s: &TuiState, w: u16, h: u16) -> String {
+    let mut t = Terminal::new(TestBackend::new(w, h)).unwrap();
+    t.draw(|f| view::draw(f, s)).unwrap();
+    let buf = t.backend().buffer().clone();
+    (0..h)
+        .map(|y| {
+            (0..w)
+                .map(|x| buf[(x, y)].symbol().to_string())
+                .collect::<String>()
+                + "\n"
+        })
+        .collect()
+}
+
+fn sample(cycle: u64, err: f64) -> TuiMsg {
+    let rec = crate::record::CycleRecord {
+        cycle,
+        time_s: cycle as f64 * 1e-3,
+        phase: crate::record::Phase::Disturbance,
+        window: true,
+        force_ref_n: 0.0,
+        force_n: -err,
+        force_error_n: err,
+        x_d_ref_m: 1e-3,
+        x_d_m: 0.9e-3,
+        x_t_m: -0.9e-3,
+        p_a_t_pa: 5e6,
+        p_b_t_pa: 5e6,
+        p_a_d_pa: 5e6,
+        p_b_d_pa: 5e6,
+        p_s_pa: 1e7,
+        u_t_v: 0.01,
+        u_d_v: 0.02,
+        u_pid_v: 0.01,
+        u_cf1_v: 0.0,
+        u_cf2_v: 0.0,
+        u_ff_v: 0.0,
+        kp_gain: 0.25,
+        k_adapt_pa: 0.0,
+        lateness_us: 0.0,
+        limit_tripped: -1,
+        missing_frames: 0,
+    };
+    TuiMsg::Sample {
+        rec,
+        running: RunMetrics {
+            mean_abs_error_n: err,
+            peak_abs_error_n: err * 2.0,
+            samples: cycle,
+        },
+    }
+}
+
+#[test]
+fn the_ratio_table_fills_in_as_runs_complete() {
+    let mut s = state();
+    s.started = true;
+    let before = screen(&s, 100, 30);
+    assert!(before.contains("condition"), "{before}");
+    assert!(before.contains("sine-1mm-0.5hz"));
+    assert!(
+        before.contains("(74.4/78.3)"),
+        "paper values beside ours:\n{before}"
+    );
+    assert!(!before.contains("75.0/75.0"));
+    s.apply(TuiMsg::RunStarted {
+        index: 0,
+        expected_s: 5.0,
+    });
+    s.apply(entry(0, Mode::None, 100.0, 200.0));
+    s.apply(TuiMsg::RunStarted {
+        index: 1,
+        expected_s: 5.0,
+    });
+    s.apply(sample(500, 40.0));
+    let mid = screen(&s, 100, 30);
+    assert!(
+        mid.contains("running |e| mean 40.0 N peak 80.0 N  vs none 60.0 % / 60.0 %"),
+        "{mid}"
+    );
+    s.apply(entry(1, Mode::Gcf1, 40.0, 80.0));
+    s.apply(entry(2, Mode::Compound, 25.0, 50.0));
+    let after = screen(&s, 100, 30);
+    assert!(after.contains("60.0/60.0"), "{after}");
+    assert!(after.contains("75.0/75.0 (74.4/78.3)"), "{after}");
+}
+
+#[test]
+fn the_e_stop_banner_appears() {
+    let mut s = state();
+    s.started = true;
+    assert!(
+        !screen(&s, 80, 24)
+            .lines()
+            .nth(1)
+            .unwrap()
+            .contains("E-STOP")
+    );
+    assert_eq!(
+        super::on_key(&mut s, ratatui::crossterm::event::KeyCode::Char('e')),
+        super::KeyAction::None
+    );
+    // reset the global request so other tests are not affected
+    crate::run::ESTOP_REQUESTED.store(false, std::sync::atomic::Ordering::Relaxed);
+    let scr = screen(&s, 80, 24);
+    assert!(
+        scr.lines()
+            .nth(1)
+            .unwrap()
+            .contains("E-STOP: valves fail-safe"),
+        "{scr}"
+    );
+    s.apply(TuiMsg::CampaignDone {
+        completed: false,
+        reason: Some("run 1 (x): e-stop (estop, value 0, cycle 9)".into()),
+        out: "/tmp/o".into(),
+    });
+    assert!(
+        screen(&s, 80, 24)
+            .lines()
+            .nth(1)
+            .unwrap()
+            .contains("E-STOP")
+    );
+}
+
+#[test]
+fn a_small_terminal_still_shows_the_ratios_and_the_panels() {
+    let mut s = state();
+    s.started = true;
+    s.apply(entry(0, Mode::None, 100.0, 200.0));
+    s.apply(entry(2, Mode::Compound, 25.0, 50.0));
+    let scr = screen(&s, 80, 24);
+    assert!(scr.contains("compound"), "{scr}");
+    assert!(
+        scr.contains("75/75 (74/78)"),
+        "compact cells on 80 columns:\n{scr}"
+    );
+    for panel in [" loop ", " bus ", " devices ", " runs "] {
+        assert!(scr.contains(panel), "{panel} missing:\n{scr}");
+    }
+    assert!(
+        scr.lines().last().unwrap().contains("space"),
+        "the help line"
+    );
+}
+
+#[test]
+fn keys_hold_skip_and_confirm_quit_while_live() {
+    use ratatui::crossterm::event::KeyCode;
+    use std::sync::atomic::Ordering;
+    let mut s = state();
+    assert_eq!(
+        super::on_key(&mut s, KeyCode::Char(' ')),
+        super::KeyAction::Start
+    );
+    assert!(s.live());
+    assert_eq!(
+        super::on_key(&mut s, KeyCode::Char('q')),
+        super::KeyAction::None
+    );
+    assert!(s.confirm_quit);
+    assert!(screen(&s, 80, 24).contains("safe stop and quit? y / n"));
+    assert_eq!(
+        super::on_key(&mut s, KeyCode::Char('n')),
+        super::KeyAction::None,
+        "n cancels the quit"
+    );
+    assert!(!s.confirm_quit);
+    s.done = Some((true, None, "/tmp".into()));
+    assert_eq!(
+        super::on_key(&mut s, KeyCode::Char('q')),
+        super::KeyAction::Quit
+    );
+    assert!(!crate::run::SKIP_REQUESTED.load(Ordering::Relaxed));
+}

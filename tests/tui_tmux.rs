@@ -1,0 +1,120 @@
+//! The operator's screen end to end: the real binary in tmux on the in-process emulator.
+//! Start the campaign, see the ratio table gain its first row, press `e`, see the safe stop,
+//! find the manifest's reason `e-stop`. Needs tmux (`apt-get install tmux`).
+
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+fn tmux(args: &[&str]) -> String {
+    let o = Command::new("tmux")
+        .args(args)
+        .output()
+        .expect("tmux must be installed (apt-get install tmux)");
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn wait_for(session: &str, what: &str, pred: impl Fn(&str) -> bool, secs: u64) -> String {
+    let end = Instant::now() + Duration::from_secs(secs);
+    loop {
+        let screen = tmux(&["capture-pane", "-p", "-t", session]);
+        if pred(&screen) {
+            return screen;
+        }
+        if Instant::now() > end {
+            let _ = Command::new("tmux")
+                .args(["kill-session", "-t", session])
+                .status();
+            panic!("timed out waiting for {what}; the screen was:\n{screen}");
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// A table cell like `61.0/6.0`: a digit, a slash, a digit.
+fn has_ratio(line: &str) -> bool {
+    let c: Vec<char> = line.chars().collect();
+    c.windows(3)
+        .any(|w| w[0].is_ascii_digit() && w[1] == '/' && (w[2].is_ascii_digit() || w[2] == '-'))
+}
+
+#[test]
+fn operator_starts_sees_a_ratio_and_e_stops() {
+    let session = format!("hivc-tui-{}", std::process::id());
+    let out = std::env::temp_dir().join(format!("hivc-tui-out-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let cmd = format!(
+        "cd {} && {} tui bench-profiles/smoke.toml --out {}; sleep 30",
+        env!("CARGO_MANIFEST_DIR"),
+        env!("CARGO_BIN_EXE_hivc-bench"),
+        out.display()
+    );
+    let st = Command::new("tmux")
+        .args([
+            "new-session",
+            "-d",
+            "-s",
+            &session,
+            "-x",
+            "100",
+            "-y",
+            "30",
+            &cmd,
+        ])
+        .status()
+        .expect("tmux");
+    assert!(st.success(), "tmux new-session failed");
+    wait_for(
+        &session,
+        "the start prompt",
+        |s| s.contains("Press space to start"),
+        20,
+    );
+    tmux(&["send-keys", "-t", &session, "Space"]);
+    // the first ratio appears when the sine's compound run (run 2) has finished
+    let first = wait_for(
+        &session,
+        "the first ratio row",
+        |s| {
+            s.lines()
+                .any(|l| l.trim_start_matches('│').starts_with("sine-2mm-1hz ") && has_ratio(l))
+        },
+        60,
+    );
+    println!("{first}");
+    tmux(&["send-keys", "-t", &session, "e"]);
+    let stopped = wait_for(
+        &session,
+        "the e-stop banner and the end of the campaign",
+        |s| s.contains("E-STOP") && s.contains("valves fail-safe"),
+        30,
+    );
+    println!("{stopped}");
+    tmux(&["send-keys", "-t", &session, "q"]);
+    let manifest = out.join("manifest.json");
+    let end = Instant::now() + Duration::from_secs(20);
+    while !manifest.exists() && Instant::now() < end {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let _ = Command::new("tmux")
+        .args(["kill-session", "-t", &session])
+        .status();
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&manifest).expect("manifest written"))
+            .unwrap();
+    assert_eq!(m["outcome"], "aborted");
+    let reason = m["reason"].as_str().unwrap();
+    assert!(reason.contains("e-stop"), "{reason}");
+    let runs = m["runs"].as_array().unwrap();
+    assert!(runs.len() >= 3, "two runs finished before the e-stop");
+    assert_eq!(runs[0]["outcome"], "completed");
+    let last = runs.last().unwrap();
+    assert_eq!(last["trip"]["source"], "e-stop");
+    assert_eq!(last["trip"]["action"], "estop");
+    let csv: PathBuf = out.join(last["csv"].as_str().unwrap());
+    let text = std::fs::read_to_string(csv).unwrap();
+    assert!(
+        text.lines().last().unwrap().contains(",done,"),
+        "the log runs to the safe state"
+    );
+}
