@@ -190,7 +190,6 @@ pub const LIMIT_NAMES: &[&str] = &[
 ];
 
 /// The shipped `bench-profiles/bench.toml`.
-#[cfg(test)]
 pub const DEFAULT_BENCH_TOML: &str = include_str!("../bench-profiles/bench.toml");
 
 impl BenchConfig {

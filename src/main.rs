@@ -1,24 +1,7 @@
 //! hivc-bench: the HIL bench controller. `run` plays a profile, `check` validates one,
 //! `busload` prints the CAN map's bus load.
 
-mod campaign;
-mod config;
-mod control;
-mod loopbench;
-mod metrics;
-mod profile;
-mod record;
-mod reference;
-mod rt;
-mod run;
-mod safety;
-mod stats;
-mod table;
-mod telemetry;
-#[cfg(test)]
-mod test_alloc;
-mod transport;
-mod tui;
+use hivc_bench::*;
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};

@@ -156,9 +156,12 @@ fn two_process_bench_on_vcan_matches_in_process() {
     let rt_m = json(&results.join("realtime/manifest.json"));
     assert_eq!(rt_m["clock"], "realtime");
     for r in rt["runs"].as_array().unwrap() {
+        assert_eq!(r["outcome"], "completed", "{r}");
+        let cycles = r["loop"]["cycles"].as_u64().unwrap();
+        let samples = r["loop"]["lateness_us"]["samples"].as_u64().unwrap();
         assert!(
-            r["loop"]["lateness_us"]["samples"].as_u64().unwrap() > 1000,
-            "{r}"
+            cycles > 100 && samples == cycles,
+            "every cycle's lateness is measured: {r}"
         );
         println!(
             "real-time run {}: lateness {} compute {} overruns {}",

@@ -193,7 +193,10 @@ async fn main() -> ExitCode {
     let period = Duration::from_secs_f64(period_s);
     let mut tick = tokio::time::interval(period);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-    let start = Instant::now();
+    // Wall time that corresponds to bench time 0; re-anchored when a reset (the start of a
+    // run) power-cycles the bench, so the plant does not race to catch up.
+    let mut start = Instant::now();
+    let mut last_t = 0.0f64;
     let mut last_sync_wall: Option<Instant> = None;
     let mut syncs_seen = 0u64;
     let mut comm_lost = false;
@@ -220,10 +223,14 @@ async fn main() -> ExitCode {
             }
             _ = tick.tick() => {
                 if args.realtime {
+                    if emu.time_s() < last_t {
+                        start = Instant::now() - Duration::from_secs_f64(emu.time_s());
+                    }
                     let target = start.elapsed().as_secs_f64();
                     while emu.time_s() + period_s <= target + 1e-9 {
                         emu.advance(period_s);
                     }
+                    last_t = emu.time_s();
                 }
             }
             _ = term.recv() => break,

@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# A short fuzz smoke of both targets (CI). Longer runs: see the README.
+#   fuzz/smoke.sh [SECONDS_PER_TARGET]
+# cargo-fuzz drives libFuzzer; on stable Rust it needs RUSTC_BOOTSTRAP=1 for its -Z flags,
+# and runs without a sanitizer here (-s none): the targets check for panics, which Rust
+# reports without one.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+secs=${1:-20}
+command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked --quiet
+export RUSTC_BOOTSTRAP=1
+for t in frame_decode profile_parse; do
+    mkdir -p "fuzz/corpus/$t"
+    echo "--- fuzz $t for $secs s"
+    cargo fuzz run -s none --release "$t" "fuzz/corpus/$t" "fuzz/seeds/$t" -- -max_total_time="$secs" -print_final_stats=1 2>&1 |
+        grep -E "stat::number_of_executed_units|stat::new_units_added|SUMMARY|panicked|ERROR|Done" || true
+    [ "${PIPESTATUS[0]}" = 0 ] || { echo "fuzz $t failed"; exit 1; }
+done
