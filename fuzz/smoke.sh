@@ -12,7 +12,12 @@ export RUSTC_BOOTSTRAP=1
 for t in frame_decode profile_parse; do
     mkdir -p "fuzz/corpus/$t"
     echo "--- fuzz $t for $secs s"
-    cargo fuzz run -s none --release "$t" "fuzz/corpus/$t" "fuzz/seeds/$t" -- -max_total_time="$secs" -print_final_stats=1 2>&1 |
-        grep -E "stat::number_of_executed_units|stat::new_units_added|SUMMARY|panicked|ERROR|Done" || true
-    [ "${PIPESTATUS[0]}" = 0 ] || { echo "fuzz $t failed"; exit 1; }
+    log=$(mktemp)
+    if ! cargo fuzz run -s none --release "$t" "fuzz/corpus/$t" "fuzz/seeds/$t" -- -max_total_time="$secs" -print_final_stats=1 >"$log" 2>&1; then
+        tail -n 40 "$log"
+        echo "fuzz $t FAILED (crash input under fuzz/artifacts/$t)"
+        exit 1
+    fi
+    grep -E "stat::number_of_executed_units|stat::new_units_added|^Done" "$log" || true
+    rm -f "$log"
 done
