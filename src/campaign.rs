@@ -60,9 +60,11 @@ pub struct LoopStats {
     pub compute_us: crate::stats::TimingSummary,
     pub overruns: u64,
     pub missing_frames: std::collections::BTreeMap<&'static str, u64>,
+    pub late_frames: std::collections::BTreeMap<&'static str, u64>,
     pub rejected_frames: drivers::router::RejectCounters,
     pub bus: Vec<drivers::BusCounters>,
-    pub cycles_detection_to_safe: Option<u64>,
+    pub cycles_detection_to_safe_command: Option<u64>,
+    pub cycles_detection_to_nmt_stop: Option<u64>,
 }
 
 /// What the whole campaign produced.
@@ -156,6 +158,7 @@ pub fn run_campaign(
     let mut manifest_runs = Vec::new();
     let mut entries = Vec::new();
     let mut campaign_reason = None;
+    let mut warned: Vec<String> = Vec::new();
     for spec in &plan.runs {
         let seed = opts
             .seed
@@ -241,7 +244,11 @@ pub fn run_campaign(
         };
         run::SKIP_REQUESTED.store(false, std::sync::atomic::Ordering::Relaxed);
         for w in &setup.warnings {
-            eprintln!("warning: {w}");
+            // warn once per campaign, not once per run
+            if !warned.contains(w) {
+                eprintln!("warning: {w}");
+                warned.push(w.clone());
+            }
         }
         manifest_runs.push(serde_json::json!({
             "index": spec.index, "name": spec.name, "csv": csv_name, "mode": spec.mode, "seed": seed,
@@ -359,9 +366,15 @@ fn summarize(results: &[(RunSpec, RunResult, RunMetrics, String)]) -> Vec<Summar
                         .zip(res.missing_frames)
                         .map(|(d, n)| (d.name(), n))
                         .collect(),
+                    late_frames: names
+                        .iter()
+                        .zip(res.late_frames)
+                        .map(|(d, n)| (d.name(), n))
+                        .collect(),
                     rejected_frames: res.rejected,
                     bus: res.bus.clone(),
-                    cycles_detection_to_safe: res.cycles_detection_to_safe,
+                    cycles_detection_to_safe_command: res.cycles_detection_to_safe_command,
+                    cycles_detection_to_nmt_stop: res.cycles_detection_to_nmt_stop,
                 },
             }
         })
@@ -441,6 +454,13 @@ fn spawn_recorder(
             Ok(acc.finish())
         })
         .map_err(|e| format!("cannot start the recorder: {e}"))
+}
+
+/// Creates `--out` and proves it writable (1 MiB probe): read-only or full disks are found
+/// before anything moves.
+pub fn check_out_dir(dir: &Path) -> Result<(), String> {
+    fs::create_dir_all(dir).map_err(|e| format!("cannot create --out {}: {e}", dir.display()))?;
+    probe_writable(dir)
 }
 
 /// Fails early when `--out` cannot be written (read-only, full disk).

@@ -43,6 +43,10 @@ pub struct Timeouts {
     pub startup_timeout_s: f64,
     pub tpdo_stale_cycles: u32,
     pub overrun_burst: u32,
+    /// A sensor reading bit-identical this many cycles in a row is stuck.
+    pub stuck_cycles: u32,
+    /// A `hold` limit releases the profile this long after its value is back inside.
+    pub hold_release_s: f64,
 }
 
 /// Force PID on the voltage error.

@@ -19,3 +19,4 @@ pub mod telemetry;
 mod test_alloc;
 pub mod transport;
 pub mod tui;
+pub mod watch;

@@ -323,6 +323,10 @@ fn main() -> ExitCode {
                     None => {}
                 }
             };
+            if let Err(e) = campaign::check_out_dir(&opts.out) {
+                eprintln!("error: {e}");
+                return ExitCode::from(2);
+            }
             let result = campaign::run_campaign(&plan, &cfg, &opts, &mut progress);
             if let Some(b) = &bar {
                 b.finish_and_clear();

@@ -54,9 +54,14 @@ pub struct RunResult {
     pub compute: TimingSummary,
     pub overruns: u64,
     pub missing_frames: [u64; 6],
+    /// TPDOs that arrived for an earlier SYNC, per device.
+    pub late_frames: [u64; 6],
     pub rejected: RejectCounters,
     pub bus: Vec<drivers::BusCounters>,
-    pub cycles_detection_to_safe: Option<u64>,
+    /// Cycles from the detection of a fault to the first safe valve commands sent.
+    pub cycles_detection_to_safe_command: Option<u64>,
+    /// Cycles from the detection to NMT stop (the end of the run).
+    pub cycles_detection_to_nmt_stop: Option<u64>,
     /// The operator skipped this run (`n`): not a campaign abort.
     pub skipped: bool,
 }
@@ -129,9 +134,11 @@ pub fn run(
         compute: TimingSummary::default(),
         overruns: 0,
         missing_frames: [0; 6],
+        late_frames: [0; 6],
         rejected: RejectCounters::default(),
         bus: Vec::new(),
-        cycles_detection_to_safe: None,
+        cycles_detection_to_safe_command: None,
+        cycles_detection_to_nmt_stop: None,
         skipped: false,
     };
     let mut lat = Histogram::default();
@@ -150,11 +157,17 @@ pub fn run(
     let mut force_ref = 0.0;
     let mut ramp_from = 0.0;
     let mut dist_t = 0.0; // time into the disturbance (frozen while holding)
-    let mut limit_hold = false;
     let mut holding;
     let mut taper_from = 1.0;
     let mut prev_force = 0.0;
-    let mut overrun_window = [0u64; 2];
+    let mut overruns = crate::watch::OverrunWatch::new(cfg.timeouts.overrun_burst, 1000);
+    let overrun_watch_on = cfg.timeouts.overrun_burst > 0;
+    let mut overrun_burst = false;
+    let mut stuck_force = crate::watch::StuckWatch::new(cfg.timeouts.stuck_cycles);
+    let mut stuck_pos_d = crate::watch::StuckWatch::new(cfg.timeouts.stuck_cycles);
+    let mut hold_until: Option<u64> = None;
+    let hold_release_cycles = (cfg.timeouts.hold_release_s / ts).ceil() as u64;
+    let mut moving = false;
     let mut detection_cycle: Option<u64> = None;
     let mut indicated = [false; 8];
     let hb_every = (cfg.timeouts.heartbeat_period_s / ts).round().max(1.0) as u64;
@@ -223,7 +236,15 @@ pub fn run(
                             &mut res,
                             &mut detection_cycle,
                         ),
-                        Err(r) => res.rejected.count(r),
+                        Err(r) => {
+                            res.rejected.count(r);
+                            if r == drivers::router::RejectReason::StaleSync
+                                && let Some(i) =
+                                    DEVS.iter().position(|&d| nodes.tpdo(d) == rx.frame.id)
+                            {
+                                res.late_frames[i] += 1;
+                            }
+                        }
                     }
                 }
                 Ok(None) => break,
@@ -309,15 +330,34 @@ pub fn run(
                 && let Some(c) = detection_cycle
                 && c == cycle
             {
-                trip = mk("emcy received", Action::Estop, 0.0);
+                let what = res.reason.clone().unwrap_or_else(|| "EMCY".into());
+                trip = mk(&what, Action::Estop, 0.0);
             }
             for b in 0..buses {
                 if trip.is_none() && tr.state(b) == drivers::BusState::BusOff {
                     trip = mk("bus-off", Action::Estop, b as f64);
                 }
             }
-            if trip.is_none() && overrun_window[1] >= cfg.timeouts.overrun_burst as u64 {
-                trip = mk("overrun burst", Action::Stop, overrun_window[1] as f64);
+            if trip.is_none() && overrun_burst {
+                trip = mk(
+                    "overrun burst",
+                    Action::Stop,
+                    cfg.timeouts.overrun_burst as f64,
+                );
+            }
+            let closed_phase = matches!(
+                phase,
+                Phase::Ramp | Phase::Settle | Phase::Disturbance | Phase::Taper
+            );
+            if stuck_force.sample(s.force_n, closed_phase && got[2]) && trip.is_none() {
+                trip = mk("watchdog: force sensor stuck", Action::Estop, s.force_n);
+            }
+            if stuck_pos_d.sample(s.x_d_m, moving && got[4]) && trip.is_none() {
+                trip = mk(
+                    "watchdog: position_d sensor stuck while moving",
+                    Action::Estop,
+                    s.x_d_m,
+                );
             }
             if trip.is_none() && STOP_REQUESTED.load(Ordering::Relaxed) {
                 trip = mk(
@@ -371,7 +411,7 @@ pub fn run(
                             });
                         }
                         if l.action == Action::Hold {
-                            limit_hold = true;
+                            hold_until = Some(cycle + hold_release_cycles);
                         }
                     } else if trip.is_none() && res.trip.is_none() {
                         trip = mk(LIMIT_NAMES[i], l.action, vals[i]);
@@ -479,7 +519,7 @@ pub fn run(
                     res.completed = true;
                 }
                 if let Some(d) = detection_cycle {
-                    res.cycles_detection_to_safe.get_or_insert(cycle - d);
+                    res.cycles_detection_to_nmt_stop.get_or_insert(cycle - d);
                 }
                 next(Phase::Done, &mut phase_start)
             }
@@ -487,6 +527,7 @@ pub fn run(
         };
         let since = cycle - phase_start;
 
+        let limit_hold = hold_until.is_some_and(|c| cycle < c);
         holding = limit_hold || HOLD_REQUESTED.load(Ordering::Relaxed);
         // ---- references ----
         let target = ctx.spec.force_setpoint.initial();
@@ -526,6 +567,7 @@ pub fn run(
         } else {
             0.0
         };
+        moving = v_ref.abs() > 1e-3;
         let inp = ControlInputs {
             force_ref_n: force_ref,
             force_n: s.force_n,
@@ -555,6 +597,14 @@ pub fn run(
                 {
                     let _ = tr.send(map.of(d), &f);
                 }
+            }
+            // The first cycle after a detection whose commands are safe: valves disabled, or
+            // both commands tapered to 0 V.
+            if let Some(d) = detection_cycle
+                && res.cycles_detection_to_safe_command.is_none()
+                && (control == 0 || (out.u_t_v == 0.0 && out.u_d_v == 0.0))
+            {
+                res.cycles_detection_to_safe_command = Some(cycle - d);
             }
             if cycle.is_multiple_of(hb_every) {
                 for b in 0..buses {
@@ -613,11 +663,9 @@ pub fn run(
         comp.add(spent);
         if !ctx.lockstep && crate::rt::now_ns() > t0 + (cycle + 1) * period_ns {
             res.overruns += 1;
-            overrun_window[1] += 1;
+            overrun_burst |= overrun_watch_on && overruns.overrun(cycle);
         }
-        if cycle.is_multiple_of(1000) {
-            overrun_window = [overrun_window[1], 0];
-        }
+
         if let Some(st) = status.as_deref_mut()
             && (cycle.is_multiple_of(STATUS_EVERY) || phase == Phase::Done)
         {

@@ -92,8 +92,12 @@ impl Transport for SimTransport {
         self.buses[bus].counters(CONTROLLER)
     }
 
-    fn state(&self, _bus: usize) -> BusState {
-        BusState::ErrorActive
+    fn state(&self, bus: usize) -> BusState {
+        if self.emu.bus_off(bus) {
+            BusState::BusOff
+        } else {
+            BusState::ErrorActive
+        }
     }
 
     fn describe(&self) -> String {

@@ -58,9 +58,11 @@ fn entry(index: usize, mode: Mode, mean: f64, peak: f64) -> TuiMsg {
             compute_us: Default::default(),
             overruns: 0,
             missing_frames: Default::default(),
+            late_frames: Default::default(),
             rejected_frames: Default::default(),
             bus: Vec::new(),
-            cycles_detection_to_safe: None,
+            cycles_detection_to_safe_command: None,
+            cycles_detection_to_nmt_stop: None,
         },
     }))
 }

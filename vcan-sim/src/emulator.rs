@@ -136,7 +136,7 @@ pub struct Emulator {
     events: Vec<Event>,
     faults: FaultSchedule,
     fault_started: Vec<bool>,
-    stuck: [Option<Frame>; 6],
+    stuck: [Option<Readings>; 6],
     late: [[Option<Frame>; LATE_RING]; 6],
     /// Frames the devices received that were not for them or were malformed.
     pub rejects: RejectCounters,
@@ -376,7 +376,11 @@ impl Emulator {
         self.send_tpdos(bus, counter);
         if self.heartbeat_due {
             for d in Device::ALL {
-                if self.on_bus(d, bus) && !self.silent(d) {
+                let hb_lost = self
+                    .faults
+                    .active(FaultKind::HeartbeatLoss, Some(d), self.t_s)
+                    .is_some();
+                if self.on_bus(d, bus) && !self.silent(d) && !hb_lost {
                     let hb = canopen::heartbeat_frame(self.cfg.nodes.of(d), self.nmt[dev_index(d)]);
                     self.push(bus, hb);
                 }
@@ -502,13 +506,26 @@ impl Emulator {
     /// every 10th SYNC counter (1, 11, 21, ...), so a lost SYNC does not shift its cycle.
     fn send_tpdos(&mut self, bus: usize, sync: u8) {
         let p = self.params;
-        let r = self.readings;
+        // A stuck sensor keeps answering every SYNC, with the value it had when it stuck.
+        let mut rs = [self.readings; 6];
+        for (i, d) in Device::ALL.into_iter().enumerate() {
+            if self
+                .faults
+                .active(FaultKind::Stuck, Some(d), self.t_s)
+                .is_some()
+            {
+                rs[i] = *self.stuck[i].get_or_insert(self.readings);
+            } else {
+                self.stuck[i] = None;
+            }
+        }
         let nodes = self.cfg.nodes;
         let u_sat = p.valve.u_sat_v;
         for (i, d) in [Device::ValveT, Device::ValveD].into_iter().enumerate() {
             if !self.on_bus(d, bus) {
                 continue;
             }
+            let r = rs[dev_index(d)];
             let (spool, pa, pb) = if i == 0 {
                 (r.spool_t_v, r.p_a_t_pa, r.p_b_t_pa)
             } else {
@@ -532,7 +549,7 @@ impl Emulator {
             self.emit(
                 Device::Force,
                 ForceSample {
-                    force_n: r.force_n,
+                    force_n: rs[dev_index(Device::Force)].force_n,
                     status: 0,
                     sync,
                 }
@@ -541,8 +558,8 @@ impl Emulator {
         }
         if self.on_bus(Device::PositionT, bus) {
             let pos_t = PositionSample {
-                pos_m: r.pos_t_m,
-                speed_m_s: r.speed_t_m_s,
+                pos_m: rs[dev_index(Device::PositionT)].pos_t_m,
+                speed_m_s: rs[dev_index(Device::PositionT)].speed_t_m_s,
                 status: 0,
                 sync,
             };
@@ -553,8 +570,8 @@ impl Emulator {
         }
         if self.on_bus(Device::PositionD, bus) {
             let pos_d = PositionSample {
-                pos_m: r.pos_d_m,
-                speed_m_s: r.speed_d_m_s,
+                pos_m: rs[dev_index(Device::PositionD)].pos_d_m,
+                speed_m_s: rs[dev_index(Device::PositionD)].speed_d_m_s,
                 status: 0,
                 sync,
             };
@@ -567,7 +584,7 @@ impl Emulator {
             && u64::from(sync - 1).is_multiple_of(SUPPLY_SYNC_DIVIDER)
         {
             let s = SupplySample {
-                p_supply_pa: r.p_supply_pa,
+                p_supply_pa: rs[dev_index(Device::Supply)].p_supply_pa,
                 p_return_pa: p.fluid.p_0_pa,
                 oil_temp_c: p.fluid.oil_temp_c,
                 status: 0,
@@ -585,11 +602,6 @@ impl Emulator {
         }
         let Ok(mut f) = frame else { return };
         let t = self.t_s;
-        if self.faults.active(FaultKind::Stuck, Some(d), t).is_some() {
-            f = *self.stuck[i].get_or_insert(f);
-        } else {
-            self.stuck[i] = None;
-        }
         let slot = (self.syncs % LATE_RING as u64) as usize;
         self.late[i][slot] = Some(f);
         if let Some(late) = self.faults.active(FaultKind::LateTpdo, Some(d), t) {
@@ -653,6 +665,13 @@ impl Emulator {
         self.t_s += dt_s;
     }
 
+    /// Whether a bus-off fault holds bus `bus` now.
+    pub fn bus_off(&self, bus: usize) -> bool {
+        self.faults
+            .active(FaultKind::BusOff, None, self.t_s)
+            .is_some_and(|f| f.value.unwrap_or(0.0) as usize == bus)
+    }
+
     /// Seconds of bench time since the last SYNC was acted on.
     pub fn since_sync_s(&self) -> f64 {
         self.t_s - self.last_sync_s
@@ -669,5 +688,288 @@ fn valve_index(d: Device) -> Option<usize> {
         Device::ValveT => Some(0),
         Device::ValveD => Some(1),
         _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::faults::Fault;
+    use drivers::canopen::{heartbeat_frame, nmt_frame, sync_frame};
+    use drivers::router::{ControllerRouter, ToController};
+
+    fn emu(faults: Vec<Fault>) -> Emulator {
+        Emulator::new(
+            PlantParams::default(),
+            EmulatorConfig::default(),
+            3,
+            FaultSchedule { faults },
+        )
+    }
+
+    fn both(e: &mut Emulator, f: &Frame) {
+        e.on_frame(0, f);
+        e.on_frame(1, f);
+    }
+
+    /// Starts every node and returns the frames of the first SYNC.
+    fn started(e: &mut Emulator) -> Vec<(usize, Frame)> {
+        both(e, &nmt_frame(NmtCommand::Start, 0));
+        both(e, &sync_frame(1));
+        e.drain_outbox().collect()
+    }
+
+    fn decoded(frames: &[(usize, Frame)], sync: u8) -> Vec<ToController> {
+        let r = ControllerRouter {
+            nodes: NodeIds::default(),
+        };
+        frames
+            .iter()
+            .filter_map(|(_, f)| r.decode(f, sync).ok())
+            .collect()
+    }
+
+    fn command(e: &mut Emulator, control: u16, v: f64) {
+        let n = NodeIds::default();
+        e.on_frame(
+            0,
+            &ValveCommand {
+                control,
+                spool_cmd_v: v,
+            }
+            .encode(n.rpdo(Device::ValveT))
+            .unwrap(),
+        );
+        e.on_frame(
+            1,
+            &ValveCommand {
+                control,
+                spool_cmd_v: 0.0,
+            }
+            .encode(n.rpdo(Device::ValveD))
+            .unwrap(),
+        );
+        both(e, &heartbeat_frame(n.controller, NmtState::Operational));
+    }
+
+    #[test]
+    fn devices_boot_then_answer_sync_with_one_tpdo_each_on_their_bus() {
+        let mut e = emu(vec![]);
+        let boot: Vec<_> = e.drain_outbox().collect();
+        assert!(
+            boot.iter()
+                .filter(|(_, f)| f.id == 0x710 && f.data() == [0])
+                .count()
+                == 1,
+            "boot-up heartbeat"
+        );
+        let frames = started(&mut e);
+        let msgs = decoded(&frames, 1);
+        let tpdos = |kind: fn(&ToController) -> bool| msgs.iter().filter(|m| kind(m)).count();
+        assert_eq!(tpdos(|m| matches!(m, ToController::Valve(..))), 2);
+        assert_eq!(tpdos(|m| matches!(m, ToController::Force(_))), 1);
+        assert_eq!(tpdos(|m| matches!(m, ToController::Position(..))), 2);
+        assert_eq!(
+            tpdos(|m| matches!(m, ToController::Supply(_))),
+            1,
+            "SYNC counter 1 carries the supply TPDO"
+        );
+        // each on its own bus: the tested side on 0, the disturbance side and supply on 1
+        for (bus, f) in &frames {
+            match f.id {
+                0x190 | 0x1A0 | 0x1B0 => assert_eq!(*bus, 0),
+                0x191 | 0x1B1 | 0x1C0 => assert_eq!(*bus, 1),
+                _ => {}
+            }
+        }
+        both(&mut e, &sync_frame(2));
+        let f2: Vec<_> = e.drain_outbox().collect();
+        assert!(
+            !decoded(&f2, 2)
+                .iter()
+                .any(|m| matches!(m, ToController::Supply(_))),
+            "no supply TPDO on counter 2"
+        );
+    }
+
+    #[test]
+    fn the_plant_waits_for_sync_on_every_bus() {
+        let mut e = emu(vec![]);
+        started(&mut e);
+        let t = e.time_s();
+        e.on_frame(0, &sync_frame(2));
+        assert_eq!(e.time_s(), t, "only bus 0 has seen SYNC 2");
+        e.on_frame(1, &sync_frame(2));
+        assert!((e.time_s() - t - 1e-3).abs() < 1e-12);
+        e.on_frame(1, &sync_frame(2));
+        assert!(
+            (e.time_s() - t - 1e-3).abs() < 1e-12,
+            "a repeated SYNC does nothing"
+        );
+    }
+
+    #[test]
+    fn the_valve_needs_an_enable_and_applies_rpdos_at_the_next_sync() {
+        let mut e = emu(vec![]);
+        started(&mut e);
+        assert_eq!(e.valve_states(), [ValveState::Disabled; 2]);
+        command(&mut e, control_word::ENABLE, 0.2);
+        assert_eq!(
+            e.valve_states()[0],
+            ValveState::Disabled,
+            "not before the SYNC"
+        );
+        let spool_before = e.state()[plant::T + plant::XV];
+        both(&mut e, &sync_frame(2));
+        assert_eq!(e.valve_states()[0], ValveState::Active);
+        assert!(
+            e.state()[plant::T + plant::XV] > spool_before + 1e-6,
+            "the spool moves once the command is in force"
+        );
+        // without the enable bit the amplifier disables and the spool returns
+        command(&mut e, 0, 0.2);
+        both(&mut e, &sync_frame(3));
+        assert_eq!(e.valve_states()[0], ValveState::Disabled);
+    }
+
+    #[test]
+    fn without_the_controller_heartbeat_the_valves_hold_and_send_emcy() {
+        let mut e = emu(vec![]);
+        started(&mut e);
+        command(&mut e, control_word::ENABLE, 0.0);
+        both(&mut e, &sync_frame(2));
+        assert_eq!(e.valve_states(), [ValveState::Active; 2]);
+        e.drain_outbox().for_each(drop);
+        let mut emcy = Vec::new();
+        for k in 0..400u64 {
+            // the controller keeps sending RPDOs and SYNC but no heartbeat
+            let n = NodeIds::default();
+            e.on_frame(
+                0,
+                &ValveCommand {
+                    control: control_word::ENABLE,
+                    spool_cmd_v: 0.0,
+                }
+                .encode(n.rpdo(Device::ValveT))
+                .unwrap(),
+            );
+            both(&mut e, &sync_frame(canopen::sync_counter(k + 2)));
+            emcy.extend(
+                e.drain_outbox()
+                    .filter(|(_, f)| f.id == 0x090)
+                    .map(|(_, f)| f),
+            );
+        }
+        assert_eq!(
+            e.valve_states(),
+            [ValveState::Hold; 2],
+            "held by the amplifiers' own watchdog"
+        );
+        let first = Emcy::parse(emcy.first().expect("EMCY sent").data()).unwrap();
+        assert_eq!(first.error_code, emcy_code::COMMUNICATION);
+        // the hold is latched: enabling again does not release it without a disable first
+        command(&mut e, control_word::ENABLE, 0.0);
+        both(&mut e, &sync_frame(200));
+        assert_eq!(e.valve_states()[0], ValveState::Hold);
+        command(&mut e, 0, 0.0);
+        both(&mut e, &sync_frame(201));
+        command(&mut e, control_word::ENABLE, 0.0);
+        both(&mut e, &sync_frame(202));
+        assert_eq!(e.valve_states()[0], ValveState::Active);
+    }
+
+    #[test]
+    fn a_valve_fault_needs_a_fault_reset_edge() {
+        let mut e = emu(vec![Fault {
+            kind: FaultKind::ValveFault,
+            device: Some(Device::ValveT),
+            at_s: 0.0,
+            duration_s: None,
+            value: None,
+        }]);
+        let frames = started(&mut e);
+        assert!(frames.iter().any(|(_, f)| f.id == 0x090
+            && Emcy::parse(f.data()).unwrap().error_code == emcy_code::HARDWARE));
+        assert_eq!(e.valve_states()[0], ValveState::Fault);
+        command(&mut e, control_word::ENABLE, 0.1);
+        both(&mut e, &sync_frame(2));
+        assert_eq!(
+            e.valve_states()[0],
+            ValveState::Fault,
+            "enable alone does not clear a fault"
+        );
+        command(&mut e, control_word::FAULT_RESET, 0.0);
+        both(&mut e, &sync_frame(3));
+        assert_eq!(e.valve_states()[0], ValveState::Disabled);
+    }
+
+    #[test]
+    fn same_seed_same_frames_bit_for_bit() {
+        let run = || {
+            let mut e = emu(vec![]);
+            let mut out = Vec::new();
+            started(&mut e);
+            for k in 0..300u64 {
+                command(
+                    &mut e,
+                    control_word::ENABLE,
+                    0.05 * ((k as f64) * 0.05).sin(),
+                );
+                both(&mut e, &sync_frame(canopen::sync_counter(k + 1)));
+                out.extend(e.drain_outbox().map(|(b, f)| (b, f.id, f.data().to_vec())));
+            }
+            out
+        };
+        assert_eq!(run(), run());
+    }
+
+    #[test]
+    fn a_reset_to_all_nodes_power_cycles_the_bench() {
+        let mut e = emu(vec![]);
+        started(&mut e);
+        command(&mut e, control_word::ENABLE, 0.2);
+        for k in 2..50 {
+            both(&mut e, &sync_frame(k));
+        }
+        assert!(e.state()[plant::T + plant::X].abs() > 1e-6 && e.time_s() > 0.04);
+        both(&mut e, &nmt_frame(NmtCommand::ResetNode, 0));
+        assert_eq!(e.time_s(), 0.0);
+        assert_eq!(*e.state(), plant::initial_state(e.params()));
+        assert_eq!(e.valve_states(), [ValveState::Disabled; 2]);
+    }
+
+    #[test]
+    fn dropout_silences_a_device_and_late_tpdos_carry_an_old_sync() {
+        let late = Fault {
+            kind: FaultKind::LateTpdo,
+            device: Some(Device::Force),
+            at_s: 0.0,
+            duration_s: None,
+            value: Some(2.0),
+        };
+        let drop = Fault {
+            kind: FaultKind::Dropout,
+            device: Some(Device::PositionD),
+            at_s: 0.0,
+            duration_s: None,
+            value: None,
+        };
+        let mut e = emu(vec![late, drop]);
+        started(&mut e);
+        for k in 2..=5u8 {
+            both(&mut e, &sync_frame(k));
+            let frames: Vec<_> = e.drain_outbox().collect();
+            assert!(
+                !frames.iter().any(|(_, f)| f.id == 0x1B1 || f.id == 0x731),
+                "position_d is silent"
+            );
+            let force = frames
+                .iter()
+                .find(|(_, f)| f.id == 0x1A0)
+                .map(|(_, f)| ForceSample::decode(f).unwrap());
+            if k >= 3 {
+                assert_eq!(force.expect("a force TPDO").sync, k - 2, "two cycles late");
+            }
+        }
     }
 }

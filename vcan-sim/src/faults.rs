@@ -25,6 +25,10 @@ pub enum FaultKind {
     ValveFault,
     /// The supply pressure falls to `value` Pa (default 2 MPa) over 50 ms.
     SupplyLoss,
+    /// The device stops its heartbeat but keeps sending TPDOs.
+    HeartbeatLoss,
+    /// Bus `value` (default 0) goes bus-off (in-process: the transport reports it).
+    BusOff,
 }
 
 /// One scheduled fault.
