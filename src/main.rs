@@ -343,6 +343,7 @@ fn main() -> ExitCode {
                         );
                     } else {
                         print!("{}", table::results_table(&o.entries));
+                        print!("{}", table::variation_table(&o.entries));
                         println!("outputs: {}", out_dir.display());
                     }
                     if o.completed {

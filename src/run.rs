@@ -804,11 +804,14 @@ fn plausibility(s: &Sample, cfg: &BenchConfig) -> Result<(), String> {
             ));
         }
     }
-    if s.p_s < 0.8 * cfg.plant_constants.p_s_pa {
-        return Err(format!(
-            "supply pressure {} Pa below 80 % of {} Pa",
-            s.p_s, cfg.plant_constants.p_s_pa
-        ));
+    // the supply must be above its limit detector's minimum (70 % of nominal without one)
+    let min = cfg
+        .limits
+        .get("supply_pressure_min_pa")
+        .and_then(|l| l.min)
+        .unwrap_or(0.7 * cfg.plant_constants.p_s_pa);
+    if s.p_s < min {
+        return Err(format!("supply pressure {} Pa below {min} Pa", s.p_s));
     }
     Ok(())
 }

@@ -96,3 +96,79 @@ pub fn busload_report(cfg: &BenchConfig) -> String {
     );
     s
 }
+
+/// Robustness summary: per plant variation and mode, the range of mean enhancement over the
+/// sine cells and of peak enhancement over the step cells, and whether all are positive.
+pub fn variation_table(entries: &[SummaryEntry]) -> String {
+    let mut s = String::new();
+    let mut variations: Vec<String> = Vec::new();
+    for e in entries {
+        let v = variation_name(e);
+        if !variations.contains(&v) {
+            variations.push(v);
+        }
+    }
+    if variations.len() < 2 {
+        return s;
+    }
+    let _ = writeln!(
+        s,
+        "{:<22} {:<10} {:>17} {:>17} {:>9}",
+        "plant", "mode", "sine mean% min..max", "step peak% min..max", "all > 0"
+    );
+    for v in &variations {
+        for mode in Mode::ALL.iter().filter(|m| **m != Mode::None) {
+            let of = |kind: &str, peak: bool| -> Vec<f64> {
+                entries
+                    .iter()
+                    .filter(|e| variation_name(e) == *v && e.mode == *mode && e.disturbance == kind)
+                    .filter_map(|e| {
+                        if peak {
+                            e.peak_enhancement_pct
+                        } else {
+                            e.mean_enhancement_pct
+                        }
+                    })
+                    .collect()
+            };
+            let (sines, steps) = (of("sine", false), of("step", true));
+            if sines.is_empty() && steps.is_empty() {
+                continue;
+            }
+            let range = |x: &[f64]| {
+                if x.is_empty() {
+                    "-".to_string()
+                } else {
+                    format!(
+                        "{:.1}..{:.1}",
+                        x.iter().cloned().fold(f64::INFINITY, f64::min),
+                        x.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+                    )
+                }
+            };
+            let all = sines.iter().chain(&steps).all(|&x| x > 0.0);
+            let _ = writeln!(
+                s,
+                "{:<22} {:<10} {:>17} {:>17} {:>9}",
+                v,
+                mode.name(),
+                range(&sines),
+                range(&steps),
+                if all { "yes" } else { "NO" }
+            );
+        }
+    }
+    s
+}
+
+fn variation_name(e: &SummaryEntry) -> String {
+    if e.plant_overrides.is_empty() {
+        "nominal".into()
+    } else {
+        e.plant_overrides
+            .iter()
+            .map(|(k, v)| format!("{} x{v}", k.rsplit('.').next().unwrap_or(k)))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}

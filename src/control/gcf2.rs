@@ -115,3 +115,46 @@ mod tests {
         assert!((loaded / free - 9.5 / 5.5).abs() < 1e-9);
     }
 }
+
+#[cfg(test)]
+mod frequency_response {
+    use super::*;
+
+    /// Eq. 14 with K_ad held is a pure gain on U_PID: K_ad / (2(p_s − p_0 − σ₂·p̂_L)), the same
+    /// magnitude and zero phase at every frequency.
+    #[test]
+    fn with_the_coefficient_held_it_is_the_static_gain_of_eq_14() {
+        let c = Gcf2Config {
+            gamma: 0.0,
+            leakage_per_s: 0.0,
+            k_adapt_initial_pa: 4e5,
+            k_adapt_max_pa: 1e6,
+        };
+        let k = PlantConstants {
+            a_p_m2: 3.368e-4,
+            k_sv_m_per_v: 4.5e-4,
+            k_d: 1.248e-4,
+            p_s_pa: 1e7,
+            p_0_pa: 5e5,
+            omega_rad_s: 628.0,
+            zeta: 0.77,
+        };
+        let ts = 1e-3;
+        for f in [0.5, 5.0, 50.0] {
+            let mut g = Gcf2::new(&c, &k);
+            let (mut num_c, mut num_s, mut n) = (0.0, 0.0, 0.0);
+            for i in 0..((10.0 / f / ts) as usize) {
+                let ph = std::f64::consts::TAU * f * i as f64 * ts;
+                let y = g.step(0.01 * ph.sin(), 0.0, 0.0, 1e7, ts, false);
+                num_s += y * ph.sin();
+                num_c += y * ph.cos();
+                n += 1.0;
+            }
+            let (a, b) = (2.0 * num_s / n, 2.0 * num_c / n);
+            let mag = (a * a + b * b).sqrt() / 0.01;
+            let want = 4e5 / (2.0 * 9.5e6);
+            assert!((mag / want - 1.0).abs() < 0.01, "{f} Hz: {mag} vs {want}");
+            assert!(b.atan2(a).abs() < 0.01, "{f} Hz: phase {}", b.atan2(a));
+        }
+    }
+}

@@ -234,3 +234,39 @@ mod tests {
         assert!((flow_gain(&k, 1e7, 0.0, 1.0, 2.0) * 2f64.sqrt() - g0).abs() < 1e-15);
     }
 }
+
+#[cfg(test)]
+mod bumpless {
+    use super::*;
+
+    /// Every mode starts from rest: closing the loop at rest does not kick the valves, so
+    /// switching modes between runs is bumpless.
+    #[test]
+    fn closing_the_loop_at_rest_does_not_kick_in_any_mode() {
+        let cfg: BenchConfig = toml::from_str(crate::config::DEFAULT_BENCH_TOML).unwrap();
+        for mode in Mode::ALL {
+            let mut c = Controller::new(&cfg, mode).unwrap();
+            let mut i = ControlInputs {
+                p_s_pa: 1e7,
+                output_scale: 0.0,
+                closed: false,
+                ..Default::default()
+            };
+            for _ in 0..100 {
+                assert_eq!(c.step(&i).u_t_v, 0.0);
+            }
+            i.closed = true;
+            i.output_scale = 1.0;
+            let mut prev = 0.0;
+            for k in 0..100 {
+                let u = c.step(&i).u_t_v;
+                assert!(
+                    (u - prev).abs() < 1e-9,
+                    "{}: step {k} jumps {prev} -> {u}",
+                    mode.name()
+                );
+                prev = u;
+            }
+        }
+    }
+}

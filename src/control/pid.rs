@@ -137,3 +137,44 @@ mod tests {
         assert_eq!(l.step(1e-3, 0.0, 0.0, 1e-3, false), 0.0);
     }
 }
+
+#[cfg(test)]
+mod frequency_response {
+    use super::*;
+
+    /// The force PID's derivative path against its transfer function −k_d·jω/(1 + jωT_f)
+    /// (Gcf3 only rescales k_p, k_i, k_d within their bounds): magnitude within 3 % and phase
+    /// within 0.06 rad up to 20 Hz at 1 kHz.
+    #[test]
+    fn the_filtered_derivative_matches_its_transfer_function() {
+        use std::f64::consts::TAU;
+        let (kd, tf, ts) = (3e-4, 2e-3, 1e-3);
+        for f in [1.0, 5.0, 20.0] {
+            let mut pid = ForcePid::new(kd, tf, ts);
+            let n = (20.0 / f / ts) as usize;
+            let (mut c, mut s, mut m) = (0.0, 0.0, 0.0);
+            for i in 0..n {
+                let ph = TAU * f * i as f64 * ts;
+                let u = pid.step(0.0, 0.01 * ph.sin(), [0.0, 0.0, kd], true, 10.0);
+                if i > n / 2 {
+                    s += u * ph.sin();
+                    c += u * ph.cos();
+                    m += 1.0;
+                }
+            }
+            let (a, b) = (2.0 * s / m, 2.0 * c / m);
+            let w = TAU * f;
+            // -kd jw / (1 + jw tf), plus the half-sample delay of the backward difference
+            let want_mag = kd * w / (1.0 + (w * tf).powi(2)).sqrt();
+            let want_ph = -std::f64::consts::FRAC_PI_2 - (w * tf).atan() - w * ts / 2.0;
+            let mag = (a * a + b * b).sqrt() / 0.01;
+            let ph = b.atan2(a);
+            let dph = (ph - want_ph + std::f64::consts::PI).rem_euclid(TAU) - std::f64::consts::PI;
+            assert!(
+                (mag / want_mag - 1.0).abs() < 0.03,
+                "{f} Hz: |G| {mag} vs {want_mag}"
+            );
+            assert!(dph.abs() < 0.06, "{f} Hz: phase {ph} vs {want_ph}");
+        }
+    }
+}
