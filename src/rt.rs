@@ -12,6 +12,8 @@ pub struct RtSetup {
     pub sched_fifo: bool,
     pub mlocked: bool,
     pub pinned_cpu: Option<i32>,
+    /// /dev/cpu_dma_latency held at 0 µs (no deep C-states), as cyclictest does.
+    pub cpu_dma_latency_0: bool,
     pub warnings: Vec<String>,
 }
 
@@ -43,6 +45,7 @@ pub fn setup(priority: u8, cpu: i32, mlock: bool) -> RtSetup {
             ));
         }
     }
+    r.cpu_dma_latency_0 = hold_cpu_dma_latency_zero();
     if cpu >= 0 {
         // SAFETY: a zeroed cpu_set_t is valid; CPU_SET writes inside it.
         unsafe {
@@ -59,6 +62,20 @@ pub fn setup(priority: u8, cpu: i32, mlock: bool) -> RtSetup {
         }
     }
     r
+}
+
+/// Writes 0 to /dev/cpu_dma_latency and keeps it open for the life of the process: the
+/// kernel's PM QoS then keeps the CPUs out of deep idle states whose exit latency would show
+/// up as wake-up lateness.
+fn hold_cpu_dma_latency_zero() -> bool {
+    use std::io::Write;
+    static HELD: std::sync::OnceLock<Option<std::fs::File>> = std::sync::OnceLock::new();
+    HELD.get_or_init(|| {
+        let mut f = std::fs::OpenOptions::new().write(true).open("/dev/cpu_dma_latency").ok()?;
+        f.write_all(&0i32.to_ne_bytes()).ok()?;
+        Some(f)
+    })
+    .is_some()
 }
 
 /// CLOCK_MONOTONIC now, in nanoseconds.

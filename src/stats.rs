@@ -3,10 +3,11 @@
 
 use serde::Serialize;
 
-/// Log-spaced histogram of durations in nanoseconds (buckets of 2^(1/4) from 100 ns).
+/// Log-spaced histogram of durations in nanoseconds (buckets of 2^(1/16), about 4.4 %, from
+/// 100 ns to beyond 100 ms).
 #[derive(Debug, Clone, Copy)]
 pub struct Histogram {
-    buckets: [u64; 96],
+    buckets: [u64; BUCKETS],
     count: u64,
     max_ns: u64,
 }
@@ -14,25 +15,28 @@ pub struct Histogram {
 impl Default for Histogram {
     fn default() -> Self {
         Self {
-            buckets: [0; 96],
+            buckets: [0; BUCKETS],
             count: 0,
             max_ns: 0,
         }
     }
 }
 
+const BUCKETS: usize = 336;
+const PER_OCTAVE: f64 = 16.0;
+
 fn bucket(ns: u64) -> usize {
     if ns <= 100 {
         return 0;
     }
-    ((((ns as f64) / 100.0).log2() * 4.0).floor() as usize + 1).min(95)
+    ((((ns as f64) / 100.0).log2() * PER_OCTAVE).floor() as usize + 1).min(BUCKETS - 1)
 }
 
 fn bucket_upper_ns(i: usize) -> u64 {
     if i == 0 {
         100
     } else {
-        (100.0 * 2f64.powf(i as f64 / 4.0)) as u64
+        (100.0 * 2f64.powf(i as f64 / PER_OCTAVE)) as u64
     }
 }
 
@@ -92,7 +96,7 @@ mod tests {
         }
         let p50 = h.quantile_ns(0.5) as f64;
         assert!(
-            p50 >= 500_000.0 && p50 <= 500_000.0 * 2f64.powf(0.25) * 1.01,
+            p50 >= 500_000.0 && p50 <= 500_000.0 * 2f64.powf(1.0 / 16.0) * 1.01,
             "{p50}"
         );
         assert_eq!(h.summary().max_us, 1000.0);
