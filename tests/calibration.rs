@@ -1,8 +1,8 @@
 //! Calibration of the emulated bench against the paper (Section 2.2.2): the uncompensated
 //! force loop (bench.toml's default PD) under 1 mm and 3 mm disturbance steps, closed
 //! in-process in lock-step. Targets: 1 mm → ≈700 N, back in the 5 % band in ≈50 ms; 3 mm →
-//! ≈1200 N, ≈80 ms. The 1 mm settling time misses the 15 % tolerance (64 ms measured); that is
-//! reported in the README and asserted at what it is, 30 %, rather than tuned away.
+//! ≈1200 N, ≈80 ms, each within 15 %. Tuned to get there, and only these (not in the paper):
+//! the coupling stiffness K (plant.toml) and the disturbance axis gain (bench.toml).
 
 use std::process::Command;
 
@@ -61,7 +61,7 @@ fn step_impacts_look_like_the_papers_bench() {
     assert!(within(p1, 700.0, 0.15), "1 mm peak {p1}");
     assert!(within(p3, 1200.0, 0.15), "3 mm peak {p3}");
     assert!(within(s3, 80.0, 0.15), "3 mm settling {s3} ms");
-    assert!(within(s1, 50.0, 0.30), "1 mm settling {s1} ms");
+    assert!(within(s1, 50.0, 0.15), "1 mm settling {s1} ms");
     assert!(
         p3 > 1.4 * p1,
         "the impact grows less than linearly with the step"

@@ -46,7 +46,7 @@ pub fn draw(f: &mut Frame, s: &TuiState) {
     if area.width >= 120 {
         let cols = Layout::default()
             .direction(Direction::Horizontal)
-            .constraints([Constraint::Percentage(55), Constraint::Percentage(45)])
+            .constraints([Constraint::Percentage(50), Constraint::Percentage(50)])
             .split(body);
         charts(f, s, cols[0]);
         ratios(f, s, cols[1]);
@@ -195,6 +195,14 @@ fn ratios(f: &mut Frame, s: &TuiState, area: Rect) {
         .copied()
         .filter(|m| *m != Mode::None)
         .collect();
+    let cond_w0 = s
+        .conditions
+        .iter()
+        .map(|c| c.1.len())
+        .max()
+        .unwrap_or(9)
+        .clamp(9, 20);
+    let tight = (area.width as usize).saturating_sub(cond_w0 + 3) / modes.len().max(1) < 14;
     let mut header = vec!["condition".to_string()];
     header.extend(modes.iter().map(|m| m.name().to_string()));
     let rows: Vec<Row> = s
@@ -208,7 +216,12 @@ fn ratios(f: &mut Frame, s: &TuiState, area: Rect) {
                     .map(|(a, b)| format!("{}/{}", pct(a, wide), pct(b, wide)));
                 let paper = s.paper(cond, m).map(|p| {
                     let show = |v: Option<f64>| v.map_or("-".into(), |v| pct(v, wide));
-                    format!(" ({}/{})", show(p.mean_pct), show(p.peak_pct))
+                    // narrow columns: `ours|paper`; otherwise `ours (paper)`
+                    if tight {
+                        format!("|{}/{}", show(p.mean_pct), show(p.peak_pct))
+                    } else {
+                        format!(" ({}/{})", show(p.mean_pct), show(p.peak_pct))
+                    }
                 });
                 cells.push(format!(
                     "{}{}",
