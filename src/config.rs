@@ -196,6 +196,12 @@ pub const LIMIT_NAMES: &[&str] = &[
 /// The shipped `bench-profiles/bench.toml`.
 pub const DEFAULT_BENCH_TOML: &str = include_str!("../bench-profiles/bench.toml");
 
+/// The shipped bench configuration, for tests.
+#[cfg(test)]
+pub fn test_bench() -> BenchConfig {
+    toml::from_str(DEFAULT_BENCH_TOML).expect("bench.toml")
+}
+
 impl BenchConfig {
     /// The loop period.
     pub fn period_s(&self) -> f64 {

@@ -183,6 +183,13 @@ pub fn run(
     } else {
         Duration::from_secs_f64(ts * cfg.loop_.rx_deadline_fraction)
     };
+    // Fault injection on the controller itself: a panic at a given bench time.
+    let panic_at = ctx
+        .spec
+        .faults
+        .iter()
+        .find(|f| f.kind == vcan_sim::faults::FaultKind::ControllerPanic)
+        .map(|f| (f.at_s / ts).round() as u64);
     let t0 = crate::rt::now_ns();
 
     // Reset every node (the emulator power-cycles the bench on it), then start them all,
@@ -194,6 +201,9 @@ pub fn run(
 
     let mut cycle = 0u64;
     loop {
+        if panic_at == Some(cycle) {
+            panic!("injected controller panic at cycle {cycle} (fault injection)");
+        }
         // ---- timing ----
         let mut lateness_us = 0.0;
         if !ctx.lockstep {

@@ -1,7 +1,10 @@
 //! End to end, in-process, lock-step: `smoke.toml` twice gives bit-identical CSV logs, and
 //! every output file has the content it should.
 
-use std::path::{Path, PathBuf};
+mod common;
+use common::{csvs, tmp};
+
+use std::path::Path;
 use std::process::Command;
 
 fn bin() -> &'static str {
@@ -17,20 +20,6 @@ fn run(profile: &str, out: &Path, extra: &[&str]) -> std::process::Output {
         .args(extra)
         .output()
         .expect("run hivc-bench")
-}
-
-fn tmp(name: &str) -> PathBuf {
-    std::env::temp_dir().join(format!("hivc-e2e-{}-{name}", std::process::id()))
-}
-
-fn csvs(dir: &Path) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "csv"))
-        .collect();
-    v.sort();
-    v
 }
 
 #[test]

@@ -313,3 +313,59 @@ fn an_unwritable_out_is_refused_before_anything_moves() {
         "{err}"
     );
 }
+
+#[test]
+fn a_panic_in_the_loop_thread_commands_safe_and_keeps_the_log() {
+    let (o, out) = run_profile(
+        "panic",
+        &fault_profile(r#"{ kind = "controller_panic", at_s = 1.5 }"#),
+        &[],
+    );
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("injected controller panic at cycle 1500"),
+        "{err}"
+    );
+    assert!(
+        err.contains("panic: in-process emulator; its valves hold fail-safe by themselves"),
+        "the hook ran: {err}"
+    );
+    let m = json(&out.join("manifest.json"));
+    assert_eq!(m["outcome"], "aborted");
+    assert!(
+        m["reason"]
+            .as_str()
+            .unwrap()
+            .contains("the loop thread panicked"),
+        "{}",
+        m["reason"]
+    );
+    let rows = rows(&csvs(&out)[0]);
+    assert_eq!(
+        rows.last().unwrap()[COL_CYCLE],
+        "1499",
+        "the log is complete up to the panic"
+    );
+}
+
+#[test]
+fn an_indicate_limit_is_logged_and_the_run_completes() {
+    let p = format!(
+        "name = \"ind\"\n[limits]\nchamber_pressure_max_pa = {{ max = 5.4e6, action = \"indicate\" }}\n[[runs]]\n{SINE}\n"
+    );
+    let (o, out) = run_profile("indicate", &p, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m = json(&out.join("manifest.json"));
+    let ind = &m["runs"][0]["indications"][0];
+    assert_eq!(ind["source"], "chamber_pressure_max_pa");
+    assert_eq!(ind["action"], "indicate");
+    assert!(ind["value"].as_f64().unwrap() > 5.4e6);
+    let c = ind["cycle"].as_u64().unwrap();
+    let rows = rows(&csvs(&out)[0]);
+    assert_eq!(
+        rows[c as usize][COL_LIMIT], "4",
+        "detector 4 marked in the CSV at its cycle"
+    );
+    assert_eq!(m["runs"][0]["outcome"], "completed");
+}

@@ -4,26 +4,15 @@
 //! Run: `cargo test --release --features vm-tests --test vcan_vm -- --nocapture`
 //! (`.ci/run` does, after the unit tests). A VM that cannot boot fails the test.
 
+mod common;
+use common::{csvs, json};
+
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
-}
-
-fn json(p: &Path) -> serde_json::Value {
-    serde_json::from_str(&read(p)).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
-}
-
-fn csvs(dir: &Path) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "csv"))
-        .collect();
-    v.sort();
-    v
 }
 
 /// Frames per (CAN ID) in a `candump -L` log.

@@ -39,15 +39,7 @@ mod tests {
 
     #[test]
     fn mirrors_the_command_and_corrects_for_unequal_loads() {
-        let k = PlantConstants {
-            a_p_m2: 3.368e-4,
-            k_sv_m_per_v: 4.5e-4,
-            k_d: 1.248e-4,
-            p_s_pa: 1e7,
-            p_0_pa: 5e5,
-            omega_rad_s: 628.0,
-            zeta: 0.77,
-        };
+        let k = crate::config::test_bench().plant_constants;
         let c = CrossFf::new(&CrossFfConfig { gain: 1.0 }, &k);
         assert!((c.step(0.1, 0.0, 0.0, 1e7) + 0.1).abs() < 1e-15);
         // the sensor compressed: both chambers 1 loaded; the disturbance rod extends against

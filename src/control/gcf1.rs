@@ -83,15 +83,7 @@ mod tests {
     use super::*;
 
     fn consts() -> PlantConstants {
-        PlantConstants {
-            a_p_m2: 3.368e-4,
-            k_sv_m_per_v: 4.5e-4,
-            k_d: 1.248e-4,
-            p_s_pa: 1e7,
-            p_0_pa: 5e5,
-            omega_rad_s: 628.0,
-            zeta: 0.77,
-        }
+        crate::config::test_bench().plant_constants
     }
 
     fn cfg(second_order: bool) -> Gcf1Config {

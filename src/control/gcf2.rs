@@ -64,15 +64,7 @@ mod tests {
             k_adapt_initial_pa: 0.0,
             k_adapt_max_pa: 1e6,
         };
-        let k = PlantConstants {
-            a_p_m2: 3.368e-4,
-            k_sv_m_per_v: 4.5e-4,
-            k_d: 1.248e-4,
-            p_s_pa: 1e7,
-            p_0_pa: 5e5,
-            omega_rad_s: 628.0,
-            zeta: 0.77,
-        };
+        let k = crate::config::test_bench().plant_constants;
         Gcf2::new(&c, &k)
     }
 
@@ -130,15 +122,7 @@ mod frequency_response {
             k_adapt_initial_pa: 4e5,
             k_adapt_max_pa: 1e6,
         };
-        let k = PlantConstants {
-            a_p_m2: 3.368e-4,
-            k_sv_m_per_v: 4.5e-4,
-            k_d: 1.248e-4,
-            p_s_pa: 1e7,
-            p_0_pa: 5e5,
-            omega_rad_s: 628.0,
-            zeta: 0.77,
-        };
+        let k = crate::config::test_bench().plant_constants;
         let ts = 1e-3;
         for f in [0.5, 5.0, 50.0] {
             let mut g = Gcf2::new(&c, &k);

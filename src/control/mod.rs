@@ -213,15 +213,7 @@ mod tests {
 
     #[test]
     fn flow_gain_falls_with_load_pressure_in_the_flow_direction() {
-        let k = crate::config::PlantConstants {
-            a_p_m2: 3.368e-4,
-            k_sv_m_per_v: 4.5e-4,
-            k_d: 1.248e-4,
-            p_s_pa: 1e7,
-            p_0_pa: 5e5,
-            omega_rad_s: 628.0,
-            zeta: 0.77,
-        };
+        let k = crate::config::test_bench().plant_constants;
         let g0 = flow_gain(&k, 1e7, 0.0, 1.0, 1.0);
         assert!((g0 - 4.5e-4 * 1.248e-4 * 9.5e6f64.sqrt()).abs() < 1e-12);
         assert!(flow_gain(&k, 1e7, 3e6, 1.0, 1.0) < g0);

@@ -120,15 +120,7 @@ mod tests {
             velocity_ff: 1.0,
             output_limit_v: 10.0,
         };
-        let k = PlantConstants {
-            a_p_m2: 3.368e-4,
-            k_sv_m_per_v: 4.5e-4,
-            k_d: 1.248e-4,
-            p_s_pa: 1e7,
-            p_0_pa: 5e5,
-            omega_rad_s: 628.0,
-            zeta: 0.77,
-        };
+        let k = crate::config::test_bench().plant_constants;
         let mut l = PositionLoop::new(&c, &k);
         let kv = 4.5e-4 * 1.248e-4 * (4.75e6f64).sqrt() / 3.368e-4;
         let u = l.step(0.0, 0.01, 0.0, 1e-3, true);

@@ -29,6 +29,8 @@ pub enum FaultKind {
     HeartbeatLoss,
     /// Bus `value` (default 0) goes bus-off (in-process: the transport reports it).
     BusOff,
+    /// Not the bench: the controller's loop thread panics (tests the panic hook).
+    ControllerPanic,
 }
 
 /// One scheduled fault.
