@@ -154,6 +154,10 @@ pub fn run_campaign(
         .map_err(|e| format!("cannot create --out {}: {e}", opts.out.display()))?;
     probe_writable(&opts.out)?;
     let started = utc_now();
+    // Space for the manifest is taken before the first run, so that a disk that fills up
+    // during the campaign still gets the manifest with the reason.
+    let manifest_path = opts.out.join("manifest.json");
+    reserve(&manifest_path, MANIFEST_RESERVE)?;
     let mut results: Vec<(RunSpec, RunResult, RunMetrics, String)> = Vec::new();
     let mut manifest_runs = Vec::new();
     let mut entries = Vec::new();
@@ -215,22 +219,16 @@ pub fn run_campaign(
             })
             .map_err(|e| format!("cannot start the loop thread: {e}"))?;
         let joined = handle.join();
-        let metrics = match writer.join() {
-            Ok(Ok(m)) => m,
-            Ok(Err(e)) => {
-                campaign_reason = Some(format!(
-                    "run {} ({}): the log writer failed: {e}",
-                    spec.index, spec.name
-                ));
-                break;
-            }
-            Err(_) => {
-                campaign_reason = Some(format!(
-                    "run {} ({}): the log writer panicked",
-                    spec.index, spec.name
-                ));
-                break;
-            }
+        let (metrics, writer_error) = match writer.join() {
+            Ok(Ok(m)) => (m, None),
+            Ok(Err(e)) => (
+                RunMetrics::default(),
+                Some(format!("the log writer failed: {e}")),
+            ),
+            Err(_) => (
+                RunMetrics::default(),
+                Some("the log writer panicked".to_string()),
+            ),
         };
         let (res, setup, bus_desc) = match joined {
             Ok(x) => x,
@@ -243,6 +241,12 @@ pub fn run_campaign(
             }
         };
         run::SKIP_REQUESTED.store(false, std::sync::atomic::Ordering::Relaxed);
+        let mut res = res;
+        if let Some(e) = &writer_error {
+            res.completed = false;
+            res.skipped = false;
+            res.reason = Some(e.clone());
+        }
         for w in &setup.warnings {
             // warn once per campaign, not once per run
             if !warned.contains(w) {
@@ -265,10 +269,10 @@ pub fn run_campaign(
             &opts.tui,
             TuiMsg::RunFinished(Box::new(entries.last().expect("entry").clone())),
         );
-        write_json(
+        let summary = write_json(
             &opts.out.join("summary.json"),
             &serde_json::json!({ "profile": plan.name, "runs": entries }),
-        )?;
+        );
         if !completed {
             campaign_reason = Some(format!(
                 "run {} ({}): {}",
@@ -276,6 +280,15 @@ pub fn run_campaign(
                 spec.name,
                 reason.unwrap_or_default()
             ));
+        }
+        if let Err(e) = summary {
+            let first = campaign_reason
+                .take()
+                .map(|r| format!("{r}; "))
+                .unwrap_or_default();
+            campaign_reason = Some(format!("{first}cannot write the summary: {e}"));
+        }
+        if campaign_reason.is_some() {
             break;
         }
     }
@@ -289,7 +302,7 @@ pub fn run_campaign(
         "outcome": if completed { "completed" } else { "aborted" }, "reason": campaign_reason,
         "limits": plan.limits, "plant": opts.plant, "runs": manifest_runs,
     });
-    write_json(&opts.out.join("manifest.json"), &manifest)?;
+    write_reserved(&manifest_path, &manifest)?;
     telemetry::send(
         &opts.tui,
         TuiMsg::CampaignDone {
@@ -475,6 +488,39 @@ fn probe_writable(dir: &Path) -> Result<(), String> {
             dir.display()
         )
     })
+}
+
+/// Bytes set aside for `manifest.json`.
+const MANIFEST_RESERVE: usize = 1 << 20;
+
+/// Fills `path` with `bytes` of JSON whitespace after a placeholder object.
+fn reserve(path: &Path, bytes: usize) -> Result<(), String> {
+    let mut text = b"{\"outcome\": \"running\"}\n".to_vec();
+    text.resize(bytes, b' ');
+    fs::write(path, &text)
+        .and_then(|_| fs::File::open(path)?.sync_all())
+        .map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Writes `v` over the reserved file in place (no new space needed), padding the rest with
+/// whitespace; JSON readers ignore trailing whitespace.
+fn write_reserved(path: &Path, v: &serde_json::Value) -> Result<(), String> {
+    use std::io::{Seek, SeekFrom};
+    let text = serde_json::to_string_pretty(v).map_err(|e| e.to_string())? + "\n";
+    let len = fs::metadata(path).map(|m| m.len() as usize).unwrap_or(0);
+    if text.len() > len {
+        return write_json(path, v);
+    }
+    let mut f = fs::OpenOptions::new()
+        .write(true)
+        .open(path)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut buf = text.into_bytes();
+    buf.resize(len, b' ');
+    f.seek(SeekFrom::Start(0))
+        .and_then(|_| f.write_all(&buf))
+        .and_then(|_| f.sync_all())
+        .map_err(|e| format!("{}: {e}", path.display()))
 }
 
 fn write_json(path: &Path, v: &serde_json::Value) -> Result<(), String> {

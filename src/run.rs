@@ -190,6 +190,12 @@ pub fn run(
         .iter()
         .find(|f| f.kind == vcan_sim::faults::FaultKind::ControllerPanic)
         .map(|f| (f.at_s / ts).round() as u64);
+    let stall = ctx
+        .spec
+        .faults
+        .iter()
+        .find(|f| f.kind == vcan_sim::faults::FaultKind::ControllerStall)
+        .copied();
     let t0 = crate::rt::now_ns();
 
     // Reset every node (the emulator power-cycles the bench on it), then start them all,
@@ -668,6 +674,14 @@ pub fn run(
             ));
             phase = Phase::Taper;
             phase_start = cycle;
+        }
+        if let Some(f) = stall
+            && f.active(cycle as f64 * ts)
+        {
+            let until = crate::rt::now_ns() + (f.value.unwrap_or(2000.0) * 1e3) as u64;
+            while crate::rt::now_ns() < until {
+                std::hint::spin_loop();
+            }
         }
         let spent = crate::rt::now_ns() - c_start;
         comp.add(spent);

@@ -48,7 +48,7 @@ fn every_profile_error_has_its_exact_message() {
         ("plant-range", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nplant = {{ \"fluid.beta_e_pa\" = 3.0 }}\n"), "5:31: plant factor fluid.beta_e_pa = 3 is outside 0.5..1.5"),
         ("matrix-freq", "name = \"x\"\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [1.0]\nmode = [\"none\"]\n".into(), "3:15: a sine matrix needs frequency_hz"),
         ("matrix-kind", "name = \"x\"\n[[matrix]]\ndisturbance = \"ramp\"\namplitude_mm = [1.0]\nmode = [\"none\"]\n".into(), "3:15: matrix disturbance `ramp`: only sine and step matrices exist; use [[runs]] for ramp, chirp and csv"),
-        ("fault", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"melt\", at_s = 1.0 }}]\n"), "5:20: unknown variant `melt`, expected one of `dropout`, `stuck`, `noise_burst`, `late_tpdo`, `wrong_dlc`, `unknown_flood`, `valve_fault`, `supply_loss`, `heartbeat_loss`, `bus_off`, `controller_panic`"),
+        ("fault", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"melt\", at_s = 1.0 }}]\n"), "5:20: unknown variant `melt`, expected one of `dropout`, `stuck`, `noise_burst`, `late_tpdo`, `wrong_dlc`, `unknown_flood`, `valve_fault`, `supply_loss`, `heartbeat_loss`, `bus_off`, `controller_panic`, `controller_stall`"),
     ];
     let mut failed = Vec::new();
     for (name, text, want) in &cases {

@@ -369,3 +369,76 @@ fn an_indicate_limit_is_logged_and_the_run_completes() {
     );
     assert_eq!(m["runs"][0]["outcome"], "completed");
 }
+
+#[test]
+fn a_burst_of_overruns_stops_the_run() {
+    // real time, each cycle stalled 1.5 ms from 0.5 s on: 20 overruns within 1000 cycles
+    let p = fault_profile(r#"{ kind = "controller_stall", at_s = 0.5, value = 1500 }"#);
+    let (o, out) = run_profile("overrun", &p, &["--realtime"]);
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let m = json(&out.join("manifest.json"));
+    let trip = &m["runs"][0]["trip"];
+    assert_eq!(trip["source"], "overrun burst");
+    assert_eq!(trip["action"], "stop");
+    let s = json(&out.join("summary.json"));
+    assert!(s["runs"][0]["loop"]["overruns"].as_u64().unwrap() >= 20);
+}
+
+/// A log writer that fails mid-run stops the run with that reason; a disk too small for the
+/// 1 MiB probe is refused before the start. Needs root for a small tmpfs (CI has it); without
+/// it the test says so.
+#[test]
+fn a_full_disk_is_found_before_the_start_or_stops_the_run() {
+    let mnt = tmp("tmpfs");
+    std::fs::create_dir_all(&mnt).unwrap();
+    let mount = |size: &str| {
+        std::process::Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(&mnt)
+            .status()
+    };
+    if !mount("512k").is_ok_and(|s| s.success()) {
+        println!("NOT RUN: cannot mount a tmpfs here (needs root)");
+        return;
+    }
+    let o = hivc(&[
+        "run",
+        "bench-profiles/smoke.toml",
+        "--out",
+        mnt.join("out").to_str().unwrap(),
+    ]);
+    let _ = std::process::Command::new("umount").arg(&mnt).status();
+    assert_eq!(o.status.code(), Some(2), "a 512 KiB disk fails the probe");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("is not writable (or the disk is full)"));
+    assert!(mount("2400k").is_ok_and(|s| s.success()));
+    let out = mnt.join("out");
+    let o = hivc(&[
+        "run",
+        "bench-profiles/paper-table3.toml",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let m = std::fs::read_to_string(out.join("manifest.json"));
+    let _ = std::process::Command::new("umount").arg(&mnt).status();
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    // the manifest had its space reserved before the first run: it is there, with the reason
+    let m: serde_json::Value =
+        serde_json::from_str(&m.expect("manifest written on a full disk")).unwrap();
+    assert_eq!(m["outcome"], "aborted");
+    let reason = m["reason"].as_str().unwrap();
+    assert!(
+        reason.contains("the log writer failed") || reason.contains("cannot write the summary"),
+        "{reason}"
+    );
+    assert!(reason.contains("No space left on device"), "{reason}");
+}

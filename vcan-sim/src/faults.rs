@@ -31,6 +31,8 @@ pub enum FaultKind {
     BusOff,
     /// Not the bench: the controller's loop thread panics (tests the panic hook).
     ControllerPanic,
+    /// Not the bench: every controller cycle takes `value` µs longer (tests the overrun watchdog).
+    ControllerStall,
 }
 
 /// One scheduled fault.
