@@ -68,6 +68,8 @@ pub fn run(
 ) -> Result<String, String> {
     let mut cfg = cfg.clone();
     cfg.bus.interfaces = vec!["sim".into()];
+    // a benchmark measures the whole duration: overruns are counted, not tripped on
+    cfg.timeouts.overrun_burst = 0;
     let cycles = (seconds / cfg.period_s()).round() as u64;
     let mut report = String::new();
     let reference = if cyclictest {
