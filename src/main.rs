@@ -23,20 +23,30 @@ struct Cli {
     cmd: Cmd,
 }
 
+/// What `run` and `tui` share.
+#[derive(clap::Args)]
+struct RunArgs {
+    profile: PathBuf,
+    #[arg(long, default_value = "bench-profiles/bench.toml")]
+    bench: PathBuf,
+    /// `sim`, or SocketCAN interfaces `IFACE[,IFACE2]`.
+    #[arg(long)]
+    bus: Option<String>,
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Plant parameters of the in-process emulator.
+    #[arg(long, default_value = "bench-profiles/plant.toml")]
+    plant: PathBuf,
+}
+
 #[derive(Subcommand)]
 enum Cmd {
     /// Play a profile on the bench (or the in-process emulator).
     Run {
-        profile: PathBuf,
-        #[arg(long, default_value = "bench-profiles/bench.toml")]
-        bench: PathBuf,
-        /// `sim`, or SocketCAN interfaces `IFACE[,IFACE2]`.
-        #[arg(long)]
-        bus: Option<String>,
-        #[arg(long)]
-        out: Option<PathBuf>,
-        #[arg(long)]
-        seed: Option<u64>,
+        #[command(flatten)]
+        common: RunArgs,
         #[arg(long, conflicts_with = "realtime")]
         lockstep: bool,
         #[arg(long)]
@@ -44,26 +54,14 @@ enum Cmd {
         /// Print summary.json on stdout.
         #[arg(long)]
         json: bool,
-        /// Plant parameters of the in-process emulator.
-        #[arg(long, default_value = "bench-profiles/plant.toml")]
-        plant: PathBuf,
     },
     /// Play a profile with the operator's screen (same loop, logs and outputs as `run`).
     Tui {
-        profile: PathBuf,
-        #[arg(long, default_value = "bench-profiles/bench.toml")]
-        bench: PathBuf,
-        #[arg(long)]
-        bus: Option<String>,
-        #[arg(long)]
-        out: Option<PathBuf>,
-        #[arg(long)]
-        seed: Option<u64>,
+        #[command(flatten)]
+        common: RunArgs,
         /// Lock-step instead of wall-clock pacing (the screen then shows a fast replay).
         #[arg(long)]
         lockstep: bool,
-        #[arg(long, default_value = "bench-profiles/plant.toml")]
-        plant: PathBuf,
     },
     /// Validate a profile and the bench configuration without moving anything.
     Check {
@@ -162,13 +160,16 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.cmd {
         Cmd::Tui {
-            profile,
-            bench,
-            bus,
-            out,
-            seed,
+            common:
+                RunArgs {
+                    profile,
+                    bench,
+                    bus,
+                    out,
+                    seed,
+                    plant,
+                },
             lockstep,
-            plant,
         } => {
             let (cfg, plan, plant_params, hash) = match prepare(&profile, &bench, bus, &plant) {
                 Ok(x) => x,
@@ -256,15 +257,18 @@ fn main() -> ExitCode {
             }
         },
         Cmd::Run {
-            profile,
-            bench,
-            bus,
-            out,
-            seed,
+            common:
+                RunArgs {
+                    profile,
+                    bench,
+                    bus,
+                    out,
+                    seed,
+                    plant,
+                },
             lockstep,
             realtime,
             json,
-            plant,
         } => {
             let prepared = prepare(&profile, &bench, bus, &plant);
             let (cfg, plan, plant_params, hash) = match prepared {

@@ -98,21 +98,7 @@ mod tests {
 
     /// Steady-state sine response: amplitude and phase of the output relative to the input.
     fn response(g: &mut Gcf1, f_hz: f64, ts: f64) -> (f64, f64) {
-        use std::f64::consts::TAU;
-        let n = (20.0 / f_hz / ts) as usize;
-        let (mut c, mut s) = (0.0, 0.0);
-        let start = n / 2;
-        for k in 0..n {
-            let t = k as f64 * ts;
-            let y = g.step(1e-3 * (TAU * f_hz * t).sin(), 0.0, 1e7);
-            if k >= start {
-                c += y * (TAU * f_hz * t).cos();
-                s += y * (TAU * f_hz * t).sin();
-            }
-        }
-        let m = (n - start) as f64;
-        let (a, b) = (2.0 * s / m, 2.0 * c / m);
-        ((a * a + b * b).sqrt() / 1e-3, b.atan2(a))
+        crate::control::sine_response(f_hz, ts, 1e-3, |x| g.step(x, 0.0, 1e7))
     }
 
     /// The practical form against its transfer function: G(s) = A_p·s/(K_sv·K_d·√(p_s − p_0))

@@ -126,19 +126,11 @@ mod frequency_response {
         let ts = 1e-3;
         for f in [0.5, 5.0, 50.0] {
             let mut g = Gcf2::new(&c, &k);
-            let (mut num_c, mut num_s, mut n) = (0.0, 0.0, 0.0);
-            for i in 0..((10.0 / f / ts) as usize) {
-                let ph = std::f64::consts::TAU * f * i as f64 * ts;
-                let y = g.step(0.01 * ph.sin(), 0.0, 0.0, 1e7, ts, false);
-                num_s += y * ph.sin();
-                num_c += y * ph.cos();
-                n += 1.0;
-            }
-            let (a, b) = (2.0 * num_s / n, 2.0 * num_c / n);
-            let mag = (a * a + b * b).sqrt() / 0.01;
+            let (mag, ph) =
+                crate::control::sine_response(f, ts, 0.01, |x| g.step(x, 0.0, 0.0, 1e7, ts, false));
             let want = 4e5 / (2.0 * 9.5e6);
             assert!((mag / want - 1.0).abs() < 0.01, "{f} Hz: {mag} vs {want}");
-            assert!(b.atan2(a).abs() < 0.01, "{f} Hz: phase {}", b.atan2(a));
+            assert!(ph.abs() < 0.01, "{f} Hz: phase {ph}");
         }
     }
 }

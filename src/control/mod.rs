@@ -227,6 +227,31 @@ mod tests {
     }
 }
 
+/// Steady-state response of a step function to a sine input of `f_hz`: (gain, phase in rad),
+/// by correlation over the second half of 20 periods (the first half lets it settle).
+#[cfg(test)]
+pub(crate) fn sine_response(
+    f_hz: f64,
+    ts: f64,
+    amp: f64,
+    mut step: impl FnMut(f64) -> f64,
+) -> (f64, f64) {
+    use std::f64::consts::TAU;
+    let n = (20.0 / f_hz / ts) as usize;
+    let (mut c, mut s, mut m) = (0.0, 0.0, 0.0);
+    for k in 0..n {
+        let ph = TAU * f_hz * k as f64 * ts;
+        let y = step(amp * ph.sin());
+        if k >= n / 2 {
+            s += y * ph.sin();
+            c += y * ph.cos();
+            m += 1.0;
+        }
+    }
+    let (a, b) = (2.0 * s / m, 2.0 * c / m);
+    ((a * a + b * b).sqrt() / amp, b.atan2(a))
+}
+
 #[cfg(test)]
 mod bumpless {
     use super::*;

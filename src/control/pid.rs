@@ -143,24 +143,13 @@ mod frequency_response {
         let (kd, tf, ts) = (3e-4, 2e-3, 1e-3);
         for f in [1.0, 5.0, 20.0] {
             let mut pid = ForcePid::new(kd, tf, ts);
-            let n = (20.0 / f / ts) as usize;
-            let (mut c, mut s, mut m) = (0.0, 0.0, 0.0);
-            for i in 0..n {
-                let ph = TAU * f * i as f64 * ts;
-                let u = pid.step(0.0, 0.01 * ph.sin(), [0.0, 0.0, kd], true, 10.0);
-                if i > n / 2 {
-                    s += u * ph.sin();
-                    c += u * ph.cos();
-                    m += 1.0;
-                }
-            }
-            let (a, b) = (2.0 * s / m, 2.0 * c / m);
+            let (mag, ph) = crate::control::sine_response(f, ts, 0.01, |y| {
+                pid.step(0.0, y, [0.0, 0.0, kd], true, 10.0)
+            });
             let w = TAU * f;
             // -kd jw / (1 + jw tf), plus the half-sample delay of the backward difference
             let want_mag = kd * w / (1.0 + (w * tf).powi(2)).sqrt();
             let want_ph = -std::f64::consts::FRAC_PI_2 - (w * tf).atan() - w * ts / 2.0;
-            let mag = (a * a + b * b).sqrt() / 0.01;
-            let ph = b.atan2(a);
             let dph = (ph - want_ph + std::f64::consts::PI).rem_euclid(TAU) - std::f64::consts::PI;
             assert!(
                 (mag / want_mag - 1.0).abs() < 0.03,
