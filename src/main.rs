@@ -299,16 +299,17 @@ fn main() -> ExitCode {
             };
             let total = plan.runs.len();
             // A progress bar on a terminal, one line per run otherwise (CI logs).
-            let bar = (!json && std::io::stderr().is_terminal()).then(|| {
-                let b = indicatif::ProgressBar::new(total as u64);
-                b.set_style(
-                    indicatif::ProgressStyle::with_template(
-                        "{bar:30} {pos}/{len} runs  {elapsed_precise}  {msg}",
-                    )
-                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-                );
-                b
-            });
+            let bar = (!json && std::io::stdout().is_terminal() && std::io::stderr().is_terminal())
+                .then(|| {
+                    let b = indicatif::ProgressBar::new(total as u64);
+                    b.set_style(
+                        indicatif::ProgressStyle::with_template(
+                            "{bar:30} {pos}/{len} runs  {elapsed_precise}  {msg}",
+                        )
+                        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+                    );
+                    b
+                });
             let mut progress = |i: usize, e: &campaign::SummaryEntry| {
                 let line = format!(
                     "[{:>3}/{total}] {:<40} {:<10} mean |e| {:>8.1} N  peak {:>8.1} N",

@@ -35,6 +35,9 @@ pub struct BusCounters {
     pub rx_overrun: u64,
     /// Times the controller entered bus-off.
     pub bus_off_events: u64,
+    /// Worst-case bits (with stuffing, `busload::classic_frame_bits`) of every frame this node
+    /// sent or received: the bus load this node sees, over time.
+    pub bits: u64,
 }
 
 /// A send that did not reach the bus.

@@ -47,6 +47,7 @@ impl MemBus {
         self.ring[slot] = (node, *frame);
         self.head += 1;
         self.counters[node].tx_frames += 1;
+        self.counters[node].bits += crate::busload::classic_frame_bits(frame.len());
         Ok(())
     }
 
@@ -62,6 +63,7 @@ impl MemBus {
             self.cursors[node] += 1;
             if from != node {
                 self.counters[node].rx_frames += 1;
+                self.counters[node].bits += crate::busload::classic_frame_bits(frame.len());
                 return Some(frame);
             }
         }

@@ -147,6 +147,7 @@ impl SocketCanBus {
             match frame {
                 CanAnyFrame::Normal(f) => {
                     self.counters.rx_frames += 1;
+                    self.counters.bits += crate::busload::classic_frame_bits(f.data().len());
                     let frame = Frame::raw(f.raw_id(), f.is_extended(), false, false, f.data());
                     return Ok(Some(RxFrame {
                         frame,
@@ -155,6 +156,7 @@ impl SocketCanBus {
                 }
                 CanAnyFrame::Fd(f) => {
                     self.counters.rx_frames += 1;
+                    self.counters.bits += crate::busload::classic_frame_bits(f.data().len());
                     let frame = Frame::raw(f.raw_id(), f.is_extended(), true, f.is_brs(), f.data());
                     return Ok(Some(RxFrame {
                         frame,
@@ -287,6 +289,7 @@ impl Bus for SocketCanBus {
         match res {
             Ok(()) => {
                 self.counters.tx_frames += 1;
+                self.counters.bits += crate::busload::classic_frame_bits(frame.len());
                 Ok(())
             }
             Err(e)

@@ -88,15 +88,7 @@ pub fn on_key(s: &mut TuiState, code: KeyCode) -> KeyAction {
 pub fn run_tui(plan: RunPlan, cfg: BenchConfig, mut opts: Options) -> Result<Option<bool>, String> {
     let (tx, rx) = mpsc::sync_channel(4096);
     opts.tui = Some(tx);
-    let load = {
-        let frames = drivers::busload::bench_frames(
-            &cfg.bus_map(),
-            cfg.loop_.rate_hz,
-            1.0 / cfg.timeouts.heartbeat_period_s,
-        );
-        drivers::busload::classic_load_pct(&frames, cfg.bus.bitrate_bps)
-    };
-    let mut state = TuiState::new(&plan, load);
+    let mut state = TuiState::new(&plan, cfg.bus.bitrate_bps);
     // ratatui::init installs a panic hook that restores the terminal, chained to ours.
     let mut term = ratatui::try_init().map_err(|e| format!("cannot open the terminal: {e}"))?;
     let mut campaign: Option<std::thread::JoinHandle<Result<campaign::Outcome, String>>> = None;

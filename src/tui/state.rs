@@ -45,7 +45,9 @@ pub struct TuiState {
     pub status: Option<StatusSnapshot>,
     prev_status: Option<StatusSnapshot>,
     pub bus_fps: [f64; 2],
-    pub bus_load_pct: Vec<f64>,
+    /// Measured load per bus (%), from the worst-case bits the controller saw.
+    pub bus_load_pct: [f64; 2],
+    pub bitrate_bps: f64,
     pub done: Option<(bool, Option<String>, String)>,
     pub estop: bool,
     pub confirm_quit: bool,
@@ -57,7 +59,7 @@ const HISTORY_MAX: usize = 4000;
 
 impl TuiState {
     /// A screen for `plan`, before the start.
-    pub fn new(plan: &RunPlan, bus_load_pct: Vec<f64>) -> Self {
+    pub fn new(plan: &RunPlan, bitrate_bps: f64) -> Self {
         let mut modes = Vec::new();
         let mut conditions: Vec<(String, String)> = Vec::new();
         let queue = plan
@@ -99,7 +101,8 @@ impl TuiState {
             status: None,
             prev_status: None,
             bus_fps: [0.0; 2],
-            bus_load_pct,
+            bus_load_pct: [0.0; 2],
+            bitrate_bps,
             done: None,
             estop: false,
             confirm_quit: false,
@@ -143,6 +146,8 @@ impl TuiState {
                             - p.bus[b].rx_frames
                             - p.bus[b].tx_frames;
                         self.bus_fps[b] = n as f64 / dt;
+                        self.bus_load_pct[b] =
+                            (st.bus[b].bits - p.bus[b].bits) as f64 / dt / self.bitrate_bps * 100.0;
                     }
                 }
                 self.estop |= st.estop;

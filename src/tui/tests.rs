@@ -31,7 +31,7 @@ fn state() -> TuiState {
     let cfg: crate::config::BenchConfig =
         toml::from_str(crate::config::DEFAULT_BENCH_TOML).unwrap();
     let plan = crate::profile::parse(PROFILE, std::path::Path::new("t.toml"), &cfg).unwrap();
-    TuiState::new(&plan, vec![54.8, 44.6])
+    TuiState::new(&plan, 1e6)
 }
 
 fn entry(index: usize, mode: Mode, mean: f64, peak: f64) -> TuiMsg {
@@ -242,4 +242,37 @@ fn keys_hold_skip_and_confirm_quit_while_live() {
         super::KeyAction::Quit
     );
     assert!(!crate::run::SKIP_REQUESTED.load(Ordering::Relaxed));
+}
+
+#[test]
+fn the_bus_panel_shows_frames_per_second_and_the_measured_load() {
+    let mut s = state();
+    s.started = true;
+    let snap = |cycle: u64, frames: u64, bits: u64| crate::record::StatusSnapshot {
+        cycle,
+        phase: crate::record::Phase::Disturbance,
+        holding: false,
+        lockstep: false,
+        rate_hz: 1000.0,
+        lateness: Default::default(),
+        compute: Default::default(),
+        overruns: 0,
+        buses: 2,
+        bus: [drivers::BusCounters {
+            rx_frames: frames,
+            bits,
+            ..Default::default()
+        }; 2],
+        rejected: Default::default(),
+        valve_state: [None; 2],
+        nmt: [None; 6],
+        heartbeat_age_cycles: [0; 6],
+        limit_tripped: -1,
+        estop: false,
+    };
+    s.apply(TuiMsg::Status(snap(1000, 0, 0)));
+    // 1 s later: 5000 frames and 548 000 bits on a 1 Mbit/s bus
+    s.apply(TuiMsg::Status(snap(2000, 5000, 548_000)));
+    let scr = screen(&s, 80, 24);
+    assert!(scr.contains("bus0 5000 f/s 55%"), "{scr}");
 }

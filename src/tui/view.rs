@@ -379,13 +379,7 @@ fn panels(f: &mut Frame, s: &TuiState, area: Rect) {
     let bus = match st {
         Some(st) => {
             let mut v: Vec<String> = (0..st.buses as usize)
-                .map(|b| {
-                    format!(
-                        "bus{b} {:.0} f/s {:.0}%",
-                        s.bus_fps[b],
-                        s.bus_load_pct.get(b).copied().unwrap_or(0.0)
-                    )
-                })
+                .map(|b| format!("bus{b} {:.0} f/s {:.0}%", s.bus_fps[b], s.bus_load_pct[b]))
                 .collect();
             let err: u64 = st.bus.iter().map(|b| b.error_frames).sum();
             v.push(format!("error frames {err}"));
