@@ -328,7 +328,7 @@ pub fn run(
                     );
                 }
             }
-            for (i, v) in [Device::ValveT, Device::ValveD].iter().enumerate() {
+            for i in 0..2 {
                 if trip.is_none() && matches!(s.valve_state[i], Some(ValveState::Fault)) {
                     trip = mk(
                         if i == 0 {
@@ -340,7 +340,6 @@ pub fn run(
                         0.0,
                     );
                 }
-                let _ = v;
             }
             if trip.is_none()
                 && let Some(c) = detection_cycle

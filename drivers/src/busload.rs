@@ -7,7 +7,6 @@
 //! (stuffed), stuff count and CRC (17 bits up to 16 bytes, 21 above, fixed stuff bit per 4)
 //! run at the data rate.
 
-use crate::canopen::SYNC_COUNTER_MAX;
 use crate::nodes::{BusMap, Device};
 
 /// Worst-case bits of a classic frame with `len` payload bytes.
@@ -108,7 +107,6 @@ pub fn bench_frames(map: &BusMap, loop_hz: f64, heartbeat_hz: f64) -> Vec<Period
             heartbeat_hz,
         );
     }
-    let _ = SYNC_COUNTER_MAX;
     v
 }
 

@@ -1,7 +1,7 @@
 //! Turns received frames into typed messages for one side of the bus, or into a counted
 //! rejection with its reason. Never panics, never passes a wrong value on.
 
-use crate::canopen::{self, COB_EMCY, COB_HEARTBEAT, Emcy, NmtCommand, NmtState};
+use crate::canopen::{self, COB_HEARTBEAT, Emcy, NmtCommand, NmtState};
 use crate::devices::{
     CodecError, ForceSample, PositionSample, SupplySample, ValveCommand, ValveStatus,
 };
@@ -209,7 +209,6 @@ impl DeviceRouter {
                 .ok_or(RejectReason::BadContent);
         }
         // Other devices' TPDOs, heartbeats and EMCYs are on the bus too: not for us, not an error.
-        let _ = COB_EMCY;
         Err(RejectReason::UnknownId)
     }
 }

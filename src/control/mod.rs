@@ -123,7 +123,7 @@ impl Controller {
             ts,
             k_f: fl.k_f_v_per_n,
             limit_t_v: fl.output_limit_v,
-            force: pid::ForcePid::new(fl.kd, fl.derivative_filter_s, ts),
+            force: pid::ForcePid::new(fl.derivative_filter_s, ts),
             position: pid::PositionLoop::new(&cfg.disturbance_loop, &cfg.plant_constants),
             gcf1: gcf1::Gcf1::new(&cfg.gcf1, &cfg.plant_constants, ts)?,
             gcf2: gcf2::Gcf2::new(&cfg.gcf2, &cfg.plant_constants),

@@ -16,7 +16,7 @@ pub struct ForcePid {
 
 impl ForcePid {
     /// A PID at rest; `tf_s` is the derivative filter's time constant.
-    pub fn new(_kd: f64, tf_s: f64, ts: f64) -> Self {
+    pub fn new(tf_s: f64, ts: f64) -> Self {
         Self {
             alpha: ts / (tf_s + ts),
             ts,
@@ -89,11 +89,11 @@ mod tests {
 
     #[test]
     fn proportional_part_and_derivative_on_measurement() {
-        let mut pid = ForcePid::new(3e-4, 0.002, 1e-3);
+        let mut pid = ForcePid::new(0.002, 1e-3);
         let u = pid.step(0.1, 0.0, [0.25, 0.0, 0.0], true, 10.0);
         assert!((u - 0.025).abs() < 1e-15);
         // a rising measurement pulls the output down through the derivative
-        let mut pid = ForcePid::new(3e-4, 0.002, 1e-3);
+        let mut pid = ForcePid::new(0.002, 1e-3);
         pid.step(0.0, 0.0, [0.0, 0.0, 3e-4], true, 10.0);
         let u = pid.step(0.0, 0.01, [0.0, 0.0, 3e-4], true, 10.0);
         assert!(u < 0.0);
@@ -103,7 +103,7 @@ mod tests {
 
     #[test]
     fn the_integrator_does_not_wind_up_in_saturation() {
-        let mut pid = ForcePid::new(0.0, 0.002, 1e-3);
+        let mut pid = ForcePid::new(0.002, 1e-3);
         for _ in 0..10_000 {
             assert_eq!(pid.step(1.0, 0.0, [20.0, 5.0, 0.0], true, 10.0), 10.0);
         }
@@ -142,7 +142,7 @@ mod frequency_response {
         use std::f64::consts::TAU;
         let (kd, tf, ts) = (3e-4, 2e-3, 1e-3);
         for f in [1.0, 5.0, 20.0] {
-            let mut pid = ForcePid::new(kd, tf, ts);
+            let mut pid = ForcePid::new(tf, ts);
             let (mag, ph) = crate::control::sine_response(f, ts, 0.01, |y| {
                 pid.step(0.0, y, [0.0, 0.0, kd], true, 10.0)
             });
