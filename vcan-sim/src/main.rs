@@ -63,6 +63,13 @@ struct BenchPart {
     bus: BusPart,
     #[serde(rename = "loop")]
     loop_: LoopPart,
+    timeouts: TimeoutsPart,
+}
+
+#[derive(Deserialize)]
+struct TimeoutsPart {
+    /// The valves' own watchdog on the controller's heartbeat, as the controller's.
+    heartbeat_timeout_s: f64,
 }
 
 #[derive(Deserialize)]
@@ -96,14 +103,25 @@ fn setup(args: &Args) -> Result<(Emulator, Vec<SocketCanBus>), String> {
     let ifaces: Vec<&str> = std::iter::once(args.can.as_str())
         .chain(args.can2.as_deref())
         .collect();
-    let (nodes, map, rate) = match &args.bench {
+    let defaults = EmulatorConfig::default();
+    let (nodes, map, rate, hb_timeout) = match &args.bench {
         Some(p) => {
             let t = std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?;
             let b: BenchPart = toml::from_str(&t)
                 .map_err(|e| format!("{}: {}", p.display(), e.message().trim()))?;
-            (b.nodes, b.bus.map, b.loop_.rate_hz)
+            (
+                b.nodes,
+                b.bus.map,
+                b.loop_.rate_hz,
+                b.timeouts.heartbeat_timeout_s,
+            )
         }
-        None => (NodeIds::default(), BusMap::default(), 1000.0),
+        None => (
+            NodeIds::default(),
+            BusMap::default(),
+            1000.0,
+            defaults.controller_heartbeat_timeout_s,
+        ),
     };
     let map = map.fit(ifaces.len());
     let faults = args
@@ -115,8 +133,9 @@ fn setup(args: &Args) -> Result<(Emulator, Vec<SocketCanBus>), String> {
         nodes,
         bus_map: map,
         period_s: 1.0 / rate,
+        controller_heartbeat_timeout_s: hb_timeout,
         lockstep: !args.realtime,
-        ..EmulatorConfig::default()
+        ..defaults
     };
     let emu = Emulator::new(plant, cfg, args.seed, FaultSchedule { faults });
     let buses = ifaces
