@@ -27,6 +27,8 @@ pub struct Options {
     pub bench_file: PathBuf,
     /// The operator's screen, if any.
     pub tui: Option<std::sync::mpsc::SyncSender<crate::telemetry::TuiMsg>>,
+    /// The operator's requests (the TUI's keys) for the runs of this campaign.
+    pub requests: std::sync::Arc<run::Requests>,
 }
 
 /// One run's entry in `summary.json`.
@@ -187,7 +189,15 @@ pub fn run_campaign(
                 expected_s,
             },
         );
-        let writer = spawn_recorder(csv_path.clone(), cons, status_cons, opts.tui.clone())?;
+        let writer_failed = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let writer = spawn_recorder(
+            csv_path.clone(),
+            cons,
+            status_cons,
+            opts.tui.clone(),
+            writer_failed.clone(),
+        )?;
+        let requests = opts.requests.clone();
         let ctx_cfg = cfg.clone();
         let ctx_spec = spec.clone();
         let limits = plan.limits.clone();
@@ -208,6 +218,8 @@ pub fn run_campaign(
                     limits: &limits,
                     lockstep,
                     map,
+                    requests: &requests,
+                    writer_failed: &writer_failed,
                 };
                 let r = run::run(
                     &ctx,
@@ -240,7 +252,9 @@ pub fn run_campaign(
                 break;
             }
         };
-        run::SKIP_REQUESTED.store(false, std::sync::atomic::Ordering::Relaxed);
+        opts.requests
+            .skip
+            .store(false, std::sync::atomic::Ordering::Relaxed);
         let mut res = res;
         if let Some(e) = &writer_error {
             res.completed = false;
@@ -401,6 +415,7 @@ fn spawn_recorder(
     mut cons: rtrb::Consumer<CycleRecord>,
     mut status: rtrb::Consumer<StatusSnapshot>,
     tui: Option<std::sync::mpsc::SyncSender<TuiMsg>>,
+    writer_failed: std::sync::Arc<std::sync::atomic::AtomicBool>,
 ) -> Result<std::thread::JoinHandle<Result<RunMetrics, String>>, String> {
     let file =
         fs::File::create(&path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
@@ -408,7 +423,7 @@ fn spawn_recorder(
         .name("hivc-recorder".into())
         .spawn(move || {
             let fail = |e: String| {
-                run::WRITER_FAILED.store(true, std::sync::atomic::Ordering::Relaxed);
+                writer_failed.store(true, std::sync::atomic::Ordering::Relaxed);
                 e
             };
             let mut w = csv::WriterBuilder::new()

@@ -113,6 +113,7 @@ pub fn run(
         config_hash: String::new(),
         bench_file: "loopbench".into(),
         tui: None,
+        requests: Default::default(),
     };
     let o = campaign::run_campaign(&plan, &cfg, &opts, &mut |_, _| {})?;
     let e = o.entries.first().ok_or("no run")?;

@@ -189,6 +189,7 @@ fn main() -> ExitCode {
                 config_hash: hash,
                 bench_file: bench.clone(),
                 tui: None,
+                requests: Default::default(),
             };
             match tui::run_tui(plan, cfg, opts) {
                 Ok(done) => {
@@ -296,6 +297,7 @@ fn main() -> ExitCode {
                 config_hash: hash,
                 bench_file: bench.clone(),
                 tui: None,
+                requests: Default::default(),
             };
             let total = plan.runs.len();
             // A progress bar on a terminal, one line per run otherwise (CI logs).

@@ -19,16 +19,24 @@ use crate::reference::Trajectory;
 use crate::stats::{Histogram, TimingSummary};
 use crate::transport::Transport;
 
-/// Set by SIGINT / SIGTERM; the loop turns it into a `stop`.
+/// Set by SIGINT / SIGTERM (a signal handler can only reach a static); the loop turns it
+/// into a `stop`.
 pub static STOP_REQUESTED: AtomicBool = AtomicBool::new(false);
-/// Set by the operator's e-stop; the loop turns it into an `estop`.
+/// Set by the panic hook; the loop (if it still runs) turns it into an `estop`.
 pub static ESTOP_REQUESTED: AtomicBool = AtomicBool::new(false);
-/// Set by the operator: freeze the disturbance profile, keep the force loop.
-pub static HOLD_REQUESTED: AtomicBool = AtomicBool::new(false);
-/// Set by the operator: stop this run safely and go on with the next.
-pub static SKIP_REQUESTED: AtomicBool = AtomicBool::new(false);
-/// Set by the recorder when it cannot write: the run stops with that reason.
-pub static WRITER_FAILED: AtomicBool = AtomicBool::new(false);
+
+/// What the operator asks of the campaign in progress (the TUI's keys), shared with the loop.
+#[derive(Debug, Default)]
+pub struct Requests {
+    /// Safe stop of the run in progress, and the end of the campaign.
+    pub stop: AtomicBool,
+    /// E-stop: valves to fail-safe at once.
+    pub estop: AtomicBool,
+    /// Freeze the disturbance profile, keep the force loop.
+    pub hold: AtomicBool,
+    /// Stop this run safely and go on with the next.
+    pub skip: AtomicBool,
+}
 
 /// A status snapshot leaves the loop every this many cycles (50 Hz at 1 kHz).
 const STATUS_EVERY: u64 = 20;
@@ -104,6 +112,9 @@ pub struct RunContext<'a> {
     pub limits: &'a std::collections::BTreeMap<String, Limit>,
     pub lockstep: bool,
     pub map: BusMap,
+    pub requests: &'a Requests,
+    /// Set by this run's recorder when it cannot write: the run stops with that reason.
+    pub writer_failed: &'a AtomicBool,
 }
 
 /// Runs one run to its end on `tr`, pushing one record per cycle into `ring`.
@@ -374,20 +385,26 @@ pub fn run(
                     s.x_d_m,
                 );
             }
-            if trip.is_none() && STOP_REQUESTED.load(Ordering::Relaxed) {
+            if trip.is_none()
+                && (STOP_REQUESTED.load(Ordering::Relaxed)
+                    || ctx.requests.stop.load(Ordering::Relaxed))
+            {
                 trip = mk(
                     "stop requested (SIGINT/SIGTERM or the operator)",
                     Action::Stop,
                     0.0,
                 );
             }
-            if trip.is_none() && ESTOP_REQUESTED.load(Ordering::Relaxed) {
+            if trip.is_none()
+                && (ESTOP_REQUESTED.load(Ordering::Relaxed)
+                    || ctx.requests.estop.load(Ordering::Relaxed))
+            {
                 trip = mk("e-stop", Action::Estop, 0.0);
             }
-            if trip.is_none() && WRITER_FAILED.load(Ordering::Relaxed) {
+            if trip.is_none() && ctx.writer_failed.load(Ordering::Relaxed) {
                 trip = mk("the log writer failed", Action::Stop, 0.0);
             }
-            if trip.is_none() && SKIP_REQUESTED.load(Ordering::Relaxed) {
+            if trip.is_none() && ctx.requests.skip.load(Ordering::Relaxed) {
                 trip = mk("skipped by the operator", Action::Stop, 0.0);
                 res.skipped = true;
             }
@@ -543,7 +560,7 @@ pub fn run(
         let since = cycle - phase_start;
 
         let limit_hold = hold_until.is_some_and(|c| cycle < c);
-        holding = limit_hold || HOLD_REQUESTED.load(Ordering::Relaxed);
+        holding = limit_hold || ctx.requests.hold.load(Ordering::Relaxed);
         // ---- references ----
         let target = ctx.spec.force_setpoint.initial();
         let (closed, scale, control) = match phase {
@@ -895,6 +912,8 @@ mod alloc_tests {
             limits: &plan.limits,
             lockstep: true,
             map: cfg.bus_map(),
+            requests: &Requests::default(),
+            writer_failed: &AtomicBool::new(false),
         };
         let (res, n) = std::thread::scope(|s| {
             let h = s.spawn(|| {

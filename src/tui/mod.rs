@@ -26,11 +26,11 @@ pub enum KeyAction {
 }
 
 /// Applies one key press (pure apart from the request flags it sets).
-pub fn on_key(s: &mut TuiState, code: KeyCode) -> KeyAction {
+pub fn on_key(s: &mut TuiState, code: KeyCode, req: &run::Requests) -> KeyAction {
     if s.confirm_quit {
         return match code {
             KeyCode::Char('y') => {
-                run::STOP_REQUESTED.store(true, Ordering::Relaxed);
+                req.stop.store(true, Ordering::Relaxed);
                 s.confirm_quit = false;
                 KeyAction::Quit
             }
@@ -46,16 +46,15 @@ pub fn on_key(s: &mut TuiState, code: KeyCode) -> KeyAction {
             KeyAction::Start
         }
         KeyCode::Char(' ') if s.live() => {
-            let held = run::HOLD_REQUESTED.load(Ordering::Relaxed);
-            run::HOLD_REQUESTED.store(!held, Ordering::Relaxed);
+            req.hold.fetch_xor(true, Ordering::Relaxed);
             KeyAction::None
         }
         KeyCode::Char('n') if s.live() => {
-            run::SKIP_REQUESTED.store(true, Ordering::Relaxed);
+            req.skip.store(true, Ordering::Relaxed);
             KeyAction::None
         }
         KeyCode::Char('e') => {
-            run::ESTOP_REQUESTED.store(true, Ordering::Relaxed);
+            req.estop.store(true, Ordering::Relaxed);
             s.estop = s.live() || s.estop;
             KeyAction::None
         }
@@ -110,7 +109,7 @@ pub fn run_tui(plan: RunPlan, cfg: BenchConfig, mut opts: Options) -> Result<Opt
             && let Ok(Event::Key(k)) = event::read()
             && k.kind == KeyEventKind::Press
         {
-            match on_key(&mut state, k.code) {
+            match on_key(&mut state, k.code, &opts.requests) {
                 KeyAction::Start => {
                     let (p, c, o) = (plan.clone(), cfg.clone(), opts.clone());
                     campaign = Some(std::thread::spawn(move || {

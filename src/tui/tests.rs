@@ -157,6 +157,7 @@ fn the_ratio_table_fills_in_as_runs_complete() {
 #[test]
 fn the_e_stop_banner_appears() {
     let mut s = state();
+    let req = crate::run::Requests::default();
     s.started = true;
     assert!(
         !screen(&s, 80, 24)
@@ -166,11 +167,13 @@ fn the_e_stop_banner_appears() {
             .contains("E-STOP")
     );
     assert_eq!(
-        super::on_key(&mut s, ratatui::crossterm::event::KeyCode::Char('e')),
+        super::on_key(&mut s, ratatui::crossterm::event::KeyCode::Char('e'), &req),
         super::KeyAction::None
     );
-    // reset the global request so other tests are not affected
-    crate::run::ESTOP_REQUESTED.store(false, std::sync::atomic::Ordering::Relaxed);
+    assert!(
+        req.estop.load(std::sync::atomic::Ordering::Relaxed),
+        "the request reaches the loop"
+    );
     let scr = screen(&s, 80, 24);
     assert!(
         scr.lines()
@@ -216,32 +219,46 @@ fn a_small_terminal_still_shows_the_ratios_and_the_panels() {
 
 #[test]
 fn keys_hold_skip_and_confirm_quit_while_live() {
+    let req = crate::run::Requests::default();
     use ratatui::crossterm::event::KeyCode;
     use std::sync::atomic::Ordering;
     let mut s = state();
     assert_eq!(
-        super::on_key(&mut s, KeyCode::Char(' ')),
+        super::on_key(&mut s, KeyCode::Char(' '), &req),
         super::KeyAction::Start
     );
     assert!(s.live());
     assert_eq!(
-        super::on_key(&mut s, KeyCode::Char('q')),
+        super::on_key(&mut s, KeyCode::Char('q'), &req),
         super::KeyAction::None
     );
     assert!(s.confirm_quit);
     assert!(screen(&s, 80, 24).contains("safe stop and quit? y / n"));
     assert_eq!(
-        super::on_key(&mut s, KeyCode::Char('n')),
+        super::on_key(&mut s, KeyCode::Char('n'), &req),
         super::KeyAction::None,
         "n cancels the quit"
     );
     assert!(!s.confirm_quit);
+    assert!(
+        !req.stop.load(Ordering::Relaxed),
+        "cancelling the quit stops nothing"
+    );
+    super::on_key(&mut s, KeyCode::Char(' '), &req);
+    assert!(req.hold.load(Ordering::Relaxed), "space holds while live");
+    super::on_key(&mut s, KeyCode::Char(' '), &req);
+    assert!(!req.hold.load(Ordering::Relaxed), "and releases");
+    super::on_key(&mut s, KeyCode::Char('n'), &req);
+    assert!(req.skip.load(Ordering::Relaxed), "n skips the run");
     s.done = Some((true, None, "/tmp".into()));
     assert_eq!(
-        super::on_key(&mut s, KeyCode::Char('q')),
+        super::on_key(&mut s, KeyCode::Char('q'), &req),
         super::KeyAction::Quit
     );
-    assert!(!crate::run::SKIP_REQUESTED.load(Ordering::Relaxed));
+    assert!(
+        !req.stop.load(Ordering::Relaxed),
+        "quitting after the campaign needs no stop"
+    );
 }
 
 #[test]
