@@ -148,6 +148,35 @@ fn prepare(
     Ok((cfg, plan, plant_params, hash))
 }
 
+/// `run` and `tui` alike: validate everything (exit 2 on bad input, an unwritable `--out`
+/// included), install the signal handlers and the panic hook, build the campaign options.
+fn start(
+    a: RunArgs,
+    lockstep: impl Fn(&BenchConfig) -> bool,
+) -> Result<(BenchConfig, profile::RunPlan, campaign::Options), ExitCode> {
+    let bad = |e: String| {
+        eprintln!("error: {e}");
+        ExitCode::from(2)
+    };
+    let (cfg, plan, plant, config_hash) =
+        prepare(&a.profile, &a.bench, a.bus, &a.plant).map_err(bad)?;
+    let out = a.out.unwrap_or_else(|| default_out(&plan));
+    campaign::check_out_dir(&out).map_err(bad)?;
+    install_signal_handlers();
+    safety::install_panic_hook(&cfg);
+    let opts = campaign::Options {
+        out,
+        lockstep: lockstep(&cfg),
+        seed: a.seed,
+        plant,
+        config_hash,
+        bench_file: a.bench,
+        tui: None,
+        requests: Default::default(),
+    };
+    Ok((cfg, plan, opts))
+}
+
 fn default_out(plan: &profile::RunPlan) -> PathBuf {
     PathBuf::from(format!(
         "runs/{}-{}",
@@ -159,38 +188,12 @@ fn default_out(plan: &profile::RunPlan) -> PathBuf {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.cmd {
-        Cmd::Tui {
-            common:
-                RunArgs {
-                    profile,
-                    bench,
-                    bus,
-                    out,
-                    seed,
-                    plant,
-                },
-            lockstep,
-        } => {
-            let (cfg, plan, plant_params, hash) = match prepare(&profile, &bench, bus, &plant) {
+        Cmd::Tui { common, lockstep } => {
+            let (cfg, plan, opts) = match start(common, |_| lockstep) {
                 Ok(x) => x,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::from(2);
-                }
+                Err(code) => return code,
             };
-            install_signal_handlers();
-            safety::install_panic_hook(&cfg);
-            let out_dir = out.unwrap_or_else(|| default_out(&plan));
-            let opts = campaign::Options {
-                out: out_dir.clone(),
-                lockstep,
-                seed,
-                plant: plant_params,
-                config_hash: hash,
-                bench_file: bench.clone(),
-                tui: None,
-                requests: Default::default(),
-            };
+            let out_dir = opts.out.clone();
             match tui::run_tui(plan, cfg, opts) {
                 Ok(done) => {
                     println!("outputs: {}", out_dir.display());
@@ -258,47 +261,17 @@ fn main() -> ExitCode {
             }
         },
         Cmd::Run {
-            common:
-                RunArgs {
-                    profile,
-                    bench,
-                    bus,
-                    out,
-                    seed,
-                    plant,
-                },
+            common,
             lockstep,
             realtime,
             json,
         } => {
-            let prepared = prepare(&profile, &bench, bus, &plant);
-            let (cfg, plan, plant_params, hash) = match prepared {
-                Ok(x) => x,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::from(2);
-                }
-            };
-            install_signal_handlers();
-            safety::install_panic_hook(&cfg);
-            let lock = lockstep || (!realtime && cfg.bus.is_sim());
-            let out_dir = out.unwrap_or_else(|| {
-                PathBuf::from(format!(
-                    "runs/{}-{}",
-                    plan.name,
-                    campaign::utc_now().replace(':', "")
-                ))
-            });
-            let opts = campaign::Options {
-                out: out_dir.clone(),
-                lockstep: lock,
-                seed,
-                plant: plant_params,
-                config_hash: hash,
-                bench_file: bench.clone(),
-                tui: None,
-                requests: Default::default(),
-            };
+            let (cfg, plan, opts) =
+                match start(common, |cfg| lockstep || (!realtime && cfg.bus.is_sim())) {
+                    Ok(x) => x,
+                    Err(code) => return code,
+                };
+            let out_dir = opts.out.clone();
             let total = plan.runs.len();
             // A progress bar on a terminal, one line per run otherwise (CI logs).
             let bar = (!json && std::io::stdout().is_terminal() && std::io::stderr().is_terminal())
@@ -330,10 +303,6 @@ fn main() -> ExitCode {
                     None => {}
                 }
             };
-            if let Err(e) = campaign::check_out_dir(&opts.out) {
-                eprintln!("error: {e}");
-                return ExitCode::from(2);
-            }
             let result = campaign::run_campaign(&plan, &cfg, &opts, &mut progress);
             if let Some(b) = &bar {
                 b.finish_and_clear();
