@@ -699,9 +699,9 @@ pub fn run(
                 std::hint::spin_loop();
             }
         }
-        let spent = crate::rt::now_ns() - c_start;
-        comp.add(spent);
-        if !ctx.lockstep && crate::rt::now_ns() > t0 + (cycle + 1) * period_ns {
+        let c_end = crate::rt::now_ns();
+        comp.add(c_end - c_start);
+        if !ctx.lockstep && c_end > t0 + (cycle + 1) * period_ns {
             res.overruns += 1;
             overrun_burst |= overrun_watch_on && overruns.overrun(cycle);
         }
