@@ -1,22 +1,12 @@
-//! hivc-bench: the HIL bench controller as a library (configuration, profiles, control laws,
-//! the real-time loop, transports, outputs, the operator's screen); `main.rs` is the CLI.
+//! hivc-bench: the HIL bench controller as a library; `main.rs` is the CLI.
+//!
+//! - `plan`: configuration, plant and profiles validated into a `RunPlan` (non-real-time).
+//! - `rt`: what the loop thread runs: the staged cycle and its pure stages (real-time).
+//! - `host`: the non-real-time shell: campaigns, recorder, output folders, signals, tables,
+//!   the operator's screen.
 
-pub mod campaign;
-pub mod config;
-pub mod control;
-pub mod loopbench;
-pub mod metrics;
-pub mod profile;
-pub mod record;
-pub mod reference;
+pub mod host;
+pub mod plan;
 pub mod rt;
-pub mod run;
-pub mod safety;
-pub mod stats;
-pub mod table;
-pub mod telemetry;
 #[cfg(test)]
 mod test_alloc;
-pub mod transport;
-pub mod tui;
-pub mod watch;

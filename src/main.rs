@@ -1,16 +1,22 @@
-//! hivc-bench: the HIL bench controller. `run` plays a profile, `check` validates one,
-//! `busload` prints the CAN map's bus load.
-
-use hivc_bench::*;
+//! hivc-bench: the HIL bench controller's command line. Exit codes: 0 completed, 1 aborted
+//! (the reason is printed and in `manifest.json`), 2 bad input (nothing moved, no folder).
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
 
 use clap::{Parser, Subcommand};
+use hivc_bench::host::campaign::{self, Files, Options};
+use hivc_bench::host::outdir::{self, OutDir, Reuse};
+use hivc_bench::host::summary::SummaryEntry;
+use hivc_bench::host::table::{say, say_err};
+use hivc_bench::host::{loopbench, safety, signals, table, tui};
+use hivc_bench::plan::budget::{CSV_ROW_BYTES, human_bytes};
+use hivc_bench::plan::{BenchConfig, profile};
+use hivc_bench::rt::control::{Controller, Mode};
+use hivc_bench::rt::cycle::Flags;
 use sha2::{Digest, Sha256};
-
-use config::BenchConfig;
 
 #[derive(Parser)]
 #[command(
@@ -23,22 +29,32 @@ struct Cli {
     cmd: Cmd,
 }
 
-/// What `run` and `tui` share.
-#[derive(clap::Args)]
+/// What `run`, `tui` and `check` share.
+#[derive(clap::Args, Clone)]
 struct RunArgs {
     profile: PathBuf,
     #[arg(long, default_value = "bench-profiles/bench.toml")]
     bench: PathBuf,
-    /// `sim`, or SocketCAN interfaces `IFACE[,IFACE2]`.
+    /// `sim`, or SocketCAN interfaces `IFACE[,IFACE2]` (overrides [bus] interfaces).
     #[arg(long)]
     bus: Option<String>,
+    /// The output folder (default `runs/<profile>-<UTC time>`).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// When --out already holds a campaign, write into a new subfolder of it.
+    #[arg(long)]
+    new_subfolder: bool,
     #[arg(long)]
     seed: Option<u64>,
     /// Plant parameters of the in-process emulator.
     #[arg(long, default_value = "bench-profiles/plant.toml")]
     plant: PathBuf,
+    /// Lock-step (the default on the in-process emulator).
+    #[arg(long, conflicts_with = "realtime")]
+    lockstep: bool,
+    /// Wall-clock pacing (the default on SocketCAN).
+    #[arg(long)]
+    realtime: bool,
 }
 
 #[derive(Subcommand)]
@@ -47,27 +63,21 @@ enum Cmd {
     Run {
         #[command(flatten)]
         common: RunArgs,
-        #[arg(long, conflicts_with = "realtime")]
-        lockstep: bool,
-        #[arg(long)]
-        realtime: bool,
         /// Print summary.json on stdout.
         #[arg(long)]
         json: bool,
     },
-    /// Play a profile with the operator's screen (same loop, logs and outputs as `run`).
+    /// Play a profile with the operator's screen (same loop, logs and outputs as `run`;
+    /// real-time pacing unless --lockstep).
     Tui {
         #[command(flatten)]
         common: RunArgs,
-        /// Lock-step instead of wall-clock pacing (the screen then shows a fast replay).
-        #[arg(long)]
-        lockstep: bool,
     },
-    /// Validate a profile and the bench configuration without moving anything.
+    /// Validate everything `run` would use, without moving anything: file:line:col errors,
+    /// the planned bench time, cycles and CSV size against the free disk.
     Check {
-        profile: PathBuf,
-        #[arg(long, default_value = "bench-profiles/bench.toml")]
-        bench: PathBuf,
+        #[command(flatten)]
+        common: RunArgs,
     },
     /// The real-time loop for N seconds on the in-process emulator: lateness and compute
     /// time; with --cyclictest, cyclictest's latency at the same priority beside it.
@@ -85,267 +95,325 @@ enum Cmd {
     Busload {
         #[arg(long, default_value = "bench-profiles/bench.toml")]
         bench: PathBuf,
+        #[arg(long)]
+        bus: Option<String>,
     },
 }
 
-fn load_bench(path: &Path) -> Result<(BenchConfig, String), String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
-    let cfg: BenchConfig = toml::from_str(&text).map_err(|e| {
-        let (l, c) = profile::line_col(&text, e.span().map_or(0, |s| s.start));
-        format!("{}:{l}:{c}: {}", path.display(), e.message().trim())
-    })?;
-    cfg.nodes
-        .validate()
-        .map_err(|e| format!("{}: [nodes]: {e}", path.display()))?;
-    if !(cfg.loop_.rate_hz > 0.0 && cfg.loop_.rate_hz <= 10_000.0) {
-        return Err(format!(
-            "{}: [loop] rate_hz {} must be in (0, 10000]",
-            path.display(),
-            cfg.loop_.rate_hz
-        ));
-    }
-    for name in cfg.limits.keys() {
-        if !config::LIMIT_NAMES.contains(&name.as_str()) {
-            return Err(format!(
-                "{}: [limits]: unknown limit `{name}` (known: {})",
-                path.display(),
-                config::LIMIT_NAMES.join(", ")
-            ));
+/// Why the command did not complete.
+#[derive(Debug, thiserror::Error)]
+enum Failure {
+    /// Bad input: nothing moved.
+    #[error("{0}")]
+    Input(String),
+    /// The campaign ran and was aborted.
+    #[error("{0}")]
+    Aborted(String),
+}
+
+impl Failure {
+    fn code(&self) -> ExitCode {
+        match self {
+            Failure::Input(_) => ExitCode::from(2),
+            Failure::Aborted(_) => ExitCode::from(1),
         }
     }
-    control::Controller::new(&cfg, control::Mode::Compound)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    Ok((cfg, text))
 }
 
-/// Everything a run needs, validated before anything moves: bench config (with `--bus`),
-/// the plan, the plant parameters and the hash of the three files.
-fn prepare(
-    profile: &Path,
-    bench: &Path,
-    bus: Option<String>,
-    plant: &Path,
-) -> Result<(BenchConfig, profile::RunPlan, vcan_sim::PlantParams, String), String> {
-    let (mut cfg, bench_text) = load_bench(bench)?;
-    if let Some(b) = bus {
-        cfg.bus.interfaces = b.split(',').map(str::to_string).collect();
+fn input<E: std::fmt::Display>(e: E) -> Failure {
+    Failure::Input(e.to_string())
+}
+
+/// Everything validated before anything moves.
+struct Prepared {
+    cfg: BenchConfig,
+    plan: profile::RunPlan,
+    plant: vcan_sim::PlantParams,
+    hash: String,
+    lockstep: bool,
+}
+
+fn load_bench(path: &Path, bus: Option<&str>) -> Result<BenchConfig, Failure> {
+    let text = drivers::config::located::read_text(path).map_err(input)?;
+    BenchConfig::parse_edited(&text, path, |raw| {
+        if let Some(b) = bus {
+            raw.bus.interfaces = b.split(',').map(str::to_string).collect();
+        }
+    })
+    .map_err(input)
+}
+
+fn prepare(a: &RunArgs) -> Result<Prepared, Failure> {
+    let cfg = load_bench(&a.bench, a.bus.as_deref())?;
+    let plant = vcan_sim::PlantParams::load(&a.plant, cfg.period_s()).map_err(input)?;
+    let plan = profile::load(&a.profile, &cfg).map_err(input)?;
+    let mut modes: Vec<Mode> = plan.runs.iter().map(|r| r.mode).collect();
+    modes.dedup();
+    for m in modes {
+        Controller::new(&cfg, m)
+            .map_err(|e| Failure::Input(format!("{}: {e}", a.bench.display())))?;
     }
-    let plan = profile::load(profile, &cfg).map_err(|e| e.to_string())?;
-    let plant_text = std::fs::read_to_string(plant)
-        .map_err(|e| format!("{}: cannot read: {e}", plant.display()))?;
-    let plant_params: vcan_sim::PlantParams = toml::from_str(&plant_text)
-        .map_err(|e| format!("{}: {}", plant.display(), e.message().trim()))?;
-    plant_params
-        .validate()
-        .map_err(|e| format!("{}: {e}", plant.display()))?;
-    let profile_text = std::fs::read_to_string(profile).unwrap_or_default();
     let mut h = Sha256::new();
-    h.update(bench_text.as_bytes());
-    h.update(profile_text.as_bytes());
-    h.update(plant_text.as_bytes());
-    let hash: String = h.finalize().iter().map(|b| format!("{b:02x}")).collect();
-    Ok((cfg, plan, plant_params, hash))
-}
-
-/// `run` and `tui` alike: validate everything (exit 2 on bad input, an unwritable `--out`
-/// included), install the signal handlers and the panic hook, build the campaign options.
-fn start(
-    a: RunArgs,
-    lockstep: impl Fn(&BenchConfig) -> bool,
-) -> Result<(BenchConfig, profile::RunPlan, campaign::Options), ExitCode> {
-    let bad = |e: String| {
-        eprintln!("error: {e}");
-        ExitCode::from(2)
-    };
-    let (cfg, plan, plant, config_hash) =
-        prepare(&a.profile, &a.bench, a.bus, &a.plant).map_err(bad)?;
-    let out = a.out.unwrap_or_else(|| default_out(&plan));
-    campaign::check_out_dir(&out).map_err(bad)?;
-    install_signal_handlers();
-    safety::install_panic_hook(&cfg);
-    let opts = campaign::Options {
-        out,
-        lockstep: lockstep(&cfg),
-        seed: a.seed,
+    for f in [&a.bench, &a.profile, &a.plant] {
+        h.update(std::fs::read(f).unwrap_or_default());
+    }
+    let hash = h.finalize().iter().map(|b| format!("{b:02x}")).collect();
+    let lockstep = a.lockstep || (!a.realtime && cfg.is_sim());
+    Ok(Prepared {
+        cfg,
+        plan,
         plant,
-        config_hash,
-        bench_file: a.bench,
-        tui: None,
-        requests: Default::default(),
-    };
-    Ok((cfg, plan, opts))
+        hash,
+        lockstep,
+    })
 }
 
-fn default_out(plan: &profile::RunPlan) -> PathBuf {
-    PathBuf::from(format!(
-        "runs/{}-{}",
-        plan.name,
-        campaign::utc_now().replace(':', "")
-    ))
+/// A bus that cannot be opened is bad input, found before any folder exists.
+fn preflight_bus(cfg: &BenchConfig) -> Result<(), Failure> {
+    if cfg.is_sim() {
+        return Ok(());
+    }
+    for iface in &cfg.bus().interfaces {
+        drivers::socketcan_bus::SocketCanBus::open(
+            iface,
+            cfg.bus().fd,
+            &drivers::socketcan_bus::RxFilter::Ids(vec![]),
+        )
+        .map_err(|e| Failure::Input(format!("cannot open CAN interface `{iface}`: {e}")))?;
+    }
+    Ok(())
+}
+
+fn out_path(a: &RunArgs, plan: &profile::RunPlan) -> PathBuf {
+    a.out.clone().unwrap_or_else(|| {
+        let base = format!(
+            "runs/{}-{}",
+            plan.name,
+            hivc_bench::host::utc_now().replace(':', "")
+        );
+        (1..)
+            .map(|n| {
+                if n == 1 {
+                    PathBuf::from(&base)
+                } else {
+                    PathBuf::from(format!("{base}-{n}"))
+                }
+            })
+            .find(|p| !p.exists())
+            .unwrap_or_else(|| PathBuf::from(base))
+    })
+}
+
+/// The campaign's CSVs must fit the free disk (with a quarter to spare).
+fn check_disk(out: &Path, plan: &profile::RunPlan) -> Result<Option<u64>, Failure> {
+    let free = outdir::free_bytes(out);
+    let need = plan
+        .budget
+        .cycles
+        .saturating_mul(CSV_ROW_BYTES)
+        .saturating_mul(5)
+        / 4;
+    if let Some(f) = free
+        && need > f
+    {
+        return Err(Failure::Input(format!(
+            "the campaign's CSVs need about {}, but {} has only {} free",
+            human_bytes(need),
+            out.display(),
+            human_bytes(f)
+        )));
+    }
+    Ok(free)
+}
+
+fn check(a: &RunArgs) -> Result<(), Failure> {
+    let p = prepare(a)?;
+    for w in p.cfg.warnings() {
+        say_err(&format!("warning: {w}"));
+    }
+    let out = out_path(a, &p.plan);
+    if std::fs::symlink_metadata(out.join("manifest.json")).is_ok() && !a.new_subfolder {
+        return Err(Failure::Input(
+            outdir::OutError::HoldsCampaign {
+                state: outdir::describe_manifest(&out.join("manifest.json")),
+                path: out,
+            }
+            .to_string(),
+        ));
+    }
+    let free = check_disk(&out, &p.plan)?;
+    say(&format!(
+        "{}: ok, {} ({}); {}; free on {}: {}\n",
+        a.profile.display(),
+        p.plan.budget.describe(p.cfg.loop_().rate_hz),
+        p.plan.name,
+        if p.lockstep { "lock-step" } else { "real time" },
+        out.display(),
+        free.map_or("unknown".into(), human_bytes)
+    ));
+    Ok(())
+}
+
+/// `run` and `tui` alike: everything validated, the bus opened once, the folder created and
+/// locked, the signal handlers and the panic hook installed.
+fn start(a: &RunArgs) -> Result<(Prepared, OutDir, Options), Failure> {
+    let p = prepare(a)?;
+    for w in p.cfg.warnings() {
+        say_err(&format!("warning: {w}"));
+    }
+    preflight_bus(&p.cfg)?;
+    let out = out_path(a, &p.plan);
+    check_disk(&out, &p.plan)?;
+    let reuse = if a.new_subfolder {
+        Reuse::NewSubfolder
+    } else {
+        Reuse::Refuse
+    };
+    let dir = OutDir::open(&out, reuse).map_err(input)?;
+    let flags = Arc::new(Flags::default());
+    signals::install(&flags.signal)
+        .map_err(|e| Failure::Input(format!("cannot install signal handlers: {e}")))?;
+    safety::install_panic_hook(&p.cfg);
+    let opts = Options {
+        lockstep: p.lockstep,
+        seed: a.seed,
+        plant: p.plant,
+        config_hash: p.hash.clone(),
+        files: Files {
+            profile: a.profile.clone(),
+            bench: a.bench.clone(),
+            plant: a.plant.clone(),
+        },
+        screen: None,
+        flags,
+    };
+    Ok((p, dir, opts))
+}
+
+fn run(a: &RunArgs, json: bool) -> Result<(), Failure> {
+    let (p, mut dir, opts) = start(a)?;
+    let total = p.plan.runs.len();
+    let bar =
+        (!json && std::io::stdout().is_terminal() && std::io::stderr().is_terminal()).then(|| {
+            let b = indicatif::ProgressBar::new(total as u64);
+            b.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{bar:30} {pos}/{len} runs  {elapsed_precise}  {msg}",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            b
+        });
+    let mut progress = |i: usize, e: &SummaryEntry| {
+        let line = progress_line(i, total, e);
+        match &bar {
+            Some(b) => {
+                b.set_message(line);
+                b.inc(1);
+            }
+            None if !json => say_err(&line),
+            None => {}
+        }
+    };
+    let o =
+        campaign::run_campaign(&p.plan, &p.cfg, &opts, &mut dir, &mut progress).map_err(|e| {
+            Failure::Aborted(format!(
+                "cannot write the manifest in {}: {e}",
+                dir.path().display()
+            ))
+        })?;
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    if json {
+        let text = serde_json::to_string_pretty(
+            &serde_json::json!({ "profile": p.plan.name, "runs": o.entries }),
+        )
+        .unwrap_or_default();
+        say(&(text + "\n"));
+    } else {
+        say(&table::results_table(&o.entries));
+        say(&table::variation_table(&o.entries));
+        say(&format!("outputs: {}\n", dir.path().display()));
+    }
+    if let Some(e) = &o.manifest_error {
+        say_err(&format!("error: the manifest could not be written: {e}"));
+    }
+    match &o.reason {
+        None => Ok(()),
+        Some(r) => Err(Failure::Aborted(format!("aborted: {r}"))),
+    }
+}
+
+fn progress_line(i: usize, total: usize, e: &SummaryEntry) -> String {
+    let f = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.1}"));
+    format!(
+        "[{:>3}/{total}] {:<40} {:<10} mean |e| {:>8} N  peak {:>8} N{}",
+        i + 1,
+        e.name,
+        format!("{:?}", e.outcome).to_lowercase(),
+        f(e.mean_abs_error_n),
+        f(e.peak_abs_error_n),
+        e.invalid
+            .as_ref()
+            .map(|i| format!("  INVALID: {i}"))
+            .unwrap_or_default()
+    )
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    match cli.cmd {
-        Cmd::Tui { common, lockstep } => {
-            let (cfg, plan, opts) = match start(common, |_| lockstep) {
-                Ok(x) => x,
-                Err(code) => return code,
-            };
-            let out_dir = opts.out.clone();
-            match tui::run_tui(plan, cfg, opts) {
-                Ok(done) => {
-                    println!("outputs: {}", out_dir.display());
-                    match done {
-                        Some(true) | None => ExitCode::SUCCESS,
-                        Some(false) => ExitCode::from(1),
-                    }
-                }
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::from(1)
-                }
-            }
+    let r = match cli.cmd {
+        Cmd::Check { common } => check(&common),
+        Cmd::Run { common, json } => run(&common, json),
+        Cmd::Tui { mut common } => {
+            // the screen paces in real time unless asked for a fast replay
+            common.realtime = !common.lockstep;
+            start(&common).and_then(|(p, dir, opts)| {
+                tui::run_tui(p.plan, p.cfg, opts, dir)
+                    .map_err(Failure::Aborted)
+                    .and_then(|o| match o {
+                        Some(false) => Err(Failure::Aborted("aborted (see manifest.json)".into())),
+                        _ => Ok(()),
+                    })
+            })
         }
-        Cmd::Check { profile, bench } => match load_bench(&bench)
-            .and_then(|(cfg, _)| profile::load(&profile, &cfg).map_err(|e| e.to_string()))
-        {
-            Ok(plan) => {
-                println!(
-                    "{}: ok, {} runs ({})",
-                    profile.display(),
-                    plan.runs.len(),
-                    plan.name
-                );
-                ExitCode::SUCCESS
-            }
-            Err(e) => {
-                eprintln!("error: {e}");
-                ExitCode::from(2)
-            }
-        },
         Cmd::Loopbench {
             seconds,
             bench,
             cyclictest,
             out,
-        } => {
-            match load_bench(&bench).and_then(|(cfg, _)| {
-                loopbench::run(
-                    &cfg,
-                    seconds,
-                    cyclictest,
-                    &out,
-                    vcan_sim::PlantParams::default(),
-                )
-            }) {
-                Ok(r) => {
-                    print!("{r}");
-                    ExitCode::SUCCESS
-                }
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::from(1)
-                }
+        } => load_bench(&bench, None).and_then(|cfg| {
+            loopbench::run(
+                &cfg,
+                seconds,
+                cyclictest,
+                &out,
+                vcan_sim::PlantParams::default(),
+            )
+            .map(|r| {
+                say(&r);
+            })
+            .map_err(Failure::Aborted)
+        }),
+        Cmd::Busload { bench, bus } => load_bench(&bench, bus.as_deref()).map(|cfg| {
+            for w in cfg.warnings() {
+                say_err(&format!("warning: {w}"));
             }
-        }
-        Cmd::Busload { bench } => match load_bench(&bench) {
-            Ok((cfg, _)) => {
-                print!("{}", table::busload_report(&cfg));
-                ExitCode::SUCCESS
-            }
-            Err(e) => {
-                eprintln!("error: {e}");
-                ExitCode::from(2)
-            }
-        },
-        Cmd::Run {
-            common,
-            lockstep,
-            realtime,
-            json,
-        } => {
-            let (cfg, plan, opts) =
-                match start(common, |cfg| lockstep || (!realtime && cfg.bus.is_sim())) {
-                    Ok(x) => x,
-                    Err(code) => return code,
-                };
-            let out_dir = opts.out.clone();
-            let total = plan.runs.len();
-            // A progress bar on a terminal, one line per run otherwise (CI logs).
-            let bar = (!json && std::io::stdout().is_terminal() && std::io::stderr().is_terminal())
-                .then(|| {
-                    let b = indicatif::ProgressBar::new(total as u64);
-                    b.set_style(
-                        indicatif::ProgressStyle::with_template(
-                            "{bar:30} {pos}/{len} runs  {elapsed_precise}  {msg}",
-                        )
-                        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-                    );
-                    b
+            say(&table::busload_report(&cfg));
+        }),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            for line in e.to_string().lines() {
+                say_err(&if line.starts_with("aborted") {
+                    line.to_string()
+                } else {
+                    format!("error: {line}")
                 });
-            let mut progress = |i: usize, e: &campaign::SummaryEntry| {
-                let line = format!(
-                    "[{:>3}/{total}] {:<40} {:<10} mean |e| {:>8.1} N  peak {:>8.1} N",
-                    i + 1,
-                    e.name,
-                    e.outcome,
-                    e.mean_abs_error_n,
-                    e.peak_abs_error_n
-                );
-                match &bar {
-                    Some(b) => {
-                        b.set_message(line);
-                        b.inc(1);
-                    }
-                    None if !json => eprintln!("{line}"),
-                    None => {}
-                }
-            };
-            let result = campaign::run_campaign(&plan, &cfg, &opts, &mut progress);
-            if let Some(b) = &bar {
-                b.finish_and_clear();
             }
-            match result {
-                Ok(o) => {
-                    if json {
-                        println!(
-                            "{}",
-                            serde_json::to_string_pretty(
-                                &serde_json::json!({ "profile": plan.name, "runs": o.entries })
-                            )
-                            .unwrap_or_default()
-                        );
-                    } else {
-                        print!("{}", table::results_table(&o.entries));
-                        print!("{}", table::variation_table(&o.entries));
-                        println!("outputs: {}", out_dir.display());
-                    }
-                    if o.completed {
-                        ExitCode::SUCCESS
-                    } else {
-                        eprintln!("aborted: {}", o.reason.unwrap_or_default());
-                        ExitCode::from(1)
-                    }
-                }
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::from(1)
-                }
-            }
+            e.code()
         }
-    }
-}
-
-extern "C" fn on_signal(_: libc::c_int) {
-    run::STOP_REQUESTED.store(true, std::sync::atomic::Ordering::Relaxed);
-}
-
-fn install_signal_handlers() {
-    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
-    unsafe {
-        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
-        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
     }
 }

@@ -5,6 +5,7 @@
 pub mod bus;
 pub mod busload;
 pub mod canopen;
+pub mod config;
 pub mod devices;
 pub mod frame;
 pub mod mem_bus;

@@ -233,7 +233,33 @@ impl<T: SocketOptions> SocketOpts for T {
 }
 
 /// Waits until one of `fds` is readable or `deadline` passes. Returns false on the deadline.
+/// Nanosecond resolution (ppoll), so a sub-millisecond window is not rounded up.
 pub fn wait_readable(fds: &[RawFd], deadline: Instant) -> Result<bool, BusError> {
+    wait(fds, || {
+        deadline
+            .saturating_duration_since(Instant::now())
+            .as_nanos() as u64
+    })
+}
+
+/// `wait_readable` with an absolute CLOCK_MONOTONIC deadline in nanoseconds: the loop's own
+/// clock, so the receive window is measured from the cycle's start, not from when it woke.
+pub fn wait_readable_ns(fds: &[RawFd], deadline_ns: u64) -> Result<bool, BusError> {
+    wait(fds, || deadline_ns.saturating_sub(monotonic_ns()))
+}
+
+/// CLOCK_MONOTONIC in nanoseconds.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: ts is a valid out-pointer.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+fn wait(fds: &[RawFd], left_ns: impl Fn() -> u64) -> Result<bool, BusError> {
     let mut pfds = [libc::pollfd {
         fd: -1,
         events: libc::POLLIN,
@@ -244,14 +270,16 @@ pub fn wait_readable(fds: &[RawFd], deadline: Instant) -> Result<bool, BusError>
         p.fd = fd;
     }
     loop {
-        let now = Instant::now();
-        if now >= deadline {
+        let left = left_ns();
+        if left == 0 {
             return Ok(false);
         }
-        let left = deadline - now;
-        let timeout_ms = left.as_micros().div_ceil(1000).min(i32::MAX as u128) as i32;
-        // SAFETY: pfds is a valid array of n pollfd structs.
-        let r = unsafe { libc::poll(pfds.as_mut_ptr(), n as libc::nfds_t, timeout_ms) };
+        let ts = libc::timespec {
+            tv_sec: (left / 1_000_000_000) as libc::time_t,
+            tv_nsec: (left % 1_000_000_000) as libc::c_long,
+        };
+        // SAFETY: pfds is a valid array of n pollfd structs, ts a valid timespec, no sigmask.
+        let r = unsafe { libc::ppoll(pfds.as_mut_ptr(), n as libc::nfds_t, &ts, std::ptr::null()) };
         if r > 0 {
             return Ok(true);
         }

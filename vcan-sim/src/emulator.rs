@@ -30,6 +30,20 @@ pub struct EmulatorConfig {
     pub lockstep: bool,
 }
 
+impl EmulatorConfig {
+    /// The emulator wired as `bench.toml` says, on `buses` buses.
+    pub fn from_bench(b: &drivers::config::BenchConfig, buses: usize, lockstep: bool) -> Self {
+        Self {
+            nodes: b.nodes(),
+            bus_map: b.bus().map.fit(buses),
+            period_s: b.period_s(),
+            heartbeat_period_s: b.timeouts().device_heartbeat_period_s,
+            controller_heartbeat_timeout_s: b.timeouts().heartbeat_timeout_s,
+            lockstep,
+        }
+    }
+}
+
 impl Default for EmulatorConfig {
     fn default() -> Self {
         Self {
@@ -489,12 +503,22 @@ impl Emulator {
         }
     }
 
-    /// Supply pressure available now (a supply-loss fault ramps it down over 50 ms).
+    /// Supply pressure available now (a supply-loss or -sag fault ramps it down over 50 ms).
     fn supply_pa(&self) -> f64 {
         let nominal = self.params.fluid.p_s_pa;
-        match self.faults.active(FaultKind::SupplyLoss, None, self.t_s) {
-            Some(f) => {
-                let low = f.value.unwrap_or(2e6).max(self.params.fluid.p_0_pa + 1e5);
+        let fault = self
+            .faults
+            .active(FaultKind::SupplyLoss, None, self.t_s)
+            .map(|f| (f, 2e6))
+            .or_else(|| {
+                self.faults
+                    .active(FaultKind::SupplySag, None, self.t_s)
+                    .map(|f| (f, 6e6))
+            });
+        match fault {
+            Some((f, default_pa)) => {
+                let floor = (self.params.fluid.p_0_pa + 1e5).min(nominal);
+                let low = f.value.unwrap_or(default_pa).min(nominal).max(floor);
                 let k = ((self.t_s - f.at_s) / 0.05).clamp(0.0, 1.0);
                 nominal + k * (low - nominal)
             }
@@ -625,7 +649,7 @@ impl Emulator {
 
     fn send_flood(&mut self) {
         if let Some(f) = self.faults.active(FaultKind::UnknownFlood, None, self.t_s) {
-            let n = f.value.unwrap_or(20.0) as usize;
+            let n = (f.value.unwrap_or(20.0) as usize).min(crate::faults::FLOOD_MAX_FRAMES);
             for k in 0..n {
                 let id = 0x600 + (k as u32 % 0x7F);
                 let frame = Frame::classic(id, &[k as u8; 8]).expect("flood frame");

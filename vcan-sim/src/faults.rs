@@ -2,6 +2,7 @@
 //! from the command line (`--fault KIND:DEVICE@AT_S[+DURATION_S][*VALUE]`). Pure data; the
 //! emulator asks it what is active at a given time, so lock-step fault runs stay deterministic.
 
+use drivers::config::located::{Checker, FieldPath};
 use drivers::nodes::Device;
 use serde::{Deserialize, Serialize};
 
@@ -23,8 +24,12 @@ pub enum FaultKind {
     UnknownFlood,
     /// The valve amplifier goes to FAULT and sends EMCY.
     ValveFault,
-    /// The supply pressure falls to `value` Pa (default 2 MPa) over 50 ms.
+    /// The supply pressure falls to `value` Pa (default 2 MPa) over 50 ms; the supply unit
+    /// reports it with EMCY.
     SupplyLoss,
+    /// The supply pressure sags to `value` Pa (default 6 MPa) over 50 ms without any EMCY (an
+    /// accumulator running empty): only the supply-pressure limit can see it.
+    SupplySag,
     /// The device stops its heartbeat but keeps sending TPDOs.
     HeartbeatLoss,
     /// Bus `value` (default 0) goes bus-off (in-process: the transport reports it).
@@ -34,6 +39,64 @@ pub enum FaultKind {
     /// Not the bench: every controller cycle takes `value` µs longer (tests the overrun watchdog).
     ControllerStall,
 }
+
+impl FaultKind {
+    /// Every kind, for error messages.
+    pub const ALL: [FaultKind; 13] = [
+        FaultKind::Dropout,
+        FaultKind::Stuck,
+        FaultKind::NoiseBurst,
+        FaultKind::LateTpdo,
+        FaultKind::WrongDlc,
+        FaultKind::UnknownFlood,
+        FaultKind::ValveFault,
+        FaultKind::SupplyLoss,
+        FaultKind::SupplySag,
+        FaultKind::HeartbeatLoss,
+        FaultKind::BusOff,
+        FaultKind::ControllerPanic,
+        FaultKind::ControllerStall,
+    ];
+
+    /// The name a profile or `--fault` writes.
+    pub fn name(self) -> &'static str {
+        match self {
+            FaultKind::Dropout => "dropout",
+            FaultKind::Stuck => "stuck",
+            FaultKind::NoiseBurst => "noise_burst",
+            FaultKind::LateTpdo => "late_tpdo",
+            FaultKind::WrongDlc => "wrong_dlc",
+            FaultKind::UnknownFlood => "unknown_flood",
+            FaultKind::ValveFault => "valve_fault",
+            FaultKind::SupplyLoss => "supply_loss",
+            FaultKind::SupplySag => "supply_sag",
+            FaultKind::HeartbeatLoss => "heartbeat_loss",
+            FaultKind::BusOff => "bus_off",
+            FaultKind::ControllerPanic => "controller_panic",
+            FaultKind::ControllerStall => "controller_stall",
+        }
+    }
+
+    /// The range of `value` (and its meaning) where the kind takes one.
+    pub fn value_range(self) -> Option<(f64, f64, &'static str)> {
+        Some(match self {
+            FaultKind::NoiseBurst => (0.0, 1000.0, "noise sigma factor"),
+            FaultKind::LateTpdo => (1.0, (LATE_MAX_CYCLES) as f64, "cycles late"),
+            FaultKind::UnknownFlood => (1.0, FLOOD_MAX_FRAMES as f64, "frames per cycle"),
+            FaultKind::SupplyLoss | FaultKind::SupplySag => (0.0, 1e9, "supply pressure, Pa"),
+            FaultKind::BusOff => (0.0, 1.0, "bus index"),
+            FaultKind::ControllerStall => (1.0, STALL_MAX_US, "extra microseconds per cycle"),
+            _ => return None,
+        })
+    }
+}
+
+/// Most cycles a `late_tpdo` fault may delay (the emulator keeps this many old frames).
+pub const LATE_MAX_CYCLES: usize = 15;
+/// Most frames per cycle of an `unknown_flood` (the emulator's outbox holds 512 frames).
+pub const FLOOD_MAX_FRAMES: usize = 400;
+/// Longest extra time per cycle of a `controller_stall` (µs): 0.1 s, so any run still ends.
+pub const STALL_MAX_US: f64 = 1e5;
 
 /// One scheduled fault.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -60,6 +123,47 @@ impl Fault {
         self.device.is_none_or(|d| d == dev)
     }
 
+    /// Checks timing and value against the run: finite, inside the kind's range, on a bus
+    /// that exists, before `max_s`.
+    pub fn validate(&self, path: &FieldPath, buses: usize, max_s: f64, c: &mut Checker) {
+        c.range(path.key("at_s"), self.at_s, 0.0, max_s);
+        if let Some(d) = self.duration_s {
+            c.positive(path.key("duration_s"), d, max_s);
+        }
+        match (self.kind.value_range(), self.value) {
+            (Some((lo, hi, what)), Some(v)) => {
+                c.rule(
+                    path.key("value"),
+                    v.is_finite() && v >= lo && v <= hi,
+                    || {
+                        format!(
+                            "{v} is outside [{lo}, {hi}] ({what} of `{}`)",
+                            self.kind.name()
+                        )
+                    },
+                );
+            }
+            (None, Some(v)) => c.rule(path.key("value"), false, || {
+                format!("`{}` takes no value, got {v}", self.kind.name())
+            }),
+            _ => {}
+        }
+        if self.kind == FaultKind::BusOff {
+            let b = self.value.unwrap_or(0.0);
+            c.rule(path.key("value"), b < buses as f64, || {
+                format!("bus {b} does not exist: the bench has {buses}")
+            });
+        }
+        if self.kind == FaultKind::ValveFault {
+            c.rule(
+                path.key("device"),
+                self.device
+                    .is_none_or(|d| matches!(d, Device::ValveT | Device::ValveD)),
+                || "valve_fault needs a valve (valve_t or valve_d)".into(),
+            );
+        }
+    }
+
     /// Parses `KIND[:DEVICE]@AT_S[+DURATION_S][*VALUE]`, e.g. `dropout:position_d@3`.
     pub fn parse(spec: &str) -> Result<Self, String> {
         let err = |m: &str| {
@@ -70,14 +174,29 @@ impl Fault {
             Some((k, d)) => (k, Some(d)),
             None => (head, None),
         };
-        let kind: FaultKind =
-            serde_plain(kind_s).ok_or_else(|| err(&format!("unknown kind `{kind_s}`")))?;
-        let device = match dev_s {
-            Some(d) => Some(
-                serde_plain::<Device>(d).ok_or_else(|| err(&format!("unknown device `{d}`")))?,
-            ),
-            None => None,
-        };
+        let kind = FaultKind::ALL
+            .into_iter()
+            .find(|k| k.name() == kind_s)
+            .ok_or_else(|| {
+                let kinds: Vec<&str> = FaultKind::ALL.iter().map(|k| k.name()).collect();
+                err(&format!(
+                    "unknown kind `{kind_s}`; the kinds are {}",
+                    kinds.join(", ")
+                ))
+            })?;
+        let device =
+            match dev_s {
+                Some(d) => Some(Device::ALL.into_iter().find(|x| x.name() == d).ok_or_else(
+                    || {
+                        let names: Vec<&str> = Device::ALL.iter().map(|x| x.name()).collect();
+                        err(&format!(
+                            "unknown device `{d}`; the devices are {}",
+                            names.join(", ")
+                        ))
+                    },
+                )?),
+                None => None,
+            };
         let (rest, value) = match rest.split_once('*') {
             Some((r, v)) => (r, Some(v.parse::<f64>().map_err(|_| err("bad *VALUE"))?)),
             None => (rest, None),
@@ -98,16 +217,6 @@ impl Fault {
             value,
         })
     }
-}
-
-fn serde_plain<T: for<'de> Deserialize<'de>>(s: &str) -> Option<T> {
-    #[derive(Deserialize)]
-    struct W<T> {
-        v: T,
-    }
-    toml::from_str::<W<T>>(&format!("v = {s:?}"))
-        .ok()
-        .map(|w| w.v)
 }
 
 /// The faults of one run.

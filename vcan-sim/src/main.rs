@@ -8,9 +8,9 @@ use std::time::{Duration, Instant};
 
 use clap::Parser;
 use drivers::Bus;
-use drivers::nodes::{BusMap, NodeIds};
+use drivers::config::BenchConfig;
+use drivers::config::located::{Checker, FieldPath};
 use drivers::socketcan_bus::{RxFilter, SocketCanBus};
-use serde::Deserialize;
 use tokio::io::unix::AsyncFd;
 use tokio::signal::unix::{SignalKind, signal};
 use vcan_sim::faults::{Fault, FaultSchedule};
@@ -56,32 +56,6 @@ struct Args {
     faults: Vec<String>,
 }
 
-/// The parts of bench.toml the emulator needs.
-#[derive(Deserialize)]
-struct BenchPart {
-    nodes: NodeIds,
-    bus: BusPart,
-    #[serde(rename = "loop")]
-    loop_: LoopPart,
-    timeouts: TimeoutsPart,
-}
-
-#[derive(Deserialize)]
-struct TimeoutsPart {
-    /// The valves' own watchdog on the controller's heartbeat, as the controller's.
-    heartbeat_timeout_s: f64,
-}
-
-#[derive(Deserialize)]
-struct BusPart {
-    map: BusMap,
-}
-
-#[derive(Deserialize)]
-struct LoopPart {
-    rate_hz: f64,
-}
-
 fn print_event(e: &Event, t_s: f64) {
     let what = match e {
         Event::Nmt(d, s) => format!("{} NMT {:?}", d.name(), s),
@@ -93,56 +67,40 @@ fn print_event(e: &Event, t_s: f64) {
 }
 
 fn setup(args: &Args) -> Result<(Emulator, Vec<SocketCanBus>), String> {
-    let text = std::fs::read_to_string(&args.plant)
-        .map_err(|e| format!("{}: {e}", args.plant.display()))?;
-    let plant: PlantParams = toml::from_str(&text)
-        .map_err(|e| format!("{}: {}", args.plant.display(), e.message().trim()))?;
-    plant
-        .validate()
-        .map_err(|e| format!("{}: {e}", args.plant.display()))?;
+    let bench = match &args.bench {
+        Some(p) => BenchConfig::load(p).map_err(|e| e.to_string())?,
+        None => BenchConfig::shipped(),
+    };
+    let plant = PlantParams::load(&args.plant, bench.period_s()).map_err(|e| e.to_string())?;
     let ifaces: Vec<&str> = std::iter::once(args.can.as_str())
         .chain(args.can2.as_deref())
         .collect();
-    let defaults = EmulatorConfig::default();
-    let (nodes, map, rate, hb_timeout) = match &args.bench {
-        Some(p) => {
-            let t = std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?;
-            let b: BenchPart = toml::from_str(&t)
-                .map_err(|e| format!("{}: {}", p.display(), e.message().trim()))?;
-            (
-                b.nodes,
-                b.bus.map,
-                b.loop_.rate_hz,
-                b.timeouts.heartbeat_timeout_s,
-            )
-        }
-        None => (
-            NodeIds::default(),
-            BusMap::default(),
-            1000.0,
-            defaults.controller_heartbeat_timeout_s,
-        ),
-    };
-    let map = map.fit(ifaces.len());
-    let faults = args
-        .faults
-        .iter()
-        .map(|f| Fault::parse(f))
-        .collect::<Result<Vec<_>, _>>()?;
-    let cfg = EmulatorConfig {
-        nodes,
-        bus_map: map,
-        period_s: 1.0 / rate,
-        controller_heartbeat_timeout_s: hb_timeout,
-        lockstep: !args.realtime,
-        ..defaults
-    };
+    let mut faults = Vec::new();
+    let mut c = Checker::default();
+    for (i, spec) in args.faults.iter().enumerate() {
+        let f = Fault::parse(spec)?;
+        f.validate(
+            &FieldPath::root().key("--fault").index(i),
+            ifaces.len(),
+            f64::MAX,
+            &mut c,
+        );
+        faults.push(f);
+    }
+    c.finish(()).map_err(|e| {
+        e.iter()
+            .map(|e| e.to_string())
+            .collect::<Vec<_>>()
+            .join("; ")
+    })?;
+    let cfg = EmulatorConfig::from_bench(&bench, ifaces.len(), !args.realtime);
+    let nodes = cfg.nodes;
     let emu = Emulator::new(plant, cfg, args.seed, FaultSchedule { faults });
     let buses = ifaces
         .iter()
         .map(|i| {
             SocketCanBus::open(i, args.fd, &RxFilter::Ids(nodes.device_rx_ids()))
-                .map_err(|e| format!("cannot open {i}: {e}"))
+                .map_err(|e| format!("cannot open CAN interface `{i}`: {e}"))
         })
         .collect::<Result<Vec<_>, _>>()?;
     Ok((emu, buses))

@@ -1,6 +1,9 @@
 //! Plant parameters, loaded from `bench-profiles/plant.toml`. SI units throughout; every
 //! field name carries its unit. Overrides (robustness campaigns) are applied by name.
 
+use std::path::Path;
+
+use drivers::config::located::{self, Checker, ConfigErrors, FieldError};
 use serde::{Deserialize, Serialize};
 
 /// Servo valve (spool dynamics and flow).
@@ -125,9 +128,7 @@ pub const OVERRIDABLE: &[&str] = &[
 impl PlantParams {
     /// RK4 steps per control period of `period_s`.
     pub fn substeps(&self, period_s: f64) -> u32 {
-        (period_s / self.integrator.max_step_s - 1e-9)
-            .ceil()
-            .max(1.0) as u32
+        ((period_s / self.integrator.max_step_s - 1e-9).ceil() as u32).clamp(1, MAX_SUBSTEPS)
     }
 
     /// A mutable reference to a parameter by its dotted name.
@@ -155,45 +156,113 @@ impl PlantParams {
             )
         })?;
         *f *= factor;
+        self.validate().map_err(|e| {
+            format!(
+                "{name} x{factor} makes the plant invalid: {}",
+                e.iter()
+                    .map(|e| e.to_string())
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            )
+        })
+    }
+
+    /// Validates every value: finite and inside a physically plausible range, cross-field
+    /// rules (return below supply, mid-stroke inside the stroke). Errors name their field.
+    pub fn validate(&self) -> Result<(), Vec<FieldError>> {
+        let mut c = Checker::default();
+        let (v, cy, f, fl) = (&self.valve, &self.cylinder, &self.friction, &self.fluid);
+        c.positive("valve.omega_rad_s", v.omega_rad_s, 1e5);
+        c.positive("valve.zeta", v.zeta, 10.0);
+        c.positive("valve.k_sv_m_per_v", v.k_sv_m_per_v, 1.0);
+        c.positive("valve.u_sat_v", v.u_sat_v, 10.0);
+        c.positive("valve.k_d", v.k_d, 1.0);
+        c.positive("valve.dp_smooth_pa", v.dp_smooth_pa, 1e7);
+        c.range("valve.null_leak_m3_s_pa", v.null_leak_m3_s_pa, 0.0, 1e-9);
+        c.positive("cylinder.a_p_m2", cy.a_p_m2, 1.0);
+        c.positive("cylinder.stroke_m", cy.stroke_m, 10.0);
+        c.positive("cylinder.l0_m", cy.l0_m, cy.stroke_m.max(0.0));
+        c.positive("cylinder.v_g1_m3", cy.v_g1_m3, 1.0);
+        c.positive("cylinder.v_g2_m3", cy.v_g2_m3, 1.0);
+        c.range("cylinder.c_ip_m3_s_pa", cy.c_ip_m3_s_pa, 0.0, 1e-9);
+        c.range("cylinder.c_ep_m3_s_pa", cy.c_ep_m3_s_pa, 0.0, 1e-9);
+        c.positive("cylinder.mass_t_kg", cy.mass_t_kg, 1e4);
+        c.positive("cylinder.mass_d_kg", cy.mass_d_kg, 1e4);
+        c.positive("cylinder.end_stop_n_m", cy.end_stop_n_m, 1e12);
+        c.range(
+            "cylinder.end_stop_damping_n_s_m",
+            cy.end_stop_damping_n_s_m,
+            0.0,
+            1e9,
+        );
+        c.range("friction.coulomb_n", f.coulomb_n, 0.0, 1e5);
+        c.range("friction.static_n", f.static_n, 0.0, 1e5);
+        c.positive("friction.stribeck_m_s", f.stribeck_m_s, 10.0);
+        c.range("friction.viscous_n_s_m", f.viscous_n_s_m, 0.0, 1e7);
+        c.positive("friction.smoothing_m_s", f.smoothing_m_s, 10.0);
+        c.positive("fluid.p_s_pa", fl.p_s_pa, 1e9);
+        c.range("fluid.p_0_pa", fl.p_0_pa, 0.0, 1e9);
+        c.rule("fluid.p_0_pa", fl.p_0_pa < fl.p_s_pa, || {
+            format!(
+                "{} Pa must be below fluid.p_s_pa ({} Pa)",
+                fl.p_0_pa, fl.p_s_pa
+            )
+        });
+        c.positive("fluid.beta_e_pa", fl.beta_e_pa, 1e11);
+        c.range("fluid.p_floor_pa", fl.p_floor_pa, 0.0, fl.p_0_pa.max(0.0));
+        c.range("fluid.oil_temp_c", fl.oil_temp_c, -50.0, 200.0);
+        c.positive("coupling.k_n_m", self.coupling.k_n_m, 1e12);
+        c.range("coupling.b_n_s_m", self.coupling.b_n_s_m, 0.0, 1e9);
+        let sn = &self.sensors;
+        c.range("sensors.force_sigma_n", sn.force_sigma_n, 0.0, 1e4);
+        c.range("sensors.position_sigma_m", sn.position_sigma_m, 0.0, 1e-2);
+        c.range("sensors.speed_sigma_m_s", sn.speed_sigma_m_s, 0.0, 10.0);
+        c.range("sensors.pressure_sigma_pa", sn.pressure_sigma_pa, 0.0, 1e7);
+        c.range("sensors.anti_alias_tau_s", sn.anti_alias_tau_s, 0.0, 1.0);
+        c.range(
+            "integrator.max_step_s",
+            self.integrator.max_step_s,
+            1e-7,
+            1e-4,
+        );
+        c.finish(())
+    }
+
+    /// `validate`, and the integrator against the loop period: at most `MAX_SUBSTEPS` RK4
+    /// steps per period, so that one cycle's plant step is bounded.
+    pub fn validate_for_period(&self, period_s: f64) -> Result<(), Vec<FieldError>> {
+        self.validate()?;
+        let n = period_s / self.integrator.max_step_s;
+        if n > MAX_SUBSTEPS as f64 {
+            return Err(vec![FieldError::new(
+                "integrator.max_step_s",
+                format!(
+                    "{} s needs {n:.0} RK4 steps per {period_s} s loop period; at most {MAX_SUBSTEPS} are allowed",
+                    self.integrator.max_step_s
+                ),
+            )]);
+        }
         Ok(())
     }
 
-    /// Plausibility of the values (positive where they must be).
-    pub fn validate(&self) -> Result<(), String> {
-        let pos = [
-            ("valve.omega_rad_s", self.valve.omega_rad_s),
-            ("valve.k_sv_m_per_v", self.valve.k_sv_m_per_v),
-            ("valve.u_sat_v", self.valve.u_sat_v),
-            ("valve.k_d", self.valve.k_d),
-            ("cylinder.a_p_m2", self.cylinder.a_p_m2),
-            ("cylinder.l0_m", self.cylinder.l0_m),
-            ("cylinder.v_g1_m3", self.cylinder.v_g1_m3),
-            ("cylinder.v_g2_m3", self.cylinder.v_g2_m3),
-            ("cylinder.mass_t_kg", self.cylinder.mass_t_kg),
-            ("cylinder.mass_d_kg", self.cylinder.mass_d_kg),
-            ("fluid.beta_e_pa", self.fluid.beta_e_pa),
-            ("fluid.p_s_pa", self.fluid.p_s_pa),
-            ("coupling.k_n_m", self.coupling.k_n_m),
-            ("friction.smoothing_m_s", self.friction.smoothing_m_s),
-            ("friction.stribeck_m_s", self.friction.stribeck_m_s),
-        ];
-        for (name, v) in pos {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} must be positive, got {v}"));
-            }
-        }
-        if self.fluid.p_0_pa >= self.fluid.p_s_pa {
-            return Err("fluid.p_0_pa must be below fluid.p_s_pa".into());
-        }
-        if !(self.integrator.max_step_s > 0.0 && self.integrator.max_step_s <= 1e-3) {
-            return Err(format!(
-                "integrator.max_step_s {} must be in (0, 1 ms]; with the default friction smoothing RK4 is stable only up to ~92 us",
-                self.integrator.max_step_s
-            ));
-        }
-        Ok(())
+    /// Parses and validates `text` (read from `file`) for a loop of `period_s`.
+    pub fn parse(text: &str, file: &Path, period_s: f64) -> Result<Self, ConfigErrors> {
+        let p: PlantParams =
+            toml::from_str(text).map_err(|e| located::place_toml(file, text, &e))?;
+        p.validate_for_period(period_s)
+            .map_err(|e| located::place(file, text, e))?;
+        Ok(p)
+    }
+
+    /// Reads, parses and validates `file` for a loop of `period_s`.
+    pub fn load(file: &Path, period_s: f64) -> Result<Self, ConfigErrors> {
+        let text = located::read_text(file)?;
+        Self::parse(&text, file, period_s)
     }
 }
+
+/// Most RK4 steps in one control period.
+pub const MAX_SUBSTEPS: u32 = 1000;
 
 #[cfg(test)]
 mod tests {

@@ -1,0 +1,369 @@
+//! Where a configuration error is: a path into the TOML document (`runs[2].disturbance.
+//! amplitude_mm`), found again in the text to give `file:line:col`. Validation works on typed
+//! values and names fields by path; only the edge that read the file turns paths into places.
+
+use std::fmt;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use toml::de::{DeTable, DeValue};
+
+/// One step of a path: a table key or an array index.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Seg {
+    Key(String),
+    Index(usize),
+}
+
+/// A path into a TOML document.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct FieldPath(pub Vec<Seg>);
+
+impl FieldPath {
+    /// The document root.
+    pub fn root() -> Self {
+        Self::default()
+    }
+
+    /// This path with one more key (keys may contain dots: `plant."fluid.p_s_pa"`).
+    pub fn key(&self, k: &str) -> Self {
+        let mut p = self.clone();
+        p.0.push(Seg::Key(k.to_string()));
+        p
+    }
+
+    /// This path with one more array index.
+    pub fn index(&self, i: usize) -> Self {
+        let mut p = self.clone();
+        p.0.push(Seg::Index(i));
+        p
+    }
+
+    /// This path followed by a dotted path of plain keys (`"force_loop.kp"`).
+    pub fn join(&self, dotted: &str) -> Self {
+        let mut p = self.clone();
+        p.0.extend(
+            dotted
+                .split('.')
+                .filter(|s| !s.is_empty())
+                .map(|s| Seg::Key(s.into())),
+        );
+        p
+    }
+}
+
+impl From<&str> for FieldPath {
+    fn from(dotted: &str) -> Self {
+        FieldPath::root().join(dotted)
+    }
+}
+
+impl fmt::Display for FieldPath {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, s) in self.0.iter().enumerate() {
+            match s {
+                Seg::Key(k) if k.contains('.') => {
+                    write!(f, "{}\"{k}\"", if i > 0 { "." } else { "" })?
+                }
+                Seg::Key(k) => write!(f, "{}{k}", if i > 0 { "." } else { "" })?,
+                Seg::Index(n) => write!(f, "[{n}]")?,
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What is wrong with one field, before it is placed in a file.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{path}: {message}")]
+pub struct FieldError {
+    pub path: FieldPath,
+    pub message: String,
+}
+
+impl FieldError {
+    /// An error at `path`.
+    pub fn new(path: impl Into<FieldPath>, message: impl Into<String>) -> Self {
+        Self {
+            path: path.into(),
+            message: message.into(),
+        }
+    }
+}
+
+/// An error placed in its file.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{}: cannot read: {source}", file.display())]
+    Read {
+        file: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{}: {reason}", file.display())]
+    NotAFile { file: PathBuf, reason: String },
+    #[error("{}:{line}:{col}: {message}", file.display())]
+    At {
+        file: PathBuf,
+        line: usize,
+        col: usize,
+        message: String,
+    },
+}
+
+/// Every error found in one file (validation reports them all, not just the first).
+#[derive(Debug, thiserror::Error)]
+pub struct ConfigErrors(pub Vec<ConfigError>);
+
+impl fmt::Display for ConfigErrors {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, e) in self.0.iter().enumerate() {
+            if i > 0 {
+                writeln!(f)?;
+            }
+            write!(f, "{e}")?;
+        }
+        Ok(())
+    }
+}
+
+impl From<ConfigError> for ConfigErrors {
+    fn from(e: ConfigError) -> Self {
+        ConfigErrors(vec![e])
+    }
+}
+
+/// Line and column (1-based) of a byte offset.
+pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let mut end = offset.min(text.len());
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    let before = &text[..end];
+    let line = before.matches('\n').count() + 1;
+    let col = before
+        .rfind('\n')
+        .map_or(before.chars().count(), |i| before[i + 1..].chars().count())
+        + 1;
+    (line, col)
+}
+
+/// The span of the value at `path`, or of the deepest part of it that the text has (a
+/// missing key points at its table; an empty document at 1:1).
+pub fn locate(text: &str, path: &FieldPath) -> Range<usize> {
+    let Ok(doc) = DeTable::parse(text) else {
+        return 0..0;
+    };
+    let root_span = doc.span();
+    let root = DeValue::Table(doc.into_inner());
+    let mut cur: &DeValue = &root;
+    let mut span = if path.0.is_empty() { root_span } else { 0..0 };
+    for seg in &path.0 {
+        let next = match seg {
+            Seg::Key(k) => cur.get(k.as_str()),
+            Seg::Index(i) => cur.get(*i),
+        };
+        match next {
+            Some(v) => {
+                span = v.span();
+                cur = v.get_ref();
+            }
+            None => break,
+        }
+    }
+    span
+}
+
+/// Places field errors of `text` (read from `file`) at their line and column.
+pub fn place(file: &Path, text: &str, errors: Vec<FieldError>) -> ConfigErrors {
+    ConfigErrors(
+        errors
+            .into_iter()
+            .map(|e| {
+                let (line, col) = line_col(text, locate(text, &e.path).start);
+                ConfigError::At {
+                    file: file.to_path_buf(),
+                    line,
+                    col,
+                    message: if e.path.0.is_empty() {
+                        e.message
+                    } else {
+                        format!("{}: {}", e.path, e.message)
+                    },
+                }
+            })
+            .collect(),
+    )
+}
+
+/// A serde/TOML error of `text` placed at its line and column.
+pub fn place_toml(file: &Path, text: &str, e: &toml::de::Error) -> ConfigErrors {
+    let (line, col) = line_col(text, e.span().map_or(0, |s| s.start));
+    ConfigError::At {
+        file: file.to_path_buf(),
+        line,
+        col,
+        message: e.message().trim().to_string(),
+    }
+    .into()
+}
+
+/// Largest configuration or trajectory file read (a profile is a few KiB; this refuses
+/// `/dev/zero` and mistakes without reading them).
+pub const MAX_FILE_BYTES: u64 = 64 << 20;
+
+/// Reads a regular file of at most `MAX_FILE_BYTES` as UTF-8.
+pub fn read_text(file: &Path) -> Result<String, ConfigError> {
+    let meta = std::fs::metadata(file).map_err(|source| ConfigError::Read {
+        file: file.into(),
+        source,
+    })?;
+    if !meta.is_file() {
+        return Err(ConfigError::NotAFile {
+            file: file.into(),
+            reason: "not a regular file".into(),
+        });
+    }
+    if meta.len() > MAX_FILE_BYTES {
+        return Err(ConfigError::NotAFile {
+            file: file.into(),
+            reason: format!(
+                "{} bytes, more than the {} MiB a configuration or trajectory may have",
+                meta.len(),
+                MAX_FILE_BYTES >> 20
+            ),
+        });
+    }
+    std::fs::read_to_string(file).map_err(|source| ConfigError::Read {
+        file: file.into(),
+        source,
+    })
+}
+
+/// Collects field errors while validating; each check returns the value it checked.
+#[derive(Debug, Default)]
+pub struct Checker {
+    pub errors: Vec<FieldError>,
+    pub warnings: Vec<String>,
+}
+
+impl Checker {
+    /// A finite number in `[lo, hi]`.
+    pub fn range(&mut self, path: impl Into<FieldPath>, v: f64, lo: f64, hi: f64) -> f64 {
+        if !(v.is_finite() && v >= lo && v <= hi) {
+            self.errors.push(FieldError::new(
+                path,
+                format!("{v} is outside [{lo}, {hi}] (a finite number is needed)"),
+            ));
+        }
+        v
+    }
+
+    /// A finite number in `(0, hi]`.
+    pub fn positive(&mut self, path: impl Into<FieldPath>, v: f64, hi: f64) -> f64 {
+        if !(v.is_finite() && v > 0.0 && v <= hi) {
+            self.errors.push(FieldError::new(
+                path,
+                format!("{v} must be positive and at most {hi}"),
+            ));
+        }
+        v
+    }
+
+    /// An integer in `[lo, hi]`.
+    pub fn int<T: Copy + PartialOrd + fmt::Display>(
+        &mut self,
+        path: impl Into<FieldPath>,
+        v: T,
+        lo: T,
+        hi: T,
+    ) -> T {
+        if v < lo || v > hi {
+            self.errors
+                .push(FieldError::new(path, format!("{v} is outside {lo}..={hi}")));
+        }
+        v
+    }
+
+    /// A cross-field rule: when `ok` is false, the error `message` at `path`.
+    pub fn rule(&mut self, path: impl Into<FieldPath>, ok: bool, message: impl FnOnce() -> String) {
+        if !ok {
+            self.errors.push(FieldError::new(path, message()));
+        }
+    }
+
+    /// Adds every error of a nested validation.
+    pub fn extend(&mut self, errors: Vec<FieldError>) {
+        self.errors.extend(errors);
+    }
+
+    /// Whether no error was found yet.
+    pub fn ok(&self) -> bool {
+        self.errors.is_empty()
+    }
+
+    /// `v` when nothing was wrong, else every error.
+    pub fn finish<T>(self, v: T) -> Result<T, Vec<FieldError>> {
+        if self.errors.is_empty() {
+            Ok(v)
+        } else {
+            Err(self.errors)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paths_are_found_in_the_text() {
+        let text = "a = 1\n[force_loop]\nkp = 0.25\n[[runs]]\nx = { y = 2 }\n[[runs]]\nx = { y = 3, z = 4 }\n";
+        let at = |p: &FieldPath| line_col(text, locate(text, p).start);
+        assert_eq!(at(&"force_loop.kp".into()), (3, 6));
+        assert_eq!(
+            at(&FieldPath::root().key("runs").index(1).join("x.z")),
+            (7, 18)
+        );
+        // a missing key points at its table, a missing table at the document
+        assert_eq!(at(&"force_loop.ki".into()).0, 2);
+        assert_eq!(at(&"nothing.here".into()), (1, 1));
+        assert_eq!(
+            FieldPath::root()
+                .key("runs")
+                .index(2)
+                .key("plant")
+                .key("fluid.p_s_pa")
+                .to_string(),
+            "runs[2].plant.\"fluid.p_s_pa\""
+        );
+    }
+
+    #[test]
+    fn the_checker_refuses_nan_inf_and_out_of_range() {
+        let mut c = Checker::default();
+        c.range("a", f64::NAN, 0.0, 1.0);
+        c.range("b", f64::INFINITY, 0.0, f64::MAX);
+        c.positive("c", 0.0, 1.0);
+        c.int("d", 0u8, 1, 127);
+        c.range("ok", 0.5, 0.0, 1.0);
+        let e = c.finish(()).unwrap_err();
+        assert_eq!(e.len(), 4);
+        assert_eq!(
+            e[0].to_string(),
+            "a: NaN is outside [0, 1] (a finite number is needed)"
+        );
+    }
+
+    #[test]
+    fn special_files_are_refused_before_reading() {
+        let e = read_text(Path::new("/dev/zero")).unwrap_err();
+        assert_eq!(e.to_string(), "/dev/zero: not a regular file");
+        let e = read_text(Path::new("/nonexistent/x.toml")).unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("/nonexistent/x.toml: cannot read: "),
+            "{e}"
+        );
+    }
+}

@@ -1,0 +1,730 @@
+//! The bench configuration (`bench.toml`): one schema for hivc-bench and vcan-sim. The raw
+//! serde form is turned, once, into a validated `BenchConfig` whose fields can only be read:
+//! every number finite and inside its documented range, cross-field rules checked (supply
+//! above return, heartbeat timeouts longer than heartbeat periods, gain bounds ≥ 1, node IDs
+//! distinct, the CAN map's bus load at the loop rate ≤ 100 %). Errors name `file:line:col`.
+
+pub mod limits;
+pub mod located;
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::busload;
+use crate::nodes::{BusMap, Device, NodeIds};
+pub use limits::{Action, Detector, Direction, LimitId, Limits, RawLimit, RawLimits};
+use located::{Checker, ConfigErrors, FieldPath};
+
+/// Which buses the controller talks to.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BusConfig {
+    /// `["sim"]` for the in-process emulator, or one or two SocketCAN interface names.
+    pub interfaces: Vec<String>,
+    /// CAN FD sockets (the interfaces need MTU 72).
+    pub fd: bool,
+    /// Nominal (arbitration) bit rate.
+    pub bitrate_bps: f64,
+    /// CAN FD data-phase bit rate (FD only; default 5 Mbit/s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub data_bitrate_bps: Option<f64>,
+    /// Which bus each device sits on (index into `interfaces`; folded onto bus 0 when fewer).
+    pub map: BusMap,
+}
+
+/// Loop timing and real-time settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoopConfig {
+    pub rate_hz: f64,
+    /// Real time: the TPDO set is awaited until this fraction of the period.
+    pub rx_deadline_fraction: f64,
+    /// SCHED_FIFO priority of the loop thread, 1..=99.
+    pub priority: u8,
+    /// CPU to pin the loop thread to; -1 for none.
+    pub cpu: i32,
+    pub mlock: bool,
+    /// Lock-step: how long (wall) to wait for the full TPDO set before the bench counts as dead.
+    pub lockstep_rx_timeout_s: f64,
+}
+
+fn default_device_heartbeat_s() -> f64 {
+    0.1
+}
+fn default_max_hold_s() -> f64 {
+    10.0
+}
+
+/// Watchdog timeouts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Timeouts {
+    /// The controller's own heartbeat period.
+    pub heartbeat_period_s: f64,
+    /// The devices' heartbeat producer period (the emulator's; a real device's is set by SDO).
+    #[serde(default = "default_device_heartbeat_s")]
+    pub device_heartbeat_period_s: f64,
+    /// A heartbeat older than this is a trip (the controller's, for the valves' own watchdog,
+    /// and each device's, for the controller's).
+    pub heartbeat_timeout_s: f64,
+    /// NMT start to every device operational with a full TPDO set.
+    pub startup_timeout_s: f64,
+    /// A device's TPDO missing this many cycles in a row is a trip.
+    pub tpdo_stale_cycles: u32,
+    /// This many overruns (at most 64) within 1000 cycles is a trip; 0 = off.
+    pub overrun_burst: u32,
+    /// A sensor reading bit-identical this many cycles in a row is stuck.
+    pub stuck_cycles: u32,
+    /// A `hold` limit releases the profile this long after its value is back inside.
+    pub hold_release_s: f64,
+    /// A hold (limit or operator) that lasts longer than this stops the run.
+    #[serde(default = "default_max_hold_s")]
+    pub max_hold_s: f64,
+}
+
+/// Force PID on the voltage error U_e = K_F (F_r − F).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ForceLoopConfig {
+    pub k_f_v_per_n: f64,
+    pub kp: f64,
+    pub ki: f64,
+    pub kd: f64,
+    pub derivative_filter_s: f64,
+    pub output_limit_v: f64,
+}
+
+/// Disturbance position loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DisturbanceLoopConfig {
+    pub kp_v_per_m: f64,
+    pub ki_v_per_m_s: f64,
+    pub velocity_ff: f64,
+    pub output_limit_v: f64,
+}
+
+/// What the compensators know of the plant (Table 1); the controller's model may differ
+/// from the emulated truth on purpose.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantConstants {
+    pub a_p_m2: f64,
+    pub k_sv_m_per_v: f64,
+    pub k_d: f64,
+    pub p_s_pa: f64,
+    pub p_0_pa: f64,
+    pub omega_rad_s: f64,
+    pub zeta: f64,
+}
+
+/// Where Gcf1 takes the load pressure from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LoadPressureSource {
+    Measured,
+    Force,
+}
+
+/// Gcf1 settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gcf1Config {
+    pub filter_order: u32,
+    pub cutoff_hz: f64,
+    pub flow_constant: f64,
+    pub second_order: bool,
+    pub load_pressure: LoadPressureSource,
+}
+
+/// Gcf2 settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gcf2Config {
+    pub gamma: f64,
+    pub leakage_per_s: f64,
+    pub k_adapt_initial_pa: f64,
+    pub k_adapt_max_pa: f64,
+}
+
+/// Gcf3 settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gcf3Config {
+    pub gamma_p: f64,
+    pub gamma_i: f64,
+    pub gamma_d: f64,
+    pub leakage_per_s: f64,
+    pub max_gain_ratio: f64,
+}
+
+/// Disturbance-command feed-forward settings (bench-only).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CrossFfConfig {
+    pub gain: f64,
+}
+
+fn default_rest_force_n() -> f64 {
+    500.0
+}
+fn default_rest_position_m() -> f64 {
+    0.005
+}
+
+/// Start-up and shut-down timing and the plausibility of the bench at rest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SequenceConfig {
+    pub ramp_s: f64,
+    pub taper_s: f64,
+    pub enable_timeout_s: f64,
+    /// Before enabling: |force| at rest must be below this.
+    #[serde(default = "default_rest_force_n")]
+    pub rest_force_max_n: f64,
+    /// Before enabling: both rods within this of mid-stroke.
+    #[serde(default = "default_rest_position_m")]
+    pub rest_position_max_m: f64,
+}
+
+/// What one campaign may ask for, so that no input runs for ever or fills the disk.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Caps {
+    /// Longest run (bench time, start-up to the end of the taper).
+    pub max_run_s: f64,
+    /// Most runs in one campaign (after expanding matrices and repetitions).
+    pub max_runs: u64,
+}
+
+impl Default for Caps {
+    fn default() -> Self {
+        Self {
+            max_run_s: 86_400.0,
+            max_runs: 100_000,
+        }
+    }
+}
+
+/// `bench.toml` as written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawBench {
+    pub bus: BusConfig,
+    pub nodes: NodeIds,
+    #[serde(rename = "loop")]
+    pub loop_: LoopConfig,
+    pub timeouts: Timeouts,
+    pub force_loop: ForceLoopConfig,
+    pub disturbance_loop: DisturbanceLoopConfig,
+    pub plant_constants: PlantConstants,
+    pub gcf1: Gcf1Config,
+    pub gcf2: Gcf2Config,
+    pub gcf3: Gcf3Config,
+    pub cross_ff: CrossFfConfig,
+    pub sequence: SequenceConfig,
+    pub limits: RawLimits,
+    #[serde(default)]
+    pub caps: Caps,
+}
+
+/// The shipped `bench-profiles/bench.toml`.
+pub const DEFAULT_BENCH_TOML: &str = include_str!("../../../bench-profiles/bench.toml");
+
+/// A validated bench configuration. It can only be made by `validate`, and only read.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BenchConfig {
+    raw: RawBench,
+    limits: Limits,
+    #[serde(skip)]
+    warnings: Vec<String>,
+}
+
+impl RawBench {
+    /// The shipped bench configuration, raw (to edit before validating).
+    pub fn shipped() -> Self {
+        toml::from_str(DEFAULT_BENCH_TOML).expect("the shipped bench.toml parses")
+    }
+
+    /// Validates into a `BenchConfig`; every error names its field.
+    pub fn validate(self) -> Result<BenchConfig, Vec<located::FieldError>> {
+        let mut c = Checker::default();
+        self.check_bus(&mut c);
+        self.check_loop(&mut c);
+        self.check_timeouts(&mut c);
+        self.check_gains(&mut c);
+        self.check_sequence(&mut c);
+        let limits = limits::bench_limits(&self.limits, &"limits".into(), &mut c);
+        self.check_limits(&limits, &mut c);
+        self.check_busload(&mut c);
+        let warnings = std::mem::take(&mut c.warnings);
+        c.finish(BenchConfig {
+            raw: self,
+            limits,
+            warnings,
+        })
+    }
+
+    fn check_bus(&self, c: &mut Checker) {
+        let b = &self.bus;
+        c.rule(
+            "bus.interfaces",
+            (1..=2).contains(&b.interfaces.len()),
+            || {
+                format!(
+                    "needs one or two interfaces (\"sim\" or SocketCAN names), got {}",
+                    b.interfaces.len()
+                )
+            },
+        );
+        let sim = b.interfaces.iter().any(|i| i == "sim");
+        c.rule("bus.interfaces", !sim || b.interfaces.len() == 1, || {
+            "\"sim\" (the in-process emulator) cannot be combined with other interfaces".into()
+        });
+        for (i, name) in b.interfaces.iter().enumerate() {
+            let ok = !name.is_empty()
+                && name.len() < 16
+                && name
+                    .chars()
+                    .all(|ch| ch.is_ascii_alphanumeric() || "._-".contains(ch));
+            c.rule(FieldPath::from("bus.interfaces").index(i), ok, || {
+                format!("`{name}` is not an interface name (1-15 of A-Z a-z 0-9 . _ -)")
+            });
+        }
+        c.range("bus.bitrate_bps", b.bitrate_bps, 10e3, 1e6);
+        if let Some(d) = b.data_bitrate_bps {
+            c.rule("bus.data_bitrate_bps", b.fd, || {
+                "a data bit rate needs `fd = true`".into()
+            });
+            c.range("bus.data_bitrate_bps", d, b.bitrate_bps.max(10e3), 8e6);
+        }
+        for d in Device::ALL {
+            c.rule(
+                FieldPath::from("bus.map").key(d.name()),
+                b.map.of(d) <= 1,
+                || format!("bus index {} is not 0 or 1", b.map.of(d)),
+            );
+        }
+        if let Err(e) = self.nodes.validate() {
+            c.rule("nodes", false, || e);
+        }
+    }
+
+    fn check_loop(&self, c: &mut Checker) {
+        let l = &self.loop_;
+        c.range("loop.rate_hz", l.rate_hz, 10.0, 10_000.0);
+        c.range(
+            "loop.rx_deadline_fraction",
+            l.rx_deadline_fraction,
+            0.05,
+            0.95,
+        );
+        c.int("loop.priority", l.priority, 1, 99);
+        c.int("loop.cpu", l.cpu, -1, 1023);
+        c.range(
+            "loop.lockstep_rx_timeout_s",
+            l.lockstep_rx_timeout_s,
+            1e-3,
+            60.0,
+        );
+    }
+
+    fn check_timeouts(&self, c: &mut Checker) {
+        let t = &self.timeouts;
+        let period = 1.0 / self.loop_.rate_hz;
+        c.range(
+            "timeouts.heartbeat_period_s",
+            t.heartbeat_period_s,
+            period,
+            10.0,
+        );
+        c.range(
+            "timeouts.device_heartbeat_period_s",
+            t.device_heartbeat_period_s,
+            period,
+            10.0,
+        );
+        c.range(
+            "timeouts.heartbeat_timeout_s",
+            t.heartbeat_timeout_s,
+            period,
+            60.0,
+        );
+        let longest = t.heartbeat_period_s.max(t.device_heartbeat_period_s);
+        c.rule(
+            "timeouts.heartbeat_timeout_s",
+            t.heartbeat_timeout_s >= 1.5 * longest,
+            || {
+                format!(
+                    "{} s must be at least 1.5 heartbeat periods ({} s), or every heartbeat looks lost",
+                    t.heartbeat_timeout_s,
+                    1.5 * longest
+                )
+            },
+        );
+        c.range(
+            "timeouts.startup_timeout_s",
+            t.startup_timeout_s,
+            0.01,
+            600.0,
+        );
+        c.int("timeouts.tpdo_stale_cycles", t.tpdo_stale_cycles, 1, 10_000);
+        c.int("timeouts.overrun_burst", t.overrun_burst, 0, 64);
+        c.int("timeouts.stuck_cycles", t.stuck_cycles, 2, 1_000_000);
+        c.range("timeouts.hold_release_s", t.hold_release_s, 0.0, 3600.0);
+        c.range("timeouts.max_hold_s", t.max_hold_s, period, 3600.0);
+        c.rule(
+            "timeouts.max_hold_s",
+            t.max_hold_s > t.hold_release_s,
+            || {
+                format!(
+                    "{} s must be longer than hold_release_s ({} s), or no hold can ever release",
+                    t.max_hold_s, t.hold_release_s
+                )
+            },
+        );
+    }
+
+    fn check_gains(&self, c: &mut Checker) {
+        let f = &self.force_loop;
+        c.positive("force_loop.k_f_v_per_n", f.k_f_v_per_n, 1.0);
+        c.positive("force_loop.kp", f.kp, 100.0);
+        c.range("force_loop.ki", f.ki, 0.0, 1e4);
+        c.range("force_loop.kd", f.kd, 0.0, 1.0);
+        c.range(
+            "force_loop.derivative_filter_s",
+            f.derivative_filter_s,
+            0.0,
+            1.0,
+        );
+        c.positive("force_loop.output_limit_v", f.output_limit_v, 10.0);
+        let d = &self.disturbance_loop;
+        c.positive("disturbance_loop.kp_v_per_m", d.kp_v_per_m, 1e5);
+        c.range("disturbance_loop.ki_v_per_m_s", d.ki_v_per_m_s, 0.0, 1e6);
+        c.range("disturbance_loop.velocity_ff", d.velocity_ff, 0.0, 2.0);
+        c.positive("disturbance_loop.output_limit_v", d.output_limit_v, 10.0);
+        let k = &self.plant_constants;
+        c.positive("plant_constants.a_p_m2", k.a_p_m2, 1.0);
+        c.positive("plant_constants.k_sv_m_per_v", k.k_sv_m_per_v, 1.0);
+        c.positive("plant_constants.k_d", k.k_d, 1.0);
+        c.positive("plant_constants.p_s_pa", k.p_s_pa, 1e9);
+        c.range("plant_constants.p_0_pa", k.p_0_pa, 0.0, 1e9);
+        c.rule("plant_constants.p_0_pa", k.p_0_pa < k.p_s_pa, || {
+            format!("{} Pa must be below p_s_pa ({} Pa)", k.p_0_pa, k.p_s_pa)
+        });
+        c.positive("plant_constants.omega_rad_s", k.omega_rad_s, 1e6);
+        c.positive("plant_constants.zeta", k.zeta, 10.0);
+        let g1 = &self.gcf1;
+        c.int("gcf1.filter_order", g1.filter_order, 1, 8);
+        c.positive("gcf1.cutoff_hz", g1.cutoff_hz, 0.25 * self.loop_.rate_hz);
+        c.range("gcf1.flow_constant", g1.flow_constant, 0.25, 4.0);
+        let g2 = &self.gcf2;
+        c.range("gcf2.gamma", g2.gamma, 0.0, 1e20);
+        c.range("gcf2.leakage_per_s", g2.leakage_per_s, 0.0, 1e3);
+        c.range("gcf2.k_adapt_max_pa", g2.k_adapt_max_pa, 0.0, 1e9);
+        c.range(
+            "gcf2.k_adapt_initial_pa",
+            g2.k_adapt_initial_pa,
+            0.0,
+            g2.k_adapt_max_pa.max(0.0),
+        );
+        let g3 = &self.gcf3;
+        c.range("gcf3.gamma_p", g3.gamma_p, 0.0, 1e9);
+        c.range("gcf3.gamma_i", g3.gamma_i, 0.0, 1e9);
+        c.range("gcf3.gamma_d", g3.gamma_d, 0.0, 1e9);
+        c.range("gcf3.leakage_per_s", g3.leakage_per_s, 0.0, 1e3);
+        c.range("gcf3.max_gain_ratio", g3.max_gain_ratio, 1.0, 10.0);
+        c.range("cross_ff.gain", self.cross_ff.gain, 0.0, 2.0);
+    }
+
+    fn check_sequence(&self, c: &mut Checker) {
+        let s = &self.sequence;
+        let period = 1.0 / self.loop_.rate_hz;
+        c.range("sequence.ramp_s", s.ramp_s, 0.0, 60.0);
+        c.range("sequence.taper_s", s.taper_s, period, 10.0);
+        c.range(
+            "sequence.enable_timeout_s",
+            s.enable_timeout_s,
+            period,
+            60.0,
+        );
+        c.positive("sequence.rest_force_max_n", s.rest_force_max_n, 1e5);
+        c.positive("sequence.rest_position_max_m", s.rest_position_max_m, 1.0);
+        c.positive("caps.max_run_s", self.caps.max_run_s, 1e7);
+        c.int("caps.max_runs", self.caps.max_runs, 1, 10_000_000);
+    }
+
+    fn check_limits(&self, l: &Limits, c: &mut Checker) {
+        let k = &self.plant_constants;
+        let s = l.supply_pressure_min_pa.bound;
+        c.rule("limits.supply_pressure_min_pa.min", s < k.p_s_pa, || {
+            format!(
+                "{s} Pa is not below the nominal supply ({} Pa): every run would stop",
+                k.p_s_pa
+            )
+        });
+        c.rule("limits.supply_pressure_min_pa.min", s > k.p_0_pa, || {
+            format!(
+                "{s} Pa is not above the return pressure ({} Pa): a pump that is off would pass",
+                k.p_0_pa
+            )
+        });
+    }
+
+    fn check_busload(&self, c: &mut Checker) {
+        if !c.ok() {
+            return;
+        }
+        for (b, load) in self.bus_load_pct().iter().enumerate() {
+            c.rule("bus.map", *load <= 100.0, || {
+                format!(
+                    "the CAN map loads bus {b} to {load:.0} % at {} Hz; lower loop.rate_hz or spread the devices over two buses",
+                    self.loop_.rate_hz
+                )
+            });
+            if *load > 60.0 && *load <= 100.0 {
+                c.warnings.push(format!(
+                    "the CAN map loads bus {b} to {load:.0} % at {} Hz (more than 60 %: frames may be late under errors)",
+                    self.loop_.rate_hz
+                ));
+            }
+        }
+    }
+
+    /// Buses in use: the in-process emulator follows the map (one or two in-memory buses).
+    pub fn bus_count(&self) -> usize {
+        if self.bus.interfaces.first().is_some_and(|i| i == "sim") {
+            self.bus.map.bus_count().min(2)
+        } else {
+            self.bus.interfaces.len().clamp(1, 2)
+        }
+    }
+
+    /// Worst-case load of each bus in use (percent) at the loop rate.
+    pub fn bus_load_pct(&self) -> Vec<f64> {
+        let map = self.bus.map.fit(self.bus_count());
+        let frames = busload::bench_frames(
+            &map,
+            self.loop_.rate_hz,
+            1.0 / self
+                .timeouts
+                .heartbeat_period_s
+                .min(self.timeouts.device_heartbeat_period_s),
+        );
+        if self.bus.fd {
+            busload::fd_load_pct(
+                &frames,
+                self.bus.bitrate_bps,
+                self.bus.data_bitrate_bps.unwrap_or(5e6),
+            )
+        } else {
+            busload::classic_load_pct(&frames, self.bus.bitrate_bps)
+        }
+    }
+}
+
+impl BenchConfig {
+    /// Parses and validates `text` (read from `file`); errors are placed at line and column.
+    pub fn parse(text: &str, file: &Path) -> Result<Self, ConfigErrors> {
+        Self::parse_edited(text, file, |_| {})
+    }
+
+    /// `parse` with an edit of the raw form before validation (a command-line override such
+    /// as `--bus`); an error in an edited field points at the field's line in the file.
+    pub fn parse_edited(
+        text: &str,
+        file: &Path,
+        edit: impl FnOnce(&mut RawBench),
+    ) -> Result<Self, ConfigErrors> {
+        let mut raw: RawBench =
+            toml::from_str(text).map_err(|e| located::place_toml(file, text, &e))?;
+        edit(&mut raw);
+        raw.validate()
+            .map_err(|errors| located::place(file, text, errors))
+    }
+
+    /// Reads, parses and validates `file`.
+    pub fn load(file: &Path) -> Result<Self, ConfigErrors> {
+        let text = located::read_text(file)?;
+        Self::parse(&text, file)
+    }
+
+    /// The shipped configuration, validated.
+    pub fn shipped() -> Self {
+        RawBench::shipped()
+            .validate()
+            .expect("the shipped bench.toml is valid")
+    }
+
+    /// The raw form, to change and validate again.
+    pub fn raw(&self) -> &RawBench {
+        &self.raw
+    }
+
+    /// Things that are allowed but worth saying (bus load above 60 %).
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
+    pub fn bus(&self) -> &BusConfig {
+        &self.raw.bus
+    }
+    pub fn nodes(&self) -> NodeIds {
+        self.raw.nodes
+    }
+    pub fn loop_(&self) -> &LoopConfig {
+        &self.raw.loop_
+    }
+    pub fn timeouts(&self) -> &Timeouts {
+        &self.raw.timeouts
+    }
+    pub fn force_loop(&self) -> &ForceLoopConfig {
+        &self.raw.force_loop
+    }
+    pub fn disturbance_loop(&self) -> &DisturbanceLoopConfig {
+        &self.raw.disturbance_loop
+    }
+    pub fn plant_constants(&self) -> &PlantConstants {
+        &self.raw.plant_constants
+    }
+    pub fn gcf1(&self) -> &Gcf1Config {
+        &self.raw.gcf1
+    }
+    pub fn gcf2(&self) -> &Gcf2Config {
+        &self.raw.gcf2
+    }
+    pub fn gcf3(&self) -> &Gcf3Config {
+        &self.raw.gcf3
+    }
+    pub fn cross_ff(&self) -> &CrossFfConfig {
+        &self.raw.cross_ff
+    }
+    pub fn sequence(&self) -> &SequenceConfig {
+        &self.raw.sequence
+    }
+    pub fn caps(&self) -> &Caps {
+        &self.raw.caps
+    }
+    /// The bench's own limits (before a profile narrows them).
+    pub fn limits(&self) -> &Limits {
+        &self.limits
+    }
+
+    /// The loop period.
+    pub fn period_s(&self) -> f64 {
+        1.0 / self.raw.loop_.rate_hz
+    }
+
+    /// The in-process emulator instead of SocketCAN.
+    pub fn is_sim(&self) -> bool {
+        self.raw.bus.interfaces.first().is_some_and(|i| i == "sim")
+    }
+
+    /// Number of buses in use.
+    pub fn bus_count(&self) -> usize {
+        self.raw.bus_count()
+    }
+
+    /// The bus map folded onto the buses in use.
+    pub fn bus_map(&self) -> BusMap {
+        self.raw.bus.map.fit(self.bus_count())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn errors_of(edit: impl FnOnce(&mut RawBench)) -> Vec<String> {
+        let mut raw = RawBench::shipped();
+        edit(&mut raw);
+        raw.validate()
+            .err()
+            .unwrap_or_default()
+            .iter()
+            .map(|e| e.to_string())
+            .collect()
+    }
+
+    #[test]
+    fn the_shipped_bench_is_valid() {
+        let b = BenchConfig::shipped();
+        assert_eq!(b.loop_().rate_hz, 1000.0);
+        assert!(b.is_sim());
+        assert_eq!(b.bus_count(), 2);
+        assert!(b.warnings().is_empty(), "{:?}", b.warnings());
+    }
+
+    #[test]
+    fn inputs_that_used_to_panic_the_loop_are_refused() {
+        let e = errors_of(|r| r.gcf3.max_gain_ratio = f64::NAN);
+        assert_eq!(
+            e,
+            ["gcf3.max_gain_ratio: NaN is outside [1, 10] (a finite number is needed)"]
+        );
+        let e = errors_of(|r| r.gcf2.k_adapt_max_pa = -1.0);
+        assert_eq!(e.len(), 1, "{e:?}");
+        let e = errors_of(|r| r.plant_constants.p_0_pa = 2e7);
+        assert_eq!(
+            e[0],
+            "plant_constants.p_0_pa: 20000000 Pa must be below p_s_pa (10000000 Pa)"
+        );
+        let e = errors_of(|r| r.bus.interfaces.clear());
+        assert_eq!(
+            e,
+            ["bus.interfaces: needs one or two interfaces (\"sim\" or SocketCAN names), got 0"]
+        );
+        let e = errors_of(|r| r.loop_.rx_deadline_fraction = -0.5);
+        assert_eq!(e.len(), 1);
+        let e = errors_of(|r| r.force_loop.kd = -1.0);
+        assert_eq!(e.len(), 1);
+        let e = errors_of(|r| r.sequence.taper_s = f64::INFINITY);
+        assert_eq!(e.len(), 1);
+    }
+
+    #[test]
+    fn a_map_that_overloads_a_bus_is_refused_and_a_busy_one_warned() {
+        let e = errors_of(|r| {
+            r.bus.interfaces = vec!["can0".into()];
+            r.loop_.rate_hz = 1200.0;
+        });
+        assert_eq!(
+            e,
+            [
+                "bus.map: the CAN map loads bus 0 to 111 % at 1200 Hz; lower loop.rate_hz or spread the devices over two buses"
+            ]
+        );
+        // the whole map on one interface at 1 kHz: allowed, with a warning
+        let mut raw = RawBench::shipped();
+        raw.bus.interfaces = vec!["can0".into()];
+        let b = raw.validate().unwrap();
+        assert_eq!(b.warnings().len(), 1, "{:?}", b.warnings());
+        assert_eq!(b.bus_load_pct_len(), 1);
+    }
+
+    impl BenchConfig {
+        fn bus_load_pct_len(&self) -> usize {
+            self.raw.bus_load_pct().len()
+        }
+    }
+
+    #[test]
+    fn semantic_errors_name_their_line() {
+        let text = DEFAULT_BENCH_TOML.replace("max_gain_ratio = 1.25", "max_gain_ratio = 0.5");
+        let e = BenchConfig::parse(&text, Path::new("b.toml"))
+            .unwrap_err()
+            .to_string();
+        let line = text
+            .lines()
+            .position(|l| l.starts_with("max_gain_ratio"))
+            .unwrap()
+            + 1;
+        assert_eq!(
+            e,
+            format!(
+                "b.toml:{line}:18: gcf3.max_gain_ratio: 0.5 is outside [1, 10] (a finite number is needed)"
+            )
+        );
+    }
+}

@@ -1,0 +1,405 @@
+//! A campaign: runs one after another, each on its own real-time thread with a recorder
+//! thread beside it; then scoring, `summary.json` and `manifest.json` (atomic, after every
+//! run). The first aborted run ends the campaign; a skipped one does not.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use drivers::config::BenchConfig;
+
+use super::manifest::{CampaignReason, CampaignState, Manifest, ManifestRun};
+use super::outdir::OutDir;
+use super::recorder::{Recorder, RecorderReport};
+use super::summary::{self, Finished, SummaryEntry};
+use super::telemetry::{self, Screen, TuiMsg};
+use crate::plan::profile::{RunPlan, RunSpec};
+use crate::rt::cycle::{self, Flags, Outcome, Panicked, RunContext, RunResult, Sinks};
+use crate::rt::record::{CycleRecord, StatusSnapshot};
+use crate::rt::sequencer::{Ending, Timing};
+use crate::rt::thread::RtSetup;
+use crate::rt::transport::{SimTransport, SocketTransport, Transport};
+
+/// The files a campaign was made from (for the manifest).
+#[derive(Debug, Clone, Default)]
+pub struct Files {
+    pub profile: PathBuf,
+    pub bench: PathBuf,
+    pub plant: PathBuf,
+}
+
+/// How to run a campaign.
+#[derive(Debug, Clone)]
+pub struct Options {
+    pub lockstep: bool,
+    pub seed: Option<u64>,
+    pub plant: vcan_sim::PlantParams,
+    pub config_hash: String,
+    pub files: Files,
+    /// The operator's screen, if any.
+    pub screen: Option<Screen>,
+    /// The operator's and the signals' requests for the runs of this campaign.
+    pub flags: Arc<Flags>,
+}
+
+/// What the whole campaign produced.
+#[derive(Debug, Clone)]
+pub struct CampaignOutcome {
+    pub entries: Vec<SummaryEntry>,
+    pub reason: Option<CampaignReason>,
+    /// The last manifest write that failed, if one did.
+    pub manifest_error: Option<String>,
+}
+
+impl CampaignOutcome {
+    pub fn completed(&self) -> bool {
+        self.reason.is_none()
+    }
+}
+
+/// Runs every run of `plan` into `out`. Fails only if the first manifest cannot be
+/// written; everything later is recorded in the manifest.
+pub fn run_campaign(
+    plan: &RunPlan,
+    cfg: &BenchConfig,
+    opts: &Options,
+    out: &mut OutDir,
+    on_run: &mut dyn FnMut(usize, &SummaryEntry),
+) -> std::io::Result<CampaignOutcome> {
+    let mut manifest = first_manifest(plan, cfg, opts);
+    write_json(out, "manifest.json", &manifest)?;
+    let mut finished: Vec<Finished> = Vec::new();
+    let mut entries = Vec::new();
+    let mut reason = None;
+    let mut manifest_error = None;
+    let mut warned: Vec<String> = Vec::new();
+    for spec in &plan.runs {
+        if let Some(s) = opts.flags.signal() {
+            reason = Some(CampaignReason::RunAborted {
+                index: spec.index,
+                name: spec.name.clone(),
+                trip: Some(stop_before(spec, s)),
+            });
+            break;
+        }
+        let expected_s = Timing::new(cfg, spec).nominal_cycles() as f64 * cfg.period_s();
+        telemetry::lifecycle(
+            &opts.screen,
+            TuiMsg::RunStarted {
+                index: spec.index,
+                expected_s,
+            },
+        );
+        let (f, setup, bus) = match run_one(plan, cfg, opts, out, spec) {
+            Ok(x) => x,
+            Err(error) => {
+                reason = Some(CampaignReason::Setup {
+                    index: spec.index,
+                    name: spec.name.clone(),
+                    error,
+                });
+                break;
+            }
+        };
+        opts.flags.skip.store(false, Ordering::Relaxed);
+        for w in &setup.warnings {
+            if !warned.contains(w) {
+                super::table::say_err(&format!("warning: {w}"));
+                warned.push(w.clone());
+            }
+        }
+        let run_reason = end_reason(&f);
+        finished.push(f);
+        entries = summary::score(&finished);
+        let last = entries.last().cloned();
+        if let (Some(e), Some(f)) = (&last, finished.last()) {
+            manifest.runs.push(manifest_run(f, e, &setup, bus));
+            on_run(spec.index, e);
+            telemetry::lifecycle(&opts.screen, TuiMsg::RunFinished(Box::new(e.clone())));
+        }
+        if let Err(e) = write_json(
+            out,
+            "summary.json",
+            &serde_json::json!({ "profile": plan.name, "runs": entries }),
+        ) {
+            reason = reason
+                .or(run_reason.clone())
+                .or(Some(CampaignReason::SummaryFailed {
+                    error: e.to_string(),
+                }));
+            break;
+        }
+        if let Err(e) = write_json(out, "manifest.json", &manifest) {
+            manifest_error = Some(e.to_string());
+        }
+        if run_reason.is_some() {
+            reason = run_reason;
+            break;
+        }
+    }
+    manifest.end(reason.clone());
+    out.release_ballast();
+    if let Err(e) = write_json(out, "manifest.json", &manifest) {
+        manifest_error = Some(e.to_string());
+    }
+    telemetry::lifecycle(
+        &opts.screen,
+        TuiMsg::CampaignDone {
+            completed: reason.is_none(),
+            reason: reason.clone(),
+            out: out.path().display().to_string(),
+        },
+    );
+    Ok(CampaignOutcome {
+        entries,
+        reason,
+        manifest_error,
+    })
+}
+
+/// A trip that stands for a stop signal that arrived between runs.
+fn stop_before(spec: &RunSpec, signal: i32) -> crate::rt::trip::Trip {
+    use crate::rt::trip::{Cause, Requester, Trip};
+    let _ = spec;
+    Trip::new(
+        Cause::StopRequested(Requester::Signal { signal }),
+        drivers::config::Action::Stop,
+        0,
+    )
+}
+
+/// Why the campaign must stop after this run (a skipped run does not stop it).
+fn end_reason(f: &Finished) -> Option<CampaignReason> {
+    let (index, name) = (f.spec.index, f.spec.name.clone());
+    if let Some(p) = &f.result.panicked {
+        return Some(CampaignReason::LoopPanicked {
+            index,
+            name,
+            message: p.message.clone(),
+        });
+    }
+    if let Some(error) = &f.report.error {
+        return Some(CampaignReason::WriterFailed {
+            index,
+            name,
+            error: error.clone(),
+        });
+    }
+    (f.result.outcome == Outcome::Aborted).then(|| CampaignReason::RunAborted {
+        index,
+        name,
+        trip: f.result.ending.trip,
+    })
+}
+
+fn first_manifest(plan: &RunPlan, cfg: &BenchConfig, opts: &Options) -> Manifest {
+    Manifest {
+        schema: 2,
+        outcome: CampaignState::Running,
+        reason: None,
+        reason_text: None,
+        pid: std::process::id(),
+        host: super::hostname(),
+        profile: plan.name.clone(),
+        profile_file: opts.files.profile.clone(),
+        description: plan.description.clone(),
+        bench_file: opts.files.bench.clone(),
+        plant_file: opts.files.plant.clone(),
+        config_sha256: opts.config_hash.clone(),
+        version: env!("CARGO_PKG_VERSION"),
+        bus: if cfg.is_sim() {
+            "sim".into()
+        } else {
+            cfg.bus().interfaces.join(",")
+        },
+        clock: if opts.lockstep {
+            "lockstep"
+        } else {
+            "realtime"
+        },
+        seed: opts.seed.unwrap_or(plan.seed),
+        start_utc: super::utc_now(),
+        end_utc: None,
+        budget: plan.budget,
+        limits: plan.limits,
+        plant: opts.plant,
+        runs: Vec::new(),
+    }
+}
+
+fn manifest_run(f: &Finished, e: &SummaryEntry, setup: &RtSetup, bus: String) -> ManifestRun {
+    let (s, r) = (&f.spec, &f.result);
+    ManifestRun {
+        index: s.index,
+        name: s.name.clone(),
+        csv: f.csv.clone(),
+        mode: s.mode,
+        seed: s.seed.wrapping_add(s.repetition as u64),
+        disturbance: s.disturbance.clone(),
+        plant_overrides: s.plant_overrides.clone(),
+        faults: s.faults.clone(),
+        outcome: r.outcome,
+        valid: e.valid,
+        invalid: e.invalid.clone(),
+        reason: e.reason.clone(),
+        trip: r.ending.trip,
+        escalation: r.ending.escalation,
+        holds: r.ending.holds,
+        indications: r.indications.clone(),
+        panicked: r.panicked.clone(),
+        bus,
+        rt: setup.clone(),
+    }
+}
+
+fn write_json<T: serde::Serialize>(out: &mut OutDir, name: &str, v: &T) -> std::io::Result<()> {
+    let text = serde_json::to_string_pretty(v).map_err(std::io::Error::other)? + "\n";
+    out.write_atomic(name, text.as_bytes())
+}
+
+/// The transport of one run: the in-process emulator (with the run's plant factors and
+/// faults) or the configured SocketCAN interfaces.
+pub fn make_transport(
+    cfg: &BenchConfig,
+    spec: &RunSpec,
+    plant: vcan_sim::PlantParams,
+    seed: u64,
+) -> Result<Box<dyn Transport>, String> {
+    if cfg.is_sim() {
+        let mut plant = plant;
+        for (k, f) in &spec.plant_overrides {
+            plant.scale(k, *f)?;
+        }
+        let ecfg = vcan_sim::EmulatorConfig::from_bench(cfg, cfg.bus_count(), true);
+        let faults = vcan_sim::faults::FaultSchedule {
+            faults: spec.faults.clone(),
+        };
+        let emu = vcan_sim::Emulator::new(plant, ecfg, seed, faults);
+        Ok(Box::new(SimTransport::new(
+            emu,
+            cfg.bus_count(),
+            cfg.bus().fd,
+        )))
+    } else {
+        let filter =
+            drivers::socketcan_bus::RxFilter::Masks(drivers::nodes::NodeIds::controller_rx_masks());
+        SocketTransport::open(&cfg.bus().interfaces, cfg.bus().fd, filter)
+            .map(|t| Box::new(t) as Box<dyn Transport>)
+            .map_err(|e| e.to_string())
+    }
+}
+
+/// One run: transport, recorder and loop threads; the finished run, the real-time set-up
+/// and the bus description.
+fn run_one(
+    plan: &RunPlan,
+    cfg: &BenchConfig,
+    opts: &Options,
+    out: &mut OutDir,
+    spec: &RunSpec,
+) -> Result<(Finished, RtSetup, String), String> {
+    let seed = opts
+        .seed
+        .unwrap_or(spec.seed)
+        .wrapping_add(spec.repetition as u64);
+    let mut tr = make_transport(cfg, spec, opts.plant, seed)?;
+    let csv = format!("run-{:03}-{}.csv", spec.index, spec.name);
+    let file = out
+        .create(&csv)
+        .map_err(|e| format!("cannot create {}: {e}", out.path().join(&csv).display()))?;
+    let (mut records, records_rx) = rtrb::RingBuffer::<CycleRecord>::new(1 << 16);
+    let (mut status, status_rx) = rtrb::RingBuffer::<StatusSnapshot>::new(256);
+    let failed = Arc::new(AtomicBool::new(false));
+    let recorder = Recorder {
+        file,
+        path: out.path().join(&csv),
+        records: records_rx,
+        status: status_rx,
+        screen: opts.screen.clone(),
+        failed: failed.clone(),
+    }
+    .spawn()
+    .map_err(|e| format!("cannot start the recorder: {e}"))?;
+    let with_status = opts.screen.is_some();
+    let lockstep = opts.lockstep;
+    let (cfg_c, spec_c, limits, flags) =
+        (cfg.clone(), spec.clone(), plan.limits, opts.flags.clone());
+    let rt = std::thread::Builder::new()
+        .name("hivc-rt".into())
+        .spawn(move || {
+            let lp = cfg_c.loop_();
+            let setup = if lockstep {
+                RtSetup::default()
+            } else {
+                crate::rt::thread::setup(lp.priority, lp.cpu, lp.mlock)
+            };
+            let ctx = RunContext {
+                cfg: &cfg_c,
+                spec: &spec_c,
+                limits: &limits,
+                lockstep,
+                flags: &flags,
+                writer_failed: &failed,
+                panicked: &super::safety::PANICKED,
+            };
+            let sinks = Sinks {
+                records: &mut records,
+                status: with_status.then_some(&mut status),
+            };
+            let r = cycle::run(&ctx, tr.as_mut(), sinks);
+            (r, setup, tr.describe())
+        })
+        .map_err(|e| format!("cannot start the loop thread: {e}"))?;
+    let (result, setup, bus) = rt.join().unwrap_or_else(|p| {
+        let message = p
+            .downcast_ref::<String>()
+            .cloned()
+            .unwrap_or_else(|| "the loop thread died".into());
+        (failed_result(message), RtSetup::default(), String::new())
+    });
+    let report = recorder.join().unwrap_or_else(|_| RecorderReport {
+        error: Some("the log writer panicked".into()),
+        ..Default::default()
+    });
+    Ok((
+        Finished {
+            spec: spec.clone(),
+            result,
+            report,
+            csv,
+        },
+        setup,
+        bus,
+    ))
+}
+
+/// The result of a loop thread that died outside its own panic handling.
+fn failed_result(message: String) -> RunResult {
+    RunResult {
+        outcome: Outcome::Aborted,
+        ending: Ending {
+            trip: None,
+            escalation: None,
+            holds: Default::default(),
+        },
+        indications: Vec::new(),
+        panicked: Some(Panicked {
+            message,
+            cycle: 0,
+            valves_after: None,
+        }),
+        cycles: 0,
+        lateness: Default::default(),
+        compute: Default::default(),
+        overruns: 0,
+        missing_frames: [0; 6],
+        late_frames: [0; 6],
+        rejected: Default::default(),
+        send_errors: [0; 2],
+        bus: Vec::new(),
+        cycles_detection_to_safe_command: None,
+        cycles_detection_to_nmt_stop: None,
+        window_cycles: 0,
+        window_cycles_expected: 0,
+    }
+}

@@ -1,0 +1,253 @@
+//! Scoring: a run's metrics count only when the run is valid (completed, never held, its
+//! whole evaluation window recorded), and a ratio only against a valid `none` run of the
+//! same condition. Everything else carries `valid: false`, its reason and no ratio.
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+
+use super::metrics::enhancement_pct;
+use super::recorder::RecorderReport;
+use crate::plan::profile::RunSpec;
+use crate::rt::control::Mode;
+use crate::rt::cycle::{Outcome, RunResult};
+use crate::rt::stats::TimingSummary;
+
+/// A finished run with everything measured about it.
+#[derive(Debug, Clone)]
+pub struct Finished {
+    pub spec: RunSpec,
+    pub result: RunResult,
+    pub report: RecorderReport,
+    pub csv: String,
+}
+
+/// Why a run's metrics do not count.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Invalid {
+    Aborted,
+    Skipped,
+    Panicked,
+    WriterFailed {
+        error: String,
+    },
+    /// Held (by a limit or the operator) for this many cycles.
+    Held {
+        cycles: u64,
+    },
+    /// The recorder saw fewer window cycles than a whole run has.
+    WindowIncomplete {
+        recorded: u64,
+        expected: u64,
+    },
+}
+
+impl std::fmt::Display for Invalid {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Invalid::Aborted => write!(f, "aborted"),
+            Invalid::Skipped => write!(f, "skipped"),
+            Invalid::Panicked => write!(f, "the loop panicked"),
+            Invalid::WriterFailed { error } => write!(f, "the log writer failed: {error}"),
+            Invalid::Held { cycles } => write!(f, "held for {cycles} cycles"),
+            Invalid::WindowIncomplete { recorded, expected } => {
+                write!(
+                    f,
+                    "window incomplete: {recorded} of {expected} cycles recorded"
+                )
+            }
+        }
+    }
+}
+
+/// The `none` run a ratio is computed against.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Baseline {
+    /// This is a `none` run itself.
+    Itself,
+    Used {
+        index: usize,
+    },
+    /// No `none` run of this condition (yet).
+    Missing,
+    /// The `none` run of this condition is not valid.
+    Invalid {
+        index: usize,
+    },
+}
+
+/// Loop statistics of one run.
+#[derive(Debug, Clone, Serialize)]
+pub struct LoopStats {
+    pub cycles: u64,
+    pub lateness_us: TimingSummary,
+    pub compute_us: TimingSummary,
+    pub overruns: u64,
+    pub missing_frames: BTreeMap<&'static str, u64>,
+    pub late_frames: BTreeMap<&'static str, u64>,
+    pub rejected_frames: drivers::router::RejectCounters,
+    pub send_errors: [u64; 2],
+    pub bus: Vec<drivers::BusCounters>,
+    pub cycles_detection_to_safe_command: Option<u64>,
+    pub cycles_detection_to_nmt_stop: Option<u64>,
+}
+
+/// One run's entry in `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct SummaryEntry {
+    pub index: usize,
+    pub name: String,
+    pub disturbance: String,
+    pub amplitude_mm: Option<f64>,
+    pub frequency_hz: Option<f64>,
+    pub mode: Mode,
+    pub repetition: u32,
+    pub plant_overrides: BTreeMap<String, f64>,
+    pub outcome: Outcome,
+    pub valid: bool,
+    pub invalid: Option<Invalid>,
+    /// The trip that ended the run, in words.
+    pub reason: Option<String>,
+    pub mean_abs_error_n: Option<f64>,
+    pub peak_abs_error_n: Option<f64>,
+    pub window_samples: u64,
+    pub baseline: Baseline,
+    pub mean_enhancement_pct: Option<f64>,
+    pub peak_enhancement_pct: Option<f64>,
+    pub paper_mean_pct: Option<f64>,
+    pub paper_peak_pct: Option<f64>,
+    pub csv: String,
+    #[serde(rename = "loop")]
+    pub loop_stats: LoopStats,
+}
+
+/// Why `f`'s metrics do not count, if they do not.
+pub fn invalid(f: &Finished) -> Option<Invalid> {
+    let r = &f.result;
+    if r.panicked.is_some() {
+        return Some(Invalid::Panicked);
+    }
+    if let Some(e) = &f.report.error {
+        return Some(Invalid::WriterFailed { error: e.clone() });
+    }
+    match r.outcome {
+        Outcome::Aborted => return Some(Invalid::Aborted),
+        Outcome::Skipped => return Some(Invalid::Skipped),
+        Outcome::Completed => {}
+    }
+    if r.ending.holds.cycles > 0 {
+        return Some(Invalid::Held {
+            cycles: r.ending.holds.cycles,
+        });
+    }
+    let (recorded, expected) = (f.report.metrics.samples, r.window_cycles_expected);
+    if recorded != expected || expected == 0 {
+        return Some(Invalid::WindowIncomplete { recorded, expected });
+    }
+    None
+}
+
+/// Scores every finished run.
+pub fn score(runs: &[Finished]) -> Vec<SummaryEntry> {
+    let validity: Vec<Option<Invalid>> = runs.iter().map(invalid).collect();
+    runs.iter()
+        .zip(&validity)
+        .map(|(f, inv)| {
+            let baseline = baseline(runs, &validity, f);
+            let ratios = match (inv, baseline) {
+                (None, Baseline::Used { index }) => {
+                    let b = &runs
+                        .iter()
+                        .find(|r| r.spec.index == index)
+                        .map(|r| r.report.metrics);
+                    b.map(|b| {
+                        let m = f.report.metrics;
+                        (
+                            enhancement_pct(b.mean_abs_error_n, m.mean_abs_error_n),
+                            enhancement_pct(b.peak_abs_error_n, m.peak_abs_error_n),
+                        )
+                    })
+                }
+                _ => None,
+            };
+            entry(f, inv.clone(), baseline, ratios.unwrap_or((None, None)))
+        })
+        .collect()
+}
+
+fn baseline(runs: &[Finished], validity: &[Option<Invalid>], f: &Finished) -> Baseline {
+    if f.spec.mode == Mode::None {
+        return Baseline::Itself;
+    }
+    let key = f.spec.condition_key();
+    match runs
+        .iter()
+        .zip(validity)
+        .find(|(r, _)| r.spec.mode == Mode::None && r.spec.condition_key() == key)
+    {
+        Some((r, None)) => Baseline::Used {
+            index: r.spec.index,
+        },
+        Some((r, Some(_))) => Baseline::Invalid {
+            index: r.spec.index,
+        },
+        None => Baseline::Missing,
+    }
+}
+
+fn entry(
+    f: &Finished,
+    invalid: Option<Invalid>,
+    baseline: Baseline,
+    (mean_pct, peak_pct): (Option<f64>, Option<f64>),
+) -> SummaryEntry {
+    let (spec, res, m) = (&f.spec, &f.result, f.report.metrics);
+    let names = drivers::nodes::Device::ALL;
+    let measured = m.samples > 0;
+    SummaryEntry {
+        index: spec.index,
+        name: spec.name.clone(),
+        disturbance: spec.disturbance.kind().to_string(),
+        amplitude_mm: spec.disturbance.amplitude_mm(),
+        frequency_hz: spec.disturbance.frequency_hz(),
+        mode: spec.mode,
+        repetition: spec.repetition,
+        plant_overrides: spec.plant_overrides.clone(),
+        outcome: res.outcome,
+        valid: invalid.is_none(),
+        invalid,
+        reason: res.ending.trip.map(|t| t.to_string()),
+        mean_abs_error_n: measured.then_some(m.mean_abs_error_n),
+        peak_abs_error_n: measured.then_some(m.peak_abs_error_n),
+        window_samples: m.samples,
+        baseline,
+        mean_enhancement_pct: mean_pct,
+        peak_enhancement_pct: peak_pct,
+        paper_mean_pct: spec.paper.and_then(|p| p.mean_pct),
+        paper_peak_pct: spec.paper.and_then(|p| p.peak_pct),
+        csv: f.csv.clone(),
+        loop_stats: LoopStats {
+            cycles: res.cycles,
+            lateness_us: res.lateness,
+            compute_us: res.compute,
+            overruns: res.overruns,
+            missing_frames: names
+                .iter()
+                .zip(res.missing_frames)
+                .map(|(d, n)| (d.name(), n))
+                .collect(),
+            late_frames: names
+                .iter()
+                .zip(res.late_frames)
+                .map(|(d, n)| (d.name(), n))
+                .collect(),
+            rejected_frames: res.rejected,
+            send_errors: res.send_errors,
+            bus: res.bus.clone(),
+            cycles_detection_to_safe_command: res.cycles_detection_to_safe_command,
+            cycles_detection_to_nmt_stop: res.cycles_detection_to_nmt_stop,
+        },
+    }
+}

@@ -1,0 +1,214 @@
+//! Text tables for the terminal and the README: results in the paper's layout, bus load.
+
+use std::fmt::Write;
+
+use drivers::config::BenchConfig;
+
+use super::summary::{Baseline, SummaryEntry};
+use crate::rt::control::Mode;
+
+fn pct(v: Option<f64>) -> String {
+    v.map_or("-".into(), |v| format!("{v:.1}"))
+}
+
+fn num(v: Option<f64>) -> String {
+    v.map_or("-".into(), |v| format!("{v:.1}"))
+}
+
+/// Writes to stdout; a closed pipe (`| head`) is not an error worth a panic.
+pub fn say(text: &str) -> bool {
+    use std::io::Write as _;
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|_| out.flush())
+        .is_ok()
+}
+
+/// Writes a line to stderr, ignoring a closed stream.
+pub fn say_err(line: &str) {
+    use std::io::Write as _;
+    let _ = writeln!(std::io::stderr().lock(), "{line}");
+}
+
+/// What the table shows for a run whose ratios are absent.
+fn validity(e: &SummaryEntry) -> String {
+    match (&e.invalid, e.baseline) {
+        (Some(i), _) => format!("INVALID: {i}"),
+        (None, Baseline::Missing) => "no none run to compare".into(),
+        (None, Baseline::Invalid { index }) => format!("none run {index} is invalid"),
+        _ => String::new(),
+    }
+}
+
+/// One line per run: condition, mode, errors, our ratios and the paper's.
+pub fn results_table(entries: &[SummaryEntry]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<34} {:<10} {:>9} {:>9} {:>7} {:>7} {:>7} {:>7}  validity",
+        "condition", "mode", "mean|e|N", "peak|e|N", "mean%", "paper", "peak%", "paper"
+    );
+    for e in entries {
+        let cond = e
+            .name
+            .trim_end_matches(&format!("-{}", e.mode.name()))
+            .to_string();
+        let cond = if e.mode == Mode::None {
+            e.name.trim_end_matches("-none").to_string()
+        } else {
+            cond
+        };
+        let line = format!(
+            "{:<34} {:<10} {:>9} {:>9} {:>7} {:>7} {:>7} {:>7}  {}",
+            cond.replace(&format!("-{}", e.mode.name()), ""),
+            e.mode.name(),
+            num(e.mean_abs_error_n),
+            num(e.peak_abs_error_n),
+            pct(e.mean_enhancement_pct),
+            pct(e.paper_mean_pct),
+            pct(e.peak_enhancement_pct),
+            pct(e.paper_peak_pct),
+            validity(e)
+        );
+        let _ = writeln!(s, "{}", line.trim_end());
+    }
+    s
+}
+
+/// Bus load of the configured map, and the rates the map allows.
+pub fn busload_report(cfg: &BenchConfig) -> String {
+    use drivers::busload::*;
+    use drivers::nodes::BusMap;
+    let to = cfg.timeouts();
+    let hb = 1.0 / to.heartbeat_period_s.min(to.device_heartbeat_period_s);
+    let rate = cfg.loop_().rate_hz;
+    let br = cfg.bus().bitrate_bps;
+    let mut s = String::new();
+    // the map as it is used: folded onto the buses configured
+    let map = cfg.bus_map();
+    let frames = bench_frames(&map, rate, hb);
+    let _ = writeln!(
+        s,
+        "CAN map at {rate} Hz on {} bus{}, {} {} kbit/s, worst-case bit stuffing:",
+        cfg.bus_count(),
+        if cfg.bus_count() > 1 { "es" } else { "" },
+        if cfg.bus().fd {
+            "CAN FD, nominal"
+        } else {
+            "classic CAN"
+        },
+        br / 1e3
+    );
+    for f in &frames {
+        let _ = writeln!(
+            s,
+            "  bus {} {:<24} {:>2} bytes {:>7.1} Hz {:>4} bits",
+            f.bus,
+            f.name,
+            f.len,
+            f.rate_hz,
+            classic_frame_bits(f.len)
+        );
+    }
+    for (b, l) in cfg.raw().bus_load_pct().iter().enumerate() {
+        let _ = writeln!(s, "  bus {b}: {l:.1} % load");
+    }
+    let two = max_loop_hz(60.0, |hz| classic_load_pct(&bench_frames(&map, hz, hb), br));
+    let one = max_loop_hz(60.0, |hz| {
+        classic_load_pct(&bench_frames(&BusMap::SINGLE, hz, hb), br)
+    });
+    let fd = max_loop_hz(60.0, |hz| fd_load_pct(&fd_packed_frames(hz, hb), 1e6, 5e6));
+    let fd_map = max_loop_hz(60.0, |hz| {
+        fd_load_pct(&bench_frames(&BusMap::SINGLE, hz, hb), 1e6, 5e6)
+    });
+    let _ = writeln!(s, "Highest loop rate at <= 60 % load per bus:");
+    let _ = writeln!(s, "  classic, one bus:              {:.0} Hz", one);
+    let _ = writeln!(s, "  classic, two buses (this map): {:.0} Hz", two);
+    let _ = writeln!(
+        s,
+        "  CAN FD 1/5 Mbit/s, one bus, same frames: {:.0} Hz",
+        fd_map
+    );
+    let _ = writeln!(
+        s,
+        "  CAN FD 1/5 Mbit/s, one bus, packed frames: {:.0} Hz",
+        fd
+    );
+    s
+}
+
+/// Robustness summary: per plant variation and mode, the range of mean enhancement over the
+/// sine cells and of peak enhancement over the step cells, and whether all are positive.
+pub fn variation_table(entries: &[SummaryEntry]) -> String {
+    let mut s = String::new();
+    let mut variations: Vec<String> = Vec::new();
+    for e in entries {
+        let v = variation_name(e);
+        if !variations.contains(&v) {
+            variations.push(v);
+        }
+    }
+    if variations.len() < 2 {
+        return s;
+    }
+    let _ = writeln!(
+        s,
+        "{:<22} {:<10} {:>17} {:>17} {:>9}",
+        "plant", "mode", "sine mean% min..max", "step peak% min..max", "all > 0"
+    );
+    for v in &variations {
+        for mode in Mode::ALL.iter().filter(|m| **m != Mode::None) {
+            let of = |kind: &str, peak: bool| -> Vec<f64> {
+                entries
+                    .iter()
+                    .filter(|e| variation_name(e) == *v && e.mode == *mode && e.disturbance == kind)
+                    .filter_map(|e| {
+                        if peak {
+                            e.peak_enhancement_pct
+                        } else {
+                            e.mean_enhancement_pct
+                        }
+                    })
+                    .collect()
+            };
+            let (sines, steps) = (of("sine", false), of("step", true));
+            if sines.is_empty() && steps.is_empty() {
+                continue;
+            }
+            let range = |x: &[f64]| {
+                if x.is_empty() {
+                    "-".to_string()
+                } else {
+                    format!(
+                        "{:.1}..{:.1}",
+                        x.iter().cloned().fold(f64::INFINITY, f64::min),
+                        x.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+                    )
+                }
+            };
+            let all = sines.iter().chain(&steps).all(|&x| x > 0.0);
+            let _ = writeln!(
+                s,
+                "{:<22} {:<10} {:>17} {:>17} {:>9}",
+                v,
+                mode.name(),
+                range(&sines),
+                range(&steps),
+                if all { "yes" } else { "NO" }
+            );
+        }
+    }
+    s
+}
+
+fn variation_name(e: &SummaryEntry) -> String {
+    if e.plant_overrides.is_empty() {
+        "nominal".into()
+    } else {
+        e.plant_overrides
+            .iter()
+            .map(|(k, v)| format!("{} x{v}", k.rsplit('.').next().unwrap_or(k)))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}

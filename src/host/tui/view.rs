@@ -1,0 +1,487 @@
+//! The screen as a pure function of `TuiState`.
+
+use ratatui::Frame;
+use ratatui::layout::{Constraint, Direction, Layout, Rect};
+use ratatui::style::{Color, Modifier, Style};
+use ratatui::symbols::Marker;
+use ratatui::text::{Line, Span};
+use ratatui::widgets::{
+    Axis, Block, Borders, Chart, Clear, Dataset, GraphType, Paragraph, Row, Table,
+};
+
+use super::state::TuiState;
+use crate::rt::control::Mode;
+use crate::rt::cycle::Outcome;
+use crate::rt::record::Phase;
+
+/// The key list (help line and `?`).
+pub const KEYS: &[(&str, &str)] = &[
+    (
+        "space",
+        "start / hold (freeze the disturbance, keep the force loop)",
+    ),
+    ("n", "skip to the next run (safe stop of this one)"),
+    ("e", "E-STOP: valves to fail-safe at once, NMT stop"),
+    ("q", "quit (safe stop first; asks while a run is live)"),
+    ("+ / -", "widen / narrow the chart window"),
+    ("c", "charts instead of the ratio table (small terminals)"),
+    ("?", "this help"),
+];
+
+/// Draws the whole screen.
+pub fn draw(f: &mut Frame, s: &TuiState) {
+    let area = f.area();
+    let rows = Layout::default()
+        .direction(Direction::Vertical)
+        .constraints([
+            Constraint::Length(1),
+            Constraint::Length(1),
+            Constraint::Min(6),
+            Constraint::Length(8),
+            Constraint::Length(1),
+        ])
+        .split(area);
+    f.render_widget(Paragraph::new(header(s)), rows[0]);
+    f.render_widget(Paragraph::new(banner(s)), rows[1]);
+    let body = rows[2];
+    if area.width >= 120 {
+        let cols = Layout::default()
+            .direction(Direction::Horizontal)
+            .constraints([Constraint::Percentage(50), Constraint::Percentage(50)])
+            .split(body);
+        charts(f, s, cols[0]);
+        ratios(f, s, cols[1]);
+    } else if area.height >= 40 {
+        let parts = Layout::default()
+            .direction(Direction::Vertical)
+            .constraints([Constraint::Percentage(50), Constraint::Percentage(50)])
+            .split(body);
+        charts(f, s, parts[0]);
+        ratios(f, s, parts[1]);
+    } else if s.charts_on_small {
+        charts(f, s, body);
+    } else {
+        ratios(f, s, body);
+    }
+    panels(f, s, rows[3]);
+    let help: Vec<Span> = KEYS
+        .iter()
+        .take(5)
+        .flat_map(|(k, v)| {
+            [
+                Span::styled(
+                    format!(" {k} "),
+                    Style::new().add_modifier(Modifier::REVERSED),
+                ),
+                Span::raw(format!(" {} ", v.split(' ').next().unwrap_or(v))),
+            ]
+        })
+        .collect();
+    f.render_widget(Paragraph::new(Line::from(help)), rows[4]);
+    if s.show_help {
+        help_overlay(f, area);
+    }
+}
+
+fn header(s: &TuiState) -> Line<'static> {
+    let clock = s.status.map_or("", |st| {
+        if st.lockstep {
+            "lock-step"
+        } else {
+            "real-time"
+        }
+    });
+    let run = match &s.current {
+        Some(c) => {
+            let q = &s.queue[c.index];
+            let t = c.last.map_or(0.0, |r| r.time_s);
+            format!(
+                "run {}/{} {} [{}] {:.1}/{:.1} s",
+                c.index + 1,
+                s.queue.len(),
+                q.label,
+                q.mode.name(),
+                t,
+                c.expected_s + 0.1
+            )
+        }
+        None if s.done.is_some() => "campaign finished".into(),
+        None if s.started => "starting".into(),
+        None => format!("{} runs ready", s.queue.len()),
+    };
+    Line::from(vec![
+        Span::styled(
+            " hivc-bench ",
+            Style::new().fg(Color::Black).bg(Color::Cyan),
+        ),
+        Span::raw(format!(" {}  {run}  {clock}", s.profile)),
+    ])
+}
+
+fn banner(s: &TuiState) -> Line<'static> {
+    if s.estop {
+        return Line::from(Span::styled(
+            " E-STOP: valves fail-safe, NMT stop. Reason in the manifest. ",
+            Style::new()
+                .fg(Color::White)
+                .bg(Color::Red)
+                .add_modifier(Modifier::BOLD),
+        ));
+    }
+    if s.confirm_quit {
+        return Line::from(Span::styled(
+            " A run is live: safe stop and quit? y / n ",
+            Style::new().fg(Color::Black).bg(Color::Yellow),
+        ));
+    }
+    if let Some((ok, reason, out)) = &s.done {
+        let text = if *ok {
+            format!(" DONE: every run completed. Outputs: {out} ")
+        } else {
+            format!(
+                " ABORTED: {} Outputs: {out} ",
+                reason.as_ref().map(|r| r.to_string()).unwrap_or_default()
+            )
+        };
+        return Line::from(Span::styled(
+            text,
+            Style::new()
+                .fg(Color::Black)
+                .bg(if *ok { Color::Green } else { Color::Yellow }),
+        ));
+    }
+    if !s.started {
+        return Line::from(Span::styled(
+            " Press space to start the campaign. ",
+            Style::new().add_modifier(Modifier::BOLD),
+        ));
+    }
+    let held = s.status.is_some_and(|st| st.holding);
+    let phase = s.status.map_or(Phase::Startup, |st| st.phase);
+    let mut spans = vec![Span::styled(
+        format!(" {phase:?} "),
+        Style::new().add_modifier(Modifier::REVERSED),
+    )];
+    if held {
+        spans.push(Span::styled(
+            " HOLD ",
+            Style::new().fg(Color::Black).bg(Color::Yellow),
+        ));
+    }
+    if let Some(c) = &s.current {
+        spans.push(Span::raw(format!(
+            " running |e| mean {:.1} N peak {:.1} N",
+            c.running.mean_abs_error_n, c.running.peak_abs_error_n
+        )));
+        if let Some((m, p)) = s.running_ratio() {
+            spans.push(Span::raw(format!("  vs none {m:.1} % / {p:.1} %")));
+        }
+    }
+    Line::from(spans)
+}
+
+fn pct(v: f64, wide: bool) -> String {
+    if wide {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.0}")
+    }
+}
+
+fn ratios(f: &mut Frame, s: &TuiState, area: Rect) {
+    let wide = area.width >= 100;
+    let modes: Vec<Mode> = s
+        .modes
+        .iter()
+        .copied()
+        .filter(|m| *m != Mode::None)
+        .collect();
+    let cond_w0 = s
+        .conditions
+        .iter()
+        .map(|c| c.1.len())
+        .max()
+        .unwrap_or(9)
+        .clamp(9, 20);
+    let tight = (area.width as usize).saturating_sub(cond_w0 + 3) / modes.len().max(1) < 14;
+    let mut header = vec!["condition".to_string()];
+    header.extend(modes.iter().map(|m| m.name().to_string()));
+    let rows: Vec<Row> = s
+        .conditions
+        .iter()
+        .map(|(cond, label)| {
+            let mut cells = vec![label.clone()];
+            for &m in &modes {
+                let ours = s
+                    .ratio(cond, m)
+                    .map(|(a, b)| format!("{}/{}", pct(a, wide), pct(b, wide)));
+                let paper = s.paper(cond, m).map(|p| {
+                    let show = |v: Option<f64>| v.map_or("-".into(), |v| pct(v, wide));
+                    // narrow columns: `ours|paper`; otherwise `ours (paper)`
+                    if tight {
+                        format!("|{}/{}", show(p.mean_pct), show(p.peak_pct))
+                    } else {
+                        format!(" ({}/{})", show(p.mean_pct), show(p.peak_pct))
+                    }
+                });
+                cells.push(format!(
+                    "{}{}",
+                    ours.unwrap_or_else(|| "·".into()),
+                    paper.unwrap_or_default()
+                ));
+            }
+            Row::new(cells)
+        })
+        .collect();
+    let cond_w = s
+        .conditions
+        .iter()
+        .map(|c| c.1.len())
+        .max()
+        .unwrap_or(9)
+        .clamp(9, 20) as u16;
+    let mut widths = vec![Constraint::Length(cond_w)];
+    widths.extend(modes.iter().map(|_| Constraint::Fill(1)));
+    let t = Table::new(rows, widths)
+        .header(Row::new(header).style(Style::new().add_modifier(Modifier::BOLD)))
+        .block(
+            Block::default()
+                .borders(Borders::ALL)
+                .title(" enhancement % mean/peak (paper) "),
+        );
+    f.render_widget(t, area);
+}
+
+fn series(s: &TuiState, pick: impl Fn(&crate::rt::record::CycleRecord) -> f64) -> Vec<(f64, f64)> {
+    let end = s.history.back().map_or(0.0, |r| r.time_s);
+    s.history
+        .iter()
+        .filter(|r| r.time_s >= end - s.window_s)
+        .map(|r| (r.time_s, pick(r)))
+        .collect()
+}
+
+/// One line of a chart: legend, colour, points.
+type Series = (&'static str, Color, Vec<(f64, f64)>);
+
+fn chart(f: &mut Frame, area: Rect, title: &str, sets: Vec<Series>, x: [f64; 2]) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (_, _, d) in &sets {
+        for &(_, y) in d {
+            lo = lo.min(y);
+            hi = hi.max(y);
+        }
+    }
+    if !lo.is_finite() {
+        (lo, hi) = (-1.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.1).max(1e-9);
+    let datasets: Vec<Dataset> = sets
+        .iter()
+        .map(|(name, color, d)| {
+            Dataset::default()
+                .name(*name)
+                .marker(Marker::Braille)
+                .graph_type(GraphType::Line)
+                .style(Style::new().fg(*color))
+                .data(d)
+        })
+        .collect();
+    let c = Chart::new(datasets)
+        .block(
+            Block::default()
+                .borders(Borders::ALL)
+                .title(format!(" {title} ")),
+        )
+        .x_axis(Axis::default().bounds(x))
+        .y_axis(
+            Axis::default()
+                .bounds([lo - pad, hi + pad])
+                .labels([format!("{:.3}", lo), format!("{:.3}", hi)]),
+        );
+    f.render_widget(c, area);
+}
+
+fn charts(f: &mut Frame, s: &TuiState, area: Rect) {
+    let end = s.history.back().map_or(0.0, |r| r.time_s);
+    let x = [end - s.window_s, end.max(end - s.window_s + 1e-3)];
+    let parts = Layout::default()
+        .direction(Direction::Vertical)
+        .constraints([Constraint::Ratio(1, 4); 4])
+        .split(area);
+    chart(
+        f,
+        parts[0],
+        &format!("force N ({:.0} s)", s.window_s),
+        vec![
+            ("set-point", Color::Yellow, series(s, |r| r.force_ref_n)),
+            ("measured", Color::Cyan, series(s, |r| r.force_n)),
+        ],
+        x,
+    );
+    chart(
+        f,
+        parts[1],
+        "force error N",
+        vec![("error", Color::Red, series(s, |r| r.force_error_n))],
+        x,
+    );
+    chart(
+        f,
+        parts[2],
+        "disturbance x_D mm",
+        vec![
+            ("set-point", Color::Yellow, series(s, |r| r.x_d_ref_m * 1e3)),
+            ("measured", Color::Cyan, series(s, |r| r.x_d_m * 1e3)),
+        ],
+        x,
+    );
+    chart(
+        f,
+        parts[3],
+        "valve commands V",
+        vec![
+            ("tested", Color::Green, series(s, |r| r.u_t_v)),
+            ("disturbance", Color::Magenta, series(s, |r| r.u_d_v)),
+        ],
+        x,
+    );
+}
+
+fn panels(f: &mut Frame, s: &TuiState, area: Rect) {
+    let cols = Layout::default()
+        .direction(Direction::Horizontal)
+        .constraints([Constraint::Ratio(1, 4); 4])
+        .split(area);
+    let box_ = |t: &str| {
+        Block::default()
+            .borders(Borders::ALL)
+            .title(format!(" {t} "))
+    };
+    let st = s.status;
+    let lp = match st {
+        Some(st) => vec![
+            format!(
+                "{:.0} Hz {}",
+                st.rate_hz,
+                if st.lockstep { "lockstep" } else { "realtime" }
+            ),
+            format!("late p50 {:.0} us", st.lateness.p50_us),
+            format!(
+                "p99 {:.0} max {:.0}",
+                st.lateness.p99_us, st.lateness.max_us
+            ),
+            format!("compute p99 {:.1} us", st.compute.p99_us),
+            format!("overruns {}", st.overruns),
+        ],
+        None => vec!["-".into()],
+    };
+    f.render_widget(Paragraph::new(lp.join("\n")).block(box_("loop")), cols[0]);
+    let bus = match st {
+        Some(st) => {
+            let mut v: Vec<String> = (0..st.buses as usize)
+                .map(|b| format!("bus{b} {:.0} f/s {:.0}%", s.bus_fps[b], s.bus_load_pct[b]))
+                .collect();
+            let err: u64 = st.bus.iter().map(|b| b.error_frames).sum();
+            v.push(format!("error frames {err}"));
+            v.push(format!("rejected {}", st.rejected.total()));
+            v.push(format!(
+                " stale {} unknown {}",
+                st.rejected.get(drivers::router::RejectReason::StaleSync),
+                st.rejected.get(drivers::router::RejectReason::UnknownId)
+            ));
+            v
+        }
+        None => vec!["-".into()],
+    };
+    f.render_widget(Paragraph::new(bus.join("\n")).block(box_("bus")), cols[1]);
+    let dev = match st {
+        Some(st) => {
+            let mut v = Vec::new();
+            for (i, d) in drivers::nodes::Device::ALL.iter().enumerate() {
+                let state = match i {
+                    0 | 1 => st.valve_state[i].map_or("?".into(), |v| format!("{v:?}")),
+                    _ => {
+                        st.nmt[i].map_or("?".into(), |n| format!("{n:?}").chars().take(6).collect())
+                    }
+                };
+                let age = st.heartbeat_age_cycles[i];
+                let age = if age == u64::MAX {
+                    "-".into()
+                } else {
+                    format!("{:.1}s", age as f64 / st.rate_hz)
+                };
+                v.push(format!("{:<6}{:<8}{age}", short(*d), state));
+            }
+            if let Some(l) = st.limit_tripped {
+                v.push(format!("LIMIT {}", l.name()));
+            }
+            v
+        }
+        None => vec!["-".into()],
+    };
+    f.render_widget(
+        Paragraph::new(dev.join("\n")).block(box_("devices")),
+        cols[2],
+    );
+    let cur = s.current.as_ref().map(|c| c.index);
+    let first = cur
+        .unwrap_or(
+            s.queue
+                .iter()
+                .position(|q| q.outcome.is_none())
+                .unwrap_or(0),
+        )
+        .saturating_sub(1);
+    let queue: Vec<Line> = s
+        .queue
+        .iter()
+        .enumerate()
+        .skip(first)
+        .take(6)
+        .map(|(i, q)| {
+            let mark = match (q.outcome, cur == Some(i)) {
+                (_, true) => "▶",
+                (Some(Outcome::Completed), _) if q.valid => "✓",
+                (Some(Outcome::Completed), _) => "~",
+                (Some(Outcome::Skipped), _) => "»",
+                (Some(Outcome::Aborted), _) => "✗",
+                _ => " ",
+            };
+            Line::from(format!("{mark}{:>3} {}", i + 1, q.name))
+        })
+        .collect();
+    f.render_widget(Paragraph::new(queue).block(box_("runs")), cols[3]);
+}
+
+fn short(d: drivers::nodes::Device) -> &'static str {
+    use drivers::nodes::Device::*;
+    match d {
+        ValveT => "valvT",
+        ValveD => "valvD",
+        Force => "force",
+        PositionT => "posT",
+        PositionD => "posD",
+        Supply => "supply",
+    }
+}
+
+fn help_overlay(f: &mut Frame, area: Rect) {
+    let w = 64.min(area.width);
+    let h = (KEYS.len() as u16 + 2).min(area.height);
+    let r = Rect {
+        x: area.x + (area.width - w) / 2,
+        y: area.y + (area.height - h) / 2,
+        width: w,
+        height: h,
+    };
+    let text: Vec<Line> = KEYS
+        .iter()
+        .map(|(k, v)| Line::from(format!("{k:>6}  {v}")))
+        .collect();
+    f.render_widget(Clear, r);
+    f.render_widget(
+        Paragraph::new(text).block(Block::default().borders(Borders::ALL).title(" keys ")),
+        r,
+    );
+}

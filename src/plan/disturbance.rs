@@ -1,0 +1,358 @@
+//! Disturbance profiles as a profile writes them, validated into trajectories: amplitudes
+//! inside the stroke and the narrowed position limit, frequencies below a quarter of the loop
+//! rate, finite timing, CSV tables read and checked before anything moves.
+
+use std::path::{Path, PathBuf};
+
+use drivers::config::located::{Checker, FieldPath, read_text};
+use drivers::config::{BenchConfig, Limits};
+use serde::{Deserialize, Serialize};
+
+use crate::rt::reference::Trajectory;
+
+/// A disturbance as a profile writes it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Disturbance {
+    Sine {
+        amplitude_mm: f64,
+        frequency_hz: f64,
+        cycles: u32,
+    },
+    Step {
+        amplitude_mm: f64,
+        at_s: f64,
+        hold_s: f64,
+    },
+    Ramp {
+        amplitude_mm: f64,
+        duration_s: f64,
+        hold_s: f64,
+    },
+    Chirp {
+        amplitude_mm: f64,
+        f0_hz: f64,
+        f1_hz: f64,
+        duration_s: f64,
+    },
+    /// A table `t_s,x_mm` (or `t_s,x_m`), linearly interpolated; the path is relative to the
+    /// profile's folder. Read and checked by `check`.
+    Csv { file: String },
+}
+
+/// Longest disturbance window (s) any single disturbance may ask for, before the bench's
+/// `max_run_s` cap: keeps integer cycle counts far from overflow.
+const MAX_DISTURBANCE_S: f64 = 1e7;
+
+impl Disturbance {
+    /// A short label for file names and tables.
+    pub fn label(&self) -> String {
+        match self {
+            Disturbance::Sine {
+                amplitude_mm,
+                frequency_hz,
+                ..
+            } => format!("sine-{amplitude_mm}mm-{frequency_hz}hz"),
+            Disturbance::Step { amplitude_mm, .. } => format!("step-{amplitude_mm}mm"),
+            Disturbance::Ramp {
+                amplitude_mm,
+                duration_s,
+                ..
+            } => format!("ramp-{amplitude_mm}mm-{duration_s}s"),
+            Disturbance::Chirp {
+                amplitude_mm,
+                f0_hz,
+                f1_hz,
+                ..
+            } => format!("chirp-{amplitude_mm}mm-{f0_hz}-{f1_hz}hz"),
+            Disturbance::Csv { file } => {
+                let stem = Path::new(file)
+                    .file_stem()
+                    .map_or("trajectory".into(), |s| s.to_string_lossy().to_string());
+                format!("csv-{stem}")
+            }
+        }
+    }
+
+    /// The kind name (`sine`, `step`, ...).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Disturbance::Sine { .. } => "sine",
+            Disturbance::Step { .. } => "step",
+            Disturbance::Ramp { .. } => "ramp",
+            Disturbance::Chirp { .. } => "chirp",
+            Disturbance::Csv { .. } => "csv",
+        }
+    }
+
+    /// Amplitude in mm (a csv table's largest |x| is only known after loading).
+    pub fn amplitude_mm(&self) -> Option<f64> {
+        match *self {
+            Disturbance::Sine { amplitude_mm, .. }
+            | Disturbance::Step { amplitude_mm, .. }
+            | Disturbance::Ramp { amplitude_mm, .. }
+            | Disturbance::Chirp { amplitude_mm, .. } => Some(amplitude_mm),
+            Disturbance::Csv { .. } => None,
+        }
+    }
+
+    /// The frequency of a sine.
+    pub fn frequency_hz(&self) -> Option<f64> {
+        match *self {
+            Disturbance::Sine { frequency_hz, .. } => Some(frequency_hz),
+            _ => None,
+        }
+    }
+
+    /// Validates against the bench and the limits in force; the trajectory when it is fine.
+    /// `dir` is the profile's folder (CSV paths are relative to it).
+    pub fn validate(
+        &self,
+        bench: &BenchConfig,
+        limits: &Limits,
+        dir: &Path,
+        path: &FieldPath,
+        c: &mut Checker,
+    ) -> Option<Trajectory> {
+        let before = c.errors.len();
+        let quarter = 0.25 * bench.loop_().rate_hz;
+        let limit_mm = limits.position_d_abs_m.bound * 1e3;
+        if let Some(a) = self.amplitude_mm() {
+            let p = path.key("amplitude_mm");
+            c.rule(p.clone(), a.is_finite() && a != 0.0, || {
+                format!("amplitude_mm must be a non-zero number, got {a}")
+            });
+            c.rule(p.clone(), !(a.abs() > 25.0), || {
+                format!("amplitude {a} mm is outside the ±25 mm stroke half")
+            });
+            c.rule(p, !(a.abs() > limit_mm), || {
+                format!(
+                    "amplitude {a} mm exceeds the position limit position_d_abs_m = {limit_mm} mm"
+                )
+            });
+        }
+        let traj = match *self {
+            Disturbance::Sine {
+                frequency_hz,
+                cycles,
+                ..
+            } => {
+                let f = c.positive(path.key("frequency_hz"), frequency_hz, quarter);
+                c.rule(path.key("cycles"), cycles >= 1, || {
+                    "cycles must be at least 1".into()
+                });
+                let d = cycles as f64 / f;
+                c.rule(path.key("cycles"), !(d > MAX_DISTURBANCE_S), || {
+                    format!("{cycles} cycles at {f} Hz last {d:.0} s")
+                });
+                self.trajectory(d)
+            }
+            Disturbance::Step { at_s, hold_s, .. } => {
+                c.range(path.key("at_s"), at_s, 0.0, MAX_DISTURBANCE_S);
+                c.positive(path.key("hold_s"), hold_s, MAX_DISTURBANCE_S);
+                self.trajectory(at_s + hold_s)
+            }
+            Disturbance::Ramp {
+                duration_s, hold_s, ..
+            } => {
+                c.positive(path.key("duration_s"), duration_s, MAX_DISTURBANCE_S);
+                c.range(path.key("hold_s"), hold_s, 0.0, MAX_DISTURBANCE_S);
+                self.trajectory(duration_s + hold_s)
+            }
+            Disturbance::Chirp {
+                f0_hz,
+                f1_hz,
+                duration_s,
+                ..
+            } => {
+                c.positive(path.key("f0_hz"), f0_hz, quarter);
+                c.positive(path.key("f1_hz"), f1_hz, quarter);
+                c.positive(path.key("duration_s"), duration_s, MAX_DISTURBANCE_S);
+                self.trajectory(duration_s)
+            }
+            Disturbance::Csv { ref file } => {
+                let t = load_table(&resolve(dir, file))
+                    .map_err(|e| c.rule(path.key("file"), false, || e))
+                    .ok()?;
+                let peak_mm = t.peak_abs_m() * 1e3;
+                c.rule(path.key("file"), peak_mm <= limit_mm.min(25.0), || {
+                    format!(
+                        "{file}: |x| reaches {peak_mm} mm, beyond the position limit {limit_mm} mm"
+                    )
+                });
+                c.rule(
+                    path.key("file"),
+                    t.duration_s() <= MAX_DISTURBANCE_S,
+                    || format!("{file}: lasts {} s", t.duration_s()),
+                );
+                Some(t)
+            }
+        };
+        (c.errors.len() == before).then_some(traj).flatten()
+    }
+
+    /// The trajectory of a parametric disturbance lasting `duration_s`.
+    fn trajectory(&self, duration_s: f64) -> Option<Trajectory> {
+        Some(match *self {
+            Disturbance::Sine {
+                amplitude_mm,
+                frequency_hz,
+                ..
+            } => Trajectory::Sine {
+                a_m: amplitude_mm * 1e-3,
+                f_hz: frequency_hz,
+                duration_s,
+            },
+            Disturbance::Step {
+                amplitude_mm, at_s, ..
+            } => Trajectory::Step {
+                a_m: amplitude_mm * 1e-3,
+                at_s,
+                duration_s,
+            },
+            Disturbance::Ramp {
+                amplitude_mm,
+                duration_s: ramp_s,
+                ..
+            } => Trajectory::Ramp {
+                a_m: amplitude_mm * 1e-3,
+                ramp_s,
+                duration_s,
+            },
+            Disturbance::Chirp {
+                amplitude_mm,
+                f0_hz,
+                f1_hz,
+                ..
+            } => Trajectory::Chirp {
+                a_m: amplitude_mm * 1e-3,
+                f0_hz,
+                f1_hz,
+                duration_s,
+            },
+            Disturbance::Csv { .. } => return None,
+        })
+    }
+}
+
+/// A path from a profile, relative to the profile's folder unless absolute.
+pub fn resolve(dir: &Path, file: &str) -> PathBuf {
+    let p = Path::new(file);
+    if p.is_absolute() {
+        p.into()
+    } else {
+        dir.join(p)
+    }
+}
+
+/// Reads a trajectory table: header `t_s,x_mm` or `t_s,x_m`, finite numbers, time from 0 or
+/// later and strictly increasing, at least two rows.
+pub fn load_table(file: &Path) -> Result<Trajectory, String> {
+    let f = file.display();
+    let text = read_text(file).map_err(|e| e.to_string())?;
+    let mut rd = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .from_reader(text.as_bytes());
+    let header: Vec<String> = rd
+        .headers()
+        .map_err(|e| format!("{f}: {e}"))?
+        .iter()
+        .map(|h| h.trim().to_string())
+        .collect();
+    let scale = match header.iter().map(String::as_str).collect::<Vec<_>>()[..] {
+        ["t_s", "x_mm"] => 1e-3,
+        ["t_s", "x_m"] => 1.0,
+        _ => {
+            return Err(format!(
+                "{f}:1: the header must name the columns and their units: `t_s,x_mm` or `t_s,x_m`, got `{}`",
+                header.join(",")
+            ));
+        }
+    };
+    let (mut t_s, mut x_m) = (Vec::new(), Vec::new());
+    for (i, rec) in rd.records().enumerate() {
+        let line = i + 2;
+        let rec = rec.map_err(|e| format!("{f}: {e}"))?;
+        let num = |k: usize| -> Result<f64, String> {
+            rec.get(k)
+                .and_then(|s| s.trim().parse::<f64>().ok())
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| {
+                    format!(
+                        "{f}:{line}: expected two finite numbers {}",
+                        header.join(",")
+                    )
+                })
+        };
+        let (t, x) = (num(0)?, num(1)?);
+        if t < 0.0 {
+            return Err(format!("{f}:{line}: time must not be negative"));
+        }
+        if t_s.last().is_some_and(|&p| t <= p) {
+            return Err(format!("{f}:{line}: time must increase"));
+        }
+        t_s.push(t);
+        x_m.push(x * scale);
+    }
+    if t_s.len() < 2 {
+        return Err(format!("{f}: needs at least two rows"));
+    }
+    Ok(Trajectory::Table { t_s, x_m })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn csv_tables_name_their_units_and_refuse_bad_rows() {
+        let dir = std::env::temp_dir().join(format!("hivc-ref-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let write = |name: &str, body: &str| {
+            let p = dir.join(name);
+            std::fs::write(&p, body).unwrap();
+            p
+        };
+        let t = load_table(&write("ok.csv", "t_s,x_mm\n0,0\n1,2\n2,2\n")).unwrap();
+        assert!((t.at(0.5).x_m - 1e-3).abs() < 1e-12);
+        let t = load_table(&write("m.csv", "t_s,x_m\n0,0\n1,0.002\n")).unwrap();
+        assert!((t.at(1.0).x_m - 2e-3).abs() < 1e-12);
+        for (name, body, want) in [
+            (
+                "order.csv",
+                "t_s,x_mm\n0,0\n0,1\n",
+                "order.csv:3: time must increase",
+            ),
+            (
+                "nan.csv",
+                "t_s,x_mm\n0,0\n1,nan\n",
+                "nan.csv:3: expected two finite numbers t_s,x_mm",
+            ),
+            (
+                "inf.csv",
+                "t_s,x_mm\n0,0\ninf,1\n",
+                "inf.csv:3: expected two finite numbers t_s,x_mm",
+            ),
+            (
+                "neg.csv",
+                "t_s,x_mm\n-1,0\n1,1\n",
+                "neg.csv:2: time must not be negative",
+            ),
+            (
+                "hdr.csv",
+                "time,pos\n0,0\n1,1\n",
+                "hdr.csv:1: the header must name the columns and their units: `t_s,x_mm` or `t_s,x_m`, got `time,pos`",
+            ),
+            (
+                "short.csv",
+                "t_s,x_mm\n0,0\n",
+                "short.csv: needs at least two rows",
+            ),
+        ] {
+            let e = load_table(&write(name, body)).unwrap_err();
+            assert!(e.ends_with(want), "{name}: {e}");
+        }
+        let e = load_table(Path::new("/dev/zero")).unwrap_err();
+        assert_eq!(e, "/dev/zero: not a regular file");
+    }
+}

@@ -1,0 +1,698 @@
+//! Test profiles: a campaign of runs, as a list and/or a matrix, counted, expanded and
+//! validated into a `RunPlan` before anything moves. Every number is checked (finite, in
+//! range, against the narrowed limits); errors carry file, line, column and what is wrong.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use drivers::config::located::{self, Checker, ConfigErrors, FieldPath};
+use drivers::config::{BenchConfig, Limits, RawLimits, limits};
+use serde::{Deserialize, Serialize};
+use vcan_sim::faults::Fault;
+
+use super::budget::{self, Budget};
+use super::disturbance::Disturbance;
+use crate::rt::control::Mode;
+use crate::rt::reference::Trajectory;
+
+/// The force set-point: constant, or a sine about an offset.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum ForceSetpoint {
+    Constant(f64),
+    Sine {
+        offset_n: f64,
+        amplitude_n: f64,
+        frequency_hz: f64,
+    },
+}
+
+impl ForceSetpoint {
+    /// The set-point at `t_s` into the disturbance window.
+    pub fn at(&self, t_s: f64) -> f64 {
+        match *self {
+            ForceSetpoint::Constant(f) => f,
+            ForceSetpoint::Sine {
+                offset_n,
+                amplitude_n,
+                frequency_hz,
+            } => offset_n + amplitude_n * libm::sin(std::f64::consts::TAU * frequency_hz * t_s),
+        }
+    }
+
+    /// The value the ramp goes to before the disturbance starts.
+    pub fn initial(&self) -> f64 {
+        self.at(0.0)
+    }
+
+    /// The largest |set-point|.
+    pub fn peak_abs_n(&self) -> f64 {
+        match *self {
+            ForceSetpoint::Constant(f) => f.abs(),
+            ForceSetpoint::Sine {
+                offset_n,
+                amplitude_n,
+                ..
+            } => offset_n.abs() + amplitude_n.abs(),
+        }
+    }
+
+    fn validate(&self, bench: &BenchConfig, limits: &Limits, path: &FieldPath, c: &mut Checker) {
+        let bound = limits.force_abs_n.bound;
+        match *self {
+            ForceSetpoint::Constant(f) => {
+                c.range(path.clone(), f, -bound, bound);
+            }
+            ForceSetpoint::Sine {
+                offset_n,
+                amplitude_n,
+                frequency_hz,
+            } => {
+                c.range(path.key("offset_n"), offset_n, -bound, bound);
+                c.range(path.key("amplitude_n"), amplitude_n, 0.0, bound);
+                c.positive(
+                    path.key("frequency_hz"),
+                    frequency_hz,
+                    0.25 * bench.loop_().rate_hz,
+                );
+            }
+        }
+        let peak = self.peak_abs_n();
+        c.rule(path.clone(), !(peak > bound), || {
+            format!(
+                "the set-point reaches {peak} N, beyond the force limit force_abs_n = {bound} N"
+            )
+        });
+    }
+}
+
+/// The paper's reference ratios for a cell.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PaperRef {
+    pub mean_pct: Option<f64>,
+    pub peak_pct: Option<f64>,
+}
+
+/// Settings every run inherits unless it sets its own.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Defaults {
+    #[serde(default)]
+    force_setpoint_n: Option<ForceSetpoint>,
+    #[serde(default)]
+    preload_s: Option<f64>,
+    #[serde(default)]
+    settle_s: Option<f64>,
+    #[serde(default)]
+    repetitions: Option<u32>,
+}
+
+/// One run as written in a profile's `[[runs]]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRun {
+    #[serde(default)]
+    name: Option<String>,
+    disturbance: Disturbance,
+    mode: String,
+    #[serde(default)]
+    force_setpoint_n: Option<ForceSetpoint>,
+    #[serde(default)]
+    preload_s: Option<f64>,
+    #[serde(default)]
+    settle_s: Option<f64>,
+    #[serde(default)]
+    repetitions: Option<u32>,
+    #[serde(default)]
+    paper: Option<PaperRef>,
+    #[serde(default)]
+    plant: BTreeMap<String, f64>,
+    #[serde(default)]
+    faults: Vec<Fault>,
+}
+
+/// A matrix: every combination of amplitudes, frequencies (sines) and modes.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawMatrix {
+    disturbance: String,
+    amplitude_mm: Vec<f64>,
+    #[serde(default)]
+    frequency_hz: Vec<f64>,
+    #[serde(default)]
+    duration_s: Option<f64>,
+    #[serde(default)]
+    at_s: Option<f64>,
+    #[serde(default)]
+    hold_s: Option<f64>,
+    mode: Vec<String>,
+    #[serde(default)]
+    plant: BTreeMap<String, f64>,
+    #[serde(default)]
+    plant_variations: Vec<BTreeMap<String, f64>>,
+}
+
+/// A paper value for one cell of a matrix.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPaper {
+    disturbance: String,
+    amplitude_mm: f64,
+    #[serde(default)]
+    frequency_hz: Option<f64>,
+    mode: String,
+    #[serde(default)]
+    mean_pct: Option<f64>,
+    #[serde(default)]
+    peak_pct: Option<f64>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawProfile {
+    name: String,
+    #[serde(default)]
+    description: String,
+    #[serde(default = "default_seed")]
+    seed: u64,
+    #[serde(default)]
+    defaults: Defaults,
+    #[serde(default)]
+    runs: Vec<RawRun>,
+    #[serde(default)]
+    matrix: Vec<RawMatrix>,
+    #[serde(default)]
+    paper: Vec<RawPaper>,
+    #[serde(default)]
+    limits: RawLimits,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+
+/// One run, fully specified and validated.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunSpec {
+    pub index: usize,
+    pub name: String,
+    pub disturbance: Disturbance,
+    /// The trajectory the loop plays (a CSV table is read once, by `check`).
+    #[serde(skip)]
+    pub trajectory: Arc<Trajectory>,
+    pub mode: Mode,
+    pub force_setpoint: ForceSetpoint,
+    pub preload_s: f64,
+    pub settle_s: f64,
+    pub repetition: u32,
+    pub seed: u64,
+    pub paper: Option<PaperRef>,
+    /// Plant parameter factors (robustness campaigns), recorded in the manifest.
+    pub plant_overrides: BTreeMap<String, f64>,
+    pub faults: Vec<Fault>,
+}
+
+impl RunSpec {
+    /// The condition this run belongs to (disturbance, plant variation, repetition), for
+    /// pairing a mode's run with the `none` run of the same condition.
+    pub fn condition_key(&self) -> String {
+        let plant: Vec<String> = self
+            .plant_overrides
+            .iter()
+            .map(|(k, v)| format!("{k}={v}"))
+            .collect();
+        format!(
+            "{}|{}|{}",
+            self.disturbance.label(),
+            plant.join(","),
+            self.repetition
+        )
+    }
+}
+
+/// A validated campaign.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunPlan {
+    pub name: String,
+    pub description: String,
+    pub file: PathBuf,
+    pub seed: u64,
+    pub runs: Vec<RunSpec>,
+    /// The limits in force: the bench's, narrowed by the profile.
+    pub limits: Limits,
+    /// Planned bench time, cycles and CSV size.
+    pub budget: Budget,
+}
+
+/// Longest name of a profile or a run (file names must fit the file system).
+pub const MAX_NAME: usize = 100;
+
+/// Whether `s` is a safe name: 1–100 of `A-Z a-z 0-9 . _ -`, not starting with `.` or `-`.
+pub fn is_safe_name(s: &str) -> bool {
+    !s.is_empty()
+        && s.len() <= MAX_NAME
+        && !s.starts_with(['.', '-'])
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "._-".contains(c))
+}
+
+/// A generated name made safe: other characters become `_`, cut to `MAX_NAME`.
+pub fn sanitize_name(s: &str) -> String {
+    let mut out: String = s
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "._-".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .take(MAX_NAME)
+        .collect();
+    if out.starts_with(['.', '-']) || out.is_empty() {
+        out.insert(0, 'r');
+        out.truncate(MAX_NAME);
+    }
+    out
+}
+
+/// Reads, expands and validates a profile against the bench configuration.
+pub fn load(path: &Path, bench: &BenchConfig) -> Result<RunPlan, ConfigErrors> {
+    let text = located::read_text(path)?;
+    parse(&text, path, bench)
+}
+
+/// `load` on text already read from `path`.
+pub fn parse(text: &str, path: &Path, bench: &BenchConfig) -> Result<RunPlan, ConfigErrors> {
+    let raw: RawProfile = toml::from_str(text).map_err(|e| located::place_toml(path, text, &e))?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    expand(&raw, path, dir, bench).map_err(|e| located::place(path, text, e))
+}
+
+/// Paths of the profile document, for errors.
+fn root() -> FieldPath {
+    FieldPath::root()
+}
+
+fn expand(
+    raw: &RawProfile,
+    file: &Path,
+    dir: &Path,
+    bench: &BenchConfig,
+) -> Result<RunPlan, Vec<located::FieldError>> {
+    let mut c = Checker::default();
+    c.rule("name", is_safe_name(&raw.name), || {
+        format!(
+            "`{}` is not a safe profile name (1-{MAX_NAME} of A-Z a-z 0-9 . _ -, not starting with . or -)",
+            raw.name
+        )
+    });
+    let limits = limits::narrow(bench.limits(), &raw.limits, &"limits".into(), &mut c);
+    let d = &raw.defaults;
+    let caps = bench.caps();
+    let def = RunDefaults {
+        force: d.force_setpoint_n.unwrap_or(ForceSetpoint::Constant(0.0)),
+        preload_s: c.range(
+            "defaults.preload_s",
+            d.preload_s.unwrap_or(0.0),
+            0.0,
+            caps.max_run_s,
+        ),
+        settle_s: c.range(
+            "defaults.settle_s",
+            d.settle_s.unwrap_or(0.5),
+            0.0,
+            caps.max_run_s,
+        ),
+        repetitions: d.repetitions.unwrap_or(1),
+    };
+    def.force
+        .validate(bench, &limits, &"defaults.force_setpoint_n".into(), &mut c);
+    c.int("defaults.repetitions", def.repetitions, 1, u32::MAX);
+    let count = count_runs(raw, def.repetitions);
+    c.rule(root(), count > 0, || {
+        "the profile has no runs ([[runs]] or [[matrix]])".into()
+    });
+    c.rule(root(), count <= caps.max_runs as u128, || {
+        format!(
+            "the profile expands to {count} runs, more than caps.max_runs = {} of the bench",
+            caps.max_runs
+        )
+    });
+    if !c.ok() {
+        return Err(c.errors);
+    }
+    let cx = Expand {
+        bench,
+        limits: &limits,
+        dir,
+        seed: raw.seed,
+        def,
+        paper: &raw.paper,
+    };
+    let mut runs = Vec::with_capacity(count as usize);
+    for (i, r) in raw.runs.iter().enumerate() {
+        cx.run(r, &root().key("runs").index(i), &mut runs, &mut c);
+    }
+    for (i, m) in raw.matrix.iter().enumerate() {
+        cx.matrix(m, &root().key("matrix").index(i), &mut runs, &mut c);
+    }
+    for (i, r) in runs.iter_mut().enumerate() {
+        r.index = i;
+    }
+    let budget = budget::of(bench, &runs);
+    c.extend(budget.check(bench));
+    c.finish(RunPlan {
+        name: raw.name.clone(),
+        description: raw.description.clone(),
+        file: file.into(),
+        seed: raw.seed,
+        runs,
+        limits,
+        budget,
+    })
+}
+
+/// Runs the profile asks for, counted without expanding anything (saturating).
+fn count_runs(raw: &RawProfile, def_reps: u32) -> u128 {
+    let runs: u128 = raw
+        .runs
+        .iter()
+        .map(|r| r.repetitions.unwrap_or(def_reps) as u128)
+        .sum();
+    let matrices: u128 = raw
+        .matrix
+        .iter()
+        .map(|m| {
+            let freqs = if m.disturbance == "sine" {
+                m.frequency_hz.len()
+            } else {
+                1
+            };
+            (1 + m.plant_variations.len() as u128)
+                .saturating_mul(freqs as u128)
+                .saturating_mul(m.amplitude_mm.len() as u128)
+                .saturating_mul(m.mode.len() as u128)
+                .saturating_mul(def_reps as u128)
+        })
+        .fold(0u128, u128::saturating_add);
+    runs.saturating_add(matrices)
+}
+
+#[derive(Debug, Clone, Copy)]
+struct RunDefaults {
+    force: ForceSetpoint,
+    preload_s: f64,
+    settle_s: f64,
+    repetitions: u32,
+}
+
+/// What expansion needs besides the raw runs.
+struct Expand<'a> {
+    bench: &'a BenchConfig,
+    limits: &'a Limits,
+    dir: &'a Path,
+    seed: u64,
+    def: RunDefaults,
+    paper: &'a [RawPaper],
+}
+
+impl Expand<'_> {
+    fn mode(&self, m: &str, path: FieldPath, c: &mut Checker) -> Option<Mode> {
+        Mode::parse(m).map_err(|e| c.rule(path, false, || e)).ok()
+    }
+
+    fn plant(
+        &self,
+        plant: &BTreeMap<String, f64>,
+        path: &FieldPath,
+        c: &mut Checker,
+    ) -> BTreeMap<String, f64> {
+        let mut out = BTreeMap::new();
+        for (k, &v) in plant {
+            let p = path.key(k);
+            let mut params = vcan_sim::PlantParams::default();
+            if let Err(e) = params.scale(k, v) {
+                c.rule(p.clone(), false, || e);
+            }
+            c.rule(p, (0.5..=1.5).contains(&v), || {
+                format!("plant factor {k} = {v} is outside 0.5..1.5")
+            });
+            out.insert(k.clone(), v);
+        }
+        out
+    }
+
+    fn run(&self, r: &RawRun, path: &FieldPath, runs: &mut Vec<RunSpec>, c: &mut Checker) {
+        let mode = self.mode(&r.mode, path.key("mode"), c);
+        let traj = r.disturbance.validate(
+            self.bench,
+            self.limits,
+            self.dir,
+            &path.key("disturbance"),
+            c,
+        );
+        let plant = self.plant(&r.plant, &path.key("plant"), c);
+        let force = r.force_setpoint_n.unwrap_or(self.def.force);
+        force.validate(self.bench, self.limits, &path.key("force_setpoint_n"), c);
+        let max_s = self.bench.caps().max_run_s;
+        let preload_s = c.range(
+            path.key("preload_s"),
+            r.preload_s.unwrap_or(self.def.preload_s),
+            0.0,
+            max_s,
+        );
+        let settle_s = c.range(
+            path.key("settle_s"),
+            r.settle_s.unwrap_or(self.def.settle_s),
+            0.0,
+            max_s,
+        );
+        let reps = c.int(
+            path.key("repetitions"),
+            r.repetitions.unwrap_or(self.def.repetitions),
+            1,
+            u32::MAX,
+        );
+        for (i, f) in r.faults.iter().enumerate() {
+            f.validate(
+                &path.key("faults").index(i),
+                self.bench.bus_count(),
+                max_s,
+                c,
+            );
+        }
+        if let Some(n) = &r.name {
+            c.rule(path.key("name"), is_safe_name(n), || {
+                format!("`{n}` is not a safe run name (1-{MAX_NAME} of A-Z a-z 0-9 . _ -, not starting with . or -)")
+            });
+        }
+        let (Some(mode), Some(traj)) = (mode, traj) else {
+            return;
+        };
+        if !c.ok() {
+            return;
+        }
+        let name = r
+            .name
+            .clone()
+            .unwrap_or_else(|| named(&r.disturbance.label(), mode, &plant));
+        let traj = Arc::new(traj);
+        for rep in 0..reps {
+            runs.push(RunSpec {
+                index: 0,
+                name: name.clone(),
+                disturbance: r.disturbance.clone(),
+                trajectory: traj.clone(),
+                mode,
+                force_setpoint: force,
+                preload_s,
+                settle_s,
+                repetition: rep,
+                seed: self.seed,
+                paper: r.paper,
+                plant_overrides: plant.clone(),
+                faults: r.faults.clone(),
+            });
+        }
+    }
+
+    fn matrix(&self, m: &RawMatrix, path: &FieldPath, runs: &mut Vec<RunSpec>, c: &mut Checker) {
+        let modes: Vec<Option<Mode>> = m
+            .mode
+            .iter()
+            .enumerate()
+            .map(|(i, s)| self.mode(s, path.key("mode").index(i), c))
+            .collect();
+        let base = self.plant(&m.plant, &path.key("plant"), c);
+        let mut variations = vec![base.clone()];
+        for (i, v) in m.plant_variations.iter().enumerate() {
+            let mut p = base.clone();
+            p.extend(self.plant(v, &path.key("plant_variations").index(i), c));
+            variations.push(p);
+        }
+        let kind = m.disturbance.as_str();
+        c.rule(path.key("disturbance"), kind == "sine" || kind == "step", || {
+            format!("matrix disturbance `{kind}`: only sine and step matrices exist; use [[runs]] for ramp, chirp and csv")
+        });
+        c.rule(
+            path.key("disturbance"),
+            kind != "sine" || !m.frequency_hz.is_empty(),
+            || "a sine matrix needs frequency_hz".into(),
+        );
+        let freqs: Vec<Option<(usize, f64)>> = if kind == "sine" {
+            m.frequency_hz
+                .iter()
+                .copied()
+                .enumerate()
+                .map(Some)
+                .collect()
+        } else {
+            vec![None]
+        };
+        if !c.ok() {
+            return;
+        }
+        for plant in &variations {
+            for f in &freqs {
+                for (ai, &a) in m.amplitude_mm.iter().enumerate() {
+                    let Some(dist) = self.matrix_cell(m, a, f.map(|f| f.1), path, c) else {
+                        continue;
+                    };
+                    let p = match f {
+                        Some((fi, _)) => path.key("frequency_hz").index(*fi),
+                        None => path.key("amplitude_mm").index(ai),
+                    };
+                    let Some(traj) = dist.validate(self.bench, self.limits, self.dir, &p, c) else {
+                        continue;
+                    };
+                    let traj = Arc::new(traj);
+                    for mode in modes.iter().flatten() {
+                        self.push_cell(runs, &dist, &traj, *mode, plant, f.map(|f| f.1));
+                    }
+                }
+            }
+        }
+    }
+
+    fn matrix_cell(
+        &self,
+        m: &RawMatrix,
+        a: f64,
+        f: Option<f64>,
+        path: &FieldPath,
+        c: &mut Checker,
+    ) -> Option<Disturbance> {
+        let max_s = self.bench.caps().max_run_s;
+        Some(match f {
+            Some(f) => {
+                let dur = c.positive(path.key("duration_s"), m.duration_s.unwrap_or(6.0), max_s);
+                let cycles = (dur * f).ceil().max(1.0);
+                if !(cycles.is_finite() && cycles <= u32::MAX as f64) {
+                    c.rule(path.key("duration_s"), false, || {
+                        format!("{dur} s at {f} Hz is too many cycles")
+                    });
+                    return None;
+                }
+                Disturbance::Sine {
+                    amplitude_mm: a,
+                    frequency_hz: f,
+                    cycles: cycles as u32,
+                }
+            }
+            None => Disturbance::Step {
+                amplitude_mm: a,
+                at_s: m.at_s.unwrap_or(0.5),
+                hold_s: m.hold_s.unwrap_or(1.0),
+            },
+        })
+    }
+
+    fn push_cell(
+        &self,
+        runs: &mut Vec<RunSpec>,
+        dist: &Disturbance,
+        traj: &Arc<Trajectory>,
+        mode: Mode,
+        plant: &BTreeMap<String, f64>,
+        f: Option<f64>,
+    ) {
+        let paper = self
+            .paper
+            .iter()
+            .find(|p| {
+                p.disturbance == dist.kind()
+                    && Some(p.amplitude_mm) == dist.amplitude_mm()
+                    && p.frequency_hz == f
+                    && p.mode == mode.name()
+            })
+            .map(|p| PaperRef {
+                mean_pct: p.mean_pct,
+                peak_pct: p.peak_pct,
+            });
+        for rep in 0..self.def.repetitions {
+            runs.push(RunSpec {
+                index: 0,
+                name: named(&dist.label(), mode, plant),
+                disturbance: dist.clone(),
+                trajectory: traj.clone(),
+                mode,
+                force_setpoint: self.def.force,
+                preload_s: self.def.preload_s,
+                settle_s: self.def.settle_s,
+                repetition: rep,
+                seed: self.seed,
+                paper,
+                plant_overrides: plant.clone(),
+                faults: Vec::new(),
+            });
+        }
+    }
+}
+
+/// A generated run name: the disturbance's label, the mode and the plant factors.
+fn named(label: &str, mode: Mode, plant: &BTreeMap<String, f64>) -> String {
+    let mut name = format!("{label}-{}", mode.name());
+    for (k, v) in plant {
+        name.push_str(&format!("-{}x{v}", k.rsplit('.').next().unwrap_or(k)));
+    }
+    sanitize_name(&name)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_are_safe_or_made_safe() {
+        assert!(is_safe_name("paper-table2"));
+        for bad in [
+            "",
+            "../../x",
+            "a/b",
+            ".hidden",
+            "-x",
+            "a b",
+            &"x".repeat(101),
+        ] {
+            assert!(!is_safe_name(bad), "{bad:?}");
+        }
+        assert_eq!(sanitize_name("csv-my file/..x"), "csv-my_file_..x");
+        assert!(is_safe_name(&sanitize_name("../..")));
+    }
+
+    #[test]
+    fn huge_expansions_are_counted_before_anything_is_allocated() {
+        let bench = BenchConfig::shipped();
+        let text = "name = \"big\"\n[defaults]\nrepetitions = 4294967295\n[[runs]]\ndisturbance = { type = \"step\", amplitude_mm = 1.0, at_s = 0.5, hold_s = 1.0 }\nmode = \"none\"\n";
+        let e = parse(text, Path::new("big.toml"), &bench)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "big.toml:1:1: the profile expands to 4294967295 runs, more than caps.max_runs = 100000 of the bench"
+        );
+    }
+}

@@ -1,0 +1,563 @@
+//! One run: the deterministic cycle of both bench loops as stages,
+//!
+//! ```text
+//! cycle k:  clock  ─▶ io.sync, io.collect ─▶ Sample + Inbox                  (shell)
+//!           sequencer.setpoints ─▶ controller.step ─▶ raw commands           (pure)
+//!           supervisor.supervise ─▶ Option<Trip>                             (pure)
+//!           sequencer.step(trip) ─▶ Gate (phase, scale, control word)        (pure)
+//!           io.write(gated commands); record ─▶ ring                          (shell)
+//! ```
+//!
+//! The cycle allocates nothing, takes no lock and does no I/O but CAN; records leave through
+//! a lock-free ring. A panic in the loop is caught here, the valves are commanded safe
+//! through the loop's own bus (with a SYNC so that they act on it), and the run ends.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+use drivers::config::{Action, BenchConfig, Limits};
+use drivers::devices::ValveState;
+use drivers::nodes::Device;
+use serde::Serialize;
+use vcan_sim::faults::{Fault, FaultKind};
+
+use super::control::{ControlInputs, ControlOutputs, Controller};
+use super::io::{Io, IoConfig};
+use super::record::{CycleRecord, Phase, StatusSnapshot};
+use super::reference::RefPoint;
+use super::sample::{Inbox, Sample, dev_index};
+use super::sequencer::{Ending, Gate, Readiness, SeqInputs, Sequencer, Setpoints};
+use super::stats::{Histogram, TimingSummary};
+use super::supervisor::{Observation, Requests, Supervisor, SupervisorConfig, Verdict};
+use super::transport::Transport;
+use super::trip::{Requester, Trip};
+use crate::plan::profile::RunSpec;
+use drivers::config::LoadPressureSource;
+
+/// What the operator and the shell ask of the campaign in progress, shared with the loop.
+#[derive(Debug, Default)]
+pub struct Flags {
+    /// Safe stop of the run in progress, and the end of the campaign.
+    pub stop: AtomicBool,
+    /// E-stop: valves to fail-safe at once.
+    pub estop: AtomicBool,
+    /// Freeze the disturbance profile, keep the force loop.
+    pub hold: AtomicBool,
+    /// Stop this run safely and go on with the next.
+    pub skip: AtomicBool,
+    /// The number of the last terminating signal (0: none), set by signal-hook.
+    pub signal: Arc<AtomicUsize>,
+}
+
+impl Flags {
+    /// The signal that asked for a stop, if any.
+    pub fn signal(&self) -> Option<i32> {
+        match self.signal.load(Ordering::Relaxed) {
+            0 => None,
+            n => Some(n as i32),
+        }
+    }
+}
+
+/// A status snapshot leaves the loop every this many cycles (50 Hz at 1 kHz).
+const STATUS_EVERY: u64 = 20;
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    Completed,
+    /// Stopped by a trip (a fault, a limit, a request) or a panic.
+    Aborted,
+    /// The operator skipped it (`n`): not a campaign abort.
+    Skipped,
+}
+
+/// A panic in the loop, and what the valves did about it.
+#[derive(Debug, Clone, Serialize)]
+pub struct Panicked {
+    pub message: String,
+    pub cycle: u64,
+    /// The valves as the bench reports them after the safe commands (in-process emulator).
+    pub valves_after: Option<[ValveState; 2]>,
+}
+
+/// Everything the run measured, for the manifest and summary.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunResult {
+    pub outcome: Outcome,
+    #[serde(flatten)]
+    pub ending: Ending,
+    /// The first time each indicating (or holding) detector left its bound.
+    pub indications: Vec<Trip>,
+    pub panicked: Option<Panicked>,
+    pub cycles: u64,
+    pub lateness: TimingSummary,
+    pub compute: TimingSummary,
+    pub overruns: u64,
+    pub missing_frames: [u64; 6],
+    /// TPDOs that arrived for an earlier SYNC, per device.
+    pub late_frames: [u64; 6],
+    pub rejected: drivers::router::RejectCounters,
+    pub send_errors: [u64; 2],
+    pub bus: Vec<drivers::BusCounters>,
+    /// Cycles from the detection of a fault to the first safe valve commands sent.
+    pub cycles_detection_to_safe_command: Option<u64>,
+    /// Cycles from the detection to NMT stop (the end of the run).
+    pub cycles_detection_to_nmt_stop: Option<u64>,
+    /// Cycles the loop spent in the evaluation window, and how many a whole run has.
+    pub window_cycles: u64,
+    pub window_cycles_expected: u64,
+}
+
+/// The run's inputs that do not change during it.
+pub struct RunContext<'a> {
+    pub cfg: &'a BenchConfig,
+    pub spec: &'a RunSpec,
+    pub limits: &'a Limits,
+    pub lockstep: bool,
+    pub flags: &'a Flags,
+    /// Set by this run's recorder when it cannot write: the run stops with that reason.
+    pub writer_failed: &'a AtomicBool,
+    /// Set by the process's panic hook when any thread panics.
+    pub panicked: &'a AtomicBool,
+}
+
+/// Where records and snapshots go.
+pub struct Sinks<'a> {
+    pub records: &'a mut rtrb::Producer<CycleRecord>,
+    pub status: Option<&'a mut rtrb::Producer<StatusSnapshot>>,
+}
+
+/// Runs one run to its end on `tr`, pushing one record per cycle.
+pub fn run(ctx: &RunContext, tr: &mut dyn Transport, sinks: Sinks) -> RunResult {
+    let mut lp = Loop::new(ctx, sinks);
+    let caught = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        lp.io.start(tr);
+        while !lp.cycle(tr) {}
+    }));
+    if let Err(p) = caught {
+        lp.after_panic(tr, p);
+    }
+    lp.finish(tr)
+}
+
+/// Fault injection on the controller itself (tests of the panic path and the overrun
+/// watchdog): from the run's faults, in cycles.
+#[derive(Debug, Clone, Copy)]
+struct SelfFaults {
+    panic_at: Option<u64>,
+    stall: Option<Fault>,
+}
+
+/// The loop's state: the stages, the sinks and the statistics.
+struct Loop<'a> {
+    ctx: &'a RunContext<'a>,
+    sinks: Sinks<'a>,
+    io: Io,
+    sup: Supervisor,
+    seq: Sequencer,
+    ctl: Option<Controller>,
+    sample: Sample,
+    k: u64,
+    t0_ns: u64,
+    period_ns: u64,
+    lat: Histogram,
+    comp: Histogram,
+    overruns: u64,
+    last_overrun: bool,
+    ring_full: bool,
+    missing: [u64; 6],
+    indications: [Option<Trip>; 8],
+    to_safe: Option<u64>,
+    to_stop: Option<u64>,
+    window_cycles: u64,
+    faults: SelfFaults,
+    panicked: Option<Panicked>,
+}
+
+impl<'a> Loop<'a> {
+    fn new(ctx: &'a RunContext<'a>, sinks: Sinks<'a>) -> Self {
+        let cfg = ctx.cfg;
+        let ts = cfg.period_s();
+        let to = cfg.timeouts();
+        let cycles = |s: f64| super::sequencer::cycles(s, ts);
+        let lp = cfg.loop_();
+        let io = Io::new(IoConfig {
+            nodes: cfg.nodes(),
+            map: cfg.bus_map(),
+            lockstep: ctx.lockstep,
+            lockstep_timeout_ns: (lp.lockstep_rx_timeout_s * 1e9) as u64,
+            rx_window_ns: (ts * lp.rx_deadline_fraction * 1e9) as u64,
+            heartbeat_every: cycles(to.heartbeat_period_s).max(1),
+        });
+        let sup = Supervisor::new(SupervisorConfig {
+            ts,
+            tpdo_stale_cycles: to.tpdo_stale_cycles as u64,
+            hb_timeout_cycles: cycles(to.heartbeat_timeout_s),
+            overrun_burst: if ctx.lockstep { 0 } else { to.overrun_burst },
+            stuck_cycles: to.stuck_cycles,
+            limits: *ctx.limits,
+        });
+        let at = |kind| ctx.spec.faults.iter().find(|f| f.kind == kind).copied();
+        Self {
+            ctx,
+            sinks,
+            io,
+            sup,
+            seq: Sequencer::new(cfg, ctx.spec, ctx.limits.supply_pressure_min_pa.bound),
+            // validated by `check`, which builds every mode's controller; if it still fails
+            // the run cannot close its loop and stops in start-up
+            ctl: Controller::new(cfg, ctx.spec.mode).ok(),
+            sample: Sample {
+                p_s_pa: cfg.plant_constants().p_s_pa,
+                ..Default::default()
+            },
+            k: 0,
+            t0_ns: super::thread::now_ns(),
+            period_ns: (ts * 1e9) as u64,
+            lat: Histogram::default(),
+            comp: Histogram::default(),
+            overruns: 0,
+            last_overrun: false,
+            ring_full: false,
+            missing: [0; 6],
+            indications: [None; 8],
+            to_safe: None,
+            to_stop: None,
+            window_cycles: 0,
+            faults: SelfFaults {
+                panic_at: at(FaultKind::ControllerPanic).map(|f| cycles(f.at_s)),
+                stall: at(FaultKind::ControllerStall),
+            },
+            panicked: None,
+        }
+    }
+
+    /// One cycle; true when the run is done.
+    fn cycle(&mut self, tr: &mut dyn Transport) -> bool {
+        let k = self.k;
+        if self.faults.panic_at == Some(k) {
+            panic!("injected controller panic at cycle {k} (fault injection)");
+        }
+        let (start_ns, lateness_us) = self.wait();
+        self.io.sync(tr, k);
+        let need = self.io.due(k, &self.sup.nmt());
+        let inbox = self.io.collect(tr, k, start_ns, need, &mut self.sample);
+        let c_start = super::thread::now_ns();
+        let sp = self.seq.setpoints(k);
+        let r = sp
+            .dist_t_s
+            .map_or(RefPoint::default(), |t| self.ctx.spec.trajectory.at(t));
+        let v_ref = if sp.advancing { r.v_m_s } else { 0.0 };
+        let out = self.control(&sp, r, v_ref);
+        let verdict = self.supervise(tr, &inbox, &sp, &out, v_ref);
+        let gate = self.sequence(&inbox, &verdict);
+        let sent = [gate.apply(out.u_t_v), gate.apply(out.u_d_v)];
+        self.io.write(tr, k, &gate, sent);
+        self.note_safety(&gate, sent);
+        let missing = self.count_missing(&inbox, &gate);
+        self.window_cycles += sp.window as u64;
+        let rec = self.record(k, &gate, &sp, r, &out, sent, lateness_us, &verdict, missing);
+        self.ring_full |= self.sinks.records.push(rec).is_err();
+        self.stall(k);
+        self.timing(k, c_start);
+        self.snapshot(tr, &gate, &verdict);
+        self.k += 1;
+        gate.phase == Phase::Done
+    }
+
+    /// Real time: sleeps to the cycle's absolute deadline; returns it and the lateness.
+    fn wait(&mut self) -> (u64, f64) {
+        if self.ctx.lockstep {
+            return (0, 0.0);
+        }
+        let deadline = self.t0_ns + self.k * self.period_ns;
+        super::thread::sleep_until_ns(deadline);
+        let late = super::thread::now_ns().saturating_sub(deadline);
+        self.lat.add(late);
+        (deadline, late as f64 / 1e3)
+    }
+
+    fn control(&mut self, sp: &Setpoints, r: RefPoint, v_ref: f64) -> ControlOutputs {
+        let s = &self.sample;
+        let k = self.ctx.cfg.plant_constants();
+        let inp = ControlInputs {
+            force_ref_n: sp.force_ref_n,
+            force_n: s.force_n,
+            x_d_ref_m: r.x_m,
+            v_d_ref_m_s: v_ref,
+            x_d_m: s.x_d_m,
+            p_l_t_pa: match self.ctx.cfg.gcf1().load_pressure {
+                LoadPressureSource::Measured => s.p_a_t_pa - s.p_b_t_pa,
+                LoadPressureSource::Force => s.force_n / k.a_p_m2,
+            },
+            p_l_d_pa: s.p_a_d_pa - s.p_b_d_pa,
+            p_s_pa: s.p_s_pa,
+            closed: sp.closed,
+        };
+        self.ctl
+            .as_mut()
+            .map_or(ControlOutputs::default(), |c| c.step(&inp))
+    }
+
+    fn requests(&self) -> Requests {
+        let f = self.ctx.flags;
+        let get = |a: &AtomicBool| a.load(Ordering::Relaxed);
+        let estop = if get(&f.estop) {
+            Some(Requester::Operator)
+        } else if get(self.ctx.panicked) {
+            Some(Requester::Panic)
+        } else {
+            None
+        };
+        let stop = match f.signal() {
+            Some(signal) => Some(Requester::Signal { signal }),
+            None if get(&f.stop) => Some(Requester::Operator),
+            None => None,
+        };
+        Requests {
+            stop,
+            estop,
+            skip: get(&f.skip),
+            writer_failed: get(self.ctx.writer_failed),
+            ring_full: self.ring_full,
+        }
+    }
+
+    fn supervise(
+        &mut self,
+        tr: &mut dyn Transport,
+        inbox: &Inbox,
+        sp: &Setpoints,
+        out: &ControlOutputs,
+        v_ref: f64,
+    ) -> Verdict {
+        let bus_off =
+            [0, 1].map(|b| b < tr.bus_count() && tr.state(b) == drivers::BusState::BusOff);
+        let v = self.sup.supervise(&Observation {
+            cycle: self.k,
+            phase: self.seq.phase(),
+            sample: &self.sample,
+            inbox,
+            command_v: [out.u_t_v, out.u_d_v],
+            force_ref_n: sp.force_ref_n,
+            moving: v_ref.abs() > 1e-3,
+            bus_off,
+            send_failed: self.io.send_failed,
+            overrun: self.last_overrun,
+            requests: self.requests(),
+        });
+        if let Some(t) = v.first_indication
+            && let Some(slot) = self.indications.iter_mut().find(|s| s.is_none())
+        {
+            *slot = Some(t);
+        }
+        v
+    }
+
+    fn sequence(&mut self, inbox: &Inbox, v: &Verdict) -> Gate {
+        let mut ready = Readiness::default();
+        for d in Device::ALL {
+            let i = dev_index(d);
+            if self.sup.nmt()[i] != Some(drivers::canopen::NmtState::Operational) {
+                ready.not_operational.insert(d);
+            }
+            if !inbox.got[i] && d != Device::Supply {
+                ready.no_tpdo.insert(d);
+            }
+        }
+        if self.ctl.is_none() {
+            ready.not_operational.insert(Device::ValveT);
+        }
+        self.seq.step(&SeqInputs {
+            cycle: self.k,
+            trip: v.trip,
+            readiness: ready,
+            sample: &self.sample,
+            hold_operator: self.ctx.flags.hold.load(Ordering::Relaxed),
+            hold_limit: v.hold,
+        })
+    }
+
+    /// Cycles from the detection to safe commands and to NMT stop.
+    fn note_safety(&mut self, gate: &Gate, sent: [f64; 2]) {
+        let Some(d) = self.seq.ending().trip.map(|t| t.cycle) else {
+            return;
+        };
+        if self.to_safe.is_none() && (gate.control_word == 0 || sent == [0.0, 0.0]) {
+            self.to_safe = Some(self.k - d);
+        }
+        if gate.nmt_stop {
+            self.to_stop.get_or_insert(self.k - d);
+        }
+    }
+
+    /// Counts the due TPDOs that did not arrive (after start-up); returns this cycle's.
+    fn count_missing(&mut self, inbox: &Inbox, gate: &Gate) -> u32 {
+        if gate.phase == Phase::Startup {
+            return 0;
+        }
+        let supply_due = self.k.is_multiple_of(drivers::devices::SUPPLY_SYNC_DIVIDER);
+        let mut n = 0;
+        for d in Device::ALL {
+            let i = dev_index(d);
+            if !inbox.got[i] && (d != Device::Supply || supply_due) {
+                self.missing[i] += 1;
+                n += 1;
+            }
+        }
+        n
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn record(
+        &self,
+        k: u64,
+        gate: &Gate,
+        sp: &Setpoints,
+        r: RefPoint,
+        out: &ControlOutputs,
+        sent: [f64; 2],
+        lateness_us: f64,
+        v: &Verdict,
+        missing: u32,
+    ) -> CycleRecord {
+        let s = &self.sample;
+        CycleRecord {
+            cycle: k,
+            time_s: k as f64 * self.ctx.cfg.period_s(),
+            phase: gate.phase,
+            window: sp.window,
+            force_ref_n: sp.force_ref_n,
+            force_n: s.force_n,
+            force_error_n: sp.force_ref_n - s.force_n,
+            x_d_ref_m: r.x_m,
+            x_d_m: s.x_d_m,
+            x_t_m: s.x_t_m,
+            p_a_t_pa: s.p_a_t_pa,
+            p_b_t_pa: s.p_b_t_pa,
+            p_a_d_pa: s.p_a_d_pa,
+            p_b_d_pa: s.p_b_d_pa,
+            p_s_pa: s.p_s_pa,
+            u_t_v: sent[0],
+            u_d_v: sent[1],
+            u_pid_v: out.u_pid_v,
+            u_cf1_v: out.u_cf1_v,
+            u_cf2_v: out.u_cf2_v,
+            u_ff_v: out.u_ff_v,
+            kp_gain: out.kp_gain,
+            k_adapt_pa: out.k_adapt_pa,
+            lateness_us,
+            limit_tripped: v.limit_tripped,
+            missing_frames: missing,
+        }
+    }
+
+    /// The `controller_stall` fault: the cycle takes longer (bounded by validation, and
+    /// cut short by a stop or e-stop request).
+    fn stall(&self, k: u64) {
+        let Some(f) = self.faults.stall else { return };
+        if !f.active(k as f64 * self.ctx.cfg.period_s()) {
+            return;
+        }
+        let until = super::thread::now_ns() + (f.value.unwrap_or(2000.0) * 1e3) as u64;
+        while super::thread::now_ns() < until {
+            let r = self.requests();
+            if r.stop.is_some() || r.estop.is_some() {
+                break;
+            }
+            std::hint::spin_loop();
+        }
+    }
+
+    fn timing(&mut self, k: u64, c_start: u64) {
+        let c_end = super::thread::now_ns();
+        self.comp.add(c_end.saturating_sub(c_start));
+        self.last_overrun = !self.ctx.lockstep && c_end > self.t0_ns + (k + 1) * self.period_ns;
+        self.overruns += self.last_overrun as u64;
+    }
+
+    fn snapshot(&mut self, tr: &mut dyn Transport, gate: &Gate, v: &Verdict) {
+        if self.sinks.status.is_none()
+            || !(self.k.is_multiple_of(STATUS_EVERY) || gate.phase == Phase::Done)
+        {
+            return;
+        }
+        let mut snap = StatusSnapshot {
+            cycle: self.k,
+            phase: gate.phase,
+            holding: self.seq.holding(),
+            lockstep: self.ctx.lockstep,
+            rate_hz: self.ctx.cfg.loop_().rate_hz,
+            lateness: self.lat.summary(),
+            compute: self.comp.summary(),
+            overruns: self.overruns,
+            buses: tr.bus_count().min(2) as u8,
+            bus: [drivers::BusCounters::default(); 2],
+            rejected: self.io.rejected,
+            valve_state: self.sample.valve_state,
+            nmt: self.sup.nmt(),
+            heartbeat_age_cycles: self.sup.heartbeat_age(self.k),
+            limit_tripped: v.limit_tripped,
+            trip: self.seq.ending().trip,
+        };
+        for b in 0..tr.bus_count().min(2) {
+            snap.bus[b] = tr.counters(b);
+        }
+        if let Some(st) = self.sinks.status.as_deref_mut() {
+            // a full status ring only means the screen is behind: it misses a snapshot
+            let _ = st.push(snap);
+        }
+    }
+
+    /// After a panic in the cycle: safe commands on the loop's own bus and what the valves
+    /// report afterwards.
+    fn after_panic(&mut self, tr: &mut dyn Transport, p: Box<dyn std::any::Any + Send>) {
+        self.io.command_safe(tr, self.k);
+        let message = p
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| p.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "panic".into());
+        self.panicked = Some(Panicked {
+            message,
+            cycle: self.k,
+            valves_after: tr.valve_states(),
+        });
+    }
+
+    fn finish(self, tr: &mut dyn Transport) -> RunResult {
+        let ending = *self.seq.ending();
+        let outcome = match (ending.trip.map(|t| t.cause), &self.panicked) {
+            (_, Some(_)) => Outcome::Aborted,
+            (None, None) => Outcome::Completed,
+            (Some(super::trip::Cause::Skipped), None) => Outcome::Skipped,
+            _ => Outcome::Aborted,
+        };
+        RunResult {
+            outcome,
+            ending,
+            indications: self.indications.iter().flatten().copied().collect(),
+            panicked: self.panicked,
+            cycles: self.k,
+            lateness: self.lat.summary(),
+            compute: self.comp.summary(),
+            overruns: self.overruns,
+            missing_frames: self.missing,
+            late_frames: self.io.late_frames,
+            rejected: self.io.rejected,
+            send_errors: self.io.send_errors,
+            bus: (0..tr.bus_count()).map(|b| tr.counters(b)).collect(),
+            cycles_detection_to_safe_command: self.to_safe,
+            cycles_detection_to_nmt_stop: self.to_stop,
+            window_cycles: self.window_cycles,
+            window_cycles_expected: self.seq.timing().window_cycles(),
+        }
+    }
+}
+
+/// Whether a trip stops the run (for the TUI and tests).
+pub fn stops(t: &Trip) -> bool {
+    t.action >= Action::Stop
+}

@@ -1,0 +1,197 @@
+//! The I/O stage: SYNC out, the TPDO set in (decoded into the `Sample`), commands and
+//! heartbeats out. The only part of the cycle that touches the bus; everything it finds is
+//! counted (rejected, late, failed sends), nothing is dropped silently.
+
+use drivers::canopen::{self, NmtCommand, NmtState};
+use drivers::devices::{SUPPLY_SYNC_DIVIDER, ValveCommand};
+use drivers::nodes::{BusMap, Device, NodeIds};
+use drivers::router::{ControllerRouter, RejectCounters, RejectReason};
+
+use super::sample::{self, Inbox, Sample, dev_index};
+use super::sequencer::Gate;
+use super::transport::Transport;
+
+/// How the stage talks to the bench.
+#[derive(Debug, Clone, Copy)]
+pub struct IoConfig {
+    pub nodes: NodeIds,
+    pub map: BusMap,
+    pub lockstep: bool,
+    /// Lock-step: how long (wall) to wait for the TPDO set.
+    pub lockstep_timeout_ns: u64,
+    /// Real time: the receive window after the cycle's start.
+    pub rx_window_ns: u64,
+    /// The controller's heartbeat every this many cycles.
+    pub heartbeat_every: u64,
+}
+
+/// The I/O stage's state and counters.
+#[derive(Debug, Clone)]
+pub struct Io {
+    cfg: IoConfig,
+    router: ControllerRouter,
+    /// TPDOs that arrived for an earlier SYNC, per device.
+    pub late_frames: [u64; 6],
+    pub rejected: RejectCounters,
+    /// Sends that failed, per bus (all of them, for the manifest).
+    pub send_errors: [u64; 2],
+    /// Every send of the last cycle failed, per bus (for the watchdog).
+    pub send_failed: [bool; 2],
+}
+
+impl Io {
+    /// The stage for one run.
+    pub fn new(cfg: IoConfig) -> Self {
+        Self {
+            cfg,
+            router: ControllerRouter { nodes: cfg.nodes },
+            late_frames: [0; 6],
+            rejected: RejectCounters::default(),
+            send_errors: [0; 2],
+            send_failed: [false; 2],
+        }
+    }
+
+    /// Resets every node (the emulator power-cycles the bench on it), then starts them all,
+    /// before the first SYNC.
+    pub fn start(&mut self, tr: &mut dyn Transport) {
+        for b in 0..tr.bus_count() {
+            for cmd in [NmtCommand::ResetNode, NmtCommand::Start] {
+                self.count(b, tr.send(b, &canopen::nmt_frame(cmd, 0)).is_ok());
+            }
+        }
+    }
+
+    fn count(&mut self, bus: usize, ok: bool) {
+        if !ok && bus < 2 {
+            self.send_errors[bus] += 1;
+        }
+    }
+
+    /// SYNC `k` on every bus.
+    pub fn sync(&mut self, tr: &mut dyn Transport, k: u64) {
+        let f = canopen::sync_frame(canopen::sync_counter(k));
+        for b in 0..tr.bus_count() {
+            let ok = tr.send(b, &f).is_ok();
+            self.count(b, ok);
+        }
+    }
+
+    /// The devices whose TPDO cycle `k` waits for: in lock-step every due one (deterministic
+    /// whatever the transport), in real time only those known to be operational.
+    pub fn due(&self, k: u64, nmt: &[Option<NmtState>; 6]) -> [bool; 6] {
+        let supply_due = k.is_multiple_of(SUPPLY_SYNC_DIVIDER);
+        let mut need = [false; 6];
+        for d in Device::ALL {
+            let i = dev_index(d);
+            need[i] = (d != Device::Supply || supply_due)
+                && (self.cfg.lockstep || nmt[i] == Some(NmtState::Operational));
+        }
+        need
+    }
+
+    /// Collects the TPDO set of SYNC `k` into `s`, waiting for the devices in `need` until
+    /// the deadline (real time: `cycle_start_ns` plus the receive window), then draining
+    /// what is already there.
+    pub fn collect(
+        &mut self,
+        tr: &mut dyn Transport,
+        k: u64,
+        cycle_start_ns: u64,
+        need: [bool; 6],
+        s: &mut Sample,
+    ) -> Inbox {
+        let sync = canopen::sync_counter(k);
+        let mut inbox = Inbox::default();
+        let deadline = if self.cfg.lockstep {
+            super::thread::now_ns() + self.cfg.lockstep_timeout_ns
+        } else {
+            cycle_start_ns + self.cfg.rx_window_ns
+        };
+        loop {
+            let waiting = (0..6).any(|i| need[i] && !inbox.got[i]);
+            let until = if waiting { deadline } else { 0 };
+            let Ok(Some((_, rx))) = tr.recv_until(until) else {
+                break;
+            };
+            inbox.frames += 1;
+            match self.router.decode(&rx.frame, sync) {
+                Ok(m) => sample::apply(m, s, &mut inbox),
+                Err(r) => {
+                    self.rejected.count(r);
+                    if r == RejectReason::StaleSync
+                        && let Some(d) = Device::ALL
+                            .into_iter()
+                            .find(|&d| self.cfg.nodes.tpdo(d) == rx.frame.id)
+                    {
+                        self.late_frames[dev_index(d)] += 1;
+                    }
+                }
+            }
+        }
+        inbox
+    }
+
+    /// Sends the gated commands (and the heartbeat, and NMT stop at the end).
+    pub fn write(&mut self, tr: &mut dyn Transport, k: u64, gate: &Gate, u_v: [f64; 2]) {
+        let mut sent = [0u32; 2];
+        let mut failed = [0u32; 2];
+        let mut tally = |b: usize, ok: bool| {
+            if b < 2 {
+                if ok { sent[b] += 1 } else { failed[b] += 1 }
+            }
+        };
+        if gate.send {
+            for (d, u) in [(Device::ValveT, u_v[0]), (Device::ValveD, u_v[1])] {
+                let cmd = ValveCommand {
+                    control: gate.control_word,
+                    spool_cmd_v: u,
+                };
+                if let Ok(f) = cmd.encode(self.cfg.nodes.rpdo(d)) {
+                    let b = self.cfg.map.of(d);
+                    tally(b, tr.send(b, &f).is_ok());
+                }
+            }
+            if k.is_multiple_of(self.cfg.heartbeat_every) {
+                let hb = canopen::heartbeat_frame(self.cfg.nodes.controller, NmtState::Operational);
+                for b in 0..tr.bus_count() {
+                    tally(b, tr.send(b, &hb).is_ok());
+                }
+            }
+        }
+        if gate.nmt_stop {
+            for b in 0..tr.bus_count() {
+                tally(
+                    b,
+                    tr.send(b, &canopen::nmt_frame(NmtCommand::Stop, 0)).is_ok(),
+                );
+            }
+        }
+        for b in 0..2 {
+            self.send_errors[b] += failed[b] as u64;
+            self.send_failed[b] = failed[b] > 0 && sent[b] == 0;
+        }
+    }
+
+    /// The last resort after a panic in the loop: both valves disabled with a 0 V spool, a
+    /// SYNC so that the devices apply it now (CANopen devices act on RPDOs at SYNC), then
+    /// NMT stop to every node.
+    pub fn command_safe(&mut self, tr: &mut dyn Transport, k: u64) {
+        for d in [Device::ValveT, Device::ValveD] {
+            let cmd = ValveCommand {
+                control: 0,
+                spool_cmd_v: 0.0,
+            };
+            if let Ok(f) = cmd.encode(self.cfg.nodes.rpdo(d)) {
+                let b = self.cfg.map.of(d);
+                let ok = tr.send(b, &f).is_ok();
+                self.count(b, ok);
+            }
+        }
+        self.sync(tr, k);
+        for b in 0..tr.bus_count() {
+            let ok = tr.send(b, &canopen::nmt_frame(NmtCommand::Stop, 0)).is_ok();
+            self.count(b, ok);
+        }
+    }
+}

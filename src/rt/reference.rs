@@ -1,0 +1,197 @@
+//! Disturbance trajectories: pure, total functions of the time into the disturbance. Built
+//! from a validated profile (`plan::disturbance`), so every number here is finite; the
+//! evaluation still never panics. Trigonometry comes from the `libm` crate so the references
+//! are the same bits on every CPU.
+//!
+//! Positions are the disturbance rod's displacement x_D from mid-stroke, positive toward the
+//! tested cylinder (compressing the sensor); the paper's X_L is −x_D.
+
+/// A disturbance ready to evaluate.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Trajectory {
+    Sine {
+        a_m: f64,
+        f_hz: f64,
+        duration_s: f64,
+    },
+    Step {
+        a_m: f64,
+        at_s: f64,
+        duration_s: f64,
+    },
+    Ramp {
+        a_m: f64,
+        ramp_s: f64,
+        duration_s: f64,
+    },
+    Chirp {
+        a_m: f64,
+        f0_hz: f64,
+        f1_hz: f64,
+        duration_s: f64,
+    },
+    /// Linear interpolation of (time, position) rows; at least two, times increasing.
+    Table { t_s: Vec<f64>, x_m: Vec<f64> },
+}
+
+/// Position and velocity of the reference at one instant.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RefPoint {
+    pub x_m: f64,
+    pub v_m_s: f64,
+}
+
+impl Trajectory {
+    /// Length of the disturbance window.
+    pub fn duration_s(&self) -> f64 {
+        match self {
+            Trajectory::Sine { duration_s, .. }
+            | Trajectory::Step { duration_s, .. }
+            | Trajectory::Ramp { duration_s, .. }
+            | Trajectory::Chirp { duration_s, .. } => *duration_s,
+            Trajectory::Table { t_s, .. } => t_s.last().copied().unwrap_or(0.0),
+        }
+    }
+
+    /// Largest |x| the reference reaches (m).
+    pub fn peak_abs_m(&self) -> f64 {
+        match self {
+            Trajectory::Sine { a_m, .. }
+            | Trajectory::Step { a_m, .. }
+            | Trajectory::Ramp { a_m, .. }
+            | Trajectory::Chirp { a_m, .. } => a_m.abs(),
+            Trajectory::Table { x_m, .. } => x_m.iter().fold(0.0f64, |m, x| m.max(x.abs())),
+        }
+    }
+
+    /// The reference at `t_s` into the window (held at its last value after the end).
+    pub fn at(&self, t_s: f64) -> RefPoint {
+        use std::f64::consts::TAU;
+        let end = self.duration_s();
+        let t = t_s.max(0.0).min(end);
+        let moving = t_s >= 0.0 && t_s <= end;
+        let p = match *self {
+            Trajectory::Sine { a_m, f_hz, .. } => RefPoint {
+                x_m: a_m * libm::sin(TAU * f_hz * t),
+                v_m_s: a_m * TAU * f_hz * libm::cos(TAU * f_hz * t),
+            },
+            Trajectory::Step { a_m, at_s, .. } => RefPoint {
+                x_m: if t >= at_s { a_m } else { 0.0 },
+                v_m_s: 0.0,
+            },
+            Trajectory::Ramp { a_m, ramp_s, .. } if t < ramp_s => RefPoint {
+                x_m: a_m * t / ramp_s,
+                v_m_s: a_m / ramp_s,
+            },
+            Trajectory::Ramp { a_m, .. } => RefPoint {
+                x_m: a_m,
+                v_m_s: 0.0,
+            },
+            Trajectory::Chirp {
+                a_m,
+                f0_hz,
+                f1_hz,
+                duration_s,
+            } => {
+                let k = (f1_hz - f0_hz) / duration_s;
+                let phase = TAU * (f0_hz * t + 0.5 * k * t * t);
+                RefPoint {
+                    x_m: a_m * libm::sin(phase),
+                    v_m_s: a_m * TAU * (f0_hz + k * t) * libm::cos(phase),
+                }
+            }
+            Trajectory::Table { ref t_s, ref x_m } => table_at(t_s, x_m, t),
+        };
+        if moving {
+            p
+        } else {
+            RefPoint {
+                x_m: p.x_m,
+                v_m_s: 0.0,
+            }
+        }
+    }
+}
+
+/// Linear interpolation in a table (a table of fewer than two rows is at rest at 0).
+fn table_at(t_s: &[f64], x_m: &[f64], t: f64) -> RefPoint {
+    let n = t_s.len().min(x_m.len());
+    if n < 2 {
+        return RefPoint::default();
+    }
+    let i = t_s[..n].partition_point(|&x| x <= t).max(1).min(n - 1);
+    let (t0, t1, x0, x1) = (t_s[i - 1], t_s[i], x_m[i - 1], x_m[i]);
+    let v = (x1 - x0) / (t1 - t0);
+    RefPoint {
+        x_m: x0 + v * (t - t0).max(0.0).min(t1 - t0),
+        v_m_s: v,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sine_velocity_is_the_derivative_of_position() {
+        let t = Trajectory::Sine {
+            a_m: 2e-3,
+            f_hz: 1.0,
+            duration_s: 3.0,
+        };
+        for k in 1..200 {
+            let s = k as f64 * 0.0137;
+            let h = 1e-6;
+            let num = (t.at(s + h).x_m - t.at(s - h).x_m) / (2.0 * h);
+            assert!((num - t.at(s).v_m_s).abs() < 1e-6);
+        }
+        assert_eq!(t.at(5.0).v_m_s, 0.0);
+    }
+
+    #[test]
+    fn step_ramp_chirp_and_table_shapes() {
+        let s = Trajectory::Step {
+            a_m: 1e-3,
+            at_s: 0.5,
+            duration_s: 1.5,
+        };
+        assert_eq!((s.at(0.49).x_m, s.at(0.5).x_m), (0.0, 1e-3));
+        let r = Trajectory::Ramp {
+            a_m: 2e-3,
+            ramp_s: 1.0,
+            duration_s: 1.5,
+        };
+        assert!((r.at(0.5).x_m - 1e-3).abs() < 1e-12 && (r.at(0.5).v_m_s - 2e-3).abs() < 1e-12);
+        let c = Trajectory::Chirp {
+            a_m: 1e-3,
+            f0_hz: 0.5,
+            f1_hz: 2.0,
+            duration_s: 4.0,
+        };
+        assert!(c.at(1.3).x_m.abs() <= 1e-3);
+        let t = Trajectory::Table {
+            t_s: vec![0.0, 1.0, 2.0],
+            x_m: vec![0.0, 2e-3, 2e-3],
+        };
+        assert!((t.at(0.5).x_m - 1e-3).abs() < 1e-12);
+        assert!((t.at(0.5).v_m_s - 2e-3).abs() < 1e-12);
+        assert_eq!(t.peak_abs_m(), 2e-3);
+    }
+
+    #[test]
+    fn evaluation_is_total_even_at_nonsense_times() {
+        let s = Trajectory::Sine {
+            a_m: 1e-3,
+            f_hz: 1.0,
+            duration_s: 2.0,
+        };
+        for t in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -1.0, 1e300] {
+            let _ = s.at(t);
+        }
+        let empty = Trajectory::Table {
+            t_s: vec![],
+            x_m: vec![],
+        };
+        assert_eq!(empty.at(1.0), RefPoint::default());
+    }
+}

@@ -1,0 +1,746 @@
+//! The sequencer: the phase machine of one run (start-up, plausibility check, enable, ramp,
+//! settle, disturbance, hold, taper, disable, done). Pure: it sees the cycle number, the trip
+//! the supervisors found, readiness and the operator's hold, and decides the set-points and
+//! the gate on the commands. `trip` is the only fault path: stop tapers, e-stop disables,
+//! and nothing ever re-enables a run that has started to stop.
+
+use drivers::config::{Action, BenchConfig, LimitId};
+use drivers::devices::{SUPPLY_SYNC_DIVIDER, ValveState, control_word};
+use serde::Serialize;
+
+use super::record::Phase;
+use super::sample::Sample;
+use super::trip::{Cause, DeviceSet, Reading, Trip};
+use crate::plan::profile::{ForceSetpoint, RunSpec};
+use crate::rt::reference::Trajectory;
+
+/// Cycles for `s` seconds at period `ts` (a duration that is a whole number of periods up to
+/// rounding counts exactly; otherwise rounded up).
+pub fn cycles(s: f64, ts: f64) -> u64 {
+    let x = (s / ts).max(0.0);
+    let r = x.round();
+    if (x - r).abs() < 1e-6 {
+        r as u64
+    } else {
+        x.ceil() as u64
+    }
+}
+
+/// Disable lasts this many cycles (the safe commands repeated) before NMT stop.
+pub const DISABLE_CYCLES: u64 = 3;
+
+/// A run's timing in cycles, from the validated configuration and run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Timing {
+    pub ts: f64,
+    pub startup_cycles: u64,
+    pub enable_cycles: u64,
+    pub ramp_cycles: u64,
+    pub settle_cycles: u64,
+    pub dist_cycles: u64,
+    pub taper_cycles: u64,
+    pub hold_release_cycles: u64,
+    pub max_hold_cycles: u64,
+    /// The evaluation window, in cycles into the disturbance: `[start, end)`.
+    pub window: (u64, u64),
+}
+
+impl Timing {
+    /// The timing of `spec` on `bench`.
+    pub fn new(bench: &BenchConfig, spec: &RunSpec) -> Self {
+        let ts = bench.period_s();
+        let (sq, to) = (bench.sequence(), bench.timeouts());
+        let traj = &*spec.trajectory;
+        let dist_cycles = cycles(traj.duration_s(), ts);
+        let (w0, w1) = window_s(traj);
+        Self {
+            ts,
+            startup_cycles: cycles(to.startup_timeout_s, ts),
+            enable_cycles: cycles(sq.enable_timeout_s, ts).max(1),
+            ramp_cycles: cycles(sq.ramp_s, ts).max(1),
+            settle_cycles: cycles(spec.settle_s + spec.preload_s, ts),
+            dist_cycles,
+            taper_cycles: cycles(sq.taper_s, ts).max(1),
+            hold_release_cycles: cycles(to.hold_release_s, ts),
+            max_hold_cycles: cycles(to.max_hold_s, ts).max(1),
+            window: (
+                cycles(w0, ts).min(dist_cycles),
+                cycles(w1, ts).min(dist_cycles),
+            ),
+        }
+    }
+
+    /// Cycles of a run that starts promptly and is never held.
+    pub fn nominal_cycles(&self) -> u64 {
+        SUPPLY_SYNC_DIVIDER
+            + 3
+            + self.ramp_cycles
+            + self.settle_cycles
+            + self.dist_cycles
+            + self.taper_cycles
+            + DISABLE_CYCLES
+            + 1
+    }
+
+    /// Cycles of a run that uses every timeout and the longest allowed hold.
+    pub fn worst_cycles(&self) -> u64 {
+        self.startup_cycles
+            + 1
+            + self.enable_cycles
+            + self.ramp_cycles
+            + self.settle_cycles
+            + self.dist_cycles
+            + self.max_hold_cycles
+            + self.taper_cycles
+            + DISABLE_CYCLES
+            + 1
+    }
+
+    /// Cycles inside the evaluation window of a complete run.
+    pub fn window_cycles(&self) -> u64 {
+        self.window.1.saturating_sub(self.window.0)
+    }
+}
+
+/// The evaluation window inside the disturbance (s): sines over whole periods after ≥ 2 s
+/// of transient (the whole run when it is too short), steps from the step to the end, other
+/// disturbances the whole of it.
+pub fn window_s(t: &Trajectory) -> (f64, f64) {
+    match *t {
+        Trajectory::Sine {
+            f_hz, duration_s, ..
+        } => {
+            let start = (2.0 * f_hz).ceil() / f_hz;
+            if start + 1.0 / f_hz <= duration_s + 1e-9 {
+                (start, duration_s)
+            } else {
+                (0.0, duration_s)
+            }
+        }
+        Trajectory::Step {
+            at_s, duration_s, ..
+        } => (at_s, duration_s),
+        _ => (0.0, t.duration_s()),
+    }
+}
+
+/// What made a hold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(tag = "by", rename_all = "snake_case")]
+pub enum HoldBy {
+    Operator,
+    Limit { detector: LimitId },
+}
+
+/// One hold, from its first cycle to the cycle it released (none: still held at the end).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct HoldSpan {
+    pub from_cycle: u64,
+    pub to_cycle: Option<u64>,
+    pub by: HoldBy,
+}
+
+/// The holds of a run (the first `HOLD_LOG` of them, and how many and how long in all).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct HoldLog {
+    #[serde(serialize_with = "spans")]
+    spans: [Option<HoldSpan>; HOLD_LOG],
+    pub count: u64,
+    pub cycles: u64,
+}
+
+const HOLD_LOG: usize = 16;
+
+fn spans<S: serde::Serializer>(v: &[Option<HoldSpan>; HOLD_LOG], s: S) -> Result<S::Ok, S::Error> {
+    s.collect_seq(v.iter().flatten())
+}
+
+impl HoldLog {
+    fn start(&mut self, cycle: u64, by: HoldBy) {
+        if let Some(slot) = self.spans.get_mut(self.count as usize) {
+            *slot = Some(HoldSpan {
+                from_cycle: cycle,
+                to_cycle: None,
+                by,
+            });
+        }
+        self.count += 1;
+    }
+
+    fn end(&mut self, cycle: u64) {
+        if let Some(Some(s)) = self.spans.get_mut(self.count.saturating_sub(1) as usize) {
+            s.to_cycle.get_or_insert(cycle);
+        }
+    }
+
+    /// The logged holds.
+    pub fn iter(&self) -> impl Iterator<Item = &HoldSpan> {
+        self.spans.iter().flatten()
+    }
+}
+
+/// The sequencer's view of start-up: are all devices there?
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Readiness {
+    pub not_operational: DeviceSet,
+    pub no_tpdo: DeviceSet,
+}
+
+impl Readiness {
+    fn ready(&self) -> bool {
+        self.not_operational.0 == 0 && self.no_tpdo.0 == 0
+    }
+}
+
+/// What the sequencer sees in one cycle.
+#[derive(Debug, Clone, Copy)]
+pub struct SeqInputs<'a> {
+    pub cycle: u64,
+    pub trip: Option<Trip>,
+    pub readiness: Readiness,
+    pub sample: &'a Sample,
+    /// The operator holds (level: held while true).
+    pub hold_operator: bool,
+    /// A `hold` limit detector is outside its bound this cycle.
+    pub hold_limit: Option<LimitId>,
+}
+
+/// The set-points of a cycle, decided before the controller runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Setpoints {
+    pub force_ref_n: f64,
+    /// Time into the disturbance, while the disturbance (or its hold or taper) plays.
+    pub dist_t_s: Option<f64>,
+    /// The disturbance advances (its velocity is fed forward).
+    pub advancing: bool,
+    pub window: bool,
+    pub closed: bool,
+}
+
+/// The gate on this cycle's commands, decided after the supervisors.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gate {
+    pub phase: Phase,
+    /// 0..1: multiplies both commands (the taper; 0 while disabled).
+    pub scale: f64,
+    pub control_word: u16,
+    /// Whether commands are sent at all (not once the run is done).
+    pub send: bool,
+    /// NMT stop to every node this cycle (the end of the run).
+    pub nmt_stop: bool,
+}
+
+impl Gate {
+    /// The commands actually sent: scaled, zero while disabled, never non-finite.
+    pub fn apply(&self, u_v: f64) -> f64 {
+        let u = if self.control_word == 0 {
+            0.0
+        } else {
+            u_v * self.scale
+        };
+        if u.is_finite() { u } else { 0.0 }
+    }
+}
+
+/// How a run ended, as the sequencer saw it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Ending {
+    /// The first trip (none: the run completed).
+    pub trip: Option<Trip>,
+    /// A stronger trip after the first (an e-stop during a taper).
+    pub escalation: Option<Trip>,
+    pub holds: HoldLog,
+}
+
+/// The phase machine of one run.
+#[derive(Debug, Clone)]
+pub struct Sequencer {
+    t: Timing,
+    setpoint: ForceSetpoint,
+    rest_force_n: f64,
+    rest_position_m: f64,
+    supply_min_pa: f64,
+    phase: Phase,
+    phase_start: u64,
+    settle_k: u64,
+    dist_k: u64,
+    ramp_from_n: f64,
+    taper_from: f64,
+    resume: Phase,
+    release_at: u64,
+    ending: Ending,
+}
+
+impl Sequencer {
+    /// A run about to start.
+    pub fn new(bench: &BenchConfig, spec: &RunSpec, supply_min_pa: f64) -> Self {
+        Self {
+            t: Timing::new(bench, spec),
+            setpoint: spec.force_setpoint,
+            rest_force_n: bench.sequence().rest_force_max_n,
+            rest_position_m: bench.sequence().rest_position_max_m,
+            supply_min_pa,
+            phase: Phase::Startup,
+            phase_start: 0,
+            settle_k: 0,
+            dist_k: 0,
+            ramp_from_n: 0.0,
+            taper_from: 1.0,
+            resume: Phase::Settle,
+            release_at: 0,
+            ending: Ending {
+                trip: None,
+                escalation: None,
+                holds: HoldLog::default(),
+            },
+        }
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    pub fn timing(&self) -> &Timing {
+        &self.t
+    }
+
+    /// How the run ended (or is ending).
+    pub fn ending(&self) -> &Ending {
+        &self.ending
+    }
+
+    /// Whether the run is held now.
+    pub fn holding(&self) -> bool {
+        self.phase == Phase::Hold
+    }
+
+    /// The set-points for cycle `k`, from the state the last cycle left.
+    pub fn setpoints(&self, k: u64) -> Setpoints {
+        let ts = self.t.ts;
+        let since = k.saturating_sub(self.phase_start);
+        let dist_t = self.dist_k as f64 * ts;
+        let target = self.setpoint.initial();
+        let (force_ref_n, dist) = match self.phase {
+            Phase::Ramp => {
+                let f = (since as f64 / self.t.ramp_cycles as f64).min(1.0);
+                (self.ramp_from_n + f * (target - self.ramp_from_n), false)
+            }
+            Phase::Settle => (target, false),
+            Phase::Hold => (self.setpoint.at(dist_t), self.resume == Phase::Disturbance),
+            Phase::Disturbance => (self.setpoint.at(dist_t), true),
+            Phase::Taper => (self.setpoint.at(dist_t), self.dist_k > 0),
+            _ => (target, false),
+        };
+        let advancing = self.phase == Phase::Disturbance;
+        Setpoints {
+            force_ref_n,
+            dist_t_s: dist.then_some(dist_t),
+            advancing,
+            window: advancing && self.dist_k >= self.t.window.0 && self.dist_k < self.t.window.1,
+            closed: self.phase.closed(),
+        }
+    }
+
+    /// One cycle: the trip (if any), then the phase's own transitions; returns the gate.
+    pub fn step(&mut self, i: &SeqInputs) -> Gate {
+        let k = i.cycle;
+        if let Some(t) = i.trip {
+            self.trip(t, k);
+        }
+        self.hold(i);
+        let before = self.phase;
+        self.advance(i);
+        let nmt_stop = before == Phase::Disable && self.phase == Phase::Done;
+        self.gate(k, nmt_stop)
+    }
+
+    /// The only fault path: a stop tapers (or disables before the loop is closed), an e-stop
+    /// disables at once; a weaker trip than the one in force changes nothing.
+    pub fn trip(&mut self, t: Trip, k: u64) {
+        let first = self.ending.trip.is_none();
+        let in_force = self.ending.trip.map(|f| f.action);
+        if t.action < Action::Stop || matches!(self.phase, Phase::Done) {
+            return;
+        }
+        if first {
+            self.ending.trip = Some(t);
+        } else if in_force.is_some_and(|a| t.action > a) && self.ending.escalation.is_none() {
+            self.ending.escalation = Some(t);
+        }
+        if self.phase == Phase::Hold {
+            self.ending.holds.end(k);
+        }
+        match (t.action, self.phase) {
+            (_, Phase::Disable) => {}
+            (Action::Estop, _) | (_, Phase::Startup | Phase::Check | Phase::Enable) => {
+                self.enter(Phase::Disable, k)
+            }
+            (_, Phase::Taper) => {}
+            _ => {
+                self.taper_from = 1.0;
+                self.enter(Phase::Taper, k);
+            }
+        }
+    }
+
+    fn enter(&mut self, p: Phase, k: u64) {
+        self.phase = p;
+        self.phase_start = k;
+    }
+
+    /// Holds: entered from settle or the disturbance while the operator holds or a hold
+    /// limit has not been back inside for `hold_release_s`; longer than `max_hold_s` in all
+    /// is a stop.
+    fn hold(&mut self, i: &SeqInputs) {
+        let k = i.cycle;
+        if i.hold_limit.is_some() {
+            self.release_at = self.release_at.max(k + self.t.hold_release_cycles.max(1));
+        }
+        let held = i.hold_operator || k < self.release_at;
+        match self.phase {
+            Phase::Settle | Phase::Disturbance if held => {
+                self.resume = self.phase;
+                self.phase = Phase::Hold;
+                let by = match i.hold_limit {
+                    Some(detector) if !i.hold_operator => HoldBy::Limit { detector },
+                    _ => HoldBy::Operator,
+                };
+                self.ending.holds.start(k, by);
+            }
+            Phase::Hold if !held => {
+                self.phase = self.resume;
+                self.ending.holds.end(k);
+            }
+            _ => {}
+        }
+        if self.phase == Phase::Hold {
+            self.ending.holds.cycles += 1;
+            if self.ending.holds.cycles >= self.t.max_hold_cycles {
+                let held_s = self.ending.holds.cycles as f64 * self.t.ts;
+                let max_s = self.t.max_hold_cycles as f64 * self.t.ts;
+                self.trip(
+                    Trip::measured(Cause::HoldTimeout, Action::Stop, held_s, max_s, k),
+                    k,
+                );
+            }
+        }
+    }
+
+    /// The phase's own transitions.
+    fn advance(&mut self, i: &SeqInputs) {
+        let k = i.cycle;
+        let since = k.saturating_sub(self.phase_start);
+        let t = self.t;
+        match self.phase {
+            Phase::Startup => self.startup(i, since),
+            Phase::Check => self.check(i.sample, k),
+            Phase::Enable => {
+                if i.sample
+                    .valve_state
+                    .iter()
+                    .all(|v| *v == Some(ValveState::Active))
+                {
+                    self.ramp_from_n = i.sample.force_n;
+                    self.enter(Phase::Ramp, k);
+                } else if since >= t.enable_cycles {
+                    let cause = Cause::EnableTimeout {
+                        valve_t: i.sample.valve_state[0],
+                        valve_d: i.sample.valve_state[1],
+                    };
+                    self.trip(Trip::new(cause, Action::Stop, k), k);
+                }
+            }
+            Phase::Ramp if since >= t.ramp_cycles => self.enter(Phase::Settle, k),
+            Phase::Settle => {
+                self.settle_k += 1;
+                if self.settle_k >= t.settle_cycles {
+                    self.enter(Phase::Disturbance, k);
+                }
+            }
+            Phase::Disturbance => {
+                self.dist_k += 1;
+                if self.dist_k >= t.dist_cycles {
+                    self.taper_from = 1.0;
+                    self.enter(Phase::Taper, k);
+                }
+            }
+            Phase::Taper if since >= t.taper_cycles => self.enter(Phase::Disable, k),
+            Phase::Disable if since >= DISABLE_CYCLES => self.enter(Phase::Done, k),
+            _ => {}
+        }
+    }
+
+    fn startup(&mut self, i: &SeqInputs, since: u64) {
+        let k = i.cycle;
+        if i.readiness.ready() && k >= SUPPLY_SYNC_DIVIDER {
+            self.enter(Phase::Check, k);
+        } else if since >= self.t.startup_cycles {
+            let cause = Cause::StartupTimeout {
+                not_operational: i.readiness.not_operational,
+                no_tpdo: i.readiness.no_tpdo,
+            };
+            self.trip(Trip::new(cause, Action::Stop, k), k);
+        }
+    }
+
+    /// The bench at rest before the valves are enabled: small force, rods near mid-stroke,
+    /// the supply above its limit.
+    fn check(&mut self, s: &Sample, k: u64) {
+        let checks = [
+            (Reading::Force, s.force_n.abs(), self.rest_force_n, true),
+            (
+                Reading::PositionT,
+                s.x_t_m.abs(),
+                self.rest_position_m,
+                true,
+            ),
+            (
+                Reading::PositionD,
+                s.x_d_m.abs(),
+                self.rest_position_m,
+                true,
+            ),
+            (Reading::SupplyPressure, s.p_s_pa, self.supply_min_pa, false),
+        ];
+        for (reading, value, bound, upper) in checks {
+            let ok = if upper {
+                value <= bound
+            } else {
+                value >= bound
+            };
+            if !ok {
+                let t = Trip::measured(Cause::NotAtRest { reading }, Action::Stop, value, bound, k);
+                self.trip(t, k);
+                return;
+            }
+        }
+        self.enter(Phase::Enable, k);
+    }
+
+    fn gate(&self, k: u64, nmt_stop: bool) -> Gate {
+        let since = k.saturating_sub(self.phase_start);
+        let (scale, control_word) = match self.phase {
+            Phase::Startup | Phase::Check | Phase::Disable | Phase::Done => (0.0, 0),
+            Phase::Enable => (0.0, control_word::ENABLE),
+            Phase::Taper => (
+                self.taper_from * (1.0 - since as f64 / self.t.taper_cycles as f64).max(0.0),
+                control_word::ENABLE,
+            ),
+            _ => (1.0, control_word::ENABLE),
+        };
+        Gate {
+            phase: self.phase,
+            scale,
+            control_word,
+            send: self.phase != Phase::Done || nmt_stop,
+            nmt_stop,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use drivers::canopen::NmtState;
+    use std::sync::Arc;
+
+    fn spec(traj: Trajectory) -> RunSpec {
+        RunSpec {
+            index: 0,
+            name: "t".into(),
+            disturbance: crate::plan::disturbance::Disturbance::Csv { file: "x".into() },
+            trajectory: Arc::new(traj),
+            mode: crate::rt::control::Mode::None,
+            force_setpoint: ForceSetpoint::Constant(0.0),
+            preload_s: 0.0,
+            settle_s: 0.1,
+            repetition: 0,
+            seed: 1,
+            paper: None,
+            plant_overrides: Default::default(),
+            faults: vec![],
+        }
+    }
+
+    fn sine() -> RunSpec {
+        spec(Trajectory::Sine {
+            a_m: 1e-3,
+            f_hz: 1.0,
+            duration_s: 3.0,
+        })
+    }
+
+    fn at_rest() -> Sample {
+        Sample {
+            p_s_pa: 1e7,
+            valve_state: [Some(ValveState::Active); 2],
+            ..Default::default()
+        }
+    }
+
+    /// Runs the sequencer alone with a healthy bench; `event(k)` may inject a trip or a hold.
+    fn play(
+        seq: &mut Sequencer,
+        mut event: impl FnMut(u64) -> (Option<Trip>, bool, Option<LimitId>),
+    ) -> Vec<Gate> {
+        let s = at_rest();
+        let mut gates = Vec::new();
+        for k in 0..20_000 {
+            let (trip, hold_operator, hold_limit) = event(k);
+            let g = seq.step(&SeqInputs {
+                cycle: k,
+                trip,
+                readiness: Readiness::default(),
+                sample: &s,
+                hold_operator,
+                hold_limit,
+            });
+            gates.push(g);
+            if g.phase == Phase::Done {
+                break;
+            }
+        }
+        gates
+    }
+
+    #[test]
+    fn a_healthy_run_goes_through_every_phase_to_done() {
+        let b = BenchConfig::shipped();
+        let mut seq = Sequencer::new(&b, &sine(), 7e6);
+        let g = play(&mut seq, |_| (None, false, None));
+        let phases: Vec<Phase> = g.iter().map(|g| g.phase).collect();
+        for p in [
+            Phase::Check,
+            Phase::Enable,
+            Phase::Ramp,
+            Phase::Settle,
+            Phase::Disturbance,
+            Phase::Taper,
+            Phase::Disable,
+            Phase::Done,
+        ] {
+            assert!(phases.contains(&p), "{p:?}");
+        }
+        assert_eq!(g.iter().filter(|g| g.nmt_stop).count(), 1);
+        assert!(seq.ending().trip.is_none());
+        let t = seq.timing();
+        assert_eq!(
+            phases.iter().filter(|p| **p == Phase::Disturbance).count() as u64,
+            t.dist_cycles - 1
+        );
+        assert_eq!(t.window, (2000, 3000));
+    }
+
+    #[test]
+    fn a_stop_tapers_an_estop_disables_and_nothing_re_enables() {
+        let b = BenchConfig::shipped();
+        let mut seq = Sequencer::new(&b, &sine(), 7e6);
+        let stop = Trip::new(Cause::Skipped, Action::Stop, 0);
+        let estop = Trip::new(Cause::NoFrames, Action::Estop, 0);
+        let g = play(&mut seq, |k| match k {
+            1000 => (Some(stop), false, None),
+            1050 => (Some(estop), false, None),
+            1060.. => (Some(stop), false, None), // a ring-full stop after the disable
+            _ => (None, false, None),
+        });
+        assert_eq!(g[1000].phase, Phase::Taper);
+        assert_eq!(g[1000].scale, 1.0);
+        assert!(g[1049].scale < 1.0 && g[1049].scale > 0.0);
+        assert_eq!((g[1050].phase, g[1050].control_word), (Phase::Disable, 0));
+        assert!(
+            g[1051..]
+                .iter()
+                .all(|g| g.control_word == 0 && g.scale == 0.0)
+        );
+        let e = seq.ending();
+        assert_eq!(e.trip.unwrap().cause, Cause::Skipped);
+        assert_eq!(e.escalation.unwrap().cause, Cause::NoFrames);
+    }
+
+    #[test]
+    fn a_stop_before_the_loop_is_closed_disables_at_once() {
+        let b = BenchConfig::shipped();
+        let mut seq = Sequencer::new(&b, &sine(), 7e6);
+        let g = play(&mut seq, |k| {
+            let t = Trip::new(Cause::Skipped, Action::Stop, k);
+            (if k == 3 { Some(t) } else { None }, false, None)
+        });
+        assert_eq!(g[3].phase, Phase::Disable);
+        assert_eq!(g.last().unwrap().phase, Phase::Done);
+    }
+
+    #[test]
+    fn holds_freeze_the_disturbance_are_logged_and_time_out() {
+        let b = BenchConfig::shipped();
+        let mut seq = Sequencer::new(&b, &sine(), 7e6);
+        let g = play(&mut seq, |k| (None, (1500..1700).contains(&k), None));
+        let held = g.iter().filter(|g| g.phase == Phase::Hold).count();
+        assert_eq!(held, 200);
+        let h = seq.ending().holds;
+        assert_eq!((h.count, h.cycles), (1, 200));
+        assert_eq!(h.iter().next().unwrap().by, HoldBy::Operator);
+        // the disturbance still plays all of its cycles
+        assert_eq!(
+            g.iter().filter(|g| g.phase == Phase::Disturbance).count() as u64,
+            seq.timing().dist_cycles - 1
+        );
+        // a hold limit that never clears stops the run after max_hold_s
+        let mut seq = Sequencer::new(&b, &sine(), 7e6);
+        let g = play(&mut seq, |k| {
+            (None, false, (k > 1500).then_some(LimitId::ForceAbsN))
+        });
+        let t = seq.ending().trip.unwrap();
+        assert_eq!(t.cause, Cause::HoldTimeout);
+        assert_eq!(g.last().unwrap().phase, Phase::Done);
+        assert_eq!(
+            seq.ending().holds.iter().next().unwrap().by,
+            HoldBy::Limit {
+                detector: LimitId::ForceAbsN
+            }
+        );
+    }
+
+    #[test]
+    fn start_up_waits_for_every_device_and_says_which_is_missing() {
+        let b = BenchConfig::shipped();
+        let mut seq = Sequencer::new(&b, &sine(), 7e6);
+        let mut missing = DeviceSet::default();
+        missing.insert(drivers::nodes::Device::Force);
+        let s = at_rest();
+        let _ = NmtState::Operational;
+        let mut k = 0;
+        while seq.phase() != Phase::Done && k < 10_000 {
+            seq.step(&SeqInputs {
+                cycle: k,
+                trip: None,
+                readiness: Readiness {
+                    not_operational: missing,
+                    no_tpdo: missing,
+                },
+                sample: &s,
+                hold_operator: false,
+                hold_limit: None,
+            });
+            k += 1;
+        }
+        let t = seq.ending().trip.unwrap();
+        assert_eq!(t.cycle, 2000);
+        assert_eq!(
+            t.to_string(),
+            "startup: not operational: [force]; no TPDO for the current SYNC: [force] (stop, cycle 2000)"
+        );
+    }
+
+    #[test]
+    fn the_gate_never_lets_a_non_finite_command_through() {
+        let g = Gate {
+            phase: Phase::Disturbance,
+            scale: 1.0,
+            control_word: control_word::ENABLE,
+            send: true,
+            nmt_stop: false,
+        };
+        assert_eq!(g.apply(f64::NAN), 0.0);
+        assert_eq!(g.apply(0.5), 0.5);
+    }
+}

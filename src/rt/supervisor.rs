@@ -1,0 +1,586 @@
+//! Supervisors: pure functions of what the cycle observed and their own small state, each
+//! returning at most one `Trip`. Watchdogs (TPDOs, heartbeats, valve state, EMCY, bus-off,
+//! overruns, stuck sensors, failed sends), plausibility (non-finite readings), the limit
+//! detectors and the operator's and the shell's requests. The strongest trip of a cycle goes
+//! to the sequencer, the only place that acts on it.
+
+use drivers::canopen::NmtState;
+use drivers::config::{Action, LimitId, Limits};
+use drivers::devices::{SUPPLY_SYNC_DIVIDER, ValveState};
+use drivers::nodes::Device;
+
+use super::record::Phase;
+use super::sample::{Inbox, Sample, dev_index};
+use super::trip::{Cause, Reading, Requester, Trip};
+use super::watch::{OverrunWatch, StuckWatch};
+
+/// Overruns are counted over this many cycles.
+pub const OVERRUN_WINDOW: u64 = 1000;
+
+/// The supervisors' settings, from the validated bench config (in cycles).
+#[derive(Debug, Clone, Copy)]
+pub struct SupervisorConfig {
+    pub ts: f64,
+    pub tpdo_stale_cycles: u64,
+    pub hb_timeout_cycles: u64,
+    pub overrun_burst: u32,
+    pub stuck_cycles: u32,
+    pub limits: Limits,
+}
+
+/// What the shell asks for this cycle (read from its flags before the supervisors run).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Requests {
+    pub stop: Option<Requester>,
+    pub estop: Option<Requester>,
+    pub skip: bool,
+    pub writer_failed: bool,
+    pub ring_full: bool,
+}
+
+/// What one cycle observed.
+#[derive(Debug, Clone, Copy)]
+pub struct Observation<'a> {
+    pub cycle: u64,
+    /// The phase the cycle started in.
+    pub phase: Phase,
+    pub sample: &'a Sample,
+    pub inbox: &'a Inbox,
+    /// The controller's commands before the sequencer's gate (tested, disturbance).
+    pub command_v: [f64; 2],
+    pub force_ref_n: f64,
+    /// The disturbance rod is commanded to move (the stuck-position watchdog is armed).
+    pub moving: bool,
+    pub bus_off: [bool; 2],
+    /// Every command of the last cycle could not be sent, per bus.
+    pub send_failed: [bool; 2],
+    /// The last cycle overran its period (real time only).
+    pub overrun: bool,
+    pub requests: Requests,
+}
+
+/// The supervisors' verdict on one cycle.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Verdict {
+    pub trip: Option<Trip>,
+    /// A `hold` detector is outside its bound.
+    pub hold: Option<LimitId>,
+    /// The detector outside its bound this cycle (the strongest if several).
+    pub limit_tripped: Option<LimitId>,
+    /// A detector that indicates (or holds) left its bound for the first time this run.
+    pub first_indication: Option<Trip>,
+}
+
+/// The supervisors' state.
+#[derive(Debug, Clone)]
+pub struct Supervisor {
+    cfg: SupervisorConfig,
+    last_tpdo: [u64; 6],
+    last_hb: [Option<u64>; 6],
+    nmt: [Option<NmtState>; 6],
+    silent: u64,
+    send_failed: [u64; 2],
+    stuck_force: StuckWatch,
+    stuck_pos_d: StuckWatch,
+    overruns: OverrunWatch,
+    prev_force: Option<f64>,
+    indicated: [bool; 8],
+}
+
+impl Supervisor {
+    /// Supervisors at the start of a run.
+    pub fn new(cfg: SupervisorConfig) -> Self {
+        Self {
+            cfg,
+            last_tpdo: [0; 6],
+            last_hb: [None; 6],
+            nmt: [None; 6],
+            silent: 0,
+            send_failed: [0; 2],
+            stuck_force: StuckWatch::new(cfg.stuck_cycles),
+            stuck_pos_d: StuckWatch::new(cfg.stuck_cycles),
+            overruns: OverrunWatch::new(cfg.overrun_burst, OVERRUN_WINDOW),
+            prev_force: None,
+            indicated: [false; 8],
+        }
+    }
+
+    /// NMT state of each device, from its heartbeats.
+    pub fn nmt(&self) -> [Option<NmtState>; 6] {
+        self.nmt
+    }
+
+    /// Cycles since each device's last heartbeat (`u64::MAX`: none yet).
+    pub fn heartbeat_age(&self, cycle: u64) -> [u64; 6] {
+        self.last_hb
+            .map(|h| h.map_or(u64::MAX, |h| cycle.saturating_sub(h)))
+    }
+
+    /// Whether every device is operational.
+    pub fn all_operational(&self) -> bool {
+        self.nmt.iter().all(|n| *n == Some(NmtState::Operational))
+    }
+
+    /// Every supervisor on one cycle; the strongest trip wins.
+    pub fn supervise(&mut self, o: &Observation) -> Verdict {
+        self.note(o);
+        let mut trip = requests(o);
+        trip = Trip::stronger(trip, self.watchdogs(o));
+        trip = Trip::stronger(trip, plausibility(o));
+        let mut v = self.limits(o);
+        v.trip = Trip::stronger(trip, v.trip);
+        v
+    }
+
+    /// Updates the bookkeeping of what arrived.
+    fn note(&mut self, o: &Observation) {
+        for i in 0..6 {
+            if o.inbox.got[i] {
+                self.last_tpdo[i] = o.cycle;
+            }
+            if let Some(st) = o.inbox.heartbeat[i] {
+                self.last_hb[i] = Some(o.cycle);
+                self.nmt[i] = Some(st);
+            }
+        }
+        self.silent = if o.inbox.frames == 0 {
+            self.silent + 1
+        } else {
+            0
+        };
+        for b in 0..2 {
+            self.send_failed[b] = if o.send_failed[b] {
+                self.send_failed[b] + 1
+            } else {
+                0
+            };
+        }
+    }
+
+    /// TPDO and heartbeat watchdogs, valve FAULT, EMCY, bus-off, failed sends, overruns and
+    /// stuck sensors.
+    fn watchdogs(&mut self, o: &Observation) -> Option<Trip> {
+        let k = o.cycle;
+        let estop = |cause| Some(Trip::new(cause, Action::Estop, k));
+        let mut t = o.inbox.emcy.and_then(|e| {
+            estop(Cause::Emcy {
+                device: e.device,
+                error_code: e.error_code,
+                fault_code: e.fault_code,
+            })
+        });
+        for (b, off) in o.bus_off.iter().enumerate() {
+            if *off && t.is_none() {
+                t = estop(Cause::BusOff { bus: b as u8 });
+            }
+        }
+        for b in 0..2 {
+            if self.send_failed[b] >= self.cfg.tpdo_stale_cycles && t.is_none() {
+                t = estop(Cause::SendFailed { bus: b as u8 });
+            }
+        }
+        if o.overrun && self.cfg.overrun_burst > 0 && self.overruns.overrun(k) {
+            let n = self.cfg.overrun_burst;
+            t = Trip::stronger(
+                t,
+                Some(Trip::measured(
+                    Cause::OverrunBurst {
+                        overruns: n,
+                        window_cycles: self.overruns.span(k) as u32,
+                        limit: n,
+                    },
+                    Action::Stop,
+                    n as f64,
+                    n as f64,
+                    k,
+                )),
+            );
+        }
+        if matches!(o.phase, Phase::Startup | Phase::Done) {
+            return t;
+        }
+        Trip::stronger(t, self.device_watchdogs(o))
+    }
+
+    /// The watchdogs armed once every device has started: TPDOs, heartbeats, FAULT, stuck.
+    fn device_watchdogs(&mut self, o: &Observation) -> Option<Trip> {
+        let k = o.cycle;
+        let c = &self.cfg;
+        let estop = |cause, value: f64, bound: f64| {
+            Some(Trip::measured(cause, Action::Estop, value, bound, k))
+        };
+        if self.silent >= c.tpdo_stale_cycles {
+            return estop(
+                Cause::NoFrames,
+                self.silent as f64,
+                c.tpdo_stale_cycles as f64,
+            );
+        }
+        for d in Device::ALL {
+            let i = dev_index(d);
+            let limit = if d == Device::Supply {
+                c.tpdo_stale_cycles * SUPPLY_SYNC_DIVIDER
+            } else {
+                c.tpdo_stale_cycles
+            };
+            let age = k.saturating_sub(self.last_tpdo[i]);
+            if age >= limit {
+                return estop(Cause::TpdoMissing { device: d }, age as f64, limit as f64);
+            }
+            let hb_age = self.last_hb[i].map_or(u64::MAX, |h| k.saturating_sub(h));
+            if hb_age > c.hb_timeout_cycles {
+                let age_s = if hb_age == u64::MAX {
+                    f64::INFINITY
+                } else {
+                    hb_age as f64 * c.ts
+                };
+                return estop(
+                    Cause::HeartbeatTimeout { device: d },
+                    age_s,
+                    c.hb_timeout_cycles as f64 * c.ts,
+                );
+            }
+        }
+        for (i, d) in [Device::ValveT, Device::ValveD].into_iter().enumerate() {
+            if o.sample.valve_state[i] == Some(ValveState::Fault) {
+                return Some(Trip::new(Cause::ValveFault { device: d }, Action::Estop, k));
+            }
+        }
+        let closed = o.phase.closed();
+        let s = o.sample;
+        if self
+            .stuck_force
+            .sample(s.force_n, closed && o.inbox.got[dev_index(Device::Force)])
+        {
+            return estop(
+                Cause::SensorStuck {
+                    device: Device::Force,
+                },
+                s.force_n,
+                c.stuck_cycles as f64,
+            );
+        }
+        if self.stuck_pos_d.sample(
+            s.x_d_m,
+            o.moving && o.inbox.got[dev_index(Device::PositionD)],
+        ) {
+            return estop(
+                Cause::SensorStuck {
+                    device: Device::PositionD,
+                },
+                s.x_d_m,
+                c.stuck_cycles as f64,
+            );
+        }
+        None
+    }
+
+    /// The limit detectors, armed while the loop is closed.
+    fn limits(&mut self, o: &Observation) -> Verdict {
+        let s = o.sample;
+        let rate = self
+            .prev_force
+            .map_or(0.0, |p| (s.force_n - p) / self.cfg.ts);
+        self.prev_force = Some(s.force_n);
+        let mut v = Verdict::default();
+        if !o.phase.closed() {
+            return v;
+        }
+        let mut strongest: Option<Action> = None;
+        for (i, &id) in LimitId::ALL.iter().enumerate() {
+            let d = self.cfg.limits.get(id);
+            let value = limit_value(id, o, rate);
+            if !d.violated(id.direction(), value) {
+                continue;
+            }
+            if strongest.is_none_or(|a| d.action > a) {
+                strongest = Some(d.action);
+                v.limit_tripped = Some(id);
+            }
+            let t = Trip::measured(
+                Cause::Limit { detector: id },
+                d.action,
+                value,
+                d.bound,
+                o.cycle,
+            );
+            match d.action {
+                Action::Indicate | Action::Hold => {
+                    if !self.indicated[i] {
+                        self.indicated[i] = true;
+                        v.first_indication = v.first_indication.or(Some(t));
+                    }
+                    if d.action == Action::Hold {
+                        v.hold = v.hold.or(Some(id));
+                    }
+                }
+                Action::Stop | Action::Estop => v.trip = Trip::stronger(v.trip, Some(t)),
+            }
+        }
+        v
+    }
+}
+
+/// The value detector `id` watches (absolute where it is an `_abs_` limit).
+fn limit_value(id: LimitId, o: &Observation, force_rate_n_s: f64) -> f64 {
+    let s = o.sample;
+    match id {
+        LimitId::ForceAbsN => s.force_n.abs(),
+        LimitId::ForceErrorAbsN => (o.force_ref_n - s.force_n).abs(),
+        LimitId::PositionTAbsM => s.x_t_m.abs(),
+        LimitId::PositionDAbsM => s.x_d_m.abs(),
+        LimitId::ChamberPressureMaxPa => max_nan(&[s.p_a_t_pa, s.p_b_t_pa, s.p_a_d_pa, s.p_b_d_pa]),
+        LimitId::SupplyPressureMinPa => s.p_s_pa,
+        LimitId::ValveCommandAbsV => max_nan(&[o.command_v[0].abs(), o.command_v[1].abs()]),
+        LimitId::ForceRateAbsNS => force_rate_n_s.abs(),
+    }
+}
+
+/// The largest value, NaN if any is NaN (a NaN must trip, not vanish in `f64::max`).
+fn max_nan(v: &[f64]) -> f64 {
+    v.iter().fold(f64::NEG_INFINITY, |m, &x| {
+        if x.is_nan() || m.is_nan() {
+            f64::NAN
+        } else {
+            m.max(x)
+        }
+    })
+}
+
+/// The operator's and the shell's requests.
+fn requests(o: &Observation) -> Option<Trip> {
+    let r = &o.requests;
+    let k = o.cycle;
+    if let Some(by) = r.estop {
+        return Some(Trip::new(Cause::Estop(by), Action::Estop, k));
+    }
+    if let Some(by) = r.stop {
+        return Some(Trip::new(Cause::StopRequested(by), Action::Stop, k));
+    }
+    let stop = |c| Some(Trip::new(c, Action::Stop, k));
+    if r.writer_failed {
+        return stop(Cause::WriterFailed);
+    }
+    if r.ring_full {
+        return stop(Cause::RecorderOverflow);
+    }
+    if r.skip {
+        return stop(Cause::Skipped);
+    }
+    None
+}
+
+/// Readings that are not finite numbers: the loop cannot use them, the valves go safe.
+fn plausibility(o: &Observation) -> Option<Trip> {
+    if o.phase == Phase::Startup {
+        return None;
+    }
+    let s = o.sample;
+    let bad = if !s.force_n.is_finite() {
+        Reading::Force
+    } else if !(s.x_t_m.is_finite() && s.v_t_m_s.is_finite()) {
+        Reading::PositionT
+    } else if !s.x_d_m.is_finite() {
+        Reading::PositionD
+    } else if ![s.p_a_t_pa, s.p_b_t_pa, s.p_a_d_pa, s.p_b_d_pa]
+        .iter()
+        .all(|p| p.is_finite())
+    {
+        Reading::ChamberPressure
+    } else if !s.p_s_pa.is_finite() {
+        Reading::SupplyPressure
+    } else {
+        return None;
+    };
+    Some(Trip::new(
+        Cause::Implausible { reading: bad },
+        Action::Estop,
+        o.cycle,
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use drivers::config::BenchConfig;
+
+    fn sup() -> Supervisor {
+        let b = BenchConfig::shipped();
+        Supervisor::new(SupervisorConfig {
+            ts: 1e-3,
+            tpdo_stale_cycles: 5,
+            hb_timeout_cycles: 350,
+            overrun_burst: 3,
+            stuck_cycles: 50,
+            limits: *b.limits(),
+        })
+    }
+
+    fn healthy() -> (Sample, Inbox) {
+        let s = Sample {
+            force_n: 10.0,
+            p_a_t_pa: 5e6,
+            p_b_t_pa: 5e6,
+            p_a_d_pa: 5e6,
+            p_b_d_pa: 5e6,
+            p_s_pa: 1e7,
+            valve_state: [Some(ValveState::Active); 2],
+            ..Default::default()
+        };
+        let i = Inbox {
+            got: [true; 6],
+            heartbeat: [Some(NmtState::Operational); 6],
+            emcy: None,
+            frames: 8,
+        };
+        (s, i)
+    }
+
+    fn obs<'a>(k: u64, phase: Phase, s: &'a Sample, i: &'a Inbox) -> Observation<'a> {
+        Observation {
+            cycle: k,
+            phase,
+            sample: s,
+            inbox: i,
+            command_v: [0.0; 2],
+            force_ref_n: 0.0,
+            moving: false,
+            bus_off: [false; 2],
+            send_failed: [false; 2],
+            overrun: false,
+            requests: Requests::default(),
+        }
+    }
+
+    #[test]
+    fn a_healthy_bench_trips_nothing() {
+        let mut s = sup();
+        let (mut smp, i) = healthy();
+        for k in 0..2000 {
+            smp.force_n = 10.0 + (k % 7) as f64 * 0.01;
+            assert_eq!(
+                s.supervise(&obs(k, Phase::Disturbance, &smp, &i)),
+                Verdict::default()
+            );
+        }
+    }
+
+    #[test]
+    fn a_silent_device_trips_its_tpdo_watchdog() {
+        let mut s = sup();
+        let (smp, mut i) = healthy();
+        s.supervise(&obs(0, Phase::Settle, &smp, &i));
+        i.got[dev_index(Device::Force)] = false;
+        let trips: Vec<_> = (1..=5)
+            .map(|k| s.supervise(&obs(k, Phase::Settle, &smp, &i)).trip)
+            .collect();
+        assert!(trips[..4].iter().all(Option::is_none));
+        let t = trips[4].unwrap();
+        assert_eq!(
+            t.cause,
+            Cause::TpdoMissing {
+                device: Device::Force
+            }
+        );
+        assert_eq!(
+            (t.action, t.value, t.bound),
+            (Action::Estop, 5.0, Some(5.0))
+        );
+    }
+
+    #[test]
+    fn nan_readings_and_emcy_trip_even_outside_the_closed_loop() {
+        let mut s = sup();
+        let (mut smp, mut i) = healthy();
+        smp.p_s_pa = f64::NAN;
+        let t = s.supervise(&obs(3, Phase::Check, &smp, &i)).trip.unwrap();
+        assert_eq!(
+            t.cause,
+            Cause::Implausible {
+                reading: Reading::SupplyPressure
+            }
+        );
+        // an EMCY during start-up is not lost
+        let (smp, _) = healthy();
+        i.emcy = Some(super::super::sample::EmcyEvent {
+            device: Device::Supply,
+            error_code: 0x3100,
+            fault_code: 3,
+        });
+        let t = sup()
+            .supervise(&obs(0, Phase::Startup, &smp, &i))
+            .trip
+            .unwrap();
+        assert_eq!(t.action, Action::Estop);
+        assert!(matches!(
+            t.cause,
+            Cause::Emcy {
+                device: Device::Supply,
+                ..
+            }
+        ));
+    }
+
+    #[test]
+    fn the_valve_command_limit_watches_the_commands() {
+        let mut raw = drivers::config::RawBench::shipped();
+        raw.limits.valve_command_abs_v = Some(drivers::config::RawLimit {
+            max: Some(0.05),
+            min: None,
+            action: Some(Action::Estop),
+        });
+        let mut s = sup();
+        s.cfg.limits = *raw.validate().unwrap().limits();
+        let (smp, i) = healthy();
+        let mut o = obs(10, Phase::Disturbance, &smp, &i);
+        o.command_v = [0.04, -0.18];
+        let v = s.supervise(&o);
+        let t = v.trip.unwrap();
+        assert_eq!(
+            t.cause,
+            Cause::Limit {
+                detector: LimitId::ValveCommandAbsV
+            }
+        );
+        assert_eq!((t.action, t.value), (Action::Estop, 0.18));
+        assert_eq!(v.limit_tripped, Some(LimitId::ValveCommandAbsV));
+    }
+
+    #[test]
+    fn a_nan_force_trips_the_force_limit_and_the_estop_request_beats_a_stop() {
+        let mut s = sup();
+        let (mut smp, i) = healthy();
+        smp.force_n = f64::NAN;
+        let mut o = obs(10, Phase::Disturbance, &smp, &i);
+        o.requests.stop = Some(Requester::Signal { signal: 2 });
+        let v = s.supervise(&o);
+        assert_eq!(
+            v.trip.unwrap().action,
+            Action::Estop,
+            "implausible beats the stop"
+        );
+        assert_eq!(v.limit_tripped, Some(LimitId::ForceAbsN));
+    }
+
+    #[test]
+    fn overruns_trip_with_what_was_measured() {
+        let mut s = sup();
+        let (smp, i) = healthy();
+        let mut o = obs(0, Phase::Disturbance, &smp, &i);
+        o.overrun = true;
+        for k in [100, 150] {
+            o.cycle = k;
+            assert!(s.supervise(&o).trip.is_none());
+        }
+        o.cycle = 190;
+        let t = s.supervise(&o).trip.unwrap();
+        assert_eq!(
+            t.cause,
+            Cause::OverrunBurst {
+                overruns: 3,
+                window_cycles: 91,
+                limit: 3
+            }
+        );
+    }
+}

@@ -1,0 +1,349 @@
+//! Why a run stops: a `Trip` is what a supervisor (or the sequencer) found, with the action
+//! it asks for, what was measured and the cycle. All `Copy`, no heap: a trip costs the cycle
+//! nothing; it is turned into words only on the non-real-time side.
+
+use std::fmt;
+
+use drivers::config::{Action, LimitId};
+use drivers::devices::ValveState;
+use drivers::nodes::Device;
+use serde::Serialize;
+
+/// Who asked for a stop or an e-stop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(tag = "by", rename_all = "snake_case")]
+pub enum Requester {
+    /// A signal (its number: 1 SIGHUP, 2 SIGINT, 3 SIGQUIT, 10 SIGUSR1, 12 SIGUSR2, 15 SIGTERM).
+    Signal { signal: i32 },
+    /// The operator's key.
+    Operator,
+    /// A panic in another thread of the controller.
+    Panic,
+}
+
+/// A set of devices (for start-up reports).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct DeviceSet(pub u8);
+
+impl DeviceSet {
+    /// Adds `d`.
+    pub fn insert(&mut self, d: Device) {
+        self.0 |= 1 << d as u8;
+    }
+
+    /// The devices in the set, in `Device::ALL` order.
+    pub fn iter(self) -> impl Iterator<Item = Device> {
+        Device::ALL
+            .into_iter()
+            .filter(move |d| self.0 & (1 << *d as u8) != 0)
+    }
+}
+
+impl Serialize for DeviceSet {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.iter().map(Device::name))
+    }
+}
+
+impl fmt::Display for DeviceSet {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let names: Vec<&str> = self.iter().map(Device::name).collect();
+        write!(f, "[{}]", names.join(", "))
+    }
+}
+
+/// A reading the loop cannot use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Reading {
+    Force,
+    PositionT,
+    PositionD,
+    ChamberPressure,
+    SupplyPressure,
+}
+
+impl Reading {
+    fn name(self) -> &'static str {
+        match self {
+            Reading::Force => "force",
+            Reading::PositionT => "position_t",
+            Reading::PositionD => "position_d",
+            Reading::ChamberPressure => "chamber pressure",
+            Reading::SupplyPressure => "supply pressure",
+        }
+    }
+}
+
+/// What tripped.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Cause {
+    /// A limit detector.
+    Limit {
+        detector: LimitId,
+    },
+    /// No frame at all for `tpdo_stale_cycles` cycles (emulator or bus dead).
+    NoFrames,
+    TpdoMissing {
+        device: Device,
+    },
+    HeartbeatTimeout {
+        device: Device,
+    },
+    ValveFault {
+        device: Device,
+    },
+    Emcy {
+        device: Device,
+        error_code: u16,
+        fault_code: u8,
+    },
+    BusOff {
+        bus: u8,
+    },
+    /// Commands could not be sent for `tpdo_stale_cycles` cycles in a row.
+    SendFailed {
+        bus: u8,
+    },
+    OverrunBurst {
+        overruns: u32,
+        window_cycles: u32,
+        limit: u32,
+    },
+    SensorStuck {
+        device: Device,
+    },
+    /// A reading that is not a finite number, or physically impossible.
+    Implausible {
+        reading: Reading,
+    },
+    StopRequested(Requester),
+    Estop(Requester),
+    Skipped,
+    WriterFailed,
+    RecorderOverflow,
+    /// Held longer than `max_hold_s` in all.
+    HoldTimeout,
+    StartupTimeout {
+        not_operational: DeviceSet,
+        no_tpdo: DeviceSet,
+    },
+    /// The bench was not at rest before enabling.
+    NotAtRest {
+        reading: Reading,
+    },
+    EnableTimeout {
+        valve_t: Option<ValveState>,
+        valve_d: Option<ValveState>,
+    },
+}
+
+/// A trip: the cause, the action, what was measured against what bound, and when.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Trip {
+    pub cause: Cause,
+    pub action: Action,
+    /// What was measured (NaN where nothing is).
+    pub value: f64,
+    /// The bound it crossed, where there is one.
+    pub bound: Option<f64>,
+    pub cycle: u64,
+}
+
+impl Trip {
+    /// A trip without a measured value.
+    pub fn new(cause: Cause, action: Action, cycle: u64) -> Self {
+        Self {
+            cause,
+            action,
+            value: f64::NAN,
+            bound: None,
+            cycle,
+        }
+    }
+
+    /// A trip with a measured value against a bound.
+    pub fn measured(cause: Cause, action: Action, value: f64, bound: f64, cycle: u64) -> Self {
+        Self {
+            cause,
+            action,
+            value,
+            bound: Some(bound),
+            cycle,
+        }
+    }
+
+    /// The stronger of two (the first on a tie).
+    pub fn stronger(a: Option<Trip>, b: Option<Trip>) -> Option<Trip> {
+        match (a, b) {
+            (Some(x), Some(y)) if y.action > x.action => Some(y),
+            (Some(x), _) => Some(x),
+            (None, y) => y,
+        }
+    }
+
+    /// The operator's remedy, where there is one to give.
+    pub fn remedy(&self) -> Option<&'static str> {
+        match self.cause {
+            Cause::OverrunBurst { .. } => Some(
+                "pin the loop to a CPU (`cpu` in [loop]), lower loop.rate_hz, raise loop.priority, or give it an isolated core (isolcpus/nohz_full)",
+            ),
+            Cause::NoFrames | Cause::TpdoMissing { .. } | Cause::HeartbeatTimeout { .. } => {
+                Some("check the bus wiring and termination, the device's power and its node ID")
+            }
+            Cause::HoldTimeout => {
+                Some("find why the held limit does not clear, or raise timeouts.max_hold_s")
+            }
+            Cause::RecorderOverflow => Some("write the logs to a faster disk"),
+            _ => None,
+        }
+    }
+}
+
+fn sig_name(n: i32) -> String {
+    match n {
+        1 => "SIGHUP".into(),
+        2 => "SIGINT".into(),
+        3 => "SIGQUIT".into(),
+        10 => "SIGUSR1".into(),
+        12 => "SIGUSR2".into(),
+        15 => "SIGTERM".into(),
+        n => format!("signal {n}"),
+    }
+}
+
+impl fmt::Display for Requester {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Requester::Signal { signal } => write!(f, "{}", sig_name(*signal)),
+            Requester::Operator => write!(f, "the operator"),
+            Requester::Panic => write!(f, "a panic in the controller"),
+        }
+    }
+}
+
+impl fmt::Display for Cause {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Cause::Limit { detector } => write!(f, "limit {}", detector.name()),
+            Cause::NoFrames => write!(
+                f,
+                "watchdog: no frames from the bench (emulator or bus dead)"
+            ),
+            Cause::TpdoMissing { device } => write!(f, "watchdog: {} TPDO missing", device.name()),
+            Cause::HeartbeatTimeout { device } => {
+                write!(f, "watchdog: {} heartbeat timeout", device.name())
+            }
+            Cause::ValveFault { device } => write!(f, "{}: FAULT state", device.name()),
+            Cause::Emcy {
+                device,
+                error_code,
+                fault_code,
+            } => write!(
+                f,
+                "EMCY from {} (error code 0x{error_code:04X}, fault {fault_code})",
+                device.name()
+            ),
+            Cause::BusOff { bus } => write!(f, "bus-off on bus {bus}"),
+            Cause::SendFailed { bus } => write!(f, "commands cannot be sent on bus {bus}"),
+            Cause::OverrunBurst {
+                overruns,
+                window_cycles,
+                limit,
+            } => write!(
+                f,
+                "overrun burst: {overruns} overruns in {window_cycles} cycles, limit {limit}"
+            ),
+            Cause::SensorStuck { device } => write!(f, "watchdog: {} sensor stuck", device.name()),
+            Cause::Implausible { reading } => write!(f, "implausible {} reading", reading.name()),
+            Cause::StopRequested(by) => write!(f, "stop requested by {by}"),
+            Cause::Estop(by) => write!(f, "e-stop by {by}"),
+            Cause::Skipped => write!(f, "skipped by the operator"),
+            Cause::WriterFailed => write!(f, "the log writer failed"),
+            Cause::RecorderOverflow => write!(f, "log writer cannot keep up (ring full)"),
+            Cause::HoldTimeout => write!(f, "held longer than timeouts.max_hold_s"),
+            Cause::StartupTimeout {
+                not_operational,
+                no_tpdo,
+            } => write!(
+                f,
+                "startup: not operational: {not_operational}; no TPDO for the current SYNC: {no_tpdo}"
+            ),
+            Cause::NotAtRest { reading } => {
+                write!(f, "plausibility check: {} not at rest", reading.name())
+            }
+            Cause::EnableTimeout { valve_t, valve_d } => {
+                write!(f, "enable: valves not ACTIVE: [{valve_t:?}, {valve_d:?}]")
+            }
+        }
+    }
+}
+
+impl fmt::Display for Trip {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.cause)?;
+        match (self.value.is_nan(), self.bound) {
+            (false, Some(b)) => write!(f, ": {} against {b}", self.value)?,
+            (false, None) => write!(f, ": {}", self.value)?,
+            _ => {}
+        }
+        write!(f, " ({}, cycle {})", self.action.name(), self.cycle)?;
+        if let Some(r) = self.remedy() {
+            write!(f, "; {r}")?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn trips_say_what_was_measured_and_what_to_do() {
+        let t = Trip::measured(
+            Cause::OverrunBurst {
+                overruns: 23,
+                window_cycles: 100,
+                limit: 20,
+            },
+            Action::Stop,
+            23.0,
+            20.0,
+            2789,
+        );
+        let s = t.to_string();
+        assert!(s.starts_with("overrun burst: 23 overruns in 100 cycles, limit 20: 23 against 20 (stop, cycle 2789); pin the loop"), "{s}");
+        let l = Trip::measured(
+            Cause::Limit {
+                detector: LimitId::ForceAbsN,
+            },
+            Action::Stop,
+            9123.5,
+            8000.0,
+            7,
+        );
+        assert_eq!(
+            l.to_string(),
+            "limit force_abs_n: 9123.5 against 8000 (stop, cycle 7)"
+        );
+        let mut set = DeviceSet::default();
+        set.insert(Device::Force);
+        set.insert(Device::Supply);
+        assert_eq!(set.to_string(), "[force, supply]");
+        assert_eq!(
+            serde_json::to_string(&set).unwrap(),
+            r#"["force","supply"]"#
+        );
+    }
+
+    #[test]
+    fn the_stronger_trip_wins() {
+        let s = Trip::new(Cause::Skipped, Action::Stop, 1);
+        let e = Trip::new(Cause::NoFrames, Action::Estop, 1);
+        assert_eq!(Trip::stronger(Some(s), Some(e)), Some(e));
+        assert_eq!(Trip::stronger(Some(e), Some(s)), Some(e));
+        assert_eq!(Trip::stronger(None, Some(s)), Some(s));
+    }
+}
