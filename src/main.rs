@@ -243,13 +243,13 @@ fn check(a: &RunArgs) -> Result<(), Failure> {
     }
     let free = check_disk(&out, &p.plan)?;
     say(&format!(
-        "{}: ok, {} ({}); {}; free on {}: {}\n",
+        "{}: ok ({}, {}): {}; {} free for {}\n",
         a.profile.display(),
-        p.plan.budget.describe(p.cfg.loop_().rate_hz),
         p.plan.name,
         if p.lockstep { "lock-step" } else { "real time" },
+        p.plan.budget.describe(p.cfg.loop_().rate_hz),
+        free.map_or("unknown".into(), human_bytes),
         out.display(),
-        free.map_or("unknown".into(), human_bytes)
     ));
     Ok(())
 }
@@ -263,13 +263,16 @@ fn start(a: &RunArgs) -> Result<(Prepared, OutDir, Options), Failure> {
     }
     preflight_bus(&p.cfg)?;
     let out = out_path(a, &p.plan);
-    check_disk(&out, &p.plan)?;
     let reuse = if a.new_subfolder {
         Reuse::NewSubfolder
     } else {
         Reuse::Refuse
     };
     let dir = OutDir::open(&out, reuse).map_err(input)?;
+    if let Err(e) = check_disk(dir.path(), &p.plan) {
+        dir.abandon();
+        return Err(e);
+    }
     let flags = Arc::new(Flags::default());
     signals::install(&flags.signal)
         .map_err(|e| Failure::Input(format!("cannot install signal handlers: {e}")))?;

@@ -1,5 +1,6 @@
 //! Every error path of `hivc-bench check`, each with its exact message (after `file:`), so an
-//! engineer can rely on what the tool says. The line and column point at the offending value.
+//! engineer can rely on what the tool says: the line and column point at the offending
+//! value, for profiles, CSV trajectories, bench.toml and plant.toml alike. Bad input exits 2.
 
 mod common;
 use common::{hivc, tmp};
@@ -7,6 +8,7 @@ use common::{hivc, tmp};
 const STEP: &str =
     r#"disturbance = { type = "step", amplitude_mm = 1.0, at_s = 0.5, hold_s = 1.0 }"#;
 
+/// Runs `check` on `text` as a profile; returns stderr after `error: FILE:`.
 fn check(name: &str, text: &str) -> String {
     let p = tmp(&format!("check-{name}.toml"));
     std::fs::write(&p, text).unwrap();
@@ -15,40 +17,65 @@ fn check(name: &str, text: &str) -> String {
     let err = String::from_utf8_lossy(&o.stderr).trim_end().to_string();
     let prefix = format!("error: {}:", p.display());
     assert!(err.starts_with(&prefix), "{name}: names the file: {err}");
-    err[prefix.len()..].to_string()
+    err.replace(&prefix, "")
+}
+
+fn run(d: &str) -> String {
+    format!("name = \"x\"\n[[runs]]\ndisturbance = {d}\nmode = \"none\"\n")
 }
 
 #[test]
 fn every_profile_error_has_its_exact_message() {
-    let run = |d: &str| format!("name = \"x\"\n[[runs]]\ndisturbance = {d}\nmode = \"none\"\n");
     let cases: Vec<(&str, String, &str)> = vec![
         ("syntax", "name = \"x\"\n[[runs]\n".into(), "2:8: unclosed array table, expected `]`"),
         ("no-name", format!("[[runs]]\n{STEP}\nmode = \"none\"\n"), "1:1: missing field `name`"),
         ("unknown-key", format!("name = \"x\"\ncolour = 1\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "2:1: unknown field `colour`, expected one of `name`, `description`, `seed`, `defaults`, `runs`, `matrix`, `paper`, `limits`"),
         ("no-runs", "name = \"x\"\n".into(), "1:1: the profile has no runs ([[runs]] or [[matrix]])"),
-        ("mode", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"dob\"\n"), "4:8: unknown compensation mode `dob` (this build has: none, gcf1, gcf2_gcf3, compound, cross_ff)"),
+        ("unsafe-name", format!("name = \"../../x\"\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "1:8: name: `../../x` is not a safe profile name (1-100 of A-Z a-z 0-9 . _ -, not starting with . or -)"),
+        ("unsafe-run-name", format!("name = \"x\"\n[[runs]]\nname = \"a/b\"\n{STEP}\nmode = \"none\"\n"), "3:8: runs[0].name: `a/b` is not a safe run name (1-100 of A-Z a-z 0-9 . _ -, not starting with . or -)"),
+        ("mode", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"dob\"\n"), "4:8: runs[0].mode: unknown compensation mode `dob` (this build has: none, gcf1, gcf2_gcf3, compound, cross_ff)"),
         ("type", run(r#"{ type = "square", amplitude_mm = 1.0 }"#), "3:24: unknown variant `square`, expected one of `sine`, `step`, `ramp`, `chirp`, `csv`"),
         ("missing-field", run(r#"{ type = "sine", amplitude_mm = 1.0 }"#), "3:15: missing field `frequency_hz`"),
-        ("stroke", run(r#"{ type = "sine", amplitude_mm = 30.0, frequency_hz = 1.0, cycles = 2 }"#), "3:15: amplitude 30 mm is outside the ±25 mm stroke half"),
-        ("limit", run(r#"{ type = "sine", amplitude_mm = 21.0, frequency_hz = 1.0, cycles = 2 }"#), "3:15: amplitude 21 mm exceeds the position limit position_d_abs_m = 20 mm"),
-        ("zero", run(r#"{ type = "step", amplitude_mm = 0.0, at_s = 0.5, hold_s = 1.0 }"#), "3:15: amplitude_mm must be a non-zero number, got 0"),
-        ("freq", run(r#"{ type = "sine", amplitude_mm = 1.0, frequency_hz = -1.0, cycles = 2 }"#), "3:15: frequency_hz must be positive, got -1"),
-        ("freq-high", run(r#"{ type = "sine", amplitude_mm = 1.0, frequency_hz = 300.0, cycles = 2 }"#), "3:15: frequency 300 Hz is above a quarter of the loop rate"),
-        ("cycles", run(r#"{ type = "sine", amplitude_mm = 1.0, frequency_hz = 1.0, cycles = 0 }"#), "3:15: cycles must be at least 1"),
-        ("at", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = -1.0, hold_s = 1.0 }"#), "3:15: at_s must not be negative, got -1"),
-        ("hold", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = 0.5, hold_s = 0.0 }"#), "3:15: hold_s must be positive, got 0"),
-        ("ramp", run(r#"{ type = "ramp", amplitude_mm = 1.0, duration_s = 1.0, hold_s = -1.0 }"#), "3:15: hold_s must not be negative, got -1"),
-        ("chirp", run(r#"{ type = "chirp", amplitude_mm = 1.0, f0_hz = 0.0, f1_hz = 2.0, duration_s = 4.0 }"#), "3:15: f0_hz must be positive, got 0"),
-        ("csv-missing", run(r#"{ type = "csv", file = "/nonexistent/x.csv" }"#), "3:15: /nonexistent/x.csv: No such file or directory (os error 2)"),
-        ("limit-unknown", format!("name = \"x\"\n[limits]\nspeed = {{ max = 1.0, action = \"stop\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:9: unknown limit `speed` (known: force_abs_n, force_error_abs_n, position_t_abs_m, position_d_abs_m, chamber_pressure_max_pa, supply_pressure_min_pa, valve_command_abs_v, force_rate_abs_n_s)"),
-        ("limit-wider", format!("name = \"x\"\n[limits]\nforce_abs_n = {{ max = 9000.0, action = \"stop\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:15: limit `force_abs_n`: max 9000 is wider than the bench's 8000; a profile may only narrow limits"),
-        ("limit-min-wider", format!("name = \"x\"\n[limits]\nsupply_pressure_min_pa = {{ min = 5e6, action = \"stop\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:26: limit `supply_pressure_min_pa`: min 5000000 is wider than the bench's 7000000; a profile may only narrow limits"),
-        ("limit-weaker", format!("name = \"x\"\n[limits]\nforce_abs_n = {{ max = 5000.0, action = \"indicate\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:15: limit `force_abs_n`: action Indicate is weaker than the bench's Stop"),
-        ("plant-unknown", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nplant = {{ \"fluid.viscosity\" = 1.1 }}\n"), "5:31: unknown plant parameter `fluid.viscosity` (allowed: fluid.beta_e_pa, fluid.p_s_pa, coupling.k_n_m, coupling.b_n_s_m, cylinder.v_g1_m3, cylinder.v_g2_m3, valve.k_d, cylinder.c_ip_m3_s_pa, friction.coulomb_n)"),
-        ("plant-range", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nplant = {{ \"fluid.beta_e_pa\" = 3.0 }}\n"), "5:31: plant factor fluid.beta_e_pa = 3 is outside 0.5..1.5"),
-        ("matrix-freq", "name = \"x\"\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [1.0]\nmode = [\"none\"]\n".into(), "3:15: a sine matrix needs frequency_hz"),
-        ("matrix-kind", "name = \"x\"\n[[matrix]]\ndisturbance = \"ramp\"\namplitude_mm = [1.0]\nmode = [\"none\"]\n".into(), "3:15: matrix disturbance `ramp`: only sine and step matrices exist; use [[runs]] for ramp, chirp and csv"),
-        ("fault", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"melt\", at_s = 1.0 }}]\n"), "5:20: unknown variant `melt`, expected one of `dropout`, `stuck`, `noise_burst`, `late_tpdo`, `wrong_dlc`, `unknown_flood`, `valve_fault`, `supply_loss`, `heartbeat_loss`, `bus_off`, `controller_panic`, `controller_stall`"),
+        ("stroke", run(r#"{ type = "sine", amplitude_mm = 30.0, frequency_hz = 1.0, cycles = 2 }"#), "3:47: runs[0].disturbance.amplitude_mm: amplitude 30 mm is outside the ±25 mm stroke half"),
+        ("limit", run(r#"{ type = "sine", amplitude_mm = 21.0, frequency_hz = 1.0, cycles = 2 }"#), "3:47: runs[0].disturbance.amplitude_mm: amplitude 21 mm exceeds the position limit position_d_abs_m = 20 mm"),
+        ("zero", run(r#"{ type = "step", amplitude_mm = 0.0, at_s = 0.5, hold_s = 1.0 }"#), "3:47: runs[0].disturbance.amplitude_mm: amplitude_mm must be a non-zero number, got 0"),
+        ("nan-amplitude", run(r#"{ type = "step", amplitude_mm = nan, at_s = 0.5, hold_s = 1.0 }"#), "3:47: runs[0].disturbance.amplitude_mm: amplitude_mm must be a non-zero number, got NaN"),
+        ("freq", run(r#"{ type = "sine", amplitude_mm = 1.0, frequency_hz = -1.0, cycles = 2 }"#), "3:67: runs[0].disturbance.frequency_hz: -1 must be positive and at most 250"),
+        ("freq-high", run(r#"{ type = "sine", amplitude_mm = 1.0, frequency_hz = 300.0, cycles = 2 }"#), "3:67: runs[0].disturbance.frequency_hz: 300 must be positive and at most 250"),
+        ("cycles", run(r#"{ type = "sine", amplitude_mm = 1.0, frequency_hz = 1.0, cycles = 0 }"#), "3:81: runs[0].disturbance.cycles: cycles must be at least 1"),
+        ("cycles-huge", run(r#"{ type = "sine", amplitude_mm = 1.0, frequency_hz = 1.0, cycles = 1000000000 }"#), "3:81: runs[0].disturbance.cycles: 1000000000 cycles at 1 Hz last 1000000000 s"),
+        ("at", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = -1.0, hold_s = 1.0 }"#), "3:59: runs[0].disturbance.at_s: -1 is outside [0, 1e7] (a finite number is needed)"),
+        ("at-nan", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = nan, hold_s = 1.0 }"#), "3:59: runs[0].disturbance.at_s: NaN is outside [0, 1e7] (a finite number is needed)"),
+        ("at-inf", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = inf, hold_s = 1.0 }"#), "3:59: runs[0].disturbance.at_s: inf is outside [0, 1e7] (a finite number is needed)"),
+        ("hold", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = 0.5, hold_s = 0.0 }"#), "3:73: runs[0].disturbance.hold_s: 0 must be positive and at most 1e7"),
+        ("hold-nan", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = 0.5, hold_s = nan }"#), "3:73: runs[0].disturbance.hold_s: NaN must be positive and at most 1e7"),
+        ("ramp", run(r#"{ type = "ramp", amplitude_mm = 1.0, duration_s = 1.0, hold_s = -1.0 }"#), "3:79: runs[0].disturbance.hold_s: -1 is outside [0, 1e7] (a finite number is needed)"),
+        ("chirp", run(r#"{ type = "chirp", amplitude_mm = 1.0, f0_hz = 0.0, f1_hz = 2.0, duration_s = 4.0 }"#), "3:61: runs[0].disturbance.f0_hz: 0 must be positive and at most 250"),
+        ("csv-missing", run(r#"{ type = "csv", file = "/nonexistent/x.csv" }"#), "3:38: runs[0].disturbance.file: /nonexistent/x.csv: cannot read: No such file or directory (os error 2)"),
+        ("csv-dev-zero", run(r#"{ type = "csv", file = "/dev/zero" }"#), "3:38: runs[0].disturbance.file: /dev/zero: not a regular file"),
+        ("settle-inf", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nsettle_s = inf\n"), "5:12: runs[0].settle_s: inf is outside [0, 86400] (a finite number is needed)"),
+        ("setpoint-nan", format!("name = \"x\"\n[defaults]\nforce_setpoint_n = nan\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:20: defaults.force_setpoint_n: NaN is not a finite force"),
+        ("setpoint-sine-nan", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nforce_setpoint_n = {{ offset_n = 0.0, amplitude_n = nan, frequency_hz = 1.0 }}\n"), "5:52: runs[0].force_setpoint_n.amplitude_n: NaN is not a finite force"),
+        ("setpoint-over-limit", format!("name = \"x\"\n[defaults]\nforce_setpoint_n = 9500.0\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:20: defaults.force_setpoint_n: the set-point reaches 9500 N, beyond the force limit force_abs_n = 8000 N"),
+        ("setpoint-over-narrowed", format!("name = \"x\"\n[limits]\nforce_abs_n = {{ max = 1000.0 }}\n[[runs]]\n{STEP}\nmode = \"none\"\nforce_setpoint_n = {{ offset_n = 800.0, amplitude_n = 300.0, frequency_hz = 1.0 }}\n"), "7:20: runs[0].force_setpoint_n: the set-point reaches 1100 N, beyond the force limit force_abs_n = 1000 N"),
+        ("limit-unknown", format!("name = \"x\"\n[limits]\nspeed = {{ max = 1.0, action = \"stop\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:1: unknown field `speed`, expected one of `force_abs_n`, `force_error_abs_n`, `position_t_abs_m`, `position_d_abs_m`, `chamber_pressure_max_pa`, `supply_pressure_min_pa`, `valve_command_abs_v`, `force_rate_abs_n_s`"),
+        ("limit-wider", format!("name = \"x\"\n[limits]\nforce_abs_n = {{ max = 9000.0, action = \"stop\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:23: limits.force_abs_n.max: 9000 is wider than the bench's 8000; a profile may only narrow limits"),
+        ("limit-nan", format!("name = \"x\"\n[limits]\nforce_abs_n = {{ max = nan, action = \"stop\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:23: limits.force_abs_n.max: NaN is not a finite bound"),
+        ("limit-min-on-upper", format!("name = \"x\"\n[limits]\nforce_abs_n = {{ min = 10.0, action = \"stop\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:23: limits.force_abs_n.min: `force_abs_n` is an upper limit: it takes `max`, not `min`"),
+        ("limit-min-wider", format!("name = \"x\"\n[limits]\nsupply_pressure_min_pa = {{ min = 5e6, action = \"stop\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:34: limits.supply_pressure_min_pa.min: 5000000 is wider than the bench's 7000000; a profile may only narrow limits"),
+        ("limit-weaker", format!("name = \"x\"\n[limits]\nforce_abs_n = {{ max = 5000.0, action = \"indicate\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:40: limits.force_abs_n.action: `indicate` is weaker than the bench's `stop`; a profile may only strengthen actions"),
+        ("plant-unknown", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nplant = {{ \"fluid.viscosity\" = 1.1 }}\n"), "5:31: runs[0].plant.\"fluid.viscosity\": unknown plant parameter `fluid.viscosity` (allowed: fluid.beta_e_pa, fluid.p_s_pa, coupling.k_n_m, coupling.b_n_s_m, cylinder.v_g1_m3, cylinder.v_g2_m3, valve.k_d, cylinder.c_ip_m3_s_pa, friction.coulomb_n)"),
+        ("plant-range", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nplant = {{ \"fluid.beta_e_pa\" = 3.0 }}\n"), "5:31: runs[0].plant.\"fluid.beta_e_pa\": plant factor fluid.beta_e_pa = 3 is outside 0.5..1.5"),
+        ("matrix-freq", "name = \"x\"\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [1.0]\nmode = [\"none\"]\n".into(), "3:15: matrix[0].disturbance: a sine matrix needs frequency_hz"),
+        ("matrix-kind", "name = \"x\"\n[[matrix]]\ndisturbance = \"ramp\"\namplitude_mm = [1.0]\nmode = [\"none\"]\n".into(), "3:15: matrix[0].disturbance: matrix disturbance `ramp`: only sine and step matrices exist; use [[runs]] for ramp, chirp and csv"),
+        ("matrix-huge", format!("name = \"x\"\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [{}]\nfrequency_hz = [{}]\nmode = [\"none\", \"gcf1\", \"compound\", \"gcf2_gcf3\", \"cross_ff\"]\n", ["1.0"; 100].join(", "), ["1.0"; 400].join(", ")), "1:1: the profile expands to 200000 runs, more than caps.max_runs = 100000 of the bench"),
+        ("repetitions", format!("name = \"x\"\n[defaults]\nrepetitions = 4294967295\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "1:1: the profile expands to 4294967295 runs, more than caps.max_runs = 100000 of the bench"),
+        ("fault", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"melt\", at_s = 1.0 }}]\n"), "5:20: unknown variant `melt`, expected one of `dropout`, `stuck`, `noise_burst`, `late_tpdo`, `wrong_dlc`, `unknown_flood`, `valve_fault`, `supply_loss`, `supply_sag`, `heartbeat_loss`, `bus_off`, `controller_panic`, `controller_stall`"),
+        ("fault-at-nan", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"dropout\", at_s = nan }}]\n"), "5:38: runs[0].faults[0].at_s: NaN is outside [0, 86400] (a finite number is needed)"),
+        ("fault-noise-huge", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"noise_burst\", at_s = 0.5, value = 1e300 }}]\n"), "5:55: runs[0].faults[0].value: 1e300 is outside [0, 1000] (noise sigma factor of `noise_burst`)"),
+        ("fault-stall-huge", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"controller_stall\", at_s = 0.5, value = 1e12 }}]\n"), "5:60: runs[0].faults[0].value: 1e12 is outside [1, 100000] (extra microseconds per cycle of `controller_stall`)"),
+        ("fault-flood-huge", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"unknown_flood\", at_s = 0.5, value = 1e9 }}]\n"), "5:57: runs[0].faults[0].value: 1e9 is outside [1, 400] (frames per cycle of `unknown_flood`)"),
+        ("fault-bus", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"bus_off\", at_s = 0.5, value = 2 }}]\n"), "5:51: runs[0].faults[0].value: 2 is outside [0, 1] (bus index of `bus_off`)"),
     ];
     let mut failed = Vec::new();
     for (name, text, want) in &cases {
@@ -58,7 +85,7 @@ fn every_profile_error_has_its_exact_message() {
         }
     }
     assert!(failed.is_empty(), "{}", failed.join("\n"));
-    println!("{} error paths checked", cases.len());
+    println!("{} profile error paths checked", cases.len());
 }
 
 #[test]
@@ -77,79 +104,304 @@ fn csv_trajectory_errors_name_the_csv_line() {
             "short.csv: needs at least two rows",
         ),
         (
-            "nan",
+            "text",
             "t_s,x_mm\n0,0\n1,abc\n",
-            "nan.csv:3: expected two numbers t_s,x_mm",
+            "text.csv:3: expected two finite numbers t_s,x_mm",
+        ),
+        (
+            "nan",
+            "t_s,x_mm\n0,0\n1,nan\n",
+            "nan.csv:3: expected two finite numbers t_s,x_mm",
+        ),
+        (
+            "nan-time",
+            "t_s,x_mm\n0,0\nnan,1\n",
+            "nan-time.csv:3: expected two finite numbers t_s,x_mm",
+        ),
+        (
+            "header",
+            "t,x\n0,0\n1,1\n",
+            "header.csv:1: the header must name the columns and their units: `t_s,x_mm` or `t_s,x_m`, got `t,x`",
         ),
         (
             "far",
             "t_s,x_mm\n0,0\n1,22\n",
             "far.csv: |x| reaches 22 mm, beyond the position limit 20 mm",
         ),
+        (
+            "far-m",
+            "t_s,x_m\n0,0\n1,0.022\n",
+            "far-m.csv: |x| reaches 22 mm, beyond the position limit 20 mm",
+        ),
     ] {
-        let f = dir.join(format!("{name}.csv"));
-        std::fs::write(&f, body).unwrap();
-        let got = check(
-            name,
-            &format!(
-                "name = \"x\"\n[[runs]]\ndisturbance = {{ type = \"csv\", file = \"{}\" }}\nmode = \"none\"\n",
-                f.display()
-            ),
-        );
+        std::fs::write(dir.join(format!("{name}.csv")), body).unwrap();
+        // relative to the profile's folder
+        let prof = dir.join(format!("{name}.toml"));
+        std::fs::write(
+            &prof,
+            format!("name = \"x\"\n[[runs]]\ndisturbance = {{ type = \"csv\", file = \"{name}.csv\" }}\nmode = \"none\"\n"),
+        )
+        .unwrap();
+        let o = hivc(&["check", prof.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2), "{name}");
+        let got = String::from_utf8_lossy(&o.stderr).trim_end().to_string();
         assert!(
-            got.starts_with("3:15: ") && got.ends_with(want),
+            got.contains(":3:38: runs[0].disturbance.file: ") && got.ends_with(want),
             "{name}: {got}"
         );
     }
 }
 
+/// bench.toml and plant.toml errors, syntax and semantics, name their file, line and column.
 #[test]
-fn bench_config_errors_name_the_file_and_line() {
-    let bench = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/bench-profiles/bench.toml"
-    ))
-    .unwrap();
-    for (name, from, to, want) in [
+fn bench_and_plant_errors_name_the_file_line_and_column() {
+    let bench = std::fs::read_to_string(common::repo("bench-profiles/bench.toml")).unwrap();
+    let plant = std::fs::read_to_string(common::repo("bench-profiles/plant.toml")).unwrap();
+    let line_of = |text: &str, s: &str| text.lines().position(|l| l.starts_with(s)).unwrap() + 1;
+    let cases: Vec<(&str, bool, &str, &str, String)> = vec![
         (
             "nodes",
+            true,
             "force = 32",
             "force = 16",
-            "[nodes]: node ID 16 is used twice",
+            format!(
+                "{}:1: nodes: node ID 16 is used twice",
+                line_of(&bench, "[nodes]")
+            ),
         ),
         (
             "rate",
+            true,
             "rate_hz = 1000",
             "rate_hz = 0",
-            "[loop] rate_hz 0 must be in (0, 10000]",
+            format!(
+                "{}:11: loop.rate_hz: 0 is outside [10, 10000] (a finite number is needed)",
+                line_of(&bench, "rate_hz")
+            ),
         ),
         (
             "cutoff",
+            true,
             "cutoff_hz = 4.0",
             "cutoff_hz = 900.0",
-            "gcf1.cutoff_hz 900 must be in (0, 500)",
+            format!(
+                "{}:13: gcf1.cutoff_hz: 900 must be positive and at most 250",
+                line_of(&bench, "cutoff_hz")
+            ),
+        ),
+        (
+            "gain-ratio",
+            true,
+            "max_gain_ratio = 1.25",
+            "max_gain_ratio = nan",
+            format!(
+                "{}:18: gcf3.max_gain_ratio: NaN is outside [1, 10] (a finite number is needed)",
+                line_of(&bench, "max_gain_ratio")
+            ),
+        ),
+        (
+            "taper",
+            true,
+            "taper_s = 0.2",
+            "taper_s = inf",
+            format!(
+                "{}:11: sequence.taper_s: inf is outside [0.001, 10] (a finite number is needed)",
+                line_of(&bench, "taper_s")
+            ),
+        ),
+        (
+            "kp",
+            true,
+            "kp = 0.25 ",
+            "kp = -0.25 ",
+            format!(
+                "{}:6: force_loop.kp: -0.25 must be positive and at most 100",
+                line_of(&bench, "kp = ")
+            ),
+        ),
+        (
+            "interfaces",
+            true,
+            "interfaces = [\"sim\"]",
+            "interfaces = []",
+            format!(
+                "{}:14: bus.interfaces: needs one or two interfaces (\"sim\" or SocketCAN names), got 0",
+                line_of(&bench, "interfaces")
+            ),
+        ),
+        (
+            "p0",
+            true,
+            "p_0_pa = 5.0e5",
+            "p_0_pa = 2.0e7",
+            format!(
+                "{}:10: plant_constants.p_0_pa: 20000000 Pa must be below p_s_pa (10000000 Pa)",
+                line_of(&bench, "p_0_pa")
+            ),
+        ),
+        (
+            "hb",
+            true,
+            "heartbeat_timeout_s = 0.35",
+            "heartbeat_timeout_s = 0.12",
+            format!(
+                "{}:23: timeouts.heartbeat_timeout_s: 0.12 s must be at least 1.5 heartbeat periods (0.15000000000000002 s), or every heartbeat looks lost",
+                line_of(&bench, "heartbeat_timeout_s")
+            ),
         ),
         (
             "typo",
+            true,
             "[force_loop]",
             "[force_loops]",
-            "unknown field `force_loops`",
+            format!(
+                "{}:2: unknown field `force_loops`, expected one of `bus`, `nodes`, `loop`, `timeouts`, `force_loop`, `disturbance_loop`, `plant_constants`, `gcf1`, `gcf2`, `gcf3`, `cross_ff`, `sequence`, `limits`, `caps`",
+                line_of(&bench, "[force_loop]")
+            ),
         ),
-    ] {
-        let p = tmp(&format!("bench-{name}.toml"));
-        assert!(bench.contains(from), "{from}");
-        std::fs::write(&p, bench.replacen(from, to, 1)).unwrap();
+        (
+            "limit-missing",
+            true,
+            "force_abs_n = { max = 8000.0, action = \"stop\" }\n",
+            "",
+            format!(
+                "{}:1: limits.force_abs_n: the bench must set every limit; `force_abs_n` is missing (max = ..., action = ...)",
+                line_of(&bench, "[limits]")
+            ),
+        ),
+        (
+            "plant-field",
+            false,
+            "paper_mode = false",
+            "paper_mode = false\nbogus = 1",
+            format!(
+                "{}:1: unknown field `bogus`, expected one of `valve`, `cylinder`, `friction`, `fluid`, `coupling`, `sensors`, `integrator`, `paper_mode`",
+                line_of(&plant, "paper_mode") + 1
+            ),
+        ),
+        (
+            "plant-type",
+            false,
+            "beta_e_pa = 8.0e8",
+            "beta_e_pa = \"stiff\"",
+            format!(
+                "{}:13: invalid type: string \"stiff\", expected f64",
+                line_of(&plant, "beta_e_pa")
+            ),
+        ),
+        (
+            "plant-step",
+            false,
+            "max_step_s = 5.0e-5",
+            "max_step_s = 1e-12",
+            format!(
+                "{}:14: integrator.max_step_s: 1e-12 is outside [1e-7, 0.001] (a finite number is needed)",
+                line_of(&plant, "max_step_s")
+            ),
+        ),
+        (
+            "plant-p0",
+            false,
+            "p_0_pa = 5.0e5",
+            "p_0_pa = 2.0e7",
+            format!(
+                "{}:10: fluid.p_0_pa: 20000000 Pa must be below fluid.p_s_pa (10000000 Pa)",
+                line_of(&plant, "p_0_pa")
+            ),
+        ),
+    ];
+    let mut failed = Vec::new();
+    for (name, is_bench, from, to, want) in &cases {
+        let text = if *is_bench { &bench } else { &plant };
+        assert!(text.contains(from), "{name}: {from}");
+        let p = tmp(&format!("cfg-{name}.toml"));
+        std::fs::write(&p, text.replacen(from, to, 1)).unwrap();
+        let flag = if *is_bench { "--bench" } else { "--plant" };
         let o = hivc(&[
             "check",
             "bench-profiles/smoke.toml",
-            "--bench",
+            flag,
             p.to_str().unwrap(),
         ]);
-        assert_eq!(o.status.code(), Some(2));
-        let err = String::from_utf8_lossy(&o.stderr);
+        let err = String::from_utf8_lossy(&o.stderr).trim_end().to_string();
+        let want = format!("error: {}:{want}", p.display());
+        if o.status.code() != Some(2) || !err.lines().any(|l| l == want) {
+            failed.push(format!("{name}:\n  got  {err:?}\n  want {want:?}"));
+        }
+    }
+    assert!(failed.is_empty(), "{}", failed.join("\n"));
+    // an unreadable file is named, without a made-up line
+    let o = hivc(&["check", "/nonexistent/p.toml"]);
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr).trim_end(),
+        "error: /nonexistent/p.toml: cannot read: No such file or directory (os error 2)"
+    );
+    let o = hivc(&["check", "bench-profiles/smoke.toml", "--bench", "/etc"]);
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr).trim_end(),
+        "error: /etc: not a regular file"
+    );
+}
+
+/// `check` takes every option `run` takes and refuses what `run` would refuse.
+#[test]
+fn check_takes_the_options_of_run() {
+    let o = hivc(&[
+        "check",
+        "bench-profiles/smoke.toml",
+        "--bus",
+        "sim",
+        "--plant",
+        "bench-profiles/plant.toml",
+        "--seed",
+        "3",
+        "--lockstep",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.starts_with("bench-profiles/smoke.toml: ok (smoke, lock-step): 4 runs, bench time "),
+        "{text}"
+    );
+    assert!(
+        text.contains(" cycles at 1000 Hz") && text.contains("CSV about "),
+        "{text}"
+    );
+    // a map that loads a bus beyond 100 % is refused, above 60 % warned
+    let fast = common::bench_with("fast", &[("rate_hz = 1000", "rate_hz = 1200")]);
+    let o = hivc(&[
+        "check",
+        "bench-profiles/smoke.toml",
+        "--bench",
+        fast.to_str().unwrap(),
+        "--bus",
+        "can0",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr)
+            .contains("bus.map: the CAN map loads bus 0 to 111 % at 1200 Hz")
+    );
+    let o = hivc(&["busload", "--bus", "can0"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("on 1 bus,") && out.contains("bus 0: 92.8 % load") && !out.contains("bus 1:"),
+        "{out}"
+    );
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("warning: the CAN map loads bus 0 to 93 %")
+    );
+    for ok in [
+        "bench-profiles/smoke.toml",
+        "bench-profiles/paper-table2.toml",
+        "bench-profiles/paper-table3.toml",
+        "bench-profiles/robustness.toml",
+    ] {
+        let o = hivc(&["check", ok]);
         assert!(
-            err.contains(&p.display().to_string()) && err.contains(want),
-            "{name}: {err}"
+            o.status.success(),
+            "{ok}: {}",
+            String::from_utf8_lossy(&o.stderr)
         );
     }
 }

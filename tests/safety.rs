@@ -1,6 +1,7 @@
-//! Safety end to end on the in-process emulator (lock-step): limits with their actions, the
-//! watchdogs, every fault kind vcan-sim can inject, signals, unwritable outputs. Each checks
-//! the reaction, the reason in the manifest and that the log is complete to the safe state.
+//! Safety end to end on the in-process emulator (lock-step): the watchdogs, every fault kind
+//! vcan-sim can inject, signals, panics, unwritable and full disks. Each checks the reaction,
+//! the reason in the manifest and that the log is complete to the safe state. The limit
+//! detectors have their own table-driven test (`limits.rs`).
 
 mod common;
 use common::*;
@@ -12,8 +13,8 @@ fn fault_profile(fault: &str) -> String {
     format!("name = \"fault\"\n[[runs]]\n{SINE}\nfaults = [{fault}]\n")
 }
 
-/// Runs a profile expected to abort; returns (manifest run entry, summary run entry, rows).
-fn aborted(name: &str, profile: &str) -> (serde_json::Value, serde_json::Value, Vec<Vec<String>>) {
+/// Runs a profile expected to abort; returns (manifest run entry, summary run entry, CSV).
+fn aborted(name: &str, profile: &str) -> (serde_json::Value, serde_json::Value, Csv) {
     let (o, out) = run_profile(name, profile, &[]);
     assert_eq!(
         o.status.code(),
@@ -25,85 +26,32 @@ fn aborted(name: &str, profile: &str) -> (serde_json::Value, serde_json::Value, 
     assert_eq!(m["outcome"], "aborted", "{name}");
     let s = json(&out.join("summary.json"));
     let run = m["runs"][0].clone();
-    let rows = rows(&out.join(run["csv"].as_str().unwrap()));
-    let last = rows.last().unwrap();
+    let csv = Csv::read(&out.join(run["csv"].as_str().unwrap()));
     assert_eq!(
-        last[COL_PHASE], "done",
+        csv.get(csv.rows.last().unwrap(), "phase"),
+        "done",
         "{name}: the log runs to the safe state"
     );
-    (run, s["runs"][0].clone(), rows)
+    assert_eq!(
+        s["runs"][0]["valid"], false,
+        "{name}: an aborted run is not scored"
+    );
+    (run, s["runs"][0].clone(), csv)
 }
 
-/// After the trip cycle, both valve commands go to 0 V within `within` cycles and stay.
-fn safe_after(rows: &[Vec<String>], trip: u64, within: u64) {
-    for r in rows
+/// From `from` on, both valve commands are 0 V.
+fn safe_from(csv: &Csv, from: u64) {
+    for r in csv
+        .rows
         .iter()
-        .filter(|r| r[COL_CYCLE].parse::<u64>().unwrap() > trip + within)
+        .filter(|r| csv.get(r, "cycle").parse::<u64>().unwrap() >= from)
     {
         assert_eq!(
-            (r[COL_U_T].as_str(), r[COL_U_D].as_str()),
+            (csv.get(r, "u_t_v"), csv.get(r, "u_d_v")),
             ("0.0", "0.0"),
             "{r:?}"
         );
     }
-}
-
-#[test]
-fn a_force_limit_stops_with_a_taper_and_logs_the_detector() {
-    let p = format!(
-        "name = \"lim\"\n[limits]\nforce_abs_n = {{ max = 150.0, action = \"stop\" }}\n[[runs]]\n{SINE}\n"
-    );
-    let (run, _, rows) = aborted("limit", &p);
-    let trip = &run["trip"];
-    assert_eq!(trip["source"], "force_abs_n");
-    assert_eq!(trip["action"], "stop");
-    assert!(trip["value"].as_f64().unwrap() > 150.0);
-    let c = trip["cycle"].as_u64().unwrap();
-    let row = rows.iter().find(|r| r[COL_CYCLE] == c.to_string()).unwrap();
-    assert_eq!(
-        row[COL_LIMIT], "0",
-        "the CSV marks detector 0 (force_abs_n) at the trip cycle"
-    );
-    assert!(
-        rows.iter()
-            .any(|r| r[COL_PHASE] == "taper" && r[COL_CYCLE].parse::<u64>().unwrap() > c),
-        "stop tapers"
-    );
-    safe_after(&rows, c, 200 + 4);
-}
-
-#[test]
-fn a_hold_limit_freezes_the_profile_and_the_run_goes_on() {
-    let bench = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/bench-profiles/bench.toml"
-    ))
-    .unwrap()
-    .replace(
-        "force_error_abs_n = { max = 3000.0, action = \"stop\" }",
-        "force_error_abs_n = { max = 150.0, action = \"hold\" }",
-    );
-    let bench_path = tmp("hold-bench.toml");
-    std::fs::write(&bench_path, bench).unwrap();
-    let p = format!("name = \"hold\"\n[[runs]]\n{SINE}\n");
-    let (o, out) = run_profile("hold", &p, &["--bench", bench_path.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let m = json(&out.join("manifest.json"));
-    let ind = &m["runs"][0]["indications"][0];
-    assert_eq!(ind["source"], "force_error_abs_n");
-    assert_eq!(ind["action"], "hold");
-    let rows = rows(&common::csvs(&out)[0]);
-    // while held the reference stands still for at least the release time
-    let c = ind["cycle"].as_u64().unwrap() as usize;
-    let held: Vec<&String> = rows[c + 2..c + 900]
-        .iter()
-        .map(|r| &r[COL_X_D_REF])
-        .collect();
-    assert!(
-        held.windows(2).filter(|w| w[0] == w[1]).count() > 800,
-        "the disturbance is frozen"
-    );
-    assert_eq!(rows.last().unwrap()[COL_PHASE], "done");
 }
 
 #[test]
@@ -136,7 +84,7 @@ fn each_injected_fault_ends_in_its_safe_state_with_its_reason() {
         (
             "valve",
             r#"{ kind = "valve_fault", device = "valve_t", at_s = 1.5 }"#,
-            "valve_t: FAULT state",
+            "EMCY from valve_t (error code 0x5000",
             "estop",
         ),
         (
@@ -144,6 +92,18 @@ fn each_injected_fault_ends_in_its_safe_state_with_its_reason() {
             r#"{ kind = "supply_loss", at_s = 1.5, value = 2e6 }"#,
             "EMCY from supply (error code 0x3100",
             "estop",
+        ),
+        (
+            "pump-off",
+            r#"{ kind = "supply_loss", at_s = 1.5, value = 0 }"#,
+            "EMCY from supply (error code 0x3100",
+            "estop",
+        ),
+        (
+            "sag",
+            r#"{ kind = "supply_sag", at_s = 1.5, value = 5e6 }"#,
+            "limit supply_pressure_min_pa",
+            "stop",
         ),
         (
             "heartbeat",
@@ -154,16 +114,16 @@ fn each_injected_fault_ends_in_its_safe_state_with_its_reason() {
         (
             "busoff",
             r#"{ kind = "bus_off", at_s = 1.5, value = 1 }"#,
-            "bus-off",
+            "bus-off on bus 1",
             "estop",
         ),
     ];
     let mut report = Vec::new();
     for (name, fault, reason, action) in cases {
-        let (run, summary, rows) = aborted(name, &fault_profile(fault));
+        let (run, summary, csv) = aborted(name, &fault_profile(fault));
         let r = run["reason"].as_str().unwrap();
         assert!(r.contains(reason), "{name}: reason {r}");
-        assert!(r.contains(&format!("({action},")), "{name}: action in {r}");
+        assert_eq!(run["trip"]["action"], *action, "{name}");
         let trip = run["trip"]["cycle"].as_u64().unwrap();
         assert!(trip >= 1500, "{name}: no trip before the fault ({trip})");
         let to_safe = summary["loop"]["cycles_detection_to_safe_command"]
@@ -178,7 +138,7 @@ fn each_injected_fault_ends_in_its_safe_state_with_its_reason() {
             to_safe <= bound,
             "{name}: {to_safe} cycles to safe commands"
         );
-        safe_after(&rows, trip, bound + 1);
+        safe_from(&csv, trip + bound);
         report.push(format!(
             "{name}: {r}; safe commands after {to_safe} cycles, NMT stop after {to_stop}"
         ));
@@ -249,11 +209,9 @@ fn fault_runs_are_deterministic() {
     );
 }
 
-/// SIGINT during a lock-step campaign (no wall-clock timing to make it flaky): the run in
-/// progress stops safely, the finished runs keep their results.
-#[test]
-fn sigint_stops_the_run_safely() {
-    let out = tmp("sigint");
+/// Starts a long lock-step campaign, sends `signal` once its first run is done.
+fn signalled(name: &str, signal: i32) -> (std::process::ExitStatus, std::path::PathBuf) {
+    let out = tmp(name);
     let _ = std::fs::remove_dir_all(&out);
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_hivc-bench"))
         .current_dir(env!("CARGO_MANIFEST_DIR"))
@@ -273,28 +231,80 @@ fn sigint_stops_the_run_safely() {
     while !summary.exists() && std::time::Instant::now() < end {
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
+    std::thread::sleep(std::time::Duration::from_millis(30));
     // SAFETY: kill(2) on our own child.
-    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
-    let st = child.wait().unwrap();
-    assert_eq!(st.code(), Some(1));
+    unsafe { libc::kill(child.id() as i32, signal) };
+    (child.wait().unwrap(), out)
+}
+
+/// SIGINT, SIGTERM, SIGHUP (a closed terminal), SIGQUIT, SIGUSR1 and SIGUSR2 stop the run in
+/// progress safely; the finished runs keep their results, the stopped one has no ratio.
+#[test]
+fn every_stop_signal_stops_the_run_safely_and_loses_nothing() {
+    for (name, sig) in [
+        ("SIGINT", libc::SIGINT),
+        ("SIGTERM", libc::SIGTERM),
+        ("SIGHUP", libc::SIGHUP),
+        ("SIGQUIT", libc::SIGQUIT),
+        ("SIGUSR1", libc::SIGUSR1),
+        ("SIGUSR2", libc::SIGUSR2),
+    ] {
+        let (st, out) = signalled(&format!("sig-{name}"), sig);
+        assert_eq!(st.code(), Some(1), "{name}");
+        let m = json(&out.join("manifest.json"));
+        assert_eq!(m["outcome"], "aborted", "{name}");
+        let text = m["reason_text"].as_str().unwrap();
+        assert!(
+            text.contains(&format!("stop requested by {name}")),
+            "{name}: {text}"
+        );
+        let runs = m["runs"].as_array().unwrap();
+        let last = runs.last().unwrap();
+        assert_eq!(last["trip"]["action"], "stop");
+        let csv = Csv::read(&out.join(last["csv"].as_str().unwrap()));
+        assert_eq!(csv.get(csv.rows.last().unwrap(), "phase"), "done");
+        let s = json(&out.join("summary.json"));
+        let entries = s["runs"].as_array().unwrap();
+        assert_eq!(
+            entries.len(),
+            runs.len(),
+            "{name}: every run in the summary"
+        );
+        assert_eq!(entries[0]["valid"], true, "{name}: finished runs are kept");
+        let stopped = entries.last().unwrap();
+        assert_eq!(stopped["valid"], false);
+        assert!(
+            stopped["mean_enhancement_pct"].is_null() && stopped["peak_enhancement_pct"].is_null()
+        );
+        for f in csvs(&out) {
+            Csv::read(&f);
+        }
+    }
+}
+
+/// SIGKILL cannot be caught: the manifest stays `running` (and is reported stale later), but
+/// every CSV line that reached the disk is whole.
+#[test]
+fn sigkill_leaves_whole_csv_lines_and_a_stale_manifest() {
+    let (st, out) = signalled("sigkill", libc::SIGKILL);
+    assert_eq!(st.code(), None);
     let m = json(&out.join("manifest.json"));
+    assert_eq!(m["outcome"], "running");
+    for f in csvs(&out) {
+        let c = Csv::read(&f);
+        assert!(!c.header.is_empty(), "{}: the header is there", f.display());
+    }
+    let o = hivc(&[
+        "run",
+        "bench-profiles/smoke.toml",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
     assert!(
-        m["reason"]
-            .as_str()
-            .unwrap()
-            .contains("stop requested (SIGINT/SIGTERM"),
-        "{}",
-        m["reason"]
-    );
-    let runs = m["runs"].as_array().unwrap();
-    let run = runs.last().unwrap();
-    assert_eq!(run["trip"]["action"], "stop");
-    let rows = rows(&out.join(run["csv"].as_str().unwrap()));
-    assert_eq!(rows.last().unwrap()[COL_PHASE], "done");
-    let s = json(&summary);
-    assert!(
-        s["runs"].as_array().unwrap().len() == runs.len() && runs[0]["outcome"] == "completed",
-        "finished runs are kept"
+        err.contains("(stale: it says running under pid") && err.contains("which is gone"),
+        "{err}"
     );
 }
 
@@ -314,6 +324,8 @@ fn an_unwritable_out_is_refused_before_anything_moves() {
     );
 }
 
+/// A panic in the loop: the loop commands both valves disabled with a SYNC so that they act
+/// on it; the emulator reports them disabled; the log is whole up to the panic.
 #[test]
 fn a_panic_in_the_loop_thread_commands_safe_and_keeps_the_log() {
     let (o, out) = run_profile(
@@ -327,71 +339,66 @@ fn a_panic_in_the_loop_thread_commands_safe_and_keeps_the_log() {
         err.contains("injected controller panic at cycle 1500"),
         "{err}"
     );
-    assert!(
-        err.contains("panic: in-process emulator; its valves hold fail-safe by themselves"),
-        "the hook ran: {err}"
-    );
     let m = json(&out.join("manifest.json"));
     assert_eq!(m["outcome"], "aborted");
+    assert_eq!(m["reason"]["kind"], "loop_panicked");
     assert!(
-        m["reason"]
+        m["reason_text"]
             .as_str()
             .unwrap()
-            .contains("the loop thread panicked"),
-        "{}",
-        m["reason"]
+            .contains("the valves were commanded safe")
     );
-    let rows = rows(&csvs(&out)[0]);
+    let p = &m["runs"][0]["panicked"];
+    assert_eq!(p["cycle"], 1500);
     assert_eq!(
-        rows.last().unwrap()[COL_CYCLE],
+        p["valves_after"],
+        serde_json::json!(["DISABLED", "DISABLED"]),
+        "{p}"
+    );
+    let csv = Csv::read(&csvs(&out)[0]);
+    assert_eq!(
+        csv.get(csv.rows.last().unwrap(), "cycle"),
         "1499",
         "the log is complete up to the panic"
     );
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["runs"][0]["invalid"]["kind"], "panicked");
 }
 
+/// On the in-process emulator an overrun cannot hurt anything (the plant advances exactly one
+/// period per cycle, whatever the wall clock did): a burst is counted and indicated with what
+/// was measured, and the run completes. On a hardware bus the same burst stops the run (the
+/// supervisor's unit test, and the VM's SocketCAN scenario).
 #[test]
-fn an_indicate_limit_is_logged_and_the_run_completes() {
-    let p = format!(
-        "name = \"ind\"\n[limits]\nchamber_pressure_max_pa = {{ max = 5.4e6, action = \"indicate\" }}\n[[runs]]\n{SINE}\n"
-    );
-    let (o, out) = run_profile("indicate", &p, &[]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let m = json(&out.join("manifest.json"));
-    let ind = &m["runs"][0]["indications"][0];
-    assert_eq!(ind["source"], "chamber_pressure_max_pa");
-    assert_eq!(ind["action"], "indicate");
-    assert!(ind["value"].as_f64().unwrap() > 5.4e6);
-    let c = ind["cycle"].as_u64().unwrap();
-    let rows = rows(&csvs(&out)[0]);
-    assert_eq!(
-        rows[c as usize][COL_LIMIT], "4",
-        "detector 4 marked in the CSV at its cycle"
-    );
-    assert_eq!(m["runs"][0]["outcome"], "completed");
-}
-
-#[test]
-fn a_burst_of_overruns_stops_the_run() {
+fn on_the_emulator_a_burst_of_overruns_is_indicated_not_a_stop() {
     // real time, each cycle stalled 1.5 ms from 0.5 s on: 20 overruns within 1000 cycles
     let p = fault_profile(r#"{ kind = "controller_stall", at_s = 0.5, value = 1500 }"#);
     let (o, out) = run_profile("overrun", &p, &["--realtime"]);
     assert_eq!(
         o.status.code(),
-        Some(1),
+        Some(0),
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
     let m = json(&out.join("manifest.json"));
-    let trip = &m["runs"][0]["trip"];
-    assert_eq!(trip["source"], "overrun burst");
-    assert_eq!(trip["action"], "stop");
+    let ind = m["runs"][0]["indications"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|i| i["cause"]["kind"] == "overrun_burst")
+        .cloned()
+        .expect("the burst is indicated");
+    assert_eq!(ind["cause"]["overruns"], 20);
+    assert!(ind["cause"]["window_cycles"].as_u64().unwrap() <= 1000);
+    assert_eq!(ind["action"], "indicate");
     let s = json(&out.join("summary.json"));
     assert!(s["runs"][0]["loop"]["overruns"].as_u64().unwrap() >= 20);
 }
 
-/// A log writer that fails mid-run stops the run with that reason; a disk too small for the
-/// 1 MiB probe is refused before the start. Needs root for a small tmpfs (CI has it); without
-/// it the test says so.
+/// A disk too small for the campaign's CSVs, or for the 1 MiB set aside for the final
+/// manifest, is refused before the start; a disk that fills during the campaign stops the run
+/// with the writer's reason and still gets its final manifest. Needs root for a small tmpfs
+/// (CI has it); without it the test says so.
 #[test]
 fn a_full_disk_is_found_before_the_start_or_stops_the_run() {
     let mnt = tmp("tmpfs");
@@ -401,44 +408,68 @@ fn a_full_disk_is_found_before_the_start_or_stops_the_run() {
             .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
             .arg(&mnt)
             .status()
+            .is_ok_and(|s| s.success())
     };
-    if !mount("512k").is_ok_and(|s| s.success()) {
+    let umount = || std::process::Command::new("umount").arg(&mnt).status();
+    if !mount("700k") {
         println!("NOT RUN: cannot mount a tmpfs here (needs root)");
         return;
     }
-    let o = hivc(&[
-        "run",
-        "bench-profiles/smoke.toml",
-        "--out",
-        mnt.join("out").to_str().unwrap(),
-    ]);
-    let _ = std::process::Command::new("umount").arg(&mnt).status();
-    assert_eq!(o.status.code(), Some(2), "a 512 KiB disk fails the probe");
-    assert!(String::from_utf8_lossy(&o.stderr).contains("is not writable (or the disk is full)"));
-    assert!(mount("2400k").is_ok_and(|s| s.success()));
     let out = mnt.join("out");
-    let o = hivc(&[
-        "run",
-        "bench-profiles/paper-table3.toml",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    let m = std::fs::read_to_string(out.join("manifest.json"));
-    let _ = std::process::Command::new("umount").arg(&mnt).status();
-    assert_eq!(
-        o.status.code(),
-        Some(1),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
+    let short = "name = \"short\"\n[defaults]\nsettle_s = 0.0\n[[runs]]\ndisturbance = { type = \"step\", amplitude_mm = 1.0, at_s = 0.05, hold_s = 0.05 }\nmode = \"none\"\n";
+    let prof = tmp("short.toml");
+    std::fs::write(&prof, short).unwrap();
+    let refused = |p: &str| {
+        let o = hivc(&["run", p, "--out", out.to_str().unwrap()]);
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stderr).to_string(),
+        )
+    };
+    let (code, err) = refused(prof.to_str().unwrap());
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("is not writable (or the disk is full)"),
+        "no room for the ballast: {err}"
     );
-    // the manifest had its space reserved before the first run: it is there, with the reason
+    assert!(!out.exists(), "nothing is left behind");
+    let _ = umount();
+    assert!(mount("2m"));
+    let (code, err) = refused("bench-profiles/smoke.toml");
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("the campaign's CSVs need about"), "{err}");
+    assert!(!out.exists(), "nothing is left behind");
+    let _ = umount();
+    // room for the start; the disk is filled from outside while the run records
+    assert!(mount("24m"));
+    let long = "name = \"long\"\n[[runs]]\ndisturbance = { type = \"sine\", amplitude_mm = 1.0, frequency_hz = 1.0, cycles = 40 }\nmode = \"none\"\n";
+    std::fs::write(&prof, long).unwrap();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_hivc-bench"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args([
+            "run",
+            prof.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    while !out.join("manifest.json").exists() {
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    let _ = std::fs::write(mnt.join("filler"), vec![0u8; 24 << 20]);
+    let st = child.wait().unwrap();
+    let m = std::fs::read_to_string(out.join("manifest.json"));
+    let csv = csvs(&out).first().map(|p| Csv::read(p).rows.len());
+    let _ = umount();
+    assert_eq!(st.code(), Some(1));
     let m: serde_json::Value =
         serde_json::from_str(&m.expect("manifest written on a full disk")).unwrap();
     assert_eq!(m["outcome"], "aborted");
-    let reason = m["reason"].as_str().unwrap();
-    assert!(
-        reason.contains("the log writer failed") || reason.contains("cannot write the summary"),
-        "{reason}"
-    );
+    let reason = m["reason_text"].as_str().unwrap();
+    assert!(reason.contains("the log writer failed"), "{reason}");
     assert!(reason.contains("No space left on device"), "{reason}");
+    assert!(csv.is_some(), "the CSV so far is whole");
 }

@@ -93,7 +93,14 @@ fn operator_starts_sees_a_ratio_and_e_stops() {
     tmux(&["send-keys", "-t", &session, "q"]);
     let manifest = out.join("manifest.json");
     let end = Instant::now() + Duration::from_secs(20);
-    while !manifest.exists() && Instant::now() < end {
+    // the manifest is written at the start (`running`) and again at the end
+    let ended = || {
+        std::fs::read_to_string(&manifest)
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .is_some_and(|m| m["outcome"] != "running")
+    };
+    while !ended() && Instant::now() < end {
         std::thread::sleep(Duration::from_millis(100));
     }
     let _ = Command::new("tmux")
@@ -103,13 +110,17 @@ fn operator_starts_sees_a_ratio_and_e_stops() {
         serde_json::from_str(&std::fs::read_to_string(&manifest).expect("manifest written"))
             .unwrap();
     assert_eq!(m["outcome"], "aborted");
-    let reason = m["reason"].as_str().unwrap();
-    assert!(reason.contains("e-stop"), "{reason}");
+    let reason = m["reason_text"].as_str().unwrap();
+    assert!(reason.contains("e-stop by the operator"), "{reason}");
+    assert_eq!(
+        m["reason"]["trip"]["cause"],
+        serde_json::json!({ "kind": "estop", "by": "operator" })
+    );
     let runs = m["runs"].as_array().unwrap();
     assert!(runs.len() >= 3, "two runs finished before the e-stop");
     assert_eq!(runs[0]["outcome"], "completed");
     let last = runs.last().unwrap();
-    assert_eq!(last["trip"]["source"], "e-stop");
+    assert_eq!(last["trip"]["cause"]["kind"], "estop");
     assert_eq!(last["trip"]["action"], "estop");
     let csv: PathBuf = out.join(last["csv"].as_str().unwrap());
     let text = std::fs::read_to_string(csv).unwrap();

@@ -159,6 +159,24 @@ fn two_process_bench_on_vcan_matches_in_process() {
     }
     assert!(rt_m["runs"][0]["rt"].is_object());
 
+    // 5b. on a hardware bus, a burst of overruns stops the run, saying what was measured
+    assert_eq!(
+        read(&results.join("overrun.exit")).trim(),
+        "1",
+        "{}",
+        read(&results.join("hivc-overrun.txt"))
+    );
+    let ov = json(&results.join("overrun/manifest.json"));
+    let trip = &ov["runs"][0]["trip"];
+    assert_eq!(trip["cause"]["kind"], "overrun_burst", "{trip}");
+    assert_eq!(trip["action"], "stop");
+    assert!(
+        ov["reason_text"]
+            .as_str()
+            .unwrap()
+            .contains("pin the loop to a CPU")
+    );
+
     // 6a. vcan-sim killed mid-run: the watchdog stops the run, the log is complete
     assert_eq!(
         read(&results.join("killed.exit")).trim(),
@@ -168,7 +186,7 @@ fn two_process_bench_on_vcan_matches_in_process() {
     );
     let k = json(&results.join("killed/manifest.json"));
     assert_eq!(k["outcome"], "aborted");
-    let reason = k["reason"].as_str().unwrap();
+    let reason = k["reason_text"].as_str().unwrap();
     assert!(reason.contains("watchdog"), "{reason}");
     let last_run = k["runs"].as_array().unwrap().last().unwrap();
     let text = read(

@@ -185,7 +185,7 @@ fn end_reason(f: &Finished) -> Option<CampaignReason> {
             error: error.clone(),
         });
     }
-    (f.result.outcome == Outcome::Aborted).then(|| CampaignReason::RunAborted {
+    (f.result.outcome == Outcome::Aborted).then_some(CampaignReason::RunAborted {
         index,
         name,
         trip: f.result.ending.trip,

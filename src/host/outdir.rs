@@ -48,6 +48,8 @@ pub struct OutDir {
     path: PathBuf,
     _lock: File,
     ballast: Option<PathBuf>,
+    /// This campaign created the folder.
+    created: bool,
 }
 
 /// Opens a file for writing that must not exist yet and is never a symlink.
@@ -63,6 +65,7 @@ pub fn create_new(path: &Path) -> io::Result<File> {
 impl OutDir {
     /// Creates (if needed) and locks `path` for one campaign.
     pub fn open(path: &Path, reuse: Reuse) -> Result<Self, OutError> {
+        let created = fs::symlink_metadata(path).is_err();
         fs::create_dir_all(path).map_err(|source| OutError::Create {
             path: path.into(),
             source,
@@ -85,23 +88,35 @@ impl OutDir {
             .and_then(|_| writeln!(lock, "{}", std::process::id()));
         let ballast = path.join(BALLAST);
         let _ = fs::remove_file(&ballast);
-        create_new(&ballast)
-            .and_then(|mut f| {
-                f.write_all(&[0u8; BALLAST_BYTES])
-                    .and_then(|_| f.sync_all())
-            })
-            .map_err(|source| {
-                let _ = fs::remove_file(&ballast);
-                OutError::NotWritable {
-                    path: path.into(),
-                    source,
-                }
-            })?;
-        Ok(Self {
+        let dir = Self {
             path: path.into(),
             _lock: lock,
-            ballast: Some(ballast),
-        })
+            ballast: Some(ballast.clone()),
+            created,
+        };
+        match create_new(&ballast).and_then(|mut f| {
+            f.write_all(&[0u8; BALLAST_BYTES])
+                .and_then(|_| f.sync_all())
+        }) {
+            Ok(()) => Ok(dir),
+            Err(source) => {
+                dir.abandon();
+                Err(OutError::NotWritable {
+                    path: path.into(),
+                    source,
+                })
+            }
+        }
+    }
+
+    /// Gives the folder up before anything was written: ballast and lock file removed, and
+    /// the folder itself if this campaign created it and it is empty.
+    pub fn abandon(mut self) {
+        self.release_ballast();
+        let _ = fs::remove_file(self.path.join(LOCK));
+        if self.created {
+            let _ = fs::remove_dir(&self.path);
+        }
     }
 
     /// The folder.
@@ -232,10 +247,7 @@ fn pid_alive(pid: i32) -> bool {
 /// exists).
 pub fn free_bytes(path: &Path) -> Option<u64> {
     let mut p = path;
-    loop {
-        if p.exists() {
-            break;
-        }
+    while !(p.as_os_str().is_empty() || p.exists()) {
         p = p.parent()?;
     }
     let p = if p.as_os_str().is_empty() {

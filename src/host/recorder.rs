@@ -89,7 +89,8 @@ impl Recorder {
         let mut rows = Rows::default();
         let mut acc = Accumulator::default();
         let mut report = RecorderReport::default();
-        let mut last_flush = Instant::now();
+        // the first row (and the header) reach the file at once, later ones within FLUSH_EVERY
+        let mut last_flush = Instant::now() - FLUSH_EVERY;
         loop {
             let r = match self.records.pop() {
                 Ok(r) => r,

@@ -122,10 +122,10 @@ impl Disturbance {
             c.rule(p.clone(), a.is_finite() && a != 0.0, || {
                 format!("amplitude_mm must be a non-zero number, got {a}")
             });
-            c.rule(p.clone(), !(a.abs() > 25.0), || {
+            c.rule(p.clone(), a.is_nan() || a.abs() <= 25.0, || {
                 format!("amplitude {a} mm is outside the ±25 mm stroke half")
             });
-            c.rule(p, !(a.abs() > limit_mm), || {
+            c.rule(p, a.is_nan() || a.abs() > 25.0 || a.abs() <= limit_mm, || {
                 format!(
                     "amplitude {a} mm exceeds the position limit position_d_abs_m = {limit_mm} mm"
                 )
@@ -142,9 +142,11 @@ impl Disturbance {
                     "cycles must be at least 1".into()
                 });
                 let d = cycles as f64 / f;
-                c.rule(path.key("cycles"), !(d > MAX_DISTURBANCE_S), || {
-                    format!("{cycles} cycles at {f} Hz last {d:.0} s")
-                });
+                c.rule(
+                    path.key("cycles"),
+                    d.is_nan() || d <= MAX_DISTURBANCE_S,
+                    || format!("{cycles} cycles at {f} Hz last {d:.0} s"),
+                );
                 self.trajectory(d)
             }
             Disturbance::Step { at_s, hold_s, .. } => {

@@ -60,17 +60,18 @@ impl ForceSetpoint {
 
     fn validate(&self, bench: &BenchConfig, limits: &Limits, path: &FieldPath, c: &mut Checker) {
         let bound = limits.force_abs_n.bound;
+        let finite = |c: &mut Checker, p: FieldPath, v: f64| {
+            c.rule(p, v.is_finite(), || format!("{v} is not a finite force"));
+        };
         match *self {
-            ForceSetpoint::Constant(f) => {
-                c.range(path.clone(), f, -bound, bound);
-            }
+            ForceSetpoint::Constant(f) => finite(c, path.clone(), f),
             ForceSetpoint::Sine {
                 offset_n,
                 amplitude_n,
                 frequency_hz,
             } => {
-                c.range(path.key("offset_n"), offset_n, -bound, bound);
-                c.range(path.key("amplitude_n"), amplitude_n, 0.0, bound);
+                finite(c, path.key("offset_n"), offset_n);
+                finite(c, path.key("amplitude_n"), amplitude_n);
                 c.positive(
                     path.key("frequency_hz"),
                     frequency_hz,
@@ -79,9 +80,10 @@ impl ForceSetpoint {
             }
         }
         let peak = self.peak_abs_n();
-        c.rule(path.clone(), !(peak > bound), || {
+        c.rule(path.clone(), peak.is_nan() || peak <= bound, || {
             format!(
-                "the set-point reaches {peak} N, beyond the force limit force_abs_n = {bound} N"
+                "the set-point reaches {} N, beyond the force limit force_abs_n = {bound} N",
+                located::num(peak)
             )
         });
     }
@@ -331,17 +333,27 @@ fn expand(
     def.force
         .validate(bench, &limits, &"defaults.force_setpoint_n".into(), &mut c);
     c.int("defaults.repetitions", def.repetitions, 1, u32::MAX);
+    for (i, m) in raw.matrix.iter().enumerate() {
+        let p = root().key("matrix").index(i).key("disturbance");
+        let kind = m.disturbance.as_str();
+        c.rule(p.clone(), kind == "sine" || kind == "step", || {
+            format!("matrix disturbance `{kind}`: only sine and step matrices exist; use [[runs]] for ramp, chirp and csv")
+        });
+        c.rule(p, kind != "sine" || !m.frequency_hz.is_empty(), || {
+            "a sine matrix needs frequency_hz".into()
+        });
+    }
     let count = count_runs(raw, def.repetitions);
-    c.rule(root(), count > 0, || {
+    c.rule(root(), count > 0 || !c.ok(), || {
         "the profile has no runs ([[runs]] or [[matrix]])".into()
     });
-    c.rule(root(), count <= caps.max_runs as u128, || {
-        format!(
-            "the profile expands to {count} runs, more than caps.max_runs = {} of the bench",
-            caps.max_runs
-        )
-    });
-    if !c.ok() {
+    if count > caps.max_runs as u128 {
+        c.rule(root(), false, || {
+            format!(
+                "the profile expands to {count} runs, more than caps.max_runs = {} of the bench",
+                caps.max_runs
+            )
+        });
         return Err(c.errors);
     }
     let cx = Expand {
@@ -456,7 +468,9 @@ impl Expand<'_> {
         );
         let plant = self.plant(&r.plant, &path.key("plant"), c);
         let force = r.force_setpoint_n.unwrap_or(self.def.force);
-        force.validate(self.bench, self.limits, &path.key("force_setpoint_n"), c);
+        if r.force_setpoint_n.is_some() {
+            force.validate(self.bench, self.limits, &path.key("force_setpoint_n"), c);
+        }
         let max_s = self.bench.caps().max_run_s;
         let preload_s = c.range(
             path.key("preload_s"),
@@ -533,15 +547,8 @@ impl Expand<'_> {
             p.extend(self.plant(v, &path.key("plant_variations").index(i), c));
             variations.push(p);
         }
+        // the kind and the frequencies were checked before counting
         let kind = m.disturbance.as_str();
-        c.rule(path.key("disturbance"), kind == "sine" || kind == "step", || {
-            format!("matrix disturbance `{kind}`: only sine and step matrices exist; use [[runs]] for ramp, chirp and csv")
-        });
-        c.rule(
-            path.key("disturbance"),
-            kind != "sine" || !m.frequency_hz.is_empty(),
-            || "a sine matrix needs frequency_hz".into(),
-        );
         let freqs: Vec<Option<(usize, f64)>> = if kind == "sine" {
             m.frequency_hz
                 .iter()

@@ -78,7 +78,8 @@ pub enum Outcome {
 pub struct Panicked {
     pub message: String,
     pub cycle: u64,
-    /// The valves as the bench reports them after the safe commands (in-process emulator).
+    /// The valves as the bench reports them after the disable and its SYNC, before NMT stop
+    /// (in-process emulator; a real bench's valves are not read back).
     pub valves_after: Option<[ValveState; 2]>,
 }
 
@@ -168,7 +169,7 @@ struct Loop<'a> {
     last_overrun: bool,
     ring_full: bool,
     missing: [u64; 6],
-    indications: [Option<Trip>; 8],
+    indications: [Option<Trip>; 9],
     to_safe: Option<u64>,
     to_stop: Option<u64>,
     window_cycles: u64,
@@ -196,6 +197,13 @@ impl<'a> Loop<'a> {
             tpdo_stale_cycles: to.tpdo_stale_cycles as u64,
             hb_timeout_cycles: cycles(to.heartbeat_timeout_s),
             overrun_burst: if ctx.lockstep { 0 } else { to.overrun_burst },
+            // the in-process emulator advances exactly one period per cycle: an overrun there
+            // only delays the bench, it cannot hurt it
+            overrun_action: if cfg.is_sim() {
+                Action::Indicate
+            } else {
+                Action::Stop
+            },
             stuck_cycles: to.stuck_cycles,
             limits: *ctx.limits,
         });
@@ -222,7 +230,7 @@ impl<'a> Loop<'a> {
             last_overrun: false,
             ring_full: false,
             missing: [0; 6],
-            indications: [None; 8],
+            indications: [None; 9],
             to_safe: None,
             to_stop: None,
             window_cycles: 0,
@@ -348,10 +356,13 @@ impl<'a> Loop<'a> {
             overrun: self.last_overrun,
             requests: self.requests(),
         });
-        if let Some(t) = v.first_indication
-            && let Some(slot) = self.indications.iter_mut().find(|s| s.is_none())
+        for t in [v.first_indication, v.overrun_indication]
+            .into_iter()
+            .flatten()
         {
-            *slot = Some(t);
+            if let Some(slot) = self.indications.iter_mut().find(|s| s.is_none()) {
+                *slot = Some(t);
+            }
         }
         v
     }
@@ -514,7 +525,9 @@ impl<'a> Loop<'a> {
     /// After a panic in the cycle: safe commands on the loop's own bus and what the valves
     /// report afterwards.
     fn after_panic(&mut self, tr: &mut dyn Transport, p: Box<dyn std::any::Any + Send>) {
-        self.io.command_safe(tr, self.k);
+        self.io.disable_now(tr, self.k);
+        let valves_after = tr.valve_states();
+        self.io.nmt_stop_all(tr);
         let message = p
             .downcast_ref::<&str>()
             .map(|s| s.to_string())
@@ -523,7 +536,7 @@ impl<'a> Loop<'a> {
         self.panicked = Some(Panicked {
             message,
             cycle: self.k,
-            valves_after: tr.valve_states(),
+            valves_after,
         });
     }
 
@@ -560,4 +573,77 @@ impl<'a> Loop<'a> {
 /// Whether a trip stops the run (for the TUI and tests).
 pub fn stops(t: &Trip) -> bool {
     t.action >= Action::Stop
+}
+
+#[cfg(test)]
+mod alloc_tests {
+    use super::*;
+    use crate::test_alloc::{allocations_on_this_thread, count_on_this_thread};
+
+    /// Heap allocations made by one whole lock-step run of `cycles` sine cycles, counted on
+    /// the loop thread only (the in-process emulator runs there too).
+    fn allocations_for(cycles: u32) -> (u64, u64) {
+        let cfg = BenchConfig::shipped();
+        let text = format!(
+            "name = \"a\"\n[[runs]]\ndisturbance = {{ type = \"sine\", amplitude_mm = 2.0, frequency_hz = 1.0, cycles = {cycles} }}\nmode = \"compound\"\n"
+        );
+        let plan =
+            crate::plan::profile::parse(&text, std::path::Path::new("alloc.toml"), &cfg).unwrap();
+        let spec = plan.runs[0].clone();
+        let emu = vcan_sim::Emulator::new(
+            vcan_sim::PlantParams::default(),
+            vcan_sim::EmulatorConfig::from_bench(&cfg, cfg.bus_count(), true),
+            1,
+            Default::default(),
+        );
+        let mut tr = crate::rt::transport::SimTransport::new(emu, cfg.bus_count(), false);
+        let (mut prod, mut cons) = rtrb::RingBuffer::<CycleRecord>::new(1 << 16);
+        let flags = Flags::default();
+        let (no, panicked) = (AtomicBool::new(false), AtomicBool::new(false));
+        let ctx = RunContext {
+            cfg: &cfg,
+            spec: &spec,
+            limits: &plan.limits,
+            lockstep: true,
+            flags: &flags,
+            writer_failed: &no,
+            panicked: &panicked,
+        };
+        let (res, n) = std::thread::scope(|s| {
+            let h = s.spawn(|| {
+                count_on_this_thread(true);
+                let sinks = Sinks {
+                    records: &mut prod,
+                    status: None,
+                };
+                let r = run(&ctx, &mut tr, sinks);
+                count_on_this_thread(false);
+                (r, allocations_on_this_thread())
+            });
+            h.join().unwrap()
+        });
+        assert_eq!(res.outcome, Outcome::Completed, "{:?}", res.ending);
+        let mut drained = 0;
+        while cons.pop().is_ok() {
+            drained += 1;
+        }
+        assert_eq!(drained, res.cycles);
+        (n, res.cycles)
+    }
+
+    #[test]
+    fn the_cycle_allocates_nothing_after_start() {
+        let (short, c_short) = allocations_for(2);
+        let (long, c_long) = allocations_for(5);
+        assert!(c_long > c_short + 2500);
+        // set-up allocates (controller, filter); the cycles add nothing
+        assert!(short > 0, "the counter counts");
+        assert_eq!(
+            long,
+            short,
+            "{} more cycles allocated {} more times",
+            c_long - c_short,
+            long as i64 - short as i64
+        );
+    }
 }

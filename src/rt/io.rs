@@ -173,10 +173,10 @@ impl Io {
         }
     }
 
-    /// The last resort after a panic in the loop: both valves disabled with a 0 V spool, a
-    /// SYNC so that the devices apply it now (CANopen devices act on RPDOs at SYNC), then
-    /// NMT stop to every node.
-    pub fn command_safe(&mut self, tr: &mut dyn Transport, k: u64) {
+    /// The last resort after a panic in the loop, first half: both valves disabled with a
+    /// 0 V spool and a SYNC so that the devices apply it now (CANopen devices act on RPDOs at
+    /// SYNC). `nmt_stop_all` follows.
+    pub fn disable_now(&mut self, tr: &mut dyn Transport, k: u64) {
         for d in [Device::ValveT, Device::ValveD] {
             let cmd = ValveCommand {
                 control: 0,
@@ -189,6 +189,10 @@ impl Io {
             }
         }
         self.sync(tr, k);
+    }
+
+    /// NMT stop to every node on every bus.
+    pub fn nmt_stop_all(&mut self, tr: &mut dyn Transport) {
         for b in 0..tr.bus_count() {
             let ok = tr.send(b, &canopen::nmt_frame(NmtCommand::Stop, 0)).is_ok();
             self.count(b, ok);

@@ -268,6 +268,8 @@ pub struct Sequencer {
     taper_from: f64,
     resume: Phase,
     release_at: u64,
+    /// The hold detector that last set `release_at`.
+    hold_by: LimitId,
     ending: Ending,
 }
 
@@ -288,6 +290,7 @@ impl Sequencer {
             taper_from: 1.0,
             resume: Phase::Settle,
             release_at: 0,
+            hold_by: LimitId::ForceAbsN,
             ending: Ending {
                 trip: None,
                 escalation: None,
@@ -393,17 +396,22 @@ impl Sequencer {
     /// is a stop.
     fn hold(&mut self, i: &SeqInputs) {
         let k = i.cycle;
-        if i.hold_limit.is_some() {
+        if let Some(d) = i.hold_limit {
             self.release_at = self.release_at.max(k + self.t.hold_release_cycles.max(1));
+            self.hold_by = d;
         }
-        let held = i.hold_operator || k < self.release_at;
+        let by_limit = k < self.release_at;
+        let held = i.hold_operator || by_limit;
         match self.phase {
             Phase::Settle | Phase::Disturbance if held => {
                 self.resume = self.phase;
                 self.phase = Phase::Hold;
-                let by = match i.hold_limit {
-                    Some(detector) if !i.hold_operator => HoldBy::Limit { detector },
-                    _ => HoldBy::Operator,
+                let by = if by_limit {
+                    HoldBy::Limit {
+                        detector: self.hold_by,
+                    }
+                } else {
+                    HoldBy::Operator
                 };
                 self.ending.holds.start(k, by);
             }
@@ -626,7 +634,7 @@ mod tests {
         let t = seq.timing();
         assert_eq!(
             phases.iter().filter(|p| **p == Phase::Disturbance).count() as u64,
-            t.dist_cycles - 1
+            t.dist_cycles
         );
         assert_eq!(t.window, (2000, 3000));
     }
@@ -682,7 +690,7 @@ mod tests {
         // the disturbance still plays all of its cycles
         assert_eq!(
             g.iter().filter(|g| g.phase == Phase::Disturbance).count() as u64,
-            seq.timing().dist_cycles - 1
+            seq.timing().dist_cycles
         );
         // a hold limit that never clears stops the run after max_hold_s
         let mut seq = Sequencer::new(&b, &sine(), 7e6);

@@ -24,6 +24,8 @@ pub struct SupervisorConfig {
     pub tpdo_stale_cycles: u64,
     pub hb_timeout_cycles: u64,
     pub overrun_burst: u32,
+    /// What an overrun burst does: stop on hardware, indicate on the in-process emulator.
+    pub overrun_action: Action,
     pub stuck_cycles: u32,
     pub limits: Limits,
 }
@@ -69,6 +71,8 @@ pub struct Verdict {
     pub limit_tripped: Option<LimitId>,
     /// A detector that indicates (or holds) left its bound for the first time this run.
     pub first_indication: Option<Trip>,
+    /// The first overrun burst of the run, where overruns only indicate.
+    pub overrun_indication: Option<Trip>,
 }
 
 /// The supervisors' state.
@@ -85,6 +89,7 @@ pub struct Supervisor {
     overruns: OverrunWatch,
     prev_force: Option<f64>,
     indicated: [bool; 8],
+    overrun_indicated: bool,
 }
 
 impl Supervisor {
@@ -102,6 +107,7 @@ impl Supervisor {
             overruns: OverrunWatch::new(cfg.overrun_burst, OVERRUN_WINDOW),
             prev_force: None,
             indicated: [false; 8],
+            overrun_indicated: false,
         }
     }
 
@@ -128,8 +134,38 @@ impl Supervisor {
         trip = Trip::stronger(trip, self.watchdogs(o));
         trip = Trip::stronger(trip, plausibility(o));
         let mut v = self.limits(o);
+        match self.overrun(o) {
+            Some(t) if t.action >= Action::Stop => trip = Trip::stronger(trip, Some(t)),
+            Some(t) if !self.overrun_indicated => {
+                self.overrun_indicated = true;
+                v.overrun_indication = Some(t);
+            }
+            _ => {}
+        }
         v.trip = Trip::stronger(trip, v.trip);
         v
+    }
+
+    /// The overrun watchdog: a burst of `overrun_burst` overruns within `OVERRUN_WINDOW`
+    /// cycles, with the configured action (a stop on hardware, an indication on the
+    /// in-process emulator, where an overrun cannot hurt anything).
+    fn overrun(&mut self, o: &Observation) -> Option<Trip> {
+        let n = self.cfg.overrun_burst;
+        if !(o.overrun && n > 0 && self.overruns.overrun(o.cycle)) {
+            return None;
+        }
+        let cause = Cause::OverrunBurst {
+            overruns: n,
+            window_cycles: self.overruns.span(o.cycle) as u32,
+            limit: n,
+        };
+        Some(Trip::measured(
+            cause,
+            self.cfg.overrun_action,
+            n as f64,
+            n as f64,
+            o.cycle,
+        ))
     }
 
     /// Updates the bookkeeping of what arrived.
@@ -178,23 +214,6 @@ impl Supervisor {
             if self.send_failed[b] >= self.cfg.tpdo_stale_cycles && t.is_none() {
                 t = estop(Cause::SendFailed { bus: b as u8 });
             }
-        }
-        if o.overrun && self.cfg.overrun_burst > 0 && self.overruns.overrun(k) {
-            let n = self.cfg.overrun_burst;
-            t = Trip::stronger(
-                t,
-                Some(Trip::measured(
-                    Cause::OverrunBurst {
-                        overruns: n,
-                        window_cycles: self.overruns.span(k) as u32,
-                        limit: n,
-                    },
-                    Action::Stop,
-                    n as f64,
-                    n as f64,
-                    k,
-                )),
-            );
         }
         if matches!(o.phase, Phase::Startup | Phase::Done) {
             return t;
@@ -411,6 +430,7 @@ mod tests {
             tpdo_stale_cycles: 5,
             hb_timeout_cycles: 350,
             overrun_burst: 3,
+            overrun_action: Action::Stop,
             stuck_cycles: 50,
             limits: *b.limits(),
         })

@@ -342,8 +342,15 @@ mod tests {
     fn the_stronger_trip_wins() {
         let s = Trip::new(Cause::Skipped, Action::Stop, 1);
         let e = Trip::new(Cause::NoFrames, Action::Estop, 1);
-        assert_eq!(Trip::stronger(Some(s), Some(e)), Some(e));
-        assert_eq!(Trip::stronger(Some(e), Some(s)), Some(e));
-        assert_eq!(Trip::stronger(None, Some(s)), Some(s));
+        let cause = |t: Option<Trip>| t.map(|t| t.cause);
+        assert_eq!(
+            cause(Trip::stronger(Some(s), Some(e))),
+            Some(Cause::NoFrames)
+        );
+        assert_eq!(
+            cause(Trip::stronger(Some(e), Some(s))),
+            Some(Cause::NoFrames)
+        );
+        assert_eq!(cause(Trip::stronger(None, Some(s))), Some(Cause::Skipped));
     }
 }

@@ -1,4 +1,5 @@
-//! Helpers shared by the integration tests: run the real binary on a temporary profile.
+//! Helpers shared by the integration tests: run the real binary on a temporary profile, read
+//! its outputs (CSV columns by their header names).
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
@@ -18,7 +19,12 @@ pub fn hivc(args: &[&str]) -> Output {
         .expect("run hivc-bench")
 }
 
-/// Writes `profile` and runs it in lock-step into a fresh output directory.
+/// A path inside the repository.
+pub fn repo(p: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
+}
+
+/// Writes `profile` and runs it (lock-step on the emulator) into a fresh output directory.
 pub fn run_profile(name: &str, profile: &str, extra: &[&str]) -> (Output, PathBuf) {
     let out = tmp(name);
     let _ = std::fs::remove_dir_all(&out);
@@ -34,12 +40,24 @@ pub fn run_profile(name: &str, profile: &str, extra: &[&str]) -> (Output, PathBu
     (hivc(&args), out)
 }
 
+/// The shipped bench.toml with `from` replaced by `to`, written to a temp file.
+pub fn bench_with(name: &str, edits: &[(&str, &str)]) -> PathBuf {
+    let mut text = std::fs::read_to_string(repo("bench-profiles/bench.toml")).unwrap();
+    for (from, to) in edits {
+        assert!(text.contains(from), "bench.toml has no `{from}`");
+        text = text.replace(from, to);
+    }
+    let p = tmp(&format!("{name}-bench.toml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
 /// A JSON file.
 pub fn json(p: &Path) -> serde_json::Value {
     serde_json::from_str(
         &std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),
     )
-    .unwrap()
+    .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
 /// The CSV files of an output directory, sorted.
@@ -53,20 +71,76 @@ pub fn csvs(dir: &Path) -> Vec<PathBuf> {
     v
 }
 
-/// The rows of a run's CSV, split on commas (header dropped).
-pub fn rows(csv: &Path) -> Vec<Vec<String>> {
-    std::fs::read_to_string(csv)
-        .unwrap()
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').map(str::to_string).collect())
-        .collect()
+/// A run's CSV: its header and rows.
+pub struct Csv {
+    pub header: Vec<String>,
+    pub rows: Vec<Vec<String>>,
 }
 
-/// Column indices of the CSV.
-pub const COL_CYCLE: usize = 0;
-pub const COL_PHASE: usize = 2;
-pub const COL_X_D_REF: usize = 7;
-pub const COL_U_T: usize = 15;
-pub const COL_U_D: usize = 16;
-pub const COL_LIMIT: usize = 24;
+impl Csv {
+    /// Reads `p`; every line must be whole (as many fields as the header).
+    pub fn read(p: &Path) -> Self {
+        let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        let mut lines = text.lines();
+        let header: Vec<String> = lines
+            .next()
+            .unwrap_or("")
+            .split(',')
+            .map(str::to_string)
+            .collect();
+        let rows: Vec<Vec<String>> = lines
+            .map(|l| l.split(',').map(str::to_string).collect())
+            .collect();
+        for (i, r) in rows.iter().enumerate() {
+            assert_eq!(
+                r.len(),
+                header.len(),
+                "{}: row {} is torn: {r:?}",
+                p.display(),
+                i + 1
+            );
+        }
+        assert!(
+            text.is_empty() || text.ends_with('\n'),
+            "{}: the last line is torn",
+            p.display()
+        );
+        Self { header, rows }
+    }
+
+    /// The index of column `name`.
+    pub fn col(&self, name: &str) -> usize {
+        self.header
+            .iter()
+            .position(|h| h == name)
+            .unwrap_or_else(|| panic!("no column `{name}` in {:?}", self.header))
+    }
+
+    /// Every value of column `name`.
+    pub fn column(&self, name: &str) -> Vec<&str> {
+        let c = self.col(name);
+        self.rows.iter().map(|r| r[c].as_str()).collect()
+    }
+
+    /// Column `name` as numbers.
+    pub fn numbers(&self, name: &str) -> Vec<f64> {
+        self.column(name)
+            .iter()
+            .map(|v| v.parse().unwrap())
+            .collect()
+    }
+
+    /// The row of cycle `k`.
+    pub fn at(&self, k: u64) -> &Vec<String> {
+        let c = self.col("cycle");
+        self.rows
+            .iter()
+            .find(|r| r[c] == k.to_string())
+            .unwrap_or_else(|| panic!("no cycle {k}"))
+    }
+
+    /// `name` in row `r`.
+    pub fn get<'a>(&self, r: &'a [String], name: &str) -> &'a str {
+        &r[self.col(name)]
+    }
+}

@@ -29,6 +29,16 @@ hivc-bench run bench-profiles/smoke.toml --bench bench-profiles/bench-vm-realtim
 echo $? > /out/realtime.exit
 kill_bg $sim
 
+step "overrun burst over vcan: on a hardware bus the watchdog stops the run"
+sed 's/^overrun_burst = 0 .*/overrun_burst = 20/' bench-profiles/bench-vm-realtime.toml > /tmp/bench-overrun.toml
+printf 'name = "overrun"\n[[runs]]\ndisturbance = { type = "sine", amplitude_mm = 1.0, frequency_hz = 1.0, cycles = 3 }\nmode = "none"\nfaults = [{ kind = "controller_stall", at_s = 0.5, value = 15000 }]\n' > /tmp/overrun.toml
+vcan-sim --can vcan0 --can2 vcan1 --realtime --sync-timeout-ms 1000 --seed 7 --bench /tmp/bench-overrun.toml --plant bench-profiles/plant-vm-realtime.toml > /out/vcan-sim-overrun.txt 2>&1 &
+sim=$!
+sleep 1
+hivc-bench run /tmp/overrun.toml --bench /tmp/bench-overrun.toml --bus vcan0,vcan1 --realtime --out /out/overrun > /out/hivc-overrun.txt 2>&1
+echo $? > /out/overrun.exit
+kill_bg $sim
+
 step "vcan-sim killed mid-run"
 vcan-sim --can vcan0 --can2 vcan1 --lockstep --seed 7 > /out/vcan-sim-killed.txt 2>&1 &
 sim=$!

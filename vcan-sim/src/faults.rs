@@ -2,7 +2,7 @@
 //! from the command line (`--fault KIND:DEVICE@AT_S[+DURATION_S][*VALUE]`). Pure data; the
 //! emulator asks it what is active at a given time, so lock-step fault runs stay deterministic.
 
-use drivers::config::located::{Checker, FieldPath};
+use drivers::config::located::{Checker, FieldPath, num};
 use drivers::nodes::Device;
 use serde::{Deserialize, Serialize};
 
@@ -137,7 +137,10 @@ impl Fault {
                     v.is_finite() && v >= lo && v <= hi,
                     || {
                         format!(
-                            "{v} is outside [{lo}, {hi}] ({what} of `{}`)",
+                            "{} is outside [{}, {}] ({what} of `{}`)",
+                            num(v),
+                            num(lo),
+                            num(hi),
                             self.kind.name()
                         )
                     },
@@ -150,9 +153,11 @@ impl Fault {
         }
         if self.kind == FaultKind::BusOff {
             let b = self.value.unwrap_or(0.0);
-            c.rule(path.key("value"), b < buses as f64, || {
-                format!("bus {b} does not exist: the bench has {buses}")
-            });
+            c.rule(
+                path.key("value"),
+                !(0.0..=1.0).contains(&b) || b < buses as f64,
+                || format!("bus {b} does not exist: the bench has {buses}"),
+            );
         }
         if self.kind == FaultKind::ValveFault {
             c.rule(

@@ -219,11 +219,14 @@ impl PlantParams {
         c.range("sensors.speed_sigma_m_s", sn.speed_sigma_m_s, 0.0, 10.0);
         c.range("sensors.pressure_sigma_pa", sn.pressure_sigma_pa, 0.0, 1e7);
         c.range("sensors.anti_alias_tau_s", sn.anti_alias_tau_s, 0.0, 1.0);
+        // RK4 is stable up to ~92 µs with the default friction smoothing; a cheaper plant with
+        // more smoothing may take more (the VM's does). An unstable one produces readings
+        // the codecs refuse: TPDO missing, e-stop.
         c.range(
             "integrator.max_step_s",
             self.integrator.max_step_s,
             1e-7,
-            1e-4,
+            1e-3,
         );
         c.finish(())
     }

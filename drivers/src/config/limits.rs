@@ -53,10 +53,11 @@ impl Detector {
     /// Whether `value` is outside. A value that is not a number is outside: a NaN reading
     /// must trip, never pass unnoticed.
     pub fn violated(&self, direction: Direction, value: f64) -> bool {
-        match direction {
-            Direction::Upper => !(value <= self.bound),
-            Direction::Lower => !(value >= self.bound),
-        }
+        let inside = match direction {
+            Direction::Upper => value <= self.bound,
+            Direction::Lower => value >= self.bound,
+        };
+        value.is_nan() || !inside
     }
 }
 

@@ -240,6 +240,17 @@ pub fn read_text(file: &Path) -> Result<String, ConfigError> {
     })
 }
 
+/// A number as a message shows it: plain when it reads well, in exponent form when it is
+/// very large or very small (1e300 is not printed with 300 digits).
+pub fn num(v: f64) -> String {
+    let a = v.abs();
+    if v.is_finite() && a != 0.0 && !(1e-4..1e7).contains(&a) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 /// Collects field errors while validating; each check returns the value it checked.
 #[derive(Debug, Default)]
 pub struct Checker {
@@ -253,7 +264,12 @@ impl Checker {
         if !(v.is_finite() && v >= lo && v <= hi) {
             self.errors.push(FieldError::new(
                 path,
-                format!("{v} is outside [{lo}, {hi}] (a finite number is needed)"),
+                format!(
+                    "{} is outside [{}, {}] (a finite number is needed)",
+                    num(v),
+                    num(lo),
+                    num(hi)
+                ),
             ));
         }
         v
@@ -264,7 +280,7 @@ impl Checker {
         if !(v.is_finite() && v > 0.0 && v <= hi) {
             self.errors.push(FieldError::new(
                 path,
-                format!("{v} must be positive and at most {hi}"),
+                format!("{} must be positive and at most {}", num(v), num(hi)),
             ));
         }
         v

@@ -101,7 +101,7 @@ mod tests {
 
     /// Steady-state sine response: amplitude and phase of the output relative to the input.
     fn response(g: &mut Gcf1, f_hz: f64, ts: f64) -> (f64, f64) {
-        crate::control::sine_response(f_hz, ts, 1e-3, |x| g.step(x, 0.0, 1e7))
+        crate::rt::control::sine_response(f_hz, ts, 1e-3, |x| g.step(x, 0.0, 1e7))
     }
 
     /// The practical form against its transfer function: G(s) = A_p·s/(K_sv·K_d·√(p_s − p_0))

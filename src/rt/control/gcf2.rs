@@ -127,8 +127,9 @@ mod frequency_response {
         let ts = 1e-3;
         for f in [0.5, 5.0, 50.0] {
             let mut g = Gcf2::new(&c, &k);
-            let (mag, ph) =
-                crate::control::sine_response(f, ts, 0.01, |x| g.step(x, 0.0, 0.0, 1e7, ts, false));
+            let (mag, ph) = crate::rt::control::sine_response(f, ts, 0.01, |x| {
+                g.step(x, 0.0, 0.0, 1e7, ts, false)
+            });
             let want = 4e5 / (2.0 * 9.5e6);
             assert!((mag / want - 1.0).abs() < 0.01, "{f} Hz: {mag} vs {want}");
             assert!(ph.abs() < 0.01, "{f} Hz: phase {ph}");

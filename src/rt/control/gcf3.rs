@@ -36,7 +36,7 @@ impl Gcf3 {
     /// One tick on the voltage error `e`; returns the gains to use.
     pub fn step(&mut self, e: f64, ts: f64) -> [f64; 3] {
         // the error memory is bounded: a long saturation cannot overflow it
-        self.sum_e = (self.sum_e + e * ts).max(-1e6).min(1e6);
+        self.sum_e = (self.sum_e + e * ts).clamp(-1e6, 1e6);
         let de = (e - self.prev_e) / ts;
         self.prev_e = e;
         let grads = [e * e, e * self.sum_e, e * de];

@@ -43,9 +43,7 @@ impl ForcePid {
         let unsat = kp * u_e + ki * self.integ - kd * self.d_filt;
         let saturated = unsat.abs() >= limit_v && unsat.signum() == u_e.signum();
         if !saturated {
-            self.integ = (self.integ + u_e * self.ts)
-                .max(-MAX_INTEGRAL)
-                .min(MAX_INTEGRAL);
+            self.integ = (self.integ + u_e * self.ts).clamp(-MAX_INTEGRAL, MAX_INTEGRAL);
         }
         if !self.d_filt.is_finite() {
             self.d_filt = 0.0;
@@ -87,7 +85,7 @@ impl PositionLoop {
             return 0.0;
         }
         let e = x_ref - x;
-        self.integ = (self.integ + e * ts).max(-MAX_INTEGRAL).min(MAX_INTEGRAL);
+        self.integ = (self.integ + e * ts).clamp(-MAX_INTEGRAL, MAX_INTEGRAL);
         (self.kp * e + self.ki * self.integ + self.ff_v_per_m_s * v_ref)
             .max(-self.limit_v)
             .min(self.limit_v)
@@ -159,7 +157,7 @@ mod frequency_response {
         let (kd, tf, ts) = (3e-4, 2e-3, 1e-3);
         for f in [1.0, 5.0, 20.0] {
             let mut pid = ForcePid::new(tf, ts);
-            let (mag, ph) = crate::control::sine_response(f, ts, 0.01, |y| {
+            let (mag, ph) = crate::rt::control::sine_response(f, ts, 0.01, |y| {
                 pid.step(0.0, y, [0.0, 0.0, kd], true, 10.0)
             });
             let w = TAU * f;
