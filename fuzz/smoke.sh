@@ -1,15 +1,17 @@
 #!/usr/bin/env bash
-# A short fuzz smoke of both targets (CI). Longer runs: see the README.
-#   fuzz/smoke.sh [SECONDS_PER_TARGET]
+# A short fuzz smoke of every target (CI). Longer runs: see the README.
+#   fuzz/smoke.sh [SECONDS_PER_DECODER_TARGET] [SECONDS_FOR_RUN_CAMPAIGN]
 # cargo-fuzz drives libFuzzer; on stable Rust it needs RUSTC_BOOTSTRAP=1 for its -Z flags,
 # and runs without a sanitizer here (-s none): the targets check for panics, which Rust
 # reports without one.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 secs=${1:-20}
+run_secs=${2:-60}
 command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked --quiet
 export RUSTC_BOOTSTRAP=1
-for t in frame_decode profile_parse; do
+for t in frame_decode profile_parse run_campaign; do
+    [ "$t" = run_campaign ] && secs=$run_secs
     mkdir -p "fuzz/corpus/$t"
     echo "--- fuzz $t for $secs s"
     log=$(mktemp)

@@ -273,3 +273,24 @@ fn a_stop_request_ends_any_phase_promptly() {
         }
     }
 }
+
+/// A bench that never answers: in lock-step every silent cycle waits the lock-step timeout,
+/// so waiting out the start-up timeout would take 2000 × 0.5 s of wall time. Silence is a
+/// dead bench after `tpdo_stale_cycles` cycles, in start-up too.
+#[test]
+fn a_dead_bench_in_lock_step_is_found_in_seconds() {
+    let t0 = Instant::now();
+    let (o, out) = run_profile(
+        "dead",
+        "name = \"dead\"\n[[runs]]\ndisturbance = { type = \"step\", amplitude_mm = 1.0, at_s = 0.5, hold_s = 0.5 }\nmode = \"none\"\nfaults = [{ kind = \"dropout\", at_s = 0.0 }]\n",
+        &[],
+    );
+    assert_eq!(o.status.code(), Some(1));
+    assert!(t0.elapsed() < Duration::from_secs(15), "{:?}", t0.elapsed());
+    let m = json(&out.join("manifest.json"));
+    assert_eq!(
+        m["runs"][0]["trip"]["cause"]["kind"], "no_frames",
+        "{}",
+        m["reason_text"]
+    );
+}

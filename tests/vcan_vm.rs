@@ -55,7 +55,7 @@ fn two_process_bench_on_vcan_matches_in_process() {
     let t = read(&results.join("socketcan-tests.txt"));
     println!("{t}");
     assert!(
-        t.contains("exit 0") && t.contains("test result: ok. 5 passed"),
+        t.contains("exit 0") && t.contains("test result: ok. 6 passed"),
         "SocketCAN tests in the VM:\n{t}"
     );
     assert!(!t.contains("NOT RUN"));

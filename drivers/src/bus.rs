@@ -1,6 +1,5 @@
-//! The one bus abstraction: non-blocking send, receive with a deadline, counters.
-
-use std::time::Instant;
+//! The one bus abstraction: a node's view of its buses (one or two), with non-blocking
+//! send, receive from any of them until an absolute deadline, counters and error state.
 
 use crate::frame::Frame;
 
@@ -62,21 +61,23 @@ pub enum BusError {
     Disconnected,
 }
 
-/// One CAN bus as seen by one node.
+/// The buses one node is on, as that node sees them.
 pub trait Bus {
-    /// Queues a frame without blocking. A full queue is a counted `TxError::Overflow`.
-    fn send(&mut self, frame: &Frame) -> Result<(), TxError>;
+    /// How many buses (a single socket: 1).
+    fn bus_count(&self) -> usize;
 
-    /// The next data frame, waiting at most until `deadline`; `Ok(None)` when it passed.
-    /// Error frames are consumed here: counted and reflected in `state()`.
-    fn recv_until(&mut self, deadline: Instant) -> Result<Option<RxFrame>, BusError>;
+    /// Queues a frame on bus `bus` without blocking. A full queue is a counted
+    /// `TxError::Overflow`; a bus that does not exist is `TxError::Unsupported`.
+    fn send(&mut self, bus: usize, frame: &Frame) -> Result<(), TxError>;
 
-    /// The counters so far.
-    fn counters(&self) -> BusCounters;
+    /// The next data frame from any bus, waiting at most until `deadline_ns`
+    /// (CLOCK_MONOTONIC nanoseconds); `Ok(None)` when it passed. Error frames are consumed
+    /// here: counted and reflected in `state()`.
+    fn recv_until(&mut self, deadline_ns: u64) -> Result<Option<(usize, RxFrame)>, BusError>;
 
-    /// The controller's error state.
-    fn state(&self) -> BusState;
+    /// The counters of bus `bus` so far.
+    fn counters(&self, bus: usize) -> BusCounters;
 
-    /// Whether FD frames may be sent.
-    fn fd_capable(&self) -> bool;
+    /// The error state of bus `bus`.
+    fn state(&self, bus: usize) -> BusState;
 }

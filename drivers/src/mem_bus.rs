@@ -2,8 +2,6 @@
 //! its own, in one global order. Deterministic; all storage is allocated at creation. It is
 //! for the in-process emulator and for tests, not a stand-in where SocketCAN can run.
 
-use std::time::Instant;
-
 use crate::bus::{Bus, BusCounters, BusError, BusState, RxFrame, TxError};
 use crate::frame::Frame;
 
@@ -105,28 +103,36 @@ pub struct MemPort<'a> {
 }
 
 impl Bus for MemPort<'_> {
-    fn send(&mut self, frame: &Frame) -> Result<(), TxError> {
+    fn bus_count(&self) -> usize {
+        1
+    }
+
+    fn send(&mut self, bus: usize, frame: &Frame) -> Result<(), TxError> {
+        if bus != 0 {
+            return Err(TxError::Unsupported);
+        }
         self.bus.send(self.node, frame)
     }
 
     /// Never waits: a single-threaded medium has nothing to wait for.
-    fn recv_until(&mut self, _deadline: Instant) -> Result<Option<RxFrame>, BusError> {
-        Ok(self.bus.recv(self.node).map(|frame| RxFrame {
-            frame,
-            timestamp_ns: None,
+    fn recv_until(&mut self, _deadline_ns: u64) -> Result<Option<(usize, RxFrame)>, BusError> {
+        Ok(self.bus.recv(self.node).map(|frame| {
+            (
+                0,
+                RxFrame {
+                    frame,
+                    timestamp_ns: None,
+                },
+            )
         }))
     }
 
-    fn counters(&self) -> BusCounters {
+    fn counters(&self, _bus: usize) -> BusCounters {
         self.bus.counters(self.node)
     }
 
-    fn state(&self) -> BusState {
+    fn state(&self, _bus: usize) -> BusState {
         BusState::ErrorActive
-    }
-
-    fn fd_capable(&self) -> bool {
-        self.bus.fd
     }
 }
 
@@ -174,17 +180,14 @@ mod tests {
     fn fd_frames_are_refused_on_a_classic_bus() {
         let mut bus = MemBus::new(2, 4, false);
         let fd = Frame::fd(0x10, &[0; 12]).unwrap();
-        assert_eq!(bus.port(0).send(&fd), Err(TxError::Unsupported));
+        assert_eq!(bus.port(0).send(0, &fd), Err(TxError::Unsupported));
         let mut fdbus = MemBus::new(2, 4, true);
-        fdbus.port(0).send(&fd).unwrap();
+        fdbus.port(0).send(0, &fd).unwrap();
+        assert_eq!(fdbus.port(1).recv_until(0).unwrap().unwrap().1.frame, fd);
         assert_eq!(
-            fdbus
-                .port(1)
-                .recv_until(Instant::now())
-                .unwrap()
-                .unwrap()
-                .frame,
-            fd
+            fdbus.port(0).send(1, &fd),
+            Err(TxError::Unsupported),
+            "one bus only"
         );
     }
 }

@@ -3,8 +3,11 @@
 
 use std::io;
 use std::os::fd::{AsRawFd, RawFd};
-use std::time::{Instant, SystemTime, UNIX_EPOCH};
+use std::time::{SystemTime, UNIX_EPOCH};
 
+use socketcan::errors::{CanError, ControllerProblems, ErrorCause};
+use socketcan::frame::CanErrorFrame;
+use socketcan::id::ERR_MASK_ALL;
 use socketcan::{
     CanAnyFrame, CanDataFrame, CanFdFrame, CanFdSocket, CanFilter, CanFrame, CanSocket,
     EmbeddedFrame, Frame as _, Socket, SocketOptions, StandardId,
@@ -12,17 +15,6 @@ use socketcan::{
 
 use crate::bus::{Bus, BusCounters, BusError, BusState, RxFrame, TxError};
 use crate::frame::Frame;
-
-// linux/can/error.h: error class bits in the ID of an error frame, and controller status bits.
-const CAN_ERR_CRTL: u32 = 0x0000_0004;
-const CAN_ERR_BUSOFF: u32 = 0x0000_0040;
-const CAN_ERR_RESTARTED: u32 = 0x0000_0100;
-const CAN_ERR_CRTL_RX_WARNING: u8 = 0x04;
-const CAN_ERR_CRTL_TX_WARNING: u8 = 0x08;
-const CAN_ERR_CRTL_RX_PASSIVE: u8 = 0x10;
-const CAN_ERR_CRTL_TX_PASSIVE: u8 = 0x20;
-const CAN_ERR_CRTL_ACTIVE: u8 = 0x40;
-const CAN_ERR_MASK_ALL: u32 = 0x1FFF_FFFF;
 
 enum Sock {
     Classic(CanSocket),
@@ -63,7 +55,7 @@ impl SocketCanBus {
             state: BusState::ErrorActive,
         };
         bus.with_opts(|s| {
-            s.set_error_filter(CAN_ERR_MASK_ALL)?;
+            s.set_error_filter(ERR_MASK_ALL)?;
             s.set_recv_timestamp(true)?;
             match filter {
                 RxFilter::All => s.set_filter_accept_all(),
@@ -167,36 +159,40 @@ impl SocketCanBus {
                     // The bench uses no remote frames: counted as received, never passed on.
                     self.counters.rx_frames += 1;
                 }
-                CanAnyFrame::Error(e) => self.on_error_frame(e.error_bits(), e.data()),
+                CanAnyFrame::Error(e) => self.on_error_frame(e),
             }
         }
     }
 
-    fn on_error_frame(&mut self, class: u32, data: &[u8]) {
+    /// An error frame, decoded by socketcan: bus-off, restart and the controller's
+    /// error-passive / warning / active transitions set the bus state.
+    fn on_error_frame(&mut self, e: CanErrorFrame) {
         self.counters.error_frames += 1;
-        if class & CAN_ERR_BUSOFF != 0 {
-            if self.state != BusState::BusOff {
-                self.counters.bus_off_events += 1;
+        for cause in CanError::from(e).causes() {
+            match cause {
+                ErrorCause::BusOff => {
+                    if self.state != BusState::BusOff {
+                        self.counters.bus_off_events += 1;
+                    }
+                    self.state = BusState::BusOff;
+                }
+                ErrorCause::Restarted => self.state = BusState::ErrorActive,
+                ErrorCause::Controller(p) if self.state != BusState::BusOff => {
+                    self.state = error_state_from_ctrl(self.state, *p)
+                }
+                _ => {}
             }
-            self.state = BusState::BusOff;
-        }
-        if class & CAN_ERR_RESTARTED != 0 {
-            self.state = BusState::ErrorActive;
-        }
-        if class & CAN_ERR_CRTL != 0 {
-            let ctrl = data.get(1).copied().unwrap_or(0);
-            self.state = error_state_from_ctrl(self.state, ctrl);
         }
     }
 }
 
-/// The controller state after a `CAN_ERR_CRTL` error frame with status byte `ctrl`.
-fn error_state_from_ctrl(now: BusState, ctrl: u8) -> BusState {
-    if ctrl & (CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE) != 0 {
+/// The controller state after a controller-status error frame.
+fn error_state_from_ctrl(now: BusState, p: ControllerProblems) -> BusState {
+    if p.intersects(ControllerProblems::RX_PASSIVE | ControllerProblems::TX_PASSIVE) {
         BusState::ErrorPassive
-    } else if ctrl & (CAN_ERR_CRTL_RX_WARNING | CAN_ERR_CRTL_TX_WARNING) != 0 {
+    } else if p.intersects(ControllerProblems::RX_WARNING | ControllerProblems::TX_WARNING) {
         BusState::ErrorWarning
-    } else if ctrl & CAN_ERR_CRTL_ACTIVE != 0 {
+    } else if p.contains(ControllerProblems::ACTIVE) {
         BusState::ErrorActive
     } else {
         now
@@ -232,18 +228,10 @@ impl<T: SocketOptions> SocketOpts for T {
     }
 }
 
-/// Waits until one of `fds` is readable or `deadline` passes. Returns false on the deadline.
-/// Nanosecond resolution (ppoll), so a sub-millisecond window is not rounded up.
-pub fn wait_readable(fds: &[RawFd], deadline: Instant) -> Result<bool, BusError> {
-    wait(fds, || {
-        deadline
-            .saturating_duration_since(Instant::now())
-            .as_nanos() as u64
-    })
-}
-
-/// `wait_readable` with an absolute CLOCK_MONOTONIC deadline in nanoseconds: the loop's own
-/// clock, so the receive window is measured from the cycle's start, not from when it woke.
+/// Waits until one of `fds` is readable or the absolute CLOCK_MONOTONIC deadline (ns)
+/// passes; false on the deadline. The loop's own clock, so a receive window is measured from
+/// the cycle's start, not from when it woke; nanosecond resolution (ppoll), so a
+/// sub-millisecond window is not rounded up.
 pub fn wait_readable_ns(fds: &[RawFd], deadline_ns: u64) -> Result<bool, BusError> {
     wait(fds, || deadline_ns.saturating_sub(monotonic_ns()))
 }
@@ -292,8 +280,9 @@ fn wait(fds: &[RawFd], left_ns: impl Fn() -> u64) -> Result<bool, BusError> {
     }
 }
 
-impl Bus for SocketCanBus {
-    fn send(&mut self, frame: &Frame) -> Result<(), TxError> {
+impl SocketCanBus {
+    /// Queues a frame without blocking; a full queue is a counted overflow.
+    pub fn send(&mut self, frame: &Frame) -> Result<(), TxError> {
         if self.state == BusState::BusOff {
             return Err(TxError::BusOff);
         }
@@ -331,28 +320,167 @@ impl Bus for SocketCanBus {
         }
     }
 
-    fn recv_until(&mut self, deadline: Instant) -> Result<Option<RxFrame>, BusError> {
+    /// Whether FD frames may be sent.
+    pub fn fd_capable(&self) -> bool {
+        matches!(self.sock, Sock::Fd(_))
+    }
+
+    /// The counters so far.
+    pub fn counters(&self) -> BusCounters {
+        self.counters
+    }
+
+    /// The controller's error state.
+    pub fn state(&self) -> BusState {
+        self.state
+    }
+}
+
+/// One socket is a node on one bus.
+impl Bus for SocketCanBus {
+    fn bus_count(&self) -> usize {
+        1
+    }
+
+    fn send(&mut self, bus: usize, frame: &Frame) -> Result<(), TxError> {
+        if bus != 0 {
+            return Err(TxError::Unsupported);
+        }
+        SocketCanBus::send(self, frame)
+    }
+
+    fn recv_until(&mut self, deadline_ns: u64) -> Result<Option<(usize, RxFrame)>, BusError> {
         loop {
             if let Some(f) = self.try_recv()? {
-                return Ok(Some(f));
+                return Ok(Some((0, f)));
             }
-            if !wait_readable(&[self.raw_fd()], deadline)? {
+            if !wait_readable_ns(&[self.raw_fd()], deadline_ns)? {
                 return Ok(None);
             }
         }
     }
 
-    fn counters(&self) -> BusCounters {
+    fn counters(&self, _bus: usize) -> BusCounters {
         self.counters
     }
 
-    fn state(&self) -> BusState {
+    fn state(&self, _bus: usize) -> BusState {
         self.state
     }
+}
 
-    fn fd_capable(&self) -> bool {
-        matches!(self.sock, Sock::Fd(_))
+/// One or two interfaces, one socket each: the controller's buses on a real bench.
+pub struct SocketCanBuses {
+    buses: Vec<SocketCanBus>,
+    next: usize,
+}
+
+impl SocketCanBuses {
+    /// Opens every interface (at most two) with the same filter.
+    pub fn open(
+        ifaces: &[String],
+        fd: bool,
+        filter: &RxFilter,
+    ) -> Result<Self, (String, io::Error)> {
+        let buses = ifaces
+            .iter()
+            .take(2)
+            .map(|i| SocketCanBus::open(i, fd, filter).map_err(|e| (i.clone(), e)))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self { buses, next: 0 })
     }
+
+    /// The interface names, comma-separated.
+    pub fn describe(&self) -> String {
+        self.buses
+            .iter()
+            .map(|b| b.iface().to_string())
+            .collect::<Vec<_>>()
+            .join(",")
+    }
+}
+
+impl Bus for SocketCanBuses {
+    fn bus_count(&self) -> usize {
+        self.buses.len()
+    }
+
+    fn send(&mut self, bus: usize, frame: &Frame) -> Result<(), TxError> {
+        match self.buses.get_mut(bus) {
+            Some(b) => b.send(frame),
+            None => Err(TxError::Unsupported),
+        }
+    }
+
+    /// Round-robin over the buses so one busy bus cannot starve the other; ppoll on both.
+    fn recv_until(&mut self, deadline_ns: u64) -> Result<Option<(usize, RxFrame)>, BusError> {
+        let n = self.buses.len();
+        let mut fds = [0; 2];
+        loop {
+            for k in 0..n {
+                let b = (self.next + k) % n;
+                if let Some(f) = self.buses[b].try_recv()? {
+                    self.next = (b + 1) % n;
+                    return Ok(Some((b, f)));
+                }
+            }
+            for (fd, bus) in fds.iter_mut().zip(&self.buses) {
+                *fd = bus.raw_fd();
+            }
+            if !wait_readable_ns(&fds[..n], deadline_ns)? {
+                return Ok(None);
+            }
+        }
+    }
+
+    fn counters(&self, bus: usize) -> BusCounters {
+        self.buses.get(bus).map(|b| b.counters).unwrap_or_default()
+    }
+
+    fn state(&self, bus: usize) -> BusState {
+        self.buses.get(bus).map_or(BusState::BusOff, |b| b.state)
+    }
+}
+
+/// A frame of ours as socketcan's (classic or FD), for other socket types (tokio's).
+pub fn to_socketcan(frame: &Frame) -> Result<CanAnyFrame, TxError> {
+    let id = StandardId::new(frame.id as u16).ok_or(TxError::Unsupported)?;
+    if frame.fd {
+        let mut f = CanFdFrame::new(id, frame.data()).ok_or(TxError::Unsupported)?;
+        f.set_brs(frame.brs);
+        Ok(CanAnyFrame::Fd(f))
+    } else {
+        let f = CanDataFrame::new(id, frame.data()).ok_or(TxError::Unsupported)?;
+        Ok(CanAnyFrame::Normal(f))
+    }
+}
+
+/// A data frame of socketcan's as ours (remote and error frames are not).
+pub fn from_socketcan(f: &CanAnyFrame) -> Option<Frame> {
+    match f {
+        CanAnyFrame::Normal(f) => Some(Frame::raw(
+            f.raw_id(),
+            f.is_extended(),
+            false,
+            false,
+            f.data(),
+        )),
+        CanAnyFrame::Fd(f) => Some(Frame::raw(
+            f.raw_id(),
+            f.is_extended(),
+            true,
+            f.is_brs(),
+            f.data(),
+        )),
+        _ => None,
+    }
+}
+
+/// The kernel filter for exactly these 11-bit IDs (for other socket types).
+pub fn id_filters(ids: &[u32]) -> Vec<CanFilter> {
+    ids.iter()
+        .map(|&id| CanFilter::new(id, 0x7FF | 0x4000_0000))
+        .collect()
 }
 
 /// Nanoseconds since the Unix epoch, for comparing with RX timestamps.
@@ -370,18 +498,19 @@ mod tests {
     #[test]
     fn controller_status_bits_map_to_bus_states() {
         use BusState::*;
+        use ControllerProblems as P;
         assert_eq!(
-            error_state_from_ctrl(ErrorActive, CAN_ERR_CRTL_RX_PASSIVE),
+            error_state_from_ctrl(ErrorActive, P::RX_PASSIVE),
             ErrorPassive
         );
         assert_eq!(
-            error_state_from_ctrl(ErrorActive, CAN_ERR_CRTL_TX_WARNING),
+            error_state_from_ctrl(ErrorActive, P::TX_WARNING),
             ErrorWarning
         );
+        assert_eq!(error_state_from_ctrl(ErrorPassive, P::ACTIVE), ErrorActive);
         assert_eq!(
-            error_state_from_ctrl(ErrorPassive, CAN_ERR_CRTL_ACTIVE),
-            ErrorActive
+            error_state_from_ctrl(ErrorWarning, P::empty()),
+            ErrorWarning
         );
-        assert_eq!(error_state_from_ctrl(ErrorWarning, 0), ErrorWarning);
     }
 }

@@ -2,10 +2,8 @@
 //! `vcan0`) exists; elsewhere they print that they could not run. With `HIVC_REQUIRE_VCAN=1`
 //! (set inside the CI VM) a missing interface is a failure.
 
-use std::time::{Duration, Instant};
-
-use drivers::socketcan_bus::{RxFilter, SocketCanBus};
-use drivers::{Bus, Frame};
+use drivers::socketcan_bus::{RxFilter, SocketCanBus, SocketCanBuses, monotonic_ns};
+use drivers::{Bus, Frame, RxFrame};
 
 fn iface() -> Option<String> {
     let name = std::env::var("HIVC_VCAN").unwrap_or_else(|_| "vcan0".into());
@@ -24,8 +22,17 @@ fn iface() -> Option<String> {
     }
 }
 
-fn soon() -> Instant {
-    Instant::now() + Duration::from_millis(500)
+/// An absolute deadline `ms` from now (CLOCK_MONOTONIC, the loop's clock).
+fn after_ms(ms: u64) -> u64 {
+    monotonic_ns() + ms * 1_000_000
+}
+
+/// The next frame on a single socket (bus 0).
+fn next(b: &mut SocketCanBus, ms: u64) -> Option<RxFrame> {
+    Bus::recv_until(b, after_ms(ms)).unwrap().map(|(bus, f)| {
+        assert_eq!(bus, 0);
+        f
+    })
 }
 
 #[test]
@@ -35,15 +42,24 @@ fn classic_frames_cross_between_two_sockets() {
     let mut b = SocketCanBus::open(&name, false, &RxFilter::All).unwrap();
     let f = Frame::classic(0x1A0, &[1, 2, 3, 4, 5, 6]).unwrap();
     a.send(&f).unwrap();
-    let got = b.recv_until(soon()).unwrap().expect("frame");
+    let got = next(&mut b, 500).expect("frame");
     assert_eq!(got.frame, f);
     assert!(got.timestamp_ns.is_some(), "socket timestamps are enabled");
     assert_eq!(a.counters().tx_frames, 1);
     assert_eq!(b.counters().rx_frames, 1);
+    // a 0.6 ms window is waited with nanosecond resolution (ppoll), not rounded up to whole
+    // milliseconds (the best of five, so that a stall of the host does not decide)
+    let waited = (0..5)
+        .map(|_| {
+            let t0 = monotonic_ns();
+            assert!(Bus::recv_until(&mut b, t0 + 600_000).unwrap().is_none());
+            monotonic_ns() - t0
+        })
+        .min()
+        .unwrap();
     assert!(
-        b.recv_until(Instant::now() + Duration::from_millis(20))
-            .unwrap()
-            .is_none()
+        (600_000..950_000).contains(&waited),
+        "waited {waited} ns for a 600 us window"
     );
 }
 
@@ -54,7 +70,7 @@ fn fd_frames_cross_on_an_fd_socket() {
     let mut b = SocketCanBus::open(&name, true, &RxFilter::All).unwrap();
     let f = Frame::fd(0x300, &[7; 48]).unwrap();
     a.send(&f).unwrap();
-    let got = b.recv_until(soon()).unwrap().expect("fd frame");
+    let got = next(&mut b, 500).expect("fd frame");
     assert!(got.frame.fd);
     assert_eq!(got.frame.data(), &[7; 48]);
     let mut classic = SocketCanBus::open(&name, false, &RxFilter::All).unwrap();
@@ -70,10 +86,7 @@ fn kernel_filters_pass_only_the_bench_ids() {
         tx.send(&Frame::classic(id, &[0; 8]).unwrap()).unwrap();
     }
     let mut ids = Vec::new();
-    while let Some(f) = rx
-        .recv_until(Instant::now() + Duration::from_millis(50))
-        .unwrap()
-    {
+    while let Some(f) = next(&mut rx, 50) {
         ids.push(f.frame.id);
     }
     assert_eq!(ids, vec![0x1A0, 0x190]);
@@ -88,9 +101,7 @@ fn error_frames_are_counted_and_set_the_bus_state() {
     let err = socketcan::CanErrorFrame::new_error(0x40, &[0; 8]).unwrap();
     use socketcan::Socket;
     raw.write_frame(&socketcan::CanFrame::from(err)).unwrap();
-    let got = rx
-        .recv_until(Instant::now() + Duration::from_millis(100))
-        .unwrap();
+    let got = next(&mut rx, 100);
     assert!(got.is_none(), "error frames are not data");
     assert_eq!(rx.counters().error_frames, 1);
     assert_eq!(rx.state(), drivers::BusState::BusOff);
@@ -132,4 +143,38 @@ fn a_full_transmit_queue_is_a_counted_overflow_not_a_panic() {
         "2000 back-to-back sends into a 16-frame queue never overflowed"
     );
     assert_eq!(c.tx_frames + refused, 2_000);
+}
+
+/// Two interfaces behind one `Bus`: frames come back with the bus they arrived on.
+#[test]
+fn two_buses_are_one_node_view() {
+    let Some(name) = iface() else { return };
+    let other = std::env::var("HIVC_VCAN2").unwrap_or_else(|_| "vcan1".into());
+    let Ok(mut b1) = SocketCanBus::open(&other, false, &RxFilter::All) else {
+        assert!(
+            std::env::var("HIVC_REQUIRE_VCAN").is_err(),
+            "{other} is missing"
+        );
+        println!("NOT RUN: no second interface {other}");
+        return;
+    };
+    let mut b0 = SocketCanBus::open(&name, false, &RxFilter::All).unwrap();
+    let mut both =
+        SocketCanBuses::open(&[name.clone(), other.clone()], false, &RxFilter::All).unwrap();
+    assert_eq!(both.bus_count(), 2);
+    assert_eq!(both.describe(), format!("{name},{other}"));
+    b1.send(&Frame::classic(0x111, &[1]).unwrap()).unwrap();
+    b0.send(&Frame::classic(0x100, &[0]).unwrap()).unwrap();
+    let mut got = Vec::new();
+    while let Some((bus, f)) = both.recv_until(after_ms(100)).unwrap() {
+        got.push((bus, f.frame.id));
+    }
+    got.sort();
+    assert_eq!(got, vec![(0, 0x100), (1, 0x111)]);
+    both.send(1, &Frame::classic(0x222, &[2]).unwrap()).unwrap();
+    assert_eq!(next(&mut b1, 100).map(|f| f.frame.id), Some(0x222));
+    assert_eq!(
+        both.send(2, &Frame::classic(1, &[]).unwrap()),
+        Err(drivers::TxError::Unsupported)
+    );
 }

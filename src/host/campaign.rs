@@ -18,7 +18,8 @@ use crate::rt::cycle::{self, Flags, Outcome, Panicked, RunContext, RunResult, Si
 use crate::rt::record::{CycleRecord, StatusSnapshot};
 use crate::rt::sequencer::{Ending, Timing};
 use crate::rt::thread::RtSetup;
-use crate::rt::transport::{SimTransport, SocketTransport, Transport};
+use crate::rt::transport::{SimTransport, Transport};
+use drivers::socketcan_bus::SocketCanBuses;
 
 /// The files a campaign was made from (for the manifest).
 #[derive(Debug, Clone, Default)]
@@ -283,9 +284,9 @@ pub fn make_transport(
     } else {
         let filter =
             drivers::socketcan_bus::RxFilter::Masks(drivers::nodes::NodeIds::controller_rx_masks());
-        SocketTransport::open(&cfg.bus().interfaces, cfg.bus().fd, filter)
+        SocketCanBuses::open(&cfg.bus().interfaces, cfg.bus().fd, &filter)
             .map(|t| Box::new(t) as Box<dyn Transport>)
-            .map_err(|e| e.to_string())
+            .map_err(|(iface, e)| format!("cannot open CAN interface `{iface}`: {e}"))
     }
 }
 

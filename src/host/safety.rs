@@ -6,7 +6,6 @@
 use std::sync::OnceLock;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use drivers::Bus;
 use drivers::canopen::{self, NmtCommand};
 use drivers::config::BenchConfig;
 use drivers::devices::ValveCommand;

@@ -204,6 +204,7 @@ impl<'a> Loop<'a> {
             } else {
                 Action::Stop
             },
+            lockstep: ctx.lockstep,
             stuck_cycles: to.stuck_cycles,
             limits: *ctx.limits,
         });

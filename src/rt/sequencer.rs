@@ -540,7 +540,7 @@ impl Sequencer {
             phase: self.phase,
             scale,
             control_word,
-            send: self.phase != Phase::Done || nmt_stop,
+            send: self.phase != Phase::Done,
             nmt_stop,
         }
     }

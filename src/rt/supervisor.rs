@@ -26,6 +26,8 @@ pub struct SupervisorConfig {
     pub overrun_burst: u32,
     /// What an overrun burst does: stop on hardware, indicate on the in-process emulator.
     pub overrun_action: Action,
+    /// Lock-step: the bench answers every SYNC at once.
+    pub lockstep: bool,
     pub stuck_cycles: u32,
     pub limits: Limits,
 }
@@ -214,6 +216,24 @@ impl Supervisor {
             if self.send_failed[b] >= self.cfg.tpdo_stale_cycles && t.is_none() {
                 t = estop(Cause::SendFailed { bus: b as u8 });
             }
+        }
+        // in lock-step a live bench answers every SYNC at once: silence during start-up is a
+        // dead one (each silent cycle waits the lock-step timeout, so waiting the whole
+        // start-up timeout would take minutes of wall time)
+        if self.cfg.lockstep
+            && o.phase == Phase::Startup
+            && self.silent >= self.cfg.tpdo_stale_cycles
+        {
+            t = Trip::stronger(
+                t,
+                Some(Trip::measured(
+                    Cause::NoFrames,
+                    Action::Estop,
+                    self.silent as f64,
+                    self.cfg.tpdo_stale_cycles as f64,
+                    k,
+                )),
+            );
         }
         if matches!(o.phase, Phase::Startup | Phase::Done) {
             return t;
@@ -431,6 +451,7 @@ mod tests {
             hb_timeout_cycles: 350,
             overrun_burst: 3,
             overrun_action: Action::Stop,
+            lockstep: true,
             stuck_cycles: 50,
             limits: *b.limits(),
         })

@@ -1,17 +1,18 @@
 //! `vcan-sim`: the emulated bench as its own process on SocketCAN (vcan or a real bus).
-//! tokio multiplexes the sockets, the wall-clock tick (real-time mode) and the signals;
-//! the emulator itself is the same deterministic library the controller runs in-process.
+//! tokio multiplexes socketcan's own async sockets, the wall-clock tick (real-time mode) and
+//! the signals; the emulator itself is the same deterministic library the controller runs
+//! in-process, configured from the same bench.toml schema.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
-use drivers::Bus;
 use drivers::config::BenchConfig;
 use drivers::config::located::{Checker, FieldPath};
-use drivers::socketcan_bus::{RxFilter, SocketCanBus};
-use tokio::io::unix::AsyncFd;
+use drivers::socketcan_bus::{from_socketcan, id_filters, to_socketcan};
+use socketcan::SocketOptions;
+use socketcan::tokio::CanFdSocket;
 use tokio::signal::unix::{SignalKind, signal};
 use vcan_sim::faults::{Fault, FaultSchedule};
 use vcan_sim::{Emulator, EmulatorConfig, Event, PlantParams};
@@ -32,7 +33,7 @@ struct Args {
     /// Plant parameters.
     #[arg(long, default_value = "bench-profiles/plant.toml")]
     plant: PathBuf,
-    /// Bench configuration to read node IDs, bus map and loop rate from.
+    /// Bench configuration (node IDs, bus map, loop rate, heartbeats); the shipped one if none.
     #[arg(long)]
     bench: Option<PathBuf>,
     #[arg(long, default_value_t = 1)]
@@ -43,9 +44,6 @@ struct Args {
     /// The plant follows the wall clock (and keeps moving if SYNC stops).
     #[arg(long)]
     realtime: bool,
-    /// Open CAN FD sockets (the interfaces need MTU 72).
-    #[arg(long)]
-    fd: bool,
     /// Valves go to HOLD when no SYNC arrives for this long (wall clock). Default: 100 ms in
     /// real-time mode, off in lock-step (the plant cannot move without SYNC there, and a
     /// slow host would trip it).
@@ -66,7 +64,8 @@ fn print_event(e: &Event, t_s: f64) {
     println!("[{t_s:9.3} s] {what}");
 }
 
-fn setup(args: &Args) -> Result<(Emulator, Vec<SocketCanBus>), String> {
+/// The emulator and its sockets, from the command line (errors are bad input).
+fn setup(args: &Args) -> Result<(Emulator, Vec<CanFdSocket>), String> {
     let bench = match &args.bench {
         Some(p) => BenchConfig::load(p).map_err(|e| e.to_string())?,
         None => BenchConfig::shipped(),
@@ -94,168 +93,206 @@ fn setup(args: &Args) -> Result<(Emulator, Vec<SocketCanBus>), String> {
             .join("; ")
     })?;
     let cfg = EmulatorConfig::from_bench(&bench, ifaces.len(), !args.realtime);
-    let nodes = cfg.nodes;
+    let filters = id_filters(&cfg.nodes.device_rx_ids());
     let emu = Emulator::new(plant, cfg, args.seed, FaultSchedule { faults });
-    let buses = ifaces
+    let socks = ifaces
         .iter()
         .map(|i| {
-            SocketCanBus::open(i, args.fd, &RxFilter::Ids(nodes.device_rx_ids()))
-                .map_err(|e| format!("cannot open CAN interface `{i}`: {e}"))
+            let s = CanFdSocket::open(i)
+                .map_err(|e| format!("cannot open CAN interface `{i}`: {e}"))?;
+            s.set_filters(&filters)
+                .map_err(|e| format!("{i}: cannot set the kernel filter: {e}"))?;
+            Ok(s)
         })
-        .collect::<Result<Vec<_>, _>>()?;
-    Ok((emu, buses))
+        .collect::<Result<Vec<_>, String>>()?;
+    Ok((emu, socks))
 }
 
-fn flush(emu: &mut Emulator, buses: &mut [AsyncFd<SocketCanBus>], overflow: &mut u64) {
-    let n = buses.len();
-    for (b, f) in emu.drain_outbox() {
-        if buses[b.min(n - 1)].get_mut().send(&f).is_err() {
-            *overflow += 1;
+/// The emulator between its sockets and the clock.
+struct Shell {
+    emu: Emulator,
+    socks: Vec<CanFdSocket>,
+    overflow: u64,
+    tx: Vec<u64>,
+    rx: Vec<u64>,
+    realtime: bool,
+    /// Wall time of bench time 0; re-anchored when a reset (the start of a run)
+    /// power-cycles the bench, so the plant does not race to catch up.
+    start: Instant,
+    last_t: f64,
+    syncs_seen: u64,
+    last_sync: Option<Instant>,
+    comm_lost: bool,
+    sync_timeout: Option<Duration>,
+}
+
+impl Shell {
+    /// Frames received on bus `b`.
+    fn on_frame(&mut self, b: usize, f: &socketcan::CanAnyFrame) {
+        self.rx[b] += 1;
+        if let Some(frame) = from_socketcan(f) {
+            self.emu.on_frame(b, &frame);
         }
     }
-    let t = emu.time_s();
-    for e in emu.drain_events() {
-        print_event(&e, t);
+
+    /// The outbox to the sockets (a full queue is a counted overflow), events to stdout.
+    fn flush(&mut self) {
+        let n = self.socks.len();
+        for (b, f) in self.emu.drain_outbox() {
+            let b = b.min(n - 1);
+            match to_socketcan(&f).map(|f| self.socks[b].try_write_frame(&f)) {
+                Ok(Ok(())) => self.tx[b] += 1,
+                _ => self.overflow += 1,
+            }
+        }
+        let t = self.emu.time_s();
+        for e in self.emu.drain_events() {
+            print_event(&e, t);
+        }
     }
+
+    /// The real-time clock: the plant follows the wall.
+    fn tick(&mut self) {
+        if !self.realtime {
+            return;
+        }
+        let period_s = self.emu.period_s();
+        if self.emu.time_s() < self.last_t {
+            self.start = Instant::now() - Duration::from_secs_f64(self.emu.time_s());
+        }
+        let target = self.start.elapsed().as_secs_f64();
+        while self.emu.time_s() + period_s <= target + 1e-9 {
+            self.emu.advance(period_s);
+        }
+        self.last_t = self.emu.time_s();
+    }
+
+    /// The valves' SYNC watchdog (wall clock).
+    fn watch_sync(&mut self) {
+        if self.emu.syncs() != self.syncs_seen {
+            self.syncs_seen = self.emu.syncs();
+            self.last_sync = Some(Instant::now());
+            self.comm_lost = false;
+        }
+        let lost = self
+            .sync_timeout
+            .is_some_and(|to| self.last_sync.is_some_and(|t| t.elapsed() > to));
+        if lost && !self.comm_lost {
+            self.comm_lost = true;
+            println!(
+                "[{:9.3} s] SYNC lost for {:?}: valves to HOLD",
+                self.emu.time_s(),
+                self.sync_timeout.unwrap_or_default()
+            );
+            self.emu.communication_lost();
+        }
+    }
+
+    fn report(&self) -> String {
+        let buses: Vec<String> = (0..self.socks.len())
+            .map(|b| format!("bus {b} tx {} rx {}", self.tx[b], self.rx[b]))
+            .collect();
+        format!(
+            "vcan-sim: stopped after {} SYNCs, {:.3} s bench time; {}; tx overflow {}; device rejects {}",
+            self.emu.syncs(),
+            self.emu.time_s(),
+            buses.join("; "),
+            self.overflow,
+            self.emu.rejects.total()
+        )
+    }
+}
+
+/// Reads the next frame of bus 1, or never (one bus).
+async fn second(socks: &[CanFdSocket]) -> std::io::Result<socketcan::CanAnyFrame> {
+    match socks.get(1) {
+        Some(s) => s.read_frame().await,
+        None => std::future::pending().await,
+    }
+}
+
+async fn serve(mut sh: Shell) -> Result<String, String> {
+    let (mut term, mut int) = match (
+        signal(SignalKind::terminate()),
+        signal(SignalKind::interrupt()),
+    ) {
+        (Ok(t), Ok(i)) => (t, i),
+        _ => return Err("cannot install signal handlers".into()),
+    };
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(sh.emu.period_s()));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    sh.flush();
+    loop {
+        tokio::select! {
+            r = sh.socks[0].read_frame() => match r {
+                Ok(f) => sh.on_frame(0, &f),
+                Err(e) => return Err(format!("bus 0: {e}")),
+            },
+            r = second(&sh.socks) => match r {
+                Ok(f) => sh.on_frame(1, &f),
+                Err(e) => return Err(format!("bus 1: {e}")),
+            },
+            _ = tick.tick() => sh.tick(),
+            _ = term.recv() => break,
+            _ = int.recv() => break,
+        }
+        sh.watch_sync();
+        sh.flush();
+    }
+    Ok(sh.report())
 }
 
 #[tokio::main(flavor = "current_thread")]
 async fn main() -> ExitCode {
     let args = Args::parse();
-    let (mut emu, sockets) = match setup(&args) {
+    let (emu, socks) = match setup(&args) {
         Ok(x) => x,
         Err(e) => {
             eprintln!("vcan-sim: {e}");
             return ExitCode::from(2);
         }
     };
-    // SAFETY: each SocketCanBus owns its socket; the fd stays open and unchanged for as long
-    // as the AsyncFd owns the bus.
-    let buses: Result<Vec<AsyncFd<SocketCanBus>>, _> = sockets
-        .into_iter()
-        .map(|b| unsafe { AsyncFd::register(b) })
-        .collect();
-    let mut buses = match buses {
-        Ok(v) => v,
-        Err(e) => {
-            eprintln!("vcan-sim: cannot register the CAN sockets with tokio: {e}");
-            return ExitCode::from(2);
-        }
-    };
-    let (Ok(mut term), Ok(mut int)) = (
-        signal(SignalKind::terminate()),
-        signal(SignalKind::interrupt()),
-    ) else {
-        eprintln!("vcan-sim: cannot install signal handlers");
-        return ExitCode::from(2);
-    };
     let mode = if args.realtime {
         "real-time"
     } else {
         "lock-step"
     };
+    let names = std::iter::once(args.can.clone())
+        .chain(args.can2.clone())
+        .collect::<Vec<_>>();
     println!(
-        "vcan-sim: {} bus(es) [{}{}], {mode}, seed {}",
-        buses.len(),
-        args.can,
-        args.can2
-            .as_deref()
-            .map(|c| format!(", {c}"))
-            .unwrap_or_default(),
+        "vcan-sim: {} bus(es) [{}], {mode}, seed {}",
+        socks.len(),
+        names.join(", "),
         args.seed
     );
-    let mut overflow = 0u64;
-    flush(&mut emu, &mut buses, &mut overflow);
-    let period_s = emu.period_s();
-    let period = Duration::from_secs_f64(period_s);
-    let mut tick = tokio::time::interval(period);
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-    // Wall time that corresponds to bench time 0; re-anchored when a reset (the start of a
-    // run) power-cycles the bench, so the plant does not race to catch up.
-    let mut start = Instant::now();
-    let mut last_t = 0.0f64;
-    let mut last_sync_wall: Option<Instant> = None;
-    let mut syncs_seen = 0u64;
-    let mut comm_lost = false;
-    let sync_timeout = args
-        .sync_timeout_ms
-        .or(args.realtime.then_some(100))
-        .filter(|&ms| ms > 0)
-        .map(Duration::from_millis);
-    loop {
-        let two = buses.len() > 1;
-        let (first, rest) = buses.split_at_mut(1);
-        tokio::select! {
-            r = first[0].readable_mut() => {
-                if let Ok(mut g) = r {
-                    g.clear_ready();
-                    drain(g.get_inner_mut(), 0, &mut emu);
-                }
-            }
-            r = async { if two { rest[0].readable_mut().await } else { std::future::pending().await } } => {
-                if let Ok(mut g) = r {
-                    g.clear_ready();
-                    drain(g.get_inner_mut(), 1, &mut emu);
-                }
-            }
-            _ = tick.tick() => {
-                if args.realtime {
-                    if emu.time_s() < last_t {
-                        start = Instant::now() - Duration::from_secs_f64(emu.time_s());
-                    }
-                    let target = start.elapsed().as_secs_f64();
-                    while emu.time_s() + period_s <= target + 1e-9 {
-                        emu.advance(period_s);
-                    }
-                    last_t = emu.time_s();
-                }
-            }
-            _ = term.recv() => break,
-            _ = int.recv() => break,
+    let n = socks.len();
+    let shell = Shell {
+        emu,
+        socks,
+        overflow: 0,
+        tx: vec![0; n],
+        rx: vec![0; n],
+        realtime: args.realtime,
+        start: Instant::now(),
+        last_t: 0.0,
+        syncs_seen: 0,
+        last_sync: None,
+        comm_lost: false,
+        sync_timeout: args
+            .sync_timeout_ms
+            .or(args.realtime.then_some(100))
+            .filter(|&ms| ms > 0)
+            .map(Duration::from_millis),
+    };
+    match serve(shell).await {
+        Ok(report) => {
+            println!("{report}");
+            ExitCode::SUCCESS
         }
-        if emu.syncs() != syncs_seen {
-            syncs_seen = emu.syncs();
-            last_sync_wall = Some(Instant::now());
-            comm_lost = false;
+        Err(e) => {
+            eprintln!("vcan-sim: {e}");
+            ExitCode::from(1)
         }
-        if !comm_lost
-            && sync_timeout.is_some_and(|to| last_sync_wall.is_some_and(|t| t.elapsed() > to))
-        {
-            comm_lost = true;
-            println!(
-                "[{:9.3} s] SYNC lost for {:?}: valves to HOLD",
-                emu.time_s(),
-                sync_timeout.unwrap_or_default()
-            );
-            emu.communication_lost();
-        }
-        flush(&mut emu, &mut buses, &mut overflow);
-    }
-    let c: Vec<String> = buses
-        .iter()
-        .map(|b| {
-            let (b, c) = (b.get_ref(), b.get_ref().counters());
-            format!(
-                "{} tx {} rx {} overflow {}",
-                b.iface(),
-                c.tx_frames,
-                c.rx_frames,
-                c.tx_overflow
-            )
-        })
-        .collect();
-    println!(
-        "vcan-sim: stopped after {} SYNCs, {:.3} s bench time; {}; device rejects {}",
-        emu.syncs(),
-        emu.time_s(),
-        c.join("; "),
-        emu.rejects.total()
-    );
-    ExitCode::SUCCESS
-}
-
-fn drain(bus: &mut SocketCanBus, b: usize, emu: &mut Emulator) {
-    while let Ok(Some(f)) = bus.try_recv() {
-        emu.on_frame(b, &f.frame);
     }
 }

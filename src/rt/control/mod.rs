@@ -343,3 +343,83 @@ mod bumpless {
         }
     }
 }
+
+#[cfg(test)]
+mod never_panics {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn reading() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            any::<f64>(),
+            Just(f64::NAN),
+            Just(f64::INFINITY),
+            Just(f64::NEG_INFINITY),
+            Just(0.0),
+            Just(f64::MAX),
+            Just(f64::MIN_POSITIVE),
+            -2e7..2e7f64,
+        ]
+    }
+
+    fn inputs() -> impl Strategy<Value = ControlInputs> {
+        (
+            [reading(), reading(), reading(), reading(), reading()],
+            [reading(), reading(), reading()],
+            any::<bool>(),
+        )
+            .prop_map(|(a, b, closed)| ControlInputs {
+                force_ref_n: a[0],
+                force_n: a[1],
+                x_d_ref_m: a[2],
+                v_d_ref_m_s: a[3],
+                x_d_m: a[4],
+                p_l_t_pa: b[0],
+                p_l_d_pa: b[1],
+                // a supply below return pressure (a pump that is off) included
+                p_s_pa: b[2],
+                closed,
+            })
+    }
+
+    proptest! {
+        /// Whatever the sensors say (NaN, ±inf, 0, extremes, p_s below p_0), every mode's
+        /// step returns finite commands inside the output limits, cycle after cycle.
+        #[test]
+        fn commands_are_finite_and_inside_the_limits(
+            seq in prop::collection::vec(inputs(), 1..40),
+            mode in 0usize..Mode::ALL.len(),
+        ) {
+            let cfg = BenchConfig::shipped();
+            let (lt, ld) = (cfg.force_loop().output_limit_v, cfg.disturbance_loop().output_limit_v);
+            let mut c = Controller::new(&cfg, Mode::ALL[mode]).unwrap();
+            for i in &seq {
+                let o = c.step(i);
+                for v in [o.u_t_v, o.u_d_v, o.u_pid_v, o.u_cf1_v, o.u_cf2_v, o.u_ff_v, o.kp_gain, o.k_adapt_pa] {
+                    prop_assert!(v.is_finite(), "{o:?} from {i:?}");
+                }
+                prop_assert!(o.u_t_v.abs() <= lt && o.u_d_v.abs() <= ld, "{o:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_pump_that_is_off_does_not_panic_the_flow_gain_or_gcf2() {
+        let cfg = BenchConfig::shipped();
+        let k = cfg.plant_constants();
+        for p_s in [0.0, 1e5, k.p_0_pa, -1e6, f64::NAN] {
+            for p_l in [-2e7, 0.0, 2e7] {
+                let g = flow_gain(k, p_s, p_l, 1.0, 1.0);
+                assert!(g.is_finite() && g > 0.0, "{p_s} {p_l}: {g}");
+            }
+        }
+        let mut c = Controller::new(&cfg, Mode::Compound).unwrap();
+        let o = c.step(&ControlInputs {
+            force_ref_n: 100.0,
+            p_s_pa: 1e5,
+            closed: true,
+            ..Default::default()
+        });
+        assert!(o.u_t_v.is_finite());
+    }
+}
