@@ -79,11 +79,16 @@ enum Cmd {
         #[command(flatten)]
         common: RunArgs,
     },
-    /// The real-time loop for N seconds on the in-process emulator: lateness and compute
-    /// time; with --cyclictest, cyclictest's latency at the same priority beside it.
+    /// The real-time loop on the in-process emulator: lateness and compute time per trial;
+    /// with --cyclictest, cyclictest at the same priority in alternating trials, and the
+    /// median ratio of the p99 latenesses.
     Loopbench {
+        /// Seconds per trial.
         #[arg(long, default_value_t = 10.0)]
         seconds: f64,
+        /// Trials (each: cyclictest, then the loop).
+        #[arg(long, default_value_t = 5)]
+        trials: usize,
         #[arg(long, default_value = "bench-profiles/bench.toml")]
         bench: PathBuf,
         #[arg(long)]
@@ -383,6 +388,7 @@ fn main() -> ExitCode {
         }
         Cmd::Loopbench {
             seconds,
+            trials,
             bench,
             cyclictest,
             out,
@@ -390,6 +396,7 @@ fn main() -> ExitCode {
             loopbench::run(
                 &cfg,
                 seconds,
+                trials,
                 cyclictest,
                 &out,
                 vcan_sim::PlantParams::default(),
@@ -397,7 +404,7 @@ fn main() -> ExitCode {
             .map(|r| {
                 say(&r);
             })
-            .map_err(Failure::Aborted)
+            .map_err(|e| Failure::Aborted(e.to_string()))
         }),
         Cmd::Busload { bench, bus } => load_bench(&bench, bus.as_deref()).map(|cfg| {
             for w in cfg.warnings() {

@@ -260,7 +260,16 @@ fn every_stop_signal_stops_the_run_safely_and_loses_nothing() {
         );
         let runs = m["runs"].as_array().unwrap();
         let last = runs.last().unwrap();
-        assert_eq!(last["trip"]["action"], "stop");
+        if m["reason"]["kind"] == "stopped_between_runs" {
+            // the signal came between two runs: the next one never started
+            assert_eq!(
+                m["reason"]["next_index"].as_u64(),
+                Some(runs.len() as u64),
+                "{name}"
+            );
+        } else {
+            assert_eq!(last["trip"]["action"], "stop", "{name}");
+        }
         let csv = Csv::read(&out.join(last["csv"].as_str().unwrap()));
         assert_eq!(csv.get(csv.rows.last().unwrap(), "phase"), "done");
         let s = json(&out.join("summary.json"));
@@ -272,10 +281,13 @@ fn every_stop_signal_stops_the_run_safely_and_loses_nothing() {
         );
         assert_eq!(entries[0]["valid"], true, "{name}: finished runs are kept");
         let stopped = entries.last().unwrap();
-        assert_eq!(stopped["valid"], false);
-        assert!(
-            stopped["mean_enhancement_pct"].is_null() && stopped["peak_enhancement_pct"].is_null()
-        );
+        if m["reason"]["kind"] != "stopped_between_runs" {
+            assert_eq!(stopped["valid"], false);
+            assert!(
+                stopped["mean_enhancement_pct"].is_null()
+                    && stopped["peak_enhancement_pct"].is_null()
+            );
+        }
         for f in csvs(&out) {
             Csv::read(&f);
         }

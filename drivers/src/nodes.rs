@@ -40,6 +40,15 @@ impl Device {
     }
 }
 
+/// A node ID that cannot be used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum NodeIdError {
+    #[error("node ID {0} is outside 1..=127")]
+    OutOfRange(u8),
+    #[error("node ID {0} is used twice")]
+    Twice(u8),
+}
+
 /// CANopen node IDs (1..=127).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -82,7 +91,7 @@ impl NodeIds {
     }
 
     /// Problems with the IDs: out of range or used twice.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), NodeIdError> {
         let all = [
             self.controller,
             self.valve_t,
@@ -94,10 +103,10 @@ impl NodeIds {
         ];
         for (i, &a) in all.iter().enumerate() {
             if !(1..=127).contains(&a) {
-                return Err(format!("node ID {a} is outside 1..=127"));
+                return Err(NodeIdError::OutOfRange(a));
             }
             if all[..i].contains(&a) {
-                return Err(format!("node ID {a} is used twice"));
+                return Err(NodeIdError::Twice(a));
             }
         }
         Ok(())
@@ -241,9 +250,12 @@ mod tests {
         let mut n = NodeIds::default();
         assert!(n.validate().is_ok());
         n.force = n.valve_t;
-        assert_eq!(n.validate().unwrap_err(), "node ID 16 is used twice");
+        assert_eq!(
+            n.validate().unwrap_err().to_string(),
+            "node ID 16 is used twice"
+        );
         n.force = 0;
-        assert_eq!(n.validate().unwrap_err(), "node ID 0 is outside 1..=127");
+        assert_eq!(n.validate().unwrap_err(), NodeIdError::OutOfRange(0));
     }
 
     #[test]

@@ -75,11 +75,11 @@ pub fn run_campaign(
     let mut manifest_error = None;
     let mut warned: Vec<String> = Vec::new();
     for spec in &plan.runs {
-        if let Some(s) = opts.flags.signal() {
-            reason = Some(CampaignReason::RunAborted {
-                index: spec.index,
-                name: spec.name.clone(),
-                trip: Some(stop_before(spec, s)),
+        if let Some(signal) = opts.flags.signal() {
+            reason = Some(CampaignReason::StoppedBetweenRuns {
+                next_index: spec.index,
+                next_name: spec.name.clone(),
+                by: crate::rt::trip::Requester::Signal { signal },
             });
             break;
         }
@@ -97,7 +97,7 @@ pub fn run_campaign(
                 reason = Some(CampaignReason::Setup {
                     index: spec.index,
                     name: spec.name.clone(),
-                    error,
+                    error: error.to_string(),
                 });
                 break;
             }
@@ -156,17 +156,6 @@ pub fn run_campaign(
         reason,
         manifest_error,
     })
-}
-
-/// A trip that stands for a stop signal that arrived between runs.
-fn stop_before(spec: &RunSpec, signal: i32) -> crate::rt::trip::Trip {
-    use crate::rt::trip::{Cause, Requester, Trip};
-    let _ = spec;
-    Trip::new(
-        Cause::StopRequested(Requester::Signal { signal }),
-        drivers::config::Action::Stop,
-        0,
-    )
 }
 
 /// Why the campaign must stop after this run (a skipped run does not stop it).
@@ -265,7 +254,7 @@ pub fn make_transport(
     spec: &RunSpec,
     plant: vcan_sim::PlantParams,
     seed: u64,
-) -> Result<Box<dyn Transport>, String> {
+) -> Result<Box<dyn Transport>, SetupError> {
     if cfg.is_sim() {
         let mut plant = plant;
         for (k, f) in &spec.plant_overrides {
@@ -286,8 +275,33 @@ pub fn make_transport(
             drivers::socketcan_bus::RxFilter::Masks(drivers::nodes::NodeIds::controller_rx_masks());
         SocketCanBuses::open(&cfg.bus().interfaces, cfg.bus().fd, &filter)
             .map(|t| Box::new(t) as Box<dyn Transport>)
-            .map_err(|(iface, e)| format!("cannot open CAN interface `{iface}`: {e}"))
+            .map_err(|(iface, source)| SetupError::Open { iface, source })
     }
+}
+
+/// A run that cannot start.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    #[error(transparent)]
+    Override(#[from] vcan_sim::params::OverrideError),
+    #[error("cannot open CAN interface `{iface}`: {source}")]
+    Open {
+        iface: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("cannot create {}: {source}", path.display())]
+    Csv {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("cannot start the {what} thread: {source}")]
+    Thread {
+        what: &'static str,
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 /// One run: transport, recorder and loop threads; the finished run, the real-time set-up
@@ -298,16 +312,17 @@ fn run_one(
     opts: &Options,
     out: &mut OutDir,
     spec: &RunSpec,
-) -> Result<(Finished, RtSetup, String), String> {
+) -> Result<(Finished, RtSetup, String), SetupError> {
     let seed = opts
         .seed
         .unwrap_or(spec.seed)
         .wrapping_add(spec.repetition as u64);
     let mut tr = make_transport(cfg, spec, opts.plant, seed)?;
     let csv = format!("run-{:03}-{}.csv", spec.index, spec.name);
-    let file = out
-        .create(&csv)
-        .map_err(|e| format!("cannot create {}: {e}", out.path().join(&csv).display()))?;
+    let file = out.create(&csv).map_err(|source| SetupError::Csv {
+        path: out.path().join(&csv),
+        source,
+    })?;
     let (mut records, records_rx) = rtrb::RingBuffer::<CycleRecord>::new(1 << 16);
     let (mut status, status_rx) = rtrb::RingBuffer::<StatusSnapshot>::new(256);
     let failed = Arc::new(AtomicBool::new(false));
@@ -318,9 +333,13 @@ fn run_one(
         status: status_rx,
         screen: opts.screen.clone(),
         failed: failed.clone(),
+        written: 0,
     }
     .spawn()
-    .map_err(|e| format!("cannot start the recorder: {e}"))?;
+    .map_err(|source| SetupError::Thread {
+        what: "recorder",
+        source,
+    })?;
     let with_status = opts.screen.is_some();
     let lockstep = opts.lockstep;
     let (cfg_c, spec_c, limits, flags) =
@@ -350,7 +369,10 @@ fn run_one(
             let r = cycle::run(&ctx, tr.as_mut(), sinks);
             (r, setup, tr.describe())
         })
-        .map_err(|e| format!("cannot start the loop thread: {e}"))?;
+        .map_err(|source| SetupError::Thread {
+            what: "loop",
+            source,
+        })?;
     let (result, setup, bus) = rt.join().unwrap_or_else(|p| {
         let message = p
             .downcast_ref::<String>()

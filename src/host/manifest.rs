@@ -16,7 +16,7 @@ use crate::rt::control::Mode;
 use crate::rt::cycle::{Outcome, Panicked};
 use crate::rt::sequencer::HoldLog;
 use crate::rt::thread::RtSetup;
-use crate::rt::trip::Trip;
+use crate::rt::trip::{Requester, Trip};
 
 /// Where the campaign is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -57,6 +57,12 @@ pub enum CampaignReason {
     },
     /// `summary.json` could not be written.
     SummaryFailed { error: String },
+    /// A stop was asked for between two runs: the next one did not start.
+    StoppedBetweenRuns {
+        next_index: usize,
+        next_name: String,
+        by: Requester,
+    },
 }
 
 impl fmt::Display for CampaignReason {
@@ -83,6 +89,14 @@ impl fmt::Display for CampaignReason {
             CampaignReason::SummaryFailed { error } => {
                 write!(f, "cannot write the summary: {error}")
             }
+            CampaignReason::StoppedBetweenRuns {
+                next_index,
+                next_name,
+                by,
+            } => write!(
+                f,
+                "stop requested by {by} before run {next_index} ({next_name}) started"
+            ),
         }
     }
 }

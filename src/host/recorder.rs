@@ -75,6 +75,8 @@ pub struct Recorder {
     pub screen: Option<Screen>,
     /// Raised when the CSV cannot be written: the loop stops the run.
     pub failed: Arc<AtomicBool>,
+    /// Bytes of whole lines on disk so far.
+    pub written: u64,
 }
 
 impl Recorder {
@@ -134,8 +136,14 @@ impl Recorder {
     fn flush(&mut self, rows: &mut Rows, report: &mut RecorderReport) {
         match rows.take() {
             Ok(buf) if report.error.is_none() && !buf.is_empty() => {
-                if let Err(e) = self.file.write_all(&buf) {
-                    self.fail(report, e.to_string());
+                match self.file.write_all(&buf) {
+                    Ok(()) => self.written += buf.len() as u64,
+                    Err(e) => {
+                        // a full disk took part of the chunk: cut the file back to its last
+                        // whole line, so that what is on disk stays a valid CSV
+                        let _ = self.file.set_len(self.written);
+                        self.fail(report, e.to_string());
+                    }
                 }
                 rows.give_back(buf);
             }

@@ -174,7 +174,7 @@ impl Disturbance {
             }
             Disturbance::Csv { ref file } => {
                 let t = load_table(&resolve(dir, file))
-                    .map_err(|e| c.rule(path.key("file"), false, || e))
+                    .map_err(|e| c.rule(path.key("file"), false, || e.to_string()))
                     .ok()?;
                 let peak_mm = t.peak_abs_m() * 1e3;
                 c.rule(path.key("file"), peak_mm <= limit_mm.min(25.0), || {
@@ -247,17 +247,47 @@ pub fn resolve(dir: &Path, file: &str) -> PathBuf {
     }
 }
 
+/// A trajectory table that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum TableError {
+    #[error(transparent)]
+    File(#[from] drivers::config::located::ConfigError),
+    #[error("{}: {source}", file.display())]
+    Csv {
+        file: PathBuf,
+        #[source]
+        source: csv::Error,
+    },
+    #[error("{}:1: the header must name the columns and their units: `t_s,x_mm` or `t_s,x_m`, got `{got}`", file.display())]
+    Header { file: PathBuf, got: String },
+    #[error("{}:{line}: expected two finite numbers {header}", file.display())]
+    Number {
+        file: PathBuf,
+        line: usize,
+        header: String,
+    },
+    #[error("{}:{line}: time must not be negative", file.display())]
+    NegativeTime { file: PathBuf, line: usize },
+    #[error("{}:{line}: time must increase", file.display())]
+    NotIncreasing { file: PathBuf, line: usize },
+    #[error("{}: needs at least two rows", file.display())]
+    TooShort { file: PathBuf },
+}
+
 /// Reads a trajectory table: header `t_s,x_mm` or `t_s,x_m`, finite numbers, time from 0 or
 /// later and strictly increasing, at least two rows.
-pub fn load_table(file: &Path) -> Result<Trajectory, String> {
-    let f = file.display();
-    let text = read_text(file).map_err(|e| e.to_string())?;
+pub fn load_table(file: &Path) -> Result<Trajectory, TableError> {
+    let text = read_text(file)?;
+    let csv_err = |source| TableError::Csv {
+        file: file.into(),
+        source,
+    };
     let mut rd = csv::ReaderBuilder::new()
         .has_headers(true)
         .from_reader(text.as_bytes());
     let header: Vec<String> = rd
         .headers()
-        .map_err(|e| format!("{f}: {e}"))?
+        .map_err(csv_err)?
         .iter()
         .map(|h| h.trim().to_string())
         .collect();
@@ -265,39 +295,44 @@ pub fn load_table(file: &Path) -> Result<Trajectory, String> {
         ["t_s", "x_mm"] => 1e-3,
         ["t_s", "x_m"] => 1.0,
         _ => {
-            return Err(format!(
-                "{f}:1: the header must name the columns and their units: `t_s,x_mm` or `t_s,x_m`, got `{}`",
-                header.join(",")
-            ));
+            return Err(TableError::Header {
+                file: file.into(),
+                got: header.join(","),
+            });
         }
     };
     let (mut t_s, mut x_m) = (Vec::new(), Vec::new());
     for (i, rec) in rd.records().enumerate() {
         let line = i + 2;
-        let rec = rec.map_err(|e| format!("{f}: {e}"))?;
-        let num = |k: usize| -> Result<f64, String> {
+        let rec = rec.map_err(csv_err)?;
+        let num = |k: usize| {
             rec.get(k)
                 .and_then(|s| s.trim().parse::<f64>().ok())
                 .filter(|v| v.is_finite())
-                .ok_or_else(|| {
-                    format!(
-                        "{f}:{line}: expected two finite numbers {}",
-                        header.join(",")
-                    )
+                .ok_or_else(|| TableError::Number {
+                    file: file.into(),
+                    line,
+                    header: header.join(","),
                 })
         };
         let (t, x) = (num(0)?, num(1)?);
         if t < 0.0 {
-            return Err(format!("{f}:{line}: time must not be negative"));
+            return Err(TableError::NegativeTime {
+                file: file.into(),
+                line,
+            });
         }
         if t_s.last().is_some_and(|&p| t <= p) {
-            return Err(format!("{f}:{line}: time must increase"));
+            return Err(TableError::NotIncreasing {
+                file: file.into(),
+                line,
+            });
         }
         t_s.push(t);
         x_m.push(x * scale);
     }
     if t_s.len() < 2 {
-        return Err(format!("{f}: needs at least two rows"));
+        return Err(TableError::TooShort { file: file.into() });
     }
     Ok(Trajectory::Table { t_s, x_m })
 }
@@ -351,10 +386,10 @@ mod tests {
                 "short.csv: needs at least two rows",
             ),
         ] {
-            let e = load_table(&write(name, body)).unwrap_err();
+            let e = load_table(&write(name, body)).unwrap_err().to_string();
             assert!(e.ends_with(want), "{name}: {e}");
         }
         let e = load_table(Path::new("/dev/zero")).unwrap_err();
-        assert_eq!(e, "/dev/zero: not a regular file");
+        assert_eq!(e.to_string(), "/dev/zero: not a regular file");
     }
 }

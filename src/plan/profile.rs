@@ -433,7 +433,9 @@ struct Expand<'a> {
 
 impl Expand<'_> {
     fn mode(&self, m: &str, path: FieldPath, c: &mut Checker) -> Option<Mode> {
-        Mode::parse(m).map_err(|e| c.rule(path, false, || e)).ok()
+        Mode::parse(m)
+            .map_err(|e| c.rule(path, false, || e.to_string()))
+            .ok()
     }
 
     fn plant(
@@ -447,7 +449,7 @@ impl Expand<'_> {
             let p = path.key(k);
             let mut params = vcan_sim::PlantParams::default();
             if let Err(e) = params.scale(k, v) {
-                c.rule(p.clone(), false, || e);
+                c.rule(p.clone(), false, || e.to_string());
             }
             c.rule(p, (0.5..=1.5).contains(&v), || {
                 format!("plant factor {k} = {v} is outside 0.5..1.5")

@@ -98,6 +98,14 @@ pub const FLOOD_MAX_FRAMES: usize = 400;
 /// Longest extra time per cycle of a `controller_stall` (µs): 0.1 s, so any run still ends.
 pub const STALL_MAX_US: f64 = 1e5;
 
+/// A `--fault` that cannot be read.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("bad fault `{spec}`: {what} (form KIND[:DEVICE]@AT_S[+DURATION_S][*VALUE])")]
+pub struct FaultSpecError {
+    pub spec: String,
+    pub what: String,
+}
+
 /// One scheduled fault.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -170,9 +178,10 @@ impl Fault {
     }
 
     /// Parses `KIND[:DEVICE]@AT_S[+DURATION_S][*VALUE]`, e.g. `dropout:position_d@3`.
-    pub fn parse(spec: &str) -> Result<Self, String> {
-        let err = |m: &str| {
-            format!("bad fault `{spec}`: {m} (form KIND[:DEVICE]@AT_S[+DURATION_S][*VALUE])")
+    pub fn parse(spec: &str) -> Result<Self, FaultSpecError> {
+        let err = |m: &str| FaultSpecError {
+            spec: spec.to_string(),
+            what: m.to_string(),
         };
         let (head, rest) = spec.split_once('@').ok_or_else(|| err("missing @AT_S"))?;
         let (kind_s, dev_s) = match head.split_once(':') {
@@ -262,16 +271,19 @@ mod tests {
         assert!(
             Fault::parse("melt@1")
                 .unwrap_err()
+                .to_string()
                 .contains("unknown kind `melt`")
         );
         assert!(
             Fault::parse("stuck:nose@1")
                 .unwrap_err()
+                .to_string()
                 .contains("unknown device `nose`")
         );
         assert!(
             Fault::parse("stuck:force")
                 .unwrap_err()
+                .to_string()
                 .contains("missing @AT_S")
         );
     }

@@ -77,7 +77,7 @@ fn setup(args: &Args) -> Result<(Emulator, Vec<CanFdSocket>), String> {
     let mut faults = Vec::new();
     let mut c = Checker::default();
     for (i, spec) in args.faults.iter().enumerate() {
-        let f = Fault::parse(spec)?;
+        let f = Fault::parse(spec).map_err(|e| e.to_string())?;
         f.validate(
             &FieldPath::root().key("--fault").index(i),
             ifaces.len(),

@@ -112,6 +112,19 @@ impl Default for PlantParams {
     }
 }
 
+/// A plant override that cannot be applied.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OverrideError {
+    #[error("unknown plant parameter `{name}` (allowed: {})", OVERRIDABLE.join(", "))]
+    Unknown { name: String },
+    #[error("{name} x{factor} makes the plant invalid: {errors}")]
+    Invalid {
+        name: String,
+        factor: f64,
+        errors: String,
+    },
+}
+
 /// A plant parameter that a profile may scale per run (robustness campaigns).
 pub const OVERRIDABLE: &[&str] = &[
     "fluid.beta_e_pa",
@@ -147,23 +160,21 @@ impl PlantParams {
         })
     }
 
-    /// Applies `name *= factor`; unknown names are an error naming the allowed ones.
-    pub fn scale(&mut self, name: &str, factor: f64) -> Result<(), String> {
-        let f = self.field_mut(name).ok_or_else(|| {
-            format!(
-                "unknown plant parameter `{name}` (allowed: {})",
-                OVERRIDABLE.join(", ")
-            )
+    /// Applies `name *= factor`; unknown names are an error naming the allowed ones, and
+    /// the scaled plant must still be valid.
+    pub fn scale(&mut self, name: &str, factor: f64) -> Result<(), OverrideError> {
+        let f = self.field_mut(name).ok_or_else(|| OverrideError::Unknown {
+            name: name.to_string(),
         })?;
         *f *= factor;
-        self.validate().map_err(|e| {
-            format!(
-                "{name} x{factor} makes the plant invalid: {}",
-                e.iter()
-                    .map(|e| e.to_string())
-                    .collect::<Vec<_>>()
-                    .join("; ")
-            )
+        self.validate().map_err(|e| OverrideError::Invalid {
+            name: name.to_string(),
+            factor,
+            errors: e
+                .iter()
+                .map(|e| e.to_string())
+                .collect::<Vec<_>>()
+                .join("; "),
         })
     }
 
@@ -290,6 +301,9 @@ mod tests {
         p.scale("fluid.beta_e_pa", 1.2).unwrap();
         assert!((p.fluid.beta_e_pa - 9.6e8).abs() < 1.0);
         let e = p.scale("fluid.viscosity", 1.2).unwrap_err();
-        assert!(e.starts_with("unknown plant parameter `fluid.viscosity`"));
+        assert!(
+            e.to_string()
+                .starts_with("unknown plant parameter `fluid.viscosity`")
+        );
     }
 }

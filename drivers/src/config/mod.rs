@@ -307,7 +307,7 @@ impl RawBench {
             );
         }
         if let Err(e) = self.nodes.validate() {
-            c.rule("nodes", false, || e);
+            c.rule("nodes", false, || e.to_string());
         }
     }
 

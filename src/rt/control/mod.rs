@@ -45,16 +45,12 @@ impl Mode {
     }
 
     /// A mode by name; an unknown one is an error listing the modes that exist.
-    pub fn parse(s: &str) -> Result<Self, String> {
+    pub fn parse(s: &str) -> Result<Self, UnknownMode> {
         Self::ALL
             .into_iter()
             .find(|m| m.name() == s)
-            .ok_or_else(|| {
-                let names: Vec<&str> = Self::ALL.iter().map(|m| m.name()).collect();
-                format!(
-                    "unknown compensation mode `{s}` (this build has: {})",
-                    names.join(", ")
-                )
+            .ok_or_else(|| UnknownMode {
+                name: s.to_string(),
             })
     }
 
@@ -65,6 +61,13 @@ impl Mode {
     fn uses_gcf2_gcf3(self) -> bool {
         matches!(self, Mode::Gcf2Gcf3 | Mode::Compound | Mode::CrossFf)
     }
+}
+
+/// A mode name this build does not have.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("unknown compensation mode `{name}` (this build has: {})", Mode::ALL.map(Mode::name).join(", "))]
+pub struct UnknownMode {
+    pub name: String,
 }
 
 /// What the control laws see in one cycle (SI units, already decoded).
@@ -264,7 +267,7 @@ mod tests {
     fn unknown_modes_are_an_error_that_lists_the_known_ones() {
         assert_eq!(Mode::parse("compound"), Ok(Mode::Compound));
         assert_eq!(
-            Mode::parse("dob").unwrap_err(),
+            Mode::parse("dob").unwrap_err().to_string(),
             "unknown compensation mode `dob` (this build has: none, gcf1, gcf2_gcf3, compound, cross_ff)"
         );
     }
