@@ -67,95 +67,121 @@ pub fn run_campaign(
     out: &mut OutDir,
     on_run: &mut dyn FnMut(usize, &SummaryEntry),
 ) -> std::io::Result<CampaignOutcome> {
-    let mut manifest = first_manifest(plan, cfg, opts);
-    write_json(out, "manifest.json", &manifest)?;
-    let mut finished: Vec<Finished> = Vec::new();
-    let mut entries = Vec::new();
+    let mut c = Campaign {
+        plan,
+        cfg,
+        opts,
+        manifest: first_manifest(plan, cfg, opts),
+        finished: Vec::new(),
+        entries: Vec::new(),
+        manifest_error: None,
+        warned: Vec::new(),
+    };
+    write_json(out, "manifest.json", &c.manifest)?;
     let mut reason = None;
-    let mut manifest_error = None;
-    let mut warned: Vec<String> = Vec::new();
     for spec in &plan.runs {
+        reason = c.run(spec, out, on_run);
+        if reason.is_some() {
+            break;
+        }
+    }
+    Ok(c.finish(reason, out))
+}
+
+/// A campaign in progress: what it has run and written.
+struct Campaign<'a> {
+    plan: &'a RunPlan,
+    cfg: &'a BenchConfig,
+    opts: &'a Options,
+    manifest: Manifest,
+    finished: Vec<Finished>,
+    entries: Vec<SummaryEntry>,
+    manifest_error: Option<String>,
+    warned: Vec<String>,
+}
+
+impl Campaign<'_> {
+    /// One run, scored and written; the reason to stop the campaign, if there is one.
+    fn run(
+        &mut self,
+        spec: &RunSpec,
+        out: &mut OutDir,
+        on_run: &mut dyn FnMut(usize, &SummaryEntry),
+    ) -> Option<CampaignReason> {
+        let (opts, cfg) = (self.opts, self.cfg);
         if let Some(signal) = opts.flags.signal() {
-            reason = Some(CampaignReason::StoppedBetweenRuns {
+            return Some(CampaignReason::StoppedBetweenRuns {
                 next_index: spec.index,
                 next_name: spec.name.clone(),
                 by: crate::rt::trip::Requester::Signal { signal },
             });
-            break;
         }
         let expected_s = Timing::new(cfg, spec).nominal_cycles() as f64 * cfg.period_s();
-        telemetry::lifecycle(
-            &opts.screen,
-            TuiMsg::RunStarted {
-                index: spec.index,
-                expected_s,
-            },
-        );
-        let (f, setup, bus) = match run_one(plan, cfg, opts, out, spec) {
+        let started = TuiMsg::RunStarted {
+            index: spec.index,
+            expected_s,
+        };
+        telemetry::lifecycle(&opts.screen, started);
+        let (f, setup, bus) = match run_one(self.plan, cfg, opts, out, spec) {
             Ok(x) => x,
             Err(error) => {
-                reason = Some(CampaignReason::Setup {
+                return Some(CampaignReason::Setup {
                     index: spec.index,
                     name: spec.name.clone(),
                     error: error.to_string(),
                 });
-                break;
             }
         };
         opts.flags.skip.store(false, Ordering::Relaxed);
-        for w in &setup.warnings {
-            if !warned.contains(w) {
-                super::table::say_err(&format!("warning: {w}"));
-                warned.push(w.clone());
-            }
-        }
+        self.warn_once(&setup.warnings);
         let run_reason = end_reason(&f);
-        finished.push(f);
-        entries = summary::score(&finished);
-        let last = entries.last().cloned();
-        if let (Some(e), Some(f)) = (&last, finished.last()) {
-            manifest.runs.push(manifest_run(f, e, &setup, bus));
+        self.finished.push(f);
+        self.entries = summary::score(&self.finished);
+        if let (Some(e), Some(f)) = (self.entries.last(), self.finished.last()) {
+            self.manifest.runs.push(manifest_run(f, e, &setup, bus));
             on_run(spec.index, e);
             telemetry::lifecycle(&opts.screen, TuiMsg::RunFinished(Box::new(e.clone())));
         }
-        if let Err(e) = write_json(
-            out,
-            "summary.json",
-            &serde_json::json!({ "profile": plan.name, "runs": entries }),
-        ) {
-            reason = reason
-                .or(run_reason.clone())
-                .or(Some(CampaignReason::SummaryFailed {
-                    error: e.to_string(),
-                }));
-            break;
+        let summary = serde_json::json!({ "profile": self.plan.name, "runs": self.entries });
+        if let Err(e) = write_json(out, "summary.json", &summary) {
+            return run_reason.or(Some(CampaignReason::SummaryFailed {
+                error: e.to_string(),
+            }));
         }
-        if let Err(e) = write_json(out, "manifest.json", &manifest) {
-            manifest_error = Some(e.to_string());
+        if let Err(e) = write_json(out, "manifest.json", &self.manifest) {
+            self.manifest_error = Some(e.to_string());
         }
-        if run_reason.is_some() {
-            reason = run_reason;
-            break;
+        run_reason
+    }
+
+    fn warn_once(&mut self, warnings: &[String]) {
+        for w in warnings {
+            if !self.warned.contains(w) {
+                super::table::say_err(&format!("warning: {w}"));
+                self.warned.push(w.clone());
+            }
         }
     }
-    manifest.end(reason.clone());
-    out.release_ballast();
-    if let Err(e) = write_json(out, "manifest.json", &manifest) {
-        manifest_error = Some(e.to_string());
-    }
-    telemetry::lifecycle(
-        &opts.screen,
-        TuiMsg::CampaignDone {
+
+    /// The final manifest (the ballast given back first, so it fits on a full disk).
+    fn finish(mut self, reason: Option<CampaignReason>, out: &mut OutDir) -> CampaignOutcome {
+        self.manifest.end(reason.clone());
+        out.release_ballast();
+        if let Err(e) = write_json(out, "manifest.json", &self.manifest) {
+            self.manifest_error = Some(e.to_string());
+        }
+        let done = TuiMsg::CampaignDone {
             completed: reason.is_none(),
             reason: reason.clone(),
             out: out.path().display().to_string(),
-        },
-    );
-    Ok(CampaignOutcome {
-        entries,
-        reason,
-        manifest_error,
-    })
+        };
+        telemetry::lifecycle(&self.opts.screen, done);
+        CampaignOutcome {
+            entries: self.entries,
+            reason,
+            manifest_error: self.manifest_error,
+        }
+    }
 }
 
 /// Why the campaign must stop after this run (a skipped run does not stop it).
@@ -317,14 +343,14 @@ fn run_one(
         .seed
         .unwrap_or(spec.seed)
         .wrapping_add(spec.repetition as u64);
-    let mut tr = make_transport(cfg, spec, opts.plant, seed)?;
+    let tr = make_transport(cfg, spec, opts.plant, seed)?;
     let csv = format!("run-{:03}-{}.csv", spec.index, spec.name);
     let file = out.create(&csv).map_err(|source| SetupError::Csv {
         path: out.path().join(&csv),
         source,
     })?;
-    let (mut records, records_rx) = rtrb::RingBuffer::<CycleRecord>::new(1 << 16);
-    let (mut status, status_rx) = rtrb::RingBuffer::<StatusSnapshot>::new(256);
+    let (records, records_rx) = rtrb::RingBuffer::<CycleRecord>::new(1 << 16);
+    let (status, status_rx) = rtrb::RingBuffer::<StatusSnapshot>::new(256);
     let failed = Arc::new(AtomicBool::new(false));
     let recorder = Recorder {
         file,
@@ -340,39 +366,8 @@ fn run_one(
         what: "recorder",
         source,
     })?;
-    let with_status = opts.screen.is_some();
-    let lockstep = opts.lockstep;
-    let (cfg_c, spec_c, limits, flags) =
-        (cfg.clone(), spec.clone(), plan.limits, opts.flags.clone());
-    let rt = std::thread::Builder::new()
-        .name("hivc-rt".into())
-        .spawn(move || {
-            let lp = cfg_c.loop_();
-            let setup = if lockstep {
-                RtSetup::default()
-            } else {
-                crate::rt::thread::setup(lp.priority, lp.cpu, lp.mlock)
-            };
-            let ctx = RunContext {
-                cfg: &cfg_c,
-                spec: &spec_c,
-                limits: &limits,
-                lockstep,
-                flags: &flags,
-                writer_failed: &failed,
-                panicked: &super::safety::PANICKED,
-            };
-            let sinks = Sinks {
-                records: &mut records,
-                status: with_status.then_some(&mut status),
-            };
-            let r = cycle::run(&ctx, tr.as_mut(), sinks);
-            (r, setup, tr.describe())
-        })
-        .map_err(|source| SetupError::Thread {
-            what: "loop",
-            source,
-        })?;
+    let with_status = opts.screen.is_some().then_some(status);
+    let rt = spawn_loop(plan, cfg, opts, spec, tr, records, with_status, failed)?;
     let (result, setup, bus) = rt.join().unwrap_or_else(|p| {
         let message = p
             .downcast_ref::<String>()
@@ -396,8 +391,66 @@ fn run_one(
     ))
 }
 
+type LoopThread = std::thread::JoinHandle<(RunResult, RtSetup, String)>;
+
+/// The loop thread of one run: real-time set-up (unless lock-step), then the cycle.
+#[allow(clippy::too_many_arguments)]
+fn spawn_loop(
+    plan: &RunPlan,
+    cfg: &BenchConfig,
+    opts: &Options,
+    spec: &RunSpec,
+    mut tr: Box<dyn Transport>,
+    mut records: rtrb::Producer<CycleRecord>,
+    mut status: Option<rtrb::Producer<StatusSnapshot>>,
+    writer_failed: Arc<AtomicBool>,
+) -> Result<LoopThread, SetupError> {
+    let lockstep = opts.lockstep;
+    let (cfg, spec, limits, flags) = (cfg.clone(), spec.clone(), plan.limits, opts.flags.clone());
+    std::thread::Builder::new()
+        .name("hivc-rt".into())
+        .spawn(move || {
+            let lp = cfg.loop_();
+            let setup = if lockstep {
+                RtSetup::default()
+            } else {
+                crate::rt::thread::setup(lp.priority, lp.cpu, lp.mlock)
+            };
+            let ctx = RunContext {
+                cfg: &cfg,
+                spec: &spec,
+                limits: &limits,
+                lockstep,
+                flags: &flags,
+                writer_failed: &writer_failed,
+                panicked: &super::safety::PANICKED,
+            };
+            let sinks = Sinks {
+                records: &mut records,
+                status: status.as_mut(),
+            };
+            let r = cycle::run(&ctx, tr.as_mut(), sinks);
+            (r, setup, tr.describe())
+        })
+        .map_err(|source| SetupError::Thread {
+            what: "loop",
+            source,
+        })
+}
+
 /// The result of a loop thread that died outside its own panic handling.
 fn failed_result(message: String) -> RunResult {
+    let mut r = empty_result();
+    r.panicked = Some(Panicked {
+        message,
+        cycle: 0,
+        valves_after: None,
+    });
+    r
+}
+
+/// A run that did nothing (aborted, zero cycles).
+fn empty_result() -> RunResult {
     RunResult {
         outcome: Outcome::Aborted,
         ending: Ending {
@@ -406,11 +459,7 @@ fn failed_result(message: String) -> RunResult {
             holds: Default::default(),
         },
         indications: Vec::new(),
-        panicked: Some(Panicked {
-            message,
-            cycle: 0,
-            valves_after: None,
-        }),
+        panicked: None,
         cycles: 0,
         lateness: Default::default(),
         compute: Default::default(),
@@ -424,5 +473,13 @@ fn failed_result(message: String) -> RunResult {
         cycles_detection_to_nmt_stop: None,
         window_cycles: 0,
         window_cycles_expected: 0,
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests_support {
+    /// A run that did nothing, for scoring tests to fill in.
+    pub fn empty_result() -> super::RunResult {
+        super::empty_result()
     }
 }

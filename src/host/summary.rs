@@ -251,3 +251,110 @@ fn entry(
         },
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::host::metrics::RunMetrics;
+    use std::sync::Arc;
+
+    fn finished(index: usize, mode: Mode, outcome: Outcome, mean: f64, samples: u64) -> Finished {
+        let disturbance = crate::plan::disturbance::Disturbance::Step {
+            amplitude_mm: 1.0,
+            at_s: 0.5,
+            hold_s: 1.0,
+        };
+        let spec = RunSpec {
+            index,
+            name: format!("r{index}"),
+            disturbance,
+            trajectory: Arc::new(crate::rt::reference::Trajectory::Step {
+                a_m: 1e-3,
+                at_s: 0.5,
+                duration_s: 1.5,
+            }),
+            mode,
+            force_setpoint: crate::plan::profile::ForceSetpoint::Constant(0.0),
+            preload_s: 0.0,
+            settle_s: 0.5,
+            repetition: 0,
+            seed: 1,
+            paper: None,
+            plant_overrides: Default::default(),
+            faults: vec![],
+        };
+        let mut result = crate::host::campaign::tests_support::empty_result();
+        result.outcome = outcome;
+        result.window_cycles_expected = 1000;
+        let report = RecorderReport {
+            metrics: RunMetrics {
+                mean_abs_error_n: mean,
+                peak_abs_error_n: 2.0 * mean,
+                samples,
+            },
+            rows: 2000,
+            error: None,
+        };
+        Finished {
+            spec,
+            result,
+            report,
+            csv: String::new(),
+        }
+    }
+
+    #[test]
+    fn only_valid_runs_against_a_valid_baseline_get_a_ratio() {
+        let runs = vec![
+            finished(0, Mode::None, Outcome::Completed, 100.0, 1000),
+            finished(1, Mode::Gcf1, Outcome::Completed, 40.0, 1000),
+            finished(2, Mode::Compound, Outcome::Aborted, 0.0, 0),
+            finished(3, Mode::Gcf2Gcf3, Outcome::Skipped, 10.0, 300),
+            finished(4, Mode::CrossFf, Outcome::Completed, 10.0, 999),
+        ];
+        let e = score(&runs);
+        assert_eq!(e[0].baseline, Baseline::Itself);
+        assert_eq!((e[1].valid, e[1].mean_enhancement_pct), (true, Some(60.0)));
+        assert_eq!(e[1].baseline, Baseline::Used { index: 0 });
+        assert_eq!(e[2].invalid, Some(Invalid::Aborted));
+        assert_eq!(
+            e[2].mean_abs_error_n, None,
+            "no window sample, no metric (not 0.0 N)"
+        );
+        assert_eq!(e[3].invalid, Some(Invalid::Skipped));
+        assert_eq!(
+            e[4].invalid,
+            Some(Invalid::WindowIncomplete {
+                recorded: 999,
+                expected: 1000
+            })
+        );
+        for x in &e[2..5] {
+            assert!(x.mean_enhancement_pct.is_none() && x.peak_enhancement_pct.is_none());
+        }
+    }
+
+    #[test]
+    fn a_held_or_written_off_baseline_scores_nobody() {
+        let mut base = finished(0, Mode::None, Outcome::Completed, 100.0, 1000);
+        base.result.ending.holds.cycles = 250;
+        let runs = vec![
+            base,
+            finished(1, Mode::Gcf1, Outcome::Completed, 40.0, 1000),
+        ];
+        let e = score(&runs);
+        assert_eq!(e[0].invalid, Some(Invalid::Held { cycles: 250 }));
+        assert_eq!(e[1].baseline, Baseline::Invalid { index: 0 });
+        assert!(e[1].valid && e[1].mean_enhancement_pct.is_none());
+        let mut w = finished(0, Mode::None, Outcome::Completed, 0.0, 1000);
+        w.report.error = Some("disk full".into());
+        assert_eq!(
+            score(&[w])[0].invalid,
+            Some(Invalid::WriterFailed {
+                error: "disk full".into()
+            })
+        );
+        let alone = [finished(0, Mode::Gcf1, Outcome::Completed, 40.0, 1000)];
+        assert_eq!(score(&alone)[0].baseline, Baseline::Missing);
+    }
+}

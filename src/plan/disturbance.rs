@@ -118,18 +118,7 @@ impl Disturbance {
         let quarter = 0.25 * bench.loop_().rate_hz;
         let limit_mm = limits.position_d_abs_m.bound * 1e3;
         if let Some(a) = self.amplitude_mm() {
-            let p = path.key("amplitude_mm");
-            c.rule(p.clone(), a.is_finite() && a != 0.0, || {
-                format!("amplitude_mm must be a non-zero number, got {a}")
-            });
-            c.rule(p.clone(), a.is_nan() || a.abs() <= 25.0, || {
-                format!("amplitude {a} mm is outside the ±25 mm stroke half")
-            });
-            c.rule(p, a.is_nan() || a.abs() > 25.0 || a.abs() <= limit_mm, || {
-                format!(
-                    "amplitude {a} mm exceeds the position limit position_d_abs_m = {limit_mm} mm"
-                )
-            });
+            check_amplitude(a, limit_mm, &path.key("amplitude_mm"), c);
         }
         let traj = match *self {
             Disturbance::Sine {
@@ -235,6 +224,21 @@ impl Disturbance {
             Disturbance::Csv { .. } => return None,
         })
     }
+}
+
+/// A non-zero finite amplitude inside the stroke half and the narrowed position limit.
+fn check_amplitude(a: f64, limit_mm: f64, p: &FieldPath, c: &mut Checker) {
+    c.rule(p.clone(), a.is_finite() && a != 0.0, || {
+        format!("amplitude_mm must be a non-zero number, got {a}")
+    });
+    c.rule(p.clone(), a.is_nan() || a.abs() <= 25.0, || {
+        format!("amplitude {a} mm is outside the ±25 mm stroke half")
+    });
+    c.rule(
+        p.clone(),
+        a.is_nan() || a.abs() > 25.0 || a.abs() <= limit_mm,
+        || format!("amplitude {a} mm exceeds the position limit position_d_abs_m = {limit_mm} mm"),
+    );
 }
 
 /// A path from a profile, relative to the profile's folder unless absolute.

@@ -333,16 +333,7 @@ fn expand(
     def.force
         .validate(bench, &limits, &"defaults.force_setpoint_n".into(), &mut c);
     c.int("defaults.repetitions", def.repetitions, 1, u32::MAX);
-    for (i, m) in raw.matrix.iter().enumerate() {
-        let p = root().key("matrix").index(i).key("disturbance");
-        let kind = m.disturbance.as_str();
-        c.rule(p.clone(), kind == "sine" || kind == "step", || {
-            format!("matrix disturbance `{kind}`: only sine and step matrices exist; use [[runs]] for ramp, chirp and csv")
-        });
-        c.rule(p, kind != "sine" || !m.frequency_hz.is_empty(), || {
-            "a sine matrix needs frequency_hz".into()
-        });
-    }
+    check_matrix_shapes(raw, &mut c);
     let count = count_runs(raw, def.repetitions);
     c.rule(root(), count > 0 || !c.ok(), || {
         "the profile has no runs ([[runs]] or [[matrix]])".into()
@@ -385,6 +376,20 @@ fn expand(
         limits,
         budget,
     })
+}
+
+/// Each matrix is a sine (with frequencies) or a step matrix: checked before counting.
+fn check_matrix_shapes(raw: &RawProfile, c: &mut Checker) {
+    for (i, m) in raw.matrix.iter().enumerate() {
+        let p = root().key("matrix").index(i).key("disturbance");
+        let kind = m.disturbance.as_str();
+        c.rule(p.clone(), kind == "sine" || kind == "step", || {
+            format!("matrix disturbance `{kind}`: only sine and step matrices exist; use [[runs]] for ramp, chirp and csv")
+        });
+        c.rule(p, kind != "sine" || !m.frequency_hz.is_empty(), || {
+            "a sine matrix needs frequency_hz".into()
+        });
+    }
 }
 
 /// Runs the profile asks for, counted without expanding anything (saturating).

@@ -529,8 +529,14 @@ impl Emulator {
     /// The TPDOs of the devices on `bus`, from this SYNC's sample. The supply unit sends on
     /// every 10th SYNC counter (1, 11, 21, ...), so a lost SYNC does not shift its cycle.
     fn send_tpdos(&mut self, bus: usize, sync: u8) {
-        let p = self.params;
-        // A stuck sensor keeps answering every SYNC, with the value it had when it stuck.
+        let rs = self.readings_per_device();
+        self.send_valve_status(bus, sync, &rs);
+        self.send_sensor_samples(bus, sync, &rs);
+    }
+
+    /// This SYNC's readings as each device reports them: a stuck sensor keeps answering
+    /// every SYNC with the value it had when it stuck.
+    fn readings_per_device(&mut self) -> [Readings; 6] {
         let mut rs = [self.readings; 6];
         for (i, d) in Device::ALL.into_iter().enumerate() {
             if self
@@ -543,8 +549,13 @@ impl Emulator {
                 self.stuck[i] = None;
             }
         }
+        rs
+    }
+
+    /// The valve amplifiers' status TPDOs on `bus`.
+    fn send_valve_status(&mut self, bus: usize, sync: u8, rs: &[Readings; 6]) {
         let nodes = self.cfg.nodes;
-        let u_sat = p.valve.u_sat_v;
+        let u_sat = self.params.valve.u_sat_v;
         for (i, d) in [Device::ValveT, Device::ValveD].into_iter().enumerate() {
             if !self.on_bus(d, bus) {
                 continue;
@@ -560,7 +571,7 @@ impl Emulator {
             let s = ValveStatus {
                 state: v.state,
                 limit_touched: cmd.abs() >= u_sat,
-                control_deviation: (spool - cmd.clamp(-u_sat, u_sat)).abs() > 0.5 * u_sat,
+                control_deviation: (spool - cmd.max(-u_sat).min(u_sat)).abs() > 0.5 * u_sat,
                 fail_safe: v.state != ValveState::Active,
                 sync,
                 spool_v: spool,
@@ -569,48 +580,50 @@ impl Emulator {
             };
             self.emit(d, s.encode(nodes.tpdo(d)));
         }
+    }
+
+    /// The load cell's, the position sensors' and (every 10th SYNC) the supply's TPDOs.
+    fn send_sensor_samples(&mut self, bus: usize, sync: u8, rs: &[Readings; 6]) {
+        let nodes = self.cfg.nodes;
+        let r = |d: Device| rs[dev_index(d)];
         if self.on_bus(Device::Force, bus) {
-            self.emit(
-                Device::Force,
-                ForceSample {
-                    force_n: rs[dev_index(Device::Force)].force_n,
+            let f = ForceSample {
+                force_n: r(Device::Force).force_n,
+                status: 0,
+                sync,
+            };
+            self.emit(Device::Force, f.encode(nodes.tpdo(Device::Force)));
+        }
+        for (d, pos_m, speed_m_s) in [
+            (
+                Device::PositionT,
+                r(Device::PositionT).pos_t_m,
+                r(Device::PositionT).speed_t_m_s,
+            ),
+            (
+                Device::PositionD,
+                r(Device::PositionD).pos_d_m,
+                r(Device::PositionD).speed_d_m_s,
+            ),
+        ] {
+            if self.on_bus(d, bus) {
+                let p = PositionSample {
+                    pos_m,
+                    speed_m_s,
                     status: 0,
                     sync,
-                }
-                .encode(nodes.tpdo(Device::Force)),
-            );
-        }
-        if self.on_bus(Device::PositionT, bus) {
-            let pos_t = PositionSample {
-                pos_m: rs[dev_index(Device::PositionT)].pos_t_m,
-                speed_m_s: rs[dev_index(Device::PositionT)].speed_t_m_s,
-                status: 0,
-                sync,
-            };
-            self.emit(
-                Device::PositionT,
-                pos_t.encode(nodes.tpdo(Device::PositionT)),
-            );
-        }
-        if self.on_bus(Device::PositionD, bus) {
-            let pos_d = PositionSample {
-                pos_m: rs[dev_index(Device::PositionD)].pos_d_m,
-                speed_m_s: rs[dev_index(Device::PositionD)].speed_d_m_s,
-                status: 0,
-                sync,
-            };
-            self.emit(
-                Device::PositionD,
-                pos_d.encode(nodes.tpdo(Device::PositionD)),
-            );
+                };
+                self.emit(d, p.encode(nodes.tpdo(d)));
+            }
         }
         if self.on_bus(Device::Supply, bus)
             && u64::from(sync - 1).is_multiple_of(SUPPLY_SYNC_DIVIDER)
         {
+            let fl = self.params.fluid;
             let s = SupplySample {
-                p_supply_pa: rs[dev_index(Device::Supply)].p_supply_pa,
-                p_return_pa: p.fluid.p_0_pa,
-                oil_temp_c: p.fluid.oil_temp_c,
+                p_supply_pa: r(Device::Supply).p_supply_pa,
+                p_return_pa: fl.p_0_pa,
+                oil_temp_c: fl.oil_temp_c,
                 status: 0,
                 sync,
             };

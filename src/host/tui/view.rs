@@ -358,72 +358,79 @@ fn panels(f: &mut Frame, s: &TuiState, area: Rect) {
             .borders(Borders::ALL)
             .title(format!(" {t} "))
     };
-    let st = s.status;
-    let lp = match st {
-        Some(st) => vec![
-            format!(
-                "{:.0} Hz {}",
-                st.rate_hz,
-                if st.lockstep { "lockstep" } else { "realtime" }
-            ),
-            format!("late p50 {:.0} us", st.lateness.p50_us),
-            format!(
-                "p99 {:.0} max {:.0}",
-                st.lateness.p99_us, st.lateness.max_us
-            ),
-            format!("compute p99 {:.1} us", st.compute.p99_us),
-            format!("overruns {}", st.overruns),
-        ],
-        None => vec!["-".into()],
-    };
-    f.render_widget(Paragraph::new(lp.join("\n")).block(box_("loop")), cols[0]);
-    let bus = match st {
-        Some(st) => {
-            let mut v: Vec<String> = (0..st.buses as usize)
-                .map(|b| format!("bus{b} {:.0} f/s {:.0}%", s.bus_fps[b], s.bus_load_pct[b]))
-                .collect();
-            let err: u64 = st.bus.iter().map(|b| b.error_frames).sum();
-            v.push(format!("error frames {err}"));
-            v.push(format!("rejected {}", st.rejected.total()));
-            v.push(format!(
-                " stale {} unknown {}",
-                st.rejected.get(drivers::router::RejectReason::StaleSync),
-                st.rejected.get(drivers::router::RejectReason::UnknownId)
-            ));
-            v
-        }
-        None => vec!["-".into()],
-    };
-    f.render_widget(Paragraph::new(bus.join("\n")).block(box_("bus")), cols[1]);
-    let dev = match st {
-        Some(st) => {
-            let mut v = Vec::new();
-            for (i, d) in drivers::nodes::Device::ALL.iter().enumerate() {
-                let state = match i {
-                    0 | 1 => st.valve_state[i].map_or("?".into(), |v| format!("{v:?}")),
-                    _ => {
-                        st.nmt[i].map_or("?".into(), |n| format!("{n:?}").chars().take(6).collect())
-                    }
-                };
-                let age = st.heartbeat_age_cycles[i];
-                let age = if age == u64::MAX {
-                    "-".into()
-                } else {
-                    format!("{:.1}s", age as f64 / st.rate_hz)
-                };
-                v.push(format!("{:<6}{:<8}{age}", short(*d), state));
-            }
-            if let Some(l) = st.limit_tripped {
-                v.push(format!("LIMIT {}", l.name()));
-            }
-            v
-        }
-        None => vec!["-".into()],
-    };
+    let text = |v: Option<Vec<String>>| v.unwrap_or_else(|| vec!["-".into()]).join("\n");
     f.render_widget(
-        Paragraph::new(dev.join("\n")).block(box_("devices")),
+        Paragraph::new(text(loop_lines(s))).block(box_("loop")),
+        cols[0],
+    );
+    f.render_widget(
+        Paragraph::new(text(bus_lines(s))).block(box_("bus")),
+        cols[1],
+    );
+    f.render_widget(
+        Paragraph::new(text(device_lines(s))).block(box_("devices")),
         cols[2],
     );
+    f.render_widget(Paragraph::new(queue_lines(s)).block(box_("runs")), cols[3]);
+}
+
+fn loop_lines(s: &TuiState) -> Option<Vec<String>> {
+    let st = s.status?;
+    Some(vec![
+        format!(
+            "{:.0} Hz {}",
+            st.rate_hz,
+            if st.lockstep { "lockstep" } else { "realtime" }
+        ),
+        format!("late p50 {:.0} us", st.lateness.p50_us),
+        format!(
+            "p99 {:.0} max {:.0}",
+            st.lateness.p99_us, st.lateness.max_us
+        ),
+        format!("compute p99 {:.1} us", st.compute.p99_us),
+        format!("overruns {}", st.overruns),
+    ])
+}
+
+fn bus_lines(s: &TuiState) -> Option<Vec<String>> {
+    let st = s.status?;
+    let mut v: Vec<String> = (0..st.buses as usize)
+        .map(|b| format!("bus{b} {:.0} f/s {:.0}%", s.bus_fps[b], s.bus_load_pct[b]))
+        .collect();
+    let err: u64 = st.bus.iter().map(|b| b.error_frames).sum();
+    v.push(format!("error frames {err}"));
+    v.push(format!("rejected {}", st.rejected.total()));
+    v.push(format!(
+        " stale {} unknown {}",
+        st.rejected.get(drivers::router::RejectReason::StaleSync),
+        st.rejected.get(drivers::router::RejectReason::UnknownId)
+    ));
+    Some(v)
+}
+
+fn device_lines(s: &TuiState) -> Option<Vec<String>> {
+    let st = s.status?;
+    let mut v = Vec::new();
+    for (i, d) in drivers::nodes::Device::ALL.iter().enumerate() {
+        let state = match i {
+            0 | 1 => st.valve_state[i].map_or("?".into(), |v| format!("{v:?}")),
+            _ => st.nmt[i].map_or("?".into(), |n| format!("{n:?}").chars().take(6).collect()),
+        };
+        let age = match st.heartbeat_age_cycles[i] {
+            u64::MAX => "-".into(),
+            a => format!("{:.1}s", a as f64 / st.rate_hz),
+        };
+        v.push(format!("{:<6}{:<8}{age}", short(*d), state));
+    }
+    if let Some(l) = st.limit_tripped {
+        v.push(format!("LIMIT {}", l.name()));
+    }
+    Some(v)
+}
+
+/// The run queue around the run in progress: ▶ live, ✓ valid, ~ completed but not valid
+/// (held), » skipped, ✗ aborted.
+fn queue_lines(s: &TuiState) -> Vec<Line<'static>> {
     let cur = s.current.as_ref().map(|c| c.index);
     let first = cur
         .unwrap_or(
@@ -433,8 +440,7 @@ fn panels(f: &mut Frame, s: &TuiState, area: Rect) {
                 .unwrap_or(0),
         )
         .saturating_sub(1);
-    let queue: Vec<Line> = s
-        .queue
+    s.queue
         .iter()
         .enumerate()
         .skip(first)
@@ -450,8 +456,7 @@ fn panels(f: &mut Frame, s: &TuiState, area: Rect) {
             };
             Line::from(format!("{mark}{:>3} {}", i + 1, q.name))
         })
-        .collect();
-    f.render_widget(Paragraph::new(queue).block(box_("runs")), cols[3]);
+        .collect()
 }
 
 fn short(d: drivers::nodes::Device) -> &'static str {
