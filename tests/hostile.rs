@@ -294,3 +294,56 @@ fn a_dead_bench_in_lock_step_is_found_in_seconds() {
         m["reason_text"]
     );
 }
+
+/// After a stall (SIGSTOP for a second) the real-time loop skips the periods it missed,
+/// counts them in the CSV and the summary, and goes on on its grid: no burst of back-to-back
+/// cycles to catch up. On the emulator the run completes (an overrun only indicates there).
+#[test]
+fn a_stalled_real_time_loop_skips_instead_of_bursting() {
+    let out = tmp("stall");
+    let _ = std::fs::remove_dir_all(&out);
+    let prof = out.with_extension("toml");
+    std::fs::write(
+        &prof,
+        "name = \"stall\"\n[[runs]]\ndisturbance = { type = \"sine\", amplitude_mm = 1.0, frequency_hz = 1.0, cycles = 3 }\nmode = \"none\"\n",
+    )
+    .unwrap();
+    let mut child = bin()
+        .args([
+            "run",
+            prof.to_str().unwrap(),
+            "--realtime",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(1000));
+    unsafe { libc::kill(child.id() as i32, libc::SIGCONT) };
+    assert!(child.wait().unwrap().success());
+    let csv = Csv::read(&csvs(&out)[0]);
+    let missed = csv.numbers("missed_periods");
+    let (at, most) = missed
+        .iter()
+        .enumerate()
+        .fold((0, 0.0f64), |m, (i, v)| if *v > m.1 { (i, *v) } else { m });
+    assert!(
+        most >= 900.0,
+        "the stall's periods are counted on one cycle: {most}"
+    );
+    let late = csv.numbers("lateness_us");
+    // the cycles after the skip start on time again: no back-to-back catch-up
+    let after: Vec<f64> = late[at + 5..at + 200].to_vec();
+    let slow = after.iter().filter(|l| **l > 1000.0).count();
+    assert!(
+        slow < 10,
+        "{slow} of the 195 cycles after the stall were a period late"
+    );
+    let s = json(&out.join("summary.json"));
+    assert!(s["runs"][0]["loop"]["missed_periods"].as_f64().unwrap() >= most);
+}

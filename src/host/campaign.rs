@@ -464,6 +464,7 @@ fn empty_result() -> RunResult {
         lateness: Default::default(),
         compute: Default::default(),
         overruns: 0,
+        missed_periods: 0,
         missing_frames: [0; 6],
         late_frames: [0; 6],
         rejected: Default::default(),

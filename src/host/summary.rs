@@ -85,6 +85,7 @@ pub struct LoopStats {
     pub lateness_us: TimingSummary,
     pub compute_us: TimingSummary,
     pub overruns: u64,
+    pub missed_periods: u64,
     pub missing_frames: BTreeMap<&'static str, u64>,
     pub late_frames: BTreeMap<&'static str, u64>,
     pub rejected_frames: drivers::router::RejectCounters,
@@ -233,6 +234,7 @@ fn entry(
             lateness_us: res.lateness,
             compute_us: res.compute,
             overruns: res.overruns,
+            missed_periods: res.missed_periods,
             missing_frames: names
                 .iter()
                 .zip(res.missing_frames)

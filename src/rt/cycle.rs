@@ -96,6 +96,8 @@ pub struct RunResult {
     pub lateness: TimingSummary,
     pub compute: TimingSummary,
     pub overruns: u64,
+    /// Whole periods skipped after stalls (real time), never made up in a burst.
+    pub missed_periods: u64,
     pub missing_frames: [u64; 6],
     /// TPDOs that arrived for an earlier SYNC, per device.
     pub late_frames: [u64; 6],
@@ -161,8 +163,8 @@ struct Loop<'a> {
     ctl: Option<Controller>,
     sample: Sample,
     k: u64,
-    t0_ns: u64,
-    period_ns: u64,
+    schedule: super::thread::Schedule,
+    missed_periods: u64,
     lat: Histogram,
     comp: Histogram,
     overruns: u64,
@@ -223,8 +225,8 @@ impl<'a> Loop<'a> {
                 ..Default::default()
             },
             k: 0,
-            t0_ns: super::thread::now_ns(),
-            period_ns: (ts * 1e9) as u64,
+            schedule: super::thread::Schedule::new(super::thread::now_ns(), (ts * 1e9) as u64),
+            missed_periods: 0,
             lat: Histogram::default(),
             comp: Histogram::default(),
             overruns: 0,
@@ -249,7 +251,7 @@ impl<'a> Loop<'a> {
         if self.faults.panic_at == Some(k) {
             panic!("injected controller panic at cycle {k} (fault injection)");
         }
-        let (start_ns, lateness_us) = self.wait();
+        let (start_ns, lateness_us, missed) = self.wait();
         self.io.sync(tr, k);
         let need = self.io.due(k, &self.sup.nmt());
         let inbox = self.io.collect(tr, k, start_ns, need, &mut self.sample);
@@ -267,25 +269,32 @@ impl<'a> Loop<'a> {
         self.note_safety(&gate, sent);
         let missing = self.count_missing(&inbox, &gate);
         self.window_cycles += sp.window as u64;
-        let rec = self.record(k, &gate, &sp, r, &out, sent, lateness_us, &verdict, missing);
+        let mut rec = self.record(k, &gate, &sp, r, &out, sent, lateness_us, &verdict, missing);
+        rec.missed_periods = missed;
         self.ring_full |= self.sinks.records.push(rec).is_err();
         self.stall(k);
-        self.timing(k, c_start);
+        self.timing(c_start);
         self.snapshot(tr, &gate, &verdict);
         self.k += 1;
         gate.phase == Phase::Done
     }
 
     /// Real time: sleeps to the cycle's absolute deadline; returns it and the lateness.
-    fn wait(&mut self) -> (u64, f64) {
+    /// Real time: sleeps to the cycle's absolute deadline; returns it, the lateness and the
+    /// periods skipped after a stall.
+    fn wait(&mut self) -> (u64, f64, u32) {
         if self.ctx.lockstep {
-            return (0, 0.0);
+            return (0, 0.0, 0);
         }
-        let deadline = self.t0_ns + self.k * self.period_ns;
-        super::thread::sleep_until_ns(deadline);
-        let late = super::thread::now_ns().saturating_sub(deadline);
-        self.lat.add(late);
-        (deadline, late as f64 / 1e3)
+        super::thread::sleep_until_ns(self.schedule.next_ns());
+        let t = self.schedule.arrive(super::thread::now_ns());
+        self.lat.add(t.lateness_ns);
+        self.missed_periods += t.missed;
+        (
+            t.deadline_ns,
+            t.lateness_ns as f64 / 1e3,
+            t.missed.min(u32::MAX as u64) as u32,
+        )
     }
 
     fn control(&mut self, sp: &Setpoints, r: RefPoint, v_ref: f64) -> ControlOutputs {
@@ -463,6 +472,7 @@ impl<'a> Loop<'a> {
             lateness_us,
             limit_tripped: v.limit_tripped,
             missing_frames: missing,
+            missed_periods: 0,
         }
     }
 
@@ -483,10 +493,10 @@ impl<'a> Loop<'a> {
         }
     }
 
-    fn timing(&mut self, k: u64, c_start: u64) {
+    fn timing(&mut self, c_start: u64) {
         let c_end = super::thread::now_ns();
         self.comp.add(c_end.saturating_sub(c_start));
-        self.last_overrun = !self.ctx.lockstep && c_end > self.t0_ns + (k + 1) * self.period_ns;
+        self.last_overrun = !self.ctx.lockstep && self.schedule.overran(c_end);
         self.overruns += self.last_overrun as u64;
     }
 
@@ -558,6 +568,7 @@ impl<'a> Loop<'a> {
             lateness: self.lat.summary(),
             compute: self.comp.summary(),
             overruns: self.overruns,
+            missed_periods: self.missed_periods,
             missing_frames: self.missing,
             late_frames: self.io.late_frames,
             rejected: self.io.rejected,

@@ -83,6 +83,8 @@ pub struct CycleRecord {
     /// The limit detector outside its bound this cycle (empty: none).
     pub limit_tripped: Option<LimitId>,
     pub missing_frames: u32,
+    /// Whole periods skipped before this cycle after a stall (real time).
+    pub missed_periods: u32,
 }
 
 /// What the operator's screen needs beyond the cycle records: loop, bus and device state.

@@ -109,3 +109,89 @@ pub fn sleep_until_ns(deadline_ns: u64) {
     } == libc::EINTR
     {}
 }
+
+/// The loop's schedule: absolute deadlines one period apart on one clock. After a stall
+/// the whole periods that were missed are skipped (counted, never made up in a burst of
+/// back-to-back cycles) and the schedule is re-anchored on its own grid.
+#[derive(Debug, Clone, Copy)]
+pub struct Schedule {
+    next_ns: u64,
+    period_ns: u64,
+}
+
+/// One wake-up of the schedule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Tick {
+    /// This cycle's start: the deadline it was scheduled for (after skipping).
+    pub deadline_ns: u64,
+    pub lateness_ns: u64,
+    /// Whole periods skipped before this cycle.
+    pub missed: u64,
+}
+
+impl Schedule {
+    /// A schedule whose first cycle starts at `t0_ns`.
+    pub fn new(t0_ns: u64, period_ns: u64) -> Self {
+        Self {
+            next_ns: t0_ns,
+            period_ns: period_ns.max(1),
+        }
+    }
+
+    /// The next deadline (to sleep until).
+    pub fn next_ns(&self) -> u64 {
+        self.next_ns
+    }
+
+    /// The loop woke at `now_ns`: this cycle's deadline, lateness and skipped periods.
+    pub fn arrive(&mut self, now_ns: u64) -> Tick {
+        let behind = now_ns.saturating_sub(self.next_ns);
+        let missed = behind / self.period_ns;
+        self.next_ns += missed * self.period_ns;
+        let t = Tick {
+            deadline_ns: self.next_ns,
+            lateness_ns: now_ns.saturating_sub(self.next_ns),
+            missed,
+        };
+        self.next_ns += self.period_ns;
+        t
+    }
+
+    /// Whether a cycle that ends at `end_ns` overran its period.
+    pub fn overran(&self, end_ns: u64) -> bool {
+        end_ns > self.next_ns
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_stall_skips_the_missed_periods_instead_of_bursting() {
+        let mut s = Schedule::new(1_000_000, 1_000_000);
+        assert_eq!(
+            s.arrive(1_000_020),
+            Tick {
+                deadline_ns: 1_000_000,
+                lateness_ns: 20,
+                missed: 0
+            }
+        );
+        // stopped for 2 s (SIGSTOP): one cycle skips the 2000 periods it missed and starts on
+        // the grid point just before it woke; the next is on the grid again
+        let t = s.arrive(2_002_000_500);
+        assert_eq!(
+            t,
+            Tick {
+                deadline_ns: 2_002_000_000,
+                lateness_ns: 500,
+                missed: 2000
+            }
+        );
+        assert_eq!(s.next_ns(), 2_003_000_000);
+        let t = s.arrive(2_003_000_010);
+        assert_eq!((t.missed, t.lateness_ns), (0, 10), "no catch-up burst");
+        assert!(!s.overran(2_003_500_000) && s.overran(2_004_000_001));
+    }
+}

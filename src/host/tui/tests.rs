@@ -62,6 +62,7 @@ fn entry(index: usize, mode: Mode, mean: f64, peak: f64) -> TuiMsg {
             lateness_us: Default::default(),
             compute_us: Default::default(),
             overruns: 0,
+            missed_periods: 0,
             missing_frames: Default::default(),
             late_frames: Default::default(),
             rejected_frames: Default::default(),
@@ -115,6 +116,7 @@ fn sample(cycle: u64, err: f64) -> TuiMsg {
         lateness_us: 0.0,
         limit_tripped: None,
         missing_frames: 0,
+        missed_periods: 0,
     };
     TuiMsg::Sample {
         rec,
