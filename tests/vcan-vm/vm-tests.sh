@@ -53,7 +53,8 @@ step "cangen flood of unknown IDs during a run"
 vcan-sim --can vcan0 --can2 vcan1 --lockstep --seed 7 > /out/vcan-sim-flood.txt 2>&1 &
 sim=$!
 sleep 1
-cangen vcan0 -g 0 -I 1F5 -L 8 -D i -n 100000 > /out/cangen.txt 2>&1 &
+# 1000 frames/s for the whole run; -i: go on past ENOBUFS (cangen exits on the first one)
+cangen vcan0 -g 1 -i -I 1F5 -L 8 -D i -n 1000000 > /out/cangen.txt 2>&1 &
 gen=$!
 hivc-bench run bench-profiles/smoke.toml --bus vcan0,vcan1 --lockstep --out /out/flood > /out/hivc-flood.txt 2>&1
 echo $? > /out/flood.exit
