@@ -129,3 +129,77 @@ fn operator_starts_sees_a_ratio_and_e_stops() {
         "the log runs to the safe state"
     );
 }
+
+/// Closing the operator's window (tmux kill-session: SIGHUP and a hung-up terminal) stops
+/// the campaign safely, writes the manifest with the reason and ends the process. It used
+/// to spin inside the terminal library for ever.
+#[test]
+fn closing_the_window_stops_the_campaign_and_ends_the_process() {
+    let session = format!("hivc-tui-hup-{}", std::process::id());
+    let out = std::env::temp_dir().join(format!("hivc-tui-hup-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let cmd = format!(
+        "cd {} && {} tui bench-profiles/smoke.toml --out {}; sleep 30",
+        env!("CARGO_MANIFEST_DIR"),
+        env!("CARGO_BIN_EXE_hivc-bench"),
+        out.display()
+    );
+    let st = Command::new("tmux")
+        .args([
+            "new-session",
+            "-d",
+            "-s",
+            &session,
+            "-x",
+            "100",
+            "-y",
+            "30",
+            &cmd,
+        ])
+        .status()
+        .expect("tmux");
+    assert!(st.success());
+    wait_for(
+        &session,
+        "the start prompt",
+        |s| s.contains("Press space to start"),
+        20,
+    );
+    tmux(&["send-keys", "-t", &session, "Space"]);
+    wait_for(
+        &session,
+        "the disturbance",
+        |s| s.contains("Disturbance"),
+        30,
+    );
+    let _ = Command::new("tmux")
+        .args(["kill-session", "-t", &session])
+        .status();
+    let manifest = out.join("manifest.json");
+    let end = Instant::now() + Duration::from_secs(20);
+    let alive = || {
+        Command::new("pgrep")
+            .args([
+                "-f",
+                "--",
+                &format!("tui bench-profiles/smoke.toml --out {}", out.display()),
+            ])
+            .output()
+            .is_ok_and(|o| !o.stdout.is_empty())
+    };
+    while alive() && Instant::now() < end {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(!alive(), "the process ended after its window was closed");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&manifest).unwrap()).unwrap();
+    assert_eq!(m["outcome"], "aborted");
+    assert!(
+        m["reason_text"]
+            .as_str()
+            .unwrap()
+            .contains("stop requested by SIGHUP"),
+        "{}",
+        m["reason_text"]
+    );
+}

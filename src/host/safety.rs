@@ -43,7 +43,8 @@ pub fn install_panic_hook(cfg: &BenchConfig) {
         PANICKED.store(true, Ordering::Relaxed);
         previous(info);
         if let Some(s) = SAFE_STOP.get() {
-            eprintln!("{}", command_safe(s));
+            // never `eprintln!` in a hook: it panics on a closed stderr, and that aborts
+            super::table::say_err(&command_safe(s));
         }
     }));
 }

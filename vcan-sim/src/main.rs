@@ -54,6 +54,18 @@ struct Args {
     faults: Vec<String>,
 }
 
+/// A line on stdout; a closed pipe (`| head`) is no reason to panic the bench.
+fn say(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stdout().lock(), "{line}");
+}
+
+/// A line on stderr, ignoring a closed stream.
+fn say_err(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr().lock(), "{line}");
+}
+
 fn print_event(e: &Event, t_s: f64) {
     let what = match e {
         Event::Nmt(d, s) => format!("{} NMT {:?}", d.name(), s),
@@ -61,7 +73,7 @@ fn print_event(e: &Event, t_s: f64) {
         Event::Emcy(d, code) => format!("{} EMCY 0x{code:04X}", d.name()),
         Event::FaultStarted(k) => format!("fault {k:?} begins"),
     };
-    println!("[{t_s:9.3} s] {what}");
+    say(&format!("[{t_s:9.3} s] {what}"));
 }
 
 /// The emulator and its sockets, from the command line (errors are bad input).
@@ -179,11 +191,11 @@ impl Shell {
             .is_some_and(|to| self.last_sync.is_some_and(|t| t.elapsed() > to));
         if lost && !self.comm_lost {
             self.comm_lost = true;
-            println!(
+            say(&format!(
                 "[{:9.3} s] SYNC lost for {:?}: valves to HOLD",
                 self.emu.time_s(),
                 self.sync_timeout.unwrap_or_default()
-            );
+            ));
             self.emu.communication_lost();
         }
     }
@@ -248,7 +260,7 @@ async fn main() -> ExitCode {
     let (emu, socks) = match setup(&args) {
         Ok(x) => x,
         Err(e) => {
-            eprintln!("vcan-sim: {e}");
+            say_err(&format!("vcan-sim: {e}"));
             return ExitCode::from(2);
         }
     };
@@ -260,12 +272,12 @@ async fn main() -> ExitCode {
     let names = std::iter::once(args.can.clone())
         .chain(args.can2.clone())
         .collect::<Vec<_>>();
-    println!(
+    say(&format!(
         "vcan-sim: {} bus(es) [{}], {mode}, seed {}",
         socks.len(),
         names.join(", "),
         args.seed
-    );
+    ));
     let n = socks.len();
     let shell = Shell {
         emu,
@@ -287,11 +299,11 @@ async fn main() -> ExitCode {
     };
     match serve(shell).await {
         Ok(report) => {
-            println!("{report}");
+            say(&report);
             ExitCode::SUCCESS
         }
         Err(e) => {
-            eprintln!("vcan-sim: {e}");
+            say_err(&format!("vcan-sim: {e}"));
             ExitCode::from(1)
         }
     }

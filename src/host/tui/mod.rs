@@ -86,6 +86,52 @@ pub fn on_key(s: &mut TuiState, code: KeyCode, req: &Flags) -> KeyAction {
     }
 }
 
+/// The screen, and a panic hook (chained to ours) that restores the terminal. ratatui's own
+/// `init` reports a failed restore with `eprintln!`, which panics on a hung-up terminal and
+/// inside a panic hook aborts the process before the campaign can write its manifest.
+fn open_terminal() -> std::io::Result<ratatui::DefaultTerminal> {
+    use ratatui::crossterm::{execute, terminal};
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let _ = ratatui::try_restore();
+        hook(info);
+    }));
+    terminal::enable_raw_mode()?;
+    execute!(std::io::stdout(), terminal::EnterAlternateScreen)?;
+    ratatui::Terminal::new(ratatui::backend::CrosstermBackend::new(std::io::stdout()))
+}
+
+/// What the terminal has for the screen.
+enum Input {
+    None,
+    Ready,
+    /// Hung up or closed: crossterm would spin on it.
+    Gone,
+}
+
+/// Waits up to `wait` on the terminal (stdin) without crossterm, which busy-loops inside its
+/// own poll once the terminal has hung up (a closed tmux window): a hang-up is `Gone`.
+fn terminal_input(wait: Duration) -> Input {
+    let mut p = libc::pollfd {
+        fd: libc::STDIN_FILENO,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    let ms = wait.as_millis().min(1000) as i32;
+    // SAFETY: p is one valid pollfd.
+    let r = unsafe { libc::poll(&mut p, 1, ms) };
+    if r < 0 {
+        return Input::None;
+    }
+    if p.revents & (libc::POLLHUP | libc::POLLERR | libc::POLLNVAL) != 0 {
+        Input::Gone
+    } else if p.revents & libc::POLLIN != 0 {
+        Input::Ready
+    } else {
+        Input::None
+    }
+}
+
 type CampaignThread = std::thread::JoinHandle<std::io::Result<campaign::CampaignOutcome>>;
 
 /// Runs the screen until the operator quits (or a signal asks for a stop: a closed
@@ -100,8 +146,7 @@ pub fn run_tui(
     let (lifecycle, lrx) = mpsc::channel();
     opts.screen = Some(Screen { samples, lifecycle });
     let mut state = TuiState::new(&plan, cfg.bus().bitrate_bps);
-    // ratatui::init installs a panic hook that restores the terminal, chained to ours.
-    let mut term = ratatui::try_init().map_err(|e| format!("cannot open the terminal: {e}"))?;
+    let mut term = open_terminal().map_err(|e| format!("cannot open the terminal: {e}"))?;
     let mut campaign: Option<CampaignThread> = None;
     let mut dir = Some(dir);
     let mut quitting = false;
@@ -124,7 +169,17 @@ pub fn run_tui(
             break Ok(state.done.as_ref().map(|d| d.0));
         }
         let wait = next.saturating_duration_since(Instant::now());
-        if event::poll(wait).unwrap_or(false)
+        let input = match terminal_input(wait) {
+            Input::Gone => {
+                // the terminal was closed (its SIGHUP stops the campaign): nobody to ask
+                opts.flags.stop.store(true, Ordering::Relaxed);
+                quitting = true;
+                continue;
+            }
+            Input::None => continue,
+            Input::Ready => event::poll(Duration::ZERO).unwrap_or(false),
+        };
+        if input
             && let Ok(Event::Key(k)) = event::read()
             && k.kind == KeyEventKind::Press
         {
@@ -142,7 +197,8 @@ pub fn run_tui(
             }
         }
     };
-    ratatui::restore();
+    // a terminal that is gone cannot be restored; saying so on it would panic
+    let _ = ratatui::try_restore();
     if let Some(h) = campaign {
         match h.join() {
             Ok(Ok(_)) => {}
