@@ -64,7 +64,7 @@ fn every_profile_error_has_its_exact_message() {
         ("limit-min-on-upper", format!("name = \"x\"\n[limits]\nforce_abs_n = {{ min = 10.0, action = \"stop\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:23: limits.force_abs_n.min: `force_abs_n` is an upper limit: it takes `max`, not `min`"),
         ("limit-min-wider", format!("name = \"x\"\n[limits]\nsupply_pressure_min_pa = {{ min = 5e6, action = \"stop\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:34: limits.supply_pressure_min_pa.min: 5000000 is wider than the bench's 7000000; a profile may only narrow limits"),
         ("limit-weaker", format!("name = \"x\"\n[limits]\nforce_abs_n = {{ max = 5000.0, action = \"indicate\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:40: limits.force_abs_n.action: `indicate` is weaker than the bench's `stop`; a profile may only strengthen actions"),
-        ("plant-unknown", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nplant = {{ \"fluid.viscosity\" = 1.1 }}\n"), "5:31: runs[0].plant.\"fluid.viscosity\": unknown plant parameter `fluid.viscosity` (allowed: fluid.beta_e_pa, fluid.p_s_pa, coupling.k_n_m, coupling.b_n_s_m, cylinder.v_g1_m3, cylinder.v_g2_m3, valve.k_d, cylinder.c_ip_m3_s_pa, friction.coulomb_n)"),
+        ("plant-unknown", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nplant = {{ \"fluid.viscosity\" = 1.1 }}\n"), "5:31: runs[0].plant.\"fluid.viscosity\": unknown plant parameter `fluid.viscosity` (allowed: fluid.beta_e_pa, fluid.p_s_pa, coupling.k_n_m, coupling.b_n_s_m; and per side cylinder.a_p_m2, cylinder.v_g1_m3, cylinder.v_g2_m3, cylinder.c_ip_m3_s_pa, cylinder.mass_kg, valve.k_sv_m_per_v, valve.k_d, valve.omega_rad_s, valve.zeta, valve.u_sat_v, friction.coulomb_n, each also as `tested.<name>` or `disturbance.<name>`)"),
         ("plant-range", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nplant = {{ \"fluid.beta_e_pa\" = 3.0 }}\n"), "5:31: runs[0].plant.\"fluid.beta_e_pa\": plant factor fluid.beta_e_pa = 3 is outside 0.5..1.5"),
         ("matrix-freq", "name = \"x\"\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [1.0]\nmode = [\"none\"]\n".into(), "3:15: matrix[0].disturbance: a sine matrix needs frequency_hz"),
         ("matrix-kind", "name = \"x\"\n[[matrix]]\ndisturbance = \"ramp\"\namplitude_mm = [1.0]\nmode = [\"none\"]\n".into(), "3:15: matrix[0].disturbance: matrix disturbance `ramp`: only sine and step matrices exist; use [[runs]] for ramp, chirp and csv"),
@@ -275,7 +275,7 @@ fn bench_and_plant_errors_name_the_file_line_and_column() {
             "paper_mode = false",
             "paper_mode = false\nbogus = 1",
             format!(
-                "{}:1: unknown field `bogus`, expected one of `valve`, `cylinder`, `friction`, `fluid`, `coupling`, `sensors`, `integrator`, `paper_mode`",
+                "{}:1: unknown field `bogus`, expected one of `tested`, `disturbance`, `fluid`, `coupling`, `sensors`, `integrator`, `paper_mode`",
                 line_of(&plant, "paper_mode") + 1
             ),
         ),

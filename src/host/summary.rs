@@ -279,6 +279,7 @@ mod tests {
             force_setpoint: crate::plan::profile::ForceSetpoint::Constant(0.0),
             preload_s: 0.0,
             settle_s: 0.5,
+            transient_s: 1.0,
             repetition: 0,
             seed: 1,
             paper: None,

@@ -14,10 +14,17 @@ use crate::rt::reference::Trajectory;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Disturbance {
+    /// A sine faded in over `lead_in_s` (default one period), then `cycles` periods at full
+    /// amplitude (or `duration_s` of them, rounded up to whole periods).
     Sine {
         amplitude_mm: f64,
         frequency_hz: f64,
-        cycles: u32,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        cycles: Option<u32>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        duration_s: Option<f64>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        lead_in_s: Option<f64>,
     },
     Step {
         amplitude_mm: f64,
@@ -29,11 +36,15 @@ pub enum Disturbance {
         duration_s: f64,
         hold_s: f64,
     },
+    /// A chirp faded in at `f0_hz` over `lead_in_s` (default one period of `f0_hz`), then a
+    /// linear sweep to `f1_hz` over `duration_s`.
     Chirp {
         amplitude_mm: f64,
         f0_hz: f64,
         f1_hz: f64,
         duration_s: f64,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        lead_in_s: Option<f64>,
     },
     /// A table `t_s,x_mm` (or `t_s,x_m`), linearly interpolated; the path is relative to the
     /// profile's folder. Read and checked by `check`.
@@ -124,42 +135,45 @@ impl Disturbance {
             Disturbance::Sine {
                 frequency_hz,
                 cycles,
+                duration_s,
+                lead_in_s,
                 ..
             } => {
                 let f = c.positive(path.key("frequency_hz"), frequency_hz, quarter);
-                c.rule(path.key("cycles"), cycles >= 1, || {
-                    "cycles must be at least 1".into()
-                });
-                let d = cycles as f64 / f;
+                let n = sine_cycles(f, cycles, duration_s, path, c)?;
+                let lead = lead_in(lead_in_s, f, path, c);
+                let d = n as f64 / f;
                 c.rule(
                     path.key("cycles"),
                     d.is_nan() || d <= MAX_DISTURBANCE_S,
-                    || format!("{cycles} cycles at {f} Hz last {d:.0} s"),
+                    || format!("{n} cycles at {f} Hz last {d:.0} s"),
                 );
-                self.trajectory(d)
+                self.trajectory(lead, lead + d)
             }
             Disturbance::Step { at_s, hold_s, .. } => {
                 c.range(path.key("at_s"), at_s, 0.0, MAX_DISTURBANCE_S);
                 c.positive(path.key("hold_s"), hold_s, MAX_DISTURBANCE_S);
-                self.trajectory(at_s + hold_s)
+                self.trajectory(0.0, at_s + hold_s)
             }
             Disturbance::Ramp {
                 duration_s, hold_s, ..
             } => {
                 c.positive(path.key("duration_s"), duration_s, MAX_DISTURBANCE_S);
                 c.range(path.key("hold_s"), hold_s, 0.0, MAX_DISTURBANCE_S);
-                self.trajectory(duration_s + hold_s)
+                self.trajectory(0.0, duration_s + hold_s)
             }
             Disturbance::Chirp {
                 f0_hz,
                 f1_hz,
                 duration_s,
+                lead_in_s,
                 ..
             } => {
-                c.positive(path.key("f0_hz"), f0_hz, quarter);
+                let f0 = c.positive(path.key("f0_hz"), f0_hz, quarter);
                 c.positive(path.key("f1_hz"), f1_hz, quarter);
                 c.positive(path.key("duration_s"), duration_s, MAX_DISTURBANCE_S);
-                self.trajectory(duration_s)
+                let lead = lead_in(lead_in_s, f0, path, c);
+                self.trajectory(lead, lead + duration_s)
             }
             Disturbance::Csv { ref file } => {
                 let t = load_table(&resolve(dir, file))
@@ -183,7 +197,7 @@ impl Disturbance {
     }
 
     /// The trajectory of a parametric disturbance lasting `duration_s`.
-    fn trajectory(&self, duration_s: f64) -> Option<Trajectory> {
+    fn trajectory(&self, lead_s: f64, duration_s: f64) -> Option<Trajectory> {
         Some(match *self {
             Disturbance::Sine {
                 amplitude_mm,
@@ -192,6 +206,7 @@ impl Disturbance {
             } => Trajectory::Sine {
                 a_m: amplitude_mm * 1e-3,
                 f_hz: frequency_hz,
+                lead_s,
                 duration_s,
             },
             Disturbance::Step {
@@ -219,10 +234,55 @@ impl Disturbance {
                 a_m: amplitude_mm * 1e-3,
                 f0_hz,
                 f1_hz,
+                lead_s,
                 duration_s,
             },
             Disturbance::Csv { .. } => return None,
         })
+    }
+}
+
+/// Full-amplitude periods of a sine: `cycles`, or `duration_s` rounded up to whole periods;
+/// exactly one of them.
+fn sine_cycles(
+    f: f64,
+    cycles: Option<u32>,
+    duration_s: Option<f64>,
+    path: &FieldPath,
+    c: &mut Checker,
+) -> Option<u32> {
+    match (cycles, duration_s) {
+        (Some(n), None) => {
+            c.rule(path.key("cycles"), n >= 1, || {
+                "cycles must be at least 1".into()
+            });
+            Some(n)
+        }
+        (None, Some(d)) => {
+            let d = c.positive(path.key("duration_s"), d, MAX_DISTURBANCE_S);
+            let n = (d * f).ceil().max(1.0);
+            (n.is_finite() && n <= u32::MAX as f64).then_some(n as u32)
+        }
+        (Some(_), Some(_)) => {
+            c.rule(path.key("duration_s"), false, || {
+                "give `cycles` or `duration_s`, not both".into()
+            });
+            None
+        }
+        (None, None) => {
+            c.rule(path.clone(), false, || {
+                "a sine needs `cycles` or `duration_s`".into()
+            });
+            None
+        }
+    }
+}
+
+/// The fade-in: `lead_in_s` if given (0 for none), else one period of `f`.
+fn lead_in(lead_in_s: Option<f64>, f: f64, path: &FieldPath, c: &mut Checker) -> f64 {
+    match lead_in_s {
+        Some(l) => c.range(path.key("lead_in_s"), l, 0.0, MAX_DISTURBANCE_S),
+        None => 1.0 / f,
     }
 }
 

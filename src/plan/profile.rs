@@ -107,6 +107,9 @@ struct Defaults {
     preload_s: Option<f64>,
     #[serde(default)]
     settle_s: Option<f64>,
+    /// The start of a sine's full amplitude not evaluated (whole periods of at least this).
+    #[serde(default)]
+    transient_s: Option<f64>,
     #[serde(default)]
     repetitions: Option<u32>,
 }
@@ -144,7 +147,11 @@ struct RawMatrix {
     #[serde(default)]
     frequency_hz: Vec<f64>,
     #[serde(default)]
+    cycles: Option<u32>,
+    #[serde(default)]
     duration_s: Option<f64>,
+    #[serde(default)]
+    lead_in_s: Option<f64>,
     #[serde(default)]
     at_s: Option<f64>,
     #[serde(default)]
@@ -208,6 +215,8 @@ pub struct RunSpec {
     pub force_setpoint: ForceSetpoint,
     pub preload_s: f64,
     pub settle_s: f64,
+    /// The start of a sine's full amplitude that the window leaves out.
+    pub transient_s: f64,
     pub repetition: u32,
     pub seed: u64,
     pub paper: Option<PaperRef>,
@@ -328,6 +337,12 @@ fn expand(
             0.0,
             caps.max_run_s,
         ),
+        transient_s: c.range(
+            "defaults.transient_s",
+            d.transient_s.unwrap_or(1.0),
+            0.0,
+            caps.max_run_s,
+        ),
         repetitions: d.repetitions.unwrap_or(1),
     };
     def.force
@@ -423,6 +438,7 @@ struct RunDefaults {
     force: ForceSetpoint,
     preload_s: f64,
     settle_s: f64,
+    transient_s: f64,
     repetitions: u32,
 }
 
@@ -531,6 +547,7 @@ impl Expand<'_> {
                 force_setpoint: force,
                 preload_s,
                 settle_s,
+                transient_s: self.def.transient_s,
                 repetition: rep,
                 seed: self.seed,
                 paper: r.paper,
@@ -572,9 +589,7 @@ impl Expand<'_> {
         for plant in &variations {
             for f in &freqs {
                 for (ai, &a) in m.amplitude_mm.iter().enumerate() {
-                    let Some(dist) = self.matrix_cell(m, a, f.map(|f| f.1), path, c) else {
-                        continue;
-                    };
+                    let dist = self.matrix_cell(m, a, f.map(|f| f.1));
                     let p = match f {
                         Some((fi, _)) => path.key("frequency_hz").index(*fi),
                         None => path.key("amplitude_mm").index(ai),
@@ -591,37 +606,23 @@ impl Expand<'_> {
         }
     }
 
-    fn matrix_cell(
-        &self,
-        m: &RawMatrix,
-        a: f64,
-        f: Option<f64>,
-        path: &FieldPath,
-        c: &mut Checker,
-    ) -> Option<Disturbance> {
-        let max_s = self.bench.caps().max_run_s;
-        Some(match f {
-            Some(f) => {
-                let dur = c.positive(path.key("duration_s"), m.duration_s.unwrap_or(6.0), max_s);
-                let cycles = (dur * f).ceil().max(1.0);
-                if !(cycles.is_finite() && cycles <= u32::MAX as f64) {
-                    c.rule(path.key("duration_s"), false, || {
-                        format!("{dur} s at {f} Hz is too many cycles")
-                    });
-                    return None;
-                }
-                Disturbance::Sine {
-                    amplitude_mm: a,
-                    frequency_hz: f,
-                    cycles: cycles as u32,
-                }
-            }
+    /// One cell of a matrix: a sine of `cycles` or `duration_s` (default 6 s) after its
+    /// lead-in, or a step.
+    fn matrix_cell(&self, m: &RawMatrix, a: f64, f: Option<f64>) -> Disturbance {
+        match f {
+            Some(f) => Disturbance::Sine {
+                amplitude_mm: a,
+                frequency_hz: f,
+                cycles: m.cycles,
+                duration_s: m.duration_s.or(m.cycles.is_none().then_some(6.0)),
+                lead_in_s: m.lead_in_s,
+            },
             None => Disturbance::Step {
                 amplitude_mm: a,
                 at_s: m.at_s.unwrap_or(0.5),
                 hold_s: m.hold_s.unwrap_or(1.0),
             },
-        })
+        }
     }
 
     fn push_cell(
@@ -656,6 +657,7 @@ impl Expand<'_> {
                 force_setpoint: self.def.force,
                 preload_s: self.def.preload_s,
                 settle_s: self.def.settle_s,
+                transient_s: self.def.transient_s,
                 repetition: rep,
                 seed: self.seed,
                 paper,

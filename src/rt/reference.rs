@@ -6,12 +6,15 @@
 //! Positions are the disturbance rod's displacement x_D from mid-stroke, positive toward the
 //! tested cylinder (compressing the sensor); the paper's X_L is −x_D.
 
-/// A disturbance ready to evaluate.
+/// A disturbance ready to evaluate. Periodic ones (sine, chirp) fade in over `lead_s`:
+/// the amplitude rises as ½(1 − cos(π t / lead_s)), so that position and velocity both
+/// start from zero (no velocity jump, no start-up impact in the measurement).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Trajectory {
     Sine {
         a_m: f64,
         f_hz: f64,
+        lead_s: f64,
         duration_s: f64,
     },
     Step {
@@ -28,6 +31,7 @@ pub enum Trajectory {
         a_m: f64,
         f0_hz: f64,
         f1_hz: f64,
+        lead_s: f64,
         duration_s: f64,
     },
     /// Linear interpolation of (time, position) rows; at least two, times increasing.
@@ -71,10 +75,16 @@ impl Trajectory {
         let t = t_s.max(0.0).min(end);
         let moving = t_s >= 0.0 && t_s <= end;
         let p = match *self {
-            Trajectory::Sine { a_m, f_hz, .. } => RefPoint {
-                x_m: a_m * libm::sin(TAU * f_hz * t),
-                v_m_s: a_m * TAU * f_hz * libm::cos(TAU * f_hz * t),
-            },
+            Trajectory::Sine {
+                a_m, f_hz, lead_s, ..
+            } => {
+                let (w, dw) = fade(t, lead_s);
+                let (s, c) = (libm::sin(TAU * f_hz * t), libm::cos(TAU * f_hz * t));
+                RefPoint {
+                    x_m: a_m * w * s,
+                    v_m_s: a_m * (dw * s + w * TAU * f_hz * c),
+                }
+            }
             Trajectory::Step { a_m, at_s, .. } => RefPoint {
                 x_m: if t >= at_s { a_m } else { 0.0 },
                 v_m_s: 0.0,
@@ -91,13 +101,19 @@ impl Trajectory {
                 a_m,
                 f0_hz,
                 f1_hz,
+                lead_s,
                 duration_s,
             } => {
-                let k = (f1_hz - f0_hz) / duration_s;
-                let phase = TAU * (f0_hz * t + 0.5 * k * t * t);
+                // the frequency sweeps after the lead-in (at f0 during it)
+                let sweep = (duration_s - lead_s).max(f64::MIN_POSITIVE);
+                let k = (f1_hz - f0_hz) / sweep;
+                let ts = (t - lead_s).max(0.0);
+                let phase = TAU * (f0_hz * t + 0.5 * k * ts * ts);
+                let (w, dw) = fade(t, lead_s);
+                let (s, c) = (libm::sin(phase), libm::cos(phase));
                 RefPoint {
-                    x_m: a_m * libm::sin(phase),
-                    v_m_s: a_m * TAU * (f0_hz + k * t) * libm::cos(phase),
+                    x_m: a_m * w * s,
+                    v_m_s: a_m * (dw * s + w * TAU * (f0_hz + k * ts) * c),
                 }
             }
             Trajectory::Table { ref t_s, ref x_m } => table_at(t_s, x_m, t),
@@ -110,6 +126,16 @@ impl Trajectory {
                 v_m_s: 0.0,
             }
         }
+    }
+}
+
+/// The fade-in weight and its time derivative at `t` for a lead-in of `lead_s`.
+fn fade(t: f64, lead_s: f64) -> (f64, f64) {
+    if lead_s > 0.0 && t < lead_s {
+        let a = std::f64::consts::PI / lead_s;
+        (0.5 * (1.0 - libm::cos(a * t)), 0.5 * a * libm::sin(a * t))
+    } else {
+        (1.0, 0.0)
     }
 }
 
@@ -137,6 +163,7 @@ mod tests {
         let t = Trajectory::Sine {
             a_m: 2e-3,
             f_hz: 1.0,
+            lead_s: 1.0,
             duration_s: 3.0,
         };
         for k in 1..200 {
@@ -146,6 +173,33 @@ mod tests {
             assert!((num - t.at(s).v_m_s).abs() < 1e-6);
         }
         assert_eq!(t.at(5.0).v_m_s, 0.0);
+    }
+
+    /// The fade-in starts from rest (no velocity jump) and reaches full amplitude after the
+    /// lead-in; without a lead-in a sine starts with its full velocity.
+    #[test]
+    fn periodic_disturbances_fade_in_from_rest() {
+        let t = Trajectory::Sine {
+            a_m: 3e-3,
+            f_hz: 1.5,
+            lead_s: 1.0 / 1.5,
+            duration_s: 3.0,
+        };
+        assert_eq!(t.at(0.0), RefPoint::default());
+        assert!(t.at(1e-3).v_m_s.abs() < 1e-4, "{:?}", t.at(1e-3));
+        let peak = |from: f64, to: f64| {
+            (0..1000)
+                .map(|k| t.at(from + (to - from) * k as f64 / 1000.0).x_m.abs())
+                .fold(0.0f64, f64::max)
+        };
+        assert!(peak(0.0, 0.3) < 1e-3 && (peak(1.0, 2.0) - 3e-3).abs() < 1e-5);
+        let jump = Trajectory::Sine {
+            a_m: 3e-3,
+            f_hz: 1.5,
+            lead_s: 0.0,
+            duration_s: 3.0,
+        };
+        assert!((jump.at(0.0).v_m_s - 3e-3 * std::f64::consts::TAU * 1.5).abs() < 1e-12);
     }
 
     #[test]
@@ -166,9 +220,16 @@ mod tests {
             a_m: 1e-3,
             f0_hz: 0.5,
             f1_hz: 2.0,
-            duration_s: 4.0,
+            lead_s: 2.0,
+            duration_s: 6.0,
         };
         assert!(c.at(1.3).x_m.abs() <= 1e-3);
+        for k in 1..500 {
+            let s = k as f64 * 0.0117;
+            let h = 1e-6;
+            let num = (c.at(s + h).x_m - c.at(s - h).x_m) / (2.0 * h);
+            assert!((num - c.at(s).v_m_s).abs() < 1e-6, "chirp velocity at {s}");
+        }
         let t = Trajectory::Table {
             t_s: vec![0.0, 1.0, 2.0],
             x_m: vec![0.0, 2e-3, 2e-3],
@@ -183,6 +244,7 @@ mod tests {
         let s = Trajectory::Sine {
             a_m: 1e-3,
             f_hz: 1.0,
+            lead_s: 0.0,
             duration_s: 2.0,
         };
         for t in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -1.0, 1e300] {

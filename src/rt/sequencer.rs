@@ -52,7 +52,7 @@ impl Timing {
         let (sq, to) = (bench.sequence(), bench.timeouts());
         let traj = &*spec.trajectory;
         let dist_cycles = cycles(traj.duration_s(), ts);
-        let (w0, w1) = window_s(traj);
+        let (w0, w1) = window_s(traj, spec.transient_s);
         Self {
             ts,
             startup_cycles: cycles(to.startup_timeout_s, ts),
@@ -102,21 +102,28 @@ impl Timing {
     }
 }
 
-/// The evaluation window inside the disturbance (s): sines over whole periods after ≥ 2 s
-/// of transient (the whole run when it is too short), steps from the step to the end, other
-/// disturbances the whole of it.
-pub fn window_s(t: &Trajectory) -> (f64, f64) {
+/// The evaluation window inside the disturbance (s). A sine: its full-amplitude periods
+/// after the lead-in, less the first whole periods covering `transient_s` (all of them when
+/// fewer than two would be left). A chirp: everything after its lead-in. A step: from the
+/// step to the end. A ramp or a CSV table: all of it.
+pub fn window_s(t: &Trajectory, transient_s: f64) -> (f64, f64) {
     match *t {
         Trajectory::Sine {
-            f_hz, duration_s, ..
+            f_hz,
+            lead_s,
+            duration_s,
+            ..
         } => {
-            let start = (2.0 * f_hz).ceil() / f_hz;
-            if start + 1.0 / f_hz <= duration_s + 1e-9 {
-                (start, duration_s)
+            let skip = (transient_s * f_hz - 1e-9).ceil().max(0.0) / f_hz;
+            if lead_s + skip + 1.0 / f_hz <= duration_s + 1e-9 {
+                (lead_s + skip, duration_s)
             } else {
-                (0.0, duration_s)
+                (lead_s, duration_s)
             }
         }
+        Trajectory::Chirp {
+            lead_s, duration_s, ..
+        } => (lead_s, duration_s),
         Trajectory::Step {
             at_s, duration_s, ..
         } => (at_s, duration_s),
@@ -562,6 +569,7 @@ mod tests {
             force_setpoint: ForceSetpoint::Constant(0.0),
             preload_s: 0.0,
             settle_s: 0.1,
+            transient_s: 1.0,
             repetition: 0,
             seed: 1,
             paper: None,
@@ -574,7 +582,8 @@ mod tests {
         spec(Trajectory::Sine {
             a_m: 1e-3,
             f_hz: 1.0,
-            duration_s: 3.0,
+            lead_s: 1.0,
+            duration_s: 4.0,
         })
     }
 
@@ -636,7 +645,8 @@ mod tests {
             phases.iter().filter(|p| **p == Phase::Disturbance).count() as u64,
             t.dist_cycles
         );
-        assert_eq!(t.window, (2000, 3000));
+        // 1 s of lead-in, then 1 s of transient left out, then the evaluated periods
+        assert_eq!(t.window, (2000, 4000));
     }
 
     #[test]

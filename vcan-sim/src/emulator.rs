@@ -555,11 +555,16 @@ impl Emulator {
     /// The valve amplifiers' status TPDOs on `bus`.
     fn send_valve_status(&mut self, bus: usize, sync: u8, rs: &[Readings; 6]) {
         let nodes = self.cfg.nodes;
-        let u_sat = self.params.valve.u_sat_v;
         for (i, d) in [Device::ValveT, Device::ValveD].into_iter().enumerate() {
             if !self.on_bus(d, bus) {
                 continue;
             }
+            let side = if i == 0 {
+                &self.params.tested
+            } else {
+                &self.params.disturbance
+            };
+            let u_sat = side.valve.u_sat_v;
             let r = rs[dev_index(d)];
             let (spool, pa, pb) = if i == 0 {
                 (r.spool_t_v, r.p_a_t_pa, r.p_b_t_pa)
@@ -685,10 +690,10 @@ impl Emulator {
         };
         // Paper mode: the disturbance axis is an ideal velocity source, unloaded by the force.
         if p.paper_mode {
-            let u = inp.u_d_v.clamp(-p.valve.u_sat_v, p.valve.u_sat_v);
+            let (v, c) = (&p.disturbance.valve, &p.disturbance.cylinder);
+            let u = inp.u_d_v.max(-v.u_sat_v).min(v.u_sat_v);
             let dp = (0.5 * (inp.p_s_pa - p.fluid.p_0_pa)).max(0.0);
-            inp.v_d_imposed_m_s =
-                u * p.valve.k_sv_m_per_v * p.valve.k_d * dp.sqrt() / p.cylinder.a_p_m2;
+            inp.v_d_imposed_m_s = u * v.k_sv_m_per_v * v.k_d * dp.sqrt() / c.a_p_m2;
         }
         let tau = p.sensors.anti_alias_tau_s;
         for _ in 0..substeps {

@@ -1,9 +1,12 @@
 //! Plant parameters, loaded from `bench-profiles/plant.toml`. SI units throughout; every
-//! field name carries its unit. Overrides (robustness campaigns) are applied by name.
+//! field name carries its unit. Each side of the bench (the tested cylinder and the
+//! disturbance cylinder) has its own valve, cylinder and friction; a `[disturbance]` left out
+//! is a copy of `[tested]`. One supply, one coupling. Overrides (robustness campaigns) are
+//! applied by name, per side or to both.
 
 use std::path::Path;
 
-use drivers::config::located::{self, Checker, ConfigErrors, FieldError};
+use drivers::config::located::{self, Checker, ConfigErrors, FieldError, FieldPath};
 use serde::{Deserialize, Serialize};
 
 /// Servo valve (spool dynamics and flow).
@@ -21,7 +24,7 @@ pub struct ValveParams {
     pub null_leak_m3_s_pa: f64,
 }
 
-/// One cylinder (both are identical on the bench, masses may differ).
+/// One cylinder with the mass that moves with its rod.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CylinderParams {
@@ -32,13 +35,13 @@ pub struct CylinderParams {
     pub v_g2_m3: f64,
     pub c_ip_m3_s_pa: f64,
     pub c_ep_m3_s_pa: f64,
-    pub mass_t_kg: f64,
-    pub mass_d_kg: f64,
+    /// Piston, rod, half the sensor and the oil that moves with them.
+    pub mass_kg: f64,
     pub end_stop_n_m: f64,
     pub end_stop_damping_n_s_m: f64,
 }
 
-/// Friction of each piston: Stribeck + Coulomb (smoothed by tanh) + viscous.
+/// Friction of a piston: Stribeck + Coulomb (smoothed by tanh) + viscous.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FrictionParams {
@@ -49,7 +52,16 @@ pub struct FrictionParams {
     pub smoothing_m_s: f64,
 }
 
-/// Hydraulic supply and fluid.
+/// One side of the bench: its valve, its cylinder, its friction.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SideParams {
+    pub valve: ValveParams,
+    pub cylinder: CylinderParams,
+    pub friction: FrictionParams,
+}
+
+/// Hydraulic supply and fluid (one supply for both sides).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FluidParams {
@@ -87,20 +99,48 @@ pub struct IntegratorParams {
     pub max_step_s: f64,
 }
 
+/// plant.toml as written: `[disturbance]` may be left out.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPlant {
+    tested: SideParams,
+    #[serde(default)]
+    disturbance: Option<SideParams>,
+    fluid: FluidParams,
+    coupling: CouplingParams,
+    sensors: SensorParams,
+    integrator: IntegratorParams,
+    #[serde(default)]
+    paper_mode: bool,
+}
+
 /// Every plant parameter.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(from = "RawPlant")]
 pub struct PlantParams {
-    pub valve: ValveParams,
-    pub cylinder: CylinderParams,
-    pub friction: FrictionParams,
+    pub tested: SideParams,
+    /// The disturbance side (a copy of the tested side unless plant.toml has its own).
+    pub disturbance: SideParams,
     pub fluid: FluidParams,
     pub coupling: CouplingParams,
     pub sensors: SensorParams,
     pub integrator: IntegratorParams,
     /// The paper's 6-state mode: the disturbance rod follows its command kinematically.
-    #[serde(default)]
     pub paper_mode: bool,
+}
+
+impl From<RawPlant> for PlantParams {
+    fn from(r: RawPlant) -> Self {
+        Self {
+            tested: r.tested,
+            disturbance: r.disturbance.unwrap_or(r.tested),
+            fluid: r.fluid,
+            coupling: r.coupling,
+            sensors: r.sensors,
+            integrator: r.integrator,
+            paper_mode: r.paper_mode,
+        }
+    }
 }
 
 /// The shipped `bench-profiles/plant.toml`.
@@ -115,7 +155,11 @@ impl Default for PlantParams {
 /// A plant override that cannot be applied.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum OverrideError {
-    #[error("unknown plant parameter `{name}` (allowed: {})", OVERRIDABLE.join(", "))]
+    #[error(
+        "unknown plant parameter `{name}` (allowed: {}; and per side {}, each also as `tested.<name>` or `disturbance.<name>`)",
+        BENCH_FIELDS.join(", "),
+        SIDE_FIELDS.join(", ")
+    )]
     Unknown { name: String },
     #[error("{name} x{factor} makes the plant invalid: {errors}")]
     Invalid {
@@ -125,18 +169,91 @@ pub enum OverrideError {
     },
 }
 
-/// A plant parameter that a profile may scale per run (robustness campaigns).
-pub const OVERRIDABLE: &[&str] = &[
+/// The per-side parameters a profile may scale, as `SECTION.FIELD` after a side prefix.
+const SIDE_FIELDS: &[&str] = &[
+    "cylinder.a_p_m2",
+    "cylinder.v_g1_m3",
+    "cylinder.v_g2_m3",
+    "cylinder.c_ip_m3_s_pa",
+    "cylinder.mass_kg",
+    "valve.k_sv_m_per_v",
+    "valve.k_d",
+    "valve.omega_rad_s",
+    "valve.zeta",
+    "valve.u_sat_v",
+    "friction.coulomb_n",
+];
+
+/// The bench-wide parameters a profile may scale.
+const BENCH_FIELDS: &[&str] = &[
     "fluid.beta_e_pa",
     "fluid.p_s_pa",
     "coupling.k_n_m",
     "coupling.b_n_s_m",
-    "cylinder.v_g1_m3",
-    "cylinder.v_g2_m3",
-    "valve.k_d",
-    "cylinder.c_ip_m3_s_pa",
-    "friction.coulomb_n",
 ];
+
+/// Every name `scale` takes: the bench-wide ones, then each side field as `tested.…`,
+/// `disturbance.…` or (unprefixed) both sides.
+pub fn overridable() -> Vec<String> {
+    let mut v: Vec<String> = BENCH_FIELDS.iter().map(|s| s.to_string()).collect();
+    for prefix in ["", "tested.", "disturbance."] {
+        v.extend(SIDE_FIELDS.iter().map(|f| format!("{prefix}{f}")));
+    }
+    v
+}
+
+impl SideParams {
+    fn field_mut(&mut self, name: &str) -> Option<&mut f64> {
+        let (v, c, f) = (&mut self.valve, &mut self.cylinder, &mut self.friction);
+        Some(match name {
+            "cylinder.a_p_m2" => &mut c.a_p_m2,
+            "cylinder.v_g1_m3" => &mut c.v_g1_m3,
+            "cylinder.v_g2_m3" => &mut c.v_g2_m3,
+            "cylinder.c_ip_m3_s_pa" => &mut c.c_ip_m3_s_pa,
+            "cylinder.mass_kg" => &mut c.mass_kg,
+            "valve.k_sv_m_per_v" => &mut v.k_sv_m_per_v,
+            "valve.k_d" => &mut v.k_d,
+            "valve.omega_rad_s" => &mut v.omega_rad_s,
+            "valve.zeta" => &mut v.zeta,
+            "valve.u_sat_v" => &mut v.u_sat_v,
+            "friction.coulomb_n" => &mut f.coulomb_n,
+            _ => return None,
+        })
+    }
+
+    /// Validates one side; errors are placed under `path` (`tested` or `disturbance`).
+    fn check(&self, path: &FieldPath, c: &mut Checker) {
+        let (v, cy, f) = (&self.valve, &self.cylinder, &self.friction);
+        let p = |s: &str| path.join(s);
+        c.positive(p("valve.omega_rad_s"), v.omega_rad_s, 1e5);
+        c.positive(p("valve.zeta"), v.zeta, 10.0);
+        c.positive(p("valve.k_sv_m_per_v"), v.k_sv_m_per_v, 1.0);
+        c.positive(p("valve.u_sat_v"), v.u_sat_v, 10.0);
+        c.positive(p("valve.k_d"), v.k_d, 1.0);
+        c.positive(p("valve.dp_smooth_pa"), v.dp_smooth_pa, 1e7);
+        c.range(p("valve.null_leak_m3_s_pa"), v.null_leak_m3_s_pa, 0.0, 1e-9);
+        c.positive(p("cylinder.a_p_m2"), cy.a_p_m2, 1.0);
+        c.positive(p("cylinder.stroke_m"), cy.stroke_m, 10.0);
+        c.positive(p("cylinder.l0_m"), cy.l0_m, cy.stroke_m.max(0.0));
+        c.positive(p("cylinder.v_g1_m3"), cy.v_g1_m3, 1.0);
+        c.positive(p("cylinder.v_g2_m3"), cy.v_g2_m3, 1.0);
+        c.range(p("cylinder.c_ip_m3_s_pa"), cy.c_ip_m3_s_pa, 0.0, 1e-9);
+        c.range(p("cylinder.c_ep_m3_s_pa"), cy.c_ep_m3_s_pa, 0.0, 1e-9);
+        c.positive(p("cylinder.mass_kg"), cy.mass_kg, 1e4);
+        c.positive(p("cylinder.end_stop_n_m"), cy.end_stop_n_m, 1e12);
+        c.range(
+            p("cylinder.end_stop_damping_n_s_m"),
+            cy.end_stop_damping_n_s_m,
+            0.0,
+            1e9,
+        );
+        c.range(p("friction.coulomb_n"), f.coulomb_n, 0.0, 1e5);
+        c.range(p("friction.static_n"), f.static_n, 0.0, 1e5);
+        c.positive(p("friction.stribeck_m_s"), f.stribeck_m_s, 10.0);
+        c.range(p("friction.viscous_n_s_m"), f.viscous_n_s_m, 0.0, 1e7);
+        c.positive(p("friction.smoothing_m_s"), f.smoothing_m_s, 10.0);
+    }
+}
 
 impl PlantParams {
     /// RK4 steps per control period of `period_s`.
@@ -144,29 +261,34 @@ impl PlantParams {
         ((period_s / self.integrator.max_step_s - 1e-9).ceil() as u32).clamp(1, MAX_SUBSTEPS)
     }
 
-    /// A mutable reference to a parameter by its dotted name.
-    pub fn field_mut(&mut self, name: &str) -> Option<&mut f64> {
+    /// A bench-wide parameter by its dotted name.
+    fn bench_field_mut(&mut self, name: &str) -> Option<&mut f64> {
         Some(match name {
             "fluid.beta_e_pa" => &mut self.fluid.beta_e_pa,
             "fluid.p_s_pa" => &mut self.fluid.p_s_pa,
             "coupling.k_n_m" => &mut self.coupling.k_n_m,
             "coupling.b_n_s_m" => &mut self.coupling.b_n_s_m,
-            "cylinder.v_g1_m3" => &mut self.cylinder.v_g1_m3,
-            "cylinder.v_g2_m3" => &mut self.cylinder.v_g2_m3,
-            "valve.k_d" => &mut self.valve.k_d,
-            "cylinder.c_ip_m3_s_pa" => &mut self.cylinder.c_ip_m3_s_pa,
-            "friction.coulomb_n" => &mut self.friction.coulomb_n,
             _ => return None,
         })
     }
 
-    /// Applies `name *= factor`; unknown names are an error naming the allowed ones, and
-    /// the scaled plant must still be valid.
+    /// Applies `name *= factor` (`tested.cylinder.a_p_m2`, `disturbance.valve.k_sv_m_per_v`,
+    /// `valve.k_d` for both sides, `fluid.p_s_pa`, …); unknown names are an error naming the
+    /// allowed ones, and the scaled plant must still be valid.
     pub fn scale(&mut self, name: &str, factor: f64) -> Result<(), OverrideError> {
-        let f = self.field_mut(name).ok_or_else(|| OverrideError::Unknown {
+        let unknown = || OverrideError::Unknown {
             name: name.to_string(),
-        })?;
-        *f *= factor;
+        };
+        if let Some(f) = self.bench_field_mut(name) {
+            *f *= factor;
+        } else if let Some(rest) = name.strip_prefix("tested.") {
+            *self.tested.field_mut(rest).ok_or_else(unknown)? *= factor;
+        } else if let Some(rest) = name.strip_prefix("disturbance.") {
+            *self.disturbance.field_mut(rest).ok_or_else(unknown)? *= factor;
+        } else {
+            *self.tested.field_mut(name).ok_or_else(unknown)? *= factor;
+            *self.disturbance.field_mut(name).ok_or_else(unknown)? *= factor;
+        }
         self.validate().map_err(|e| OverrideError::Invalid {
             name: name.to_string(),
             factor,
@@ -182,35 +304,11 @@ impl PlantParams {
     /// rules (return below supply, mid-stroke inside the stroke). Errors name their field.
     pub fn validate(&self) -> Result<(), Vec<FieldError>> {
         let mut c = Checker::default();
-        let (v, cy, f, fl) = (&self.valve, &self.cylinder, &self.friction, &self.fluid);
-        c.positive("valve.omega_rad_s", v.omega_rad_s, 1e5);
-        c.positive("valve.zeta", v.zeta, 10.0);
-        c.positive("valve.k_sv_m_per_v", v.k_sv_m_per_v, 1.0);
-        c.positive("valve.u_sat_v", v.u_sat_v, 10.0);
-        c.positive("valve.k_d", v.k_d, 1.0);
-        c.positive("valve.dp_smooth_pa", v.dp_smooth_pa, 1e7);
-        c.range("valve.null_leak_m3_s_pa", v.null_leak_m3_s_pa, 0.0, 1e-9);
-        c.positive("cylinder.a_p_m2", cy.a_p_m2, 1.0);
-        c.positive("cylinder.stroke_m", cy.stroke_m, 10.0);
-        c.positive("cylinder.l0_m", cy.l0_m, cy.stroke_m.max(0.0));
-        c.positive("cylinder.v_g1_m3", cy.v_g1_m3, 1.0);
-        c.positive("cylinder.v_g2_m3", cy.v_g2_m3, 1.0);
-        c.range("cylinder.c_ip_m3_s_pa", cy.c_ip_m3_s_pa, 0.0, 1e-9);
-        c.range("cylinder.c_ep_m3_s_pa", cy.c_ep_m3_s_pa, 0.0, 1e-9);
-        c.positive("cylinder.mass_t_kg", cy.mass_t_kg, 1e4);
-        c.positive("cylinder.mass_d_kg", cy.mass_d_kg, 1e4);
-        c.positive("cylinder.end_stop_n_m", cy.end_stop_n_m, 1e12);
-        c.range(
-            "cylinder.end_stop_damping_n_s_m",
-            cy.end_stop_damping_n_s_m,
-            0.0,
-            1e9,
-        );
-        c.range("friction.coulomb_n", f.coulomb_n, 0.0, 1e5);
-        c.range("friction.static_n", f.static_n, 0.0, 1e5);
-        c.positive("friction.stribeck_m_s", f.stribeck_m_s, 10.0);
-        c.range("friction.viscous_n_s_m", f.viscous_n_s_m, 0.0, 1e7);
-        c.positive("friction.smoothing_m_s", f.smoothing_m_s, 10.0);
+        self.tested.check(&"tested".into(), &mut c);
+        if self.disturbance != self.tested {
+            self.disturbance.check(&"disturbance".into(), &mut c);
+        }
+        let fl = &self.fluid;
         c.positive("fluid.p_s_pa", fl.p_s_pa, 1e9);
         c.range("fluid.p_0_pa", fl.p_0_pa, 0.0, 1e9);
         c.rule("fluid.p_0_pa", fl.p_0_pa < fl.p_s_pa, || {
@@ -283,27 +381,47 @@ mod tests {
     use super::*;
 
     #[test]
-    fn shipped_plant_toml_has_table_1_values() {
+    fn shipped_plant_toml_has_table_1_values_on_both_sides() {
         let p = PlantParams::default();
         p.validate().unwrap();
-        assert_eq!(p.valve.omega_rad_s, 628.0);
-        assert_eq!(p.valve.zeta, 0.77);
-        assert_eq!(p.valve.k_sv_m_per_v, 4.5e-4);
-        assert_eq!(p.cylinder.a_p_m2, 3.368e-4);
+        for s in [p.tested, p.disturbance] {
+            assert_eq!(s.valve.omega_rad_s, 628.0);
+            assert_eq!(s.valve.zeta, 0.77);
+            assert_eq!(s.valve.k_sv_m_per_v, 4.5e-4);
+            assert_eq!(s.cylinder.a_p_m2, 3.368e-4);
+            assert_eq!(s.valve.k_d, 1.248e-4);
+        }
+        assert_eq!(p.tested, p.disturbance, "the shipped sides are identical");
         assert_eq!(p.fluid.p_s_pa, 1e7);
         assert_eq!(p.fluid.beta_e_pa, 8e8);
-        assert_eq!(p.valve.k_d, 1.248e-4);
     }
 
     #[test]
-    fn overrides_scale_by_name_and_refuse_unknown_names() {
+    fn a_missing_disturbance_side_is_a_copy_of_the_tested_one() {
+        let i = DEFAULT_PLANT_TOML
+            .find("[disturbance.valve]")
+            .expect("a disturbance side");
+        let j = DEFAULT_PLANT_TOML.find("[fluid]").unwrap();
+        let text = format!("{}{}", &DEFAULT_PLANT_TOML[..i], &DEFAULT_PLANT_TOML[j..]);
+        let p: PlantParams = toml::from_str(&text).unwrap();
+        assert_eq!(p.disturbance, p.tested);
+    }
+
+    #[test]
+    fn overrides_scale_a_side_or_both_and_refuse_unknown_names() {
         let mut p = PlantParams::default();
         p.scale("fluid.beta_e_pa", 1.2).unwrap();
         assert!((p.fluid.beta_e_pa - 9.6e8).abs() < 1.0);
+        p.scale("disturbance.cylinder.a_p_m2", 0.8).unwrap();
+        assert!((p.disturbance.cylinder.a_p_m2 - 0.8 * 3.368e-4).abs() < 1e-12);
+        assert_eq!(p.tested.cylinder.a_p_m2, 3.368e-4);
+        p.scale("valve.k_d", 1.1).unwrap();
+        assert!(p.tested.valve.k_d > 1.248e-4 && p.disturbance.valve.k_d > 1.248e-4);
         let e = p.scale("fluid.viscosity", 1.2).unwrap_err();
         assert!(
             e.to_string()
                 .starts_with("unknown plant parameter `fluid.viscosity`")
         );
+        assert!(p.scale("tested.valve.color", 1.0).is_err());
     }
 }

@@ -3,7 +3,7 @@
 
 use nalgebra::SVector;
 
-use crate::params::PlantParams;
+use crate::params::{CylinderParams, FluidParams, FrictionParams, PlantParams, SideParams};
 
 /// 12 states: per cylinder [x, v, p1, p2, xv, w]; tested cylinder first.
 pub type State = SVector<f64, 12>;
@@ -57,8 +57,7 @@ pub fn coupling_force_n(s: &State, p: &PlantParams) -> f64 {
 
 /// Friction force of a piston moving at `v` (opposes motion).
 #[inline]
-fn friction_n(v: f64, p: &PlantParams) -> f64 {
-    let f = &p.friction;
+fn friction_n(v: f64, f: &FrictionParams) -> f64 {
     let stribeck = (v / f.stribeck_m_s) * (v / f.stribeck_m_s);
     (f.coulomb_n + (f.static_n - f.coulomb_n) * libm::exp(-stribeck))
         * libm::tanh(v / f.smoothing_m_s)
@@ -67,9 +66,8 @@ fn friction_n(v: f64, p: &PlantParams) -> f64 {
 
 /// End-stop contact force at |x| beyond the stroke half.
 #[inline]
-fn end_stop_n(x: f64, v: f64, p: &PlantParams) -> f64 {
-    let lim = p.cylinder.l0_m;
-    let c = &p.cylinder;
+fn end_stop_n(x: f64, v: f64, c: &CylinderParams) -> f64 {
+    let lim = c.l0_m;
     if x > lim {
         -c.end_stop_n_m * (x - lim) - c.end_stop_damping_n_s_m * v.max(0.0)
     } else if x < -lim {
@@ -86,11 +84,11 @@ fn cylinder_rhs(
     c: usize,
     u_v: f64,
     force_n: f64,
-    mass_kg: f64,
     ps: f64,
-    p: &PlantParams,
+    side: &SideParams,
+    fl: &FluidParams,
 ) -> [f64; 6] {
-    let (vp, cy, fl) = (&p.valve, &p.cylinder, &p.fluid);
+    let (vp, cy) = (&side.valve, &side.cylinder);
     let (x, v, p1, p2, xv, w) = (
         s[c + X],
         s[c + V],
@@ -117,7 +115,9 @@ fn cylinder_rhs(
     let mut dp2 = fl.beta_e_pa / v2 * (-q2 + q2_null + cy.a_p_m2 * v + leak - cy.c_ep_m3_s_pa * p2);
     dp1 = guard(p1, dp1, fl.p_floor_pa, ps);
     dp2 = guard(p2, dp2, fl.p_floor_pa, ps);
-    let dv = (cy.a_p_m2 * (p1 - p2) - force_n - friction_n(v, p) + end_stop_n(x, v, p)) / mass_kg;
+    let dv = (cy.a_p_m2 * (p1 - p2) - force_n - friction_n(v, &side.friction)
+        + end_stop_n(x, v, cy))
+        / cy.mass_kg;
     [v, dv, dp1, dp2, w, dw]
 }
 
@@ -139,11 +139,19 @@ pub fn rhs(s: &State, inp: &Inputs, p: &PlantParams) -> State {
         s_eff[D + V] = inp.v_d_imposed_m_s;
     }
     let f = coupling_force_n(&s_eff, p);
-    let t = cylinder_rhs(&s_eff, T, inp.u_t_v, f, p.cylinder.mass_t_kg, inp.p_s_pa, p);
+    let t = cylinder_rhs(&s_eff, T, inp.u_t_v, f, inp.p_s_pa, &p.tested, &p.fluid);
     let mut out = State::zeros();
     out.fixed_rows_mut::<6>(T).copy_from_slice(&t);
     if !p.paper_mode {
-        let d = cylinder_rhs(&s_eff, D, inp.u_d_v, f, p.cylinder.mass_d_kg, inp.p_s_pa, p);
+        let d = cylinder_rhs(
+            &s_eff,
+            D,
+            inp.u_d_v,
+            f,
+            inp.p_s_pa,
+            &p.disturbance,
+            &p.fluid,
+        );
         out.fixed_rows_mut::<6>(D).copy_from_slice(&d);
     }
     out
@@ -241,9 +249,9 @@ mod tests {
         assert!(s[T + V].abs() < 1e-6, "v = {}", s[T + V]);
         assert!((s[T + P1] - a[T + P1]).abs() < 50.0);
         let f = coupling_force_n(&s, &p);
-        let hyd = p.cylinder.a_p_m2 * (s[T + P1] - s[T + P2]);
+        let hyd = p.tested.cylinder.a_p_m2 * (s[T + P1] - s[T + P2]);
         assert!(
-            (hyd - f).abs() < p.friction.static_n + 1.0,
+            (hyd - f).abs() < p.tested.friction.static_n + 1.0,
             "hyd {hyd} vs sensor {f}"
         );
     }
@@ -253,12 +261,15 @@ mod tests {
         // With the spool centred and no leakage, oil in chamber 1 only changes by compression:
         // dp1·V1/βe = −Ap·dx, integrated over a motion forced through the coupling.
         let mut p = params();
-        p.cylinder.c_ip_m3_s_pa = 0.0;
-        p.valve.null_leak_m3_s_pa = 0.0;
+        for side in [&mut p.tested, &mut p.disturbance] {
+            side.cylinder.c_ip_m3_s_pa = 0.0;
+            side.valve.null_leak_m3_s_pa = 0.0;
+        }
         let mut s = initial_state(&p);
         let mut inp = idle(&p);
         inp.u_d_v = 0.1; // the disturbance cylinder pushes the tested one
-        let v1 = |s: &State| p.cylinder.v_g1_m3 + p.cylinder.a_p_m2 * (p.cylinder.l0_m + s[T + X]);
+        let cy = p.tested.cylinder;
+        let v1 = |s: &State| cy.v_g1_m3 + cy.a_p_m2 * (cy.l0_m + s[T + X]);
         // oil mass ~ V·(1 + p/βe) is conserved in a closed chamber (linear compressibility)
         let m0 = v1(&s) * (1.0 + s[T + P1] / p.fluid.beta_e_pa);
         for _ in 0..50 {

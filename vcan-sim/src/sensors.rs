@@ -38,8 +38,8 @@ impl Readings {
             p_b_t_pa: s[T + P2],
             p_a_d_pa: s[D + P1],
             p_b_d_pa: s[D + P2],
-            spool_t_v: s[T + XV] / p.valve.k_sv_m_per_v,
-            spool_d_v: s[D + XV] / p.valve.k_sv_m_per_v,
+            spool_t_v: s[T + XV] / p.tested.valve.k_sv_m_per_v,
+            spool_d_v: s[D + XV] / p.disturbance.valve.k_sv_m_per_v,
             p_supply_pa: ps,
         }
     }
