@@ -1,8 +1,9 @@
 //! Calibration of the emulated bench against the paper (Section 2.2.2): the uncompensated
 //! force loop (bench.toml's default PD) under 1 mm and 3 mm disturbance steps, closed
 //! in-process in lock-step. Targets: 1 mm → ≈700 N, back in the 5 % band in ≈50 ms; 3 mm →
-//! ≈1200 N, ≈80 ms, each within 15 %. Tuned to get there, and only these (not in the paper):
-//! the coupling stiffness K (plant.toml) and the disturbance axis gain (bench.toml).
+//! ≈1200 N, ≈80 ms, each within 15 %, and a peak that rises over 1, 2, 3 and 4 mm. Tuned to get
+//! there, and only these (not in the paper): the coupling stiffness K and the valve input
+//! limit with its soft knee (plant.toml), and the disturbance axis gain (bench.toml).
 
 use std::process::Command;
 
@@ -55,15 +56,32 @@ fn within(v: f64, target: f64, tol: f64) -> bool {
 
 #[test]
 fn step_impacts_look_like_the_papers_bench() {
-    let (p1, s1) = step(1.0);
-    let (p3, s3) = step(3.0);
-    println!("1 mm: {p1:.0} N, {s1:.0} ms; 3 mm: {p3:.0} N, {s3:.0} ms");
+    let steps: Vec<(f64, f64, f64)> = [1.0, 2.0, 3.0, 4.0]
+        .iter()
+        .map(|&mm| {
+            let (peak, settle) = step(mm);
+            println!("{mm} mm: {peak:.0} N, {settle:.0} ms");
+            (mm, peak, settle)
+        })
+        .collect();
+    let (p1, s1) = (steps[0].1, steps[0].2);
+    let (p3, s3) = (steps[2].1, steps[2].2);
     assert!(within(p1, 700.0, 0.15), "1 mm peak {p1}");
     assert!(within(p3, 1200.0, 0.15), "3 mm peak {p3}");
     assert!(within(s3, 80.0, 0.15), "3 mm settling {s3} ms");
     assert!(within(s1, 50.0, 0.15), "1 mm settling {s1} ms");
+    for w in steps.windows(2) {
+        assert!(
+            w[1].1 > w[0].1 * 1.02,
+            "the uncompensated peak rises with the step: {} mm {:.0} N, {} mm {:.0} N",
+            w[0].0,
+            w[0].1,
+            w[1].0,
+            w[1].1
+        );
+    }
     assert!(
-        p3 > 1.4 * p1,
-        "the impact grows less than linearly with the step"
+        p3 < 3.0 * p1,
+        "the impact grows less than linearly with the step (the valve limits the speed)"
     );
 }

@@ -283,8 +283,8 @@ pub fn make_transport(
 ) -> Result<Box<dyn Transport>, SetupError> {
     if cfg.is_sim() {
         let mut plant = plant;
-        for (k, f) in &spec.plant_overrides {
-            plant.scale(k, *f)?;
+        for (k, f) in spec.plant_factors() {
+            plant.scale(k, f)?;
         }
         let ecfg = vcan_sim::EmulatorConfig::from_bench(cfg, cfg.bus_count(), true);
         let faults = vcan_sim::faults::FaultSchedule {

@@ -113,6 +113,9 @@ pub struct SummaryEntry {
     pub reason: Option<String>,
     pub mean_abs_error_n: Option<f64>,
     pub peak_abs_error_n: Option<f64>,
+    /// Peak-to-peak of the smoothed force error over the window's last 100 cycles (a
+    /// limit cycle shows here; `metrics::TAIL_CYCLES`).
+    pub tail_pp_n: Option<f64>,
     pub window_samples: u64,
     pub baseline: Baseline,
     pub mean_enhancement_pct: Option<f64>,
@@ -222,6 +225,7 @@ fn entry(
         reason: res.ending.trip.map(|t| t.to_string()),
         mean_abs_error_n: measured.then_some(m.mean_abs_error_n),
         peak_abs_error_n: measured.then_some(m.peak_abs_error_n),
+        tail_pp_n: measured.then_some(m.tail_pp_n),
         window_samples: m.samples,
         baseline,
         mean_enhancement_pct: mean_pct,
@@ -294,6 +298,7 @@ mod tests {
                 mean_abs_error_n: mean,
                 peak_abs_error_n: 2.0 * mean,
                 samples,
+                tail_pp_n: 0.0,
             },
             rows: 2000,
             error: None,

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use drivers::config::located::{self, Checker, ConfigErrors, FieldPath};
-use drivers::config::{BenchConfig, Limits, RawLimits, limits};
+use drivers::config::{BenchConfig, Limits, PlantConstants, RawLimits, limits};
 use serde::{Deserialize, Serialize};
 use vcan_sim::faults::Fault;
 
@@ -225,7 +225,28 @@ pub struct RunSpec {
     pub faults: Vec<Fault>,
 }
 
+/// A plant-variation key with this prefix scales the compensators' model of the plant
+/// (bench.toml's [plant_constants]), not the emulated plant: `model.flow_gain = 0.8`.
+pub const MODEL_PREFIX: &str = "model.";
+
 impl RunSpec {
+    /// The emulated plant's factors (every key but `model.*`).
+    pub fn plant_factors(&self) -> impl Iterator<Item = (&str, f64)> {
+        self.plant_overrides
+            .iter()
+            .filter(|(k, _)| !k.starts_with(MODEL_PREFIX))
+            .map(|(k, v)| (k.as_str(), *v))
+    }
+
+    /// The compensators' model constants: the bench's, times this run's `model.*` factors
+    /// (validated by `check`; an unknown one leaves the constant as it is).
+    pub fn model_constants(&self, base: &PlantConstants) -> PlantConstants {
+        self.plant_overrides
+            .iter()
+            .filter_map(|(k, v)| Some((k.strip_prefix(MODEL_PREFIX)?, *v)))
+            .fold(*base, |k, (name, f)| k.scaled(name, f).unwrap_or(k))
+    }
+
     /// The condition this run belongs to (disturbance, plant variation, repetition), for
     /// pairing a mode's run with the `none` run of the same condition.
     pub fn condition_key(&self) -> String {
@@ -468,9 +489,18 @@ impl Expand<'_> {
         let mut out = BTreeMap::new();
         for (k, &v) in plant {
             let p = path.key(k);
-            let mut params = vcan_sim::PlantParams::default();
-            if let Err(e) = params.scale(k, v) {
-                c.rule(p.clone(), false, || e.to_string());
+            if let Some(name) = k.strip_prefix(MODEL_PREFIX) {
+                match self.bench.plant_constants().scaled(name, v) {
+                    Err(e) => c.rule(p.clone(), false, || e.to_string()),
+                    Ok(k) => c.rule(p.clone(), k.p_0_pa < k.p_s_pa, || {
+                        format!("model factor {name} = {v} puts p_0 at or above p_s")
+                    }),
+                }
+            } else {
+                let mut params = vcan_sim::PlantParams::default();
+                if let Err(e) = params.scale(k, v) {
+                    c.rule(p.clone(), false, || e.to_string());
+                }
             }
             c.rule(p, (0.5..=1.5).contains(&v), || {
                 format!("plant factor {k} = {v} is outside 0.5..1.5")

@@ -219,7 +219,12 @@ impl<'a> Loop<'a> {
             seq: Sequencer::new(cfg, ctx.spec, ctx.limits.supply_pressure_min_pa.bound),
             // validated by `check`, which builds every mode's controller; if it still fails
             // the run cannot close its loop and stops in start-up
-            ctl: Controller::new(cfg, ctx.spec.mode).ok(),
+            ctl: Controller::with_model(
+                cfg,
+                ctx.spec.mode,
+                &ctx.spec.model_constants(cfg.plant_constants()),
+            )
+            .ok(),
             sample: Sample {
                 p_s_pa: cfg.plant_constants().p_s_pa,
                 ..Default::default()
@@ -306,6 +311,8 @@ impl<'a> Loop<'a> {
             x_d_ref_m: r.x_m,
             v_d_ref_m_s: v_ref,
             x_d_m: s.x_d_m,
+            x_t_m: s.x_t_m,
+            v_t_m_s: s.v_t_m_s,
             p_l_t_pa: match self.ctx.cfg.gcf1().load_pressure {
                 LoadPressureSource::Measured => s.p_a_t_pa - s.p_b_t_pa,
                 LoadPressureSource::Force => s.force_n / k.a_p_m2,

@@ -575,8 +575,8 @@ impl Emulator {
             let cmd = v.spool_input_v();
             let s = ValveStatus {
                 state: v.state,
-                limit_touched: cmd.abs() >= u_sat,
-                control_deviation: (spool - cmd.max(-u_sat).min(u_sat)).abs() > 0.5 * u_sat,
+                limit_touched: cmd.abs() >= side.valve.saturation_knee * u_sat,
+                control_deviation: (spool - side.valve.limited_input_v(cmd)).abs() > 0.5 * u_sat,
                 fail_safe: v.state != ValveState::Active,
                 sync,
                 spool_v: spool,
@@ -691,7 +691,7 @@ impl Emulator {
         // Paper mode: the disturbance axis is an ideal velocity source, unloaded by the force.
         if p.paper_mode {
             let (v, c) = (&p.disturbance.valve, &p.disturbance.cylinder);
-            let u = inp.u_d_v.max(-v.u_sat_v).min(v.u_sat_v);
+            let u = v.limited_input_v(inp.u_d_v);
             let dp = (0.5 * (inp.p_s_pa - p.fluid.p_0_pa)).max(0.0);
             inp.v_d_imposed_m_s = u * v.k_sv_m_per_v * v.k_d * dp.sqrt() / c.a_p_m2;
         }

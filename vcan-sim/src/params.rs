@@ -16,12 +16,42 @@ pub struct ValveParams {
     pub omega_rad_s: f64,
     pub zeta: f64,
     pub k_sv_m_per_v: f64,
+    /// The input the spool tends to at full opening (the asymptote of its input limit).
     pub u_sat_v: f64,
+    /// Where the input limit begins, as a fraction of `u_sat_v`: 1 is a hard clamp at
+    /// `u_sat_v`; below 1 the spool input is linear up to `knee·u_sat_v` and then bends
+    /// smoothly (tanh) toward `u_sat_v`, as a spool whose flow saturates gradually does.
+    #[serde(default = "hard_knee")]
+    pub saturation_knee: f64,
     pub k_d: f64,
     /// Smoothing of the square root near zero pressure drop (δp in φ).
     pub dp_smooth_pa: f64,
     /// Laminar null leakage of each metering edge, keeps the mean pressure well posed.
     pub null_leak_m3_s_pa: f64,
+}
+
+fn hard_knee() -> f64 {
+    1.0
+}
+
+impl ValveParams {
+    /// The spool input the valve follows for a command `u_v`: linear up to the knee, then a
+    /// smooth bend that never passes `u_sat_v` (a hard clamp when the knee is 1). Odd,
+    /// continuous with its slope, monotonic.
+    pub fn limited_input_v(&self, u_v: f64) -> f64 {
+        let knee_v = self.saturation_knee * self.u_sat_v;
+        let a = u_v.abs();
+        if a <= knee_v {
+            return u_v;
+        }
+        let room_v = self.u_sat_v - knee_v;
+        let bent = if room_v > 0.0 {
+            knee_v + room_v * ((a - knee_v) / room_v).tanh()
+        } else {
+            self.u_sat_v
+        };
+        bent.copysign(u_v)
+    }
 }
 
 /// One cylinder with the mass that moves with its rod.
@@ -229,6 +259,7 @@ impl SideParams {
         c.positive(p("valve.zeta"), v.zeta, 10.0);
         c.positive(p("valve.k_sv_m_per_v"), v.k_sv_m_per_v, 1.0);
         c.positive(p("valve.u_sat_v"), v.u_sat_v, 10.0);
+        c.range(p("valve.saturation_knee"), v.saturation_knee, 0.1, 1.0);
         c.positive(p("valve.k_d"), v.k_d, 1.0);
         c.positive(p("valve.dp_smooth_pa"), v.dp_smooth_pa, 1e7);
         c.range(p("valve.null_leak_m3_s_pa"), v.null_leak_m3_s_pa, 0.0, 1e-9);
@@ -394,6 +425,34 @@ mod tests {
         assert_eq!(p.tested, p.disturbance, "the shipped sides are identical");
         assert_eq!(p.fluid.p_s_pa, 1e7);
         assert_eq!(p.fluid.beta_e_pa, 8e8);
+    }
+
+    proptest::proptest! {
+        /// The soft input limit is odd, monotonic, linear below the knee and never passes
+        /// the asymptote, for any knee the validation accepts.
+        #[test]
+        fn the_soft_input_limit_is_odd_monotonic_and_bounded(
+            knee in 0.1f64..=1.0, u in -5.0f64..5.0, du in 0.0f64..0.5,
+        ) {
+            let mut v = PlantParams::default().tested.valve;
+            v.saturation_knee = knee;
+            let y = v.limited_input_v(u);
+            proptest::prop_assert!(y.abs() <= v.u_sat_v);
+            proptest::prop_assert_eq!(v.limited_input_v(-u), -y);
+            proptest::prop_assert!(v.limited_input_v(u + du) >= y);
+            if u.abs() <= knee * v.u_sat_v {
+                proptest::prop_assert_eq!(y, u);
+            }
+        }
+    }
+
+    #[test]
+    fn a_hard_knee_is_the_old_clamp() {
+        let mut v = PlantParams::default().tested.valve;
+        v.saturation_knee = 1.0;
+        assert_eq!(v.limited_input_v(2.0), v.u_sat_v);
+        assert_eq!(v.limited_input_v(-2.0), -v.u_sat_v);
+        assert_eq!(v.limited_input_v(0.1), 0.1);
     }
 
     #[test]

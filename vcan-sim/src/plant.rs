@@ -97,7 +97,7 @@ fn cylinder_rhs(
         s[c + XV],
         s[c + W],
     );
-    let u = u_v.clamp(-vp.u_sat_v, vp.u_sat_v);
+    let u = vp.limited_input_v(u_v);
     let dw = vp.omega_rad_s * vp.omega_rad_s * (vp.k_sv_m_per_v * u - xv)
         - 2.0 * vp.zeta * vp.omega_rad_s * w;
     let (xp, xn) = (xv.max(0.0), (-xv).max(0.0));

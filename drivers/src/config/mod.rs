@@ -119,6 +119,50 @@ pub struct PlantConstants {
     pub zeta: f64,
 }
 
+/// A compensator model constant that does not exist (a `model.*` factor in a profile).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("unknown model constant `{name}` (known: {})", PlantConstants::FIELDS.join(", "))]
+pub struct UnknownModelConstant {
+    pub name: String,
+}
+
+impl PlantConstants {
+    /// The names a profile's `model.<name>` factor may scale; `flow_gain` is K_sv·K_d
+    /// (it scales K_d, so every flow gain the compensators compute scales by the factor).
+    pub const FIELDS: [&'static str; 8] = [
+        "a_p_m2",
+        "k_sv_m_per_v",
+        "k_d",
+        "flow_gain",
+        "p_s_pa",
+        "p_0_pa",
+        "omega_rad_s",
+        "zeta",
+    ];
+
+    /// These constants with `name` multiplied by `factor`: the compensators' model of the
+    /// plant made wrong on purpose (robustness against their own model errors).
+    pub fn scaled(&self, name: &str, factor: f64) -> Result<Self, UnknownModelConstant> {
+        let mut k = *self;
+        let f = match name {
+            "a_p_m2" => &mut k.a_p_m2,
+            "k_sv_m_per_v" => &mut k.k_sv_m_per_v,
+            "k_d" | "flow_gain" => &mut k.k_d,
+            "p_s_pa" => &mut k.p_s_pa,
+            "p_0_pa" => &mut k.p_0_pa,
+            "omega_rad_s" => &mut k.omega_rad_s,
+            "zeta" => &mut k.zeta,
+            _ => {
+                return Err(UnknownModelConstant {
+                    name: name.to_string(),
+                });
+            }
+        };
+        *f *= factor;
+        Ok(k)
+    }
+}
+
 /// Where Gcf1 takes the load pressure from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -164,6 +208,55 @@ pub struct Gcf3Config {
 #[serde(deny_unknown_fields)]
 pub struct CrossFfConfig {
     pub gain: f64,
+}
+
+/// Where the own-motion feed-forward takes the rod speed from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VelocitySource {
+    /// The position sensor's speed channel (CiA 406 speed), filtered.
+    Sensor,
+    /// The filtered position, differenced.
+    Position,
+}
+
+/// Own-motion feed-forward settings (beyond the paper, realisable on a robot joint: only
+/// the tested cylinder's own sensors). Defaults are the tuned values of `bench.toml`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OwnFfConfig {
+    pub velocity_source: VelocitySource,
+    pub filter_order: u32,
+    /// Butterworth cut-off of the speed estimate.
+    pub cutoff_hz: f64,
+    /// c in the flow gain: 2 is flow-consistent (both metering edges), 1 the paper's Eq. 9.
+    pub flow_constant: f64,
+    /// Fraction of the continuity flow fed forward.
+    pub gain: f64,
+    /// Prediction horizon: the CAN period plus the valve's lag.
+    pub lead_s: f64,
+    /// The impact reaction: volts per newton of force-error change per tick, while the
+    /// error changes faster than `impact_rate_n_s` (0: off).
+    pub impact_gain: f64,
+    pub impact_rate_n_s: f64,
+    /// After a kick the reaction rests this long (it must not answer its own effect).
+    pub impact_refractory_s: f64,
+}
+
+impl Default for OwnFfConfig {
+    fn default() -> Self {
+        Self {
+            velocity_source: VelocitySource::Sensor,
+            filter_order: 2,
+            cutoff_hz: 60.0,
+            flow_constant: 2.0,
+            gain: 1.0,
+            lead_s: 0.0,
+            impact_gain: 0.01,
+            impact_rate_n_s: 3.0e4,
+            impact_refractory_s: 0.1,
+        }
+    }
 }
 
 fn default_rest_force_n() -> f64 {
@@ -223,6 +316,8 @@ pub struct RawBench {
     pub gcf2: Gcf2Config,
     pub gcf3: Gcf3Config,
     pub cross_ff: CrossFfConfig,
+    #[serde(default)]
+    pub own_ff: OwnFfConfig,
     pub sequence: SequenceConfig,
     pub limits: RawLimits,
     #[serde(default)]
@@ -436,6 +531,20 @@ impl RawBench {
         c.range("gcf3.leakage_per_s", g3.leakage_per_s, 0.0, 1e3);
         c.range("gcf3.max_gain_ratio", g3.max_gain_ratio, 1.0, 10.0);
         c.range("cross_ff.gain", self.cross_ff.gain, 0.0, 2.0);
+        let o = &self.own_ff;
+        c.int("own_ff.filter_order", o.filter_order, 1, 8);
+        c.positive("own_ff.cutoff_hz", o.cutoff_hz, 0.25 * self.loop_.rate_hz);
+        c.range("own_ff.flow_constant", o.flow_constant, 0.25, 4.0);
+        c.range("own_ff.gain", o.gain, 0.0, 1.5);
+        c.range("own_ff.lead_s", o.lead_s, 0.0, 0.05);
+        c.range("own_ff.impact_gain", o.impact_gain, 0.0, 1.0);
+        c.positive("own_ff.impact_rate_n_s", o.impact_rate_n_s, 1e9);
+        c.range(
+            "own_ff.impact_refractory_s",
+            o.impact_refractory_s,
+            0.0,
+            10.0,
+        );
     }
 
     fn check_sequence(&self, c: &mut Checker) {
@@ -599,6 +708,10 @@ impl BenchConfig {
     }
     pub fn cross_ff(&self) -> &CrossFfConfig {
         &self.raw.cross_ff
+    }
+
+    pub fn own_ff(&self) -> &OwnFfConfig {
+        &self.raw.own_ff
     }
     pub fn sequence(&self) -> &SequenceConfig {
         &self.raw.sequence

@@ -171,7 +171,14 @@ pub fn run_tui(
         let wait = next.saturating_duration_since(Instant::now());
         let input = match terminal_input(wait) {
             Input::Gone => {
-                // the terminal was closed (its SIGHUP stops the campaign): nobody to ask
+                // the terminal was closed: nobody to ask. The kernel's SIGHUP may arrive
+                // after the poll sees the hang-up; record the stop as the hang-up it is.
+                let _ = opts.flags.signal.compare_exchange(
+                    0,
+                    libc::SIGHUP as usize,
+                    Ordering::Relaxed,
+                    Ordering::Relaxed,
+                );
                 opts.flags.stop.store(true, Ordering::Relaxed);
                 quitting = true;
                 continue;

@@ -124,6 +124,7 @@ fn sample(cycle: u64, err: f64) -> TuiMsg {
             mean_abs_error_n: err,
             peak_abs_error_n: err * 2.0,
             samples: cycle,
+            tail_pp_n: 0.0,
         },
     }
 }

@@ -5,6 +5,7 @@ pub mod cross_ff;
 pub mod gcf1;
 pub mod gcf2;
 pub mod gcf3;
+pub mod own_ff;
 pub mod pid;
 
 use drivers::config::{BenchConfig, PlantConstants};
@@ -21,16 +22,20 @@ pub enum Mode {
     /// Beyond the paper, bench-only: the disturbance valve command mirrored onto the tested
     /// valve (both loops run here), plus Gcf2 + Gcf3.
     CrossFf,
+    /// Beyond the paper, realisable on a robot joint: feed-forward of the tested rod's own
+    /// motion through flow continuity (its own sensors only), plus Gcf2 + Gcf3.
+    OwnMotionFf,
 }
 
 impl Mode {
     /// Every mode this build has.
-    pub const ALL: [Mode; 5] = [
+    pub const ALL: [Mode; 6] = [
         Mode::None,
         Mode::Gcf1,
         Mode::Gcf2Gcf3,
         Mode::Compound,
         Mode::CrossFf,
+        Mode::OwnMotionFf,
     ];
 
     /// The profile name.
@@ -41,6 +46,7 @@ impl Mode {
             Mode::Gcf2Gcf3 => "gcf2_gcf3",
             Mode::Compound => "compound",
             Mode::CrossFf => "cross_ff",
+            Mode::OwnMotionFf => "own_motion_ff",
         }
     }
 
@@ -59,7 +65,10 @@ impl Mode {
     }
 
     fn uses_gcf2_gcf3(self) -> bool {
-        matches!(self, Mode::Gcf2Gcf3 | Mode::Compound | Mode::CrossFf)
+        matches!(
+            self,
+            Mode::Gcf2Gcf3 | Mode::Compound | Mode::CrossFf | Mode::OwnMotionFf
+        )
     }
 }
 
@@ -78,6 +87,9 @@ pub struct ControlInputs {
     pub x_d_ref_m: f64,
     pub v_d_ref_m_s: f64,
     pub x_d_m: f64,
+    /// The tested rod's own position and speed (its own sensor).
+    pub x_t_m: f64,
+    pub v_t_m_s: f64,
     /// Load pressure p_A − p_B of each cylinder.
     pub p_l_t_pa: f64,
     pub p_l_d_pa: f64,
@@ -111,6 +123,8 @@ impl ControlInputs {
             x_d_ref_m: sane(self.x_d_ref_m, MAX_POSITION_M),
             v_d_ref_m_s: sane(self.v_d_ref_m_s, MAX_VELOCITY_M_S),
             x_d_m: sane(self.x_d_m, MAX_POSITION_M),
+            x_t_m: sane(self.x_t_m, MAX_POSITION_M),
+            v_t_m_s: sane(self.v_t_m_s, MAX_VELOCITY_M_S),
             p_l_t_pa: sane(self.p_l_t_pa, MAX_PRESSURE_PA),
             p_l_d_pa: sane(self.p_l_d_pa, MAX_PRESSURE_PA),
             p_s_pa: sane(self.p_s_pa, MAX_PRESSURE_PA),
@@ -151,25 +165,37 @@ pub struct Controller {
     gcf2: gcf2::Gcf2,
     gcf3: gcf3::Gcf3,
     cross: cross_ff::CrossFf,
+    own: own_ff::OwnFf,
 }
 
 impl Controller {
     /// A controller at rest for `mode` (allocates: build it before the cycle starts).
     pub fn new(cfg: &BenchConfig, mode: Mode) -> Result<Self, ControlError> {
+        Self::with_model(cfg, mode, cfg.plant_constants())
+    }
+
+    /// As `new`, with the compensators' model of the plant given (a robustness run's
+    /// `model.*` factors); the disturbance position loop keeps the bench's constants.
+    pub fn with_model(
+        cfg: &BenchConfig,
+        mode: Mode,
+        model: &PlantConstants,
+    ) -> Result<Self, ControlError> {
         let ts = cfg.period_s();
         let fl = cfg.force_loop();
-        let k = cfg.plant_constants();
+        let k = model;
         Ok(Self {
             mode,
             ts,
             k_f: fl.k_f_v_per_n,
             limit_t_v: fl.output_limit_v,
             force: pid::ForcePid::new(fl.derivative_filter_s, ts),
-            position: pid::PositionLoop::new(cfg.disturbance_loop(), k),
+            position: pid::PositionLoop::new(cfg.disturbance_loop(), cfg.plant_constants()),
             gcf1: gcf1::Gcf1::new(cfg.gcf1(), k, ts)?,
             gcf2: gcf2::Gcf2::new(cfg.gcf2(), k),
             gcf3: gcf3::Gcf3::new(cfg.gcf3(), [fl.kp, fl.ki, fl.kd]),
             cross: cross_ff::CrossFf::new(cfg.cross_ff(), k),
+            own: own_ff::OwnFf::new(cfg.own_ff(), k, ts)?,
         })
     }
 
@@ -199,7 +225,16 @@ impl Controller {
             self.ts,
             self.mode.uses_gcf2_gcf3() && i.closed,
         );
-        let u_ff = self.cross.step(u_d, i.p_l_d_pa, i.p_l_t_pa, i.p_s_pa);
+        let u_ff = match self.mode {
+            Mode::CrossFf => self.cross.step(u_d, i.p_l_d_pa, i.p_l_t_pa, i.p_s_pa),
+            _ => self.own.step(
+                i.x_t_m,
+                i.v_t_m_s,
+                i.p_l_t_pa,
+                i.p_s_pa,
+                i.force_ref_n - i.force_n,
+            ),
+        };
         let mut out = ControlOutputs {
             u_pid_v: u_pid,
             kp_gain: gains[0],
@@ -213,7 +248,7 @@ impl Controller {
         if self.mode.uses_gcf2_gcf3() {
             out.u_cf2_v = u_cf2;
         }
-        if self.mode == Mode::CrossFf {
+        if matches!(self.mode, Mode::CrossFf | Mode::OwnMotionFf) {
             out.u_ff_v = u_ff;
         }
         let u = if i.closed {
@@ -268,7 +303,7 @@ mod tests {
         assert_eq!(Mode::parse("compound"), Ok(Mode::Compound));
         assert_eq!(
             Mode::parse("dob").unwrap_err().to_string(),
-            "unknown compensation mode `dob` (this build has: none, gcf1, gcf2_gcf3, compound, cross_ff)"
+            "unknown compensation mode `dob` (this build has: none, gcf1, gcf2_gcf3, compound, cross_ff, own_motion_ff)"
         );
     }
 
@@ -368,10 +403,12 @@ mod never_panics {
     fn inputs() -> impl Strategy<Value = ControlInputs> {
         (
             [reading(), reading(), reading(), reading(), reading()],
-            [reading(), reading(), reading()],
+            [reading(), reading(), reading(), reading(), reading()],
             any::<bool>(),
         )
             .prop_map(|(a, b, closed)| ControlInputs {
+                x_t_m: b[3],
+                v_t_m_s: b[4],
                 force_ref_n: a[0],
                 force_n: a[1],
                 x_d_ref_m: a[2],
