@@ -8,6 +8,7 @@ use std::sync::Arc;
 
 use clap::{Parser, Subcommand};
 use hivc_bench::host::campaign::{self, Files, Options};
+use hivc_bench::host::margin::MarginError;
 use hivc_bench::host::outdir::{self, OutDir, Reuse};
 use hivc_bench::host::summary::SummaryEntry;
 use hivc_bench::host::table::{say, say_err};
@@ -97,6 +98,28 @@ enum Cmd {
         out: PathBuf,
     },
     /// Bus load of the configured CAN map.
+    /// The force loop's stability margin on this bench: a stepped-gain test (the PID times a
+    /// rising factor, a 1 mm disturbance step each) that reports the gain margin, the phase
+    /// crossover, an estimated phase margin and the Gcf3 gain bound they allow.
+    Margin {
+        #[arg(long, default_value = "bench-profiles/bench.toml")]
+        bench: PathBuf,
+        #[arg(long, default_value = "bench-profiles/plant.toml")]
+        plant: PathBuf,
+        #[arg(long)]
+        bus: Option<String>,
+        #[arg(long, default_value = "runs/margin")]
+        out: PathBuf,
+        /// The factor's increment.
+        #[arg(long, default_value_t = 0.05)]
+        step: f64,
+        /// The largest factor tried.
+        #[arg(long, default_value_t = 4.0)]
+        max: f64,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     Busload {
         #[arg(long, default_value = "bench-profiles/bench.toml")]
         bench: PathBuf,
@@ -353,6 +376,55 @@ fn run(a: &RunArgs, json: bool) -> Result<(), Failure> {
     }
 }
 
+fn margin(
+    bench: &Path,
+    plant: &Path,
+    bus: Option<&str>,
+    out: &Path,
+    (step, max): (f64, f64),
+    json: bool,
+) -> Result<(), Failure> {
+    if !(step.is_finite() && step >= 0.01 && max.is_finite() && (1.0..=20.0).contains(&max)) {
+        return Err(Failure::Input(format!(
+            "--step {step} and --max {max}: need a step of at least 0.01 and a max in 1..20"
+        )));
+    }
+    let cfg = load_bench(bench, bus)?;
+    preflight_bus(&cfg)?;
+    let text = drivers::config::located::read_text(bench).map_err(input)?;
+    let plant_params = vcan_sim::PlantParams::load(plant, cfg.period_s()).map_err(input)?;
+    let flags = Arc::new(Flags::default());
+    signals::install(&flags.signal)
+        .map_err(|e| Failure::Input(format!("cannot install signal handlers: {e}")))?;
+    safety::install_panic_hook(&cfg);
+    let opts = Options {
+        lockstep: cfg.is_sim(),
+        seed: None,
+        plant: plant_params,
+        config_hash: String::new(),
+        files: Files {
+            profile: out.join("margin.toml"),
+            bench: bench.to_path_buf(),
+            plant: plant.to_path_buf(),
+        },
+        screen: None,
+        flags,
+    };
+    let m =
+        hivc_bench::host::margin::run(bench, &text, bus, &opts, out, (step, max)).map_err(|e| {
+            match e {
+                MarginError::Config(_) | MarginError::Out(_) => Failure::Input(e.to_string()),
+                _ => Failure::Aborted(e.to_string()),
+            }
+        })?;
+    if json {
+        say(&(serde_json::to_string_pretty(&m).unwrap_or_default() + "\n"));
+    } else {
+        say(&hivc_bench::host::margin::describe(&m));
+    }
+    Ok(())
+}
+
 fn progress_line(i: usize, total: usize, e: &SummaryEntry) -> String {
     let f = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.1}"));
     format!(
@@ -406,6 +478,15 @@ fn main() -> ExitCode {
             })
             .map_err(|e| Failure::Aborted(e.to_string()))
         }),
+        Cmd::Margin {
+            bench,
+            plant,
+            bus,
+            out,
+            step,
+            max,
+            json,
+        } => margin(&bench, &plant, bus.as_deref(), &out, (step, max), json),
         Cmd::Busload { bench, bus } => load_bench(&bench, bus.as_deref()).map(|cfg| {
             for w in cfg.warnings() {
                 say_err(&format!("warning: {w}"));

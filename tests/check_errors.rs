@@ -33,7 +33,7 @@ fn every_profile_error_has_its_exact_message() {
         ("no-runs", "name = \"x\"\n".into(), "1:1: the profile has no runs ([[runs]] or [[matrix]])"),
         ("unsafe-name", format!("name = \"../../x\"\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "1:8: name: `../../x` is not a safe profile name (1-100 of A-Z a-z 0-9 . _ -, not starting with . or -)"),
         ("unsafe-run-name", format!("name = \"x\"\n[[runs]]\nname = \"a/b\"\n{STEP}\nmode = \"none\"\n"), "3:8: runs[0].name: `a/b` is not a safe run name (1-100 of A-Z a-z 0-9 . _ -, not starting with . or -)"),
-        ("mode", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"dob\"\n"), "4:8: runs[0].mode: unknown compensation mode `dob` (this build has: none, gcf1, gcf2_gcf3, compound, cross_ff)"),
+        ("mode", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"dob\"\n"), "4:8: runs[0].mode: unknown compensation mode `dob` (this build has: none, gcf1, gcf2_gcf3, compound, cross_ff, own_motion_ff)"),
         ("type", run(r#"{ type = "square", amplitude_mm = 1.0 }"#), "3:24: unknown variant `square`, expected one of `sine`, `step`, `ramp`, `chirp`, `csv`"),
         ("missing-field", run(r#"{ type = "sine", amplitude_mm = 1.0 }"#), "3:15: missing field `frequency_hz`"),
         ("stroke", run(r#"{ type = "sine", amplitude_mm = 30.0, frequency_hz = 1.0, cycles = 2 }"#), "3:47: runs[0].disturbance.amplitude_mm: amplitude 30 mm is outside the ±25 mm stroke half"),
@@ -192,8 +192,8 @@ fn bench_and_plant_errors_name_the_file_line_and_column() {
         (
             "gain-ratio",
             true,
-            "max_gain_ratio = 1.25",
-            "max_gain_ratio = nan",
+            "max_gain_ratio = 1.3 ",
+            "max_gain_ratio = nan ",
             format!(
                 "{}:18: gcf3.max_gain_ratio: NaN is outside [1, 10] (a finite number is needed)",
                 line_of(&bench, "max_gain_ratio")
@@ -255,7 +255,7 @@ fn bench_and_plant_errors_name_the_file_line_and_column() {
             "[force_loop]",
             "[force_loops]",
             format!(
-                "{}:2: unknown field `force_loops`, expected one of `bus`, `nodes`, `loop`, `timeouts`, `force_loop`, `disturbance_loop`, `plant_constants`, `gcf1`, `gcf2`, `gcf3`, `cross_ff`, `sequence`, `limits`, `caps`",
+                "{}:2: unknown field `force_loops`, expected one of `bus`, `nodes`, `loop`, `timeouts`, `force_loop`, `disturbance_loop`, `plant_constants`, `gcf1`, `gcf2`, `gcf3`, `cross_ff`, `own_ff`, `sequence`, `limits`, `caps`",
                 line_of(&bench, "[force_loop]")
             ),
         ),

@@ -5,6 +5,7 @@
 pub mod campaign;
 pub mod loopbench;
 pub mod manifest;
+pub mod margin;
 pub mod metrics;
 pub mod outdir;
 pub mod recorder;

@@ -45,7 +45,7 @@ pub fn results_table(entries: &[SummaryEntry]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{:<34} {:<10} {:>9} {:>9} {:>7} {:>7} {:>7} {:>7}  validity",
+        "{:<34} {:<13} {:>9} {:>9} {:>7} {:>7} {:>7} {:>7}  validity",
         "condition", "mode", "mean|e|N", "peak|e|N", "mean%", "paper", "peak%", "paper"
     );
     for e in entries {
@@ -59,7 +59,7 @@ pub fn results_table(entries: &[SummaryEntry]) -> String {
             cond
         };
         let line = format!(
-            "{:<34} {:<10} {:>9} {:>9} {:>7} {:>7} {:>7} {:>7}  {}",
+            "{:<34} {:<13} {:>9} {:>9} {:>7} {:>7} {:>7} {:>7}  {}",
             cond.replace(&format!("-{}", e.mode.name()), ""),
             e.mode.name(),
             num(e.mean_abs_error_n),
@@ -153,7 +153,7 @@ pub fn variation_table(entries: &[SummaryEntry]) -> String {
     }
     let _ = writeln!(
         s,
-        "{:<22} {:<10} {:>17} {:>17} {:>9}",
+        "{:<22} {:<13} {:>17} {:>17} {:>9}",
         "plant", "mode", "sine mean% min..max", "step peak% min..max", "all > 0"
     );
     for v in &variations {
@@ -189,7 +189,7 @@ pub fn variation_table(entries: &[SummaryEntry]) -> String {
             let all = sines.iter().chain(&steps).all(|&x| x > 0.0);
             let _ = writeln!(
                 s,
-                "{:<22} {:<10} {:>17} {:>17} {:>9}",
+                "{:<22} {:<13} {:>17} {:>17} {:>9}",
                 v,
                 mode.name(),
                 range(&sines),

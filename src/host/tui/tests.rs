@@ -50,6 +50,7 @@ fn entry(index: usize, mode: Mode, mean: f64, peak: f64) -> TuiMsg {
         reason: None,
         mean_abs_error_n: Some(mean),
         peak_abs_error_n: Some(peak),
+        tail_pp_n: None,
         window_samples: 1,
         baseline: Baseline::Missing,
         mean_enhancement_pct: None,

@@ -1,0 +1,96 @@
+//! The realisable compensator (`own_motion_ff`, issue #12): its goals measured by the bench
+//! itself on the emulator, lock-step. Sines: ≥ 85 % mean enhancement on all nine Table-2
+//! cells, ≥ 75 % under ±20 % disturbance-side mismatch and ±20 % error in its own flow-gain
+//! model; steps: ≥ 40 % peak enhancement on every Table-3 step, no limit cycle (≤ 10 N
+//! peak-to-peak of the smoothed force error in the hold's last 100 ms) nominally, stable
+//! (≤ 15 N) in every mismatch case.
+
+mod common;
+
+use common::*;
+
+const SINES: &str = r#"
+[[matrix]]
+disturbance = "sine"
+amplitude_mm = [1.0, 2.0, 4.0]
+frequency_hz = [0.5, 1.0, 2.0]
+duration_s = 6.0
+mode = ["none", "own_motion_ff"]
+"#;
+
+const STEPS: &str = r#"
+[[matrix]]
+disturbance = "step"
+amplitude_mm = [1.0, 2.0, 4.0]
+at_s = 0.5
+hold_s = 1.0
+mode = ["none", "own_motion_ff"]
+"#;
+
+const HEAD: &str = "name = \"own\"\nseed = 1\n[defaults]\nforce_setpoint_n = 0.0\nsettle_s = 0.5\n";
+
+/// The `own_motion_ff` entries of a campaign: (name, mean %, peak %, tail p-p N).
+fn scored(name: &str, profile: &str) -> Vec<(String, f64, f64, f64)> {
+    let (o, out) = run_profile(name, profile, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = json(&out.join("summary.json"));
+    let runs = s["runs"].as_array().expect("runs");
+    let own: Vec<_> = runs
+        .iter()
+        .filter(|e| e["mode"] == "own_motion_ff")
+        .map(|e| {
+            assert_eq!(e["valid"], true, "{e}");
+            let f = |k: &str| e[k].as_f64().unwrap_or_else(|| panic!("{k} in {e}"));
+            (
+                e["name"].as_str().unwrap().to_string(),
+                f("mean_enhancement_pct"),
+                f("peak_enhancement_pct"),
+                f("tail_pp_n"),
+            )
+        })
+        .collect();
+    for r in &own {
+        println!(
+            "{:40} mean {:5.1} % peak {:5.1} % tail {:4.1} N",
+            r.0, r.1, r.2, r.3
+        );
+    }
+    own
+}
+
+#[test]
+fn nominal_sines_and_steps_meet_the_goals() {
+    let own = scored("nominal", &format!("{HEAD}{SINES}{STEPS}"));
+    assert_eq!(own.len(), 12);
+    for (name, mean, peak, tail) in &own {
+        if name.starts_with("sine") {
+            assert!(*mean >= 85.0, "{name}: mean {mean:.1} %");
+        } else {
+            assert!(*peak >= 40.0, "{name}: peak {peak:.1} %");
+            assert!(*tail <= 10.0, "{name}: tail {tail:.1} N");
+        }
+    }
+}
+
+#[test]
+fn mismatched_cylinders_and_a_wrong_model_keep_the_sines_above_75_percent() {
+    let variations = r#"plant_variations = [
+    { "disturbance.cylinder.a_p_m2" = 0.8 }, { "disturbance.cylinder.a_p_m2" = 1.2 },
+    { "disturbance.valve.k_sv_m_per_v" = 0.8 }, { "disturbance.valve.k_sv_m_per_v" = 1.2 },
+    { "model.flow_gain" = 0.8 }, { "model.flow_gain" = 1.2 },
+]
+"#;
+    let profile = format!("{HEAD}{SINES}{variations}{STEPS}{variations}");
+    let own = scored("mismatch", &profile);
+    assert_eq!(own.len(), 7 * 12, "the nominal plant and six variations");
+    for (name, mean, _, tail) in &own {
+        if name.starts_with("sine") {
+            assert!(*mean >= 75.0, "{name}: mean {mean:.1} %");
+        } else {
+            // stable: the hold ends at the noise floor of a less damped loop (a limit cycle
+            // was 800 N peak-to-peak); 15 N, not the nominal 10 N, since with a 20 % wrong
+            // model the 25-30 Hz loop mode lifts the smoothed noise to ~10 N
+            assert!(*tail <= 15.0, "{name}: limit cycle, tail {tail:.1} N");
+        }
+    }
+}
