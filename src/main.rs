@@ -97,10 +97,10 @@ enum Cmd {
         #[arg(long, default_value = "runs/loopbench")]
         out: PathBuf,
     },
-    /// Bus load of the configured CAN map.
     /// The force loop's stability margin on this bench: a stepped-gain test (the PID times a
-    /// rising factor, a 1 mm disturbance step each) that reports the gain margin, the phase
-    /// crossover, an estimated phase margin and the Gcf3 gain bound they allow.
+    /// rising factor, a 1 mm disturbance step each) for the gain margin, a loop-gain sweep
+    /// (a sine injected into the valve command) for the gain and phase margin, and the Gcf3
+    /// gain bound they allow.
     Margin {
         #[arg(long, default_value = "bench-profiles/bench.toml")]
         bench: PathBuf,
@@ -120,6 +120,7 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Bus load of the configured CAN map.
     Busload {
         #[arg(long, default_value = "bench-profiles/bench.toml")]
         bench: PathBuf,
@@ -410,13 +411,17 @@ fn margin(
         screen: None,
         flags,
     };
-    let m =
-        hivc_bench::host::margin::run(bench, &text, bus, &opts, out, (step, max)).map_err(|e| {
-            match e {
-                MarginError::Config(_) | MarginError::Out(_) => Failure::Input(e.to_string()),
-                _ => Failure::Aborted(e.to_string()),
-            }
-        })?;
+    let rig = hivc_bench::host::margin::Rig {
+        bench_path: bench,
+        bench_text: &text,
+        bus,
+        opts: &opts,
+        out,
+    };
+    let m = hivc_bench::host::margin::run(&rig, (step, max)).map_err(|e| match e {
+        MarginError::Config(_) | MarginError::Out(_) => Failure::Input(e.to_string()),
+        _ => Failure::Aborted(e.to_string()),
+    })?;
     if json {
         say(&(serde_json::to_string_pretty(&m).unwrap_or_default() + "\n"));
     } else {

@@ -24,6 +24,23 @@ fn the_stepped_gain_test_finds_the_margin_that_bounds_gcf3() {
             .iter()
             .all(|t| t["oscillates"] == false)
     );
+    // the loop-gain sweep: a phase margin, and a gain margin that agrees with the stepped one
+    // (the stepped test stops at the first factor still ringing: a little conservative)
+    let pm = m["phase_margin_deg"].as_f64().expect("a phase margin");
+    assert!((25.0..=75.0).contains(&pm), "phase margin {pm}");
+    let sweep_gm = m["sweep_gain_margin"]
+        .as_f64()
+        .expect("a sweep gain margin");
+    assert!(
+        (sweep_gm / gm - 1.0).abs() < 0.15,
+        "stepped {gm}, sweep {sweep_gm}"
+    );
+    let pts = m["loop_gain"].as_array().unwrap();
+    assert!(pts.len() >= 10);
+    assert!(
+        pts[0]["magnitude"].as_f64().unwrap() > 1.0,
+        "high loop gain at 5 Hz"
+    );
     // the oscillation at the critical gain is far above the nominal noise
     let nominal = trials[0]["tail_std_n"].as_f64().unwrap();
     assert!(last["tail_std_n"].as_f64().unwrap() > 4.0 * nominal);

@@ -116,6 +116,10 @@ pub struct SummaryEntry {
     /// Peak-to-peak of the smoothed force error over the window's last 100 cycles (a
     /// limit cycle shows here; `metrics::TAIL_CYCLES`).
     pub tail_pp_n: Option<f64>,
+    /// The evaluation window, in seconds into the disturbance: `[start, end)` (a sine: its
+    /// full-amplitude periods after lead-in and transient; a chirp: after its lead-in; a
+    /// step: from the step; a ramp or CSV table: all of it).
+    pub window_s: [f64; 2],
     pub window_samples: u64,
     pub baseline: Baseline,
     pub mean_enhancement_pct: Option<f64>,
@@ -226,6 +230,10 @@ fn entry(
         mean_abs_error_n: measured.then_some(m.mean_abs_error_n),
         peak_abs_error_n: measured.then_some(m.peak_abs_error_n),
         tail_pp_n: measured.then_some(m.tail_pp_n),
+        window_s: {
+            let (a, b) = crate::rt::sequencer::window_s(&spec.trajectory, spec.transient_s);
+            [a, b]
+        },
         window_samples: m.samples,
         baseline,
         mean_enhancement_pct: mean_pct,
@@ -289,6 +297,7 @@ mod tests {
             paper: None,
             plant_overrides: Default::default(),
             faults: vec![],
+            injection: None,
         };
         let mut result = crate::host::campaign::tests_support::empty_result();
         result.outcome = outcome;

@@ -153,7 +153,7 @@ pub fn variation_table(entries: &[SummaryEntry]) -> String {
     }
     let _ = writeln!(
         s,
-        "{:<22} {:<13} {:>17} {:>17} {:>9}",
+        "{:<34} {:<13} {:>17} {:>17} {:>9}",
         "plant", "mode", "sine mean% min..max", "step peak% min..max", "all > 0"
     );
     for v in &variations {
@@ -189,7 +189,7 @@ pub fn variation_table(entries: &[SummaryEntry]) -> String {
             let all = sines.iter().chain(&steps).all(|&x| x > 0.0);
             let _ = writeln!(
                 s,
-                "{:<22} {:<13} {:>17} {:>17} {:>9}",
+                "{:<34} {:<13} {:>17} {:>17} {:>9}",
                 v,
                 mode.name(),
                 range(&sines),
@@ -207,7 +207,7 @@ fn variation_name(e: &SummaryEntry) -> String {
     } else {
         e.plant_overrides
             .iter()
-            .map(|(k, v)| format!("{} x{v}", k.rsplit('.').next().unwrap_or(k)))
+            .map(|(k, v)| format!("{k} x{v}"))
             .collect::<Vec<_>>()
             .join(", ")
     }

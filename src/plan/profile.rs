@@ -136,6 +136,25 @@ struct RawRun {
     plant: BTreeMap<String, f64>,
     #[serde(default)]
     faults: Vec<Fault>,
+    #[serde(default)]
+    injection: Option<Injection>,
+}
+
+/// A sine added to the tested valve's command while the disturbance plays (the loop-gain
+/// measurement of `hivc-bench margin`): the loop's own answer to it, against what was sent,
+/// is the loop gain at that frequency.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Injection {
+    pub amplitude_v: f64,
+    pub frequency_hz: f64,
+}
+
+impl Injection {
+    /// The injected volts at `t_s` into the disturbance.
+    pub fn at(&self, t_s: f64) -> f64 {
+        self.amplitude_v * libm::sin(std::f64::consts::TAU * self.frequency_hz * t_s)
+    }
 }
 
 /// A matrix: every combination of amplitudes, frequencies (sines) and modes.
@@ -223,6 +242,8 @@ pub struct RunSpec {
     /// Plant parameter factors (robustness campaigns), recorded in the manifest.
     pub plant_overrides: BTreeMap<String, f64>,
     pub faults: Vec<Fault>,
+    /// A sine added to the tested valve's command (loop-gain measurement), if any.
+    pub injection: Option<Injection>,
 }
 
 /// A plant-variation key with this prefix scales the compensators' model of the plant
@@ -551,6 +572,21 @@ impl Expand<'_> {
                 c,
             );
         }
+        if let Some(inj) = &r.injection {
+            let p = path.key("injection");
+            let fl = self.bench.force_loop();
+            c.range(
+                p.key("amplitude_v"),
+                inj.amplitude_v,
+                0.0,
+                fl.output_limit_v.min(1.0),
+            );
+            c.positive(
+                p.key("frequency_hz"),
+                inj.frequency_hz,
+                0.25 * self.bench.loop_().rate_hz,
+            );
+        }
         if let Some(n) = &r.name {
             c.rule(path.key("name"), is_safe_name(n), || {
                 format!("`{n}` is not a safe run name (1-{MAX_NAME} of A-Z a-z 0-9 . _ -, not starting with . or -)")
@@ -583,6 +619,7 @@ impl Expand<'_> {
                 paper: r.paper,
                 plant_overrides: plant.clone(),
                 faults: r.faults.clone(),
+                injection: r.injection,
             });
         }
     }
@@ -693,6 +730,7 @@ impl Expand<'_> {
                 paper,
                 plant_overrides: plant.clone(),
                 faults: Vec::new(),
+                injection: None,
             });
         }
     }
@@ -701,8 +739,9 @@ impl Expand<'_> {
 /// A generated run name: the disturbance's label, the mode and the plant factors.
 fn named(label: &str, mode: Mode, plant: &BTreeMap<String, f64>) -> String {
     let mut name = format!("{label}-{}", mode.name());
+    // the whole key: `disturbance.cylinder.a_p_m2` and `model.a_p_m2` are different runs
     for (k, v) in plant {
-        name.push_str(&format!("-{}x{v}", k.rsplit('.').next().unwrap_or(k)));
+        name.push_str(&format!("-{k}x{v}"));
     }
     sanitize_name(&name)
 }

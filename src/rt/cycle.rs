@@ -321,9 +321,15 @@ impl<'a> Loop<'a> {
             p_s_pa: s.p_s_pa,
             closed: sp.closed,
         };
-        self.ctl
+        let mut out = self
+            .ctl
             .as_mut()
-            .map_or(ControlOutputs::default(), |c| c.step(&inp))
+            .map_or(ControlOutputs::default(), |c| c.step(&inp));
+        if let (Some(inj), Some(t), true) = (self.ctx.spec.injection, sp.dist_t_s, sp.closed) {
+            let limit_v = self.ctx.cfg.force_loop().output_limit_v;
+            out.u_t_v = (out.u_t_v + inj.at(t)).clamp(-limit_v, limit_v);
+        }
+        out
     }
 
     fn requests(&self) -> Requests {

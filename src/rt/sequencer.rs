@@ -575,6 +575,7 @@ mod tests {
             paper: None,
             plant_overrides: Default::default(),
             faults: vec![],
+            injection: None,
         }
     }
 
