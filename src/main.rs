@@ -47,6 +47,10 @@ struct RunArgs {
     new_subfolder: bool,
     #[arg(long)]
     seed: Option<u64>,
+    /// Lock-step runs played at once on the in-process emulator (default: the number of
+    /// cores; real-time campaigns and the TUI play one run at a time).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
+    jobs: Option<u32>,
     /// Plant parameters of the in-process emulator.
     #[arg(long, default_value = "bench-profiles/plant.toml")]
     plant: PathBuf,
@@ -160,6 +164,11 @@ struct Prepared {
     plant: vcan_sim::PlantParams,
     hash: String,
     lockstep: bool,
+}
+
+/// One job per core.
+fn default_jobs() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 fn load_bench(path: &Path, bus: Option<&str>) -> Result<BenchConfig, Failure> {
@@ -318,6 +327,7 @@ fn start(a: &RunArgs) -> Result<(Prepared, OutDir, Options), Failure> {
         },
         screen: None,
         flags,
+        jobs: a.jobs.map_or_else(default_jobs, |j| j as usize),
     };
     Ok((p, dir, opts))
 }
@@ -410,6 +420,7 @@ fn margin(
         },
         screen: None,
         flags,
+        jobs: 1,
     };
     let rig = hivc_bench::host::margin::Rig {
         bench_path: bench,

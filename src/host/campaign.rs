@@ -41,6 +41,9 @@ pub struct Options {
     pub screen: Option<Screen>,
     /// The operator's and the signals' requests for the runs of this campaign.
     pub flags: Arc<Flags>,
+    /// Lock-step runs played at once on the in-process emulator (1: one after the other).
+    /// The CSVs are the same bit for bit, the summary and manifest in profile order.
+    pub jobs: usize,
 }
 
 /// What the whole campaign produced.
@@ -78,15 +81,17 @@ pub fn run_campaign(
         warned: Vec::new(),
     };
     write_json(out, "manifest.json", &c.manifest)?;
-    let mut reason = None;
-    for spec in &plan.runs {
-        reason = c.run(spec, out, on_run);
-        if reason.is_some() {
-            break;
-        }
-    }
+    let parallel = opts.jobs > 1 && opts.lockstep && cfg.is_sim() && opts.screen.is_none();
+    let reason = if parallel && plan.runs.len() > 1 {
+        c.run_parallel(out, on_run)
+    } else {
+        plan.runs.iter().find_map(|spec| c.run(spec, out, on_run))
+    };
     Ok(c.finish(reason, out))
 }
+
+/// What one run produced, or why it could not start.
+type RunOutput = Result<(Finished, RtSetup, String), SetupError>;
 
 /// A campaign in progress: what it has run and written.
 struct Campaign<'a> {
@@ -101,6 +106,16 @@ struct Campaign<'a> {
 }
 
 impl Campaign<'_> {
+    /// A signal that arrived between runs stops the campaign before `spec`.
+    fn stopped_before(&self, spec: &RunSpec) -> Option<CampaignReason> {
+        let signal = self.opts.flags.signal()?;
+        Some(CampaignReason::StoppedBetweenRuns {
+            next_index: spec.index,
+            next_name: spec.name.clone(),
+            by: crate::rt::trip::Requester::Signal { signal },
+        })
+    }
+
     /// One run, scored and written; the reason to stop the campaign, if there is one.
     fn run(
         &mut self,
@@ -108,21 +123,100 @@ impl Campaign<'_> {
         out: &mut OutDir,
         on_run: &mut dyn FnMut(usize, &SummaryEntry),
     ) -> Option<CampaignReason> {
-        let (opts, cfg) = (self.opts, self.cfg);
-        if let Some(signal) = opts.flags.signal() {
-            return Some(CampaignReason::StoppedBetweenRuns {
-                next_index: spec.index,
-                next_name: spec.name.clone(),
-                by: crate::rt::trip::Requester::Signal { signal },
-            });
+        if let Some(r) = self.stopped_before(spec) {
+            return Some(r);
         }
+        let (opts, cfg) = (self.opts, self.cfg);
         let expected_s = Timing::new(cfg, spec).nominal_cycles() as f64 * cfg.period_s();
         let started = TuiMsg::RunStarted {
             index: spec.index,
             expected_s,
         };
         telemetry::lifecycle(&opts.screen, started);
-        let (f, setup, bus) = match run_one(self.plan, cfg, opts, out, spec) {
+        let output = run_one(self.plan, cfg, opts, out.path(), spec);
+        self.record(spec, output, out, on_run)
+    }
+
+    /// Lock-step runs on `opts.jobs` workers; each result is recorded in profile order as
+    /// soon as every earlier one is, exactly as `run` would. After a run that stops the
+    /// campaign no new run starts, and the later runs that were already under way are
+    /// left out of the campaign (their CSVs removed), as if they had never started.
+    fn run_parallel(
+        &mut self,
+        out: &mut OutDir,
+        on_run: &mut dyn FnMut(usize, &SummaryEntry),
+    ) -> Option<CampaignReason> {
+        let runs = &self.plan.runs;
+        let (plan, cfg, opts) = (self.plan, self.cfg, self.opts);
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let halt = AtomicBool::new(false);
+        let dir = out.path().to_path_buf();
+        let (tx, rx) = std::sync::mpsc::channel::<(usize, Option<RunOutput>)>();
+        std::thread::scope(|scope| {
+            for _ in 0..opts.jobs.min(runs.len()) {
+                let (tx, next, halt, dir) = (tx.clone(), &next, &halt, &dir);
+                scope.spawn(move || {
+                    loop {
+                        let i = next.fetch_add(1, Ordering::SeqCst);
+                        let Some(spec) = runs.get(i) else { break };
+                        // a stop asked before the run begins: it never starts
+                        let output = (!halt.load(Ordering::SeqCst)
+                            && opts.flags.signal().is_none())
+                        .then(|| run_one(plan, cfg, opts, dir, spec));
+                        if tx.send((i, output)).is_err() {
+                            break;
+                        }
+                    }
+                });
+            }
+            drop(tx);
+            self.record_in_order(&rx, &halt, out, on_run)
+        })
+    }
+
+    /// Takes the workers' results and records them in profile order.
+    fn record_in_order(
+        &mut self,
+        rx: &std::sync::mpsc::Receiver<(usize, Option<RunOutput>)>,
+        halt: &AtomicBool,
+        out: &mut OutDir,
+        on_run: &mut dyn FnMut(usize, &SummaryEntry),
+    ) -> Option<CampaignReason> {
+        let runs = &self.plan.runs;
+        let mut pending: std::collections::BTreeMap<usize, Option<RunOutput>> = Default::default();
+        let mut reason = None;
+        let mut done = 0;
+        for (i, output) in rx.iter() {
+            pending.insert(i, output);
+            while let Some(output) = pending.remove(&done) {
+                let spec = &runs[done];
+                done += 1;
+                match (&reason, output) {
+                    (None, Some(output)) => reason = self.record(spec, output, out, on_run),
+                    (None, None) => reason = self.stopped_before(spec),
+                    (Some(_), output) => discard(out.path(), output),
+                }
+                if reason.is_some() {
+                    halt.store(true, Ordering::SeqCst);
+                }
+            }
+        }
+        for (_, output) in pending {
+            discard(out.path(), output);
+        }
+        reason
+    }
+
+    /// Scores and writes a run's output; the reason to stop the campaign, if there is one.
+    fn record(
+        &mut self,
+        spec: &RunSpec,
+        output: RunOutput,
+        out: &mut OutDir,
+        on_run: &mut dyn FnMut(usize, &SummaryEntry),
+    ) -> Option<CampaignReason> {
+        let opts = self.opts;
+        let (f, setup, bus) = match output {
             Ok(x) => x,
             Err(error) => {
                 return Some(CampaignReason::Setup {
@@ -330,23 +424,30 @@ pub enum SetupError {
     },
 }
 
+/// A run past the campaign's end (started in parallel before a stop): its CSV goes.
+fn discard(dir: &std::path::Path, output: Option<RunOutput>) {
+    if let Some(Ok((f, _, _))) = output {
+        let _ = std::fs::remove_file(dir.join(&f.csv));
+    }
+}
+
 /// One run: transport, recorder and loop threads; the finished run, the real-time set-up
-/// and the bus description.
+/// and the bus description. Its CSV is created new in `dir`.
 fn run_one(
     plan: &RunPlan,
     cfg: &BenchConfig,
     opts: &Options,
-    out: &mut OutDir,
+    dir: &std::path::Path,
     spec: &RunSpec,
-) -> Result<(Finished, RtSetup, String), SetupError> {
+) -> RunOutput {
     let seed = opts
         .seed
         .unwrap_or(spec.seed)
         .wrapping_add(spec.repetition as u64);
     let tr = make_transport(cfg, spec, opts.plant, seed)?;
     let csv = format!("run-{:03}-{}.csv", spec.index, spec.name);
-    let file = out.create(&csv).map_err(|source| SetupError::Csv {
-        path: out.path().join(&csv),
+    let file = super::outdir::create_new(&dir.join(&csv)).map_err(|source| SetupError::Csv {
+        path: dir.join(&csv),
         source,
     })?;
     let (records, records_rx) = rtrb::RingBuffer::<CycleRecord>::new(1 << 16);
@@ -354,7 +455,7 @@ fn run_one(
     let failed = Arc::new(AtomicBool::new(false));
     let recorder = Recorder {
         file,
-        path: out.path().join(&csv),
+        path: dir.join(&csv),
         records: records_rx,
         status: status_rx,
         screen: opts.screen.clone(),

@@ -159,6 +159,7 @@ fn loop_trial(
         files: Default::default(),
         screen: None,
         flags: Default::default(),
+        jobs: 1,
     };
     let mut dir = OutDir::open(out, Reuse::NewSubfolder)?;
     let o = campaign::run_campaign(&plan, cfg, &opts, &mut dir, &mut |_, _| {})

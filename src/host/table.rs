@@ -153,7 +153,7 @@ pub fn variation_table(entries: &[SummaryEntry]) -> String {
     }
     let _ = writeln!(
         s,
-        "{:<34} {:<13} {:>17} {:>17} {:>9}",
+        "{:<36} {:<13} {:>17} {:>17} {:>9}",
         "plant", "mode", "sine mean% min..max", "step peak% min..max", "all > 0"
     );
     for v in &variations {
@@ -189,7 +189,7 @@ pub fn variation_table(entries: &[SummaryEntry]) -> String {
             let all = sines.iter().chain(&steps).all(|&x| x > 0.0);
             let _ = writeln!(
                 s,
-                "{:<34} {:<13} {:>17} {:>17} {:>9}",
+                "{:<36} {:<13} {:>17} {:>17} {:>9}",
                 v,
                 mode.name(),
                 range(&sines),

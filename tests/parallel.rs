@@ -1,0 +1,146 @@
+//! Lock-step campaigns on several workers (`--jobs`, issue #13): the CSVs are bit-identical
+//! to a sequential run, the summary and the manifest list the same runs in profile order
+//! (only the measured compute times differ), and a run that stops the campaign stops it at
+//! the same place as in a sequential run.
+
+mod common;
+
+use common::*;
+
+const PROFILE: &str = r#"name = "par"
+seed = 3
+[defaults]
+force_setpoint_n = 0.0
+settle_s = 0.2
+
+[[matrix]]
+disturbance = "sine"
+amplitude_mm = [1.0, 2.0]
+frequency_hz = [1.0, 2.0]
+cycles = 2
+mode = ["none", "gcf1", "compound", "own_motion_ff"]
+
+[[matrix]]
+disturbance = "step"
+amplitude_mm = [1.0, 4.0]
+at_s = 0.2
+hold_s = 0.4
+mode = ["none", "gcf2_gcf3", "own_motion_ff"]
+"#;
+
+/// The files of a campaign folder, by name (temp and lock files left out).
+fn files(dir: &std::path::Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| !n.starts_with('.'))
+        .collect();
+    v.sort();
+    v
+}
+
+/// The summary without what is measured on the host's clock.
+fn summary_without_timing(dir: &std::path::Path) -> serde_json::Value {
+    let mut s = json(&dir.join("summary.json"));
+    for e in s["runs"].as_array_mut().unwrap() {
+        e["loop"]["compute_us"] = serde_json::Value::Null;
+    }
+    s
+}
+
+fn run(name: &str, profile: &str, jobs: &str) -> (std::process::Output, std::path::PathBuf) {
+    run_profile(name, profile, &["--jobs", jobs])
+}
+
+#[test]
+fn parallel_csvs_are_bit_identical_and_in_profile_order() {
+    let (o1, seq) = run("seq", PROFILE, "1");
+    let (o3, par) = run("par3", PROFILE, "3");
+    assert!(
+        o1.status.success(),
+        "{}",
+        String::from_utf8_lossy(&o1.stderr)
+    );
+    assert!(
+        o3.status.success(),
+        "{}",
+        String::from_utf8_lossy(&o3.stderr)
+    );
+    let names = files(&seq);
+    assert_eq!(names, files(&par));
+    assert_eq!(names.iter().filter(|n| n.ends_with(".csv")).count(), 22);
+    for n in names.iter().filter(|n| n.ends_with(".csv")) {
+        let (a, b) = (
+            std::fs::read(seq.join(n)).unwrap(),
+            std::fs::read(par.join(n)).unwrap(),
+        );
+        assert!(a == b, "{n} differs between --jobs 1 and --jobs 3");
+    }
+    assert_eq!(summary_without_timing(&seq), summary_without_timing(&par));
+    let (m1, m3) = (
+        json(&seq.join("manifest.json")),
+        json(&par.join("manifest.json")),
+    );
+    let idx = |m: &serde_json::Value| -> Vec<u64> {
+        m["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r["index"].as_u64().unwrap())
+            .collect()
+    };
+    assert_eq!(idx(&m1), (0..22).collect::<Vec<_>>());
+    assert_eq!(idx(&m1), idx(&m3));
+    assert_eq!(m3["outcome"], "completed");
+}
+
+#[test]
+fn a_run_that_stops_the_campaign_stops_it_at_the_same_place() {
+    // run 2 loses its supply: the campaign ends there, sequentially and in parallel
+    let profile = r#"name = "stop"
+seed = 1
+[defaults]
+force_setpoint_n = 0.0
+settle_s = 0.2
+[[runs]]
+disturbance = { type = "step", amplitude_mm = 1.0, at_s = 0.2, hold_s = 0.3 }
+mode = "none"
+repetitions = 2
+[[runs]]
+name = "pump-off"
+disturbance = { type = "step", amplitude_mm = 1.0, at_s = 0.2, hold_s = 0.3 }
+mode = "none"
+faults = [{ kind = "supply_loss", at_s = 0.3 }]
+[[runs]]
+disturbance = { type = "step", amplitude_mm = 2.0, at_s = 0.2, hold_s = 0.3 }
+mode = "none"
+repetitions = 4
+"#;
+    let (o1, seq) = run("stop-seq", profile, "1");
+    let (o2, par) = run("stop-par", profile, "2");
+    assert_eq!(
+        o1.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o1.stderr)
+    );
+    assert_eq!(
+        o2.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o2.stderr)
+    );
+    assert_eq!(files(&seq), files(&par));
+    let csvs = files(&par)
+        .into_iter()
+        .filter(|n| n.ends_with(".csv"))
+        .count();
+    assert_eq!(csvs, 3, "runs 0, 1 and the one that stopped it; none after");
+    let (m1, m2) = (
+        json(&seq.join("manifest.json")),
+        json(&par.join("manifest.json")),
+    );
+    assert_eq!(m1["reason"], m2["reason"]);
+    assert_eq!(m2["outcome"], "aborted");
+    assert_eq!(m2["runs"].as_array().unwrap().len(), 3);
+}
