@@ -10,6 +10,7 @@ use clap::{Parser, Subcommand};
 use hivc_bench::host::campaign::{self, Files, Options};
 use hivc_bench::host::margin::MarginError;
 use hivc_bench::host::outdir::{self, OutDir, Reuse};
+use hivc_bench::host::recorder::CsvOptions;
 use hivc_bench::host::summary::SummaryEntry;
 use hivc_bench::host::table::{say, say_err};
 use hivc_bench::host::{loopbench, safety, signals, table, tui};
@@ -51,6 +52,13 @@ struct RunArgs {
     /// cores; real-time campaigns and the TUI play one run at a time).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
     jobs: Option<u32>,
+    /// The CSV rows: `full`, `every:N` (every N-th cycle, the last one and every row with a
+    /// limit outside its bound) or `none`; the summary's metrics are exact in every case.
+    #[arg(long, default_value = "full")]
+    csv: hivc_bench::host::recorder::CsvRows,
+    /// Write the CSVs gzip-compressed (`.csv.gz`).
+    #[arg(long)]
+    gzip: bool,
     /// Plant parameters of the in-process emulator.
     #[arg(long, default_value = "bench-profiles/plant.toml")]
     plant: PathBuf,
@@ -166,6 +174,15 @@ struct Prepared {
     lockstep: bool,
 }
 
+impl RunArgs {
+    fn csv_options(&self) -> CsvOptions {
+        CsvOptions {
+            rows: self.csv,
+            gzip: self.gzip,
+        }
+    }
+}
+
 /// One job per core.
 fn default_jobs() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
@@ -243,12 +260,14 @@ fn out_path(a: &RunArgs, plan: &profile::RunPlan) -> PathBuf {
 }
 
 /// The campaign's CSVs must fit the free disk (with a quarter to spare).
-fn check_disk(out: &Path, plan: &profile::RunPlan) -> Result<Option<u64>, Failure> {
+fn check_disk(
+    out: &Path,
+    plan: &profile::RunPlan,
+    csv: CsvOptions,
+) -> Result<Option<u64>, Failure> {
     let free = outdir::free_bytes(out);
-    let need = plan
-        .budget
-        .cycles
-        .saturating_mul(CSV_ROW_BYTES)
+    let need = csv
+        .planned_bytes(plan.budget.cycles.saturating_mul(CSV_ROW_BYTES))
         .saturating_mul(5)
         / 4;
     if let Some(f) = free
@@ -279,9 +298,21 @@ fn check(a: &RunArgs) -> Result<(), Failure> {
             .to_string(),
         ));
     }
-    let free = check_disk(&out, &p.plan)?;
+    let free = check_disk(&out, &p.plan, a.csv_options())?;
+    let csv = a.csv_options();
+    let written = if csv == CsvOptions::default() {
+        String::new()
+    } else {
+        let b = csv.planned_bytes(p.plan.budget.csv_bytes);
+        format!(
+            " (written with --csv {}{}: at most {})",
+            csv.rows,
+            if csv.gzip { " --gzip" } else { "" },
+            human_bytes(b)
+        )
+    };
     say(&format!(
-        "{}: ok ({}, {}): {}; {} free for {}\n",
+        "{}: ok ({}, {}): {}{written}; {} free for {}\n",
         a.profile.display(),
         p.plan.name,
         if p.lockstep { "lock-step" } else { "real time" },
@@ -307,7 +338,7 @@ fn start(a: &RunArgs) -> Result<(Prepared, OutDir, Options), Failure> {
         Reuse::Refuse
     };
     let dir = OutDir::open(&out, reuse).map_err(input)?;
-    if let Err(e) = check_disk(dir.path(), &p.plan) {
+    if let Err(e) = check_disk(dir.path(), &p.plan, a.csv_options()) {
         dir.abandon();
         return Err(e);
     }
@@ -328,6 +359,7 @@ fn start(a: &RunArgs) -> Result<(Prepared, OutDir, Options), Failure> {
         screen: None,
         flags,
         jobs: a.jobs.map_or_else(default_jobs, |j| j as usize),
+        csv: a.csv_options(),
     };
     Ok((p, dir, opts))
 }
@@ -421,6 +453,7 @@ fn margin(
         screen: None,
         flags,
         jobs: 1,
+        csv: Default::default(),
     };
     let rig = hivc_bench::host::margin::Rig {
         bench_path: bench,

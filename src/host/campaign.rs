@@ -44,6 +44,8 @@ pub struct Options {
     /// Lock-step runs played at once on the in-process emulator (1: one after the other).
     /// The CSVs are the same bit for bit, the summary and manifest in profile order.
     pub jobs: usize,
+    /// What the CSVs hold and how they are written.
+    pub csv: super::recorder::CsvOptions,
 }
 
 /// What the whole campaign produced.
@@ -327,6 +329,8 @@ fn first_manifest(plan: &RunPlan, cfg: &BenchConfig, opts: &Options) -> Manifest
         } else {
             "realtime"
         },
+        jobs: opts.jobs,
+        csv: opts.csv,
         seed: opts.seed.unwrap_or(plan.seed),
         start_utc: super::utc_now(),
         end_utc: None,
@@ -426,8 +430,10 @@ pub enum SetupError {
 
 /// A run past the campaign's end (started in parallel before a stop): its CSV goes.
 fn discard(dir: &std::path::Path, output: Option<RunOutput>) {
-    if let Some(Ok((f, _, _))) = output {
-        let _ = std::fs::remove_file(dir.join(&f.csv));
+    if let Some(Ok((f, _, _))) = output
+        && let Some(csv) = &f.csv
+    {
+        let _ = std::fs::remove_file(dir.join(csv));
     }
 }
 
@@ -445,17 +451,27 @@ fn run_one(
         .unwrap_or(spec.seed)
         .wrapping_add(spec.repetition as u64);
     let tr = make_transport(cfg, spec, opts.plant, seed)?;
-    let csv = format!("run-{:03}-{}.csv", spec.index, spec.name);
-    let file = super::outdir::create_new(&dir.join(&csv)).map_err(|source| SetupError::Csv {
-        path: dir.join(&csv),
-        source,
-    })?;
+    let csv = opts
+        .csv
+        .file_name(&format!("run-{:03}-{}", spec.index, spec.name));
+    let sink = match &csv {
+        Some(name) => {
+            let file =
+                super::outdir::create_new(&dir.join(name)).map_err(|source| SetupError::Csv {
+                    path: dir.join(name),
+                    source,
+                })?;
+            Some(super::recorder::Sink::new(file, opts.csv.gzip))
+        }
+        None => None,
+    };
     let (records, records_rx) = rtrb::RingBuffer::<CycleRecord>::new(1 << 16);
     let (status, status_rx) = rtrb::RingBuffer::<StatusSnapshot>::new(256);
     let failed = Arc::new(AtomicBool::new(false));
     let recorder = Recorder {
-        file,
-        path: dir.join(&csv),
+        sink,
+        csv: opts.csv,
+        path: dir.join(csv.as_deref().unwrap_or("(no CSV)")),
         records: records_rx,
         status: status_rx,
         screen: opts.screen.clone(),

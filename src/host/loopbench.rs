@@ -160,6 +160,7 @@ fn loop_trial(
         screen: None,
         flags: Default::default(),
         jobs: 1,
+        csv: Default::default(),
     };
     let mut dir = OutDir::open(out, Reuse::NewSubfolder)?;
     let o = campaign::run_campaign(&plan, cfg, &opts, &mut dir, &mut |_, _| {})

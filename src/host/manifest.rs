@@ -106,7 +106,8 @@ impl fmt::Display for CampaignReason {
 pub struct ManifestRun {
     pub index: usize,
     pub name: String,
-    pub csv: String,
+    /// The run's CSV in the folder (none with `--csv none`).
+    pub csv: Option<String>,
     pub mode: Mode,
     pub seed: u64,
     pub disturbance: Disturbance,
@@ -143,6 +144,9 @@ pub struct Manifest {
     pub version: &'static str,
     pub bus: String,
     pub clock: &'static str,
+    /// Lock-step runs played at once, and what the CSVs hold.
+    pub jobs: usize,
+    pub csv: super::recorder::CsvOptions,
     pub seed: u64,
     pub start_utc: String,
     pub end_utc: Option<String>,

@@ -306,14 +306,19 @@ impl Rig<'_> {
         let dir_path = self.out.join(sub);
         let mut dir = super::outdir::OutDir::open(&dir_path, super::outdir::Reuse::Refuse)?;
         let o = super::campaign::run_campaign(&plan, cfg, self.opts, &mut dir, &mut |_, _| {})?;
-        let Some(entry) = o.entries.first().filter(|_| o.completed()) else {
+        let csv = o
+            .entries
+            .first()
+            .filter(|_| o.completed())
+            .and_then(|e| e.csv.clone());
+        let Some(csv) = csv else {
             let reason = o.reason.map_or("no run".into(), |r| r.to_string());
             return Err(MarginError::Aborted {
                 name: sub.to_string(),
                 reason,
             });
         };
-        let csv_path = dir_path.join(&entry.csv);
+        let csv_path = dir_path.join(csv);
         window_columns(&csv_path, columns).map_err(|source| MarginError::Csv {
             path: csv_path,
             source,

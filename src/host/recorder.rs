@@ -2,6 +2,10 @@
 //! writes whole lines only (rows are serialized into memory and written line-complete) and at
 //! least every `FLUSH_EVERY`, so that even SIGKILL leaves a whole CSV up to about 100 ms
 //! before the end. The header is `CycleRecord`'s field names (serde). Normal priority.
+//!
+//! What is written is the campaign's choice (`CsvOptions`): every row, every N-th row (with
+//! the last one and every row where a limit was outside its bound), or none; plain or gzip.
+//! The metrics always see every row, so the summary is the same whatever is written.
 
 use std::fs::File;
 use std::io::Write;
@@ -18,6 +22,151 @@ use crate::rt::record::{CycleRecord, Phase, StatusSnapshot};
 pub const FLUSH_EVERY: Duration = Duration::from_millis(100);
 /// Rows in memory before they are written anyway.
 const BUFFER_BYTES: usize = 1 << 20;
+
+/// Which rows reach the CSV.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CsvRows {
+    Full,
+    /// Every N-th cycle, the last row and every row where a limit was outside its bound.
+    Every(u32),
+    /// No CSV at all (the summary and manifest still have every metric).
+    None,
+}
+
+/// A `--csv` value that is not one.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("`{0}`: --csv takes `full`, `every:N` (N from 1 to 1000000) or `none`")]
+pub struct BadCsvRows(pub String);
+
+impl std::str::FromStr for CsvRows {
+    type Err = BadCsvRows;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let bad = || BadCsvRows(s.to_string());
+        match s {
+            "full" => Ok(CsvRows::Full),
+            "none" => Ok(CsvRows::None),
+            _ => {
+                let n: u32 = s
+                    .strip_prefix("every:")
+                    .ok_or_else(bad)?
+                    .parse()
+                    .map_err(|_| bad())?;
+                if (1..=1_000_000).contains(&n) {
+                    Ok(CsvRows::Every(n))
+                } else {
+                    Err(bad())
+                }
+            }
+        }
+    }
+}
+
+impl std::fmt::Display for CsvRows {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            CsvRows::Full => write!(f, "full"),
+            CsvRows::Every(n) => write!(f, "every:{n}"),
+            CsvRows::None => write!(f, "none"),
+        }
+    }
+}
+
+/// How a campaign writes its CSVs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct CsvOptions {
+    pub rows: CsvRows,
+    /// gzip (`.csv.gz`, read as it is by pandas, `zcat`, `gzip -dc`).
+    pub gzip: bool,
+}
+
+impl Default for CsvOptions {
+    fn default() -> Self {
+        Self {
+            rows: CsvRows::Full,
+            gzip: false,
+        }
+    }
+}
+
+impl CsvOptions {
+    /// The CSV's file name for a run, none when no CSV is written.
+    pub fn file_name(&self, stem: &str) -> Option<String> {
+        match (self.rows, self.gzip) {
+            (CsvRows::None, _) => None,
+            (_, false) => Some(format!("{stem}.csv")),
+            (_, true) => Some(format!("{stem}.csv.gz")),
+        }
+    }
+
+    /// Whether row `r` is written.
+    pub fn keeps(&self, r: &CycleRecord) -> bool {
+        match self.rows {
+            CsvRows::Full => true,
+            CsvRows::None => false,
+            CsvRows::Every(n) => {
+                r.cycle.is_multiple_of(n as u64)
+                    || r.phase == Phase::Done
+                    || r.limit_tripped.is_some()
+            }
+        }
+    }
+
+    /// Planned CSV bytes from the plain full size: divided by N for `every:N`, 0 for none;
+    /// gzip counted at a half (measured: 2.7 times smaller at the fast level used), so the
+    /// disk check stays on the safe side.
+    pub fn planned_bytes(&self, full_bytes: u64) -> u64 {
+        let rows = match self.rows {
+            CsvRows::Full => full_bytes,
+            CsvRows::Every(n) => full_bytes / n as u64,
+            CsvRows::None => 0,
+        };
+        if self.gzip { rows / 2 } else { rows }
+    }
+}
+
+/// Where the CSV's bytes go.
+pub enum Sink {
+    Plain(File),
+    /// Each chunk is followed by a gzip sync flush, so what was written is readable (with
+    /// `zcat`) even if the process dies; the stream is finished at the end of the run.
+    Gzip(flate2::write::GzEncoder<File>),
+}
+
+impl Sink {
+    /// A sink for `file`.
+    pub fn new(file: File, gzip: bool) -> Self {
+        if gzip {
+            Sink::Gzip(flate2::write::GzEncoder::new(
+                file,
+                flate2::Compression::fast(),
+            ))
+        } else {
+            Sink::Plain(file)
+        }
+    }
+
+    fn write_chunk(&mut self, buf: &[u8]) -> std::io::Result<()> {
+        match self {
+            Sink::Plain(f) => f.write_all(buf),
+            Sink::Gzip(g) => g.write_all(buf).and_then(|_| g.flush()),
+        }
+    }
+
+    /// A plain file is cut back to `len` bytes (its last whole line) after a failed write.
+    fn cut_back(&mut self, len: u64) {
+        if let Sink::Plain(f) = self {
+            let _ = f.set_len(len);
+        }
+    }
+
+    fn finish(self) -> std::io::Result<()> {
+        match self {
+            Sink::Plain(f) => f.sync_all(),
+            Sink::Gzip(g) => g.finish().and_then(|f| f.sync_all()),
+        }
+    }
+}
 
 /// What the recorder did.
 #[derive(Debug, Clone, Default)]
@@ -68,7 +217,9 @@ impl Rows {
 
 /// Where the rows go and what to tell whom.
 pub struct Recorder {
-    pub file: File,
+    /// None: no CSV is written (`--csv none`).
+    pub sink: Option<Sink>,
+    pub csv: CsvOptions,
     pub path: PathBuf,
     pub records: rtrb::Consumer<CycleRecord>,
     pub status: rtrb::Consumer<StatusSnapshot>,
@@ -107,11 +258,13 @@ impl Recorder {
                 }
             };
             acc.add(&r);
-            report.rows += 1;
-            if report.error.is_none()
-                && let Err(e) = rows.writer().serialize(r)
-            {
-                self.fail(&mut report, e.to_string());
+            if self.sink.is_some() && self.csv.keeps(&r) {
+                report.rows += 1;
+                if report.error.is_none()
+                    && let Err(e) = rows.writer().serialize(r)
+                {
+                    self.fail(&mut report, e.to_string());
+                }
             }
             self.forward(&r, &acc);
             if last_flush.elapsed() >= FLUSH_EVERY || rows.len() >= BUFFER_BYTES {
@@ -123,8 +276,9 @@ impl Recorder {
             }
         }
         self.flush(&mut rows, &mut report);
-        if report.error.is_none()
-            && let Err(e) = self.file.sync_all()
+        if let Some(sink) = self.sink.take()
+            && let Err(e) = sink.finish()
+            && report.error.is_none()
         {
             self.fail(&mut report, e.to_string());
         }
@@ -136,12 +290,16 @@ impl Recorder {
     fn flush(&mut self, rows: &mut Rows, report: &mut RecorderReport) {
         match rows.take() {
             Ok(buf) if report.error.is_none() && !buf.is_empty() => {
-                match self.file.write_all(&buf) {
+                let Some(sink) = self.sink.as_mut() else {
+                    rows.give_back(buf);
+                    return;
+                };
+                match sink.write_chunk(&buf) {
                     Ok(()) => self.written += buf.len() as u64,
                     Err(e) => {
                         // a full disk took part of the chunk: cut the file back to its last
                         // whole line, so that what is on disk stays a valid CSV
-                        let _ = self.file.set_len(self.written);
+                        sink.cut_back(self.written);
                         self.fail(report, e.to_string());
                     }
                 }

@@ -19,7 +19,8 @@ pub struct Finished {
     pub spec: RunSpec,
     pub result: RunResult,
     pub report: RecorderReport,
-    pub csv: String,
+    /// The run's CSV in the folder (none with `--csv none`).
+    pub csv: Option<String>,
 }
 
 /// Why a run's metrics do not count.
@@ -126,7 +127,8 @@ pub struct SummaryEntry {
     pub peak_enhancement_pct: Option<f64>,
     pub paper_mean_pct: Option<f64>,
     pub paper_peak_pct: Option<f64>,
-    pub csv: String,
+    /// The run's CSV in the folder (none with `--csv none`).
+    pub csv: Option<String>,
     #[serde(rename = "loop")]
     pub loop_stats: LoopStats,
 }
@@ -316,7 +318,7 @@ mod tests {
             spec,
             result,
             report,
-            csv: String::new(),
+            csv: None,
         }
     }
 

@@ -58,7 +58,7 @@ fn entry(index: usize, mode: Mode, mean: f64, peak: f64) -> TuiMsg {
         peak_enhancement_pct: None,
         paper_mean_pct: None,
         paper_peak_pct: None,
-        csv: String::new(),
+        csv: None,
         loop_stats: LoopStats {
             cycles: 0,
             lateness_us: Default::default(),
