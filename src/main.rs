@@ -59,6 +59,10 @@ struct RunArgs {
     /// Write the CSVs gzip-compressed (`.csv.gz`).
     #[arg(long)]
     gzip: bool,
+    /// Run only shard I of N of the campaign (every N-th condition, with all its modes);
+    /// `hivc-bench merge` joins the shards' folders.
+    #[arg(long)]
+    shard: Option<profile::Shard>,
     /// Plant parameters of the in-process emulator.
     #[arg(long, default_value = "bench-profiles/plant.toml")]
     plant: PathBuf,
@@ -132,6 +136,16 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Join the folders of a campaign's shards (`run --shard I/N`) into one campaign
+    /// folder: CSVs, one summary and one manifest in profile order, the tables.
+    Merge {
+        /// The merged campaign's folder (new).
+        #[arg(long)]
+        out: PathBuf,
+        /// The shards' folders, all N of them.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+    },
     /// Bus load of the configured CAN map.
     Busload {
         #[arg(long, default_value = "bench-profiles/bench.toml")]
@@ -202,6 +216,10 @@ fn prepare(a: &RunArgs) -> Result<Prepared, Failure> {
     let cfg = load_bench(&a.bench, a.bus.as_deref())?;
     let plant = vcan_sim::PlantParams::load(&a.plant, cfg.period_s()).map_err(input)?;
     let plan = profile::load(&a.profile, &cfg).map_err(input)?;
+    let plan = match a.shard {
+        Some(s) => plan.shard(s, &cfg),
+        None => plan,
+    };
     let mut modes: Vec<Mode> = plan.runs.iter().map(|r| r.mode).collect();
     modes.dedup();
     for m in modes {
@@ -241,8 +259,11 @@ fn preflight_bus(cfg: &BenchConfig) -> Result<(), Failure> {
 
 fn out_path(a: &RunArgs, plan: &profile::RunPlan) -> PathBuf {
     a.out.clone().unwrap_or_else(|| {
+        let shard = plan.shard.map_or(String::new(), |s| {
+            format!("-shard-{}-of-{}", s.index, s.count)
+        });
         let base = format!(
-            "runs/{}-{}",
+            "runs/{}-{}{shard}",
             plan.name,
             hivc_bench::host::utc_now().replace(':', "")
         );
@@ -406,8 +427,9 @@ fn run(a: &RunArgs, json: bool) -> Result<(), Failure> {
         .unwrap_or_default();
         say(&(text + "\n"));
     } else {
-        say(&table::results_table(&o.entries));
-        say(&table::variation_table(&o.entries));
+        let rows = table::rows(&o.entries);
+        say(&table::results_table(&rows));
+        say(&table::variation_table(&rows));
         say(&format!("outputs: {}\n", dir.path().display()));
     }
     if let Some(e) = &o.manifest_error {
@@ -417,6 +439,22 @@ fn run(a: &RunArgs, json: bool) -> Result<(), Failure> {
         None => Ok(()),
         Some(r) => Err(Failure::Aborted(format!("aborted: {r}"))),
     }
+}
+
+fn merge(out: &Path, dirs: &[PathBuf]) -> Result<(), Failure> {
+    let runs = hivc_bench::host::merge::merge(dirs, out).map_err(input)?;
+    let rows: Vec<table::Row> = runs
+        .into_iter()
+        .filter_map(|r| serde_json::from_value(r).ok())
+        .collect();
+    say(&table::results_table(&rows));
+    say(&table::variation_table(&rows));
+    say(&format!(
+        "merged {} shards into {}\n",
+        dirs.len(),
+        out.display()
+    ));
+    Ok(())
 }
 
 fn margin(
@@ -536,6 +574,7 @@ fn main() -> ExitCode {
             max,
             json,
         } => margin(&bench, &plant, bus.as_deref(), &out, (step, max), json),
+        Cmd::Merge { out, dirs } => merge(&out, &dirs),
         Cmd::Busload { bench, bus } => load_bench(&bench, bus.as_deref()).map(|cfg| {
             for w in cfg.warnings() {
                 say_err(&format!("warning: {w}"));

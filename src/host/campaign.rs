@@ -331,6 +331,7 @@ fn first_manifest(plan: &RunPlan, cfg: &BenchConfig, opts: &Options) -> Manifest
         },
         jobs: opts.jobs,
         csv: opts.csv,
+        shard: plan.shard,
         seed: opts.seed.unwrap_or(plan.seed),
         start_utc: super::utc_now(),
         end_utc: None,

@@ -147,6 +147,8 @@ pub struct Manifest {
     /// Lock-step runs played at once, and what the CSVs hold.
     pub jobs: usize,
     pub csv: super::recorder::CsvOptions,
+    /// The part of a campaign split with `--shard` this folder holds (`merge` joins them).
+    pub shard: Option<crate::plan::profile::Shard>,
     pub seed: u64,
     pub start_utc: String,
     pub end_utc: Option<String>,

@@ -6,6 +6,7 @@ pub mod campaign;
 pub mod loopbench;
 pub mod manifest;
 pub mod margin;
+pub mod merge;
 pub mod metrics;
 pub mod outdir;
 pub mod recorder;

@@ -110,6 +110,8 @@ pub struct SummaryEntry {
     pub outcome: Outcome,
     pub valid: bool,
     pub invalid: Option<Invalid>,
+    /// Why the ratios are absent, in the tables' words (empty when they are there).
+    pub validity_text: String,
     /// The trip that ended the run, in words.
     pub reason: Option<String>,
     pub mean_abs_error_n: Option<f64>,
@@ -216,7 +218,7 @@ fn entry(
     let (spec, res, m) = (&f.spec, &f.result, f.report.metrics);
     let names = drivers::nodes::Device::ALL;
     let measured = m.samples > 0;
-    SummaryEntry {
+    let mut e = SummaryEntry {
         index: spec.index,
         name: spec.name.clone(),
         disturbance: spec.disturbance.kind().to_string(),
@@ -228,6 +230,7 @@ fn entry(
         outcome: res.outcome,
         valid: invalid.is_none(),
         invalid,
+        validity_text: String::new(),
         reason: res.ending.trip.map(|t| t.to_string()),
         mean_abs_error_n: measured.then_some(m.mean_abs_error_n),
         peak_abs_error_n: measured.then_some(m.peak_abs_error_n),
@@ -265,7 +268,9 @@ fn entry(
             cycles_detection_to_safe_command: res.cycles_detection_to_safe_command,
             cycles_detection_to_nmt_stop: res.cycles_detection_to_nmt_stop,
         },
-    }
+    };
+    e.validity_text = super::table::validity(&e);
+    e
 }
 
 #[cfg(test)]

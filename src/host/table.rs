@@ -30,8 +30,51 @@ pub fn say_err(line: &str) {
     let _ = writeln!(std::io::stderr().lock(), "{line}");
 }
 
-/// What the table shows for a run whose ratios are absent.
-fn validity(e: &SummaryEntry) -> String {
+/// What the tables need of a summary entry: made from one, or read back from a campaign's
+/// `summary.json` (the field names are the summary's).
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+pub struct Row {
+    pub index: usize,
+    pub name: String,
+    pub disturbance: String,
+    pub mode: Mode,
+    #[serde(default)]
+    pub plant_overrides: std::collections::BTreeMap<String, f64>,
+    pub mean_abs_error_n: Option<f64>,
+    pub peak_abs_error_n: Option<f64>,
+    pub mean_enhancement_pct: Option<f64>,
+    pub peak_enhancement_pct: Option<f64>,
+    pub paper_mean_pct: Option<f64>,
+    pub paper_peak_pct: Option<f64>,
+    pub validity_text: String,
+}
+
+impl From<&SummaryEntry> for Row {
+    fn from(e: &SummaryEntry) -> Self {
+        Row {
+            index: e.index,
+            name: e.name.clone(),
+            disturbance: e.disturbance.clone(),
+            mode: e.mode,
+            plant_overrides: e.plant_overrides.clone(),
+            mean_abs_error_n: e.mean_abs_error_n,
+            peak_abs_error_n: e.peak_abs_error_n,
+            mean_enhancement_pct: e.mean_enhancement_pct,
+            peak_enhancement_pct: e.peak_enhancement_pct,
+            paper_mean_pct: e.paper_mean_pct,
+            paper_peak_pct: e.paper_peak_pct,
+            validity_text: e.validity_text.clone(),
+        }
+    }
+}
+
+/// The rows of summary entries.
+pub fn rows(entries: &[SummaryEntry]) -> Vec<Row> {
+    entries.iter().map(Row::from).collect()
+}
+
+/// What the table shows for a run whose ratios are absent (empty when they are there).
+pub fn validity(e: &SummaryEntry) -> String {
     match (&e.invalid, e.baseline) {
         (Some(i), _) => format!("INVALID: {i}"),
         (None, Baseline::Missing) => "no none run to compare".into(),
@@ -41,7 +84,7 @@ fn validity(e: &SummaryEntry) -> String {
 }
 
 /// One line per run: condition, mode, errors, our ratios and the paper's.
-pub fn results_table(entries: &[SummaryEntry]) -> String {
+pub fn results_table(entries: &[Row]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -68,7 +111,7 @@ pub fn results_table(entries: &[SummaryEntry]) -> String {
             pct(e.paper_mean_pct),
             pct(e.peak_enhancement_pct),
             pct(e.paper_peak_pct),
-            validity(e)
+            e.validity_text
         );
         let _ = writeln!(s, "{}", line.trim_end());
     }
@@ -139,7 +182,7 @@ pub fn busload_report(cfg: &BenchConfig) -> String {
 
 /// Robustness summary: per plant variation and mode, the range of mean enhancement over the
 /// sine cells and of peak enhancement over the step cells, and whether all are positive.
-pub fn variation_table(entries: &[SummaryEntry]) -> String {
+pub fn variation_table(entries: &[Row]) -> String {
     let mut s = String::new();
     let mut variations: Vec<String> = Vec::new();
     for e in entries {
@@ -201,7 +244,7 @@ pub fn variation_table(entries: &[SummaryEntry]) -> String {
     s
 }
 
-fn variation_name(e: &SummaryEntry) -> String {
+fn variation_name(e: &Row) -> String {
     if e.plant_overrides.is_empty() {
         "nominal".into()
     } else {

@@ -297,6 +297,56 @@ pub struct RunPlan {
     pub limits: Limits,
     /// Planned bench time, cycles and CSV size.
     pub budget: Budget,
+    /// The part of the campaign this plan is, if it is one.
+    pub shard: Option<Shard>,
+}
+
+/// One part of a campaign split across machines: `index` of `count` (1-based, `--shard 2/3`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    pub index: u32,
+    pub count: u32,
+}
+
+/// A `--shard` value that is not one.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("`{0}`: --shard takes I/N with 1 <= I <= N <= 100000, e.g. 2/3")]
+pub struct BadShard(pub String);
+
+impl std::str::FromStr for Shard {
+    type Err = BadShard;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let bad = || BadShard(s.to_string());
+        let (i, n) = s.split_once('/').ok_or_else(bad)?;
+        let (index, count): (u32, u32) =
+            (i.parse().map_err(|_| bad())?, n.parse().map_err(|_| bad())?);
+        if index >= 1 && index <= count && count <= 100_000 {
+            Ok(Shard { index, count })
+        } else {
+            Err(bad())
+        }
+    }
+}
+
+impl RunPlan {
+    /// The shard `s` of this campaign: every `count`-th *condition* (a disturbance with its
+    /// plant variation and repetition), all of its modes together, since each mode is scored
+    /// against the `none` run of its condition. Runs keep their campaign-wide index (and so
+    /// their CSV names); the budget is the shard's.
+    pub fn shard(mut self, s: Shard, bench: &BenchConfig) -> Self {
+        let mut keys: Vec<String> = Vec::new();
+        self.runs.retain(|r| {
+            let key = r.condition_key();
+            let group = keys.iter().position(|k| *k == key).unwrap_or_else(|| {
+                keys.push(key);
+                keys.len() - 1
+            });
+            group as u32 % s.count == s.index - 1
+        });
+        self.budget = budget::of(bench, &self.runs);
+        self.shard = Some(s);
+        self
+    }
 }
 
 /// Longest name of a profile or a run (file names must fit the file system).
@@ -432,6 +482,7 @@ fn expand(
         runs,
         limits,
         budget,
+        shard: None,
     })
 }
 

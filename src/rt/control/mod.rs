@@ -12,7 +12,7 @@ use drivers::config::{BenchConfig, PlantConstants};
 use serde::Serialize;
 
 /// Compensation modes (Table 2's ①②③ and the ones beyond the paper).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Mode {
     None,
