@@ -388,25 +388,34 @@ fn start(a: &RunArgs) -> Result<(Prepared, OutDir, Options), Failure> {
 fn run(a: &RunArgs, json: bool) -> Result<(), Failure> {
     let (p, mut dir, opts) = start(a)?;
     let total = p.plan.runs.len();
+    let mut clock = hivc_bench::host::progress::CampaignClock::new(&p.plan, &p.cfg);
+    let started = std::time::Instant::now();
     let bar =
         (!json && std::io::stdout().is_terminal() && std::io::stderr().is_terminal()).then(|| {
             let b = indicatif::ProgressBar::new(total as u64);
             b.set_style(
                 indicatif::ProgressStyle::with_template(
-                    "{bar:30} {pos}/{len} runs  {elapsed_precise}  {msg}",
+                    "{bar:30} {pos}/{len} runs  {prefix}\n{msg}",
                 )
                 .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
             );
+            b.set_prefix(clock.describe(0.0));
+            b.enable_steady_tick(std::time::Duration::from_millis(500));
             b
         });
     let mut progress = |i: usize, e: &SummaryEntry| {
         let line = progress_line(i, total, e);
+        if let Some(k) = p.plan.runs.iter().position(|r| r.index == e.index) {
+            clock.finished(k);
+        }
+        let when = clock.describe(started.elapsed().as_secs_f64());
         match &bar {
             Some(b) => {
                 b.set_message(line);
+                b.set_prefix(when);
                 b.inc(1);
             }
-            None if !json => say_err(&line),
+            None if !json => say_err(&format!("{line}  | {when}")),
             None => {}
         }
     };

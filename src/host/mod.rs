@@ -9,6 +9,7 @@ pub mod margin;
 pub mod merge;
 pub mod metrics;
 pub mod outdir;
+pub mod progress;
 pub mod recorder;
 pub mod safety;
 pub mod signals;

@@ -145,7 +145,8 @@ pub fn run_tui(
     let (samples, rx) = mpsc::sync_channel(4096);
     let (lifecycle, lrx) = mpsc::channel();
     opts.screen = Some(Screen { samples, lifecycle });
-    let mut state = TuiState::new(&plan, cfg.bus().bitrate_bps);
+    let mut state = TuiState::new(&plan, &cfg);
+    let mut started_at: Option<Instant> = None;
     let mut term = open_terminal().map_err(|e| format!("cannot open the terminal: {e}"))?;
     let mut campaign: Option<CampaignThread> = None;
     let mut dir = Some(dir);
@@ -161,6 +162,12 @@ pub fn run_tui(
         }
         if opts.flags.signal().is_some() {
             quitting = true;
+        }
+        if state.started && state.done.is_none() {
+            state.wall_s = started_at
+                .get_or_insert_with(Instant::now)
+                .elapsed()
+                .as_secs_f64();
         }
         if let Err(e) = term.draw(|f| view::draw(f, &state)) {
             break Err(format!("terminal: {e}"));

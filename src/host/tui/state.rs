@@ -25,6 +25,17 @@ pub struct QueuedRun {
     /// The run's metrics count (completed, never held, whole window).
     pub valid: bool,
     pub result: Option<(f64, f64)>,
+    /// Its nominal bench time (no timeouts, no holds).
+    pub planned_s: f64,
+}
+
+/// How far the campaign is: bench time done and planned, and the wall time still to go at
+/// the pace so far (none before any bench time has passed).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Progress {
+    pub bench_done_s: f64,
+    pub bench_total_s: f64,
+    pub eta_s: Option<f64>,
 }
 
 /// The run in progress.
@@ -58,13 +69,16 @@ pub struct TuiState {
     pub confirm_quit: bool,
     pub show_help: bool,
     pub charts_on_small: bool,
+    /// Wall seconds since the operator started the campaign (the shell sets it).
+    pub wall_s: f64,
 }
 
 const HISTORY_MAX: usize = 4000;
 
 impl TuiState {
     /// A screen for `plan`, before the start.
-    pub fn new(plan: &RunPlan, bitrate_bps: f64) -> Self {
+    pub fn new(plan: &RunPlan, cfg: &drivers::config::BenchConfig) -> Self {
+        let bitrate_bps = cfg.bus().bitrate_bps;
         let mut modes = Vec::new();
         let mut conditions: Vec<(String, String)> = Vec::new();
         let queue = plan
@@ -92,6 +106,8 @@ impl TuiState {
                     outcome: None,
                     valid: false,
                     result: None,
+                    planned_s: crate::rt::sequencer::Timing::new(cfg, r).nominal_cycles() as f64
+                        * cfg.period_s(),
                 }
             })
             .collect();
@@ -114,6 +130,33 @@ impl TuiState {
             confirm_quit: false,
             show_help: false,
             charts_on_small: false,
+            wall_s: 0.0,
+        }
+    }
+
+    /// Bench time done and planned, and the wall time still to go at the pace so far.
+    pub fn progress(&self) -> Progress {
+        let total: f64 = self.queue.iter().map(|q| q.planned_s).sum();
+        let finished: f64 = self
+            .queue
+            .iter()
+            .filter(|q| q.outcome.is_some())
+            .map(|q| q.planned_s)
+            .sum();
+        let live = self.current.as_ref().map_or(0.0, |c| {
+            let q = &self.queue[c.index];
+            if q.outcome.is_some() {
+                0.0
+            } else {
+                c.last.map_or(0.0, |r| r.time_s).min(q.planned_s)
+            }
+        });
+        let done = (finished + live).min(total);
+        let eta_s = (done > 0.0 && self.wall_s > 0.0).then(|| (total - done) * self.wall_s / done);
+        Progress {
+            bench_done_s: done,
+            bench_total_s: total,
+            eta_s,
         }
     }
 

@@ -31,7 +31,7 @@ peak_pct = 78.3
 fn state() -> TuiState {
     let cfg = drivers::config::BenchConfig::shipped();
     let plan = crate::plan::profile::parse(PROFILE, std::path::Path::new("t.toml"), &cfg).unwrap();
-    TuiState::new(&plan, 1e6)
+    TuiState::new(&plan, &cfg)
 }
 
 fn entry(index: usize, mode: Mode, mean: f64, peak: f64) -> TuiMsg {
@@ -164,6 +164,44 @@ fn the_ratio_table_fills_in_as_runs_complete() {
     let after = screen(&s, 100, 30);
     assert!(after.contains("60.0/60.0"), "{after}");
     assert!(after.contains("75.0/75.0 (74.4/78.3)"), "{after}");
+}
+
+/// The header shows bench time done of planned and the ETA at the pace so far.
+#[test]
+fn progress_counts_finished_runs_and_the_live_one() {
+    let mut s = state();
+    let p0 = s.progress();
+    assert_eq!(p0.bench_done_s, 0.0);
+    assert_eq!(p0.eta_s, None);
+    let per_run = s.queue[0].planned_s;
+    assert!(
+        per_run > 4.0,
+        "a 4 s sine plus ramps and settling: {per_run}"
+    );
+    let total = p0.bench_total_s;
+    assert!((total - 6.0 * per_run).abs() < 1e-9);
+    s.started = true;
+    s.apply(TuiMsg::RunStarted {
+        index: 0,
+        expected_s: per_run,
+    });
+    s.apply(entry(0, Mode::None, 100.0, 200.0));
+    s.apply(TuiMsg::RunStarted {
+        index: 1,
+        expected_s: per_run,
+    });
+    s.apply(sample(500, 40.0)); // t = 0.5 s into run 1
+    s.wall_s = 2.0 * (per_run + 0.5);
+    let p = s.progress();
+    assert!((p.bench_done_s - (per_run + 0.5)).abs() < 1e-9);
+    let eta = p.eta_s.unwrap();
+    assert!((eta - 2.0 * (total - per_run - 0.5)).abs() < 1e-6, "{eta}");
+    let head = screen(&s, 140, 30);
+    assert!(
+        head.contains(&format!("bench {:.0}/{:.0} s", per_run + 0.5, total)),
+        "{head}"
+    );
+    assert!(head.contains("ETA "), "{head}");
 }
 
 #[test]

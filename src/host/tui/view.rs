@@ -114,8 +114,28 @@ fn header(s: &TuiState) -> Line<'static> {
             " hivc-bench ",
             Style::new().fg(Color::Black).bg(Color::Cyan),
         ),
-        Span::raw(format!(" {}  {run}  {clock}", s.profile)),
+        Span::raw(format!(
+            " {}  {run}  {clock}{}",
+            s.profile,
+            progress_text(s)
+        )),
     ])
+}
+
+/// "  bench 12.0/60.0 s  ETA 0:48" once the campaign runs.
+fn progress_text(s: &TuiState) -> String {
+    if !s.started {
+        return String::new();
+    }
+    let p = s.progress();
+    let eta = p.eta_s.map_or("-".into(), |e| {
+        let e = e.round() as u64;
+        format!("{}:{:02}", e / 60, e % 60)
+    });
+    format!(
+        "  bench {:.0}/{:.0} s  ETA {eta}",
+        p.bench_done_s, p.bench_total_s
+    )
 }
 
 fn banner(s: &TuiState) -> Line<'static> {
