@@ -46,7 +46,11 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 fn main() {
     let bin = env!("CARGO_BIN_EXE_hivc-bench");
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    // HIVC_JOBS overrides the parallel side (default: one job per core, as `run` does)
+    let cores = std::env::var("HIVC_JOBS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let out = std::env::temp_dir().join(format!("hivc-bench-jobs-{}", std::process::id()));
     let trials = 5;
     let (mut one, mut all, mut ratios) = (vec![], vec![], vec![]);

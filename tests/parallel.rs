@@ -144,3 +144,37 @@ repetitions = 4
     assert_eq!(m2["outcome"], "aborted");
     assert_eq!(m2["runs"].as_array().unwrap().len(), 3);
 }
+
+/// gzip CSVs are flushed at row counts, never on the clock: the compressed files too are the
+/// same bytes for any number of jobs.
+#[test]
+fn gzip_csvs_are_bit_identical_too() {
+    // long runs (60 s of bench time) with few rows kept: a flush on the
+    // wall clock would fall at different rows in the two campaigns
+    let profile = format!(
+        "{PROFILE}\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [1.0]\nfrequency_hz = [0.5]\ncycles = 30\nmode = [\"none\", \"compound\"]\n"
+    );
+    let (o1, seq) = run_profile("gz-seq", &profile, &["--jobs", "1", "--gzip", "--csv", "every:10"]);
+    let (o2, par) = run_profile("gz-par", &profile, &["--jobs", "2", "--gzip", "--csv", "every:10"]);
+    assert!(
+        o1.status.success(),
+        "{}",
+        String::from_utf8_lossy(&o1.stderr)
+    );
+    assert!(
+        o2.status.success(),
+        "{}",
+        String::from_utf8_lossy(&o2.stderr)
+    );
+    let gz: Vec<String> = files(&seq)
+        .into_iter()
+        .filter(|n| n.ends_with(".csv.gz"))
+        .collect();
+    assert_eq!(gz.len(), 24);
+    for n in &gz {
+        assert!(
+            std::fs::read(seq.join(n)).unwrap() == std::fs::read(par.join(n)).unwrap(),
+            "{n}"
+        );
+    }
+}

@@ -125,10 +125,15 @@ impl CsvOptions {
     }
 }
 
+/// A gzip CSV is written and sync-flushed every this many rows (1 s at 1 kHz): at row
+/// counts, never on the wall clock, so that the compressed bytes are the same in every run
+/// of the same inputs, whatever the pacing or the number of jobs.
+pub const GZIP_SYNC_ROWS: u64 = 1000;
+
 /// Where the CSV's bytes go.
 pub enum Sink {
     Plain(File),
-    /// Each chunk is followed by a gzip sync flush, so what was written is readable (with
+    /// Sync-flushed every `GZIP_SYNC_ROWS` rows, so what was written is readable (with
     /// `zcat`) even if the process dies; the stream is finished at the end of the run.
     Gzip(flate2::write::GzEncoder<File>),
 }
@@ -151,6 +156,12 @@ impl Sink {
             Sink::Plain(f) => f.write_all(buf),
             Sink::Gzip(g) => g.write_all(buf).and_then(|_| g.flush()),
         }
+    }
+
+    /// Plain files take chunks on the wall clock (every `FLUSH_EVERY`); gzip only at row
+    /// counts.
+    fn timed(&self) -> bool {
+        matches!(self, Sink::Plain(_))
     }
 
     /// A plain file is cut back to `len` bytes (its last whole line) after a failed write.
@@ -244,12 +255,13 @@ impl Recorder {
         let mut report = RecorderReport::default();
         // the first row (and the header) reach the file at once, later ones within FLUSH_EVERY
         let mut last_flush = Instant::now() - FLUSH_EVERY;
+        let timed = self.sink.as_ref().is_none_or(Sink::timed);
         loop {
             let r = match self.records.pop() {
                 Ok(r) => r,
                 Err(_) if self.records.is_abandoned() && self.records.is_empty() => break,
                 Err(_) => {
-                    if last_flush.elapsed() >= FLUSH_EVERY {
+                    if timed && last_flush.elapsed() >= FLUSH_EVERY {
                         self.flush(&mut rows, &mut report);
                         last_flush = Instant::now();
                     }
@@ -258,7 +270,8 @@ impl Recorder {
                 }
             };
             acc.add(&r);
-            if self.sink.is_some() && self.csv.keeps(&r) {
+            let kept = self.sink.is_some() && self.csv.keeps(&r);
+            if kept {
                 report.rows += 1;
                 if report.error.is_none()
                     && let Err(e) = rows.writer().serialize(r)
@@ -267,7 +280,12 @@ impl Recorder {
                 }
             }
             self.forward(&r, &acc);
-            if last_flush.elapsed() >= FLUSH_EVERY || rows.len() >= BUFFER_BYTES {
+            let due = if timed {
+                last_flush.elapsed() >= FLUSH_EVERY || rows.len() >= BUFFER_BYTES
+            } else {
+                kept && report.rows.is_multiple_of(GZIP_SYNC_ROWS)
+            };
+            if due {
                 self.flush(&mut rows, &mut report);
                 last_flush = Instant::now();
             }
