@@ -154,8 +154,16 @@ fn gzip_csvs_are_bit_identical_too() {
     let profile = format!(
         "{PROFILE}\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [1.0]\nfrequency_hz = [0.5]\ncycles = 30\nmode = [\"none\", \"compound\"]\n"
     );
-    let (o1, seq) = run_profile("gz-seq", &profile, &["--jobs", "1", "--gzip", "--csv", "every:10"]);
-    let (o2, par) = run_profile("gz-par", &profile, &["--jobs", "2", "--gzip", "--csv", "every:10"]);
+    let (o1, seq) = run_profile(
+        "gz-seq",
+        &profile,
+        &["--jobs", "1", "--gzip", "--csv", "every:10"],
+    );
+    let (o2, par) = run_profile(
+        "gz-par",
+        &profile,
+        &["--jobs", "2", "--gzip", "--csv", "every:10"],
+    );
     assert!(
         o1.status.success(),
         "{}",

@@ -11,6 +11,7 @@ pub mod frame;
 pub mod mem_bus;
 pub mod nodes;
 pub mod router;
+pub mod sdo;
 pub mod signal;
 pub mod socketcan_bus;
 

@@ -20,6 +20,10 @@ use crate::rt::record::{CycleRecord, Phase, StatusSnapshot};
 
 /// The longest a written row waits in memory.
 pub const FLUSH_EVERY: Duration = Duration::from_millis(100);
+/// How long the recorder sleeps on an empty ring: the ring holds 65 s of cycles at 1 kHz,
+/// so 1 ms costs nothing in latency and wakes the thread five times less than 200 µs did
+/// (which mattered with several lock-step campaigns sharing the cores).
+const IDLE_WAIT: Duration = Duration::from_millis(1);
 /// Rows in memory before they are written anyway.
 const BUFFER_BYTES: usize = 1 << 20;
 
@@ -265,7 +269,7 @@ impl Recorder {
                         self.flush(&mut rows, &mut report);
                         last_flush = Instant::now();
                     }
-                    std::thread::sleep(Duration::from_micros(200));
+                    std::thread::sleep(IDLE_WAIT);
                     continue;
                 }
             };
