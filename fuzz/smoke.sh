@@ -10,9 +10,9 @@ secs=${1:-20}
 run_secs=${2:-60}
 command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked --quiet
 export RUSTC_BOOTSTRAP=1
-for t in frame_decode profile_parse run_campaign; do
+for t in frame_decode profile_parse sdo run_campaign; do
     [ "$t" = run_campaign ] && secs=$run_secs
-    mkdir -p "fuzz/corpus/$t"
+    mkdir -p "fuzz/corpus/$t" "fuzz/seeds/$t"
     echo "--- fuzz $t for $secs s"
     log=$(mktemp)
     if ! cargo fuzz run -s none --release "$t" "fuzz/corpus/$t" "fuzz/seeds/$t" -- -max_total_time="$secs" -print_final_stats=1 >"$log" 2>&1; then

@@ -146,6 +146,19 @@ enum Cmd {
         #[arg(required = true)]
         dirs: Vec<PathBuf>,
     },
+    /// Every configured CANopen node over SDO: device type and profile, identity (vendor,
+    /// product, revision, serial), name, heartbeat, TPDO1 mapping and NMT state.
+    Devices {
+        #[arg(long, default_value = "bench-profiles/bench.toml")]
+        bench: PathBuf,
+        #[arg(long, default_value = "bench-profiles/plant.toml")]
+        plant: PathBuf,
+        #[arg(long)]
+        bus: Option<String>,
+        /// How long each SDO answer may take.
+        #[arg(long, default_value_t = 100)]
+        sdo_timeout_ms: u64,
+    },
     /// Bus load of the configured CAN map.
     Busload {
         #[arg(long, default_value = "bench-profiles/bench.toml")]
@@ -450,6 +463,27 @@ fn run(a: &RunArgs, json: bool) -> Result<(), Failure> {
     }
 }
 
+fn devices(bench: &Path, plant: &Path, bus: Option<&str>, timeout_ms: u64) -> Result<(), Failure> {
+    if !(1..=60_000).contains(&timeout_ms) {
+        return Err(Failure::Input(format!(
+            "--sdo-timeout-ms {timeout_ms}: need 1 to 60000"
+        )));
+    }
+    let cfg = load_bench(bench, bus)?;
+    let plant = vcan_sim::PlantParams::load(plant, cfg.period_s()).map_err(input)?;
+    let mut buses = campaign::open_buses(&cfg, plant).map_err(input)?;
+    let reports = hivc_bench::host::devices::scan(&cfg, buses.as_mut(), timeout_ms);
+    say(&hivc_bench::host::devices::describe(&reports));
+    let missing = reports.iter().filter(|r| r.device_type.is_err()).count();
+    if missing > 0 {
+        return Err(Failure::Aborted(format!(
+            "{missing} of {} configured nodes did not answer",
+            reports.len()
+        )));
+    }
+    Ok(())
+}
+
 fn merge(out: &Path, dirs: &[PathBuf]) -> Result<(), Failure> {
     let runs = hivc_bench::host::merge::merge(dirs, out).map_err(input)?;
     let rows: Vec<table::Row> = runs
@@ -584,6 +618,12 @@ fn main() -> ExitCode {
             json,
         } => margin(&bench, &plant, bus.as_deref(), &out, (step, max), json),
         Cmd::Merge { out, dirs } => merge(&out, &dirs),
+        Cmd::Devices {
+            bench,
+            plant,
+            bus,
+            sdo_timeout_ms,
+        } => devices(&bench, &plant, bus.as_deref(), sdo_timeout_ms),
         Cmd::Busload { bench, bus } => load_bench(&bench, bus.as_deref()).map(|cfg| {
             for w in cfg.warnings() {
                 say_err(&format!("warning: {w}"));

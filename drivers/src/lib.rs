@@ -7,6 +7,7 @@ pub mod busload;
 pub mod canopen;
 pub mod config;
 pub mod devices;
+pub mod eds;
 pub mod frame;
 pub mod mem_bus;
 pub mod nodes;

@@ -116,6 +116,10 @@ pub enum SdoError {
         "node {node}: {len} bytes is more than an SDO transfer here carries ({MAX_OBJECT_BYTES})"
     )]
     TooLong { node: u8, len: usize },
+    #[error("node {node}: the SDO request could not be sent: {error}")]
+    Send { node: u8, error: crate::TxError },
+    #[error("node {node}: the bus failed during an SDO transfer: {error}")]
+    Bus { node: u8, error: crate::BusError },
 }
 
 /// Upload (read from the device) or download (write to it).
@@ -611,6 +615,55 @@ impl SdoServer {
             self.segmented = Some((index, sub, true, data, pos + n, !toggle));
         }
         Some(self.tx(b))
+    }
+}
+
+/// The thin shell around a client: sends `first` on `bus` (of `buses`), feeds every answer
+/// and the clock (`now_ns`) to the client until the transfer ends, and hands every frame it
+/// receives that is not the transfer's to `other` (heartbeats seen meanwhile, say).
+pub fn transfer(
+    buses: &mut dyn crate::Bus,
+    bus: usize,
+    client: &mut SdoClient,
+    first: Frame,
+    now_ns: &dyn Fn() -> u64,
+    other: &mut dyn FnMut(usize, &Frame),
+) -> Result<Vec<u8>, SdoError> {
+    let node = client.node;
+    let send = |buses: &mut dyn crate::Bus, f: &Frame| {
+        buses
+            .send(bus, f)
+            .map_err(|error| SdoError::Send { node, error })
+    };
+    send(buses, &first)?;
+    loop {
+        let got = buses
+            .recv_until(now_ns().saturating_add(1_000_000))
+            .map_err(|error| SdoError::Bus { node, error })?;
+        let mut events = match got {
+            Some((b, rx)) if b == bus && rx.frame.id == SDO_TX_BASE + node as u32 => {
+                client.on_frame(&rx.frame, now_ns())
+            }
+            Some((b, rx)) => {
+                other(b, &rx.frame);
+                vec![]
+            }
+            None => vec![],
+        };
+        events.extend(client.on_time(now_ns()));
+        for e in events {
+            match e {
+                Event::Send(f) => {
+                    // an abort on its way out must not hide the transfer's own error
+                    if let Err(e) = send(buses, &f)
+                        && f.data()[0] != 0x80
+                    {
+                        return Err(e);
+                    }
+                }
+                Event::Done(r) => return r,
+            }
+        }
     }
 }
 

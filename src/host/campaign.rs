@@ -404,6 +404,28 @@ pub fn make_transport(
     }
 }
 
+/// The buses outside a run (`devices`, `tare`): the in-process emulator at rest (fresh,
+/// seed 1, no faults) or the configured SocketCAN interfaces with every frame let through.
+pub fn open_buses(
+    cfg: &BenchConfig,
+    plant: vcan_sim::PlantParams,
+) -> Result<Box<dyn drivers::Bus>, SetupError> {
+    if cfg.is_sim() {
+        let ecfg = vcan_sim::EmulatorConfig::from_bench(cfg, cfg.bus_count(), true);
+        let emu = vcan_sim::Emulator::new(plant, ecfg, 1, Default::default());
+        Ok(Box::new(SimTransport::new(
+            emu,
+            cfg.bus_count(),
+            cfg.bus().fd,
+        )))
+    } else {
+        let all = drivers::socketcan_bus::RxFilter::All;
+        SocketCanBuses::open(&cfg.bus().interfaces, cfg.bus().fd, &all)
+            .map(|t| Box::new(t) as Box<dyn drivers::Bus>)
+            .map_err(|(iface, source)| SetupError::Open { iface, source })
+    }
+}
+
 /// A run that cannot start.
 #[derive(Debug, thiserror::Error)]
 pub enum SetupError {

@@ -3,6 +3,7 @@
 //! screen. Nothing here runs inside the cycle.
 
 pub mod campaign;
+pub mod devices;
 pub mod loopbench;
 pub mod manifest;
 pub mod margin;

@@ -154,6 +154,9 @@ pub struct Emulator {
     late: [[Option<Frame>; LATE_RING]; 6],
     /// Frames the devices received that were not for them or were malformed.
     pub rejects: RejectCounters,
+    /// Each device's object dictionary (from its EDS) and SDO server (`Device::ALL` order).
+    od: Vec<crate::od::ObjectDictionary>,
+    sdo: Vec<drivers::sdo::SdoServer>,
 }
 
 fn dev_index(d: Device) -> usize {
@@ -190,6 +193,14 @@ impl Emulator {
             stuck: [None; 6],
             late: [[None; LATE_RING]; 6],
             rejects: RejectCounters::default(),
+            od: Device::ALL
+                .iter()
+                .map(|&d| crate::od::ObjectDictionary::for_device(d, cfg.nodes.of(d)))
+                .collect(),
+            sdo: Device::ALL
+                .iter()
+                .map(|&d| drivers::sdo::SdoServer::new(cfg.nodes.of(d)))
+                .collect(),
         };
         for d in Device::ALL {
             e.set_nmt(d, NmtState::BootUp);
@@ -285,8 +296,29 @@ impl Emulator {
             .is_some()
     }
 
+    /// The device an SDO request on `bus` is for (CiA 301: SDO works in pre-operational and
+    /// operational, not in stopped).
+    fn sdo_device(&self, bus: usize, frame: &Frame) -> Option<usize> {
+        let node = frame.id.checked_sub(drivers::sdo::SDO_RX_BASE)?;
+        let d = Device::ALL
+            .into_iter()
+            .find(|&d| u32::from(self.cfg.nodes.of(d)) == node)?;
+        (self.on_bus(d, bus) && self.nmt[dev_index(d)] != NmtState::Stopped).then(|| dev_index(d))
+    }
+
+    /// A device's object dictionary (what SDO reads and writes).
+    pub fn object_dictionary(&self, d: Device) -> &crate::od::ObjectDictionary {
+        &self.od[dev_index(d)]
+    }
+
     /// Handles one frame received on `bus`.
     pub fn on_frame(&mut self, bus: usize, frame: &Frame) {
+        if let Some(i) = self.sdo_device(bus, frame) {
+            if let Some(answer) = self.sdo[i].on_frame(frame, &mut self.od[i]) {
+                self.push(bus, answer);
+            }
+            return;
+        }
         match self.router.decode(frame) {
             Ok(ToDevices::Nmt(cmd, node)) => self.on_nmt(bus, cmd, node),
             Ok(ToDevices::Sync(c)) => self.on_sync_frame(bus, c),

@@ -3,6 +3,7 @@
 
 pub mod emulator;
 pub mod faults;
+pub mod od;
 pub mod params;
 pub mod plant;
 pub mod sensors;
