@@ -254,6 +254,16 @@ fn prepare(a: &RunArgs) -> Result<Prepared, Failure> {
     })
 }
 
+/// Every configured node answers and is the device its EDS describes (unless the bench
+/// turns the check off): a wrong or missing device is bad input, before any folder exists.
+fn verify_devices(cfg: &BenchConfig, plant: vcan_sim::PlantParams) -> Result<(), Failure> {
+    if !cfg.devices().check_identity {
+        return Ok(());
+    }
+    let mut buses = campaign::open_buses(cfg, plant).map_err(input)?;
+    hivc_bench::host::devices::verify(cfg, buses.as_mut()).map_err(input)
+}
+
 /// A bus that cannot be opened is bad input, found before any folder exists.
 fn preflight_bus(cfg: &BenchConfig) -> Result<(), Failure> {
     if cfg.is_sim() {
@@ -319,6 +329,11 @@ fn check_disk(
 
 fn check(a: &RunArgs) -> Result<(), Failure> {
     let p = prepare(a)?;
+    // the devices are not asked (nothing moves, no bus traffic), but their EDS files must read
+    for d in drivers::nodes::Device::ALL {
+        let path = p.cfg.devices().eds_for(d);
+        drivers::eds::DeviceDescription::load(&path, p.cfg.nodes().of(d)).map_err(input)?;
+    }
     for w in p.cfg.warnings() {
         say_err(&format!("warning: {w}"));
     }
@@ -365,6 +380,7 @@ fn start(a: &RunArgs) -> Result<(Prepared, OutDir, Options), Failure> {
         say_err(&format!("warning: {w}"));
     }
     preflight_bus(&p.cfg)?;
+    verify_devices(&p.cfg, p.plant)?;
     let out = out_path(a, &p.plan);
     let reuse = if a.new_subfolder {
         Reuse::NewSubfolder

@@ -85,3 +85,84 @@ fn a_bad_timeout_is_refused() {
         assert_eq!(o.status.code(), Some(2), "{t}");
     }
 }
+
+const RUN: &str = "name = \"dev\"\n[[runs]]\ndisturbance = { type = \"step\", amplitude_mm = 1.0, at_s = 0.1, hold_s = 0.2 }\nmode = \"none\"\n";
+
+/// Before a campaign every node must be the device its EDS describes: the load cell's EDS
+/// named for the tested valve is refused with both identities, and nothing is written.
+#[test]
+fn a_device_that_is_not_its_eds_is_refused_before_anything_moves() {
+    let bench = bench_with(
+        "dev-mismatch",
+        &[(
+            "[caps]",
+            "[devices]\neds = { valve_t = \"bench-profiles/devices/load-cell.eds\" }\n\n[caps]",
+        )],
+    );
+    let (o, out) = run_profile("dev-mismatch", RUN, &["--bench", bench.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(
+            "node 16 (valve_t) is not the device bench-profiles/devices/load-cell.eds describes"
+        ),
+        "{err}"
+    );
+    assert!(
+        err.contains("the device: device type 0x00000198 (CiA 408 fluid power)"),
+        "{err}"
+    );
+    assert!(
+        err.contains("expected:   device type 0x00000194 (CiA 404 measuring device)"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing written");
+    // a serial number the device does not have
+    let bench = bench_with(
+        "dev-serial",
+        &[("[caps]", "[devices]\nserial = { force = 7 }\n\n[caps]")],
+    );
+    let (o, _) = run_profile("dev-serial", RUN, &["--bench", bench.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("serial 0x00002021") && err.contains("serial 0x00000007"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_missing_or_unknown_eds_is_bad_input_for_check_and_run() {
+    let bench = bench_with(
+        "dev-noeds",
+        &[(
+            "[caps]",
+            "[devices]\neds = { force = \"nowhere/cell.eds\" }\n\n[caps]",
+        )],
+    );
+    let b = bench.to_str().unwrap();
+    let (o, _) = run_profile("dev-noeds", RUN, &["--bench", b]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("nowhere/cell.eds"));
+    let prof = tmp("dev-noeds-check.toml");
+    std::fs::write(&prof, RUN).unwrap();
+    let o = hivc(&["check", prof.to_str().unwrap(), "--bench", b]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("nowhere/cell.eds"));
+    let bench = bench_with(
+        "dev-unknown",
+        &[("[caps]", "[devices]\nserial = { pump = 1 }\n\n[caps]")],
+    );
+    let o = hivc(&[
+        "check",
+        prof.to_str().unwrap(),
+        "--bench",
+        bench.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("`pump` is not a device"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}

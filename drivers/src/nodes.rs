@@ -142,15 +142,18 @@ impl NodeIds {
         ]
     }
 
-    /// Every ID the devices must receive (for the emulator's kernel filters).
+    /// Every ID the devices must receive (for the emulator's kernel filters): NMT, SYNC,
+    /// the valves' RPDOs, the controller's heartbeat and each device's SDO requests.
     pub fn device_rx_ids(&self) -> Vec<u32> {
-        vec![
+        let mut ids = vec![
             0,
             COB_SYNC,
             self.rpdo(Device::ValveT),
             self.rpdo(Device::ValveD),
             COB_HEARTBEAT + self.controller as u32,
-        ]
+        ];
+        ids.extend(Device::ALL.map(|d| crate::sdo::SDO_RX_BASE + self.of(d) as u32));
+        ids
     }
 }
 

@@ -113,6 +113,101 @@ impl Scan<'_> {
     }
 }
 
+/// Why a campaign does not start: a device is not the one configured, or is not there.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DeviceError {
+    #[error("{0}")]
+    Eds(#[from] drivers::eds::EdsError),
+    #[error(
+        "node {node} ({device}) on bus {bus} did not answer: {error} (asked {tries} times); is it powered, on that bus, with node ID {node} and the bus's bitrate?"
+    )]
+    Missing {
+        device: &'static str,
+        node: u8,
+        bus: usize,
+        tries: u32,
+        error: SdoError,
+    },
+    #[error(
+        "node {node} ({device}) is not the device {eds} describes:\n  the device: {found}\n  expected:   {expected}"
+    )]
+    Mismatch {
+        device: &'static str,
+        node: u8,
+        eds: String,
+        found: String,
+        expected: String,
+    },
+}
+
+/// Device type and identity as one line.
+fn identity_text(t: u32, vendor: u32, product: u32, revision: u32, serial: Option<u32>) -> String {
+    let serial = serial.map_or(String::new(), |s| format!(", serial 0x{s:08X}"));
+    format!(
+        "device type 0x{t:08X} ({}), vendor 0x{vendor:08X}, product 0x{product:08X}, revision 0x{revision:08X}{serial}",
+        profile(t)
+    )
+}
+
+/// Before a campaign: every node answers (with retries) and is the device its EDS describes
+/// (device type, vendor, product, revision; the serial number when the bench gives one).
+pub fn verify(cfg: &BenchConfig, buses: &mut dyn Bus) -> Result<(), DeviceError> {
+    let dv = cfg.devices();
+    let timeout_ms = (dv.sdo_timeout_s * 1e3).round().max(1.0) as u64;
+    for d in Device::ALL {
+        let path = dv.eds_for(d);
+        let node = cfg.nodes().of(d);
+        let eds = drivers::eds::DeviceDescription::load(&path, node)?;
+        let mut tries = 0;
+        let r = loop {
+            tries += 1;
+            let mut s = Scan {
+                buses: &mut *buses,
+                timeout_ns: timeout_ms * 1_000_000,
+                nmt: [None; 128],
+            };
+            let r = s.node(cfg, d);
+            let timed_out = matches!(r.device_type, Err(SdoError::Timeout { .. }));
+            if !timed_out || tries > dv.sdo_retries {
+                break r;
+            }
+        };
+        let (t, id) = match (r.device_type, r.identity) {
+            (Ok(t), Ok(id)) => (t, id),
+            (Err(error), _) | (_, Err(error)) => {
+                return Err(DeviceError::Missing {
+                    device: d.name(),
+                    node,
+                    bus: r.bus,
+                    tries,
+                    error,
+                });
+            }
+        };
+        let serial = dv.serial.get(d.name()).copied();
+        let want_t = eds.device_type().unwrap_or(t);
+        let ok = t == want_t
+            && [id[0], id[1], id[2]] == [eds.vendor_id, eds.product_code, eds.revision]
+            && serial.is_none_or(|s| s == id[3]);
+        if !ok {
+            return Err(DeviceError::Mismatch {
+                device: d.name(),
+                node,
+                eds: path.display().to_string(),
+                found: identity_text(t, id[0], id[1], id[2], serial.map(|_| id[3])),
+                expected: identity_text(
+                    want_t,
+                    eds.vendor_id,
+                    eds.product_code,
+                    eds.revision,
+                    serial,
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Asks every configured node on `buses`; `timeout_ms` per SDO answer.
 pub fn scan(cfg: &BenchConfig, buses: &mut dyn Bus, timeout_ms: u64) -> Vec<NodeReport> {
     let mut s = Scan {
@@ -207,5 +302,23 @@ mod tests {
             ),
             "{text}"
         );
+    }
+
+    #[test]
+    fn a_missing_node_is_asked_again_then_refused_with_a_hint() {
+        let cfg = BenchConfig::shipped();
+        let e = verify(&cfg, &mut Silent).unwrap_err();
+        let DeviceError::Missing {
+            device,
+            node,
+            tries,
+            ..
+        } = &e
+        else {
+            panic!("{e}")
+        };
+        assert_eq!((*device, *node, *tries), ("valve_t", 16, 3));
+        assert!(e.to_string().contains("asked 3 times"), "{e}");
+        assert!(e.to_string().contains("with node ID 16"), "{e}");
     }
 }

@@ -300,6 +300,49 @@ impl Default for Caps {
     }
 }
 
+/// The CANopen devices' descriptions and how they are asked (SDO) before a campaign.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DevicesConfig {
+    /// Each node's EDS (device name as in `[nodes]` → file, relative to the working
+    /// directory); a node left out uses the shipped description of its emulated device.
+    pub eds: std::collections::BTreeMap<String, std::path::PathBuf>,
+    /// Serial numbers (0x1018:4) the devices must have, if given.
+    pub serial: std::collections::BTreeMap<String, u32>,
+    /// Compare every node's device type and identity with its EDS before a campaign.
+    pub check_identity: bool,
+    /// How long one SDO answer may take, and how often it is asked again.
+    pub sdo_timeout_s: f64,
+    pub sdo_retries: u32,
+}
+
+impl Default for DevicesConfig {
+    fn default() -> Self {
+        Self {
+            eds: Default::default(),
+            serial: Default::default(),
+            check_identity: true,
+            sdo_timeout_s: 0.1,
+            sdo_retries: 2,
+        }
+    }
+}
+
+impl DevicesConfig {
+    /// The EDS file of device `d`.
+    pub fn eds_for(&self, d: crate::nodes::Device) -> std::path::PathBuf {
+        self.eds.get(d.name()).cloned().unwrap_or_else(|| {
+            use crate::nodes::Device::*;
+            std::path::PathBuf::from(match d {
+                ValveT | ValveD => "bench-profiles/devices/valve-amplifier.eds",
+                Force => "bench-profiles/devices/load-cell.eds",
+                PositionT | PositionD => "bench-profiles/devices/position-sensor.eds",
+                Supply => "bench-profiles/devices/pressure-sensor.eds",
+            })
+        })
+    }
+}
+
 /// `bench.toml` as written.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -322,6 +365,8 @@ pub struct RawBench {
     pub limits: RawLimits,
     #[serde(default)]
     pub caps: Caps,
+    #[serde(default)]
+    pub devices: DevicesConfig,
 }
 
 /// The shipped `bench-profiles/bench.toml`.
@@ -562,6 +607,15 @@ impl RawBench {
         c.positive("sequence.rest_position_max_m", s.rest_position_max_m, 1.0);
         c.positive("caps.max_run_s", self.caps.max_run_s, 1e7);
         c.int("caps.max_runs", self.caps.max_runs, 1, 10_000_000);
+        let dv = &self.devices;
+        c.range("devices.sdo_timeout_s", dv.sdo_timeout_s, 0.001, 60.0);
+        c.int("devices.sdo_retries", dv.sdo_retries, 0, 100);
+        let names = crate::nodes::Device::ALL.map(crate::nodes::Device::name);
+        for k in dv.eds.keys().chain(dv.serial.keys()) {
+            c.rule("devices", names.contains(&k.as_str()), || {
+                format!("`{k}` is not a device (devices are: {})", names.join(", "))
+            });
+        }
     }
 
     fn check_limits(&self, l: &Limits, c: &mut Checker) {
@@ -718,6 +772,9 @@ impl BenchConfig {
     }
     pub fn caps(&self) -> &Caps {
         &self.raw.caps
+    }
+    pub fn devices(&self) -> &DevicesConfig {
+        &self.raw.devices
     }
     /// The bench's own limits (before a profile narrows them).
     pub fn limits(&self) -> &Limits {
