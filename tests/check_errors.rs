@@ -255,7 +255,7 @@ fn bench_and_plant_errors_name_the_file_line_and_column() {
             "[force_loop]",
             "[force_loops]",
             format!(
-                "{}:2: unknown field `force_loops`, expected one of `bus`, `nodes`, `loop`, `timeouts`, `force_loop`, `disturbance_loop`, `plant_constants`, `gcf1`, `gcf2`, `gcf3`, `cross_ff`, `own_ff`, `sequence`, `limits`, `caps`",
+                "{}:2: unknown field `force_loops`, expected one of `bus`, `nodes`, `loop`, `timeouts`, `force_loop`, `disturbance_loop`, `plant_constants`, `gcf1`, `gcf2`, `gcf3`, `cross_ff`, `own_ff`, `sequence`, `limits`, `caps`, `devices`",
                 line_of(&bench, "[force_loop]")
             ),
         ),

@@ -35,7 +35,7 @@ fuzz_target!(|data: &[u8]| {
         if chunk.len() < 2 {
             break;
         }
-        let id = 0x570 + u32::from(chunk[0] % 0x100);
+        let id = 0x570 + u32::from(chunk[0]);
         let payload = &chunk[2..chunk.len().min(10)];
         let Ok(f) = Frame::classic(id, payload) else { continue };
         let _ = c.on_frame(&f, 0);
