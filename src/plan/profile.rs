@@ -413,33 +413,8 @@ fn expand(
         )
     });
     let limits = limits::narrow(bench.limits(), &raw.limits, &"limits".into(), &mut c);
-    let d = &raw.defaults;
     let caps = bench.caps();
-    let def = RunDefaults {
-        force: d.force_setpoint_n.unwrap_or(ForceSetpoint::Constant(0.0)),
-        preload_s: c.range(
-            "defaults.preload_s",
-            d.preload_s.unwrap_or(0.0),
-            0.0,
-            caps.max_run_s,
-        ),
-        settle_s: c.range(
-            "defaults.settle_s",
-            d.settle_s.unwrap_or(0.5),
-            0.0,
-            caps.max_run_s,
-        ),
-        transient_s: c.range(
-            "defaults.transient_s",
-            d.transient_s.unwrap_or(1.0),
-            0.0,
-            caps.max_run_s,
-        ),
-        repetitions: d.repetitions.unwrap_or(1),
-    };
-    def.force
-        .validate(bench, &limits, &"defaults.force_setpoint_n".into(), &mut c);
-    c.int("defaults.repetitions", def.repetitions, 1, u32::MAX);
+    let def = run_defaults(&raw.defaults, bench, &limits, &mut c);
     check_matrix_shapes(raw, &mut c);
     let count = count_runs(raw, def.repetitions);
     c.rule(root(), count > 0 || !c.ok(), || {
@@ -484,6 +459,42 @@ fn expand(
         budget,
         shard: None,
     })
+}
+
+/// The `[defaults]` of every run, validated.
+fn run_defaults(
+    d: &Defaults,
+    bench: &BenchConfig,
+    limits: &Limits,
+    c: &mut Checker,
+) -> RunDefaults {
+    let caps = bench.caps();
+    let def = RunDefaults {
+        force: d.force_setpoint_n.unwrap_or(ForceSetpoint::Constant(0.0)),
+        preload_s: c.range(
+            "defaults.preload_s",
+            d.preload_s.unwrap_or(0.0),
+            0.0,
+            caps.max_run_s,
+        ),
+        settle_s: c.range(
+            "defaults.settle_s",
+            d.settle_s.unwrap_or(0.5),
+            0.0,
+            caps.max_run_s,
+        ),
+        transient_s: c.range(
+            "defaults.transient_s",
+            d.transient_s.unwrap_or(1.0),
+            0.0,
+            caps.max_run_s,
+        ),
+        repetitions: d.repetitions.unwrap_or(1),
+    };
+    def.force
+        .validate(bench, limits, &"defaults.force_setpoint_n".into(), c);
+    c.int("defaults.repetitions", def.repetitions, 1, u32::MAX);
+    def
 }
 
 /// Each matrix is a sine (with frequencies) or a step matrix: checked before counting.
@@ -582,6 +593,22 @@ impl Expand<'_> {
         out
     }
 
+    /// A loop-gain injection: a small sine below a quarter of the loop rate.
+    fn injection(&self, inj: &Injection, p: &FieldPath, c: &mut Checker) {
+        let fl = self.bench.force_loop();
+        c.range(
+            p.key("amplitude_v"),
+            inj.amplitude_v,
+            0.0,
+            fl.output_limit_v.min(1.0),
+        );
+        c.positive(
+            p.key("frequency_hz"),
+            inj.frequency_hz,
+            0.25 * self.bench.loop_().rate_hz,
+        );
+    }
+
     fn run(&self, r: &RawRun, path: &FieldPath, runs: &mut Vec<RunSpec>, c: &mut Checker) {
         let mode = self.mode(&r.mode, path.key("mode"), c);
         let traj = r.disturbance.validate(
@@ -624,19 +651,7 @@ impl Expand<'_> {
             );
         }
         if let Some(inj) = &r.injection {
-            let p = path.key("injection");
-            let fl = self.bench.force_loop();
-            c.range(
-                p.key("amplitude_v"),
-                inj.amplitude_v,
-                0.0,
-                fl.output_limit_v.min(1.0),
-            );
-            c.positive(
-                p.key("frequency_hz"),
-                inj.frequency_hz,
-                0.25 * self.bench.loop_().rate_hz,
-            );
+            self.injection(inj, &path.key("injection"), c);
         }
         if let Some(n) = &r.name {
             c.rule(path.key("name"), is_safe_name(n), || {

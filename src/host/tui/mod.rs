@@ -132,6 +132,39 @@ fn terminal_input(wait: Duration) -> Input {
     }
 }
 
+/// Lifecycle messages first (never dropped), then the samples; the wall time for the ETA.
+fn absorb(
+    state: &mut TuiState,
+    lifecycle: &mpsc::Receiver<crate::host::telemetry::TuiMsg>,
+    samples: &mpsc::Receiver<crate::host::telemetry::TuiMsg>,
+    started_at: &mut Option<Instant>,
+) {
+    while let Ok(msg) = lifecycle.try_recv() {
+        state.apply(msg);
+    }
+    while let Ok(msg) = samples.try_recv() {
+        state.apply(msg);
+    }
+    if state.started && state.done.is_none() {
+        state.wall_s = started_at
+            .get_or_insert_with(Instant::now)
+            .elapsed()
+            .as_secs_f64();
+    }
+}
+
+/// The terminal was closed: nobody to ask. The kernel's SIGHUP may arrive after the poll
+/// sees the hang-up; the stop is recorded as the hang-up it is.
+fn hung_up(flags: &Flags) {
+    let _ = flags.signal.compare_exchange(
+        0,
+        libc::SIGHUP as usize,
+        Ordering::Relaxed,
+        Ordering::Relaxed,
+    );
+    flags.stop.store(true, Ordering::Relaxed);
+}
+
 type CampaignThread = std::thread::JoinHandle<std::io::Result<campaign::CampaignOutcome>>;
 
 /// Runs the screen until the operator quits (or a signal asks for a stop: a closed
@@ -154,21 +187,8 @@ pub fn run_tui(
     let frame = Duration::from_millis(40);
     let result = loop {
         let next = Instant::now() + frame;
-        while let Ok(msg) = lrx.try_recv() {
-            state.apply(msg);
-        }
-        while let Ok(msg) = rx.try_recv() {
-            state.apply(msg);
-        }
-        if opts.flags.signal().is_some() {
-            quitting = true;
-        }
-        if state.started && state.done.is_none() {
-            state.wall_s = started_at
-                .get_or_insert_with(Instant::now)
-                .elapsed()
-                .as_secs_f64();
-        }
+        absorb(&mut state, &lrx, &rx, &mut started_at);
+        quitting |= opts.flags.signal().is_some();
         if let Err(e) = term.draw(|f| view::draw(f, &state)) {
             break Err(format!("terminal: {e}"));
         }
@@ -178,15 +198,7 @@ pub fn run_tui(
         let wait = next.saturating_duration_since(Instant::now());
         let input = match terminal_input(wait) {
             Input::Gone => {
-                // the terminal was closed: nobody to ask. The kernel's SIGHUP may arrive
-                // after the poll sees the hang-up; record the stop as the hang-up it is.
-                let _ = opts.flags.signal.compare_exchange(
-                    0,
-                    libc::SIGHUP as usize,
-                    Ordering::Relaxed,
-                    Ordering::Relaxed,
-                );
-                opts.flags.stop.store(true, Ordering::Relaxed);
+                hung_up(&opts.flags);
                 quitting = true;
                 continue;
             }
