@@ -405,3 +405,33 @@ fn check_takes_the_options_of_run() {
         );
     }
 }
+
+/// Every shipped bench configuration (the VM's 100 Hz one included) passes `check`: a default
+/// that does not fit a low loop rate is caught here rather than inside the VM.
+#[test]
+fn every_shipped_bench_config_checks() {
+    for (bench, plant) in [
+        ("bench-profiles/bench.toml", "bench-profiles/plant.toml"),
+        (
+            "bench-profiles/bench-vm-realtime.toml",
+            "bench-profiles/plant-vm-realtime.toml",
+        ),
+    ] {
+        let out = tmp(&format!("shipped-{}", bench.len()));
+        let o = hivc(&[
+            "check",
+            "bench-profiles/smoke.toml",
+            "--bench",
+            bench,
+            "--plant",
+            plant,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(
+            o.status.success(),
+            "{bench}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+}
