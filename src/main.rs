@@ -159,6 +159,14 @@ enum Cmd {
         #[arg(long, default_value_t = 100)]
         sdo_timeout_ms: u64,
     },
+    /// The CAN map (DBC) for the configured node IDs, for candump + cantools on a real bench.
+    Dbc {
+        #[arg(long, default_value = "bench-profiles/bench.toml")]
+        bench: PathBuf,
+        /// Write it to this new file instead of stdout.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Bus load of the configured CAN map.
     Busload {
         #[arg(long, default_value = "bench-profiles/bench.toml")]
@@ -634,6 +642,18 @@ fn main() -> ExitCode {
             json,
         } => margin(&bench, &plant, bus.as_deref(), &out, (step, max), json),
         Cmd::Merge { out, dirs } => merge(&out, &dirs),
+        Cmd::Dbc { bench, out } => load_bench(&bench, None).and_then(|cfg| {
+            let text = drivers::nodes::dbc_for(&cfg.nodes());
+            match out {
+                None => {
+                    say(&text);
+                    Ok(())
+                }
+                Some(p) => outdir::create_new(&p)
+                    .and_then(|mut f| std::io::Write::write_all(&mut f, text.as_bytes()))
+                    .map_err(|e| Failure::Input(format!("cannot write {}: {e}", p.display()))),
+            }
+        }),
         Cmd::Devices {
             bench,
             plant,

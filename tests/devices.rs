@@ -166,3 +166,59 @@ fn a_missing_or_unknown_eds_is_bad_input_for_check_and_run() {
         String::from_utf8_lossy(&o.stderr)
     );
 }
+
+/// `hivc-bench dbc` moves every node-based COB-ID to the configured node IDs; cantools reads
+/// the result and finds the messages where the bench will send them.
+#[test]
+fn the_dbc_follows_the_configured_node_ids_and_cantools_reads_it() {
+    let bench = bench_with(
+        "dbc",
+        &[
+            ("force = 32", "force = 35"),
+            ("valve_t = 16", "valve_t = 20"),
+        ],
+    );
+    let out = tmp("nodes.dbc");
+    let _ = std::fs::remove_file(&out);
+    let o = hivc(&[
+        "dbc",
+        "--bench",
+        bench.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let py = format!(
+        "import cantools\ndb = cantools.database.load_file('{}')\nfor n in ['ValveT_Status', 'ValveT_Command', 'ForceSensor_Sample', 'ForceSensor_Heartbeat', 'ValveD_Status', 'SYNC']:\n    print(n, db.get_message_by_name(n).frame_id)\n",
+        out.display()
+    );
+    let r = std::process::Command::new("python3")
+        .args(["-c", &py])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&r.stdout);
+    assert!(
+        r.status.success(),
+        "cantools: {}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    for (name, id) in [
+        ("ValveT_Status", 0x180 + 20),
+        ("ValveT_Command", 0x200 + 20),
+        ("ForceSensor_Sample", 0x180 + 35),
+        ("ForceSensor_Heartbeat", 0x700 + 35),
+        ("ValveD_Status", 0x180 + 17),
+        ("SYNC", 0x80),
+    ] {
+        assert!(text.contains(&format!("{name} {id}\n")), "{name}: {text}");
+    }
+    // an existing file is not overwritten
+    let again = hivc(&[
+        "dbc",
+        "--bench",
+        bench.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(again.status.code(), Some(2));
+}

@@ -267,3 +267,95 @@ mod tests {
         assert_eq!(BusMap::default().fit(1), BusMap::SINGLE);
     }
 }
+
+/// The CAN map for `nodes`: the DBC's COB-IDs are written for the default node IDs; every
+/// node-based ID (EMCY 0x080, TPDO1 0x180, RPDO1 0x200, heartbeat 0x700 + node) is moved to
+/// the configured node, in `BO_`, `CM_ BO_`, `CM_ SG_` and `VAL_` lines alike. NMT and SYNC
+/// stay. The owner of a message is the prefix of its name (`ValveT_Status` → ValveT).
+pub fn dbc_for(nodes: &NodeIds) -> String {
+    let d = NodeIds::default();
+    let owner = |name: &str| -> Option<(u8, u8)> {
+        let dev = match name.split('_').next()? {
+            "Controller" => return Some((d.controller, nodes.controller)),
+            "ValveT" => Device::ValveT,
+            "ValveD" => Device::ValveD,
+            "ForceSensor" => Device::Force,
+            "PositionT" => Device::PositionT,
+            "PositionD" => Device::PositionD,
+            "SupplyUnit" => Device::Supply,
+            _ => return None,
+        };
+        Some((d.of(dev), nodes.of(dev)))
+    };
+    let mut moved: std::collections::BTreeMap<u32, u32> = Default::default();
+    for line in crate::DBC_TEXT.lines() {
+        let mut t = line.split_whitespace();
+        if t.next() != Some("BO_") {
+            continue;
+        }
+        let (Some(id), Some(name)) = (t.next().and_then(|v| v.parse::<u32>().ok()), t.next())
+        else {
+            continue;
+        };
+        let name = name.trim_end_matches(':');
+        if let Some((old, new)) = owner(name).filter(|_| id != 0 && id != 0x80) {
+            moved.insert(id, id - old as u32 + new as u32);
+        }
+    }
+    let re_id = |prefix: &str, line: &str| -> Option<String> {
+        let rest = line.strip_prefix(prefix)?;
+        let (num, tail) = rest.split_once(' ')?;
+        let id: u32 = num.parse().ok()?;
+        Some(format!(
+            "{prefix}{} {tail}",
+            moved.get(&id).copied().unwrap_or(id)
+        ))
+    };
+    let mut out = String::new();
+    for line in crate::DBC_TEXT.lines() {
+        let l = ["BO_ ", "CM_ BO_ ", "CM_ SG_ ", "VAL_ "]
+            .iter()
+            .find_map(|p| re_id(p, line))
+            .unwrap_or_else(|| line.to_string());
+        out.push_str(&l);
+        out.push('\n');
+    }
+    out
+}
+
+#[cfg(test)]
+mod dbc_tests {
+    use super::*;
+
+    #[test]
+    fn the_default_nodes_give_the_shipped_dbc_and_others_move_their_ids() {
+        assert_eq!(
+            dbc_for(&NodeIds::default()).trim_end(),
+            crate::DBC_TEXT.trim_end()
+        );
+        let n = NodeIds {
+            controller: 0x05,
+            valve_t: 0x21,
+            valve_d: 0x22,
+            force: 0x23,
+            position_t: 0x24,
+            position_d: 0x25,
+            supply: 0x26,
+        };
+        let t = dbc_for(&n);
+        assert!(
+            t.contains(&format!("BO_ {} ValveT_Status:", 0x180 + 0x21)),
+            "{t}"
+        );
+        assert!(
+            t.contains(&format!("BO_ {} ValveT_Command:", 0x200 + 0x21)),
+            "{t}"
+        );
+        assert!(t.contains(&format!("BO_ {} SupplyUnit_Sample:", 0x180 + 0x26)));
+        assert!(t.contains(&format!("BO_ {} ForceSensor_EMCY:", 0x80 + 0x23)));
+        assert!(t.contains(&format!("BO_ {} Controller_Heartbeat:", 0x700 + 0x05)));
+        assert!(t.contains(&format!("VAL_ {} NmtState", 0x700 + 0x05)));
+        assert!(t.contains(&format!("CM_ SG_ {} SyncEcho", 0x180 + 0x21)));
+        assert!(t.contains("BO_ 0 NMT_Command:") && t.contains("BO_ 128 SYNC:"));
+    }
+}
