@@ -508,6 +508,21 @@ fn devices(bench: &Path, plant: &Path, bus: Option<&str>, timeout_ms: u64) -> Re
     Ok(())
 }
 
+/// The CAN map for the configured node IDs, on stdout or into a new file.
+fn dbc(bench: &Path, out: Option<&Path>) -> Result<(), Failure> {
+    let cfg = load_bench(bench, None)?;
+    let text = drivers::nodes::dbc_for(&cfg.nodes());
+    match out {
+        None => {
+            say(&text);
+            Ok(())
+        }
+        Some(p) => outdir::create_new(p)
+            .and_then(|mut f| std::io::Write::write_all(&mut f, text.as_bytes()))
+            .map_err(|e| Failure::Input(format!("cannot write {}: {e}", p.display()))),
+    }
+}
+
 fn merge(out: &Path, dirs: &[PathBuf]) -> Result<(), Failure> {
     let runs = hivc_bench::host::merge::merge(dirs, out).map_err(input)?;
     let rows: Vec<table::Row> = runs
@@ -642,18 +657,7 @@ fn main() -> ExitCode {
             json,
         } => margin(&bench, &plant, bus.as_deref(), &out, (step, max), json),
         Cmd::Merge { out, dirs } => merge(&out, &dirs),
-        Cmd::Dbc { bench, out } => load_bench(&bench, None).and_then(|cfg| {
-            let text = drivers::nodes::dbc_for(&cfg.nodes());
-            match out {
-                None => {
-                    say(&text);
-                    Ok(())
-                }
-                Some(p) => outdir::create_new(&p)
-                    .and_then(|mut f| std::io::Write::write_all(&mut f, text.as_bytes()))
-                    .map_err(|e| Failure::Input(format!("cannot write {}: {e}", p.display()))),
-            }
-        }),
+        Cmd::Dbc { bench, out } => dbc(&bench, out.as_deref()),
         Cmd::Devices {
             bench,
             plant,
