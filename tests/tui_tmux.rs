@@ -203,3 +203,66 @@ fn closing_the_window_stops_the_campaign_and_ends_the_process() {
         m["reason_text"]
     );
 }
+
+/// The operator's default, a real-time campaign on the in-process emulator, runs every run to
+/// the end (issue #13: it used to abort on overruns or stop making progress after run 1), and
+/// the header shows the campaign's bench time and ETA while it runs.
+#[test]
+fn the_real_time_campaign_completes_every_run() {
+    let session = format!("hivc-tui-all-{}", std::process::id());
+    let out = std::env::temp_dir().join(format!("hivc-tui-all-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let cmd = format!(
+        "cd {} && {} tui bench-profiles/smoke.toml --out {}; sleep 30",
+        env!("CARGO_MANIFEST_DIR"),
+        env!("CARGO_BIN_EXE_hivc-bench"),
+        out.display()
+    );
+    let st = Command::new("tmux")
+        .args([
+            "new-session",
+            "-d",
+            "-s",
+            &session,
+            "-x",
+            "140",
+            "-y",
+            "40",
+            &cmd,
+        ])
+        .status()
+        .expect("tmux");
+    assert!(st.success());
+    wait_for(
+        &session,
+        "the start prompt",
+        |s| s.contains("Press space to start"),
+        20,
+    );
+    tmux(&["send-keys", "-t", &session, "Space"]);
+    wait_for(&session, "the ETA", |s| s.contains("ETA "), 30);
+    // smoke.toml: four runs, 11.9 s of bench time in real time
+    let screen = wait_for(
+        &session,
+        "the campaign's end",
+        |s| s.contains("campaign finished"),
+        90,
+    );
+    let manifest = out.join("manifest.json");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&manifest).unwrap()).unwrap();
+    let _ = Command::new("tmux")
+        .args(["kill-session", "-t", &session])
+        .status();
+    assert_eq!(m["outcome"], "completed", "{screen}");
+    assert_eq!(m["runs"].as_array().unwrap().len(), 4);
+    for r in m["runs"].as_array().unwrap() {
+        assert_eq!(r["outcome"], "completed", "{r}");
+        let csv = out.join(r["csv"].as_str().unwrap());
+        assert!(
+            std::fs::metadata(&csv).unwrap().len() > 1000,
+            "{}",
+            csv.display()
+        );
+    }
+}

@@ -9,6 +9,7 @@ use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use hivc_bench::host::campaign::{self, Options};
+use hivc_bench::host::recorder::{CsvOptions, CsvRows};
 use hivc_bench::host::outdir::{OutDir, Reuse};
 use hivc_bench::plan::{RawBench, profile};
 use libfuzzer_sys::arbitrary::{Result, Unstructured};
@@ -178,7 +179,16 @@ fuzz_target!(|data: &[u8]| {
     let root = std::env::temp_dir().join(format!("hivc-fuzz-{}", std::process::id()));
     let out = root.join(CASE.fetch_add(1, Ordering::Relaxed).to_string());
     let mut dir = OutDir::open(&out, Reuse::Refuse).expect("a fresh folder");
+    // one job or two (the parallel path), every N-th row or all of them
+    let jobs = 1 + (data.first().copied().unwrap_or(0) & 1) as usize;
+    let rows = match data.get(1).copied().unwrap_or(0) % 3 {
+        0 => CsvRows::Full,
+        1 => CsvRows::Every(7),
+        _ => CsvRows::Full,
+    };
     let opts = Options {
+        jobs,
+        csv: CsvOptions { rows, gzip: false },
         lockstep: true,
         seed: None,
         plant: vcan_sim::PlantParams::default(),
