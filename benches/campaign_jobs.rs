@@ -10,30 +10,20 @@ use std::time::Instant;
 fn campaign_s(bin: &str, jobs: usize, out: &std::path::Path) -> f64 {
     let _ = std::fs::remove_dir_all(out);
     let start = Instant::now();
-    let st = Command::new(bin)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(["run", "bench-profiles/paper-table2.toml", "--out"])
-        .arg(out.join("t2"))
-        .args(["--jobs", &jobs.to_string()])
-        .output()
-        .expect("run hivc-bench");
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
-    let st = Command::new(bin)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(["run", "bench-profiles/paper-table3.toml", "--out"])
-        .arg(out.join("t3"))
-        .args(["--jobs", &jobs.to_string()])
-        .output()
-        .expect("run hivc-bench");
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    for table in ["paper-table2", "paper-table3"] {
+        let st = Command::new(bin)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .args(["run", &format!("bench-profiles/{table}.toml"), "--out"])
+            .arg(out.join(table))
+            .args(["--jobs", &jobs.to_string()])
+            .output()
+            .expect("run hivc-bench");
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+    }
     let s = start.elapsed().as_secs_f64();
     let _ = std::fs::remove_dir_all(out);
     s

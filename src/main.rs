@@ -31,6 +31,19 @@ struct Cli {
     cmd: Cmd,
 }
 
+/// The bench, the plant of the in-process emulator and the bus, for the commands that talk
+/// to the bench outside a campaign (`margin`, `devices`).
+#[derive(clap::Args, Clone)]
+struct RigArgs {
+    #[arg(long, default_value = "bench-profiles/bench.toml")]
+    bench: PathBuf,
+    #[arg(long, default_value = "bench-profiles/plant.toml")]
+    plant: PathBuf,
+    /// `sim`, or SocketCAN interfaces `IFACE[,IFACE2]` (overrides [bus] interfaces).
+    #[arg(long)]
+    bus: Option<String>,
+}
+
 /// What `run`, `tui` and `check` share.
 #[derive(clap::Args, Clone)]
 struct RunArgs {
@@ -118,12 +131,8 @@ enum Cmd {
     /// (a sine injected into the valve command) for the gain and phase margin, and the Gcf3
     /// gain bound they allow.
     Margin {
-        #[arg(long, default_value = "bench-profiles/bench.toml")]
-        bench: PathBuf,
-        #[arg(long, default_value = "bench-profiles/plant.toml")]
-        plant: PathBuf,
-        #[arg(long)]
-        bus: Option<String>,
+        #[command(flatten)]
+        rig: RigArgs,
         #[arg(long, default_value = "runs/margin")]
         out: PathBuf,
         /// The factor's increment.
@@ -149,12 +158,8 @@ enum Cmd {
     /// Every configured CANopen node over SDO: device type and profile, identity (vendor,
     /// product, revision, serial), name, heartbeat, TPDO1 mapping and NMT state.
     Devices {
-        #[arg(long, default_value = "bench-profiles/bench.toml")]
-        bench: PathBuf,
-        #[arg(long, default_value = "bench-profiles/plant.toml")]
-        plant: PathBuf,
-        #[arg(long)]
-        bus: Option<String>,
+        #[command(flatten)]
+        rig: RigArgs,
         /// How long each SDO answer may take.
         #[arg(long, default_value_t = 100)]
         sdo_timeout_ms: u64,
@@ -487,7 +492,8 @@ fn run(a: &RunArgs, json: bool) -> Result<(), Failure> {
     }
 }
 
-fn devices(bench: &Path, plant: &Path, bus: Option<&str>, timeout_ms: u64) -> Result<(), Failure> {
+fn devices(rig: &RigArgs, timeout_ms: u64) -> Result<(), Failure> {
+    let (bench, plant, bus) = (&rig.bench, &rig.plant, rig.bus.as_deref());
     if !(1..=60_000).contains(&timeout_ms) {
         return Err(Failure::Input(format!(
             "--sdo-timeout-ms {timeout_ms}: need 1 to 60000"
@@ -539,14 +545,8 @@ fn merge(out: &Path, dirs: &[PathBuf]) -> Result<(), Failure> {
     Ok(())
 }
 
-fn margin(
-    bench: &Path,
-    plant: &Path,
-    bus: Option<&str>,
-    out: &Path,
-    (step, max): (f64, f64),
-    json: bool,
-) -> Result<(), Failure> {
+fn margin(rig: &RigArgs, out: &Path, (step, max): (f64, f64), json: bool) -> Result<(), Failure> {
+    let (bench, plant, bus) = (rig.bench.as_path(), rig.plant.as_path(), rig.bus.as_deref());
     if !(step.is_finite() && step >= 0.01 && max.is_finite() && (1.0..=20.0).contains(&max)) {
         return Err(Failure::Input(format!(
             "--step {step} and --max {max}: need a step of at least 0.01 and a max in 1..20"
@@ -648,22 +648,18 @@ fn main() -> ExitCode {
             .map_err(|e| Failure::Aborted(e.to_string()))
         }),
         Cmd::Margin {
-            bench,
-            plant,
-            bus,
+            rig,
             out,
             step,
             max,
             json,
-        } => margin(&bench, &plant, bus.as_deref(), &out, (step, max), json),
+        } => margin(&rig, &out, (step, max), json),
         Cmd::Merge { out, dirs } => merge(&out, &dirs),
         Cmd::Dbc { bench, out } => dbc(&bench, out.as_deref()),
         Cmd::Devices {
-            bench,
-            plant,
-            bus,
+            rig,
             sdo_timeout_ms,
-        } => devices(&bench, &plant, bus.as_deref(), sdo_timeout_ms),
+        } => devices(&rig, sdo_timeout_ms),
         Cmd::Busload { bench, bus } => load_bench(&bench, bus.as_deref()).map(|cfg| {
             for w in cfg.warnings() {
                 say_err(&format!("warning: {w}"));

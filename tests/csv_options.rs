@@ -113,3 +113,41 @@ fn bad_csv_options_are_refused() {
         );
     }
 }
+
+/// SIGKILL during a real-time gzip run: what was sync-flushed (every 1000 rows) decodes, in
+/// whole rows of the header's width.
+#[test]
+fn sigkill_leaves_a_readable_gzip_csv() {
+    let out = tmp("csv-gz-kill");
+    let _ = std::fs::remove_dir_all(&out);
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_hivc-bench"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args([
+            "run",
+            "bench-profiles/smoke.toml",
+            "--realtime",
+            "--gzip",
+            "--out",
+        ])
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(3500));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let gz = out.join("run-000-sine-2mm-1hz-none.csv.gz");
+    let mut text = Vec::new();
+    // the stream ends without its trailer: read what decodes
+    let _ = flate2::read::GzDecoder::new(std::fs::File::open(&gz).unwrap()).read_to_end(&mut text);
+    let text = String::from_utf8_lossy(&text);
+    let mut lines = text.lines();
+    let width = lines.next().expect("a header").split(',').count();
+    let rows: Vec<&str> = lines.collect();
+    assert!(rows.len() >= 1000, "{} rows", rows.len());
+    // everything up to the last sync flush is whole; a partly written block after it may
+    // decode into a torn last row, which is not promised
+    let flushed = rows.len() / 1000 * 1000;
+    assert!(rows[..flushed].iter().all(|r| r.split(',').count() == width));
+}

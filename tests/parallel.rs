@@ -28,24 +28,12 @@ hold_s = 0.4
 mode = ["none", "gcf2_gcf3", "own_motion_ff"]
 "#;
 
-/// The files of a campaign folder, by name (temp and lock files left out).
 fn files(dir: &std::path::Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .filter(|n| !n.starts_with('.'))
-        .collect();
-    v.sort();
-    v
+    file_names(dir, "")
 }
 
-/// The summary without what is measured on the host's clock.
 fn summary_without_timing(dir: &std::path::Path) -> serde_json::Value {
-    let mut s = json(&dir.join("summary.json"));
-    for e in s["runs"].as_array_mut().unwrap() {
-        e["loop"]["compute_us"] = serde_json::Value::Null;
-    }
-    s
+    summary_untimed(json(&dir.join("summary.json")))
 }
 
 fn run(name: &str, profile: &str, jobs: &str) -> (std::process::Output, std::path::PathBuf) {

@@ -28,24 +28,6 @@ hold_s = 0.3
 mode = ["none", "compound"]
 "#;
 
-fn names(dir: &std::path::Path, ext: &str) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .filter(|n| n.ends_with(ext))
-        .collect();
-    v.sort();
-    v
-}
-
-fn untimed(v: &serde_json::Value) -> serde_json::Value {
-    let mut v = v.clone();
-    for e in v["runs"].as_array_mut().unwrap() {
-        e["loop"]["compute_us"] = serde_json::Value::Null;
-    }
-    v
-}
-
 #[test]
 fn three_shards_merged_equal_the_whole_campaign() {
     let (o, whole) = run_profile("sh-whole", PROFILE, &[]);
@@ -55,7 +37,7 @@ fn three_shards_merged_equal_the_whole_campaign() {
     for i in 1..=3 {
         let (o, d) = run_profile(&format!("sh-{i}"), PROFILE, &["--shard", &format!("{i}/3")]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        counts.push(names(&d, ".csv").len());
+        counts.push(file_names(&d, ".csv").len());
         parts.push(d);
     }
     // 8 sine conditions (4 cells, nominal and beta_e x 0.8) of 3 modes, 2 steps of 2 modes
@@ -71,16 +53,16 @@ fn three_shards_merged_equal_the_whole_campaign() {
     let o = hivc(&args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("merged 3 shards"));
-    assert_eq!(names(&whole, ".csv"), names(&merged, ".csv"));
-    for n in names(&whole, ".csv") {
+    assert_eq!(file_names(&whole, ".csv"), file_names(&merged, ".csv"));
+    for n in file_names(&whole, ".csv") {
         assert!(
             std::fs::read(whole.join(&n)).unwrap() == std::fs::read(merged.join(&n)).unwrap(),
             "{n}"
         );
     }
     assert_eq!(
-        untimed(&json(&whole.join("summary.json"))),
-        untimed(&json(&merged.join("summary.json")))
+        summary_untimed(json(&whole.join("summary.json"))),
+        summary_untimed(json(&merged.join("summary.json")))
     );
     let (mw, mm) = (
         json(&whole.join("manifest.json")),

@@ -4,6 +4,17 @@
 use crate::plan::BenchConfig;
 use crate::plan::profile::RunPlan;
 
+/// A run's nominal bench time (no timeouts, no holds).
+pub fn planned_s(cfg: &BenchConfig, r: &crate::plan::profile::RunSpec) -> f64 {
+    crate::rt::sequencer::Timing::new(cfg, r).nominal_cycles() as f64 * cfg.period_s()
+}
+
+/// The wall time still to go when `done_s` of `total_s` bench seconds took `wall_s` (none
+/// before any bench time passed).
+pub fn eta_s(done_s: f64, total_s: f64, wall_s: f64) -> Option<f64> {
+    (done_s > 0.0 && wall_s > 0.0).then(|| (total_s - done_s).max(0.0) * wall_s / done_s)
+}
+
 /// The planned bench time of each run and how much of it is done.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CampaignClock {
@@ -14,14 +25,7 @@ pub struct CampaignClock {
 impl CampaignClock {
     /// Every run's nominal bench time (no timeouts, no holds).
     pub fn new(plan: &RunPlan, cfg: &BenchConfig) -> Self {
-        let planned_s = plan
-            .runs
-            .iter()
-            .map(|r| {
-                crate::rt::sequencer::Timing::new(cfg, r).nominal_cycles() as f64 * cfg.period_s()
-            })
-            .collect();
-        Self::from_planned(planned_s)
+        Self::from_planned(plan.runs.iter().map(|r| planned_s(cfg, r)).collect())
     }
 
     pub fn from_planned(planned_s: Vec<f64>) -> Self {
@@ -46,8 +50,7 @@ impl CampaignClock {
 
     /// Wall seconds still to go after `wall_s` so far (none before any bench time passed).
     pub fn eta_s(&self, wall_s: f64) -> Option<f64> {
-        (self.done_s > 0.0 && wall_s > 0.0)
-            .then(|| (self.total_s() - self.done_s).max(0.0) * wall_s / self.done_s)
+        eta_s(self.done_s, self.total_s(), wall_s)
     }
 
     /// "bench 12/60 s, wall 0:05, ETA 0:20".

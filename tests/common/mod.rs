@@ -144,3 +144,23 @@ impl Csv {
         &r[self.col(name)]
     }
 }
+
+/// The file names in a campaign folder ending in `suffix` (`""`: all), sorted; temp and lock
+/// files (starting with `.`) left out.
+pub fn file_names(dir: &Path, suffix: &str) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| !n.starts_with('.') && n.ends_with(suffix))
+        .collect();
+    v.sort();
+    v
+}
+
+/// A summary.json without what is measured on the host's clock (compute times).
+pub fn summary_untimed(mut s: serde_json::Value) -> serde_json::Value {
+    for e in s["runs"].as_array_mut().unwrap() {
+        e["loop"]["compute_us"] = serde_json::Value::Null;
+    }
+    s
+}

@@ -106,8 +106,7 @@ impl TuiState {
                     outcome: None,
                     valid: false,
                     result: None,
-                    planned_s: crate::rt::sequencer::Timing::new(cfg, r).nominal_cycles() as f64
-                        * cfg.period_s(),
+                    planned_s: crate::host::progress::planned_s(cfg, r),
                 }
             })
             .collect();
@@ -152,7 +151,7 @@ impl TuiState {
             }
         });
         let done = (finished + live).min(total);
-        let eta_s = (done > 0.0 && self.wall_s > 0.0).then(|| (total - done) * self.wall_s / done);
+        let eta_s = crate::host::progress::eta_s(done, total, self.wall_s);
         Progress {
             bench_done_s: done,
             bench_total_s: total,

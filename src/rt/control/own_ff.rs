@@ -114,3 +114,61 @@ impl OwnFf {
         self.cfg.gain * self.k.a_p_m2 * vp / kq + self.impact_v(force_err_n)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn own(c: OwnFfConfig) -> OwnFf {
+        OwnFf::new(
+            &c,
+            drivers::config::BenchConfig::shipped().plant_constants(),
+            1e-3,
+        )
+        .unwrap()
+    }
+
+    /// A steady rod speed is fed forward as the continuity flow A_p·v over the flow gain.
+    #[test]
+    fn a_steady_speed_gets_the_continuity_flow() {
+        let cfg = OwnFfConfig {
+            impact_gain: 0.0,
+            ..Default::default()
+        };
+        let k = *drivers::config::BenchConfig::shipped().plant_constants();
+        let mut o = own(cfg.clone());
+        let mut u = 0.0;
+        for _ in 0..2000 {
+            u = o.step(0.0, 0.02, 0.0, 1e7, 0.0);
+        }
+        let want = k.a_p_m2 * 0.02 / super::super::flow_gain(&k, 1e7, 0.0, 1.0, cfg.flow_constant);
+        assert!((u / want - 1.0).abs() < 1e-6, "{u} vs {want}");
+        assert!(o.step(0.0, 0.02, 0.0, 1e7, 0.0) > 0.0);
+    }
+
+    /// The impact reaction answers a fast-growing error once, rests for its refractory time,
+    /// and never acts on a slow error.
+    #[test]
+    fn the_impact_kick_fires_once_then_rests_and_ignores_slow_errors() {
+        let mut o = own(OwnFfConfig::default());
+        // a slow sine error: 200 N at 2 Hz changes by at most 2.5 N per cycle (2.5e3 N/s)
+        for k in 0..2000 {
+            let e = 200.0 * (std::f64::consts::TAU * 2.0 * k as f64 * 1e-3).sin();
+            assert_eq!(o.step(0.0, 0.0, 0.0, 1e7, e), 0.0, "cycle {k}");
+        }
+        let mut o = own(OwnFfConfig::default());
+        o.step(0.0, 0.0, 0.0, 1e7, 0.0);
+        // an impact: the error falls by 100 N per cycle (1e5 N/s) for 5 cycles
+        let kicks: Vec<f64> = (1..=5)
+            .map(|k| o.step(0.0, 0.0, 0.0, 1e7, -100.0 * k as f64))
+            .collect();
+        assert!(kicks.iter().all(|&u| u < 0.0), "{kicks:?}");
+        let want = -0.01 * 1e-3 * (1e5 - 3e4);
+        assert!((kicks[0] - want).abs() < 1e-12, "{kicks:?}");
+        // it ends, then the same impact inside the 100 ms refractory time is not answered
+        assert_eq!(o.step(0.0, 0.0, 0.0, 1e7, -500.0), 0.0);
+        for k in 1..=50 {
+            assert_eq!(o.step(0.0, 0.0, 0.0, 1e7, -500.0 - 100.0 * k as f64), 0.0);
+        }
+    }
+}
