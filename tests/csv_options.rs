@@ -149,5 +149,9 @@ fn sigkill_leaves_a_readable_gzip_csv() {
     // everything up to the last sync flush is whole; a partly written block after it may
     // decode into a torn last row, which is not promised
     let flushed = rows.len() / 1000 * 1000;
-    assert!(rows[..flushed].iter().all(|r| r.split(',').count() == width));
+    assert!(
+        rows[..flushed]
+            .iter()
+            .all(|r| r.split(',').count() == width)
+    );
 }
