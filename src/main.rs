@@ -164,6 +164,21 @@ enum Cmd {
         #[arg(long, default_value_t = 100)]
         sdo_timeout_ms: u64,
     },
+    /// Zeroes the load cell: boots the bench, averages the force at rest (valves disabled)
+    /// and, with --write, keeps the offset in the bench file's [tare].
+    Tare {
+        #[command(flatten)]
+        rig: RigArgs,
+        /// Force samples to average (one per SYNC).
+        #[arg(long, default_value_t = 1000)]
+        samples: usize,
+        /// The load cell's sign: -1 for a cell mounted the other way round.
+        #[arg(long, allow_negative_numbers = true)]
+        sign: Option<f64>,
+        /// Write the offset (and sign) into the bench file.
+        #[arg(long)]
+        write: bool,
+    },
     /// The CAN map (DBC) for the configured node IDs, for candump + cantools on a real bench.
     Dbc {
         #[arg(long, default_value = "bench-profiles/bench.toml")]
@@ -514,10 +529,51 @@ fn devices(rig: &RigArgs, timeout_ms: u64) -> Result<(), Failure> {
     Ok(())
 }
 
+/// `tare`: the zero error at rest; written into the bench file only with `write`.
+fn tare(rig: &RigArgs, samples: usize, sign: Option<f64>, write: bool) -> Result<(), Failure> {
+    use hivc_bench::host::tare;
+    if !(10..=1_000_000).contains(&samples) {
+        return Err(Failure::Input(format!(
+            "--samples {samples}: need 10 to 1000000"
+        )));
+    }
+    if sign.is_some_and(|s| s != 1.0 && s != -1.0) {
+        return Err(Failure::Input("--sign: 1 or -1".into()));
+    }
+    let cfg = load_bench(&rig.bench, rig.bus.as_deref())?;
+    let plant = vcan_sim::PlantParams::load(&rig.plant, cfg.period_s()).map_err(input)?;
+    let mut buses = campaign::open_buses(&cfg, plant).map_err(input)?;
+    let t = tare::measure(&cfg, buses.as_mut(), samples)
+        .map_err(|e| Failure::Aborted(e.to_string()))?;
+    let sign = sign.unwrap_or(cfg.tare().force_sign);
+    say(&format!(
+        "load cell at rest: {:.2} N mean, {:.2} N standard deviation over {} samples (configured offset {:.2} N, sign {})\n",
+        t.mean_n,
+        t.std_n,
+        t.samples,
+        cfg.tare().force_offset_n,
+        cfg.tare().force_sign
+    ));
+    if write {
+        tare::write(&rig.bench, t.mean_n, sign).map_err(|e| Failure::Aborted(e.to_string()))?;
+        say(&format!(
+            "written to {}: [tare] force_offset_n = {:.2}, force_sign = {sign}\n",
+            rig.bench.display(),
+            t.mean_n
+        ));
+    } else {
+        say(&format!(
+            "not written (use --write); the bench file would get:\n[tare]\nforce_offset_n = {:.2}\nforce_sign = {sign}\n",
+            t.mean_n
+        ));
+    }
+    Ok(())
+}
+
 /// The CAN map for the configured node IDs, on stdout or into a new file.
 fn dbc(bench: &Path, out: Option<&Path>) -> Result<(), Failure> {
     let cfg = load_bench(bench, None)?;
-    let text = drivers::nodes::dbc_for(&cfg.nodes());
+    let text = drivers::nodes::dbc_with_layouts(&cfg.nodes(), &cfg.tpdo_layouts());
     match out {
         None => {
             say(&text);
@@ -656,6 +712,12 @@ fn main() -> ExitCode {
         } => margin(&rig, &out, (step, max), json),
         Cmd::Merge { out, dirs } => merge(&out, &dirs),
         Cmd::Dbc { bench, out } => dbc(&bench, out.as_deref()),
+        Cmd::Tare {
+            rig,
+            samples,
+            sign,
+            write,
+        } => tare(&rig, samples, sign, write),
         Cmd::Devices {
             rig,
             sdo_timeout_ms,

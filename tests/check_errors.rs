@@ -70,7 +70,7 @@ fn every_profile_error_has_its_exact_message() {
         ("matrix-kind", "name = \"x\"\n[[matrix]]\ndisturbance = \"ramp\"\namplitude_mm = [1.0]\nmode = [\"none\"]\n".into(), "3:15: matrix[0].disturbance: matrix disturbance `ramp`: only sine and step matrices exist; use [[runs]] for ramp, chirp and csv"),
         ("matrix-huge", format!("name = \"x\"\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [{}]\nfrequency_hz = [{}]\nmode = [\"none\", \"gcf1\", \"compound\", \"gcf2_gcf3\", \"cross_ff\"]\n", ["1.0"; 100].join(", "), ["1.0"; 400].join(", ")), "1:1: the profile expands to 200000 runs, more than caps.max_runs = 100000 of the bench"),
         ("repetitions", format!("name = \"x\"\n[defaults]\nrepetitions = 4294967295\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "1:1: the profile expands to 4294967295 runs, more than caps.max_runs = 100000 of the bench"),
-        ("fault", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"melt\", at_s = 1.0 }}]\n"), "5:20: unknown variant `melt`, expected one of `dropout`, `stuck`, `noise_burst`, `late_tpdo`, `wrong_dlc`, `unknown_flood`, `valve_fault`, `supply_loss`, `supply_sag`, `heartbeat_loss`, `bus_off`, `controller_panic`, `controller_stall`"),
+        ("fault", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"melt\", at_s = 1.0 }}]\n"), "5:20: unknown variant `melt`, expected one of `dropout`, `stuck`, `noise_burst`, `late_tpdo`, `wrong_dlc`, `unknown_flood`, `valve_fault`, `supply_loss`, `supply_sag`, `heartbeat_loss`, `bus_off`, `reboot`, `no_boot_up`, `controller_panic`, `controller_stall`"),
         ("fault-at-nan", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"dropout\", at_s = nan }}]\n"), "5:38: runs[0].faults[0].at_s: NaN is outside [0, 86400] (a finite number is needed)"),
         ("fault-noise-huge", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"noise_burst\", at_s = 0.5, value = 1e300 }}]\n"), "5:55: runs[0].faults[0].value: 1e300 is outside [0, 1000] (noise sigma factor of `noise_burst`)"),
         ("fault-stall-huge", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"controller_stall\", at_s = 0.5, value = 1e12 }}]\n"), "5:60: runs[0].faults[0].value: 1e12 is outside [1, 100000] (extra microseconds per cycle of `controller_stall`)"),
@@ -255,7 +255,7 @@ fn bench_and_plant_errors_name_the_file_line_and_column() {
             "[force_loop]",
             "[force_loops]",
             format!(
-                "{}:2: unknown field `force_loops`, expected one of `bus`, `nodes`, `loop`, `timeouts`, `force_loop`, `disturbance_loop`, `plant_constants`, `gcf1`, `gcf2`, `gcf3`, `cross_ff`, `own_ff`, `sequence`, `limits`, `caps`, `devices`",
+                "{}:2: unknown field `force_loops`, expected one of `bus`, `nodes`, `loop`, `timeouts`, `force_loop`, `disturbance_loop`, `plant_constants`, `gcf1`, `gcf2`, `gcf3`, `cross_ff`, `own_ff`, `sequence`, `limits`, `caps`, `devices`, `pdo`, `tare`",
                 line_of(&bench, "[force_loop]")
             ),
         ),

@@ -22,31 +22,43 @@ fn every_node_reports_its_profile_identity_and_mapping() {
             16,
             "CiA 408",
             "0x00000408",
-            "6041:00/16 6301:01/16",
+            "2001:00/8 2002:00/8 6301:01/16 2200:01/16 2200:02/16",
         ),
         (
             "valve_d",
             17,
             "CiA 408",
             "0x00000408",
-            "6041:00/16 6301:01/16",
+            "2001:00/8 2002:00/8 6301:01/16 2200:01/16 2200:02/16",
         ),
-        ("force", 32, "CiA 404", "0x00000404", "7130:01/16"),
+        (
+            "force",
+            32,
+            "CiA 404",
+            "0x00000404",
+            "9130:01/32 2001:00/8 2002:00/8",
+        ),
         (
             "position_t",
             48,
             "CiA 406",
             "0x00000406",
-            "6004:00/32 6030:01/16",
+            "6004:00/32 6030:01/16 2001:00/8 2002:00/8",
         ),
         (
             "position_d",
             49,
             "CiA 406",
             "0x00000406",
-            "6004:00/32 6030:01/16",
+            "6004:00/32 6030:01/16 2001:00/8 2002:00/8",
         ),
-        ("supply", 64, "CiA 404", "0x00004041", "7130:01/16"),
+        (
+            "supply",
+            64,
+            "CiA 404",
+            "0x00004041",
+            "2200:01/16 2200:02/16 2200:03/16 2001:00/8 2002:00/8",
+        ),
     ] {
         let l = lines
             .iter()
@@ -221,4 +233,53 @@ fn the_dbc_follows_the_configured_node_ids_and_cantools_reads_it() {
         out.to_str().unwrap(),
     ]);
     assert_eq!(again.status.code(), Some(2));
+}
+
+/// With the CiA layout the DBC carries the mapped TPDOs (no SYNC echo, 16-bit status word),
+/// and cantools decodes a frame the Rust codec encodes in that layout.
+#[test]
+fn the_dbc_follows_the_pdo_mapping_and_cantools_decodes_it() {
+    use drivers::devices::ForceSample;
+    let bench = bench_with("dbc-cia", &[("layout = \"hivc\"", "layout = \"cia\"")]);
+    let out = tmp("cia.dbc");
+    let _ = std::fs::remove_file(&out);
+    let o = hivc(&[
+        "dbc",
+        "--bench",
+        bench.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let cfg = drivers::config::BenchConfig::load(&bench).unwrap();
+    let l = cfg.tpdo_layouts()[2];
+    let f = ForceSample {
+        force_n: -1234.56,
+        status: 1,
+        sync: None,
+    }
+    .encode(&l, 0x1A0)
+    .unwrap();
+    let hex: String = f.data().iter().map(|b| format!("{b:02x}")).collect();
+    let py = format!(
+        "import cantools\ndb = cantools.database.load_file('{}')\nm = db.get_message_by_name('ForceSensor_Sample')\nprint(m.length, sorted(s.name for s in m.signals))\nprint(db.get_message_by_name('ValveT_Status').length, [s.name for s in db.get_message_by_name('ValveT_Status').signals])\nprint(m.decode(bytes.fromhex('{hex}')))\n",
+        out.display()
+    );
+    let r = std::process::Command::new("python3")
+        .args(["-c", &py])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&r.stdout);
+    assert!(
+        r.status.success(),
+        "cantools: {}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    assert!(text.contains("5 ['Force', 'Status']"), "{text}");
+    assert!(
+        text.contains("8 ['StatusWord', 'SpoolActual', 'PressureA', 'PressureB']"),
+        "{text}"
+    );
+    assert!(text.contains("'Force': -1234.56"), "{text}");
+    assert!(text.contains("'Status': 1"), "{text}");
 }

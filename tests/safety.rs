@@ -117,6 +117,12 @@ fn each_injected_fault_ends_in_its_safe_state_with_its_reason() {
             "bus-off on bus 1",
             "estop",
         ),
+        (
+            "reboot",
+            r#"{ kind = "reboot", device = "position_t", at_s = 1.5 }"#,
+            "position_t rebooted mid-run (boot-up message)",
+            "estop",
+        ),
     ];
     let mut report = Vec::new();
     for (name, fault, reason, action) in cases {

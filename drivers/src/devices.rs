@@ -3,6 +3,7 @@
 
 use crate::can_map::msg;
 use crate::frame::Frame;
+use crate::pdo::{PdoLayout, Quantity};
 use crate::signal::SignalError;
 
 /// The valve amplifier's device state (CiA 408-like).
@@ -55,6 +56,8 @@ pub enum CodecError {
     Signal(#[from] SignalError),
     #[error("invalid device state bits {0}")]
     BadState(u8),
+    #[error("the PDO mapping carries no {0:?}")]
+    NotMapped(Quantity),
 }
 
 fn check_shape(frame: &Frame, dlc: u8) -> Result<(), CodecError> {
@@ -111,17 +114,18 @@ pub struct ValveStatus {
     pub limit_touched: bool,
     pub control_deviation: bool,
     pub fail_safe: bool,
-    pub sync: u8,
+    /// The SYNC counter echoed (layouts with a SYNC echo only).
+    pub sync: Option<u8>,
     pub spool_v: f64,
     pub p_a_pa: f64,
     pub p_b_pa: f64,
 }
 
 impl ValveStatus {
-    /// The TPDO frame; pressures and spool are clamped into the DBC range (a sensor saturates).
-    pub fn encode(&self, cob_id: u32) -> Result<Frame, CodecError> {
-        use msg::valve_t_status as m;
-        let mut d = [0u8; m::DLC as usize];
+    /// The TPDO frame in `layout`; pressures and spool are clamped into the field's range
+    /// (a sensor saturates).
+    pub fn encode(&self, layout: &PdoLayout, cob_id: u32) -> Result<Frame, CodecError> {
+        let mut d = [0u8; 8];
         let mut status = self.state as u8;
         if self.limit_touched {
             status |= STATUS_LIMIT;
@@ -132,20 +136,19 @@ impl ValveStatus {
         if self.fail_safe {
             status |= STATUS_FAIL_SAFE;
         }
-        m::STATUS_WORD.encode(&mut d, status as f64)?;
-        m::SYNC_ECHO.encode(&mut d, self.sync as f64)?;
-        m::SPOOL_ACTUAL.encode(&mut d, saturate(self.spool_v, &m::SPOOL_ACTUAL))?;
-        m::PRESSURE_A.encode(&mut d, saturate(self.p_a_pa, &m::PRESSURE_A))?;
-        m::PRESSURE_B.encode(&mut d, saturate(self.p_b_pa, &m::PRESSURE_B))?;
-        Ok(Frame::classic(cob_id, &d).expect("TPDO fits"))
+        put(layout, &mut d, Quantity::Status, status as f64)?;
+        put_sync(layout, &mut d, self.sync)?;
+        put_saturated(layout, &mut d, Quantity::SpoolActual, self.spool_v)?;
+        put_saturated(layout, &mut d, Quantity::PressureA, self.p_a_pa)?;
+        put_saturated(layout, &mut d, Quantity::PressureB, self.p_b_pa)?;
+        frame(layout, cob_id, &d)
     }
 
-    /// Decodes a TPDO frame.
-    pub fn decode(frame: &Frame) -> Result<Self, CodecError> {
-        use msg::valve_t_status as m;
-        check_shape(frame, m::DLC)?;
+    /// Decodes a TPDO frame in `layout`.
+    pub fn decode(layout: &PdoLayout, frame: &Frame) -> Result<Self, CodecError> {
+        check_shape(frame, layout.dlc())?;
         let d = frame.data();
-        let status = m::STATUS_WORD.decode(d)? as u8;
+        let status = get(layout, d, Quantity::Status)? as u16 as u8;
         let state = ValveState::from_bits(status & STATUS_STATE_MASK)
             .ok_or(CodecError::BadState(status & STATUS_STATE_MASK))?;
         Ok(Self {
@@ -153,10 +156,10 @@ impl ValveStatus {
             limit_touched: status & STATUS_LIMIT != 0,
             control_deviation: status & STATUS_DEVIATION != 0,
             fail_safe: status & STATUS_FAIL_SAFE != 0,
-            sync: m::SYNC_ECHO.decode(d)? as u8,
-            spool_v: m::SPOOL_ACTUAL.decode(d)?,
-            p_a_pa: m::PRESSURE_A.decode(d)?,
-            p_b_pa: m::PRESSURE_B.decode(d)?,
+            sync: get_sync(layout, d)?,
+            spool_v: get(layout, d, Quantity::SpoolActual)?,
+            p_a_pa: get(layout, d, Quantity::PressureA)?,
+            p_b_pa: get(layout, d, Quantity::PressureB)?,
         })
     }
 }
@@ -170,12 +173,50 @@ fn saturate(v: f64, s: &crate::signal::SignalSpec) -> f64 {
     }
 }
 
+/// Writes `v` into the field of `q`, if the layout maps it.
+fn put(l: &PdoLayout, d: &mut [u8; 8], q: Quantity, v: f64) -> Result<(), CodecError> {
+    if let Some(s) = l.field(q) {
+        s.encode(d, v)?;
+    }
+    Ok(())
+}
+
+/// `put` after clamping into the field's range.
+fn put_saturated(l: &PdoLayout, d: &mut [u8; 8], q: Quantity, v: f64) -> Result<(), CodecError> {
+    match l.field(q) {
+        Some(s) => put(l, d, q, saturate(v, s)),
+        None => Ok(()),
+    }
+}
+
+fn put_sync(l: &PdoLayout, d: &mut [u8; 8], sync: Option<u8>) -> Result<(), CodecError> {
+    put(l, d, Quantity::SyncEcho, sync.unwrap_or(0) as f64)
+}
+
+/// The value of `q` (which a validated layout always maps).
+fn get(l: &PdoLayout, d: &[u8], q: Quantity) -> Result<f64, CodecError> {
+    Ok(l.field(q).ok_or(CodecError::NotMapped(q))?.decode(d)?)
+}
+
+/// The SYNC echo, where the layout has one.
+fn get_sync(l: &PdoLayout, d: &[u8]) -> Result<Option<u8>, CodecError> {
+    match l.field(Quantity::SyncEcho) {
+        Some(s) => Ok(Some(s.decode(d)? as u8)),
+        None => Ok(None),
+    }
+}
+
+fn frame(l: &PdoLayout, cob_id: u32, d: &[u8; 8]) -> Result<Frame, CodecError> {
+    Ok(Frame::classic(cob_id, &d[..l.dlc() as usize]).expect("a layout fits 8 bytes"))
+}
+
 /// The load cell's TPDO (compression positive).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ForceSample {
     pub force_n: f64,
     pub status: u8,
-    pub sync: u8,
+    /// The SYNC counter echoed (layouts with a SYNC echo only).
+    pub sync: Option<u8>,
 }
 
 /// Force status bits.
@@ -186,30 +227,31 @@ pub mod force_status {
 
 impl ForceSample {
     /// The TPDO frame; beyond the range the value saturates and the overload bit is set.
-    pub fn encode(&self, cob_id: u32) -> Result<Frame, CodecError> {
-        use msg::force_sensor_sample as m;
-        let mut d = [0u8; m::DLC as usize];
-        let f = saturate(self.force_n, &m::FORCE);
+    pub fn encode(&self, layout: &PdoLayout, cob_id: u32) -> Result<Frame, CodecError> {
+        let mut d = [0u8; 8];
+        let spec = layout
+            .field(Quantity::Force)
+            .ok_or(CodecError::NotMapped(Quantity::Force))?;
+        let f = saturate(self.force_n, spec);
         let status = if f != self.force_n {
             self.status | force_status::OVERLOAD
         } else {
             self.status
         };
-        m::FORCE.encode(&mut d, f)?;
-        m::STATUS.encode(&mut d, status as f64)?;
-        m::SYNC_ECHO.encode(&mut d, self.sync as f64)?;
-        Ok(Frame::classic(cob_id, &d).expect("TPDO fits"))
+        put(layout, &mut d, Quantity::Force, f)?;
+        put(layout, &mut d, Quantity::Status, status as f64)?;
+        put_sync(layout, &mut d, self.sync)?;
+        frame(layout, cob_id, &d)
     }
 
     /// Decodes a TPDO frame.
-    pub fn decode(frame: &Frame) -> Result<Self, CodecError> {
-        use msg::force_sensor_sample as m;
-        check_shape(frame, m::DLC)?;
+    pub fn decode(layout: &PdoLayout, frame: &Frame) -> Result<Self, CodecError> {
+        check_shape(frame, layout.dlc())?;
         let d = frame.data();
         Ok(Self {
-            force_n: m::FORCE.decode(d)?,
-            status: m::STATUS.decode(d)? as u8,
-            sync: m::SYNC_ECHO.decode(d)? as u8,
+            force_n: get(layout, d, Quantity::Force)?,
+            status: get(layout, d, Quantity::Status)? as u8,
+            sync: get_sync(layout, d)?,
         })
     }
 }
@@ -220,31 +262,29 @@ pub struct PositionSample {
     pub pos_m: f64,
     pub speed_m_s: f64,
     pub status: u8,
-    pub sync: u8,
+    pub sync: Option<u8>,
 }
 
 impl PositionSample {
     /// The TPDO frame.
-    pub fn encode(&self, cob_id: u32) -> Result<Frame, CodecError> {
-        use msg::position_t_sample as m;
-        let mut d = [0u8; m::DLC as usize];
-        m::POSITION.encode(&mut d, saturate(self.pos_m, &m::POSITION))?;
-        m::SPEED.encode(&mut d, saturate(self.speed_m_s, &m::SPEED))?;
-        m::STATUS.encode(&mut d, self.status as f64)?;
-        m::SYNC_ECHO.encode(&mut d, self.sync as f64)?;
-        Ok(Frame::classic(cob_id, &d).expect("TPDO fits"))
+    pub fn encode(&self, layout: &PdoLayout, cob_id: u32) -> Result<Frame, CodecError> {
+        let mut d = [0u8; 8];
+        put_saturated(layout, &mut d, Quantity::Position, self.pos_m)?;
+        put_saturated(layout, &mut d, Quantity::Speed, self.speed_m_s)?;
+        put(layout, &mut d, Quantity::Status, self.status as f64)?;
+        put_sync(layout, &mut d, self.sync)?;
+        frame(layout, cob_id, &d)
     }
 
     /// Decodes a TPDO frame.
-    pub fn decode(frame: &Frame) -> Result<Self, CodecError> {
-        use msg::position_t_sample as m;
-        check_shape(frame, m::DLC)?;
+    pub fn decode(layout: &PdoLayout, frame: &Frame) -> Result<Self, CodecError> {
+        check_shape(frame, layout.dlc())?;
         let d = frame.data();
         Ok(Self {
-            pos_m: m::POSITION.decode(d)?,
-            speed_m_s: m::SPEED.decode(d)?,
-            status: m::STATUS.decode(d)? as u8,
-            sync: m::SYNC_ECHO.decode(d)? as u8,
+            pos_m: get(layout, d, Quantity::Position)?,
+            speed_m_s: get(layout, d, Quantity::Speed)?,
+            status: get(layout, d, Quantity::Status)? as u8,
+            sync: get_sync(layout, d)?,
         })
     }
 }
@@ -256,33 +296,31 @@ pub struct SupplySample {
     pub p_return_pa: f64,
     pub oil_temp_c: f64,
     pub status: u8,
-    pub sync: u8,
+    pub sync: Option<u8>,
 }
 
 impl SupplySample {
     /// The TPDO frame.
-    pub fn encode(&self, cob_id: u32) -> Result<Frame, CodecError> {
-        use msg::supply_unit_sample as m;
-        let mut d = [0u8; m::DLC as usize];
-        m::SUPPLY_PRESSURE.encode(&mut d, saturate(self.p_supply_pa, &m::SUPPLY_PRESSURE))?;
-        m::RETURN_PRESSURE.encode(&mut d, saturate(self.p_return_pa, &m::RETURN_PRESSURE))?;
-        m::OIL_TEMPERATURE.encode(&mut d, saturate(self.oil_temp_c, &m::OIL_TEMPERATURE))?;
-        m::STATUS.encode(&mut d, self.status as f64)?;
-        m::SYNC_ECHO.encode(&mut d, self.sync as f64)?;
-        Ok(Frame::classic(cob_id, &d).expect("TPDO fits"))
+    pub fn encode(&self, layout: &PdoLayout, cob_id: u32) -> Result<Frame, CodecError> {
+        let mut d = [0u8; 8];
+        put_saturated(layout, &mut d, Quantity::SupplyPressure, self.p_supply_pa)?;
+        put_saturated(layout, &mut d, Quantity::ReturnPressure, self.p_return_pa)?;
+        put_saturated(layout, &mut d, Quantity::OilTemperature, self.oil_temp_c)?;
+        put(layout, &mut d, Quantity::Status, self.status as f64)?;
+        put_sync(layout, &mut d, self.sync)?;
+        frame(layout, cob_id, &d)
     }
 
     /// Decodes a TPDO frame.
-    pub fn decode(frame: &Frame) -> Result<Self, CodecError> {
-        use msg::supply_unit_sample as m;
-        check_shape(frame, m::DLC)?;
+    pub fn decode(layout: &PdoLayout, frame: &Frame) -> Result<Self, CodecError> {
+        check_shape(frame, layout.dlc())?;
         let d = frame.data();
         Ok(Self {
-            p_supply_pa: m::SUPPLY_PRESSURE.decode(d)?,
-            p_return_pa: m::RETURN_PRESSURE.decode(d)?,
-            oil_temp_c: m::OIL_TEMPERATURE.decode(d)?,
-            status: m::STATUS.decode(d)? as u8,
-            sync: m::SYNC_ECHO.decode(d)? as u8,
+            p_supply_pa: get(layout, d, Quantity::SupplyPressure)?,
+            p_return_pa: get(layout, d, Quantity::ReturnPressure)?,
+            oil_temp_c: get(layout, d, Quantity::OilTemperature)?,
+            status: get(layout, d, Quantity::Status)? as u8,
+            sync: get_sync(layout, d)?,
         })
     }
 }
@@ -293,6 +331,7 @@ pub const SUPPLY_SYNC_DIVIDER: u64 = 10;
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nodes::Device;
 
     #[test]
     fn valve_status_round_trips_with_flags() {
@@ -301,16 +340,17 @@ mod tests {
             limit_touched: true,
             control_deviation: false,
             fail_safe: true,
-            sync: 12,
+            sync: Some(12),
             spool_v: 0.1234,
             p_a_pa: 6.1e6,
             p_b_pa: 4.4e6,
         };
-        let f = s.encode(0x190).unwrap();
-        let back = ValveStatus::decode(&f).unwrap();
+        let l = PdoLayout::hivc(Device::ValveT);
+        let f = s.encode(&l, 0x190).unwrap();
+        let back = ValveStatus::decode(&l, &f).unwrap();
         assert_eq!(back.state, ValveState::Active);
         assert!(back.limit_touched && back.fail_safe && !back.control_deviation);
-        assert_eq!(back.sync, 12);
+        assert_eq!(back.sync, Some(12));
         assert!((back.spool_v - 0.1234).abs() < 2e-4);
         assert!((back.p_a_pa - 6.1e6).abs() <= 200.0);
     }
@@ -319,17 +359,20 @@ mod tests {
     fn shapes_are_checked_before_values() {
         let f = Frame::classic(0x1A0, &[0; 5]).unwrap();
         assert_eq!(
-            ForceSample::decode(&f),
+            ForceSample::decode(&PdoLayout::hivc(Device::Force), &f),
             Err(CodecError::WrongDlc {
                 got: 5,
                 expected: 6
             })
         );
         let fd = Frame::fd(0x1A0, &[0; 8]).unwrap();
-        assert_eq!(ForceSample::decode(&fd), Err(CodecError::FdWhereClassic));
+        assert_eq!(
+            ForceSample::decode(&PdoLayout::hivc(Device::Force), &fd),
+            Err(CodecError::FdWhereClassic)
+        );
         let bad_state = Frame::classic(0x190, &[7, 1, 0, 0, 0, 0, 0, 0]).unwrap();
         assert_eq!(
-            ValveStatus::decode(&bad_state),
+            ValveStatus::decode(&PdoLayout::hivc(Device::ValveT), &bad_state),
             Err(CodecError::BadState(7))
         );
     }
@@ -339,11 +382,11 @@ mod tests {
         let f = ForceSample {
             force_n: 25_000.0,
             status: 0,
-            sync: 1,
+            sync: Some(1),
         }
-        .encode(0x1A0)
+        .encode(&PdoLayout::hivc(Device::Force), 0x1A0)
         .unwrap();
-        let back = ForceSample::decode(&f).unwrap();
+        let back = ForceSample::decode(&PdoLayout::hivc(Device::Force), &f).unwrap();
         assert_eq!(back.force_n, 20_000.0);
         assert_eq!(back.status & force_status::OVERLOAD, force_status::OVERLOAD);
     }

@@ -11,6 +11,7 @@ pub mod eds;
 pub mod frame;
 pub mod mem_bus;
 pub mod nodes;
+pub mod pdo;
 pub mod router;
 pub mod sdo;
 pub mod signal;

@@ -323,6 +323,70 @@ pub fn dbc_for(nodes: &NodeIds) -> String {
     out
 }
 
+/// `dbc_for` with each device's TPDO as `layouts` maps it (`Device::ALL` order): a TPDO whose
+/// layout is not the DBC's gets its length and signals from the layout, and comments on
+/// signals it no longer has are dropped.
+pub fn dbc_with_layouts(nodes: &NodeIds, layouts: &[crate::pdo::PdoLayout; 6]) -> String {
+    let text = dbc_for(nodes);
+    let mut out = String::new();
+    let mut skipping = false;
+    let changed = |id: u32| {
+        Device::ALL
+            .iter()
+            .position(|&d| nodes.tpdo(d) == id)
+            .filter(|&i| layouts[i] != crate::pdo::PdoLayout::hivc(Device::ALL[i]))
+    };
+    for line in text.lines() {
+        let mut t = line.split_whitespace();
+        let head = (t.next(), t.next().and_then(|v| v.parse::<u32>().ok()));
+        if skipping {
+            if line.starts_with(" SG_") {
+                continue;
+            }
+            skipping = false;
+        }
+        match head {
+            (Some("BO_"), Some(id)) if let Some(i) = changed(id) => {
+                let name = t.next().unwrap_or("X:");
+                let _dlc = t.next();
+                let owner = t.next().unwrap_or("Vector__XXX");
+                out += &format!("BO_ {id} {name} {} {owner}\n", layouts[i].dlc());
+                for f in layouts[i].fields() {
+                    let s = &f.spec;
+                    out += &format!(
+                        " SG_ {} : {}|{}@1{} ({},{}) [{}|{}] \"{}\" Controller\n",
+                        s.name,
+                        s.start_bit,
+                        s.size,
+                        if s.signed { '-' } else { '+' },
+                        s.factor,
+                        s.offset,
+                        s.min,
+                        s.max,
+                        s.unit
+                    );
+                }
+                skipping = true;
+                continue;
+            }
+            (Some("CM_"), _) => {
+                let mut c = line.split_whitespace().skip(1);
+                if let (Some("SG_"), Some(id), Some(sig)) =
+                    (c.next(), c.next().and_then(|v| v.parse().ok()), c.next())
+                    && let Some(i) = changed(id)
+                    && !layouts[i].fields().any(|f| f.spec.name == sig)
+                {
+                    continue;
+                }
+            }
+            _ => {}
+        }
+        out += line;
+        out.push('\n');
+    }
+    out
+}
+
 #[cfg(test)]
 mod dbc_tests {
     use super::*;

@@ -7,6 +7,7 @@ use crate::devices::{
 };
 use crate::frame::Frame;
 use crate::nodes::{Device, NodeIds};
+use crate::pdo::PdoLayout;
 use crate::signal::SignalError;
 
 /// Why a received frame was dropped.
@@ -51,7 +52,9 @@ impl From<CodecError> for RejectReason {
             CodecError::WrongDlc { .. } => RejectReason::WrongDlc,
             CodecError::FdWhereClassic => RejectReason::FdWhereClassic,
             CodecError::Signal(SignalError::OutOfRange { .. }) => RejectReason::OutOfRange,
-            CodecError::Signal(_) | CodecError::BadState(_) => RejectReason::BadContent,
+            CodecError::Signal(_) | CodecError::BadState(_) | CodecError::NotMapped(_) => {
+                RejectReason::BadContent
+            }
         }
     }
 }
@@ -99,37 +102,48 @@ pub enum ToController {
     Emcy(Device, Emcy),
 }
 
-/// The controller's decoder.
+/// The controller's decoder: node IDs and each device's TPDO layout.
 #[derive(Debug, Clone, Copy)]
 pub struct ControllerRouter {
     pub nodes: NodeIds,
+    pub layouts: [PdoLayout; 6],
 }
 
 impl ControllerRouter {
+    /// The router for the DBC layouts (`Preset::Hivc`).
+    pub fn hivc(nodes: NodeIds) -> Self {
+        Self {
+            nodes,
+            layouts: Device::ALL.map(PdoLayout::hivc),
+        }
+    }
+
     /// Decodes one frame. `expected_sync` is the counter of the SYNC whose TPDOs are being
-    /// collected; a TPDO with another echo is `StaleSync`.
+    /// collected; a TPDO with another echo is `StaleSync` (a layout without an echo is
+    /// checked by reception timing instead, in the I/O stage).
     pub fn decode(&self, frame: &Frame, expected_sync: u8) -> Result<ToController, RejectReason> {
         let n = &self.nodes;
-        for dev in Device::ALL {
+        for (i, dev) in Device::ALL.into_iter().enumerate() {
             if frame.id == n.tpdo(dev) {
+                let l = &self.layouts[i];
                 let msg = match dev {
                     Device::ValveT | Device::ValveD => {
-                        let s = ValveStatus::decode(frame)?;
+                        let s = ValveStatus::decode(l, frame)?;
                         check_sync(s.sync, expected_sync)?;
                         ToController::Valve(dev, s)
                     }
                     Device::Force => {
-                        let s = ForceSample::decode(frame)?;
+                        let s = ForceSample::decode(l, frame)?;
                         check_sync(s.sync, expected_sync)?;
                         ToController::Force(s)
                     }
                     Device::PositionT | Device::PositionD => {
-                        let s = PositionSample::decode(frame)?;
+                        let s = PositionSample::decode(l, frame)?;
                         check_sync(s.sync, expected_sync)?;
                         ToController::Position(dev, s)
                     }
                     Device::Supply => {
-                        let s = SupplySample::decode(frame)?;
+                        let s = SupplySample::decode(l, frame)?;
                         check_sync(s.sync, expected_sync)?;
                         ToController::Supply(s)
                     }
@@ -158,8 +172,8 @@ impl ControllerRouter {
     }
 }
 
-fn check_sync(echo: u8, expected: u8) -> Result<(), RejectReason> {
-    if echo == expected {
+fn check_sync(echo: Option<u8>, expected: u8) -> Result<(), RejectReason> {
+    if echo.is_none_or(|e| e == expected) {
         Ok(())
     } else {
         Err(RejectReason::StaleSync)
@@ -230,9 +244,7 @@ mod tests {
     use proptest::prelude::*;
 
     fn router() -> ControllerRouter {
-        ControllerRouter {
-            nodes: NodeIds::default(),
-        }
+        ControllerRouter::hivc(NodeIds::default())
     }
 
     #[test]
@@ -240,9 +252,9 @@ mod tests {
         let s = ForceSample {
             force_n: 12.0,
             status: 0,
-            sync: 5,
+            sync: Some(5),
         };
-        let f = s.encode(0x1A0).unwrap();
+        let f = s.encode(&PdoLayout::hivc(Device::Force), 0x1A0).unwrap();
         assert!(matches!(router().decode(&f, 5), Ok(ToController::Force(_))));
         assert_eq!(router().decode(&f, 6), Err(RejectReason::StaleSync));
     }
@@ -279,13 +291,16 @@ mod tests {
             limit_touched: false,
             control_deviation: false,
             fail_safe: true,
-            sync: 1,
+            sync: Some(1),
             spool_v: 0.0,
             p_a_pa: 5e6,
             p_b_pa: 5e6,
         };
         assert!(matches!(
-            r.decode(&v.encode(0x191).unwrap(), 1),
+            r.decode(
+                &v.encode(&PdoLayout::hivc(Device::ValveD), 0x191).unwrap(),
+                1
+            ),
             Ok(ToController::Valve(Device::ValveD, _))
         ));
     }

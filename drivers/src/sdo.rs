@@ -28,6 +28,9 @@ impl AbortCode {
     pub const LENGTH_MISMATCH: AbortCode = AbortCode(0x0607_0010);
     pub const NO_SUBINDEX: AbortCode = AbortCode(0x0609_0011);
     pub const INVALID_VALUE: AbortCode = AbortCode(0x0609_0030);
+    pub const NOT_MAPPABLE: AbortCode = AbortCode(0x0604_0041);
+    pub const PDO_TOO_LONG: AbortCode = AbortCode(0x0604_0042);
+    pub const INCOMPATIBLE: AbortCode = AbortCode(0x0604_0043);
     pub const GENERAL: AbortCode = AbortCode(0x0800_0000);
     pub const DEVICE_STATE: AbortCode = AbortCode(0x0800_0022);
 

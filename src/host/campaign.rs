@@ -338,6 +338,8 @@ fn first_manifest(plan: &RunPlan, cfg: &BenchConfig, opts: &Options) -> Manifest
         budget: plan.budget,
         limits: plan.limits,
         plant: opts.plant,
+        tare: *cfg.tare(),
+        pdo: cfg.raw().pdo.clone(),
         runs: Vec::new(),
     }
 }
@@ -429,6 +431,8 @@ pub fn open_buses(
 /// A run that cannot start.
 #[derive(Debug, thiserror::Error)]
 pub enum SetupError {
+    #[error("boot-up: {0}")]
+    Boot(#[from] super::boot::BootError),
     #[error(transparent)]
     Override(#[from] vcan_sim::params::OverrideError),
     #[error("cannot open CAN interface `{iface}`: {source}")]
@@ -473,7 +477,14 @@ fn run_one(
         .seed
         .unwrap_or(spec.seed)
         .wrapping_add(spec.repetition as u64);
-    let tr = make_transport(cfg, spec, opts.plant, seed)?;
+    let mut tr = make_transport(cfg, spec, opts.plant, seed)?;
+    let quiet = opts.screen.is_some();
+    let mut progress = |line: &str| {
+        if !quiet {
+            eprintln!("boot: {line}");
+        }
+    };
+    super::boot::boot(cfg, tr.as_mut(), &mut progress)?;
     let csv = opts
         .csv
         .file_name(&format!("run-{:03}-{}", spec.index, spec.name));

@@ -152,9 +152,16 @@ fn identity_text(t: u32, vendor: u32, product: u32, revision: u32, serial: Optio
 /// Before a campaign: every node answers (with retries) and is the device its EDS describes
 /// (device type, vendor, product, revision; the serial number when the bench gives one).
 pub fn verify(cfg: &BenchConfig, buses: &mut dyn Bus) -> Result<(), DeviceError> {
+    Device::ALL
+        .into_iter()
+        .try_for_each(|d| verify_node(cfg, buses, d))
+}
+
+/// One node of `verify`, with its own SDO timeout.
+pub fn verify_node(cfg: &BenchConfig, buses: &mut dyn Bus, d: Device) -> Result<(), DeviceError> {
     let dv = cfg.devices();
-    let timeout_ms = (dv.sdo_timeout_s * 1e3).round().max(1.0) as u64;
-    for d in Device::ALL {
+    let timeout_ms = (dv.sdo_timeout_for(d) * 1e3).round().max(1.0) as u64;
+    {
         let path = dv.eds_for(d);
         let node = cfg.nodes().of(d);
         let eds = drivers::eds::DeviceDescription::load(&path, node)?;

@@ -155,6 +155,10 @@ pub struct Manifest {
     pub budget: Budget,
     pub limits: Limits,
     pub plant: vcan_sim::PlantParams,
+    /// The load cell's zero and sign in use (`hivc-bench tare`).
+    pub tare: drivers::config::TareConfig,
+    /// The TPDO mappings written into the devices at boot.
+    pub pdo: drivers::config::PdoConfig,
     pub runs: Vec<ManifestRun>,
 }
 

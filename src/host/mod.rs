@@ -2,6 +2,7 @@
 //! manifests, scoring, signals and the panic hook, tables, the benchmark and the operator's
 //! screen. Nothing here runs inside the cycle.
 
+pub mod boot;
 pub mod campaign;
 pub mod devices;
 pub mod loopbench;
@@ -16,6 +17,7 @@ pub mod safety;
 pub mod signals;
 pub mod summary;
 pub mod table;
+pub mod tare;
 pub mod telemetry;
 pub mod tui;
 

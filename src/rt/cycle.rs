@@ -193,6 +193,8 @@ impl<'a> Loop<'a> {
             lockstep_timeout_ns: (lp.lockstep_rx_timeout_s * 1e9) as u64,
             rx_window_ns: (ts * lp.rx_deadline_fraction * 1e9) as u64,
             heartbeat_every: cycles(to.heartbeat_period_s).max(1),
+            layouts: cfg.tpdo_layouts(),
+            tare: *cfg.tare(),
         });
         let sup = Supervisor::new(SupervisorConfig {
             ts,
@@ -622,6 +624,7 @@ mod alloc_tests {
             Default::default(),
         );
         let mut tr = crate::rt::transport::SimTransport::new(emu, cfg.bus_count(), false);
+        crate::host::boot::boot(&cfg, &mut tr, &mut |_| {}).unwrap();
         let (mut prod, mut cons) = rtrb::RingBuffer::<CycleRecord>::new(1 << 16);
         let flags = Flags::default();
         let (no, panicked) = (AtomicBool::new(false), AtomicBool::new(false));

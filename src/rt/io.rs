@@ -5,7 +5,8 @@
 use drivers::canopen::{self, NmtCommand, NmtState};
 use drivers::devices::{SUPPLY_SYNC_DIVIDER, ValveCommand};
 use drivers::nodes::{BusMap, Device, NodeIds};
-use drivers::router::{ControllerRouter, RejectCounters, RejectReason};
+use drivers::pdo::PdoLayout;
+use drivers::router::{ControllerRouter, RejectCounters, RejectReason, ToController};
 
 use super::sample::{self, Inbox, Sample, dev_index};
 use super::sequencer::Gate;
@@ -23,6 +24,10 @@ pub struct IoConfig {
     pub rx_window_ns: u64,
     /// The controller's heartbeat every this many cycles.
     pub heartbeat_every: u64,
+    /// Each device's TPDO layout (`Device::ALL` order).
+    pub layouts: [PdoLayout; 6],
+    /// The load cell's zero and sign.
+    pub tare: drivers::config::TareConfig,
 }
 
 /// The I/O stage's state and counters.
@@ -44,7 +49,10 @@ impl Io {
     pub fn new(cfg: IoConfig) -> Self {
         Self {
             cfg,
-            router: ControllerRouter { nodes: cfg.nodes },
+            router: ControllerRouter {
+                nodes: cfg.nodes,
+                layouts: cfg.layouts,
+            },
             late_frames: [0; 6],
             rejected: RejectCounters::default(),
             send_errors: [0; 2],
@@ -52,13 +60,14 @@ impl Io {
         }
     }
 
-    /// Resets every node (the emulator power-cycles the bench on it), then starts them all,
-    /// before the first SYNC.
+    /// Starts every node (NMT start), before the first SYNC; the boot-up (reset and
+    /// configuration, `host::boot`) came before.
     pub fn start(&mut self, tr: &mut dyn Transport) {
         for b in 0..tr.bus_count() {
-            for cmd in [NmtCommand::ResetNode, NmtCommand::Start] {
-                self.count(b, tr.send(b, &canopen::nmt_frame(cmd, 0)).is_ok());
-            }
+            let ok = tr
+                .send(b, &canopen::nmt_frame(NmtCommand::Start, 0))
+                .is_ok();
+            self.count(b, ok);
         }
     }
 
@@ -115,16 +124,29 @@ impl Io {
                 break;
             };
             inbox.frames += 1;
-            match self.router.decode(&rx.frame, sync) {
+            let tpdo_of = Device::ALL
+                .into_iter()
+                .position(|d| self.cfg.nodes.tpdo(d) == rx.frame.id);
+            let decoded = match tpdo_of {
+                // No SYNC echo: staleness by reception timing. A second TPDO from one device
+                // within one cycle's window means one of them belongs to another SYNC.
+                Some(i) if inbox.got[i] && !self.cfg.layouts[i].has_sync_echo() => {
+                    Err(RejectReason::StaleSync)
+                }
+                _ => self.router.decode(&rx.frame, sync),
+            };
+            match decoded {
+                Ok(ToController::Force(mut f)) => {
+                    f.force_n = self.cfg.tare.apply(f.force_n);
+                    sample::apply(ToController::Force(f), s, &mut inbox);
+                }
                 Ok(m) => sample::apply(m, s, &mut inbox),
                 Err(r) => {
                     self.rejected.count(r);
                     if r == RejectReason::StaleSync
-                        && let Some(d) = Device::ALL
-                            .into_iter()
-                            .find(|&d| self.cfg.nodes.tpdo(d) == rx.frame.id)
+                        && let Some(i) = tpdo_of
                     {
-                        self.late_frames[dev_index(d)] += 1;
+                        self.late_frames[i] += 1;
                     }
                 }
             }
@@ -223,6 +245,8 @@ mod tests {
             lockstep_timeout_ns: 1_000_000,
             rx_window_ns: 600_000,
             heartbeat_every: 100,
+            layouts: Device::ALL.map(PdoLayout::hivc),
+            tare: Default::default(),
         });
         (io, SimTransport::new(emu, cfg.bus_count(), false))
     }

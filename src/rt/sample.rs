@@ -36,6 +36,9 @@ pub struct Inbox {
     pub got: [bool; 6],
     /// A heartbeat arrived, with its NMT state, per device.
     pub heartbeat: [Option<NmtState>; 6],
+    /// A boot-up message arrived (the device reset itself), per device; kept even when the
+    /// pre-operational heartbeat follows it in the same cycle.
+    pub boot_up: [bool; 6],
     /// The first error EMCY of the cycle.
     pub emcy: Option<EmcyEvent>,
     /// Frames received (any).
@@ -74,7 +77,10 @@ pub fn apply(m: ToController, s: &mut Sample, inbox: &mut Inbox) {
             inbox.got[dev_index(Device::Supply)] = true;
             s.p_s_pa = p.p_supply_pa;
         }
-        ToController::Heartbeat(d, st) => inbox.heartbeat[dev_index(d)] = Some(st),
+        ToController::Heartbeat(d, st) => {
+            inbox.heartbeat[dev_index(d)] = Some(st);
+            inbox.boot_up[dev_index(d)] |= st == NmtState::BootUp;
+        }
         ToController::Emcy(d, e) => {
             if e.error_code != emcy_code::NO_ERROR && inbox.emcy.is_none() {
                 inbox.emcy = Some(EmcyEvent {

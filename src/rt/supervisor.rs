@@ -207,6 +207,11 @@ impl Supervisor {
                 fault_code: e.fault_code,
             })
         });
+        for d in Device::ALL {
+            if o.inbox.boot_up[dev_index(d)] && t.is_none() {
+                t = estop(Cause::Rebooted { device: d });
+            }
+        }
         for (b, off) in o.bus_off.iter().enumerate() {
             if *off && t.is_none() {
                 t = estop(Cause::BusOff { bus: b as u8 });
@@ -471,6 +476,7 @@ mod tests {
         let i = Inbox {
             got: [true; 6],
             heartbeat: [Some(NmtState::Operational); 6],
+            boot_up: [false; 6],
             emcy: None,
             frames: 8,
         };

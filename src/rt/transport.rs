@@ -45,8 +45,13 @@ impl SimTransport {
         }
     }
 
-    /// Delivers the controller's frames to the emulator and the emulator's back; false when
-    /// nothing moved.
+    /// The emulated bench (tests look into its devices' dictionaries).
+    pub fn emulator(&self) -> &Emulator {
+        &self.emu
+    }
+
+    /// Delivers the controller's frames to the emulator and the emulator's back (also what
+    /// it had queued on its own, its power-on boot-up messages); false when nothing moved.
     fn pump(&mut self) -> bool {
         let mut any = false;
         for b in 0..self.buses.len() {
@@ -58,6 +63,7 @@ impl SimTransport {
         let n = self.buses.len();
         for (b, f) in self.emu.drain_outbox() {
             let _ = self.buses[b.min(n - 1)].send(EMULATOR, &f);
+            any = true;
         }
         self.emu.drain_events().for_each(drop);
         any

@@ -91,6 +91,10 @@ pub enum Cause {
     HeartbeatTimeout {
         device: Device,
     },
+    /// A boot-up message mid-run: the device reset itself and lost its configuration.
+    Rebooted {
+        device: Device,
+    },
     ValveFault {
         device: Device,
     },
@@ -195,6 +199,9 @@ impl Trip {
             Cause::HoldTimeout => {
                 Some("find why the held limit does not clear, or raise timeouts.max_hold_s")
             }
+            Cause::Rebooted { .. } => Some(
+                "check the device's power supply and wiring; the next run boots and configures it again",
+            ),
             Cause::RecorderOverflow => Some("write the logs to a faster disk"),
             _ => None,
         }
@@ -236,6 +243,11 @@ impl fmt::Display for Cause {
                 write!(f, "watchdog: {} heartbeat timeout", device.name())
             }
             Cause::ValveFault { device } => write!(f, "{}: FAULT state", device.name()),
+            Cause::Rebooted { device } => write!(
+                f,
+                "{} rebooted mid-run (boot-up message); its configuration is gone",
+                device.name()
+            ),
             Cause::Emcy {
                 device,
                 error_code,

@@ -3,13 +3,14 @@
 //! It is a state machine fed with frames and time; the shell (in-process transport or the
 //! `vcan-sim` binary) moves frames between it and a bus.
 
+use crate::od::{DeviceDictionary, ObjectDictionary};
 use drivers::canopen::{self, Emcy, NmtCommand, NmtState, emcy_code};
 use drivers::devices::{
-    ForceSample, PositionSample, SUPPLY_SYNC_DIVIDER, SupplySample, ValveCommand, ValveState,
-    ValveStatus, control_word,
+    ForceSample, PositionSample, SupplySample, ValveCommand, ValveState, ValveStatus, control_word,
 };
 use drivers::frame::Frame;
 use drivers::nodes::{BusMap, Device, NodeIds};
+use drivers::pdo::{Kind, PdoLayout};
 use drivers::router::{DeviceRouter, RejectCounters, ToDevices};
 
 use crate::faults::{FaultKind, FaultSchedule};
@@ -139,13 +140,13 @@ pub struct Emulator {
     sync_counter: Option<u8>,
     sync_done: [bool; 2],
     readings: Readings,
-    heartbeat_due: bool,
+    heartbeat_due: [bool; 6],
     reset_seen: [bool; 2],
     seed: u64,
     syncs: u64,
     last_sync_s: f64,
     last_controller_hb_s: Option<f64>,
-    next_heartbeat_s: f64,
+    next_heartbeat_s: [f64; 6],
     outbox: Vec<(usize, Frame)>,
     events: Vec<Event>,
     faults: FaultSchedule,
@@ -155,8 +156,54 @@ pub struct Emulator {
     /// Frames the devices received that were not for them or were malformed.
     pub rejects: RejectCounters,
     /// Each device's object dictionary (from its EDS) and SDO server (`Device::ALL` order).
-    od: Vec<crate::od::ObjectDictionary>,
+    od: Vec<ObjectDictionary>,
+    /// The dictionaries a reset-node restores (the EDS defaults plus the stored heartbeat
+    /// settings of a commissioned device).
+    power_on: Vec<ObjectDictionary>,
     sdo: Vec<drivers::sdo::SdoServer>,
+    /// What the dictionaries say about heartbeats and the TPDO, per device.
+    comm: [Comm; 6],
+}
+
+/// A device's communication set-up as its object dictionary has it now.
+#[derive(Debug, Clone, Copy)]
+struct Comm {
+    /// COB-ID, every how many SYNCs, layout; none while the TPDO is invalid.
+    tpdo: Option<(u32, u8, PdoLayout)>,
+    /// Producer heartbeat period (0x1017); 0 = none.
+    heartbeat_s: f64,
+    /// How old the controller's heartbeat may get (0x1016:1 naming the controller); valves.
+    consumer_timeout_s: Option<f64>,
+}
+
+impl Comm {
+    fn of(od: &ObjectDictionary, d: Device, controller: u8) -> Self {
+        let consumer = od
+            .unsigned(0x1016, 1)
+            .filter(|v| (v >> 16) & 0x7F == u32::from(controller) && v & 0xFFFF != 0);
+        Self {
+            tpdo: od.tpdo(Kind::of(d)),
+            heartbeat_s: f64::from(od.unsigned(0x1017, 0).unwrap_or(0) as u16) / 1000.0,
+            consumer_timeout_s: consumer.map(|v| f64::from(v as u16) / 1000.0),
+        }
+    }
+}
+
+/// Device `d`'s dictionary at power-on: its EDS, with the bench's heartbeat settings stored.
+fn power_on_od(d: Device, cfg: &EmulatorConfig) -> ObjectDictionary {
+    let mut od = ObjectDictionary::for_device(d, cfg.nodes.of(d));
+    let ms = |s: f64| (s * 1e3).round().clamp(0.0, 65535.0) as u32;
+    od.set(
+        0x1017,
+        0,
+        &(ms(cfg.heartbeat_period_s) as u16).to_le_bytes(),
+    );
+    if valve_index(d).is_some() {
+        let consumer =
+            u32::from(cfg.nodes.controller) << 16 | ms(cfg.controller_heartbeat_timeout_s);
+        od.set(0x1016, 1, &consumer.to_le_bytes());
+    }
+    od
 }
 
 fn dev_index(d: Device) -> usize {
@@ -179,13 +226,13 @@ impl Emulator {
             sync_counter: None,
             sync_done: [false; 2],
             readings: Readings::default(),
-            heartbeat_due: false,
+            heartbeat_due: [false; 6],
             reset_seen: [false; 2],
             seed,
             syncs: 0,
             last_sync_s: 0.0,
             last_controller_hb_s: None,
-            next_heartbeat_s: cfg.heartbeat_period_s,
+            next_heartbeat_s: [0.0; 6],
             outbox: Vec::with_capacity(OUTBOX_CAPACITY),
             events: Vec::with_capacity(64),
             faults,
@@ -193,15 +240,23 @@ impl Emulator {
             stuck: [None; 6],
             late: [[None; LATE_RING]; 6],
             rejects: RejectCounters::default(),
-            od: Device::ALL
-                .iter()
-                .map(|&d| crate::od::ObjectDictionary::for_device(d, cfg.nodes.of(d)))
-                .collect(),
+            od: Vec::new(),
+            power_on: Device::ALL.iter().map(|&d| power_on_od(d, &cfg)).collect(),
             sdo: Device::ALL
                 .iter()
                 .map(|&d| drivers::sdo::SdoServer::new(cfg.nodes.of(d)))
                 .collect(),
+            comm: [Comm {
+                tpdo: None,
+                heartbeat_s: 0.0,
+                consumer_timeout_s: None,
+            }; 6],
         };
+        e.od = e.power_on.clone();
+        for i in 0..6 {
+            e.refresh_comm(i);
+            e.next_heartbeat_s[i] = e.comm[i].heartbeat_s;
+        }
         for d in Device::ALL {
             e.set_nmt(d, NmtState::BootUp);
             e.set_nmt(d, NmtState::PreOperational);
@@ -257,10 +312,16 @@ impl Emulator {
     }
 
     fn set_nmt(&mut self, d: Device, s: NmtState) {
+        self.set_nmt_announced(d, s, true);
+    }
+
+    /// The NMT state change, with its heartbeat frame if `announce` (a device without a
+    /// boot-up message changes state unseen).
+    fn set_nmt_announced(&mut self, d: Device, s: NmtState, announce: bool) {
         let i = dev_index(d);
         self.nmt[i] = s;
         self.event(Event::Nmt(d, s));
-        if s == NmtState::BootUp || !self.silent(d) {
+        if announce && (s == NmtState::BootUp || !self.silent(d)) {
             let hb = canopen::heartbeat_frame(self.cfg.nodes.of(d), s);
             self.push(self.cfg.bus_map.of(d), hb);
         }
@@ -307,16 +368,39 @@ impl Emulator {
     }
 
     /// A device's object dictionary (what SDO reads and writes).
-    pub fn object_dictionary(&self, d: Device) -> &crate::od::ObjectDictionary {
+    pub fn object_dictionary(&self, d: Device) -> &ObjectDictionary {
         &self.od[dev_index(d)]
+    }
+
+    /// Re-reads device `i`'s communication set-up from its dictionary; a new heartbeat
+    /// period restarts the producer (CiA 301).
+    fn refresh_comm(&mut self, i: usize) {
+        let new = Comm::of(&self.od[i], Device::ALL[i], self.cfg.nodes.controller);
+        if new.heartbeat_s != self.comm[i].heartbeat_s {
+            self.next_heartbeat_s[i] = self.t_s + new.heartbeat_s;
+        }
+        self.comm[i] = new;
+    }
+
+    /// A reset-node: the device's dictionary back to its power-on values.
+    fn reset_dictionary(&mut self, i: usize) {
+        self.od[i] = self.power_on[i].clone();
+        self.sdo[i] = drivers::sdo::SdoServer::new(self.cfg.nodes.of(Device::ALL[i]));
+        self.refresh_comm(i);
+        self.next_heartbeat_s[i] = self.t_s + self.comm[i].heartbeat_s;
     }
 
     /// Handles one frame received on `bus`.
     pub fn on_frame(&mut self, bus: usize, frame: &Frame) {
         if let Some(i) = self.sdo_device(bus, frame) {
-            if let Some(answer) = self.sdo[i].on_frame(frame, &mut self.od[i]) {
+            let mut dict = DeviceDictionary {
+                od: &mut self.od[i],
+                kind: Kind::of(Device::ALL[i]),
+            };
+            if let Some(answer) = self.sdo[i].on_frame(frame, &mut dict) {
                 self.push(bus, answer);
             }
+            self.refresh_comm(i);
             return;
         }
         match self.router.decode(frame) {
@@ -350,8 +434,16 @@ impl Emulator {
                 NmtCommand::Stop => self.set_nmt(d, NmtState::Stopped),
                 NmtCommand::PreOperational => self.set_nmt(d, NmtState::PreOperational),
                 NmtCommand::ResetNode | NmtCommand::ResetCommunication => {
-                    self.set_nmt(d, NmtState::BootUp);
-                    self.set_nmt(d, NmtState::PreOperational);
+                    // a device with the `no_boot_up` fault is seen booting only when reset
+                    // on its own
+                    let announce = node != 0
+                        || self
+                            .faults
+                            .active(FaultKind::NoBootUp, Some(d), self.t_s)
+                            .is_none();
+                    self.reset_dictionary(dev_index(d));
+                    self.set_nmt_announced(d, NmtState::BootUp, announce);
+                    self.set_nmt_announced(d, NmtState::PreOperational, announce);
                 }
             }
         }
@@ -377,7 +469,7 @@ impl Emulator {
         self.syncs = 0;
         self.last_sync_s = 0.0;
         self.last_controller_hb_s = None;
-        self.next_heartbeat_s = self.cfg.heartbeat_period_s;
+        self.next_heartbeat_s = self.comm.map(|c| c.heartbeat_s);
         self.sensors = SensorModel::new(self.seed);
         self.fault_started.iter_mut().for_each(|f| *f = false);
         self.stuck = [None; 6];
@@ -420,8 +512,11 @@ impl Emulator {
             self.watchdog();
         }
         self.send_tpdos(bus, counter);
-        if self.heartbeat_due {
+        if self.heartbeat_due.iter().any(|&d| d) {
             for d in Device::ALL {
+                if !self.heartbeat_due[dev_index(d)] {
+                    continue;
+                }
                 let hb_lost = self
                     .faults
                     .active(FaultKind::HeartbeatLoss, Some(d), self.t_s)
@@ -456,9 +551,12 @@ impl Emulator {
             .active(FaultKind::NoiseBurst, None, self.t_s)
             .map_or(1.0, |f| f.value.unwrap_or(50.0));
         self.readings = self.sensors.sample(&truth, &p, scale);
-        self.heartbeat_due = self.t_s + 1e-12 >= self.next_heartbeat_s;
-        if self.heartbeat_due {
-            self.next_heartbeat_s += self.cfg.heartbeat_period_s;
+        for i in 0..6 {
+            let period = self.comm[i].heartbeat_s;
+            self.heartbeat_due[i] = period > 0.0 && self.t_s + 1e-12 >= self.next_heartbeat_s[i];
+            if self.heartbeat_due[i] {
+                self.next_heartbeat_s[i] += period;
+            }
         }
         self.send_flood();
     }
@@ -484,6 +582,13 @@ impl Emulator {
                         }
                     }
                 }
+                if f.kind == FaultKind::Reboot {
+                    for d in Device::ALL.into_iter().filter(|&d| f.hits(d)) {
+                        self.reset_dictionary(dev_index(d));
+                        self.set_nmt(d, NmtState::BootUp);
+                        self.set_nmt(d, NmtState::PreOperational);
+                    }
+                }
                 if f.kind == FaultKind::SupplyLoss {
                     self.emcy(
                         Device::Supply,
@@ -507,31 +612,41 @@ impl Emulator {
     }
 
     /// The valves' own watchdog: without the controller's heartbeat they hold, fail-safe.
+    /// Each valve consumes the controller's heartbeat with the time its 0x1016:1 gives.
     fn watchdog(&mut self) {
-        let stale = self
-            .last_controller_hb_s
-            .is_some_and(|t| self.t_s - t > self.cfg.controller_heartbeat_timeout_s);
-        if stale {
-            self.communication_lost();
+        for (i, d) in [Device::ValveT, Device::ValveD].into_iter().enumerate() {
+            let timeout = self.comm[dev_index(d)].consumer_timeout_s;
+            let stale = self
+                .last_controller_hb_s
+                .zip(timeout)
+                .is_some_and(|(t, to)| self.t_s - t > to);
+            if stale {
+                self.valve_communication_lost(i);
+            }
         }
     }
 
     /// SYNC or heartbeat lost (the shell calls this on a wall-clock SYNC timeout): every
     /// enabled valve goes to HOLD with the fail-safe spool command and sends EMCY.
     pub fn communication_lost(&mut self) {
-        for (i, d) in [Device::ValveT, Device::ValveD].into_iter().enumerate() {
-            if matches!(self.valves[i].state, ValveState::Active) {
-                self.valves[i].watchdog_hold = true;
-                self.set_valve(d, ValveState::Hold);
-                self.emcy(
-                    d,
-                    Emcy {
-                        error_code: emcy_code::COMMUNICATION,
-                        error_register: 0x11,
-                        fault_code: 2,
-                    },
-                );
-            }
+        for i in 0..2 {
+            self.valve_communication_lost(i);
+        }
+    }
+
+    fn valve_communication_lost(&mut self, i: usize) {
+        let d = [Device::ValveT, Device::ValveD][i];
+        if matches!(self.valves[i].state, ValveState::Active) {
+            self.valves[i].watchdog_hold = true;
+            self.set_valve(d, ValveState::Hold);
+            self.emcy(
+                d,
+                Emcy {
+                    error_code: emcy_code::COMMUNICATION,
+                    error_register: 0x11,
+                    fault_code: 2,
+                },
+            );
         }
     }
 
@@ -586,7 +701,6 @@ impl Emulator {
 
     /// The valve amplifiers' status TPDOs on `bus`.
     fn send_valve_status(&mut self, bus: usize, sync: u8, rs: &[Readings; 6]) {
-        let nodes = self.cfg.nodes;
         for (i, d) in [Device::ValveT, Device::ValveD].into_iter().enumerate() {
             if !self.on_bus(d, bus) {
                 continue;
@@ -610,26 +724,29 @@ impl Emulator {
                 limit_touched: cmd.abs() >= side.valve.saturation_knee * u_sat,
                 control_deviation: (spool - side.valve.limited_input_v(cmd)).abs() > 0.5 * u_sat,
                 fail_safe: v.state != ValveState::Active,
-                sync,
+                sync: Some(sync),
                 spool_v: spool,
                 p_a_pa: pa,
                 p_b_pa: pb,
             };
-            self.emit(d, s.encode(nodes.tpdo(d)));
+            if let Some((cob, l)) = self.tpdo_due(d, sync) {
+                self.emit(d, s.encode(&l, cob));
+            }
         }
     }
 
     /// The load cell's, the position sensors' and (every 10th SYNC) the supply's TPDOs.
     fn send_sensor_samples(&mut self, bus: usize, sync: u8, rs: &[Readings; 6]) {
-        let nodes = self.cfg.nodes;
         let r = |d: Device| rs[dev_index(d)];
-        if self.on_bus(Device::Force, bus) {
+        if self.on_bus(Device::Force, bus)
+            && let Some((cob, l)) = self.tpdo_due(Device::Force, sync)
+        {
             let f = ForceSample {
-                force_n: r(Device::Force).force_n,
+                force_n: r(Device::Force).force_n + self.params.sensors.force_zero_offset_n,
                 status: 0,
-                sync,
+                sync: Some(sync),
             };
-            self.emit(Device::Force, f.encode(nodes.tpdo(Device::Force)));
+            self.emit(Device::Force, f.encode(&l, cob));
         }
         for (d, pos_m, speed_m_s) in [
             (
@@ -643,18 +760,20 @@ impl Emulator {
                 r(Device::PositionD).speed_d_m_s,
             ),
         ] {
-            if self.on_bus(d, bus) {
+            if self.on_bus(d, bus)
+                && let Some((cob, l)) = self.tpdo_due(d, sync)
+            {
                 let p = PositionSample {
                     pos_m,
                     speed_m_s,
                     status: 0,
-                    sync,
+                    sync: Some(sync),
                 };
-                self.emit(d, p.encode(nodes.tpdo(d)));
+                self.emit(d, p.encode(&l, cob));
             }
         }
         if self.on_bus(Device::Supply, bus)
-            && u64::from(sync - 1).is_multiple_of(SUPPLY_SYNC_DIVIDER)
+            && let Some((cob, l)) = self.tpdo_due(Device::Supply, sync)
         {
             let fl = self.params.fluid;
             let s = SupplySample {
@@ -662,10 +781,20 @@ impl Emulator {
                 p_return_pa: fl.p_0_pa,
                 oil_temp_c: fl.oil_temp_c,
                 status: 0,
-                sync,
+                sync: Some(sync),
             };
-            self.emit(Device::Supply, s.encode(nodes.tpdo(Device::Supply)));
+            self.emit(Device::Supply, s.encode(&l, cob));
         }
+    }
+
+    /// Device `d`'s TPDO COB-ID and layout if it sends at SYNC counter `sync`: synchronous
+    /// transmission type n sends on every n-th counter (1, 1 + n, ...), so a lost SYNC does
+    /// not shift its cycle.
+    fn tpdo_due(&self, d: Device, sync: u8) -> Option<(u32, PdoLayout)> {
+        let (cob, every, layout) = self.comm[dev_index(d)].tpdo?;
+        u64::from(sync - 1)
+            .is_multiple_of(u64::from(every.max(1)))
+            .then_some((cob, layout))
     }
 
     /// Sends a device's TPDO through the fault filters (dropout, stuck, late, wrong DLC).
@@ -794,9 +923,7 @@ mod tests {
     }
 
     fn decoded(frames: &[(usize, Frame)], sync: u8) -> Vec<ToController> {
-        let r = ControllerRouter {
-            nodes: NodeIds::default(),
-        };
+        let r = ControllerRouter::hivc(NodeIds::default());
         frames
             .iter()
             .filter_map(|(_, f)| r.decode(f, sync).ok())
@@ -1040,9 +1167,13 @@ mod tests {
             let force = frames
                 .iter()
                 .find(|(_, f)| f.id == 0x1A0)
-                .map(|(_, f)| ForceSample::decode(f).unwrap());
+                .map(|(_, f)| ForceSample::decode(&PdoLayout::hivc(Device::Force), f).unwrap());
             if k >= 3 {
-                assert_eq!(force.expect("a force TPDO").sync, k - 2, "two cycles late");
+                assert_eq!(
+                    force.expect("a force TPDO").sync,
+                    Some(k - 2),
+                    "two cycles late"
+                );
             }
         }
     }

@@ -34,6 +34,12 @@ pub enum FaultKind {
     HeartbeatLoss,
     /// Bus `value` (default 0) goes bus-off (in-process: the transport reports it).
     BusOff,
+    /// The device reboots (a brown-out): boot-up message, pre-operational, its dictionary
+    /// back to power-on values, no TPDOs until configured and started again.
+    Reboot,
+    /// The device sends no boot-up message after a reset of all nodes; it boots visibly
+    /// only on an NMT reset-node addressed to it (active at the bench's power-on, `@0`).
+    NoBootUp,
     /// Not the bench: the controller's loop thread panics (tests the panic hook).
     ControllerPanic,
     /// Not the bench: every controller cycle takes `value` µs longer (tests the overrun watchdog).
@@ -42,7 +48,7 @@ pub enum FaultKind {
 
 impl FaultKind {
     /// Every kind, for error messages.
-    pub const ALL: [FaultKind; 13] = [
+    pub const ALL: [FaultKind; 15] = [
         FaultKind::Dropout,
         FaultKind::Stuck,
         FaultKind::NoiseBurst,
@@ -54,6 +60,8 @@ impl FaultKind {
         FaultKind::SupplySag,
         FaultKind::HeartbeatLoss,
         FaultKind::BusOff,
+        FaultKind::Reboot,
+        FaultKind::NoBootUp,
         FaultKind::ControllerPanic,
         FaultKind::ControllerStall,
     ];
@@ -72,6 +80,8 @@ impl FaultKind {
             FaultKind::SupplySag => "supply_sag",
             FaultKind::HeartbeatLoss => "heartbeat_loss",
             FaultKind::BusOff => "bus_off",
+            FaultKind::Reboot => "reboot",
+            FaultKind::NoBootUp => "no_boot_up",
             FaultKind::ControllerPanic => "controller_panic",
             FaultKind::ControllerStall => "controller_stall",
         }

@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 
 use drivers::eds::{DeviceDescription, ObjectDesc};
 use drivers::nodes::Device;
+use drivers::pdo::{Kind, MappedObject, PdoError, PdoLayout};
 use drivers::sdo::{AbortCode, Dictionary};
 
 /// The EDS text of each kind of emulated device.
@@ -65,6 +66,118 @@ impl ObjectDictionary {
         if let Some((_, val)) = self.objects.get_mut(&(index, sub)) {
             *val = v.to_vec();
         }
+    }
+
+    /// An unsigned value (up to 4 bytes, little-endian), if the object exists.
+    pub fn unsigned(&self, index: u16, sub: u8) -> Option<u32> {
+        let v = self.value(index, sub)?;
+        let mut b = [0u8; 4];
+        for (d, s) in b.iter_mut().zip(v) {
+            *d = *s;
+        }
+        Some(u32::from_le_bytes(b))
+    }
+
+    /// The objects mapped by a mapping parameter (0x1600/0x1A00), `n` overriding sub 0.
+    fn mapped(&self, index: u16, n: Option<u8>) -> Vec<MappedObject> {
+        let n = n.unwrap_or_else(|| self.unsigned(index, 0).unwrap_or(0) as u8);
+        (1..=n)
+            .map(|k| MappedObject::from_entry(self.unsigned(index, k).unwrap_or(0)))
+            .collect()
+    }
+
+    /// The TPDO as the device will send it: COB-ID (none while invalid, bit 31), every how
+    /// many SYNCs, and the layout of its mapping.
+    pub fn tpdo(&self, kind: Kind) -> Option<(u32, u8, PdoLayout)> {
+        let cob = self.unsigned(0x1800, 1)?;
+        let every = self.unsigned(0x1800, 2)? as u8;
+        let layout = PdoLayout::build(kind, &self.mapped(0x1A00, None), false).ok()?;
+        (cob & 0x8000_0000 == 0 && layout.dlc() > 0).then_some((cob & 0x7FF, every, layout))
+    }
+}
+
+/// The RPDO mapping every valve amplifier has (control word, spool set-point): the
+/// emulator's valves accept no other.
+const VALVE_RPDO: [u32; 2] = [0x6040_0010, 0x6300_0110];
+
+/// A device's dictionary with the CiA 301 rules of its communication objects on top of
+/// access and size: mappings change only while the PDO is invalid and its sub 0 is 0, map
+/// only objects the device can send, and fit 8 bytes; transmission is synchronous; SYNC is
+/// 0x80.
+pub struct DeviceDictionary<'a> {
+    pub od: &'a mut ObjectDictionary,
+    pub kind: Kind,
+}
+
+impl DeviceDictionary<'_> {
+    fn check(&self, index: u16, sub: u8, data: &[u8]) -> Result<(), AbortCode> {
+        let mut b = [0u8; 4];
+        for (d, s) in b.iter_mut().zip(data) {
+            *d = *s;
+        }
+        let v = u32::from_le_bytes(b);
+        let od = &self.od;
+        let tpdo_valid = od.unsigned(0x1800, 1).is_some_and(|c| c & 0x8000_0000 == 0);
+        let rpdo_valid = od.unsigned(0x1400, 1).is_some_and(|c| c & 0x8000_0000 == 0);
+        match (index, sub) {
+            (0x1005, 0) if v & 0x7FF != 0x80 || v & 0x4000_0000 != 0 => {
+                Err(AbortCode::INVALID_VALUE)
+            }
+            (0x1400 | 0x1800, 1) if v & 0x2000_0000 != 0 || v & 0x7FF == 0 => {
+                Err(AbortCode::INVALID_VALUE)
+            }
+            (0x1800, 1)
+                if tpdo_valid && v & 0x8000_0000 == 0 && Some(v) != od.unsigned(0x1800, 1) =>
+            {
+                Err(AbortCode::INVALID_VALUE) // CiA 301: invalidate before changing the COB-ID
+            }
+            (0x1400 | 0x1800, 2) if v == 0 || v > 240 => Err(AbortCode::INVALID_VALUE),
+            (0x1A00, 0) if tpdo_valid => Err(AbortCode::DEVICE_STATE),
+            (0x1A00, 0) => {
+                match PdoLayout::build(self.kind, &od.mapped(0x1A00, Some(v as u8)), false) {
+                    Ok(_) => Ok(()),
+                    Err(PdoError::TooLong { .. } | PdoError::TooMany { .. }) => {
+                        Err(AbortCode::PDO_TOO_LONG)
+                    }
+                    Err(_) => Err(AbortCode::NOT_MAPPABLE),
+                }
+            }
+            (0x1A00, _) if od.unsigned(0x1A00, 0) != Some(0) => Err(AbortCode::INCOMPATIBLE),
+            (0x1A00, _) if v != 0 => {
+                let m = MappedObject::from_entry(v);
+                match drivers::pdo::mappable_bits(self.kind, m.index, m.sub) {
+                    Some(bits) if bits == m.bits => Ok(()),
+                    _ => Err(AbortCode::NOT_MAPPABLE),
+                }
+            }
+            (0x1600, 0) if rpdo_valid => Err(AbortCode::DEVICE_STATE),
+            (0x1600, 0)
+                if v != 0
+                    && od.mapped(0x1600, Some(v as u8))
+                        != VALVE_RPDO.map(MappedObject::from_entry) =>
+            {
+                Err(AbortCode::NOT_MAPPABLE)
+            }
+            (0x1600, 0) => Ok(()),
+            (0x1600, _) if od.unsigned(0x1600, 0) != Some(0) => Err(AbortCode::INCOMPATIBLE),
+            (0x1600, k) if v != 0 && VALVE_RPDO.get(k as usize - 1) != Some(&v) => {
+                Err(AbortCode::NOT_MAPPABLE)
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+impl Dictionary for DeviceDictionary<'_> {
+    fn read(&self, index: u16, sub: u8) -> Result<Vec<u8>, AbortCode> {
+        self.od.read(index, sub)
+    }
+
+    fn write(&mut self, index: u16, sub: u8, data: &[u8]) -> Result<(), AbortCode> {
+        if self.od.value(index, sub).is_some() {
+            self.check(index, sub, data)?;
+        }
+        self.od.write(index, sub, data)
     }
 }
 

@@ -115,6 +115,9 @@ pub struct CouplingParams {
 #[serde(deny_unknown_fields)]
 pub struct SensorParams {
     pub force_sigma_n: f64,
+    /// The load cell's zero error (what `hivc-bench tare` measures and removes); 0 = ideal.
+    #[serde(default)]
+    pub force_zero_offset_n: f64,
     pub position_sigma_m: f64,
     pub speed_sigma_m_s: f64,
     pub pressure_sigma_pa: f64,
@@ -355,6 +358,12 @@ impl PlantParams {
         c.range("coupling.b_n_s_m", self.coupling.b_n_s_m, 0.0, 1e9);
         let sn = &self.sensors;
         c.range("sensors.force_sigma_n", sn.force_sigma_n, 0.0, 1e4);
+        c.range(
+            "sensors.force_zero_offset_n",
+            sn.force_zero_offset_n,
+            -1e4,
+            1e4,
+        );
         c.range("sensors.position_sigma_m", sn.position_sigma_m, 0.0, 1e-2);
         c.range("sensors.speed_sigma_m_s", sn.speed_sigma_m_s, 0.0, 10.0);
         c.range("sensors.pressure_sigma_pa", sn.pressure_sigma_pa, 0.0, 1e7);

@@ -159,6 +159,7 @@ mod tests {
             sensors: crate::params::SensorParams {
                 anti_alias_tau_s: 1e-3,
                 force_sigma_n: 0.0,
+                force_zero_offset_n: 0.0,
                 position_sigma_m: 0.0,
                 speed_sigma_m_s: 0.0,
                 pressure_sigma_pa: 0.0,

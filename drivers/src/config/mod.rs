@@ -314,6 +314,86 @@ pub struct DevicesConfig {
     /// How long one SDO answer may take, and how often it is asked again.
     pub sdo_timeout_s: f64,
     pub sdo_retries: u32,
+    /// How long to wait for a node's boot-up message (or heartbeat) after a reset, and how
+    /// many NMT reset-node commands to send to a node that stays silent (some devices send
+    /// no boot-up message until reset).
+    pub boot_timeout_s: f64,
+    pub boot_resets: u32,
+    /// Write heartbeat, SYNC and PDO configuration into every node at boot (CiA 302 style).
+    pub configure: bool,
+    /// Per-node overrides of the timeouts (device name → values).
+    pub per_node: std::collections::BTreeMap<String, NodeTimeouts>,
+}
+
+/// One node's own SDO and boot timeouts (slow devices).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct NodeTimeouts {
+    pub sdo_timeout_s: Option<f64>,
+    pub boot_timeout_s: Option<f64>,
+}
+
+/// The load cell's zero and sign, as `hivc-bench tare` measured them: the controller uses
+/// force = sign × (reading − offset).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TareConfig {
+    pub force_offset_n: f64,
+    /// +1, or −1 for a load cell mounted the other way round.
+    pub force_sign: f64,
+}
+
+impl Default for TareConfig {
+    fn default() -> Self {
+        Self {
+            force_offset_n: 0.0,
+            force_sign: 1.0,
+        }
+    }
+}
+
+impl TareConfig {
+    /// The tared force from a reading.
+    pub fn apply(&self, reading_n: f64) -> f64 {
+        self.force_sign * (reading_n - self.force_offset_n)
+    }
+}
+
+/// How each device's TPDO is mapped (0x1A00), written into the devices at boot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PdoConfig {
+    /// `hivc`: the DBC layout with a SYNC echo; `cia`: profile objects only.
+    pub layout: crate::pdo::Preset,
+    /// Per device, an explicit mapping (`"IIII:SS/BITS"` entries) instead of the layout's.
+    pub tpdo: std::collections::BTreeMap<String, Vec<String>>,
+}
+
+impl Default for PdoConfig {
+    fn default() -> Self {
+        Self {
+            layout: crate::pdo::Preset::Hivc,
+            tpdo: Default::default(),
+        }
+    }
+}
+
+impl PdoConfig {
+    /// Device `d`'s mapping, or why it cannot be used.
+    pub fn layout_for(&self, d: Device) -> Result<crate::pdo::PdoLayout, String> {
+        use crate::pdo::{Kind, MappedObject, PdoLayout};
+        let k = Kind::of(d);
+        let Some(list) = self.tpdo.get(d.name()) else {
+            return Ok(PdoLayout::preset(self.layout, k));
+        };
+        let mut objects = Vec::with_capacity(list.len());
+        for e in list {
+            objects.push(MappedObject::parse(e).ok_or_else(|| {
+                format!("`{e}` is not a mapping entry (IIII:SS/BITS, e.g. \"9130:01/32\")")
+            })?);
+        }
+        PdoLayout::build(k, &objects, true).map_err(|e| e.to_string())
+    }
 }
 
 impl Default for DevicesConfig {
@@ -324,11 +404,31 @@ impl Default for DevicesConfig {
             check_identity: true,
             sdo_timeout_s: 0.1,
             sdo_retries: 2,
+            boot_timeout_s: 2.0,
+            boot_resets: 2,
+            configure: true,
+            per_node: Default::default(),
         }
     }
 }
 
 impl DevicesConfig {
+    /// Device `d`'s SDO answer timeout (s).
+    pub fn sdo_timeout_for(&self, d: Device) -> f64 {
+        self.per_node
+            .get(d.name())
+            .and_then(|n| n.sdo_timeout_s)
+            .unwrap_or(self.sdo_timeout_s)
+    }
+
+    /// Device `d`'s boot-up timeout (s).
+    pub fn boot_timeout_for(&self, d: Device) -> f64 {
+        self.per_node
+            .get(d.name())
+            .and_then(|n| n.boot_timeout_s)
+            .unwrap_or(self.boot_timeout_s)
+    }
+
     /// The EDS file of device `d`.
     pub fn eds_for(&self, d: crate::nodes::Device) -> std::path::PathBuf {
         self.eds.get(d.name()).cloned().unwrap_or_else(|| {
@@ -367,6 +467,10 @@ pub struct RawBench {
     pub caps: Caps,
     #[serde(default)]
     pub devices: DevicesConfig,
+    #[serde(default)]
+    pub pdo: PdoConfig,
+    #[serde(default)]
+    pub tare: TareConfig,
 }
 
 /// The shipped `bench-profiles/bench.toml`.
@@ -377,6 +481,8 @@ pub const DEFAULT_BENCH_TOML: &str = include_str!("../../../bench-profiles/bench
 pub struct BenchConfig {
     raw: RawBench,
     limits: Limits,
+    #[serde(skip)]
+    tpdo_layouts: [crate::pdo::PdoLayout; 6],
     #[serde(skip)]
     warnings: Vec<String>,
 }
@@ -398,10 +504,18 @@ impl RawBench {
         let limits = limits::bench_limits(&self.limits, &"limits".into(), &mut c);
         self.check_limits(&limits, &mut c);
         self.check_busload(&mut c);
+        let tpdo_layouts = Device::ALL.map(|d| match self.pdo.layout_for(d) {
+            Ok(l) => l,
+            Err(e) => {
+                c.rule(format!("pdo.tpdo.{}", d.name()).as_str(), false, || e);
+                crate::pdo::PdoLayout::hivc(d)
+            }
+        });
         let warnings = std::mem::take(&mut c.warnings);
         c.finish(BenchConfig {
             raw: self,
             limits,
+            tpdo_layouts,
             warnings,
         })
     }
@@ -611,7 +725,42 @@ impl RawBench {
         c.range("devices.sdo_timeout_s", dv.sdo_timeout_s, 0.001, 60.0);
         c.int("devices.sdo_retries", dv.sdo_retries, 0, 100);
         let names = crate::nodes::Device::ALL.map(crate::nodes::Device::name);
-        for k in dv.eds.keys().chain(dv.serial.keys()) {
+        c.range("devices.boot_timeout_s", dv.boot_timeout_s, 0.01, 600.0);
+        c.range("tare.force_offset_n", self.tare.force_offset_n, -2e4, 2e4);
+        let sign = self.tare.force_sign;
+        c.rule("tare.force_sign", sign == 1.0 || sign == -1.0, || {
+            format!("{sign}: the sign is 1 or -1")
+        });
+        c.int("devices.boot_resets", dv.boot_resets, 0, 100);
+        for (k, n) in &dv.per_node {
+            if let Some(t) = n.sdo_timeout_s {
+                c.range(
+                    format!("devices.per_node.{k}.sdo_timeout_s").as_str(),
+                    t,
+                    0.001,
+                    60.0,
+                );
+            }
+            if let Some(t) = n.boot_timeout_s {
+                c.range(
+                    format!("devices.per_node.{k}.boot_timeout_s").as_str(),
+                    t,
+                    0.01,
+                    600.0,
+                );
+            }
+        }
+        for k in self.pdo.tpdo.keys() {
+            c.rule("pdo.tpdo", names.contains(&k.as_str()), || {
+                format!("`{k}` is not a device (devices are: {})", names.join(", "))
+            });
+        }
+        for k in dv
+            .eds
+            .keys()
+            .chain(dv.serial.keys())
+            .chain(dv.per_node.keys())
+        {
             c.rule("devices", names.contains(&k.as_str()), || {
                 format!("`{k}` is not a device (devices are: {})", names.join(", "))
             });
@@ -775,6 +924,13 @@ impl BenchConfig {
     }
     pub fn devices(&self) -> &DevicesConfig {
         &self.raw.devices
+    }
+    pub fn tare(&self) -> &TareConfig {
+        &self.raw.tare
+    }
+    /// Each device's TPDO layout (validated), in `Device::ALL` order.
+    pub fn tpdo_layouts(&self) -> [crate::pdo::PdoLayout; 6] {
+        self.tpdo_layouts
     }
     /// The bench's own limits (before a profile narrows them).
     pub fn limits(&self) -> &Limits {

@@ -1,0 +1,329 @@
+//! The boot-up of the nodes (CiA 302 style) against the in-process emulator: the configuration
+//! written by SDO takes effect in the devices, a refused write, a node without a boot-up
+//! message, a missing node, and the CiA layout end to end.
+
+mod common;
+use common::*;
+
+use drivers::canopen::{self, NmtCommand};
+use drivers::config::RawBench;
+use drivers::nodes::Device;
+use drivers::pdo::{Kind, MappedObject, PdoLayout, Preset};
+use drivers::router::{ControllerRouter, RejectReason, ToController};
+use drivers::{Bus, BusCounters, BusError, BusState, Frame, RxFrame, TxError};
+use hivc_bench::host::boot::{self, BootError, ObjectWrite};
+use hivc_bench::plan::BenchConfig;
+use hivc_bench::rt::transport::SimTransport;
+use vcan_sim::faults::{Fault, FaultKind, FaultSchedule};
+
+fn bench(edit: impl FnOnce(&mut RawBench)) -> BenchConfig {
+    let mut raw = RawBench::shipped();
+    edit(&mut raw);
+    raw.validate().unwrap()
+}
+
+fn sim(cfg: &BenchConfig, faults: Vec<Fault>) -> SimTransport {
+    let emu = vcan_sim::Emulator::new(
+        vcan_sim::PlantParams::default(),
+        vcan_sim::EmulatorConfig::from_bench(cfg, cfg.bus_count(), true),
+        1,
+        FaultSchedule { faults },
+    );
+    SimTransport::new(emu, cfg.bus_count(), false)
+}
+
+fn u32_at(tr: &SimTransport, d: Device, index: u16, sub: u8) -> u32 {
+    tr.emulator()
+        .object_dictionary(d)
+        .unsigned(index, sub)
+        .unwrap()
+}
+
+fn boot_lines(cfg: &BenchConfig, tr: &mut dyn Bus) -> (Result<(), BootError>, Vec<String>) {
+    let mut lines = Vec::new();
+    let r = boot::boot(cfg, tr, &mut |l| lines.push(l.to_string()));
+    (r, lines)
+}
+
+#[test]
+fn the_boot_writes_the_bench_configuration_and_the_devices_send_what_is_mapped() {
+    let cfg = bench(|r| {
+        r.pdo.layout = Preset::Cia;
+        r.timeouts.device_heartbeat_period_s = 0.05;
+    });
+    let mut tr = sim(&cfg, vec![]);
+    let (r, lines) = boot_lines(&cfg, &mut tr);
+    r.unwrap();
+    assert!(lines.is_empty(), "a quick boot says nothing: {lines:?}");
+    for d in Device::ALL {
+        let want: Vec<u32> = Preset::Cia
+            .objects(Kind::of(d))
+            .iter()
+            .map(|o| o.entry())
+            .collect();
+        let n = u32_at(&tr, d, 0x1A00, 0) as usize;
+        let got: Vec<u32> = (1..=n as u8).map(|k| u32_at(&tr, d, 0x1A00, k)).collect();
+        assert_eq!(got, want, "{d:?} mapping");
+        assert_eq!(u32_at(&tr, d, 0x1017, 0), 50, "{d:?} heartbeat ms");
+        assert_eq!(
+            u32_at(&tr, d, 0x1800, 1),
+            cfg.nodes().tpdo(d),
+            "{d:?} TPDO valid"
+        );
+        let every = if d == Device::Supply { 10 } else { 1 };
+        assert_eq!(u32_at(&tr, d, 0x1800, 2), every, "{d:?} transmission type");
+    }
+    assert_eq!(u32_at(&tr, Device::ValveT, 0x1016, 1), 1 << 16 | 350);
+    assert_eq!(u32_at(&tr, Device::ValveD, 0x1600, 0), 2);
+    // the mapping takes effect: the load cell now sends 5 bytes (force, AI status)
+    for b in 0..tr.bus_count() {
+        tr.send(b, &canopen::nmt_frame(NmtCommand::Start, 0))
+            .unwrap();
+        tr.send(b, &canopen::sync_frame(1)).unwrap();
+    }
+    let mut frames = Vec::new();
+    while let Ok(Some((_, rx))) = tr.recv_until(0) {
+        frames.push(rx.frame);
+    }
+    let force = frames
+        .iter()
+        .find(|f| f.id == cfg.nodes().tpdo(Device::Force))
+        .expect("a force TPDO");
+    assert_eq!(force.len(), 5);
+    let cia = ControllerRouter {
+        nodes: cfg.nodes(),
+        layouts: cfg.tpdo_layouts(),
+    };
+    assert!(matches!(cia.decode(force, 1), Ok(ToController::Force(_))));
+    let hivc = ControllerRouter::hivc(cfg.nodes());
+    assert_eq!(hivc.decode(force, 1), Err(RejectReason::WrongDlc));
+}
+
+#[test]
+fn a_refused_write_names_the_node_the_object_and_the_abort_code() {
+    let cfg = BenchConfig::shipped();
+    let mut tr = sim(&cfg, vec![]);
+    boot_lines(&cfg, &mut tr).0.unwrap();
+    let wr = |index, sub, data: &[u8], what: &str| ObjectWrite {
+        index,
+        sub,
+        data: data.to_vec(),
+        what: what.into(),
+    };
+    // the mapping of a valid PDO may not change
+    let e = boot::write_all(
+        &cfg,
+        &mut tr,
+        Device::Force,
+        &[wr(0x1A00, 0, &[0], "mapping cleared")],
+    )
+    .unwrap_err();
+    let text = e.to_string();
+    assert!(
+        text.contains("node 32 (force) refused mapping cleared"),
+        "{text}"
+    );
+    assert!(text.contains("0x1A00:00"), "{text}");
+    assert!(text.contains("0x08000022"), "{text}");
+    // a load cell cannot send a spool position
+    let invalid = (0x8000_0000u32 | 0x1A0).to_le_bytes();
+    let list = [
+        wr(0x1800, 1, &invalid, "TPDO1 invalid"),
+        wr(0x1A00, 0, &[0], "mapping cleared"),
+        wr(
+            0x1A00,
+            1,
+            &0x6301_0110u32.to_le_bytes(),
+            "TPDO1 mapped object 1 = 6301:01/16",
+        ),
+    ];
+    let e = boot::write_all(&cfg, &mut tr, Device::Force, &list).unwrap_err();
+    let text = e.to_string();
+    assert!(
+        text.contains("refused TPDO1 mapped object 1 = 6301:01/16"),
+        "{text}"
+    );
+    assert!(
+        text.contains("0x06040041 (object cannot be mapped to the PDO)"),
+        "{text}"
+    );
+    // more than 8 bytes
+    let list = [
+        wr(0x1A00, 1, &0x9130_0120u32.to_le_bytes(), "1"),
+        wr(0x1A00, 2, &0x9130_0120u32.to_le_bytes(), "2"),
+        wr(0x1A00, 3, &0x2001_0008u32.to_le_bytes(), "3"),
+        wr(0x1A00, 0, &[3], "mapping of 3 objects"),
+    ];
+    let e = boot::write_all(&cfg, &mut tr, Device::Force, &list).unwrap_err();
+    assert!(e.to_string().contains("0x06040042"), "{e}");
+}
+
+#[test]
+fn a_node_without_a_boot_up_message_is_reset_on_its_own_then_boots() {
+    let cfg = bench(|r| r.devices.boot_timeout_s = 0.05);
+    let quiet = Fault {
+        kind: FaultKind::NoBootUp,
+        device: Some(Device::Force),
+        at_s: 0.0,
+        duration_s: None,
+        value: None,
+    };
+    let mut tr = sim(&cfg, vec![quiet]);
+    let (r, lines) = boot_lines(&cfg, &mut tr);
+    r.unwrap();
+    assert_eq!(lines.len(), 1, "{lines:?}");
+    assert!(
+        lines[0].contains("node 32 (force) on bus 0: no boot-up message within 0.05 s; NMT reset-node sent (1 of 2)"),
+        "{lines:?}"
+    );
+    // the boot configured it after the reset
+    assert_eq!(u32_at(&tr, Device::Force, 0x1800, 1), 0x1A0);
+    // without resets allowed, the same node is refused with a hint
+    let cfg = bench(|r| {
+        r.devices.boot_timeout_s = 0.05;
+        r.devices.boot_resets = 0;
+    });
+    let mut tr = sim(&cfg, vec![quiet]);
+    let e = boot_lines(&cfg, &mut tr).0.unwrap_err();
+    assert!(
+        matches!(
+            e,
+            BootError::NoBootUp {
+                node: 32,
+                resets: 0,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert!(
+        e.to_string()
+            .contains("is it powered, on that bus, with node ID 32"),
+        "{e}"
+    );
+}
+
+/// Buses where nobody answers.
+struct Silent;
+
+impl Bus for Silent {
+    fn bus_count(&self) -> usize {
+        2
+    }
+    fn send(&mut self, _bus: usize, _frame: &Frame) -> Result<(), TxError> {
+        Ok(())
+    }
+    fn recv_until(&mut self, deadline_ns: u64) -> Result<Option<(usize, RxFrame)>, BusError> {
+        while drivers::socketcan_bus::monotonic_ns() < deadline_ns {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        Ok(None)
+    }
+    fn counters(&self, _bus: usize) -> BusCounters {
+        BusCounters::default()
+    }
+    fn state(&self, _bus: usize) -> BusState {
+        BusState::ErrorActive
+    }
+}
+
+#[test]
+fn a_missing_bench_is_waited_for_with_progress_lines_then_refused() {
+    let cfg = bench(|r| {
+        r.devices.boot_timeout_s = 0.6;
+        r.devices.boot_resets = 1;
+        r.devices.per_node.insert(
+            "supply".into(),
+            drivers::config::NodeTimeouts {
+                sdo_timeout_s: None,
+                boot_timeout_s: Some(5.0),
+            },
+        );
+    });
+    let (r, lines) = boot_lines(&cfg, &mut Silent);
+    let e = r.unwrap_err();
+    assert!(
+        matches!(
+            e,
+            BootError::NoBootUp {
+                node: 16,
+                resets: 1,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    let all = lines.join("\n");
+    assert!(
+        all.contains("node 16 (valve_t) on bus 0: waiting for its boot-up message or heartbeat (1.0 s of 0.6 s)")
+            || all.contains("node 64 (supply) on bus 1: waiting for its boot-up message or heartbeat (1.0 s of 5 s)"),
+        "{all}"
+    );
+    assert!(all.contains("node 16 (valve_t) on bus 0: no boot-up message within 0.6 s; NMT reset-node sent (1 of 1)"), "{all}");
+    assert!(
+        !all.contains("node 64 (supply) on bus 1: no boot-up"),
+        "its own, longer timeout: {all}"
+    );
+}
+
+#[test]
+fn the_cia_layout_logs_the_same_bits_as_the_dbc_layout() {
+    let profile = r#"name = "layouts"
+[[runs]]
+disturbance = { type = "sine", amplitude_mm = 2.0, frequency_hz = 2.0, cycles = 2 }
+mode = "compound"
+"#;
+    let cia = bench_with("cia", &[("layout = \"hivc\"", "layout = \"cia\"")]);
+    let (o1, a) = run_profile("layout-hivc", profile, &[]);
+    let (o2, b) = run_profile("layout-cia", profile, &["--bench", cia.to_str().unwrap()]);
+    assert!(
+        o1.status.success() && o2.status.success(),
+        "{}",
+        String::from_utf8_lossy(&o2.stderr)
+    );
+    let (ca, cb) = (csvs(&a), csvs(&b));
+    assert_eq!(ca.len(), 1);
+    assert_eq!(
+        std::fs::read(&ca[0]).unwrap(),
+        std::fs::read(&cb[0]).unwrap()
+    );
+    let s = json(&b.join("summary.json"));
+    assert_eq!(s["runs"][0]["loop"]["rejected_frames"]["stale_sync"], 0);
+}
+
+#[test]
+fn a_mapping_the_controller_cannot_use_is_refused_by_check() {
+    let bad = bench_with(
+        "badmap",
+        &[(
+            "layout = \"hivc\"",
+            "tpdo = { force = [\"2001:00/8\"], valve_t = [\"6301:01/16\", \"9130:01/32\"] }",
+        )],
+    );
+    let o = hivc(&[
+        "check",
+        "bench-profiles/smoke.toml",
+        "--bench",
+        bad.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("pdo.tpdo.force"), "{err}");
+    assert!(err.contains("the mapping carries no Force"), "{err}");
+    assert!(err.contains("pdo.tpdo.valve_t"), "{err}");
+    assert!(
+        err.contains("9130:01/32: this device cannot map that object"),
+        "{err}"
+    );
+    // an explicit mapping in another order is fine and used
+    let l = PdoLayout::build(
+        Kind::LoadCell,
+        &[
+            MappedObject::parse("6150:01/8").unwrap(),
+            MappedObject::parse("9130:01/32").unwrap(),
+        ],
+        true,
+    )
+    .unwrap();
+    assert_eq!(l.dlc(), 5);
+}
