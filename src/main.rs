@@ -516,6 +516,11 @@ fn devices(rig: &RigArgs, timeout_ms: u64) -> Result<(), Failure> {
     }
     let cfg = load_bench(bench, bus)?;
     let plant = vcan_sim::PlantParams::load(plant, cfg.period_s()).map_err(input)?;
+    if !cfg.is_sim() {
+        for info in campaign::check_interfaces(&cfg).map_err(input)? {
+            say(&format!("{info}\n"));
+        }
+    }
     let mut buses = campaign::open_buses(&cfg, plant).map_err(input)?;
     let reports = hivc_bench::host::devices::scan(&cfg, buses.as_mut(), timeout_ms);
     say(&hivc_bench::host::devices::describe(&reports));

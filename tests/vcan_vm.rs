@@ -215,4 +215,90 @@ fn two_process_bench_on_vcan_matches_in_process() {
         .sum();
     println!("flood: {unknown} unknown-ID frames rejected and counted");
     assert!(unknown > 1000, "{unknown}");
+
+    canopen_peers(&results);
+}
+
+/// The two scenarios against python-canopen, a CANopen stack nobody here wrote.
+fn canopen_peers(results: &Path) {
+    // 7a. python-canopen as master reads vcan-sim's dictionaries and finds its EDS in them
+    let m = read(&results.join("canopen-master.txt"));
+    println!("{m}");
+    assert!(
+        m.contains("canopen master: 6 of 6 nodes match their EDS") && m.contains("exit 0"),
+        "{m}"
+    );
+    let d = read(&results.join("devices-vcan.txt"));
+    assert!(d.contains("vcan0: up, no bit timing (virtual)"), "{d}");
+    assert!(d.contains("exit 0"), "{d}");
+
+    // 7b. python-canopen LocalNodes play the devices; hivc-bench boots, configures and runs
+    assert_eq!(
+        read(&results.join("canopen.exit")).trim(),
+        "0",
+        "{}\n{}",
+        read(&results.join("hivc-canopen.txt")),
+        read(&results.join("canopen-devices.txt"))
+    );
+    let man = json(&results.join("canopen/manifest.json"));
+    assert_eq!(man["outcome"], "completed");
+    assert_eq!(man["pdo"]["layout"], "cia");
+    let dev = json(&results.join("canopen-devices.json"));
+    println!("{}", serde_json::to_string_pretty(&dev).unwrap());
+    let cia = |d: &str| -> Vec<u64> {
+        let k = drivers::pdo::Kind::of(
+            *drivers::nodes::Device::ALL
+                .iter()
+                .find(|x| x.name() == d)
+                .unwrap(),
+        );
+        drivers::pdo::Preset::Cia
+            .objects(k)
+            .iter()
+            .map(|o| u64::from(o.entry()))
+            .collect()
+    };
+    for name in [
+        "valve_t",
+        "valve_d",
+        "force",
+        "position_t",
+        "position_d",
+        "supply",
+    ] {
+        let n = &dev[name];
+        let mapping: Vec<u64> = n["tpdo_mapping"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap())
+            .collect();
+        assert_eq!(mapping, cia(name), "{name}: the mapping hivc-bench wrote");
+        assert_eq!(n["heartbeat_ms"], 100, "{name}");
+        assert_eq!(n["sync_cob_id"], 0x80, "{name}");
+        let node = n["node"].as_u64().unwrap();
+        assert_eq!(
+            n["tpdo_cob_id"].as_u64(),
+            Some(0x180 + node),
+            "{name}: TPDO valid"
+        );
+        let every = if name == "supply" { 10 } else { 1 };
+        assert_eq!(n["tpdo_transmission_type"], every, "{name}");
+        assert!(n["bootups"].as_u64().unwrap() >= 1, "{name}: reset at boot");
+        assert!(n["tpdos_sent"].as_u64().unwrap() > 100, "{name}");
+    }
+    for name in ["valve_t", "valve_d"] {
+        let n = &dev[name];
+        assert_eq!(n["consumer_heartbeat"], 1 << 16 | 350, "{name}");
+        assert_eq!(
+            n["rpdo_mapping"],
+            serde_json::json!([0x6040_0010u32, 0x6300_0110u32])
+        );
+        assert!(n["rpdos"].as_u64().unwrap() > 100, "{name}: RPDOs received");
+        assert_eq!(
+            n["max_control_word"].as_u64().unwrap() & 1,
+            1,
+            "{name}: enabled"
+        );
+    }
 }

@@ -9,6 +9,7 @@ pub mod config;
 pub mod devices;
 pub mod eds;
 pub mod frame;
+pub mod iface;
 pub mod mem_bus;
 pub mod nodes;
 pub mod pdo;

@@ -139,6 +139,8 @@ impl NodeIds {
             (COB_EMCY, 0x780),
             (COB_TPDO1, 0x780),
             (COB_HEARTBEAT, 0x780),
+            // SDO answers, for the boot-up before a run
+            (crate::sdo::SDO_TX_BASE, 0x780),
         ]
     }
 

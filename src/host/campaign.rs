@@ -398,6 +398,7 @@ pub fn make_transport(
             cfg.bus().fd,
         )))
     } else {
+        check_interfaces(cfg)?;
         let filter =
             drivers::socketcan_bus::RxFilter::Masks(drivers::nodes::NodeIds::controller_rx_masks());
         SocketCanBuses::open(&cfg.bus().interfaces, cfg.bus().fd, &filter)
@@ -421,6 +422,7 @@ pub fn open_buses(
             cfg.bus().fd,
         )))
     } else {
+        check_interfaces(cfg)?;
         let all = drivers::socketcan_bus::RxFilter::All;
         SocketCanBuses::open(&cfg.bus().interfaces, cfg.bus().fd, &all)
             .map(|t| Box::new(t) as Box<dyn drivers::Bus>)
@@ -428,9 +430,24 @@ pub fn open_buses(
     }
 }
 
+/// Every configured SocketCAN interface is up, at `bitrate_bps` and not bus-off (netlink).
+pub fn check_interfaces(
+    cfg: &BenchConfig,
+) -> Result<Vec<drivers::iface::InterfaceInfo>, SetupError> {
+    let mut infos = Vec::new();
+    for name in &cfg.bus().interfaces {
+        let info = drivers::iface::read(name)?;
+        drivers::iface::check(&info, cfg.bus().bitrate_bps.round() as u32)?;
+        infos.push(info);
+    }
+    Ok(infos)
+}
+
 /// A run that cannot start.
 #[derive(Debug, thiserror::Error)]
 pub enum SetupError {
+    #[error(transparent)]
+    Interface(#[from] drivers::iface::InterfaceError),
     #[error("boot-up: {0}")]
     Boot(#[from] super::boot::BootError),
     #[error(transparent)]

@@ -39,6 +39,23 @@ if [ ! -f "$kdir/vmlinuz" ]; then
         fail "could not download or unpack $kpkg"
 fi
 
+# Debian's python3 (as the kernel: apt-get download) and the pip packages of python-canopen,
+# the independent CANopen stack of the canopen scenarios.
+pyver=$(apt-cache depends python3-minimal 2>/dev/null | awk '/Depends: python3\.[0-9]+-minimal/{sub("-minimal", "", $2); print $2; exit}')
+[ -n "$pyver" ] || fail "apt-cache knows no python3-minimal (run apt-get update)"
+pydir=$work/$pyver
+if [ ! -x "$pydir/root/usr/bin/$pyver" ] || [ ! -d "$pydir/site/canopen" ]; then
+    say "fetching Debian's $pyver and python-canopen"
+    rm -rf "$pydir" && mkdir -p "$pydir/debs" "$pydir/wheels" "$pydir/site"
+    (cd "$pydir/debs" && apt-get download "$pyver-minimal" "lib$pyver-minimal" "lib$pyver-stdlib" >/dev/null 2>&1 &&
+        for d in *.deb; do dpkg-deb -x "$d" "$pydir/root"; done) || fail "could not download or unpack $pyver"
+    pynum=${pyver#python}
+    python3 -m pip download --quiet --no-deps --only-binary=:all: --python-version "$pynum" \
+        --implementation cp --platform manylinux2014_x86_64 --dest "$pydir/wheels" \
+        canopen==2.4.1 python-can==4.6.1 packaging typing_extensions wrapt || fail "pip could not download python-canopen"
+    for w in "$pydir"/wheels/*.whl; do python3 -m zipfile -e "$w" "$pydir/site"; done
+fi
+
 say "building the initramfs"
 root=$work/initramfs
 rm -rf "$root"
@@ -65,6 +82,18 @@ for m in drivers/net/can/dev/can-dev.ko drivers/net/can/vcan.ko net/can/can.ko n
     [ -f "$src" ] || fail "module $m is not in $kpkg"
     cp "$src" "$root/modules/"
 done
+mkdir -p "$root/usr/bin" "$root/usr/lib" "$root/pylib"
+copy_bin "$pydir/root/usr/bin/$pyver"
+mv "$root/bin/$pyver" "$root/usr/bin/$pyver" && ln -s "$pyver" "$root/usr/bin/python3"
+(cd "$pydir/root/usr/lib" && tar -c --exclude=test --exclude=tests --exclude=idlelib --exclude=tkinter \
+    --exclude=turtledemo --exclude=ensurepip --exclude=lib2to3 --exclude=pydoc_data "$pyver") | tar -x -C "$root/usr/lib"
+for so in "$root/usr/lib/$pyver"/lib-dynload/*.so; do
+    ldd "$so" 2>/dev/null | awk '/=> \//{print $3}' | while read -r lib; do
+        [ -f "$root$lib" ] || { mkdir -p "$root$(dirname "$lib")"; cp -L "$lib" "$root$lib"; }
+    done
+done
+cp -r "$pydir/site/." "$root/pylib/"
+cp "$here/canopen_devices.py" "$here/canopen_master.py" "$root/bench/"
 cp -r bench-profiles "$root/bench/"
 cp "$here/init" "$root/init"
 cp "$here/vm-tests.sh" "$root/bench/vm-tests.sh"
@@ -74,7 +103,7 @@ chmod +x "$root/init" "$root/bench/vm-tests.sh"
 say "booting the VM (TCG; the serial console follows, results come on a second serial port)"
 rm -f "$work/data.txt"
 start=$(date +%s)
-timeout "${HIVC_VM_TIMEOUT:-840}" qemu-system-x86_64 -accel tcg,thread=multi -cpu max -m 768 -smp 2 -nographic -no-reboot \
+timeout "${HIVC_VM_TIMEOUT:-840}" qemu-system-x86_64 -accel tcg,thread=multi -cpu max -m 1024 -smp 2 -nographic -no-reboot \
     -kernel "$kdir/vmlinuz" -initrd "$work/initrd.gz" \
     -append "console=ttyS0 quiet panic=-1" \
     -serial mon:stdio -serial "file:$work/data.txt" </dev/null || fail "QEMU did not finish (exit $?)"

@@ -59,4 +59,27 @@ gen=$!
 hivc-bench run bench-profiles/smoke.toml --bus vcan0,vcan1 --lockstep --out /out/flood > /out/hivc-flood.txt 2>&1
 echo $? > /out/flood.exit
 kill_bg $gen $sim
+step "python-canopen as master reads vcan-sim's object dictionaries"
+export PYTHONPATH=/pylib PYTHONDONTWRITEBYTECODE=1
+vcan-sim --can vcan0 --can2 vcan1 --lockstep --seed 7 > /out/vcan-sim-canopen.txt 2>&1 &
+sim=$!
+sleep 1
+/usr/bin/python3 /bench/canopen_master.py bench-profiles/devices > /out/canopen-master.txt 2>&1
+echo "exit $?" >> /out/canopen-master.txt
+hivc-bench devices --bus vcan0,vcan1 > /out/devices-vcan.txt 2>&1
+echo "exit $?" >> /out/devices-vcan.txt
+kill_bg $sim
+
+step "python-canopen LocalNodes play the devices: hivc-bench boots, configures and runs them"
+sed 's/^layout = "hivc"/layout = "cia"/' bench-profiles/bench.toml > /tmp/bench-canopen.toml
+printf '\n[devices]\nsdo_timeout_s = 0.5\nboot_timeout_s = 5.0\n' >> /tmp/bench-canopen.toml
+printf 'name = "canopen"\n[[runs]]\ndisturbance = { type = "sine", amplitude_mm = 1.0, frequency_hz = 2.0, cycles = 2 }\nmode = "none"\n' > /tmp/canopen.toml
+candump -L vcan0 > /out/candump-canopen-vcan0.log &
+d0=$!
+/usr/bin/python3 /bench/canopen_devices.py bench-profiles/devices /out/canopen-devices.json > /out/canopen-devices.txt 2>&1 &
+py=$!
+for i in $(seq 1 120); do grep -q "canopen devices up" /out/canopen-devices.txt 2>/dev/null && break; sleep 0.5; done
+hivc-bench run /tmp/canopen.toml --bench /tmp/bench-canopen.toml --bus vcan0,vcan1 --lockstep --out /out/canopen > /out/hivc-canopen.txt 2>&1
+echo $? > /out/canopen.exit
+kill_bg $py $d0
 step "done"
