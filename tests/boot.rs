@@ -315,6 +315,28 @@ fn a_mapping_the_controller_cannot_use_is_refused_by_check() {
         err.contains("9130:01/32: this device cannot map that object"),
         "{err}"
     );
+    // per-node timeouts: known devices, finite, in range
+    let bad = bench_with(
+        "badnode",
+        &[(
+            "layout = \"hivc\"",
+            "layout = \"hivc\"\n\n[devices]\nboot_timeout_s = -1\nper_node = { pump = { boot_timeout_s = 3.0 }, force = { sdo_timeout_s = inf } }",
+        )],
+    );
+    let o = hivc(&[
+        "check",
+        "bench-profiles/smoke.toml",
+        "--bench",
+        bad.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("devices.boot_timeout_s"), "{err}");
+    assert!(err.contains("`pump` is not a device"), "{err}");
+    assert!(
+        err.contains("devices.per_node.force.sdo_timeout_s"),
+        "{err}"
+    );
     // an explicit mapping in another order is fine and used
     let l = PdoLayout::build(
         Kind::LoadCell,

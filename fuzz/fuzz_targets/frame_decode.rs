@@ -1,10 +1,12 @@
-//! Any frame the bus can carry: decoded by the controller's and the devices' routers and by
-//! every signal of the CAN map. None of it may panic.
+//! Any frame the bus can carry: decoded by the controller's router (in both shipped PDO
+//! layouts and in a mapping built from the input), the devices' router and every signal of
+//! the CAN map. None of it may panic.
 #![no_main]
 
 use drivers::Frame;
 use drivers::can_map::MESSAGES;
-use drivers::nodes::NodeIds;
+use drivers::nodes::{Device, NodeIds};
+use drivers::pdo::{Kind, MappedObject, PdoLayout, Preset};
 use drivers::router::{ControllerRouter, DeviceRouter};
 use libfuzzer_sys::fuzz_target;
 
@@ -23,7 +25,23 @@ fuzz_target!(|data: &[u8]| {
         Frame::classic(id, &payload[..payload.len().min(8)])
     };
     let Ok(frame) = frame else { return };
-    let _ = ControllerRouter { nodes: NodeIds::default() }.decode(&frame, sync);
+    let nodes = NodeIds::default();
+    let _ = ControllerRouter::hivc(nodes).decode(&frame, sync);
+    let cia = Device::ALL.map(|d| PdoLayout::preset(Preset::Cia, Kind::of(d)));
+    let _ = ControllerRouter { nodes, layouts: cia }.decode(&frame, sync);
+    // a mapping from the input's first bytes (any that builds)
+    let objects: Vec<MappedObject> = payload
+        .chunks_exact(4)
+        .take(8)
+        .map(|c| MappedObject::from_entry(u32::from_le_bytes([c[0], c[1], c[2], c[3]])))
+        .collect();
+    for d in Device::ALL {
+        if let Ok(l) = PdoLayout::build(Kind::of(d), &objects, false) {
+            let mut layouts = Device::ALL.map(PdoLayout::hivc);
+            layouts[d as usize] = l;
+            let _ = ControllerRouter { nodes, layouts }.decode(&frame, sync);
+        }
+    }
     let _ = DeviceRouter { nodes: NodeIds::default() }.decode(&frame);
     for m in MESSAGES {
         for s in m.signals {

@@ -258,6 +258,91 @@ fn heartbeat_node(f: &drivers::Frame) -> Option<u8> {
     (f.len() == 1 && (1..128).contains(&node)).then_some(node as u8)
 }
 
+/// The boot-up wait's state per node (`Device::ALL` order).
+struct BootWait<'a> {
+    cfg: &'a BenchConfig,
+    map: drivers::nodes::BusMap,
+    timeout_ns: [u64; 6],
+    deadline: [u64; 6],
+    waiting_since: [u64; 6],
+    seen: [bool; 6],
+    resets: [u32; 6],
+}
+
+impl BootWait<'_> {
+    /// A node past its deadline gets an NMT reset-node of its own, or is refused when it
+    /// has had all of them.
+    fn reset_late(
+        &mut self,
+        now: u64,
+        buses: &mut dyn Bus,
+        progress: &mut dyn FnMut(&str),
+    ) -> Result<(), BootError> {
+        let dv = self.cfg.devices();
+        for (i, d) in Device::ALL.into_iter().enumerate() {
+            if self.seen[i] || now < self.deadline[i] {
+                continue;
+            }
+            let (node, bus) = (self.cfg.nodes().of(d), self.map.of(d));
+            if self.resets[i] >= dv.boot_resets {
+                return Err(BootError::NoBootUp {
+                    device: d.name(),
+                    node,
+                    bus,
+                    timeout_s: dv.boot_timeout_for(d),
+                    resets: self.resets[i],
+                });
+            }
+            self.resets[i] += 1;
+            let _ = buses.send(bus, &canopen::nmt_frame(NmtCommand::ResetNode, node));
+            progress(&format!(
+                "node {node} ({}) on bus {bus}: no boot-up message within {} s; NMT reset-node sent ({} of {})",
+                d.name(),
+                dv.boot_timeout_for(d),
+                self.resets[i],
+                dv.boot_resets
+            ));
+            self.deadline[i] = now + self.timeout_ns[i];
+            self.waiting_since[i] = now;
+        }
+        Ok(())
+    }
+
+    /// One line per node still waited for.
+    fn note(&self, now: u64, progress: &mut dyn FnMut(&str)) {
+        for (i, d) in Device::ALL.into_iter().enumerate() {
+            if !self.seen[i] {
+                progress(&format!(
+                    "node {} ({}) on bus {}: waiting for its boot-up message or heartbeat ({:.1} s of {} s)",
+                    self.cfg.nodes().of(d),
+                    d.name(),
+                    self.map.of(d),
+                    (now - self.waiting_since[i]) as f64 * 1e-9,
+                    self.cfg.devices().boot_timeout_for(d)
+                ));
+            }
+        }
+    }
+
+    /// A heartbeat (boot-up or any state) from `node` on `bus`.
+    fn heard(&mut self, node: u8, bus: usize, buses: usize) {
+        for (i, d) in Device::ALL.into_iter().enumerate() {
+            if self.cfg.nodes().of(d) == node && (buses < 2 || self.map.of(d) == bus) {
+                self.seen[i] = true;
+            }
+        }
+    }
+
+    /// The earliest deadline of a node still waited for.
+    fn next_deadline(&self) -> u64 {
+        (0..6)
+            .filter(|&i| !self.seen[i])
+            .map(|i| self.deadline[i])
+            .min()
+            .unwrap_or(0)
+    }
+}
+
 /// Waits until every node has sent its boot-up message (or any heartbeat), resetting a
 /// silent one up to `boot_resets` times; a line to `progress` each second it waits.
 fn wait_for_boot(
@@ -265,75 +350,30 @@ fn wait_for_boot(
     buses: &mut dyn Bus,
     progress: &mut dyn FnMut(&str),
 ) -> Result<(), BootError> {
-    let dv = cfg.devices();
-    let map = cfg.bus().map.fit(buses.bus_count());
     let start = monotonic_ns();
-    let timeout_ns = Device::ALL.map(|d| (dv.boot_timeout_for(d) * 1e9) as u64);
-    let mut deadline = timeout_ns.map(|t| start + t);
-    let mut waiting_since = [start; 6];
-    let mut seen = [false; 6];
-    let mut resets = [0u32; 6];
+    let timeout_ns = Device::ALL.map(|d| (cfg.devices().boot_timeout_for(d) * 1e9) as u64);
+    let mut w = BootWait {
+        cfg,
+        map: cfg.bus().map.fit(buses.bus_count()),
+        timeout_ns,
+        deadline: timeout_ns.map(|t| start + t),
+        waiting_since: [start; 6],
+        seen: [false; 6],
+        resets: [0; 6],
+    };
     let mut next_note = start + 1_000_000_000;
-    while seen.iter().any(|s| !s) {
+    while w.seen.iter().any(|s| !s) {
         let now = monotonic_ns();
-        for (i, d) in Device::ALL.into_iter().enumerate() {
-            if seen[i] || now < deadline[i] {
-                continue;
-            }
-            let (node, bus) = (cfg.nodes().of(d), map.of(d));
-            if resets[i] >= dv.boot_resets {
-                return Err(BootError::NoBootUp {
-                    device: d.name(),
-                    node,
-                    bus,
-                    timeout_s: dv.boot_timeout_for(d),
-                    resets: resets[i],
-                });
-            }
-            resets[i] += 1;
-            let _ = buses.send(bus, &canopen::nmt_frame(NmtCommand::ResetNode, node));
-            progress(&format!(
-                "node {node} ({}) on bus {bus}: no boot-up message within {} s; NMT reset-node sent ({} of {})",
-                d.name(),
-                dv.boot_timeout_for(d),
-                resets[i],
-                dv.boot_resets
-            ));
-            deadline[i] = now + timeout_ns[i];
-            waiting_since[i] = now;
-        }
+        w.reset_late(now, buses, progress)?;
         if now >= next_note {
             next_note += 1_000_000_000;
-            for (i, d) in Device::ALL
-                .into_iter()
-                .enumerate()
-                .filter(|&(i, _)| !seen[i])
-            {
-                progress(&format!(
-                    "node {} ({}) on bus {}: waiting for its boot-up message or heartbeat ({:.1} s of {} s)",
-                    cfg.nodes().of(d),
-                    d.name(),
-                    map.of(d),
-                    (now - waiting_since[i]) as f64 * 1e-9,
-                    dv.boot_timeout_for(d)
-                ));
-            }
+            w.note(now, progress);
         }
-        let until = deadline
-            .iter()
-            .copied()
-            .min()
-            .unwrap_or(now)
-            .min(next_note)
-            .min(now + 100_000_000);
+        let until = w.next_deadline().min(next_note).min(now + 100_000_000);
         match buses.recv_until(until) {
             Ok(Some((b, rx))) => {
                 if let Some(node) = heartbeat_node(&rx.frame) {
-                    for (i, d) in Device::ALL.into_iter().enumerate() {
-                        if cfg.nodes().of(d) == node && (buses.bus_count() < 2 || map.of(d) == b) {
-                            seen[i] = true;
-                        }
-                    }
+                    w.heard(node, b, buses.bus_count());
                 }
             }
             // the in-process emulator answers at once or not at all: do not spin

@@ -77,7 +77,7 @@ for t in candump cangen cansend; do copy_bin "$(command -v $t)"; done
 # iproute2 under its own names: busybox's applets would shadow `ip` and `tc`.
 copy_bin "$(command -v ip)" ip2
 copy_bin "$(command -v tc)" tc2
-for m in drivers/net/can/dev/can-dev.ko drivers/net/can/vcan.ko net/can/can.ko net/can/can-raw.ko net/sched/sch_tbf.ko; do
+for m in drivers/net/can/dev/can-dev.ko drivers/net/can/vcan.ko net/can/can.ko net/can/can-raw.ko net/can/can-bcm.ko net/sched/sch_tbf.ko; do
     src=$kdir/root/lib/modules/$kver/kernel/$m
     [ -f "$src" ] || fail "module $m is not in $kpkg"
     cp "$src" "$root/modules/"
