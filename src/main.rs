@@ -35,10 +35,14 @@ struct Cli {
 /// to the bench outside a campaign (`margin`, `devices`).
 #[derive(clap::Args, Clone)]
 struct RigArgs {
-    #[arg(long, default_value = "bench-profiles/bench.toml")]
-    bench: PathBuf,
-    #[arg(long, default_value = "bench-profiles/plant.toml")]
-    plant: PathBuf,
+    /// The bench configuration (default: bench-profiles/bench.toml if there, else the
+    /// shipped one built in).
+    #[arg(long)]
+    bench: Option<PathBuf>,
+    /// The plant of the in-process emulator (default: bench-profiles/plant.toml if there,
+    /// else the shipped one).
+    #[arg(long)]
+    plant: Option<PathBuf>,
     /// `sim`, or SocketCAN interfaces `IFACE[,IFACE2]` (overrides [bus] interfaces).
     #[arg(long)]
     bus: Option<String>,
@@ -48,8 +52,10 @@ struct RigArgs {
 #[derive(clap::Args, Clone)]
 struct RunArgs {
     profile: PathBuf,
-    #[arg(long, default_value = "bench-profiles/bench.toml")]
-    bench: PathBuf,
+    /// The bench configuration (default: bench.toml next to the profile, else the shipped
+    /// one built in).
+    #[arg(long)]
+    bench: Option<PathBuf>,
     /// `sim`, or SocketCAN interfaces `IFACE[,IFACE2]` (overrides [bus] interfaces).
     #[arg(long)]
     bus: Option<String>,
@@ -76,15 +82,30 @@ struct RunArgs {
     /// `hivc-bench merge` joins the shards' folders.
     #[arg(long)]
     shard: Option<profile::Shard>,
-    /// Plant parameters of the in-process emulator.
-    #[arg(long, default_value = "bench-profiles/plant.toml")]
-    plant: PathBuf,
+    /// Plant parameters of the in-process emulator (default: plant.toml next to the
+    /// profile, else the shipped one built in).
+    #[arg(long)]
+    plant: Option<PathBuf>,
     /// Lock-step (the default on the in-process emulator).
     #[arg(long, conflicts_with = "realtime")]
     lockstep: bool,
     /// Wall-clock pacing (the default on SocketCAN).
     #[arg(long)]
     realtime: bool,
+    /// A note for the manifest (what this campaign is for, the rig's state).
+    #[arg(long, value_parser = parse_note)]
+    note: Option<String>,
+}
+
+/// A note is one paragraph of printable text, at most 2000 characters.
+fn parse_note(s: &str) -> Result<String, String> {
+    if s.chars().count() > 2000 {
+        return Err("at most 2000 characters".into());
+    }
+    if s.chars().any(|c| c.is_control() && c != '\n' && c != '\t') {
+        return Err("no control characters".into());
+    }
+    Ok(s.to_string())
 }
 
 #[derive(Subcommand)]
@@ -119,8 +140,9 @@ enum Cmd {
         /// Trials (each: cyclictest, then the loop).
         #[arg(long, default_value_t = 5)]
         trials: usize,
-        #[arg(long, default_value = "bench-profiles/bench.toml")]
-        bench: PathBuf,
+        /// Default: bench-profiles/bench.toml if there, else the shipped one built in.
+        #[arg(long)]
+        bench: Option<PathBuf>,
         #[arg(long)]
         cyclictest: bool,
         #[arg(long, default_value = "runs/loopbench")]
@@ -181,16 +203,18 @@ enum Cmd {
     },
     /// The CAN map (DBC) for the configured node IDs, for candump + cantools on a real bench.
     Dbc {
-        #[arg(long, default_value = "bench-profiles/bench.toml")]
-        bench: PathBuf,
+        /// Default: bench-profiles/bench.toml if there, else the shipped one built in.
+        #[arg(long)]
+        bench: Option<PathBuf>,
         /// Write it to this new file instead of stdout.
         #[arg(long)]
         out: Option<PathBuf>,
     },
     /// Bus load of the configured CAN map.
     Busload {
-        #[arg(long, default_value = "bench-profiles/bench.toml")]
-        bench: PathBuf,
+        /// Default: bench-profiles/bench.toml if there, else the shipped one built in.
+        #[arg(long)]
+        bench: Option<PathBuf>,
         #[arg(long)]
         bus: Option<String>,
     },
@@ -243,9 +267,73 @@ fn default_jobs() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
-fn load_bench(path: &Path, bus: Option<&str>) -> Result<BenchConfig, Failure> {
-    let text = drivers::config::located::read_text(path).map_err(input)?;
-    BenchConfig::parse_edited(&text, path, |raw| {
+/// Where a configuration comes from: a file, or the shipped one built into the binary.
+#[derive(Debug, Clone)]
+enum Source {
+    File(PathBuf),
+    BuiltIn(&'static str, &'static str),
+}
+
+impl Source {
+    const BENCH: Source = Source::BuiltIn("bench.toml", drivers::config::DEFAULT_BENCH_TOML);
+    const PLANT: Source = Source::BuiltIn("plant.toml", vcan_sim::params::DEFAULT_PLANT_TOML);
+
+    /// `explicit`, else `name` in `dir` if it is there, else the built-in `fallback`.
+    fn find(explicit: &Option<PathBuf>, dir: &Path, name: &str, fallback: Source) -> Source {
+        match explicit {
+            Some(p) => Source::File(p.clone()),
+            None if dir.join(name).is_file() => Source::File(dir.join(name)),
+            None => fallback,
+        }
+    }
+
+    /// The text, and the name errors give it.
+    fn text(&self) -> Result<(String, PathBuf), Failure> {
+        match self {
+            Source::File(p) => drivers::config::located::read_text(p)
+                .map(|t| (t, p.clone()))
+                .map_err(input),
+            Source::BuiltIn(name, text) => Ok((text.to_string(), self.path())),
+        }
+    }
+
+    /// The file, or `(built-in NAME)` (for messages and the manifest).
+    fn path(&self) -> PathBuf {
+        match self {
+            Source::File(p) => p.clone(),
+            Source::BuiltIn(name, _) => PathBuf::from(format!("(built-in {name})")),
+        }
+    }
+}
+
+/// The rig commands' bench: `--bench`, else bench-profiles/bench.toml, else built in.
+fn rig_bench(explicit: &Option<PathBuf>) -> Source {
+    Source::find(
+        explicit,
+        Path::new("bench-profiles"),
+        "bench.toml",
+        Source::BENCH,
+    )
+}
+
+/// The rig commands' plant: `--plant`, else bench-profiles/plant.toml, else built in.
+fn rig_plant(explicit: &Option<PathBuf>) -> Source {
+    Source::find(
+        explicit,
+        Path::new("bench-profiles"),
+        "plant.toml",
+        Source::PLANT,
+    )
+}
+
+fn load_plant(src: &Source, period_s: f64) -> Result<vcan_sim::PlantParams, Failure> {
+    let (text, path) = src.text()?;
+    vcan_sim::PlantParams::parse(&text, &path, period_s).map_err(input)
+}
+
+fn load_bench(src: &Source, bus: Option<&str>) -> Result<BenchConfig, Failure> {
+    let (text, path) = src.text()?;
+    BenchConfig::parse_edited(&text, &path, |raw| {
         if let Some(b) = bus {
             raw.bus.interfaces = b.split(',').map(str::to_string).collect();
         }
@@ -253,9 +341,25 @@ fn load_bench(path: &Path, bus: Option<&str>) -> Result<BenchConfig, Failure> {
     .map_err(input)
 }
 
+impl RunArgs {
+    fn profile_dir(&self) -> &Path {
+        self.profile.parent().unwrap_or(Path::new("."))
+    }
+
+    /// `--bench`, else bench.toml next to the profile, else the shipped one.
+    fn bench_source(&self) -> Source {
+        Source::find(&self.bench, self.profile_dir(), "bench.toml", Source::BENCH)
+    }
+
+    /// `--plant`, else plant.toml next to the profile, else the shipped one.
+    fn plant_source(&self) -> Source {
+        Source::find(&self.plant, self.profile_dir(), "plant.toml", Source::PLANT)
+    }
+}
+
 fn prepare(a: &RunArgs) -> Result<Prepared, Failure> {
-    let cfg = load_bench(&a.bench, a.bus.as_deref())?;
-    let plant = vcan_sim::PlantParams::load(&a.plant, cfg.period_s()).map_err(input)?;
+    let cfg = load_bench(&a.bench_source(), a.bus.as_deref())?;
+    let plant = load_plant(&a.plant_source(), cfg.period_s())?;
     let plan = profile::load(&a.profile, &cfg).map_err(input)?;
     let plan = match a.shard {
         Some(s) => plan.shard(s, &cfg),
@@ -265,12 +369,12 @@ fn prepare(a: &RunArgs) -> Result<Prepared, Failure> {
     modes.dedup();
     for m in modes {
         Controller::new(&cfg, m)
-            .map_err(|e| Failure::Input(format!("{}: {e}", a.bench.display())))?;
+            .map_err(|e| Failure::Input(format!("{}: {e}", a.bench_source().path().display())))?;
     }
     let mut h = Sha256::new();
-    for f in [&a.bench, &a.profile, &a.plant] {
-        h.update(std::fs::read(f).unwrap_or_default());
-    }
+    h.update(a.bench_source().text()?.0);
+    h.update(std::fs::read(&a.profile).unwrap_or_default());
+    h.update(a.plant_source().text()?.0);
     let hash = h.finalize().iter().map(|b| format!("{b:02x}")).collect();
     let lockstep = a.lockstep || (!a.realtime && cfg.is_sim());
     Ok(Prepared {
@@ -359,8 +463,7 @@ fn check(a: &RunArgs) -> Result<(), Failure> {
     let p = prepare(a)?;
     // the devices are not asked (nothing moves, no bus traffic), but their EDS files must read
     for d in drivers::nodes::Device::ALL {
-        let path = p.cfg.devices().eds_for(d);
-        drivers::eds::DeviceDescription::load(&path, p.cfg.nodes().of(d)).map_err(input)?;
+        hivc_bench::host::devices::description(&p.cfg, d).map_err(input)?;
     }
     for w in p.cfg.warnings() {
         say_err(&format!("warning: {w}"));
@@ -420,6 +523,16 @@ fn start(a: &RunArgs) -> Result<(Prepared, OutDir, Options), Failure> {
         dir.abandon();
         return Err(e);
     }
+    let inputs = match keep_inputs(a, &p.plan, dir.path()) {
+        Ok(i) => i,
+        Err(e) => {
+            if !matches!(&e, Failure::Input(m) if m.contains("already exists")) {
+                let _ = std::fs::remove_dir_all(dir.path().join("inputs"));
+            }
+            dir.abandon();
+            return Err(e);
+        }
+    };
     let flags = Arc::new(Flags::default());
     signals::install(&flags.signal)
         .map_err(|e| Failure::Input(format!("cannot install signal handlers: {e}")))?;
@@ -431,8 +544,10 @@ fn start(a: &RunArgs) -> Result<(Prepared, OutDir, Options), Failure> {
         config_hash: p.hash.clone(),
         files: Files {
             profile: a.profile.clone(),
-            bench: a.bench.clone(),
-            plant: a.plant.clone(),
+            bench: a.bench_source().path(),
+            plant: a.plant_source().path(),
+            inputs,
+            note: a.note.clone(),
         },
         screen: None,
         flags,
@@ -440,6 +555,82 @@ fn start(a: &RunArgs) -> Result<(Prepared, OutDir, Options), Failure> {
         csv: a.csv_options(),
     };
     Ok((p, dir, opts))
+}
+
+/// Copies the profile, bench, plant and every CSV trajectory into `inputs/` of the out
+/// folder, so that a campaign can be read (and run again) without the files it came from.
+fn keep_inputs(
+    a: &RunArgs,
+    plan: &profile::RunPlan,
+    out: &Path,
+) -> Result<Vec<hivc_bench::host::manifest::InputCopy>, Failure> {
+    use hivc_bench::host::manifest::InputCopy;
+    let dir = out.join("inputs");
+    if std::fs::symlink_metadata(&dir).is_ok() {
+        return Err(Failure::Input(format!(
+            "{} already exists (a campaign that never started, or files of yours): move it away or choose another --out",
+            dir.display()
+        )));
+    }
+    std::fs::create_dir_all(dir.join("trajectories"))
+        .map_err(|e| Failure::Input(format!("cannot create {}: {e}", dir.display())))?;
+    let profile_text = std::fs::read(&a.profile).unwrap_or_default();
+    let mut files: Vec<(&'static str, PathBuf, Vec<u8>, PathBuf)> = vec![
+        (
+            "profile",
+            a.profile.clone(),
+            profile_text,
+            PathBuf::from("inputs/profile.toml"),
+        ),
+        (
+            "bench",
+            a.bench_source().path(),
+            a.bench_source().text()?.0.into_bytes(),
+            "inputs/bench.toml".into(),
+        ),
+        (
+            "plant",
+            a.plant_source().path(),
+            a.plant_source().text()?.0.into_bytes(),
+            "inputs/plant.toml".into(),
+        ),
+    ];
+    let mut seen = std::collections::BTreeSet::new();
+    for r in &plan.runs {
+        if let hivc_bench::plan::disturbance::Disturbance::Csv { file } = &r.disturbance {
+            let src = hivc_bench::plan::disturbance::resolve(a.profile_dir(), file);
+            if seen.insert(src.clone()) {
+                let bytes = std::fs::read(&src).unwrap_or_default();
+                let copy = PathBuf::from(format!(
+                    "inputs/trajectories/{}-{}",
+                    seen.len(),
+                    src.file_name()
+                        .map_or("x.csv".into(), |n| n.to_string_lossy())
+                ));
+                files.push(("trajectory", src, bytes, copy));
+            }
+        }
+    }
+    let mut kept = Vec::new();
+    for (role, source, bytes, copy) in files {
+        let mut f = outdir::create_new(&out.join(&copy)).map_err(|e| {
+            Failure::Input(format!("cannot write {}: {e}", out.join(&copy).display()))
+        })?;
+        std::io::Write::write_all(&mut f, &bytes).map_err(|e| {
+            Failure::Input(format!("cannot write {}: {e}", out.join(&copy).display()))
+        })?;
+        let sha256 = Sha256::digest(&bytes)
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        kept.push(InputCopy {
+            role,
+            source,
+            copy,
+            sha256,
+        });
+    }
+    Ok(kept)
 }
 
 fn run(a: &RunArgs, json: bool) -> Result<(), Failure> {
@@ -508,14 +699,18 @@ fn run(a: &RunArgs, json: bool) -> Result<(), Failure> {
 }
 
 fn devices(rig: &RigArgs, timeout_ms: u64) -> Result<(), Failure> {
-    let (bench, plant, bus) = (&rig.bench, &rig.plant, rig.bus.as_deref());
+    let (bench, plant, bus) = (
+        rig_bench(&rig.bench),
+        rig_plant(&rig.plant),
+        rig.bus.as_deref(),
+    );
     if !(1..=60_000).contains(&timeout_ms) {
         return Err(Failure::Input(format!(
             "--sdo-timeout-ms {timeout_ms}: need 1 to 60000"
         )));
     }
-    let cfg = load_bench(bench, bus)?;
-    let plant = vcan_sim::PlantParams::load(plant, cfg.period_s()).map_err(input)?;
+    let cfg = load_bench(&bench, bus)?;
+    let plant = load_plant(&plant, cfg.period_s())?;
     if !cfg.is_sim() {
         for info in campaign::check_interfaces(&cfg).map_err(input)? {
             say(&format!("{info}\n"));
@@ -545,8 +740,9 @@ fn tare(rig: &RigArgs, samples: usize, sign: Option<f64>, write: bool) -> Result
     if sign.is_some_and(|s| s != 1.0 && s != -1.0) {
         return Err(Failure::Input("--sign: 1 or -1".into()));
     }
-    let cfg = load_bench(&rig.bench, rig.bus.as_deref())?;
-    let plant = vcan_sim::PlantParams::load(&rig.plant, cfg.period_s()).map_err(input)?;
+    let bench = rig_bench(&rig.bench);
+    let cfg = load_bench(&bench, rig.bus.as_deref())?;
+    let plant = load_plant(&rig_plant(&rig.plant), cfg.period_s())?;
     let mut buses = campaign::open_buses(&cfg, plant).map_err(input)?;
     let t = tare::measure(&cfg, buses.as_mut(), samples)
         .map_err(|e| Failure::Aborted(e.to_string()))?;
@@ -560,10 +756,16 @@ fn tare(rig: &RigArgs, samples: usize, sign: Option<f64>, write: bool) -> Result
         cfg.tare().force_sign
     ));
     if write {
-        tare::write(&rig.bench, t.mean_n, sign).map_err(|e| Failure::Aborted(e.to_string()))?;
+        let Source::File(file) = &bench else {
+            return Err(Failure::Input(
+                "--write: the bench is the built-in one; give the file to write with --bench"
+                    .into(),
+            ));
+        };
+        tare::write(file, t.mean_n, sign).map_err(|e| Failure::Aborted(e.to_string()))?;
         say(&format!(
             "written to {}: [tare] force_offset_n = {:.2}, force_sign = {sign}\n",
-            rig.bench.display(),
+            file.display(),
             t.mean_n
         ));
     } else {
@@ -576,7 +778,7 @@ fn tare(rig: &RigArgs, samples: usize, sign: Option<f64>, write: bool) -> Result
 }
 
 /// The CAN map for the configured node IDs, on stdout or into a new file.
-fn dbc(bench: &Path, out: Option<&Path>) -> Result<(), Failure> {
+fn dbc(bench: &Source, out: Option<&Path>) -> Result<(), Failure> {
     let cfg = load_bench(bench, None)?;
     let text = drivers::nodes::dbc_with_layouts(&cfg.nodes(), &cfg.tpdo_layouts());
     match out {
@@ -607,16 +809,21 @@ fn merge(out: &Path, dirs: &[PathBuf]) -> Result<(), Failure> {
 }
 
 fn margin(rig: &RigArgs, out: &Path, (step, max): (f64, f64), json: bool) -> Result<(), Failure> {
-    let (bench, plant, bus) = (rig.bench.as_path(), rig.plant.as_path(), rig.bus.as_deref());
+    let (bench_src, plant_src, bus) = (
+        rig_bench(&rig.bench),
+        rig_plant(&rig.plant),
+        rig.bus.as_deref(),
+    );
     if !(step.is_finite() && step >= 0.01 && max.is_finite() && (1.0..=20.0).contains(&max)) {
         return Err(Failure::Input(format!(
             "--step {step} and --max {max}: need a step of at least 0.01 and a max in 1..20"
         )));
     }
-    let cfg = load_bench(bench, bus)?;
+    let cfg = load_bench(&bench_src, bus)?;
     preflight_bus(&cfg)?;
-    let text = drivers::config::located::read_text(bench).map_err(input)?;
-    let plant_params = vcan_sim::PlantParams::load(plant, cfg.period_s()).map_err(input)?;
+    let (text, bench_path) = bench_src.text()?;
+    let bench = bench_path.as_path();
+    let plant_params = load_plant(&plant_src, cfg.period_s())?;
     let flags = Arc::new(Flags::default());
     signals::install(&flags.signal)
         .map_err(|e| Failure::Input(format!("cannot install signal handlers: {e}")))?;
@@ -629,7 +836,8 @@ fn margin(rig: &RigArgs, out: &Path, (step, max): (f64, f64), json: bool) -> Res
         files: Files {
             profile: out.join("margin.toml"),
             bench: bench.to_path_buf(),
-            plant: plant.to_path_buf(),
+            plant: plant_src.path(),
+            ..Default::default()
         },
         screen: None,
         flags,
@@ -694,7 +902,7 @@ fn main() -> ExitCode {
             bench,
             cyclictest,
             out,
-        } => load_bench(&bench, None).and_then(|cfg| {
+        } => load_bench(&rig_bench(&bench), None).and_then(|cfg| {
             loopbench::run(
                 &cfg,
                 seconds,
@@ -716,7 +924,7 @@ fn main() -> ExitCode {
             json,
         } => margin(&rig, &out, (step, max), json),
         Cmd::Merge { out, dirs } => merge(&out, &dirs),
-        Cmd::Dbc { bench, out } => dbc(&bench, out.as_deref()),
+        Cmd::Dbc { bench, out } => dbc(&rig_bench(&bench), out.as_deref()),
         Cmd::Tare {
             rig,
             samples,
@@ -727,7 +935,7 @@ fn main() -> ExitCode {
             rig,
             sdo_timeout_ms,
         } => devices(&rig, sdo_timeout_ms),
-        Cmd::Busload { bench, bus } => load_bench(&bench, bus.as_deref()).map(|cfg| {
+        Cmd::Busload { bench, bus } => load_bench(&rig_bench(&bench), bus.as_deref()).map(|cfg| {
             for w in cfg.warnings() {
                 say_err(&format!("warning: {w}"));
             }

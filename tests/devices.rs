@@ -108,16 +108,17 @@ fn a_device_that_is_not_its_eds_is_refused_before_anything_moves() {
         "dev-mismatch",
         &[(
             "[caps]",
-            "[devices]\neds = { valve_t = \"bench-profiles/devices/load-cell.eds\" }\n\n[caps]",
+            &format!(
+                "[devices]\neds = {{ valve_t = \"{}\" }}\n\n[caps]",
+                repo("bench-profiles/devices/load-cell.eds").display()
+            ),
         )],
     );
     let (o, out) = run_profile("dev-mismatch", RUN, &["--bench", bench.to_str().unwrap()]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(
-        err.contains(
-            "node 16 (valve_t) is not the device bench-profiles/devices/load-cell.eds describes"
-        ),
+        err.contains("bench-profiles/devices/load-cell.eds describes"),
         "{err}"
     );
     assert!(

@@ -27,6 +27,10 @@ pub struct Files {
     pub profile: PathBuf,
     pub bench: PathBuf,
     pub plant: PathBuf,
+    /// The copies kept in the out folder.
+    pub inputs: Vec<super::manifest::InputCopy>,
+    /// The operator's note.
+    pub note: Option<String>,
 }
 
 /// How to run a campaign.
@@ -319,6 +323,13 @@ fn first_manifest(plan: &RunPlan, cfg: &BenchConfig, opts: &Options) -> Manifest
         plant_file: opts.files.plant.clone(),
         config_sha256: opts.config_hash.clone(),
         version: env!("CARGO_PKG_VERSION"),
+        git_commit: env!("HIVC_GIT_COMMIT"),
+        kernel: std::fs::read_to_string("/proc/sys/kernel/osrelease")
+            .map(|s| s.trim().to_string())
+            .unwrap_or_default(),
+        cpus: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        note: opts.files.note.clone(),
+        inputs: opts.files.inputs.clone(),
         bus: if cfg.is_sim() {
             "sim".into()
         } else {
@@ -337,6 +348,7 @@ fn first_manifest(plan: &RunPlan, cfg: &BenchConfig, opts: &Options) -> Manifest
         end_utc: None,
         budget: plan.budget,
         limits: plan.limits,
+        bench: cfg.raw().clone(),
         plant: opts.plant,
         tare: *cfg.tare(),
         pdo: cfg.raw().pdo.clone(),

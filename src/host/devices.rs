@@ -157,14 +157,34 @@ pub fn verify(cfg: &BenchConfig, buses: &mut dyn Bus) -> Result<(), DeviceError>
         .try_for_each(|d| verify_node(cfg, buses, d))
 }
 
+/// Device `d`'s description: the EDS file the bench names (relative to the bench file), or
+/// the shipped one of its emulated device, built in.
+pub fn description(
+    cfg: &BenchConfig,
+    d: Device,
+) -> Result<(String, drivers::eds::DeviceDescription), drivers::eds::EdsError> {
+    let node = cfg.nodes().of(d);
+    match cfg.devices().eds_for(d) {
+        Some(p) => {
+            let path = cfg.dir().join(p);
+            let desc = drivers::eds::DeviceDescription::load(&path, node)?;
+            Ok((path.display().to_string(), desc))
+        }
+        None => {
+            let (name, text) = vcan_sim::od::eds_text(d);
+            let desc = drivers::eds::DeviceDescription::parse(text, name, node)?;
+            Ok((format!("(built-in {name})"), desc))
+        }
+    }
+}
+
 /// One node of `verify`, with its own SDO timeout.
 pub fn verify_node(cfg: &BenchConfig, buses: &mut dyn Bus, d: Device) -> Result<(), DeviceError> {
     let dv = cfg.devices();
     let timeout_ms = (dv.sdo_timeout_for(d) * 1e3).round().max(1.0) as u64;
     {
-        let path = dv.eds_for(d);
         let node = cfg.nodes().of(d);
-        let eds = drivers::eds::DeviceDescription::load(&path, node)?;
+        let (path, eds) = description(cfg, d)?;
         let mut tries = 0;
         let r = loop {
             tries += 1;
@@ -200,7 +220,7 @@ pub fn verify_node(cfg: &BenchConfig, buses: &mut dyn Bus, d: Device) -> Result<
             return Err(DeviceError::Mismatch {
                 device: d.name(),
                 node,
-                eds: path.display().to_string(),
+                eds: path,
                 found: identity_text(t, id[0], id[1], id[2], serial.map(|_| id[3])),
                 expected: identity_text(
                     want_t,

@@ -126,6 +126,18 @@ pub struct ManifestRun {
     pub rt: RtSetup,
 }
 
+/// One input file kept with the campaign.
+#[derive(Debug, Clone, Serialize)]
+pub struct InputCopy {
+    /// `profile`, `bench`, `plant` or `trajectory`.
+    pub role: &'static str,
+    /// Where it was read from (or `(built-in …)`).
+    pub source: PathBuf,
+    /// Its copy, relative to the out folder.
+    pub copy: PathBuf,
+    pub sha256: String,
+}
+
 /// The whole manifest.
 #[derive(Debug, Clone, Serialize)]
 pub struct Manifest {
@@ -142,6 +154,15 @@ pub struct Manifest {
     pub plant_file: PathBuf,
     pub config_sha256: String,
     pub version: &'static str,
+    /// The git commit the binary was built from (`-dirty`: with uncommitted changes).
+    pub git_commit: &'static str,
+    /// The kernel release and the CPUs of the host.
+    pub kernel: String,
+    pub cpus: usize,
+    /// The operator's note (`--note`).
+    pub note: Option<String>,
+    /// The input files as copied into `inputs/` of the out folder, with their digests.
+    pub inputs: Vec<InputCopy>,
     pub bus: String,
     pub clock: &'static str,
     /// Lock-step runs played at once, and what the CSVs hold.
@@ -154,6 +175,8 @@ pub struct Manifest {
     pub end_utc: Option<String>,
     pub budget: Budget,
     pub limits: Limits,
+    /// The effective bench configuration: gains, timeouts, limits as written, devices.
+    pub bench: drivers::config::RawBench,
     pub plant: vcan_sim::PlantParams,
     /// The load cell's zero and sign in use (`hivc-bench tare`).
     pub tare: drivers::config::TareConfig,

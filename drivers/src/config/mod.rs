@@ -429,17 +429,10 @@ impl DevicesConfig {
             .unwrap_or(self.boot_timeout_s)
     }
 
-    /// The EDS file of device `d`.
-    pub fn eds_for(&self, d: crate::nodes::Device) -> std::path::PathBuf {
-        self.eds.get(d.name()).cloned().unwrap_or_else(|| {
-            use crate::nodes::Device::*;
-            std::path::PathBuf::from(match d {
-                ValveT | ValveD => "bench-profiles/devices/valve-amplifier.eds",
-                Force => "bench-profiles/devices/load-cell.eds",
-                PositionT | PositionD => "bench-profiles/devices/position-sensor.eds",
-                Supply => "bench-profiles/devices/pressure-sensor.eds",
-            })
-        })
+    /// The EDS file the bench names for device `d` (relative to the bench file's folder);
+    /// none: the shipped description of its emulated device, built in.
+    pub fn eds_for(&self, d: crate::nodes::Device) -> Option<std::path::PathBuf> {
+        self.eds.get(d.name()).cloned()
     }
 }
 
@@ -480,6 +473,9 @@ pub const DEFAULT_BENCH_TOML: &str = include_str!("../../../bench-profiles/bench
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct BenchConfig {
     raw: RawBench,
+    /// The folder of the bench file (paths inside it are relative to it).
+    #[serde(skip)]
+    dir: std::path::PathBuf,
     limits: Limits,
     #[serde(skip)]
     tpdo_layouts: [crate::pdo::PdoLayout; 6],
@@ -513,6 +509,7 @@ impl RawBench {
         });
         let warnings = std::mem::take(&mut c.warnings);
         c.finish(BenchConfig {
+            dir: std::path::PathBuf::new(),
             raw: self,
             limits,
             tpdo_layouts,
@@ -852,8 +849,11 @@ impl BenchConfig {
         let mut raw: RawBench =
             toml::from_str(text).map_err(|e| located::place_toml(file, text, &e))?;
         edit(&mut raw);
-        raw.validate()
-            .map_err(|errors| located::place(file, text, errors))
+        let mut cfg = raw
+            .validate()
+            .map_err(|errors| located::place(file, text, errors))?;
+        cfg.dir = file.parent().map(Path::to_path_buf).unwrap_or_default();
+        Ok(cfg)
     }
 
     /// Reads, parses and validates `file`.
@@ -924,6 +924,10 @@ impl BenchConfig {
     }
     pub fn devices(&self) -> &DevicesConfig {
         &self.raw.devices
+    }
+    /// The folder of the bench file (empty: the working folder).
+    pub fn dir(&self) -> &Path {
+        &self.dir
     }
     pub fn tare(&self) -> &TareConfig {
         &self.raw.tare
