@@ -293,7 +293,7 @@ impl Source {
             Source::File(p) => drivers::config::located::read_text(p)
                 .map(|t| (t, p.clone()))
                 .map_err(input),
-            Source::BuiltIn(name, text) => Ok((text.to_string(), self.path())),
+            Source::BuiltIn(_, text) => Ok((text.to_string(), self.path())),
         }
     }
 
