@@ -82,6 +82,10 @@ pub fn on_key(s: &mut TuiState, code: KeyCode, req: &Flags) -> KeyAction {
             s.show_help = !s.show_help;
             KeyAction::None
         }
+        KeyCode::Esc => {
+            s.show_help = false;
+            KeyAction::None
+        }
         _ => KeyAction::None,
     }
 }

@@ -71,6 +71,8 @@ pub struct TuiState {
     pub charts_on_small: bool,
     /// Wall seconds since the operator started the campaign (the shell sets it).
     pub wall_s: f64,
+    /// The campaign's limit detectors (for the limits panel).
+    pub limits: drivers::config::Limits,
 }
 
 const HISTORY_MAX: usize = 4000;
@@ -130,6 +132,7 @@ impl TuiState {
             show_help: false,
             charts_on_small: false,
             wall_s: 0.0,
+            limits: plan.limits,
         }
     }
 

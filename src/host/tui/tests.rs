@@ -349,5 +349,84 @@ fn the_bus_panel_shows_frames_per_second_and_the_measured_load() {
     // 1 s later: 5000 frames and 548 000 bits on a 1 Mbit/s bus
     s.apply(TuiMsg::Status(snap(2000, 5000, 548_000)));
     let scr = screen(&s, 80, 24);
-    assert!(scr.contains("bus0 5000 f/s 55%"), "{scr}");
+    assert!(scr.contains("b0 5kf/s 55%"), "{scr}");
+}
+
+/// The list, as seen at 80×24: every key in the footer (no stray colon), the `?` box
+/// whole and closed by Esc, legends and a time axis, the devices panel in words, run names
+/// that tell the runs apart, the limits panel, and NMT stop shown after an e-stop.
+#[test]
+fn the_operator_screen_reads_whole_at_80_by_24() {
+    use ratatui::crossterm::event::KeyCode;
+    let mut s = state();
+    let req = Flags::default();
+    s.started = true;
+    s.apply(TuiMsg::RunStarted {
+        index: 0,
+        expected_s: 4.0,
+    });
+    let mut snap = crate::rt::record::StatusSnapshot {
+        cycle: 100,
+        phase: crate::rt::record::Phase::Disturbance,
+        holding: false,
+        lockstep: true,
+        rate_hz: 1000.0,
+        lateness: Default::default(),
+        compute: Default::default(),
+        overruns: 0,
+        buses: 2,
+        bus: Default::default(),
+        rejected: Default::default(),
+        valve_state: [Some(drivers::devices::ValveState::Disabled); 2],
+        nmt: [Some(drivers::canopen::NmtState::Operational); 6],
+        heartbeat_age_cycles: [0; 6],
+        limit_tripped: None,
+        trip: None,
+    };
+    s.apply(TuiMsg::Status(snap));
+    for k in 0..200 {
+        s.apply(sample(k, 12.0 + k as f64 * 0.01));
+    }
+    let scr = screen(&s, 80, 24);
+    let footer = scr.lines().nth(23).unwrap();
+    for k in [" space ", " n ", " e ", " q ", " +/- ", " c ", " ? "] {
+        assert!(footer.contains(k), "footer lacks `{k}`: {footer}");
+    }
+    assert!(!footer.contains("E-STOP:"), "{footer}");
+    assert!(scr.contains("valvT  disabled 0.0s"), "{scr}");
+    assert!(scr.contains("supply oper     0.0s"), "{scr}");
+    assert!(scr.contains("force  oper"), "{scr}");
+    assert!(scr.contains("pCh  5M/10.5M"), "{scr}");
+    // the runs of one condition and of two amplitudes read apart
+    assert!(scr.contains("1mm-0.5hz-none"), "{scr}");
+    assert!(scr.contains("2mm-0.5hz-none"), "{scr}");
+    assert!(scr.contains("1mm-0.5hz-gcf1"), "{scr}");
+    // limits: value against bound
+    assert!(scr.contains("F    14/8k"), "{scr}");
+    assert!(scr.contains("pS   10M/<7M"), "{scr}");
+    // charts with legend and time axis
+    s.charts_on_small = true;
+    let charts = screen(&s, 120, 50);
+    assert!(
+        charts.contains("set-point") && charts.contains("measured"),
+        "{charts}"
+    );
+    assert!(charts.contains(" s"), "{charts}");
+    // the help box: every line whole, Esc closes it
+    super::on_key(&mut s, KeyCode::Char('?'), &req);
+    let help = screen(&s, 80, 24);
+    assert!(
+        help.contains("start / hold (freeze the disturbance, keep the force loop)"),
+        "{help}"
+    );
+    assert!(help.contains("this help (Esc or ? closes it)"), "{help}");
+    super::on_key(&mut s, KeyCode::Esc, &req);
+    assert!(!screen(&s, 80, 24).contains("keys (Esc closes)"));
+    // after an e-stop the devices are shown stopped, not as they were
+    super::on_key(&mut s, KeyCode::Char('e'), &req);
+    snap.cycle = 300;
+    s.apply(TuiMsg::Status(snap));
+    let after = screen(&s, 80, 24);
+    assert!(after.contains("force  stopped"), "{after}");
+    assert!(!after.contains("force  oper"), "{after}");
 }

@@ -14,18 +14,31 @@ use crate::rt::control::Mode;
 use crate::rt::cycle::Outcome;
 use crate::rt::record::Phase;
 
-/// The key list (help line and `?`).
-pub const KEYS: &[(&str, &str)] = &[
+/// The key list: key, footer word, meaning (the footer and `?`).
+pub const KEYS: &[(&str, &str, &str)] = &[
     (
         "space",
+        "start/hold",
         "start / hold (freeze the disturbance, keep the force loop)",
     ),
-    ("n", "skip to the next run (safe stop of this one)"),
-    ("e", "E-STOP: valves to fail-safe at once, NMT stop"),
-    ("q", "quit (safe stop first; asks while a run is live)"),
-    ("+ / -", "widen / narrow the chart window"),
-    ("c", "charts instead of the ratio table (small terminals)"),
-    ("?", "this help"),
+    ("n", "skip", "skip to the next run (safe stop of this one)"),
+    (
+        "e",
+        "e-stop",
+        "E-STOP: valves to fail-safe at once, NMT stop",
+    ),
+    (
+        "q",
+        "quit",
+        "quit (safe stop first; asks while a run is live)",
+    ),
+    ("+/-", "window", "widen / narrow the chart window"),
+    (
+        "c",
+        "charts",
+        "charts instead of the ratio table (small terminals)",
+    ),
+    ("?", "help", "this help (Esc or ? closes it)"),
 ];
 
 /// Draws the whole screen.
@@ -37,7 +50,7 @@ pub fn draw(f: &mut Frame, s: &TuiState) {
             Constraint::Length(1),
             Constraint::Length(1),
             Constraint::Min(6),
-            Constraint::Length(8),
+            Constraint::Length(10),
             Constraint::Length(1),
         ])
         .split(area);
@@ -66,14 +79,13 @@ pub fn draw(f: &mut Frame, s: &TuiState) {
     panels(f, s, rows[3]);
     let help: Vec<Span> = KEYS
         .iter()
-        .take(5)
-        .flat_map(|(k, v)| {
+        .flat_map(|(k, word, _)| {
             [
                 Span::styled(
                     format!(" {k} "),
                     Style::new().add_modifier(Modifier::REVERSED),
                 ),
-                Span::raw(format!(" {} ", v.split(' ').next().unwrap_or(v))),
+                Span::raw(format!(" {word} ")),
             ]
         })
         .collect();
@@ -313,7 +325,13 @@ fn chart(f: &mut Frame, area: Rect, title: &str, sets: Vec<Series>, x: [f64; 2])
                 .borders(Borders::ALL)
                 .title(format!(" {title} ")),
         )
-        .x_axis(Axis::default().bounds(x))
+        .x_axis(
+            Axis::default()
+                .bounds(x)
+                .labels([format!("{:.1} s", x[0].max(0.0)), format!("{:.1} s", x[1])]),
+        )
+        .legend_position(Some(ratatui::widgets::LegendPosition::TopLeft))
+        .hidden_legend_constraints((Constraint::Min(0), Constraint::Min(0)))
         .y_axis(
             Axis::default()
                 .bounds([lo - pad, hi + pad])
@@ -369,45 +387,72 @@ fn charts(f: &mut Frame, s: &TuiState, area: Rect) {
 }
 
 fn panels(f: &mut Frame, s: &TuiState, area: Rect) {
-    let cols = Layout::default()
-        .direction(Direction::Horizontal)
-        .constraints([Constraint::Ratio(1, 4); 4])
-        .split(area);
     let box_ = |t: &str| {
         Block::default()
             .borders(Borders::ALL)
             .title(format!(" {t} "))
     };
     let text = |v: Option<Vec<String>>| v.unwrap_or_else(|| vec!["-".into()]).join("\n");
-    f.render_widget(
-        Paragraph::new(text(loop_lines(s))).block(box_("loop")),
-        cols[0],
-    );
-    f.render_widget(
-        Paragraph::new(text(bus_lines(s))).block(box_("bus")),
-        cols[1],
-    );
+    // narrow screens: loop and bus share a panel, so that names and values stay whole
+    let (cols, first) = if area.width >= 120 {
+        let c = Layout::default()
+            .direction(Direction::Horizontal)
+            .constraints([Constraint::Ratio(1, 5); 5])
+            .split(area);
+        f.render_widget(
+            Paragraph::new(text(loop_lines(s))).block(box_("loop")),
+            c[0],
+        );
+        f.render_widget(Paragraph::new(text(bus_lines(s))).block(box_("bus")), c[1]);
+        (c, 2)
+    } else {
+        let c = Layout::default()
+            .direction(Direction::Horizontal)
+            .constraints([
+                Constraint::Length(17),
+                Constraint::Length(22),
+                Constraint::Length(17),
+                Constraint::Min(10),
+            ])
+            .split(area);
+        let both = loop_lines(s).map(|mut l| {
+            l.truncate(2);
+            l.extend(bus_lines(s).unwrap_or_default());
+            l
+        });
+        f.render_widget(Paragraph::new(text(both)).block(box_("loop / bus")), c[0]);
+        (c, 1)
+    };
     f.render_widget(
         Paragraph::new(text(device_lines(s))).block(box_("devices")),
-        cols[2],
+        cols[first],
     );
-    f.render_widget(Paragraph::new(queue_lines(s)).block(box_("runs")), cols[3]);
+    f.render_widget(
+        Paragraph::new(text(limit_lines(s))).block(box_("limits")),
+        cols[first + 1],
+    );
+    let width = cols[first + 2].width.saturating_sub(2) as usize;
+    f.render_widget(
+        Paragraph::new(queue_lines(s, width)).block(box_("runs")),
+        cols[first + 2],
+    );
 }
 
 fn loop_lines(s: &TuiState) -> Option<Vec<String>> {
     let st = s.status?;
     Some(vec![
         format!(
-            "{:.0} Hz {}",
+            "{:.0}Hz {}",
             st.rate_hz,
             if st.lockstep { "lockstep" } else { "realtime" }
         ),
-        format!("late p50 {:.0} us", st.lateness.p50_us),
+        format!("late p99 {}us", si(st.lateness.p99_us)),
         format!(
-            "p99 {:.0} max {:.0}",
-            st.lateness.p99_us, st.lateness.max_us
+            "p50 {:.0} max {}",
+            st.lateness.p50_us,
+            si(st.lateness.max_us)
         ),
-        format!("compute p99 {:.1} us", st.compute.p99_us),
+        format!("compute p99 {:.1}us", st.compute.p99_us),
         format!("overruns {}", st.overruns),
     ])
 }
@@ -415,13 +460,12 @@ fn loop_lines(s: &TuiState) -> Option<Vec<String>> {
 fn bus_lines(s: &TuiState) -> Option<Vec<String>> {
     let st = s.status?;
     let mut v: Vec<String> = (0..st.buses as usize)
-        .map(|b| format!("bus{b} {:.0} f/s {:.0}%", s.bus_fps[b], s.bus_load_pct[b]))
+        .map(|b| format!("b{b} {}f/s {:.0}%", si(s.bus_fps[b]), s.bus_load_pct[b]))
         .collect();
     let err: u64 = st.bus.iter().map(|b| b.error_frames).sum();
-    v.push(format!("error frames {err}"));
-    v.push(format!("rejected {}", st.rejected.total()));
+    v.push(format!("err {err} rej {}", st.rejected.total()));
     v.push(format!(
-        " stale {} unknown {}",
+        "stale {} unk {}",
         st.rejected.get(drivers::router::RejectReason::StaleSync),
         st.rejected.get(drivers::router::RejectReason::UnknownId)
     ));
@@ -430,17 +474,20 @@ fn bus_lines(s: &TuiState) -> Option<Vec<String>> {
 
 fn device_lines(s: &TuiState) -> Option<Vec<String>> {
     let st = s.status?;
+    // after an e-stop or the campaign's end the controller has sent NMT stop to every node
+    let stopped = s.estop || s.done.is_some();
     let mut v = Vec::new();
     for (i, d) in drivers::nodes::Device::ALL.iter().enumerate() {
         let state = match i {
-            0 | 1 => st.valve_state[i].map_or("?".into(), |v| format!("{v:?}")),
-            _ => st.nmt[i].map_or("?".into(), |n| format!("{n:?}").chars().take(6).collect()),
+            _ if stopped => "stopped".to_string(),
+            0 | 1 => st.valve_state[i].map_or("?".into(), |v| format!("{v:?}").to_lowercase()),
+            _ => st.nmt[i].map_or("?".into(), |n| nmt_word(n).into()),
         };
         let age = match st.heartbeat_age_cycles[i] {
             u64::MAX => "-".into(),
             a => format!("{:.1}s", a as f64 / st.rate_hz),
         };
-        v.push(format!("{:<6}{:<8}{age}", short(*d), state));
+        v.push(format!("{:<7}{:<9}{age}", short(*d), state));
     }
     if let Some(l) = st.limit_tripped {
         v.push(format!("LIMIT {}", l.name()));
@@ -448,9 +495,105 @@ fn device_lines(s: &TuiState) -> Option<Vec<String>> {
     Some(v)
 }
 
+/// An NMT state in one short word.
+fn nmt_word(n: drivers::canopen::NmtState) -> &'static str {
+    use drivers::canopen::NmtState::*;
+    match n {
+        BootUp => "boot-up",
+        Stopped => "stopped",
+        Operational => "oper",
+        PreOperational => "pre-op",
+    }
+}
+
+/// A value with an SI prefix and at most two decimals, trailing zeros dropped: 0.02, 14,
+/// 8k, 10.5M.
+fn si(v: f64) -> String {
+    let a = v.abs();
+    let (x, p) = if a >= 1e6 {
+        (v / 1e6, "M")
+    } else if a >= 1e3 {
+        (v / 1e3, "k")
+    } else {
+        (v, "")
+    };
+    let digits = if x.abs() >= 100.0 {
+        0
+    } else if x.abs() >= 10.0 {
+        1
+    } else {
+        2
+    };
+    let t = format!("{x:.digits$}");
+    let t = if t.contains('.') {
+        t.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        t
+    };
+    format!("{t}{p}")
+}
+
+/// Each limit detector's value now against its bound (`<` marks a lower bound), from the
+/// last cycle record; `!` where it is outside.
+fn limit_lines(s: &TuiState) -> Option<Vec<String>> {
+    use drivers::config::{Direction as Bound, LimitId};
+    let r = s.history.back()?;
+    let prev = s.history.iter().rev().nth(1);
+    let rate = prev.map_or(0.0, |p| {
+        let dt = r.time_s - p.time_s;
+        if dt > 0.0 {
+            (r.force_n - p.force_n) / dt
+        } else {
+            0.0
+        }
+    });
+    let value = |id: LimitId| match id {
+        LimitId::ForceAbsN => r.force_n.abs(),
+        LimitId::ForceErrorAbsN => r.force_error_n.abs(),
+        LimitId::PositionTAbsM => r.x_t_m.abs() * 1e3,
+        LimitId::PositionDAbsM => r.x_d_m.abs() * 1e3,
+        LimitId::ChamberPressureMaxPa => [r.p_a_t_pa, r.p_b_t_pa, r.p_a_d_pa, r.p_b_d_pa]
+            .into_iter()
+            .fold(f64::NEG_INFINITY, f64::max),
+        LimitId::SupplyPressureMinPa => r.p_s_pa,
+        LimitId::ValveCommandAbsV => r.u_t_v.abs().max(r.u_d_v.abs()),
+        LimitId::ForceRateAbsNS => rate.abs(),
+    };
+    let label = |id: LimitId| match id {
+        LimitId::ForceAbsN => "F",
+        LimitId::ForceErrorAbsN => "e",
+        LimitId::PositionTAbsM => "xTmm",
+        LimitId::PositionDAbsM => "xDmm",
+        LimitId::ChamberPressureMaxPa => "pCh",
+        LimitId::SupplyPressureMinPa => "pS",
+        LimitId::ValveCommandAbsV => "u V",
+        LimitId::ForceRateAbsNS => "Fdot",
+    };
+    Some(
+        LimitId::ALL
+            .iter()
+            .map(|&id| {
+                let d = s.limits.get(id);
+                let scale = if label(id).ends_with("mm") { 1e3 } else { 1.0 };
+                let v = value(id);
+                let lower = id.direction() == Bound::Lower;
+                let out = d.violated(id.direction(), v / scale);
+                format!(
+                    "{:<5}{}{}/{}{}",
+                    label(id),
+                    if out { "!" } else { "" },
+                    si(v),
+                    if lower { "<" } else { "" },
+                    si(d.bound * scale)
+                )
+            })
+            .collect(),
+    )
+}
+
 /// The run queue around the run in progress: ▶ live, ✓ valid, ~ completed but not valid
 /// (held), » skipped, ✗ aborted.
-fn queue_lines(s: &TuiState) -> Vec<Line<'static>> {
+fn queue_lines(s: &TuiState, width: usize) -> Vec<Line<'static>> {
     let cur = s.current.as_ref().map(|c| c.index);
     let first = cur
         .unwrap_or(
@@ -474,9 +617,42 @@ fn queue_lines(s: &TuiState) -> Vec<Line<'static>> {
                 (Some(Outcome::Aborted), _) => "✗",
                 _ => " ",
             };
-            Line::from(format!("{mark}{:>3} {}", i + 1, q.name))
+            Line::from(format!(
+                "{mark}{:>3} {}",
+                i + 1,
+                fit_name(&q.name, width.saturating_sub(5))
+            ))
         })
         .collect()
+}
+
+/// A run name in `w` characters: when it is longer its end (the mode) is kept, so that the
+/// runs of one condition still read apart: `sine-2…compound`.
+fn fit_name(name: &str, w: usize) -> String {
+    if name.chars().count() <= w || w < 4 {
+        return name.to_string();
+    }
+    // first drop the words without a number (`sine`, `step`), keeping the mode at the end
+    let parts: Vec<&str> = name.split('-').collect();
+    let (mode, cond) = parts.split_last().unwrap_or((&name, &[]));
+    let numbered: Vec<&str> = cond
+        .iter()
+        .copied()
+        .filter(|p| p.chars().any(|c| c.is_ascii_digit()))
+        .chain(std::iter::once(*mode))
+        .collect();
+    let short = numbered.join("-");
+    let n = short.chars().count();
+    if n <= w {
+        return short;
+    }
+    let m = mode.chars().count();
+    if m + 2 > w {
+        return short.chars().take(w - 1).collect::<String>() + "…";
+    }
+    let head: String = short.chars().take(w - m - 1).collect();
+    let _ = n;
+    format!("{head}…{mode}")
 }
 
 fn short(d: drivers::nodes::Device) -> &'static str {
@@ -492,7 +668,7 @@ fn short(d: drivers::nodes::Device) -> &'static str {
 }
 
 fn help_overlay(f: &mut Frame, area: Rect) {
-    let w = 64.min(area.width);
+    let w = 76.min(area.width);
     let h = (KEYS.len() as u16 + 2).min(area.height);
     let r = Rect {
         x: area.x + (area.width - w) / 2,
@@ -502,11 +678,17 @@ fn help_overlay(f: &mut Frame, area: Rect) {
     };
     let text: Vec<Line> = KEYS
         .iter()
-        .map(|(k, v)| Line::from(format!("{k:>6}  {v}")))
+        .map(|(k, _, v)| Line::from(format!("{k:>6}  {v}")))
         .collect();
     f.render_widget(Clear, r);
     f.render_widget(
-        Paragraph::new(text).block(Block::default().borders(Borders::ALL).title(" keys ")),
+        Paragraph::new(text)
+            .wrap(ratatui::widgets::Wrap { trim: false })
+            .block(
+                Block::default()
+                    .borders(Borders::ALL)
+                    .title(" keys (Esc closes) "),
+            ),
         r,
     );
 }
