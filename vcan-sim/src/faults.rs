@@ -116,9 +116,11 @@ pub struct FaultSpecError {
     pub what: String,
 }
 
-/// One scheduled fault.
+/// One scheduled fault. In a profile either a table (`{ kind = "dropout", device = "force",
+/// at_s = 1.5 }`) or the same text as `vcan-sim --fault` (`"dropout:force@1.5"`): one
+/// syntax for both.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, remote = "Self")]
 pub struct Fault {
     pub kind: FaultKind,
     #[serde(default)]
@@ -128,6 +130,31 @@ pub struct Fault {
     pub duration_s: Option<f64>,
     #[serde(default)]
     pub value: Option<f64>,
+}
+
+impl Serialize for Fault {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        Fault::serialize(self, s)
+    }
+}
+
+impl<'de> Deserialize<'de> for Fault {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = Fault;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a fault table or `KIND[:DEVICE]@AT_S[+DURATION_S][*VALUE]`")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Fault, E> {
+                Fault::parse(v).map_err(E::custom)
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, m: A) -> Result<Fault, A::Error> {
+                Fault::deserialize(serde::de::value::MapAccessDeserializer::new(m))
+            }
+        }
+        d.deserialize_any(V)
+    }
 }
 
 impl Fault {
@@ -261,6 +288,33 @@ impl FaultSchedule {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A profile may write a fault as a table or as `--fault` text: the same fault.
+    #[test]
+    fn a_fault_reads_the_same_as_a_table_and_as_text() {
+        #[derive(Deserialize)]
+        struct P {
+            faults: Vec<Fault>,
+        }
+        let p: P = toml::from_str(
+            "faults = [\"late_tpdo:position_t@1.5+0.5*3\", { kind = \"late_tpdo\", device = \"position_t\", at_s = 1.5, duration_s = 0.5, value = 3 }]",
+        )
+        .unwrap();
+        assert_eq!(p.faults[0], p.faults[1]);
+        let e = toml::from_str::<P>("faults = [\"melt@1\"]")
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            e.contains("unknown kind `melt`; the kinds are dropout, stuck"),
+            "{e}"
+        );
+        let e = toml::from_str::<P>("faults = [3]")
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("a fault table or `KIND[:DEVICE]@AT_S"), "{e}");
+    }
 
     #[test]
     fn command_line_faults_parse() {
