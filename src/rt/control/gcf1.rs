@@ -1,4 +1,4 @@
-//! Gcf1 (paper Eqs. 8–9, practical form; Eqs. 10–11 reconstructed in the model notes §6):
+//! Gcf1 (paper Eqs. 8–9, practical form; Eqs. 10–11 reconstructed in the docs/model.md §6):
 //! feed-forward of the disturbance rod velocity from the measured position through a
 //! Butterworth low-pass, divided by the load-dependent flow gain.
 //!

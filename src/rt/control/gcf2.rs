@@ -1,7 +1,7 @@
 //! Gcf2 (paper Eq. 14): voltage compensation at the valve input proportional to the PI(D)
 //! output, U_cf2 = K_ad·U_PID / D with D = 2(p_s − p_0 − σ₂·p̂_L), σ₂ = sgn(U_PID).
 //! K_ad adapts by a gradient (MIT-rule) step on ½U_e² with leakage and projection:
-//! K_ad ← Proj[0, K_max]{K_ad + T_s(γ·U_e·U_PID/D − σ_a(K_ad − K_ad0))} (model notes §6).
+//! K_ad ← Proj[0, K_max]{K_ad + T_s(γ·U_e·U_PID/D − σ_a(K_ad − K_ad0))} (docs/model.md §6).
 
 use drivers::config::{Gcf2Config, PlantConstants};
 

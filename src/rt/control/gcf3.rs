@@ -1,6 +1,6 @@
 //! Gcf3: the parameter self-tuning PID that adjusts the forward-path gain on line. The paper
 //! only cites it (refs 18–21, "adaptive interaction"); we implement the gradient law of the
-//! model notes §6, with the plant derivative replaced by its sign:
+//! docs/model.md §6, with the plant derivative replaced by its sign:
 //! K_p ← Proj{K_p + T_s(γ_p·e² − σ(K_p − K_p0))}, K_i with e·Σe·T_s, K_d with e·Δe/T_s,
 //! each bounded to [K0, β·K0] so it cannot run away (the loop's gain margin is small).
 
