@@ -64,6 +64,18 @@ fn three_shards_merged_equal_the_whole_campaign() {
         summary_untimed(json(&whole.join("summary.json"))),
         summary_untimed(json(&merged.join("summary.json")))
     );
+    // the merged folder keeps the inputs its manifest lists
+    for f in [
+        "inputs/profile.toml",
+        "inputs/bench.toml",
+        "inputs/plant.toml",
+    ] {
+        assert_eq!(
+            std::fs::read(whole.join(f)).unwrap(),
+            std::fs::read(merged.join(f)).unwrap(),
+            "{f}"
+        );
+    }
     let (mw, mm) = (
         json(&whole.join("manifest.json")),
         json(&merged.join("manifest.json")),

@@ -232,6 +232,20 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Vec<Value>, MergeError> {
             }
         }
     }
+    // the inputs are the same for every shard (one config digest): the first shard's copies
+    let inputs = shards[0].manifest["inputs"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default();
+    if !inputs.is_empty() {
+        let d = dir.path().join("inputs/trajectories");
+        std::fs::create_dir_all(&d).map_err(|source| MergeError::Write { path: d, source })?;
+    }
+    for i in &inputs {
+        if let Some(copy) = i["copy"].as_str() {
+            copy_csv(&shards[0].dir, &dir, copy)?;
+        }
+    }
     let write = |dir: &mut OutDir, name: &str, v: &Value| {
         let text = serde_json::to_string_pretty(v).unwrap_or_default() + "\n";
         dir.write_atomic(name, text.as_bytes())
