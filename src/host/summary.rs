@@ -114,18 +114,24 @@ pub struct SummaryEntry {
     pub validity_text: String,
     /// The trip that ended the run, in words.
     pub reason: Option<String>,
+    #[serde(serialize_with = "tidy_opt")]
     pub mean_abs_error_n: Option<f64>,
+    #[serde(serialize_with = "tidy_opt")]
     pub peak_abs_error_n: Option<f64>,
     /// Peak-to-peak of the smoothed force error over the window's last 100 cycles (a
     /// limit cycle shows here; `metrics::TAIL_CYCLES`).
+    #[serde(serialize_with = "tidy_opt")]
     pub tail_pp_n: Option<f64>,
     /// The evaluation window, in seconds into the disturbance: `[start, end)` (a sine: its
     /// full-amplitude periods after lead-in and transient; a chirp: after its lead-in; a
     /// step: from the step; a ramp or CSV table: all of it).
+    #[serde(serialize_with = "tidy_pair")]
     pub window_s: [f64; 2],
     pub window_samples: u64,
     pub baseline: Baseline,
+    #[serde(serialize_with = "tidy_opt")]
     pub mean_enhancement_pct: Option<f64>,
+    #[serde(serialize_with = "tidy_opt")]
     pub peak_enhancement_pct: Option<f64>,
     pub paper_mean_pct: Option<f64>,
     pub paper_peak_pct: Option<f64>,
@@ -273,8 +279,43 @@ fn entry(
     e
 }
 
+/// A computed value in ten significant digits: the arithmetic's last-bit noise
+/// (`7.6299999999999955`) goes, every digit a measurement can carry stays (`7.63`).
+pub fn tidy(x: f64) -> f64 {
+    if !x.is_finite() || x == 0.0 {
+        return x;
+    }
+    format!("{x:.9e}").parse().unwrap_or(x)
+}
+
+fn tidy_opt<S: serde::Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+    match v {
+        Some(x) => s.serialize_some(&tidy(*x)),
+        None => s.serialize_none(),
+    }
+}
+
+fn tidy_pair<S: serde::Serializer>(v: &[f64; 2], s: S) -> Result<S::Ok, S::Error> {
+    serde::Serialize::serialize(&[tidy(v[0]), tidy(v[1])], s)
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn computed_values_are_written_without_last_bit_noise() {
+        assert_eq!(super::tidy(7.6299999999999955), 7.63);
+        assert_eq!(super::tidy(5.209999999999999), 5.21);
+        assert_eq!(super::tidy(1.5070000000000001), 1.507);
+        assert_eq!(super::tidy(99.57248745289593), 99.57248745);
+        assert_eq!(super::tidy(-0.47000000000000003), -0.47);
+        assert!(super::tidy(f64::NAN).is_nan());
+        assert_eq!(super::tidy(0.0), 0.0);
+        assert_eq!(
+            serde_json::to_string(&super::tidy(1e-7 + 2e-7)).unwrap(),
+            "3e-7"
+        );
+    }
+
     use super::*;
     use crate::host::metrics::RunMetrics;
     use std::sync::Arc;
