@@ -41,7 +41,7 @@ fn u32_at(tr: &SimTransport, d: Device, index: u16, sub: u8) -> u32 {
 
 fn boot_lines(cfg: &BenchConfig, tr: &mut dyn Bus) -> (Result<(), BootError>, Vec<String>) {
     let mut lines = Vec::new();
-    let r = boot::boot(cfg, tr, &mut |l| lines.push(l.to_string()));
+    let r = boot::boot(cfg, tr, &mut |l| lines.push(l.to_string()), &|| None);
     (r, lines)
 }
 
@@ -348,4 +348,15 @@ fn a_mapping_the_controller_cannot_use_is_refused_by_check() {
     )
     .unwrap();
     assert_eq!(l.dlc(), 5);
+}
+
+#[test]
+fn a_signal_during_a_long_boot_up_wait_stops_it_at_once() {
+    let cfg = bench(|r| r.devices.boot_timeout_s = 30.0);
+    let t0 = std::time::Instant::now();
+    let stop = || (t0.elapsed().as_millis() > 200).then_some(2);
+    let e = boot::boot(&cfg, &mut Silent, &mut |_| {}, &stop).unwrap_err();
+    assert_eq!(e, BootError::Stopped { signal: 2 });
+    assert!(t0.elapsed().as_secs_f64() < 2.0, "{:?}", t0.elapsed());
+    assert!(e.to_string().contains("nothing moved"));
 }

@@ -59,7 +59,12 @@ pub enum BootError {
     Identity(#[from] DeviceError),
     #[error("bus {bus}: {error}")]
     Bus { bus: usize, error: String },
+    #[error("stopped by signal {signal} during the boot-up; nothing moved")]
+    Stopped { signal: i32 },
 }
+
+/// Asks the shell whether a stop was requested (a signal number); checked between steps.
+pub type StopCheck<'a> = &'a dyn Fn() -> Option<i32>;
 
 fn ms(s: f64) -> u32 {
     (s * 1e3).round().clamp(0.0, 65535.0) as u32
@@ -179,6 +184,7 @@ pub fn boot(
     cfg: &BenchConfig,
     buses: &mut dyn Bus,
     progress: &mut dyn FnMut(&str),
+    stop: StopCheck,
 ) -> Result<(), BootError> {
     // what is already queued (heartbeats from before the reset) says nothing of the boot
     for _ in 0..100_000 {
@@ -194,9 +200,12 @@ pub fn boot(
                 error: e.to_string(),
             })?;
     }
-    wait_for_boot(cfg, buses, progress)?;
+    wait_for_boot(cfg, buses, progress, stop)?;
     let dv = cfg.devices();
     for d in Device::ALL {
+        if let Some(signal) = stop() {
+            return Err(BootError::Stopped { signal });
+        }
         if dv.check_identity {
             verify_node(cfg, buses, d)?;
         }
@@ -349,6 +358,7 @@ fn wait_for_boot(
     cfg: &BenchConfig,
     buses: &mut dyn Bus,
     progress: &mut dyn FnMut(&str),
+    stop: StopCheck,
 ) -> Result<(), BootError> {
     let start = monotonic_ns();
     let timeout_ns = Device::ALL.map(|d| (cfg.devices().boot_timeout_for(d) * 1e9) as u64);
@@ -363,6 +373,9 @@ fn wait_for_boot(
     };
     let mut next_note = start + 1_000_000_000;
     while w.seen.iter().any(|s| !s) {
+        if let Some(signal) = stop() {
+            return Err(BootError::Stopped { signal });
+        }
         let now = monotonic_ns();
         w.reset_late(now, buses, progress)?;
         if now >= next_note {

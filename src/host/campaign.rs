@@ -513,7 +513,8 @@ fn run_one(
             eprintln!("boot: {line}");
         }
     };
-    super::boot::boot(cfg, tr.as_mut(), &mut progress)?;
+    let stop = || opts.flags.signal();
+    super::boot::boot(cfg, tr.as_mut(), &mut progress, &stop)?;
     let csv = opts
         .csv
         .file_name(&format!("run-{:03}-{}", spec.index, spec.name));

@@ -50,7 +50,7 @@ pub const MAX_STD_N: f64 = 50.0;
 
 /// Boots the bench, starts it and averages `samples` force readings; NMT stop after.
 pub fn measure(cfg: &BenchConfig, buses: &mut dyn Bus, samples: usize) -> Result<Tare, TareError> {
-    boot(cfg, buses, &mut |l| eprintln!("boot: {l}"))?;
+    boot(cfg, buses, &mut |l| eprintln!("boot: {l}"), &|| None)?;
     let send_all = |buses: &mut dyn Bus, f: &drivers::Frame| -> Result<(), TareError> {
         (0..buses.bus_count()).try_for_each(|b| {
             buses
