@@ -532,6 +532,7 @@ impl<'a> Loop<'a> {
             overruns: self.overruns,
             buses: tr.bus_count().min(2) as u8,
             bus: [drivers::BusCounters::default(); 2],
+            bus_state: [drivers::BusState::ErrorActive; 2],
             rejected: self.io.rejected,
             valve_state: self.sample.valve_state,
             nmt: self.sup.nmt(),
@@ -541,6 +542,7 @@ impl<'a> Loop<'a> {
         };
         for b in 0..tr.bus_count().min(2) {
             snap.bus[b] = tr.counters(b);
+            snap.bus_state[b] = tr.state(b);
         }
         if let Some(st) = self.sinks.status.as_deref_mut() {
             // a full status ring only means the screen is behind: it misses a snapshot

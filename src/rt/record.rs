@@ -101,6 +101,9 @@ pub struct StatusSnapshot {
     pub overruns: u64,
     pub buses: u8,
     pub bus: [drivers::BusCounters; 2],
+    /// Each bus's controller state (error-active / warning / passive / bus-off), as the
+    /// transport knows it from the error frames.
+    pub bus_state: [drivers::BusState; 2],
     pub rejected: drivers::router::RejectCounters,
     pub valve_state: [Option<drivers::devices::ValveState>; 2],
     pub nmt: [Option<drivers::canopen::NmtState>; 6],

@@ -338,6 +338,7 @@ fn the_bus_panel_shows_frames_per_second_and_the_measured_load() {
             bits,
             ..Default::default()
         }; 2],
+        bus_state: [drivers::BusState::ErrorActive; 2],
         rejected: Default::default(),
         valve_state: [None; 2],
         nmt: [None; 6],
@@ -376,6 +377,10 @@ fn the_operator_screen_reads_whole_at_80_by_24() {
         overruns: 0,
         buses: 2,
         bus: Default::default(),
+        bus_state: [
+            drivers::BusState::ErrorActive,
+            drivers::BusState::ErrorPassive,
+        ],
         rejected: Default::default(),
         valve_state: [Some(drivers::devices::ValveState::Disabled); 2],
         nmt: [Some(drivers::canopen::NmtState::Operational); 6],
@@ -394,6 +399,7 @@ fn the_operator_screen_reads_whole_at_80_by_24() {
     }
     assert!(!footer.contains("E-STOP:"), "{footer}");
     assert!(scr.contains("valvT  disabled 0.0s"), "{scr}");
+    assert!(scr.contains("b1 passive"), "the bus state is shown: {scr}");
     assert!(scr.contains("supply oper     0.0s"), "{scr}");
     assert!(scr.contains("force  oper"), "{scr}");
     assert!(scr.contains("pCh  5M/10.5M"), "{scr}");

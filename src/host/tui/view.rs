@@ -462,6 +462,11 @@ fn bus_lines(s: &TuiState) -> Option<Vec<String>> {
     let mut v: Vec<String> = (0..st.buses as usize)
         .map(|b| format!("b{b} {}f/s {:.0}%", si(s.bus_fps[b]), s.bus_load_pct[b]))
         .collect();
+    for b in 0..st.buses as usize {
+        if st.bus_state[b] != drivers::BusState::ErrorActive {
+            v.push(format!("b{b} {}", bus_state_word(st.bus_state[b])));
+        }
+    }
     let err: u64 = st.bus.iter().map(|b| b.error_frames).sum();
     v.push(format!("err {err} rej {}", st.rejected.total()));
     v.push(format!(
@@ -493,6 +498,16 @@ fn device_lines(s: &TuiState) -> Option<Vec<String>> {
         v.push(format!("LIMIT {}", l.name()));
     }
     Some(v)
+}
+
+/// A controller state that is not error-active, in one word.
+fn bus_state_word(b: drivers::BusState) -> &'static str {
+    match b {
+        drivers::BusState::ErrorActive => "active",
+        drivers::BusState::ErrorWarning => "WARNING",
+        drivers::BusState::ErrorPassive => "passive",
+        drivers::BusState::BusOff => "BUS-OFF",
+    }
 }
 
 /// An NMT state in one short word.
