@@ -248,6 +248,14 @@ impl Campaign<'_> {
                 error: e.to_string(),
             }));
         }
+        if self.entries.iter().any(|e| e.compliance.is_some()) {
+            let csv = summary::frequency_response_csv(&self.entries);
+            if let Err(e) = out.write_atomic("frequency_response.csv", csv.as_bytes()) {
+                return run_reason.or(Some(CampaignReason::SummaryFailed {
+                    error: format!("frequency_response.csv: {e}"),
+                }));
+            }
+        }
         if let Err(e) = write_json(out, "manifest.json", &self.manifest) {
             self.manifest_error = Some(e.to_string());
         }
@@ -541,6 +549,7 @@ fn run_one(
         screen: opts.screen.clone(),
         failed: failed.clone(),
         written: 0,
+        frequency_hz: spec.disturbance.frequency_hz(),
     }
     .spawn()
     .map_err(|source| SetupError::Thread {

@@ -13,6 +13,82 @@ pub struct RunMetrics {
     /// `SMOOTH_CYCLES` moving average: a limit cycle shows, the load cell's noise (2 N rms
     /// gives ~13 N raw peak-to-peak over 100 samples) mostly does not.
     pub tail_pp_n: f64,
+    /// A sine run's dynamic compliance at its excitation frequency (lock-in over the window).
+    pub compliance: Option<Compliance>,
+}
+
+/// Z_sf = ΔF / X_L at one frequency, by lock-in (a one-bin DFT over the window): the force
+/// error against the disturbance position in the paper's axis, X_L = −x_D.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Compliance {
+    pub frequency_hz: f64,
+    pub magnitude_n_per_mm: f64,
+    pub phase_deg: f64,
+    /// The share of the force error's AC power at the excitation frequency (1: all of it;
+    /// low: noise, harmonics or a limit cycle dominate, the estimate is weak).
+    pub harmonic_fraction: f64,
+}
+
+/// The running sums of a lock-in at angular frequency `omega`: error and X_L against
+/// cos/sin, the error's mean and power.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LockIn {
+    omega_rad_s: f64,
+    e_cos: f64,
+    e_sin: f64,
+    x_cos: f64,
+    x_sin: f64,
+    e_sum: f64,
+    e_sq: f64,
+    n: u64,
+}
+
+impl LockIn {
+    pub fn new(frequency_hz: f64) -> Self {
+        Self {
+            omega_rad_s: std::f64::consts::TAU * frequency_hz,
+            ..Default::default()
+        }
+    }
+
+    /// One sample at time `t_s`: force error and X_L.
+    pub fn add(&mut self, t_s: f64, error_n: f64, x_l_m: f64) {
+        let (sin, cos) = (self.omega_rad_s * t_s).sin_cos();
+        self.e_cos += error_n * cos;
+        self.e_sin += error_n * sin;
+        self.x_cos += x_l_m * cos;
+        self.x_sin += x_l_m * sin;
+        self.e_sum += error_n;
+        self.e_sq += error_n * error_n;
+        self.n += 1;
+    }
+
+    /// The estimate; none without samples or without excitation.
+    pub fn finish(&self) -> Option<Compliance> {
+        let x2 = self.x_cos * self.x_cos + self.x_sin * self.x_sin;
+        if self.n == 0 || x2 <= 0.0 || !x2.is_finite() {
+            return None;
+        }
+        // E/X with E = e_cos − i e_sin (the same for X): the ratio of the two phasors
+        let (er, ei) = (self.e_cos, -self.e_sin);
+        let (xr, xi) = (self.x_cos, -self.x_sin);
+        let zr = (er * xr + ei * xi) / x2;
+        let zi = (ei * xr - er * xi) / x2;
+        let n = self.n as f64;
+        let mean = self.e_sum / n;
+        let ac_power = self.e_sq / n - mean * mean;
+        let line_power = 2.0 * (er * er + ei * ei) / (n * n);
+        Some(Compliance {
+            frequency_hz: self.omega_rad_s / std::f64::consts::TAU,
+            magnitude_n_per_mm: (zr * zr + zi * zi).sqrt() * 1e-3,
+            phase_deg: zi.atan2(zr).to_degrees(),
+            harmonic_fraction: if ac_power > 0.0 {
+                (line_power / ac_power).min(1.0)
+            } else {
+                0.0
+            },
+        })
+    }
 }
 
 /// The tail of the window whose peak-to-peak is reported (100 ms at 1 kHz).
@@ -30,6 +106,8 @@ pub struct Accumulator {
     /// The last `SMOOTH_CYCLES` errors and the last `TAIL_CYCLES` averages, as rings.
     raw: [f64; SMOOTH_CYCLES],
     smooth: [f64; TAIL_CYCLES],
+    /// A sine run's lock-in at its frequency.
+    lock_in: Option<LockIn>,
 }
 
 impl Default for Accumulator {
@@ -40,14 +118,26 @@ impl Default for Accumulator {
             n: 0,
             raw: [0.0; SMOOTH_CYCLES],
             smooth: [0.0; TAIL_CYCLES],
+            lock_in: None,
         }
     }
 }
 
 impl Accumulator {
+    /// Sums that also estimate the compliance at `frequency_hz` (a sine run).
+    pub fn for_frequency(frequency_hz: Option<f64>) -> Self {
+        Self {
+            lock_in: frequency_hz.map(LockIn::new),
+            ..Self::default()
+        }
+    }
+
     /// Adds a cycle (only window cycles count).
     pub fn add(&mut self, r: &CycleRecord) {
         if r.window {
+            if let Some(l) = &mut self.lock_in {
+                l.add(r.time_s, r.force_error_n, -r.x_d_m);
+            }
             let e = r.force_error_n.abs();
             self.sum += e;
             self.peak = self.peak.max(e);
@@ -81,6 +171,7 @@ impl Accumulator {
             peak_abs_error_n: self.peak,
             samples: self.n,
             tail_pp_n: self.tail_pp_n(),
+            compliance: self.lock_in.and_then(|l| l.finish()),
         }
     }
 }
@@ -95,6 +186,47 @@ pub fn enhancement_pct(e_none: f64, e_mode: f64) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A known linear system: X_L a sine, the error G·X_L shifted by φ plus noise and a
+    /// harmonic; the lock-in recovers |G| within 0.5 dB and φ within 3°.
+    #[test]
+    fn the_lock_in_recovers_a_known_gain_and_phase() {
+        // a deterministic pseudo-random ±5 N (an LCG), no crate needed for a test
+        let mut seed: u64 = 3;
+        let mut noise = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 10.0
+        };
+        let cases: [(f64, f64, f64); 3] =
+            [(0.5, 55.0, 80.0), (1.0, 110.0, -30.0), (2.0, 210.0, 170.0)];
+        for (f_hz, g_n_per_mm, phi_deg) in cases {
+            let mut l = LockIn::new(f_hz);
+            let (w, a_m) = (std::f64::consts::TAU * f_hz, 2e-3);
+            // four whole periods at 1 kHz
+            let n = (4.0 / f_hz * 1000.0) as usize;
+            for k in 0..n {
+                let t = 0.3 + k as f64 * 1e-3;
+                let x = a_m * (w * t).sin();
+                let e = g_n_per_mm * 1e3 * a_m * (w * t + phi_deg.to_radians()).sin()
+                    + 10.0 * (3.0 * w * t).sin()
+                    + noise();
+                l.add(t, e, x);
+            }
+            let c = l.finish().unwrap();
+            let db = 20.0 * (c.magnitude_n_per_mm / g_n_per_mm).log10();
+            let mut dphi = c.phase_deg - phi_deg;
+            dphi = (dphi + 540.0) % 360.0 - 180.0;
+            assert!(db.abs() < 0.5, "{f_hz} Hz: {db} dB");
+            assert!(dphi.abs() < 3.0, "{f_hz} Hz: {dphi}°");
+            assert!(
+                c.harmonic_fraction > 0.9 && c.harmonic_fraction <= 1.0,
+                "{c:?}"
+            );
+        }
+        assert_eq!(LockIn::new(1.0).finish(), None);
+    }
 
     fn record(force_error_n: f64) -> CycleRecord {
         CycleRecord {

@@ -243,6 +243,8 @@ pub struct Recorder {
     pub failed: Arc<AtomicBool>,
     /// Bytes of whole lines on disk so far.
     pub written: u64,
+    /// A sine run's frequency: its compliance is estimated at it.
+    pub frequency_hz: Option<f64>,
 }
 
 impl Recorder {
@@ -255,7 +257,7 @@ impl Recorder {
 
     fn record(mut self) -> RecorderReport {
         let mut rows = Rows::default();
-        let mut acc = Accumulator::default();
+        let mut acc = Accumulator::for_frequency(self.frequency_hz);
         let mut report = RecorderReport::default();
         // the first row (and the header) reach the file at once, later ones within FLUSH_EVERY
         let mut last_flush = Instant::now() - FLUSH_EVERY;

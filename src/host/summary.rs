@@ -122,6 +122,8 @@ pub struct SummaryEntry {
     /// limit cycle shows here; `metrics::TAIL_CYCLES`).
     #[serde(serialize_with = "tidy_opt")]
     pub tail_pp_n: Option<f64>,
+    /// A sine run's dynamic compliance Z_sf at its frequency (lock-in over the window).
+    pub compliance: Option<super::metrics::Compliance>,
     /// The evaluation window, in seconds into the disturbance: `[start, end)` (a sine: its
     /// full-amplitude periods after lead-in and transient; a chirp: after its lead-in; a
     /// step: from the step; a ramp or CSV table: all of it).
@@ -241,6 +243,7 @@ fn entry(
         mean_abs_error_n: measured.then_some(m.mean_abs_error_n),
         peak_abs_error_n: measured.then_some(m.peak_abs_error_n),
         tail_pp_n: measured.then_some(m.tail_pp_n),
+        compliance: m.compliance,
         window_s: {
             let (a, b) = crate::rt::sequencer::window_s(&spec.trajectory, spec.transient_s);
             [a, b]
@@ -277,6 +280,55 @@ fn entry(
     };
     e.validity_text = super::table::validity(&e);
     e
+}
+
+/// `frequency_response.csv`: one row per valid sine run with its compliance, and the
+/// enhancement of |Z| against the `none` run of the same amplitude and frequency (pure).
+pub fn frequency_response_csv(entries: &[SummaryEntry]) -> String {
+    let mut out = String::from(
+        "mode,amplitude_mm,frequency_hz,z_n_per_mm,z_db_n_per_mm,phase_deg,harmonic_fraction,enhancement_pct\n",
+    );
+    let key = |e: &SummaryEntry| {
+        (
+            e.amplitude_mm.map(f64::to_bits),
+            e.frequency_hz.map(f64::to_bits),
+        )
+    };
+    let mut rows: Vec<&SummaryEntry> = entries
+        .iter()
+        .filter(|e| e.valid && e.compliance.is_some())
+        .collect();
+    rows.sort_by(|a, b| {
+        (a.mode.name(), a.amplitude_mm, a.frequency_hz)
+            .partial_cmp(&(b.mode.name(), b.amplitude_mm, b.frequency_hz))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    for e in rows {
+        let Some(c) = e.compliance else { continue };
+        let none = entries.iter().find(|b| {
+            b.mode == crate::rt::control::Mode::None
+                && b.valid
+                && key(b) == key(e)
+                && b.plant_overrides == e.plant_overrides
+        });
+        let enh = none
+            .and_then(|b| b.compliance)
+            .map(|b| 100.0 * (1.0 - c.magnitude_n_per_mm / b.magnitude_n_per_mm))
+            .filter(|v| v.is_finite() && e.mode != crate::rt::control::Mode::None)
+            .map_or(String::new(), |v| tidy(v).to_string());
+        out += &format!(
+            "{},{},{},{},{},{},{},{}\n",
+            e.mode.name(),
+            e.amplitude_mm.map_or(String::new(), |a| a.to_string()),
+            c.frequency_hz,
+            tidy(c.magnitude_n_per_mm),
+            tidy(20.0 * c.magnitude_n_per_mm.log10()),
+            tidy(c.phase_deg),
+            tidy(c.harmonic_fraction),
+            enh
+        );
+    }
+    out
 }
 
 /// A computed value in ten significant digits: the arithmetic's last-bit noise
@@ -356,6 +408,7 @@ mod tests {
                 peak_abs_error_n: 2.0 * mean,
                 samples,
                 tail_pp_n: 0.0,
+                compliance: None,
             },
             rows: 2000,
             error: None,

@@ -66,6 +66,10 @@ pub fn csvs(dir: &Path) -> Vec<PathBuf> {
         .unwrap()
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|e| e == "csv"))
+        .filter(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with("run-"))
+        })
         .collect();
     v.sort();
     v
@@ -151,7 +155,7 @@ pub fn file_names(dir: &Path, suffix: &str) -> Vec<String> {
     let mut v: Vec<String> = std::fs::read_dir(dir)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .filter(|n| !n.starts_with('.') && n.ends_with(suffix))
+        .filter(|n| !n.starts_with('.') && n.ends_with(suffix) && n != "frequency_response.csv")
         .collect();
     v.sort();
     v

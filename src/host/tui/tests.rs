@@ -51,6 +51,7 @@ fn entry(index: usize, mode: Mode, mean: f64, peak: f64) -> TuiMsg {
         mean_abs_error_n: Some(mean),
         peak_abs_error_n: Some(peak),
         tail_pp_n: None,
+        compliance: None,
         validity_text: String::new(),
         window_s: [0.0, 1.0],
         window_samples: 1,
@@ -128,6 +129,7 @@ fn sample(cycle: u64, err: f64) -> TuiMsg {
             peak_abs_error_n: err * 2.0,
             samples: cycle,
             tail_pp_n: 0.0,
+            compliance: None,
         },
     }
 }
