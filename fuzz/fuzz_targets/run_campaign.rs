@@ -210,7 +210,9 @@ fuzz_target!(|data: &[u8]| {
             let t = std::fs::read_to_string(&p).expect("csv");
             let mut lines = t.lines();
             let n = lines.next().map_or(0, |h| h.split(',').count());
-            assert!(n > 20, "a header");
+            // a run's log has the cycle record's columns, the frequency response its eight
+            let response = p.file_name().is_some_and(|f| f == "frequency_response.csv");
+            assert!(if response { n == 8 } else { n > 20 }, "a header");
             assert!(t.ends_with('\n'), "the last line is whole");
             for l in lines {
                 assert_eq!(l.split(',').count(), n, "a whole line: {l}");
