@@ -64,6 +64,13 @@ fn three_shards_merged_equal_the_whole_campaign() {
         summary_untimed(json(&whole.join("summary.json"))),
         summary_untimed(json(&merged.join("summary.json")))
     );
+    // the frequency response of the whole campaign, from the shards' runs
+    let response = std::fs::read_to_string(whole.join("frequency_response.csv")).unwrap();
+    assert_eq!(response.lines().count(), 1 + 8 * 3, "{response}");
+    assert_eq!(
+        response,
+        std::fs::read_to_string(merged.join("frequency_response.csv")).unwrap()
+    );
     // the merged folder keeps the inputs its manifest lists
     for f in [
         "inputs/profile.toml",

@@ -249,7 +249,8 @@ impl Campaign<'_> {
             }));
         }
         if self.entries.iter().any(|e| e.compliance.is_some()) {
-            let csv = summary::frequency_response_csv(&self.entries);
+            let rows: Vec<summary::ResponseRow> = self.entries.iter().map(Into::into).collect();
+            let csv = summary::frequency_response_csv(&rows);
             if let Err(e) = out.write_atomic("frequency_response.csv", csv.as_bytes()) {
                 return run_reason.or(Some(CampaignReason::SummaryFailed {
                     error: format!("frequency_response.csv: {e}"),

@@ -260,6 +260,16 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Vec<Value>, MergeError> {
         "summary.json",
         &json!({ "profile": profile, "runs": runs }),
     )?;
+    let response: Vec<crate::host::summary::ResponseRow> =
+        serde_json::from_value(Value::Array(runs.clone())).unwrap_or_default();
+    if response.iter().any(|r| r.compliance.is_some()) {
+        let csv = crate::host::summary::frequency_response_csv(&response);
+        dir.write_atomic("frequency_response.csv", csv.as_bytes())
+            .map_err(|source| MergeError::Write {
+                path: out.join("frequency_response.csv"),
+                source,
+            })?;
+    }
     dir.release_ballast();
     write(&mut dir, "manifest.json", &manifest(&shards))?;
     Ok(runs)

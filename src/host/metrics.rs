@@ -19,7 +19,7 @@ pub struct RunMetrics {
 
 /// Z_sf = ΔF / X_L at one frequency, by lock-in (a one-bin DFT over the window): the force
 /// error against the disturbance position in the paper's axis, X_L = −x_D.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Compliance {
     pub frequency_hz: f64,
     pub magnitude_n_per_mm: f64,

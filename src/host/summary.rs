@@ -282,31 +282,57 @@ fn entry(
     e
 }
 
+/// What `frequency_response.csv` needs of a summary entry (also read back from a
+/// summary.json, for `merge`).
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+pub struct ResponseRow {
+    pub mode: String,
+    pub amplitude_mm: Option<f64>,
+    pub frequency_hz: Option<f64>,
+    pub valid: bool,
+    #[serde(default)]
+    pub plant_overrides: BTreeMap<String, f64>,
+    pub compliance: Option<super::metrics::Compliance>,
+}
+
+impl From<&SummaryEntry> for ResponseRow {
+    fn from(e: &SummaryEntry) -> Self {
+        Self {
+            mode: e.mode.name().to_string(),
+            amplitude_mm: e.amplitude_mm,
+            frequency_hz: e.frequency_hz,
+            valid: e.valid,
+            plant_overrides: e.plant_overrides.clone(),
+            compliance: e.compliance,
+        }
+    }
+}
+
 /// `frequency_response.csv`: one row per valid sine run with its compliance, and the
 /// enhancement of |Z| against the `none` run of the same amplitude and frequency (pure).
-pub fn frequency_response_csv(entries: &[SummaryEntry]) -> String {
+pub fn frequency_response_csv(entries: &[ResponseRow]) -> String {
     let mut out = String::from(
         "mode,amplitude_mm,frequency_hz,z_n_per_mm,z_db_n_per_mm,phase_deg,harmonic_fraction,enhancement_pct\n",
     );
-    let key = |e: &SummaryEntry| {
+    let key = |e: &ResponseRow| {
         (
             e.amplitude_mm.map(f64::to_bits),
             e.frequency_hz.map(f64::to_bits),
         )
     };
-    let mut rows: Vec<&SummaryEntry> = entries
+    let mut rows: Vec<&ResponseRow> = entries
         .iter()
         .filter(|e| e.valid && e.compliance.is_some())
         .collect();
     rows.sort_by(|a, b| {
-        (a.mode.name(), a.amplitude_mm, a.frequency_hz)
-            .partial_cmp(&(b.mode.name(), b.amplitude_mm, b.frequency_hz))
+        (&a.mode, a.amplitude_mm, a.frequency_hz)
+            .partial_cmp(&(&b.mode, b.amplitude_mm, b.frequency_hz))
             .unwrap_or(std::cmp::Ordering::Equal)
     });
     for e in rows {
         let Some(c) = e.compliance else { continue };
         let none = entries.iter().find(|b| {
-            b.mode == crate::rt::control::Mode::None
+            b.mode == "none"
                 && b.valid
                 && key(b) == key(e)
                 && b.plant_overrides == e.plant_overrides
@@ -314,11 +340,11 @@ pub fn frequency_response_csv(entries: &[SummaryEntry]) -> String {
         let enh = none
             .and_then(|b| b.compliance)
             .map(|b| 100.0 * (1.0 - c.magnitude_n_per_mm / b.magnitude_n_per_mm))
-            .filter(|v| v.is_finite() && e.mode != crate::rt::control::Mode::None)
+            .filter(|v| v.is_finite() && e.mode != "none")
             .map_or(String::new(), |v| tidy(v).to_string());
         out += &format!(
             "{},{},{},{},{},{},{},{}\n",
-            e.mode.name(),
+            e.mode,
             e.amplitude_mm.map_or(String::new(), |a| a.to_string()),
             c.frequency_hz,
             tidy(c.magnitude_n_per_mm),
