@@ -5,12 +5,12 @@
 mod common;
 use common::*;
 
+use drivers::Bus;
 use drivers::canopen::{self, NmtCommand};
 use drivers::config::RawBench;
 use drivers::nodes::Device;
 use drivers::pdo::{Kind, MappedObject, PdoLayout, Preset};
 use drivers::router::{ControllerRouter, RejectReason, ToController};
-use drivers::{Bus, BusCounters, BusError, BusState, Frame, RxFrame, TxError};
 use hivc_bench::host::boot::{self, BootError, ObjectWrite};
 use hivc_bench::plan::BenchConfig;
 use hivc_bench::rt::transport::SimTransport;
@@ -203,28 +203,8 @@ fn a_node_without_a_boot_up_message_is_reset_on_its_own_then_boots() {
     );
 }
 
-/// Buses where nobody answers.
-struct Silent;
-
-impl Bus for Silent {
-    fn bus_count(&self) -> usize {
-        2
-    }
-    fn send(&mut self, _bus: usize, _frame: &Frame) -> Result<(), TxError> {
-        Ok(())
-    }
-    fn recv_until(&mut self, deadline_ns: u64) -> Result<Option<(usize, RxFrame)>, BusError> {
-        while drivers::socketcan_bus::monotonic_ns() < deadline_ns {
-            std::thread::sleep(std::time::Duration::from_millis(1));
-        }
-        Ok(None)
-    }
-    fn counters(&self, _bus: usize) -> BusCounters {
-        BusCounters::default()
-    }
-    fn state(&self, _bus: usize) -> BusState {
-        BusState::ErrorActive
-    }
+fn silent() -> drivers::mem_bus::SilentBuses {
+    drivers::mem_bus::SilentBuses { buses: 2 }
 }
 
 #[test]
@@ -240,7 +220,7 @@ fn a_missing_bench_is_waited_for_with_progress_lines_then_refused() {
             },
         );
     });
-    let (r, lines) = boot_lines(&cfg, &mut Silent);
+    let (r, lines) = boot_lines(&cfg, &mut silent());
     let e = r.unwrap_err();
     assert!(
         matches!(
@@ -291,6 +271,19 @@ mode = "compound"
     assert_eq!(s["runs"][0]["loop"]["rejected_frames"]["stale_sync"], 0);
 }
 
+/// `check` with `bench`: refused as bad input (exit 2); its error text.
+fn check_refused(bench: &std::path::Path) -> String {
+    let o = hivc(&[
+        "check",
+        "bench-profiles/smoke.toml",
+        "--bench",
+        bench.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    err
+}
+
 #[test]
 fn a_mapping_the_controller_cannot_use_is_refused_by_check() {
     let bad = bench_with(
@@ -300,14 +293,7 @@ fn a_mapping_the_controller_cannot_use_is_refused_by_check() {
             "tpdo = { force = [\"2001:00/8\"], valve_t = [\"6301:01/16\", \"9130:01/32\"] }",
         )],
     );
-    let o = hivc(&[
-        "check",
-        "bench-profiles/smoke.toml",
-        "--bench",
-        bad.to_str().unwrap(),
-    ]);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{err}");
+    let err = check_refused(&bad);
     assert!(err.contains("pdo.tpdo.force"), "{err}");
     assert!(err.contains("the mapping carries no Force"), "{err}");
     assert!(err.contains("pdo.tpdo.valve_t"), "{err}");
@@ -323,14 +309,7 @@ fn a_mapping_the_controller_cannot_use_is_refused_by_check() {
             "layout = \"hivc\"\n\n[devices]\nboot_timeout_s = -1\nper_node = { pump = { boot_timeout_s = 3.0 }, force = { sdo_timeout_s = inf } }",
         )],
     );
-    let o = hivc(&[
-        "check",
-        "bench-profiles/smoke.toml",
-        "--bench",
-        bad.to_str().unwrap(),
-    ]);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{err}");
+    let err = check_refused(&bad);
     assert!(err.contains("devices.boot_timeout_s"), "{err}");
     assert!(err.contains("`pump` is not a device"), "{err}");
     assert!(
@@ -355,7 +334,7 @@ fn a_signal_during_a_long_boot_up_wait_stops_it_at_once() {
     let cfg = bench(|r| r.devices.boot_timeout_s = 30.0);
     let t0 = std::time::Instant::now();
     let stop = || (t0.elapsed().as_millis() > 200).then_some(2);
-    let e = boot::boot(&cfg, &mut Silent, &mut |_| {}, &stop).unwrap_err();
+    let e = boot::boot(&cfg, &mut silent(), &mut |_| {}, &stop).unwrap_err();
     assert_eq!(e, BootError::Stopped { signal: 2 });
     assert!(t0.elapsed().as_secs_f64() < 2.0, "{:?}", t0.elapsed());
     assert!(e.to_string().contains("nothing moved"));

@@ -205,16 +205,7 @@ fn the_dbc_follows_the_configured_node_ids_and_cantools_reads_it() {
         "import cantools\ndb = cantools.database.load_file('{}')\nfor n in ['ValveT_Status', 'ValveT_Command', 'ForceSensor_Sample', 'ForceSensor_Heartbeat', 'ValveD_Status', 'SYNC']:\n    print(n, db.get_message_by_name(n).frame_id)\n",
         out.display()
     );
-    let r = std::process::Command::new("python3")
-        .args(["-c", &py])
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&r.stdout);
-    assert!(
-        r.status.success(),
-        "cantools: {}",
-        String::from_utf8_lossy(&r.stderr)
-    );
+    let text = python(&py);
     for (name, id) in [
         ("ValveT_Status", 0x180 + 20),
         ("ValveT_Command", 0x200 + 20),
@@ -266,16 +257,7 @@ fn the_dbc_follows_the_pdo_mapping_and_cantools_decodes_it() {
         "import cantools\ndb = cantools.database.load_file('{}')\nm = db.get_message_by_name('ForceSensor_Sample')\nprint(m.length, sorted(s.name for s in m.signals))\nprint(db.get_message_by_name('ValveT_Status').length, [s.name for s in db.get_message_by_name('ValveT_Status').signals])\nprint(m.decode(bytes.fromhex('{hex}')))\n",
         out.display()
     );
-    let r = std::process::Command::new("python3")
-        .args(["-c", &py])
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&r.stdout);
-    assert!(
-        r.status.success(),
-        "cantools: {}",
-        String::from_utf8_lossy(&r.stderr)
-    );
+    let text = python(&py);
     assert!(text.contains("5 ['Force', 'Status']"), "{text}");
     assert!(
         text.contains("8 ['StatusWord', 'SpoolActual', 'PressureA', 'PressureB']"),
@@ -283,4 +265,18 @@ fn the_dbc_follows_the_pdo_mapping_and_cantools_decodes_it() {
     );
     assert!(text.contains("'Force': -1234.56"), "{text}");
     assert!(text.contains("'Status': 1"), "{text}");
+}
+
+/// Runs a python script (cantools) and gives its stdout; its failure fails the test.
+fn python(script: &str) -> String {
+    let r = std::process::Command::new("python3")
+        .args(["-c", script])
+        .output()
+        .unwrap();
+    assert!(
+        r.status.success(),
+        "cantools: {}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    String::from_utf8_lossy(&r.stdout).into_owned()
 }

@@ -31,17 +31,12 @@ fn wait_for(session: &str, what: &str, pred: impl Fn(&str) -> bool, secs: u64) -
     }
 }
 
-/// A table cell like `61.0/6.0`: a digit, a slash, a digit.
-fn has_ratio(line: &str) -> bool {
-    let c: Vec<char> = line.chars().collect();
-    c.windows(3)
-        .any(|w| w[0].is_ascii_digit() && w[1] == '/' && (w[2].is_ascii_digit() || w[2] == '-'))
-}
-
-#[test]
-fn operator_starts_sees_a_ratio_and_e_stops() {
-    let session = format!("hivc-tui-{}", std::process::id());
-    let out = std::env::temp_dir().join(format!("hivc-tui-out-{}", std::process::id()));
+/// Starts `hivc-bench tui bench-profiles/smoke.toml` in a detached tmux session of
+/// `width`×`height` (session and out folder named after `tag` and this process) and waits
+/// for the start prompt; the session and the out folder.
+fn start_tui(tag: &str, width: u16, height: u16) -> (String, PathBuf) {
+    let session = format!("hivc-tui-{tag}-{}", std::process::id());
+    let out = std::env::temp_dir().join(format!("hivc-tui-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let cmd = format!(
         "cd {} && {} tui bench-profiles/smoke.toml --out {}; sleep 30",
@@ -49,6 +44,7 @@ fn operator_starts_sees_a_ratio_and_e_stops() {
         env!("CARGO_BIN_EXE_hivc-bench"),
         out.display()
     );
+    let (w, h) = (width.to_string(), height.to_string());
     let st = Command::new("tmux")
         .args([
             "new-session",
@@ -56,9 +52,9 @@ fn operator_starts_sees_a_ratio_and_e_stops() {
             "-s",
             &session,
             "-x",
-            "100",
+            &w,
             "-y",
-            "30",
+            &h,
             &cmd,
         ])
         .status()
@@ -70,6 +66,19 @@ fn operator_starts_sees_a_ratio_and_e_stops() {
         |s| s.contains("Press space to start"),
         20,
     );
+    (session, out)
+}
+
+/// A table cell like `61.0/6.0`: a digit, a slash, a digit.
+fn has_ratio(line: &str) -> bool {
+    let c: Vec<char> = line.chars().collect();
+    c.windows(3)
+        .any(|w| w[0].is_ascii_digit() && w[1] == '/' && (w[2].is_ascii_digit() || w[2] == '-'))
+}
+
+#[test]
+fn operator_starts_sees_a_ratio_and_e_stops() {
+    let (session, out) = start_tui("main", 100, 30);
     tmux(&["send-keys", "-t", &session, "Space"]);
     // the first ratio appears when the sine's compound run (run 2) has finished
     let first = wait_for(
@@ -135,36 +144,7 @@ fn operator_starts_sees_a_ratio_and_e_stops() {
 /// to spin inside the terminal library for ever.
 #[test]
 fn closing_the_window_stops_the_campaign_and_ends_the_process() {
-    let session = format!("hivc-tui-hup-{}", std::process::id());
-    let out = std::env::temp_dir().join(format!("hivc-tui-hup-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let cmd = format!(
-        "cd {} && {} tui bench-profiles/smoke.toml --out {}; sleep 30",
-        env!("CARGO_MANIFEST_DIR"),
-        env!("CARGO_BIN_EXE_hivc-bench"),
-        out.display()
-    );
-    let st = Command::new("tmux")
-        .args([
-            "new-session",
-            "-d",
-            "-s",
-            &session,
-            "-x",
-            "100",
-            "-y",
-            "30",
-            &cmd,
-        ])
-        .status()
-        .expect("tmux");
-    assert!(st.success());
-    wait_for(
-        &session,
-        "the start prompt",
-        |s| s.contains("Press space to start"),
-        20,
-    );
+    let (session, out) = start_tui("hup", 100, 30);
     tmux(&["send-keys", "-t", &session, "Space"]);
     wait_for(
         &session,
@@ -209,36 +189,7 @@ fn closing_the_window_stops_the_campaign_and_ends_the_process() {
 /// the header shows the campaign's bench time and ETA while it runs.
 #[test]
 fn the_real_time_campaign_completes_every_run() {
-    let session = format!("hivc-tui-all-{}", std::process::id());
-    let out = std::env::temp_dir().join(format!("hivc-tui-all-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let cmd = format!(
-        "cd {} && {} tui bench-profiles/smoke.toml --out {}; sleep 30",
-        env!("CARGO_MANIFEST_DIR"),
-        env!("CARGO_BIN_EXE_hivc-bench"),
-        out.display()
-    );
-    let st = Command::new("tmux")
-        .args([
-            "new-session",
-            "-d",
-            "-s",
-            &session,
-            "-x",
-            "140",
-            "-y",
-            "40",
-            &cmd,
-        ])
-        .status()
-        .expect("tmux");
-    assert!(st.success());
-    wait_for(
-        &session,
-        "the start prompt",
-        |s| s.contains("Press space to start"),
-        20,
-    );
+    let (session, out) = start_tui("all", 140, 40);
     tmux(&["send-keys", "-t", &session, "Space"]);
     wait_for(&session, "the ETA", |s| s.contains("ETA "), 30);
     // smoke.toml: four runs, 11.9 s of bench time in real time

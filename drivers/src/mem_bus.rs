@@ -136,6 +136,42 @@ impl Bus for MemPort<'_> {
     }
 }
 
+/// Buses on which nobody answers: every receive waits out its deadline (sleeping, not
+/// spinning) and finds nothing. For what a missing bench does to SDO, boot-up and scans.
+#[derive(Debug, Clone, Copy)]
+pub struct SilentBuses {
+    pub buses: usize,
+}
+
+impl crate::Bus for SilentBuses {
+    fn bus_count(&self) -> usize {
+        self.buses
+    }
+    fn send(&mut self, _bus: usize, _frame: &Frame) -> Result<(), crate::TxError> {
+        Ok(())
+    }
+    fn recv_until(
+        &mut self,
+        deadline_ns: u64,
+    ) -> Result<Option<(usize, crate::RxFrame)>, crate::BusError> {
+        loop {
+            let now = crate::socketcan_bus::monotonic_ns();
+            if now >= deadline_ns {
+                return Ok(None);
+            }
+            std::thread::sleep(std::time::Duration::from_nanos(
+                (deadline_ns - now).min(1_000_000),
+            ));
+        }
+    }
+    fn counters(&self, _bus: usize) -> crate::BusCounters {
+        crate::BusCounters::default()
+    }
+    fn state(&self, _bus: usize) -> crate::BusState {
+        crate::BusState::ErrorActive
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -408,24 +408,37 @@ pub fn make_transport(
         for (k, f) in spec.plant_factors() {
             plant.scale(k, f)?;
         }
-        let ecfg = vcan_sim::EmulatorConfig::from_bench(cfg, cfg.bus_count(), true);
         let faults = vcan_sim::faults::FaultSchedule {
             faults: spec.faults.clone(),
         };
-        let emu = vcan_sim::Emulator::new(plant, ecfg, seed, faults);
-        Ok(Box::new(SimTransport::new(
-            emu,
-            cfg.bus_count(),
-            cfg.bus().fd,
-        )))
+        Ok(Box::new(sim_transport(cfg, plant, seed, faults)))
     } else {
-        check_interfaces(cfg)?;
         let filter =
             drivers::socketcan_bus::RxFilter::Masks(drivers::nodes::NodeIds::controller_rx_masks());
-        SocketCanBuses::open(&cfg.bus().interfaces, cfg.bus().fd, &filter)
-            .map(|t| Box::new(t) as Box<dyn Transport>)
-            .map_err(|(iface, source)| SetupError::Open { iface, source })
+        Ok(Box::new(socketcan(cfg, &filter)?))
     }
+}
+
+/// The in-process emulator wired as `cfg` says.
+fn sim_transport(
+    cfg: &BenchConfig,
+    plant: vcan_sim::PlantParams,
+    seed: u64,
+    faults: vcan_sim::faults::FaultSchedule,
+) -> SimTransport {
+    let ecfg = vcan_sim::EmulatorConfig::from_bench(cfg, cfg.bus_count(), true);
+    let emu = vcan_sim::Emulator::new(plant, ecfg, seed, faults);
+    SimTransport::new(emu, cfg.bus_count(), cfg.bus().fd)
+}
+
+/// The configured SocketCAN interfaces, checked over netlink first, with `filter`.
+fn socketcan(
+    cfg: &BenchConfig,
+    filter: &drivers::socketcan_bus::RxFilter,
+) -> Result<SocketCanBuses, SetupError> {
+    check_interfaces(cfg)?;
+    SocketCanBuses::open(&cfg.bus().interfaces, cfg.bus().fd, filter)
+        .map_err(|(iface, source)| SetupError::Open { iface, source })
 }
 
 /// The buses outside a run (`devices`, `tare`): the in-process emulator at rest (fresh,
@@ -435,19 +448,10 @@ pub fn open_buses(
     plant: vcan_sim::PlantParams,
 ) -> Result<Box<dyn drivers::Bus>, SetupError> {
     if cfg.is_sim() {
-        let ecfg = vcan_sim::EmulatorConfig::from_bench(cfg, cfg.bus_count(), true);
-        let emu = vcan_sim::Emulator::new(plant, ecfg, 1, Default::default());
-        Ok(Box::new(SimTransport::new(
-            emu,
-            cfg.bus_count(),
-            cfg.bus().fd,
-        )))
+        Ok(Box::new(sim_transport(cfg, plant, 1, Default::default())))
     } else {
-        check_interfaces(cfg)?;
         let all = drivers::socketcan_bus::RxFilter::All;
-        SocketCanBuses::open(&cfg.bus().interfaces, cfg.bus().fd, &all)
-            .map(|t| Box::new(t) as Box<dyn drivers::Bus>)
-            .map_err(|(iface, source)| SetupError::Open { iface, source })
+        Ok(Box::new(socketcan(cfg, &all)?))
     }
 }
 

@@ -46,6 +46,15 @@ fn u32_of(v: &[u8]) -> u32 {
     u32::from_le_bytes(b)
 }
 
+/// What a node says of what it is.
+struct Identity {
+    node: u8,
+    bus: usize,
+    device_type: Result<u32, SdoError>,
+    /// Vendor, product, revision, serial.
+    identity: Result<[u32; 4], SdoError>,
+}
+
 /// A session on the buses: uploads with one clock, heartbeats noted as they pass.
 struct Scan<'a> {
     buses: &'a mut dyn Bus,
@@ -68,7 +77,8 @@ impl Scan<'_> {
         })
     }
 
-    fn node(&mut self, cfg: &BenchConfig, d: Device) -> NodeReport {
+    /// Device type (0x1000) and identity (0x1018:1..4) of device `d`.
+    fn identity(&mut self, cfg: &BenchConfig, d: Device) -> Identity {
         let node = cfg.nodes().of(d);
         let bus = cfg.bus().map.fit(self.buses.bus_count()).of(d);
         let device_type = self.upload(node, bus, 0x1000, 0).map(|v| u32_of(&v));
@@ -79,6 +89,21 @@ impl Scan<'_> {
             }
             Ok(id)
         })();
+        Identity {
+            node,
+            bus,
+            device_type,
+            identity,
+        }
+    }
+
+    fn node(&mut self, cfg: &BenchConfig, d: Device) -> NodeReport {
+        let Identity {
+            node,
+            bus,
+            device_type,
+            identity,
+        } = self.identity(cfg, d);
         let present = device_type.is_ok();
         let name = present
             .then(|| self.upload(node, bus, 0x1008, 0).ok())
@@ -193,7 +218,8 @@ pub fn verify_node(cfg: &BenchConfig, buses: &mut dyn Bus, d: Device) -> Result<
                 timeout_ns: timeout_ms * 1_000_000,
                 nmt: [None; 128],
             };
-            let r = s.node(cfg, d);
+            // only what is compared: a boot-up before every run asks nothing more
+            let r = s.identity(cfg, d);
             let timed_out = matches!(r.device_type, Err(SdoError::Timeout { .. }));
             if !timed_out || tries > dv.sdo_retries {
                 break r;
@@ -287,36 +313,15 @@ pub fn describe(reports: &[NodeReport]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use drivers::{BusCounters, BusError, BusState, Frame, RxFrame, TxError};
 
-    /// Buses where nobody answers.
-    struct Silent;
-
-    impl Bus for Silent {
-        fn bus_count(&self) -> usize {
-            2
-        }
-        fn send(&mut self, _bus: usize, _frame: &Frame) -> Result<(), TxError> {
-            Ok(())
-        }
-        fn recv_until(&mut self, deadline_ns: u64) -> Result<Option<(usize, RxFrame)>, BusError> {
-            while drivers::socketcan_bus::monotonic_ns() < deadline_ns {
-                std::hint::spin_loop();
-            }
-            Ok(None)
-        }
-        fn counters(&self, _bus: usize) -> BusCounters {
-            BusCounters::default()
-        }
-        fn state(&self, _bus: usize) -> BusState {
-            BusState::ErrorActive
-        }
+    fn silent() -> drivers::mem_bus::SilentBuses {
+        drivers::mem_bus::SilentBuses { buses: 2 }
     }
 
     #[test]
     fn a_node_that_does_not_answer_is_a_timeout_naming_node_and_object() {
         let cfg = BenchConfig::shipped();
-        let r = scan(&cfg, &mut Silent, 5);
+        let r = scan(&cfg, &mut silent(), 5);
         assert_eq!(r.len(), 6);
         assert!(
             r.iter()
@@ -334,7 +339,7 @@ mod tests {
     #[test]
     fn a_missing_node_is_asked_again_then_refused_with_a_hint() {
         let cfg = BenchConfig::shipped();
-        let e = verify(&cfg, &mut Silent).unwrap_err();
+        let e = verify(&cfg, &mut silent()).unwrap_err();
         let DeviceError::Missing {
             device,
             node,

@@ -290,6 +290,78 @@ mod tests {
         );
     }
 
+    /// Frames handed out in order, then nothing (what a bus delivered in one window).
+    struct Scripted(std::collections::VecDeque<drivers::Frame>);
+
+    impl drivers::Bus for Scripted {
+        fn bus_count(&self) -> usize {
+            1
+        }
+        fn send(&mut self, _: usize, _: &drivers::Frame) -> Result<(), drivers::TxError> {
+            Ok(())
+        }
+        fn recv_until(
+            &mut self,
+            _: u64,
+        ) -> Result<Option<(usize, drivers::RxFrame)>, drivers::BusError> {
+            Ok(self.0.pop_front().map(|frame| {
+                (
+                    0,
+                    drivers::RxFrame {
+                        frame,
+                        timestamp_ns: None,
+                    },
+                )
+            }))
+        }
+        fn counters(&self, _: usize) -> drivers::BusCounters {
+            Default::default()
+        }
+        fn state(&self, _: usize) -> drivers::BusState {
+            drivers::BusState::ErrorActive
+        }
+    }
+
+    impl Transport for Scripted {
+        fn describe(&self) -> String {
+            "scripted".into()
+        }
+    }
+
+    /// Without a SYNC echo (the CiA layout) a second TPDO of one device within one cycle's
+    /// window is the stale one: counted late and stale, the first one kept.
+    #[test]
+    fn without_a_sync_echo_a_second_tpdo_in_one_window_is_stale() {
+        use drivers::devices::ForceSample;
+        use drivers::pdo::{Kind, Preset};
+        let cia = Device::ALL.map(|d| PdoLayout::preset(Preset::Cia, Kind::of(d)));
+        let (mut io, _) = io_and_bench(true);
+        io.cfg.layouts = cia;
+        io.router.layouts = cia;
+        let cob = io.cfg.nodes.tpdo(Device::Force);
+        let frame = |force_n| {
+            ForceSample {
+                force_n,
+                status: 0,
+                sync: None,
+            }
+            .encode(&cia[dev_index(Device::Force)], cob)
+            .unwrap()
+        };
+        let mut tr = Scripted([frame(10.0), frame(20.0)].into());
+        let mut s = Sample::default();
+        let inbox = io.collect(&mut tr, 7, 0, [false; 6], &mut s);
+        assert!(inbox.got[dev_index(Device::Force)]);
+        assert_eq!(s.force_n, 10.0);
+        assert_eq!(io.late_frames[dev_index(Device::Force)], 1);
+        assert_eq!(io.rejected.get(RejectReason::StaleSync), 1);
+        // the next window takes the next one again
+        let mut tr = Scripted([frame(30.0)].into());
+        io.collect(&mut tr, 8, 0, [false; 6], &mut s);
+        assert_eq!(s.force_n, 30.0);
+        assert_eq!(io.late_frames[dev_index(Device::Force)], 1);
+    }
+
     /// After a panic: the disable takes effect at the SYNC sent with it.
     #[test]
     fn disable_now_takes_effect_without_a_further_cycle() {

@@ -602,6 +602,21 @@ impl RawBench {
             period,
             60.0,
         );
+        // the devices hold both times in whole milliseconds (0x1017, 0x1016:1), and 0 ms
+        // there means no heartbeat at all, or a valve that no longer watches the controller
+        for (path, v) in [
+            (
+                "timeouts.device_heartbeat_period_s",
+                t.device_heartbeat_period_s,
+            ),
+            ("timeouts.heartbeat_timeout_s", t.heartbeat_timeout_s),
+        ] {
+            c.rule(path, (v * 1e3).round() >= 1.0, || {
+                format!(
+                    "{v} s is 0 ms in the devices' heartbeat objects (whole ms): at least 0.001 s"
+                )
+            });
+        }
         let longest = t.heartbeat_period_s.max(t.device_heartbeat_period_s);
         c.rule(
             "timeouts.heartbeat_timeout_s",
@@ -1011,6 +1026,21 @@ mod tests {
         assert_eq!(e.len(), 1);
         let e = errors_of(|r| r.sequence.taper_s = f64::INFINITY);
         assert_eq!(e.len(), 1);
+    }
+
+    /// A heartbeat time that rounds to 0 ms in the devices would switch the heartbeat (or a
+    /// valve's watch on the controller) off: refused, whatever the loop rate allows.
+    #[test]
+    fn heartbeat_times_below_one_millisecond_are_refused() {
+        let e = errors_of(|r| {
+            r.loop_.rate_hz = 5000.0;
+            r.timeouts.heartbeat_period_s = 0.0003;
+            r.timeouts.device_heartbeat_period_s = 0.0003;
+            r.timeouts.heartbeat_timeout_s = 0.00045;
+        });
+        let has = |p: &str| e.iter().any(|m| m.starts_with(p) && m.contains("0 ms"));
+        assert!(has("timeouts.device_heartbeat_period_s"), "{e:?}");
+        assert!(has("timeouts.heartbeat_timeout_s"), "{e:?}");
     }
 
     #[test]

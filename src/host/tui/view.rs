@@ -657,8 +657,7 @@ fn fit_name(name: &str, w: usize) -> String {
         .chain(std::iter::once(*mode))
         .collect();
     let short = numbered.join("-");
-    let n = short.chars().count();
-    if n <= w {
+    if short.chars().count() <= w {
         return short;
     }
     let m = mode.chars().count();
@@ -666,7 +665,6 @@ fn fit_name(name: &str, w: usize) -> String {
         return short.chars().take(w - 1).collect::<String>() + "…";
     }
     let head: String = short.chars().take(w - m - 1).collect();
-    let _ = n;
     format!("{head}…{mode}")
 }
 
