@@ -193,13 +193,7 @@ fn the_dbc_follows_the_configured_node_ids_and_cantools_reads_it() {
     );
     let out = tmp("nodes.dbc");
     let _ = std::fs::remove_file(&out);
-    let o = hivc(&[
-        "dbc",
-        "--bench",
-        bench.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = dbc_to(&bench, &out);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let py = format!(
         "import cantools\ndb = cantools.database.load_file('{}')\nfor n in ['ValveT_Status', 'ValveT_Command', 'ForceSensor_Sample', 'ForceSensor_Heartbeat', 'ValveD_Status', 'SYNC']:\n    print(n, db.get_message_by_name(n).frame_id)\n",
@@ -217,13 +211,7 @@ fn the_dbc_follows_the_configured_node_ids_and_cantools_reads_it() {
         assert!(text.contains(&format!("{name} {id}\n")), "{name}: {text}");
     }
     // an existing file is not overwritten
-    let again = hivc(&[
-        "dbc",
-        "--bench",
-        bench.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let again = dbc_to(&bench, &out);
     assert_eq!(again.status.code(), Some(2));
 }
 
@@ -235,13 +223,7 @@ fn the_dbc_follows_the_pdo_mapping_and_cantools_decodes_it() {
     let bench = bench_with("dbc-cia", &[("layout = \"hivc\"", "layout = \"cia\"")]);
     let out = tmp("cia.dbc");
     let _ = std::fs::remove_file(&out);
-    let o = hivc(&[
-        "dbc",
-        "--bench",
-        bench.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = dbc_to(&bench, &out);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let cfg = drivers::config::BenchConfig::load(&bench).unwrap();
     let l = cfg.tpdo_layouts()[2];
@@ -279,4 +261,15 @@ fn python(script: &str) -> String {
         String::from_utf8_lossy(&r.stderr)
     );
     String::from_utf8_lossy(&r.stdout).into_owned()
+}
+
+/// `hivc-bench dbc --bench BENCH --out OUT`.
+fn dbc_to(bench: &std::path::Path, out: &std::path::Path) -> std::process::Output {
+    hivc(&[
+        "dbc",
+        "--bench",
+        bench.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ])
 }
