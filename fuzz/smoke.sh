@@ -3,7 +3,8 @@
 #   fuzz/smoke.sh [SECONDS_PER_DECODER_TARGET] [SECONDS_FOR_RUN_CAMPAIGN]
 # cargo-fuzz drives libFuzzer; on stable Rust it needs RUSTC_BOOTSTRAP=1 for its -Z flags,
 # and runs without a sanitizer here (-s none): the targets check for panics, which Rust
-# reports without one.
+# reports without one. One case may take at most 30 s (libFuzzer's default, 20 min, once made
+# a single endless case cost CI its time budget); a case that takes longer is a failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 secs=${1:-20}
@@ -15,7 +16,7 @@ for t in frame_decode profile_parse sdo run_campaign; do
     mkdir -p "fuzz/corpus/$t" "fuzz/seeds/$t"
     echo "--- fuzz $t for $secs s"
     log=$(mktemp)
-    if ! cargo fuzz run -s none --release "$t" "fuzz/corpus/$t" "fuzz/seeds/$t" -- -max_total_time="$secs" -print_final_stats=1 >"$log" 2>&1; then
+    if ! cargo fuzz run -s none --release "$t" "fuzz/corpus/$t" "fuzz/seeds/$t" -- -max_total_time="$secs" -timeout=30 -print_final_stats=1 >"$log" 2>&1; then
         tail -n 40 "$log"
         echo "fuzz $t FAILED (crash input under fuzz/artifacts/$t)"
         exit 1

@@ -51,6 +51,7 @@ fn every_profile_error_has_its_exact_message() {
         ("hold-nan", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = 0.5, hold_s = nan }"#), "3:73: runs[0].disturbance.hold_s: NaN must be positive and at most 1e7"),
         ("ramp", run(r#"{ type = "ramp", amplitude_mm = 1.0, duration_s = 1.0, hold_s = -1.0 }"#), "3:79: runs[0].disturbance.hold_s: -1 is outside [0, 1e7] (a finite number is needed)"),
         ("chirp", run(r#"{ type = "chirp", amplitude_mm = 1.0, f0_hz = 0.0, f1_hz = 2.0, duration_s = 4.0 }"#), "3:61: runs[0].disturbance.f0_hz: 0 must be positive and at most 250"),
+        ("chirp-tiny-f0", run(r#"{ type = "chirp", amplitude_mm = 1.0, f0_hz = 1e-192, f1_hz = 2.0, duration_s = 4.0 }"#), "3:61: runs[0].disturbance.f0_hz: f0_hz = 1.000e-192 makes the default lead-in (one period) 1.000e192 s; set lead_in_s or raise f0_hz"),
         ("csv-missing", run(r#"{ type = "csv", file = "/nonexistent/x.csv" }"#), "3:38: runs[0].disturbance.file: /nonexistent/x.csv: cannot read: No such file or directory (os error 2)"),
         ("csv-dev-zero", run(r#"{ type = "csv", file = "/dev/zero" }"#), "3:38: runs[0].disturbance.file: /dev/zero: not a regular file"),
         ("settle-inf", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nsettle_s = inf\n"), "5:12: runs[0].settle_s: inf is outside [0, 86400] (a finite number is needed)"),

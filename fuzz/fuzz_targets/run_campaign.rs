@@ -171,8 +171,15 @@ static CASE: AtomicU64 = AtomicU64::new(0);
 fuzz_target!(|data: &[u8]| {
     let mut u = Unstructured::new(data);
     let Ok((raw, text)) = case(&mut u) else { return };
-    let Ok(cfg) = raw.validate() else { return };
+    let Ok(cfg) = raw.clone().validate() else { return };
     let Ok(plan) = profile::parse(&text, Path::new("fuzz.toml"), &cfg) else { return };
+    // HIVC_FUZZ_DUMP=DIR writes the case as bench.toml + profile.toml (to reproduce by hand)
+    if let Some(d) = std::env::var_os("HIVC_FUZZ_DUMP") {
+        let d = Path::new(&d);
+        let _ = std::fs::create_dir_all(d);
+        let _ = std::fs::write(d.join("bench.toml"), toml::to_string(&raw).unwrap_or_default());
+        let _ = std::fs::write(d.join("profile.toml"), &text);
+    }
     if plan.budget.cycles > MAX_CYCLES {
         return;
     }

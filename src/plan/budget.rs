@@ -82,6 +82,9 @@ pub fn human_s(s: f64) -> String {
     if !s.is_finite() {
         return format!("{s} s");
     }
+    if s >= 1e7 {
+        return format!("{s:.3e} s");
+    }
     let t = s.round() as u64;
     match t {
         0..60 => format!("{s:.1} s"),

@@ -51,6 +51,27 @@ pub enum Disturbance {
     Csv { file: String },
 }
 
+/// A number for a label: as written when short (`0.5`, `1`), else 4 significant digits in
+/// plain form (`4.944`) or scientific beyond 1e-3..1e6 (`1.320e-192`), so that a run's file
+/// name stays short.
+fn short(v: f64) -> String {
+    let plain = format!("{v}");
+    if plain.len() <= 10 {
+        plain
+    } else if (1e-3..1e6).contains(&v.abs()) {
+        let decimals = (3 - v.abs().log10().floor() as i32).max(0) as usize;
+        let t = format!("{v:.decimals$}");
+        let t = if t.contains('.') {
+            t.trim_end_matches('0').trim_end_matches('.')
+        } else {
+            &t
+        };
+        t.to_string()
+    } else {
+        format!("{v:.3e}")
+    }
+}
+
 /// Longest disturbance window (s) any single disturbance may ask for, before the bench's
 /// `max_run_s` cap: keeps integer cycle counts far from overflow.
 const MAX_DISTURBANCE_S: f64 = 1e7;
@@ -63,19 +84,24 @@ impl Disturbance {
                 amplitude_mm,
                 frequency_hz,
                 ..
-            } => format!("sine-{amplitude_mm}mm-{frequency_hz}hz"),
-            Disturbance::Step { amplitude_mm, .. } => format!("step-{amplitude_mm}mm"),
+            } => format!("sine-{}mm-{}hz", short(*amplitude_mm), short(*frequency_hz)),
+            Disturbance::Step { amplitude_mm, .. } => format!("step-{}mm", short(*amplitude_mm)),
             Disturbance::Ramp {
                 amplitude_mm,
                 duration_s,
                 ..
-            } => format!("ramp-{amplitude_mm}mm-{duration_s}s"),
+            } => format!("ramp-{}mm-{}s", short(*amplitude_mm), short(*duration_s)),
             Disturbance::Chirp {
                 amplitude_mm,
                 f0_hz,
                 f1_hz,
                 ..
-            } => format!("chirp-{amplitude_mm}mm-{f0_hz}-{f1_hz}hz"),
+            } => format!(
+                "chirp-{}mm-{}-{}hz",
+                short(*amplitude_mm),
+                short(*f0_hz),
+                short(*f1_hz)
+            ),
             Disturbance::Csv { file } => {
                 let stem = Path::new(file)
                     .file_stem()
@@ -141,7 +167,7 @@ impl Disturbance {
             } => {
                 let f = c.positive(path.key("frequency_hz"), frequency_hz, quarter);
                 let n = sine_cycles(f, cycles, duration_s, path, c)?;
-                let lead = lead_in(lead_in_s, f, path, c);
+                let lead = lead_in(lead_in_s, f, "frequency_hz", path, c);
                 let d = n as f64 / f;
                 c.rule(
                     path.key("cycles"),
@@ -172,7 +198,7 @@ impl Disturbance {
                 let f0 = c.positive(path.key("f0_hz"), f0_hz, quarter);
                 c.positive(path.key("f1_hz"), f1_hz, quarter);
                 c.positive(path.key("duration_s"), duration_s, MAX_DISTURBANCE_S);
-                let lead = lead_in(lead_in_s, f0, path, c);
+                let lead = lead_in(lead_in_s, f0, "f0_hz", path, c);
                 self.trajectory(lead, lead + duration_s)
             }
             Disturbance::Csv { ref file } => {
@@ -279,10 +305,24 @@ fn sine_cycles(
 }
 
 /// The fade-in: `lead_in_s` if given (0 for none), else one period of `f`.
-fn lead_in(lead_in_s: Option<f64>, f: f64, path: &FieldPath, c: &mut Checker) -> f64 {
+/// The lead-in: as given, or one period of `f` (checked too: a tiny `f` would make it
+/// endless). `f_key` names the frequency the default comes from.
+fn lead_in(lead_in_s: Option<f64>, f: f64, f_key: &str, path: &FieldPath, c: &mut Checker) -> f64 {
     match lead_in_s {
         Some(l) => c.range(path.key("lead_in_s"), l, 0.0, MAX_DISTURBANCE_S),
-        None => 1.0 / f,
+        None => {
+            let l = 1.0 / f;
+            // a frequency that is not positive already has its own error
+            let valid = f > 0.0 && f.is_finite();
+            c.rule(path.key(f_key), !valid || l <= MAX_DISTURBANCE_S, || {
+                format!(
+                    "{f_key} = {} makes the default lead-in (one period) {}; set lead_in_s or raise {f_key}",
+                    short(f),
+                    super::budget::human_s(l)
+                )
+            });
+            l
+        }
     }
 }
 
@@ -404,6 +444,26 @@ pub fn load_table(file: &Path) -> Result<Trajectory, TableError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn labels_keep_short_numbers_and_shorten_long_ones() {
+        let c = Disturbance::Chirp {
+            amplitude_mm: -0.968,
+            f0_hz: 1.3202428078770992e-192,
+            f1_hz: 4.9437999999999995,
+            duration_s: 1.0,
+            lead_in_s: None,
+        };
+        assert_eq!(c.label(), "chirp--0.968mm-1.320e-192-4.944hz");
+        let s = Disturbance::Sine {
+            amplitude_mm: 1.0,
+            frequency_hz: 0.5,
+            cycles: Some(2),
+            duration_s: None,
+            lead_in_s: None,
+        };
+        assert_eq!(s.label(), "sine-1mm-0.5hz");
+    }
 
     #[test]
     fn csv_tables_name_their_units_and_refuse_bad_rows() {

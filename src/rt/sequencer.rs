@@ -72,34 +72,41 @@ impl Timing {
 
     /// Cycles of a run that starts promptly and is never held.
     pub fn nominal_cycles(&self) -> u64 {
-        SUPPLY_SYNC_DIVIDER
-            + 3
-            + self.ramp_cycles
-            + self.settle_cycles
-            + self.dist_cycles
-            + self.taper_cycles
-            + DISABLE_CYCLES
-            + 1
+        saturating_sum(&[
+            SUPPLY_SYNC_DIVIDER + 3,
+            self.ramp_cycles,
+            self.settle_cycles,
+            self.dist_cycles,
+            self.taper_cycles,
+            DISABLE_CYCLES + 1,
+        ])
     }
 
     /// Cycles of a run that uses every timeout and the longest allowed hold.
     pub fn worst_cycles(&self) -> u64 {
-        self.startup_cycles
-            + 1
-            + self.enable_cycles
-            + self.ramp_cycles
-            + self.settle_cycles
-            + self.dist_cycles
-            + self.max_hold_cycles
-            + self.taper_cycles
-            + DISABLE_CYCLES
-            + 1
+        saturating_sum(&[
+            self.startup_cycles,
+            1,
+            self.enable_cycles,
+            self.ramp_cycles,
+            self.settle_cycles,
+            self.dist_cycles,
+            self.max_hold_cycles,
+            self.taper_cycles,
+            DISABLE_CYCLES + 1,
+        ])
     }
 
     /// Cycles inside the evaluation window of a complete run.
     pub fn window_cycles(&self) -> u64 {
         self.window.1.saturating_sub(self.window.0)
     }
+}
+
+/// A sum of cycle counts that stops at `u64::MAX` instead of wrapping (a release build wraps
+/// silently; a wrapped sum once made an endless run look like a short one to the caps).
+fn saturating_sum(v: &[u64]) -> u64 {
+    v.iter().fold(0u64, |a, b| a.saturating_add(*b))
 }
 
 /// The evaluation window inside the disturbance (s). A sine: its full-amplitude periods
@@ -748,6 +755,27 @@ mod tests {
             t.to_string(),
             "startup: not operational: [force]; no TPDO for the current SYNC: [force] (stop, cycle 2000)"
         );
+    }
+
+    #[test]
+    fn cycle_totals_saturate_instead_of_wrapping() {
+        // a disturbance of u64::MAX cycles once wrapped the total to a few thousand cycles
+        // in a release build, so the caps let an endless run through
+        let t = Timing {
+            ts: 1e-3,
+            startup_cycles: 2000,
+            enable_cycles: 500,
+            ramp_cycles: 500,
+            settle_cycles: 500,
+            dist_cycles: u64::MAX,
+            taper_cycles: 200,
+            hold_release_cycles: 500,
+            max_hold_cycles: 10_000,
+            window: (0, u64::MAX),
+        };
+        assert_eq!(t.nominal_cycles(), u64::MAX);
+        assert_eq!(t.worst_cycles(), u64::MAX);
+        assert_eq!(cycles(1e300, 1e-3), u64::MAX);
     }
 
     #[test]
