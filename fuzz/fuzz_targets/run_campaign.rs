@@ -40,7 +40,7 @@ fn num(u: &mut Unstructured, lo: f64, hi: f64) -> Result<f64> {
 
 fn disturbance(u: &mut Unstructured) -> Result<String> {
     let a = num(u, -4.0, 4.0)?;
-    Ok(match u.int_in_range(0..=3u8)? {
+    Ok(match u.int_in_range(0..=4u8)? {
         0 => format!(
             "{{ type = \"sine\", amplitude_mm = {}, frequency_hz = {}, cycles = {} }}",
             t(a),
@@ -58,6 +58,14 @@ fn disturbance(u: &mut Unstructured) -> Result<String> {
             t(a),
             t(num(u, 0.0, 0.5)?),
             t(num(u, 0.0, 0.5)?)
+        ),
+        4 => format!(
+            "{{ type = \"multisine\", amplitude_mm = {}, frequencies_hz = [{}, {}], period_s = {}, periods = {} }}",
+            t(a),
+            t(num(u, 0.0, 3.0)?),
+            t(num(u, 0.0, 6.0)?),
+            t(num(u, 0.0, 2.0)?),
+            u.int_in_range(0..=3u32)?
         ),
         _ => format!(
             "{{ type = \"chirp\", amplitude_mm = {}, f0_hz = {}, f1_hz = {}, duration_s = {} }}",
@@ -217,9 +225,10 @@ fuzz_target!(|data: &[u8]| {
             let t = std::fs::read_to_string(&p).expect("csv");
             let mut lines = t.lines();
             let n = lines.next().map_or(0, |h| h.split(',').count());
-            // a run's log has the cycle record's columns, the frequency response its eight
+            // a run's log has the cycle record's columns, the frequency response its own
             let response = p.file_name().is_some_and(|f| f == "frequency_response.csv");
-            assert!(if response { n == 8 } else { n > 20 }, "a header");
+            let want = hivc_bench::host::summary::FREQUENCY_RESPONSE_HEADER.split(',').count();
+            assert!(if response { n == want } else { n > 20 }, "a header");
             assert!(t.ends_with('\n'), "the last line is whole");
             for l in lines {
                 assert_eq!(l.split(',').count(), n, "a whole line: {l}");

@@ -248,7 +248,11 @@ impl Campaign<'_> {
                 error: e.to_string(),
             }));
         }
-        if self.entries.iter().any(|e| e.compliance.is_some()) {
+        if self
+            .entries
+            .iter()
+            .any(|e| e.valid && (e.compliance.is_some() || e.response.is_some()))
+        {
             let rows: Vec<summary::ResponseRow> = self.entries.iter().map(Into::into).collect();
             let csv = summary::frequency_response_csv(&rows);
             if let Err(e) = out.write_atomic("frequency_response.csv", csv.as_bytes()) {
@@ -395,6 +399,17 @@ fn write_json<T: serde::Serialize>(out: &mut OutDir, name: &str, v: &T) -> std::
     out.write_atomic(name, text.as_bytes())
 }
 
+/// The plant of one run: the configured one with the run's plant factors.
+fn run_plant(
+    mut plant: vcan_sim::PlantParams,
+    spec: &RunSpec,
+) -> Result<vcan_sim::PlantParams, vcan_sim::params::OverrideError> {
+    for (k, f) in spec.plant_factors() {
+        plant.scale(k, f)?;
+    }
+    Ok(plant)
+}
+
 /// The transport of one run: the in-process emulator (with the run's plant factors and
 /// faults) or the configured SocketCAN interfaces.
 pub fn make_transport(
@@ -404,10 +419,7 @@ pub fn make_transport(
     seed: u64,
 ) -> Result<Box<dyn Transport>, SetupError> {
     if cfg.is_sim() {
-        let mut plant = plant;
-        for (k, f) in spec.plant_factors() {
-            plant.scale(k, f)?;
-        }
+        let plant = run_plant(plant, spec)?;
         let faults = vcan_sim::faults::FaultSchedule {
             faults: spec.faults.clone(),
         };
@@ -554,7 +566,11 @@ fn run_one(
         screen: opts.screen.clone(),
         failed: failed.clone(),
         written: 0,
-        frequency_hz: spec.disturbance.frequency_hz(),
+        excitation: super::metrics::Excitation::of(
+            &spec.trajectory,
+            crate::rt::sequencer::Timing::new(cfg, spec).window_cycles(),
+            cfg.loop_().rate_hz,
+        ),
     }
     .spawn()
     .map_err(|source| SetupError::Thread {
@@ -570,10 +586,22 @@ fn run_one(
             .unwrap_or_else(|| "the loop thread died".into());
         (failed_result(message), RtSetup::default(), String::new())
     });
-    let report = recorder.join().unwrap_or_else(|_| RecorderReport {
+    let mut report = recorder.join().unwrap_or_else(|_| RecorderReport {
         error: Some("the log writer panicked".into()),
         ..Default::default()
     });
+    if let Ok(plant) = run_plant(opts.plant, spec) {
+        let zero_load = spec.force_setpoint == crate::plan::profile::ForceSetpoint::Constant(0.0);
+        super::model::attach(
+            &plant,
+            cfg,
+            &spec.model_constants(cfg.plant_constants()),
+            spec.mode,
+            zero_load,
+            report.metrics.compliance.as_mut(),
+            report.broadband.as_mut(),
+        );
+    }
     Ok((
         Finished {
             spec: spec.clone(),

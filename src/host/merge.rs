@@ -262,7 +262,10 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Vec<Value>, MergeError> {
     )?;
     let response: Vec<crate::host::summary::ResponseRow> =
         serde_json::from_value(Value::Array(runs.clone())).unwrap_or_default();
-    if response.iter().any(|r| r.compliance.is_some()) {
+    if response
+        .iter()
+        .any(crate::host::summary::ResponseRow::has_response)
+    {
         let csv = crate::host::summary::frequency_response_csv(&response);
         dir.write_atomic("frequency_response.csv", csv.as_bytes())
             .map_err(|source| MergeError::Write {

@@ -1,6 +1,8 @@
 //! Force-error metrics over the evaluation window and the paper's enhancement ratio.
 
+use super::response::{self, Broadband, Method, Segments};
 use crate::rt::record::CycleRecord;
+use crate::rt::reference::Trajectory;
 
 /// Mean and peak |force error| of one run's window.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
@@ -27,6 +29,9 @@ pub struct Compliance {
     /// The share of the force error's AC power at the excitation frequency (1: all of it;
     /// low: noise, harmonics or a limit cycle dominate, the estimate is weak).
     pub harmonic_fraction: f64,
+    /// The linearised bench's Z_sf at this frequency in this mode (`host::model`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<super::model::ModelPoint>,
 }
 
 /// The running sums of a lock-in at angular frequency `omega`: error and X_L against
@@ -87,7 +92,149 @@ impl LockIn {
             } else {
                 0.0
             },
+            model: None,
         })
+    }
+}
+
+pub use crate::plan::disturbance::MAX_BROADBAND_CYCLES;
+
+/// Chirp windows are cut into this many Hann segments with 50 % overlap.
+pub const CHIRP_SEGMENTS: usize = 8;
+
+/// What a run's disturbance excites, and so how its frequency response is estimated.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Excitation {
+    /// A step, ramp or table: no frequency response.
+    None,
+    /// One line, by lock-in.
+    Sine { frequency_hz: f64 },
+    /// H1 over `CHIRP_SEGMENTS` Hann segments, at log-spaced frequencies of the band the
+    /// segments' centres sweep.
+    Chirp {
+        f0_hz: f64,
+        f1_hz: f64,
+        segment_cycles: usize,
+        fs_hz: f64,
+    },
+    /// H1 at the lines, one rectangular segment per period.
+    Multisine {
+        lines_hz: Vec<f64>,
+        period_cycles: usize,
+        fs_hz: f64,
+    },
+}
+
+impl Excitation {
+    /// The excitation of trajectory `t` whose evaluation window has `window_cycles` cycles.
+    pub fn of(t: &Trajectory, window_cycles: u64, fs_hz: f64) -> Self {
+        match *t {
+            Trajectory::Sine { f_hz, .. } => Excitation::Sine { frequency_hz: f_hz },
+            Trajectory::Chirp { f0_hz, f1_hz, .. } => Excitation::Chirp {
+                f0_hz,
+                f1_hz,
+                segment_cycles: (window_cycles.min(MAX_BROADBAND_CYCLES) as usize * 2)
+                    / (CHIRP_SEGMENTS + 1),
+                fs_hz,
+            },
+            Trajectory::Multisine {
+                ref lines,
+                period_s,
+                ..
+            } => Excitation::Multisine {
+                lines_hz: lines.iter().map(|l| l.0).collect(),
+                period_cycles: (period_s * fs_hz).round() as usize,
+                fs_hz,
+            },
+            _ => Excitation::None,
+        }
+    }
+
+    /// The lock-in frequency (a sine).
+    pub fn frequency_hz(&self) -> Option<f64> {
+        match *self {
+            Excitation::Sine { frequency_hz } => Some(frequency_hz),
+            _ => None,
+        }
+    }
+
+    fn broadband(&self) -> bool {
+        matches!(
+            self,
+            Excitation::Chirp { .. } | Excitation::Multisine { .. }
+        )
+    }
+}
+
+/// The window's X_L and force error of a broadband run, kept for its H1 estimate (in the
+/// recorder thread, never in the cycle).
+#[derive(Debug, Clone)]
+pub struct BroadbandRecorder {
+    excitation: Excitation,
+    x_l_m: Vec<f64>,
+    error_n: Vec<f64>,
+}
+
+impl BroadbandRecorder {
+    pub fn new(excitation: Excitation) -> Self {
+        Self {
+            excitation,
+            x_l_m: Vec::new(),
+            error_n: Vec::new(),
+        }
+    }
+
+    /// Keeps a window cycle (up to `MAX_BROADBAND_CYCLES`).
+    pub fn add(&mut self, r: &CycleRecord) {
+        if r.window
+            && self.excitation.broadband()
+            && (self.x_l_m.len() as u64) < MAX_BROADBAND_CYCLES
+        {
+            self.x_l_m.push(-r.x_d_m);
+            self.error_n.push(r.force_error_n);
+        }
+    }
+
+    /// The estimate; none for a run that is not broadband or too short for one segment.
+    pub fn finish(&self) -> Option<Broadband> {
+        let (x, y) = (&self.x_l_m, &self.error_n);
+        match self.excitation {
+            Excitation::Chirp {
+                f0_hz,
+                f1_hz,
+                segment_cycles,
+                fs_hz,
+            } => {
+                let seg = Segments {
+                    len: segment_cycles,
+                    hop: segment_cycles / 2,
+                    hann: true,
+                };
+                // the band the segments' centres sweep (a linear sweep over the window)
+                let edge = (f1_hz - f0_hz) / (CHIRP_SEGMENTS + 1) as f64;
+                let (lo, hi) = (
+                    (f0_hz + edge).min(f1_hz - edge),
+                    (f1_hz - edge).max(f0_hz + edge),
+                );
+                response::h1(x, y, fs_hz, seg, &response::log_grid(lo, hi, 20))
+            }
+            Excitation::Multisine {
+                ref lines_hz,
+                period_cycles,
+                fs_hz,
+            } => {
+                let seg = Segments {
+                    len: period_cycles,
+                    hop: period_cycles,
+                    hann: false,
+                };
+                response::h1(x, y, fs_hz, seg, lines_hz).map(|b| Broadband {
+                    method: Method::Multisine,
+                    ..b
+                })
+            }
+            _ => None,
+        }
     }
 }
 

@@ -14,7 +14,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use super::metrics::{Accumulator, RunMetrics};
+use super::metrics::{Accumulator, BroadbandRecorder, Excitation, RunMetrics};
 use super::telemetry::{self, Screen, TuiMsg};
 use crate::rt::record::{CycleRecord, Phase, StatusSnapshot};
 
@@ -187,6 +187,8 @@ impl Sink {
 #[derive(Debug, Clone, Default)]
 pub struct RecorderReport {
     pub metrics: RunMetrics,
+    /// A chirp's or multisine's H1 estimate.
+    pub broadband: Option<super::response::Broadband>,
     pub rows: u64,
     /// Why it stopped writing, if it did.
     pub error: Option<String>,
@@ -243,8 +245,8 @@ pub struct Recorder {
     pub failed: Arc<AtomicBool>,
     /// Bytes of whole lines on disk so far.
     pub written: u64,
-    /// A sine run's frequency: its compliance is estimated at it.
-    pub frequency_hz: Option<f64>,
+    /// What the run excites: a sine's compliance by lock-in, a chirp's or multisine's by H1.
+    pub excitation: Excitation,
 }
 
 impl Recorder {
@@ -257,7 +259,8 @@ impl Recorder {
 
     fn record(mut self) -> RecorderReport {
         let mut rows = Rows::default();
-        let mut acc = Accumulator::for_frequency(self.frequency_hz);
+        let mut acc = Accumulator::for_frequency(self.excitation.frequency_hz());
+        let mut broadband = BroadbandRecorder::new(self.excitation.clone());
         let mut report = RecorderReport::default();
         // the first row (and the header) reach the file at once, later ones within FLUSH_EVERY
         let mut last_flush = Instant::now() - FLUSH_EVERY;
@@ -276,6 +279,7 @@ impl Recorder {
                 }
             };
             acc.add(&r);
+            broadband.add(&r);
             let kept = self.sink.is_some() && self.csv.keeps(&r);
             if kept {
                 report.rows += 1;
@@ -307,6 +311,7 @@ impl Recorder {
             self.fail(&mut report, e.to_string());
         }
         report.metrics = acc.finish();
+        report.broadband = broadband.finish();
         report
     }
 

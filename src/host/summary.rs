@@ -102,6 +102,9 @@ pub struct SummaryEntry {
     pub index: usize,
     pub name: String,
     pub disturbance: String,
+    /// The disturbance's label (`chirp-1mm-0.5-3hz`): runs with the same one are compared.
+    #[serde(default)]
+    pub disturbance_label: String,
     pub amplitude_mm: Option<f64>,
     pub frequency_hz: Option<f64>,
     pub mode: Mode,
@@ -122,8 +125,12 @@ pub struct SummaryEntry {
     /// limit cycle shows here; `metrics::TAIL_CYCLES`).
     #[serde(serialize_with = "tidy_opt")]
     pub tail_pp_n: Option<f64>,
-    /// A sine run's dynamic compliance Z_sf at its frequency (lock-in over the window).
+    /// A sine run's dynamic compliance Z_sf at its frequency (lock-in over the window);
+    /// none for an invalid run.
     pub compliance: Option<super::metrics::Compliance>,
+    /// A chirp's or multisine's Z_sf (H1 and coherence per frequency); none for an invalid run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub response: Option<super::response::Broadband>,
     /// The evaluation window, in seconds into the disturbance: `[start, end)` (a sine: its
     /// full-amplitude periods after lead-in and transient; a chirp: after its lead-in; a
     /// step: from the step; a ramp or CSV table: all of it).
@@ -226,10 +233,12 @@ fn entry(
     let (spec, res, m) = (&f.spec, &f.result, f.report.metrics);
     let names = drivers::nodes::Device::ALL;
     let measured = m.samples > 0;
+    let valid = invalid.is_none();
     let mut e = SummaryEntry {
         index: spec.index,
         name: spec.name.clone(),
         disturbance: spec.disturbance.kind().to_string(),
+        disturbance_label: spec.disturbance.label(),
         amplitude_mm: spec.disturbance.amplitude_mm(),
         frequency_hz: spec.disturbance.frequency_hz(),
         mode: spec.mode,
@@ -243,7 +252,8 @@ fn entry(
         mean_abs_error_n: measured.then_some(m.mean_abs_error_n),
         peak_abs_error_n: measured.then_some(m.peak_abs_error_n),
         tail_pp_n: measured.then_some(m.tail_pp_n),
-        compliance: m.compliance,
+        compliance: m.compliance.filter(|_| valid),
+        response: f.report.broadband.clone().filter(|_| valid),
         window_s: {
             let (a, b) = crate::rt::sequencer::window_s(&spec.trajectory, spec.transient_s);
             [a, b]
@@ -287,72 +297,154 @@ fn entry(
 #[derive(Debug, Clone, PartialEq, serde::Deserialize)]
 pub struct ResponseRow {
     pub mode: String,
+    #[serde(default)]
+    pub disturbance_label: String,
     pub amplitude_mm: Option<f64>,
     pub frequency_hz: Option<f64>,
     pub valid: bool,
     #[serde(default)]
     pub plant_overrides: BTreeMap<String, f64>,
     pub compliance: Option<super::metrics::Compliance>,
+    #[serde(default)]
+    pub response: Option<super::response::Broadband>,
 }
 
 impl From<&SummaryEntry> for ResponseRow {
     fn from(e: &SummaryEntry) -> Self {
         Self {
             mode: e.mode.name().to_string(),
+            disturbance_label: e.disturbance_label.clone(),
             amplitude_mm: e.amplitude_mm,
             frequency_hz: e.frequency_hz,
             valid: e.valid,
             plant_overrides: e.plant_overrides.clone(),
             compliance: e.compliance,
+            response: e.response.clone(),
         }
     }
 }
 
-/// `frequency_response.csv`: one row per valid sine run with its compliance, and the
-/// enhancement of |Z| against the `none` run of the same amplitude and frequency (pure).
+impl ResponseRow {
+    /// Whether the row has any estimate for the CSV.
+    pub fn has_response(&self) -> bool {
+        self.valid && (self.compliance.is_some() || self.response.is_some())
+    }
+
+    /// The row's estimates as CSV points: the lock-in's one, or the H1's per frequency.
+    fn points(&self) -> Vec<CsvPoint> {
+        let mut v = Vec::new();
+        if let Some(c) = self.compliance {
+            v.push(CsvPoint {
+                method: super::response::Method::SteppedSine,
+                frequency_hz: c.frequency_hz,
+                magnitude_n_per_mm: c.magnitude_n_per_mm,
+                phase_deg: c.phase_deg,
+                harmonic_fraction: Some(c.harmonic_fraction),
+                coherence: None,
+                model: c.model,
+            });
+        }
+        if let Some(b) = &self.response {
+            v.extend(b.points.iter().map(|p| CsvPoint {
+                method: b.method,
+                frequency_hz: p.frequency_hz,
+                magnitude_n_per_mm: p.magnitude_n_per_mm,
+                phase_deg: p.phase_deg,
+                harmonic_fraction: None,
+                coherence: Some(p.coherence),
+                model: p.model,
+            }));
+        }
+        v
+    }
+
+    /// The same excitation: stepped sines of one amplitude and frequency, or broadband runs
+    /// of one disturbance, on the same plant.
+    fn same_excitation(&self, o: &ResponseRow) -> bool {
+        let sine = |r: &ResponseRow| r.compliance.is_some();
+        let key = |r: &ResponseRow| {
+            if sine(r) {
+                (
+                    r.amplitude_mm.map(f64::to_bits),
+                    r.frequency_hz.map(f64::to_bits),
+                    String::new(),
+                )
+            } else {
+                (None, None, r.disturbance_label.clone())
+            }
+        };
+        sine(self) == sine(o) && key(self) == key(o) && self.plant_overrides == o.plant_overrides
+    }
+}
+
+/// One frequency of one run in `frequency_response.csv`.
+struct CsvPoint {
+    method: super::response::Method,
+    frequency_hz: f64,
+    magnitude_n_per_mm: f64,
+    phase_deg: f64,
+    harmonic_fraction: Option<f64>,
+    coherence: Option<f64>,
+    model: Option<super::model::ModelPoint>,
+}
+
+/// The columns of `frequency_response.csv`.
+pub const FREQUENCY_RESPONSE_HEADER: &str = "mode,method,amplitude_mm,frequency_hz,z_n_per_mm,z_db_n_per_mm,phase_deg,harmonic_fraction,coherence,enhancement_pct,model_z_n_per_mm,model_phase_deg,model_natural_n_per_mm,model_closed_loop_n_per_mm";
+
+/// `frequency_response.csv`: a row per frequency of every valid run with an estimate (a
+/// sine's lock-in, a chirp's or multisine's H1 with its coherence), the enhancement of |Z|
+/// against the `none` run of the same excitation at the same frequency, and the linearised
+/// model beside it (pure).
 pub fn frequency_response_csv(entries: &[ResponseRow]) -> String {
-    let mut out = String::from(
-        "mode,amplitude_mm,frequency_hz,z_n_per_mm,z_db_n_per_mm,phase_deg,harmonic_fraction,enhancement_pct\n",
-    );
-    let key = |e: &ResponseRow| {
-        (
-            e.amplitude_mm.map(f64::to_bits),
-            e.frequency_hz.map(f64::to_bits),
-        )
-    };
-    let mut rows: Vec<&ResponseRow> = entries
-        .iter()
-        .filter(|e| e.valid && e.compliance.is_some())
-        .collect();
-    rows.sort_by(|a, b| {
-        (&a.mode, a.amplitude_mm, a.frequency_hz)
-            .partial_cmp(&(&b.mode, b.amplitude_mm, b.frequency_hz))
-            .unwrap_or(std::cmp::Ordering::Equal)
-    });
+    let mut out = format!("{FREQUENCY_RESPONSE_HEADER}\n");
+    let rows = entries.iter().filter(|e| e.has_response());
+    let opt = |v: Option<f64>| v.map_or(String::new(), |x| tidy(x).to_string());
+    // sorted by mode, method, amplitude and frequency (a stepped sine's runs are one curve)
+    type Key<'a> = (&'a str, &'a str, Option<f64>, f64);
+    let mut lines: Vec<(Key, String)> = Vec::new();
     for e in rows {
-        let Some(c) = e.compliance else { continue };
-        let none = entries.iter().find(|b| {
-            b.mode == "none"
-                && b.valid
-                && key(b) == key(e)
-                && b.plant_overrides == e.plant_overrides
-        });
-        let enh = none
-            .and_then(|b| b.compliance)
-            .map(|b| 100.0 * (1.0 - c.magnitude_n_per_mm / b.magnitude_n_per_mm))
-            .filter(|v| v.is_finite() && e.mode != "none")
-            .map_or(String::new(), |v| tidy(v).to_string());
-        out += &format!(
-            "{},{},{},{},{},{},{},{}\n",
-            e.mode,
-            e.amplitude_mm.map_or(String::new(), |a| a.to_string()),
-            c.frequency_hz,
-            tidy(c.magnitude_n_per_mm),
-            tidy(20.0 * c.magnitude_n_per_mm.log10()),
-            tidy(c.phase_deg),
-            tidy(c.harmonic_fraction),
-            enh
-        );
+        let none = entries
+            .iter()
+            .find(|b| b.mode == "none" && b.valid && b.same_excitation(e));
+        let baseline = none.map(|b| b.points()).unwrap_or_default();
+        for p in e.points() {
+            let enh = baseline
+                .iter()
+                .find(|b| {
+                    b.frequency_hz.to_bits() == p.frequency_hz.to_bits() && b.method == p.method
+                })
+                .map(|b| 100.0 * (1.0 - p.magnitude_n_per_mm / b.magnitude_n_per_mm))
+                .filter(|v| v.is_finite() && e.mode != "none");
+            let m = p.model;
+            let key = (
+                e.mode.as_str(),
+                p.method.name(),
+                e.amplitude_mm,
+                p.frequency_hz,
+            );
+            let line = format!(
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+                e.mode,
+                p.method.name(),
+                e.amplitude_mm.map_or(String::new(), |a| a.to_string()),
+                tidy(p.frequency_hz),
+                tidy(p.magnitude_n_per_mm),
+                tidy(20.0 * p.magnitude_n_per_mm.log10()),
+                tidy(p.phase_deg),
+                opt(p.harmonic_fraction),
+                opt(p.coherence),
+                opt(enh),
+                opt(m.map(|m| m.magnitude_n_per_mm)),
+                opt(m.map(|m| m.phase_deg)),
+                opt(m.map(|m| m.natural_n_per_mm)),
+                opt(m.map(|m| m.closed_loop_n_per_mm)),
+            );
+            lines.push((key, line));
+        }
+    }
+    lines.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap_or(std::cmp::Ordering::Equal));
+    for (_, l) in lines {
+        out += &l;
     }
     out
 }
@@ -434,8 +526,20 @@ mod tests {
                 peak_abs_error_n: 2.0 * mean,
                 samples,
                 tail_pp_n: 0.0,
-                compliance: None,
+                // every run measured something: only valid ones may show it
+                compliance: Some(crate::host::metrics::Compliance {
+                    frequency_hz: 1.0,
+                    magnitude_n_per_mm: mean,
+                    phase_deg: 90.0,
+                    harmonic_fraction: 1.0,
+                    model: None,
+                }),
             },
+            broadband: Some(crate::host::response::Broadband {
+                method: crate::host::response::Method::Chirp,
+                segments: 8,
+                points: vec![],
+            }),
             rows: 2000,
             error: None,
         };
@@ -475,7 +579,9 @@ mod tests {
         );
         for x in &e[2..5] {
             assert!(x.mean_enhancement_pct.is_none() && x.peak_enhancement_pct.is_none());
+            assert!(x.compliance.is_none() && x.response.is_none(), "{x:?}");
         }
+        assert!(e[0].compliance.is_some() && e[1].response.is_some());
     }
 
     #[test]

@@ -46,10 +46,35 @@ pub enum Disturbance {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         lead_in_s: Option<f64>,
     },
+    /// A sum of sines at `frequencies_hz` (each a whole multiple of 1/`period_s`, Schroeder
+    /// phases, the sum's peak `amplitude_mm`), faded in over `lead_in_s` (default one period
+    /// of the lowest line), then `periods` whole periods: the first is left to the transient,
+    /// the others are the Welch segments of the H1 estimate and its coherence.
+    Multisine {
+        amplitude_mm: f64,
+        frequencies_hz: Vec<f64>,
+        #[serde(default = "default_period_s")]
+        period_s: f64,
+        periods: u32,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        lead_in_s: Option<f64>,
+    },
     /// A table `t_s,x_mm` (or `t_s,x_m`), linearly interpolated; the path is relative to the
     /// profile's folder. Read and checked by `check`.
     Csv { file: String },
 }
+
+/// A multisine's default period: a 0.1 Hz grid, the low end of the paper's band.
+fn default_period_s() -> f64 {
+    10.0
+}
+
+/// Most window samples a broadband run keeps for its H1 estimate (~67 min at 1 kHz, 64 MB);
+/// `check` refuses a chirp or multisine whose window is longer.
+pub const MAX_BROADBAND_CYCLES: u64 = 4_000_000;
+
+/// Most lines of a multisine (each costs a sine per cycle in the loop).
+pub const MAX_MULTISINE_LINES: usize = 64;
 
 /// A number for a label: as written when short (`0.5`, `1`), else 4 significant digits in
 /// plain form (`4.944`) or scientific beyond 1e-3..1e6 (`1.320e-192`), so that a run's file
@@ -102,6 +127,21 @@ impl Disturbance {
                 short(*f0_hz),
                 short(*f1_hz)
             ),
+            Disturbance::Multisine {
+                amplitude_mm,
+                frequencies_hz,
+                ..
+            } => {
+                let lo = frequencies_hz.iter().copied().fold(f64::INFINITY, f64::min);
+                let hi = frequencies_hz.iter().copied().fold(0.0, f64::max);
+                format!(
+                    "multisine-{}mm-{}-{}hz-{}",
+                    short(*amplitude_mm),
+                    short(lo),
+                    short(hi),
+                    frequencies_hz.len()
+                )
+            }
             Disturbance::Csv { file } => {
                 let stem = Path::new(file)
                     .file_stem()
@@ -118,6 +158,7 @@ impl Disturbance {
             Disturbance::Step { .. } => "step",
             Disturbance::Ramp { .. } => "ramp",
             Disturbance::Chirp { .. } => "chirp",
+            Disturbance::Multisine { .. } => "multisine",
             Disturbance::Csv { .. } => "csv",
         }
     }
@@ -128,7 +169,8 @@ impl Disturbance {
             Disturbance::Sine { amplitude_mm, .. }
             | Disturbance::Step { amplitude_mm, .. }
             | Disturbance::Ramp { amplitude_mm, .. }
-            | Disturbance::Chirp { amplitude_mm, .. } => Some(amplitude_mm),
+            | Disturbance::Chirp { amplitude_mm, .. }
+            | Disturbance::Multisine { amplitude_mm, .. } => Some(amplitude_mm),
             Disturbance::Csv { .. } => None,
         }
     }
@@ -199,7 +241,43 @@ impl Disturbance {
                 c.positive(path.key("f1_hz"), f1_hz, quarter);
                 c.positive(path.key("duration_s"), duration_s, MAX_DISTURBANCE_S);
                 let lead = lead_in(lead_in_s, f0, "f0_hz", path, c);
+                broadband_cap(duration_s, bench, &path.key("duration_s"), c);
                 self.trajectory(lead, lead + duration_s)
+            }
+            Disturbance::Multisine {
+                amplitude_mm,
+                ref frequencies_hz,
+                period_s,
+                periods,
+                lead_in_s,
+            } => {
+                let lines = multisine_lines(frequencies_hz, period_s, quarter, path, c);
+                let per_period = period_s * bench.loop_().rate_hz;
+                c.rule(
+                    path.key("period_s"),
+                    !per_period.is_finite() || (per_period - per_period.round()).abs() < 1e-6,
+                    || format!("period_s = {period_s} s is not a whole number of loop cycles"),
+                );
+                c.rule(path.key("periods"), periods >= 2, || {
+                    "periods must be at least 2 (the first is left to the transient)".into()
+                });
+                let lowest = lines.first().copied().unwrap_or(1.0);
+                let lead = lead_in(lead_in_s, lowest, "frequencies_hz", path, c);
+                let d = f64::from(periods) * period_s;
+                c.rule(
+                    path.key("periods"),
+                    d.is_nan() || d <= MAX_DISTURBANCE_S,
+                    || format!("{periods} periods of {period_s} s last {d:.0} s"),
+                );
+                broadband_cap(d - period_s, bench, &path.key("periods"), c);
+                let a_m = amplitude_mm * 1e-3;
+                Some(crate::rt::reference::multisine(
+                    a_m,
+                    &lines,
+                    period_s,
+                    lead,
+                    lead + d,
+                ))
             }
             Disturbance::Csv { ref file } => {
                 let t = load_table(&resolve(dir, file))
@@ -263,7 +341,7 @@ impl Disturbance {
                 lead_s,
                 duration_s,
             },
-            Disturbance::Csv { .. } => return None,
+            Disturbance::Multisine { .. } | Disturbance::Csv { .. } => return None,
         })
     }
 }
@@ -323,6 +401,62 @@ fn lead_in(lead_in_s: Option<f64>, f: f64, f_key: &str, path: &FieldPath, c: &mu
             });
             l
         }
+    }
+}
+
+/// A chirp's or multisine's evaluation window of `window_s` fits the samples its H1
+/// estimate keeps.
+fn broadband_cap(window_s: f64, bench: &BenchConfig, p: &FieldPath, c: &mut Checker) {
+    let cap = MAX_BROADBAND_CYCLES;
+    let cycles = window_s * bench.loop_().rate_hz;
+    c.rule(p.clone(), !cycles.is_finite() || cycles <= cap as f64, || {
+        format!(
+            "the evaluation window lasts {} ({cycles:.0} cycles); a frequency response keeps at most {cap}",
+            super::budget::human_s(window_s)
+        )
+    });
+}
+
+/// A multisine's lines: 1..=64, increasing, each positive, at most a quarter of the loop rate
+/// and a whole multiple of 1/`period_s`; the period a whole number of cycles (its segments are
+/// whole periods). Returns them (empty when refused).
+fn multisine_lines(
+    f: &[f64],
+    period_s: f64,
+    quarter_hz: f64,
+    path: &FieldPath,
+    c: &mut Checker,
+) -> Vec<f64> {
+    let before = c.errors.len();
+    let p = c.positive(path.key("period_s"), period_s, 1e5);
+    let key = path.key("frequencies_hz");
+    c.rule(
+        key.clone(),
+        (1..=MAX_MULTISINE_LINES).contains(&f.len()),
+        || {
+            format!(
+                "a multisine needs 1 to {MAX_MULTISINE_LINES} frequencies, got {}",
+                f.len()
+            )
+        },
+    );
+    for (i, &fi) in f.iter().enumerate() {
+        c.positive(key.index(i), fi, quarter_hz);
+        let k = fi * p;
+        c.rule(key.index(i), !k.is_finite() || (k - k.round()).abs() < 1e-6 * k.max(1.0), || {
+            format!(
+                "{fi} Hz is not a whole multiple of 1/period_s = {} Hz (the lines must sit on the period's grid)",
+                short(1.0 / p)
+            )
+        });
+        c.rule(key.index(i), i == 0 || fi > f[i - 1], || {
+            "frequencies must increase".into()
+        });
+    }
+    if c.errors.len() == before {
+        f.to_vec()
+    } else {
+        Vec::new()
     }
 }
 

@@ -34,6 +34,18 @@ pub enum Trajectory {
         lead_s: f64,
         duration_s: f64,
     },
+    /// A sum of sines on the grid of `period_s` (Schroeder phases), scaled so that its peak
+    /// is `a_m`, faded in over `lead_s`; periodic with `period_s` after the lead-in.
+    Multisine {
+        a_m: f64,
+        /// Each line's frequency and phase (rad).
+        lines: Vec<(f64, f64)>,
+        /// The scale from the unit sum to metres (a_m / the sum's peak).
+        gain_m: f64,
+        period_s: f64,
+        lead_s: f64,
+        duration_s: f64,
+    },
     /// Linear interpolation of (time, position) rows; at least two, times increasing.
     Table { t_s: Vec<f64>, x_m: Vec<f64> },
 }
@@ -52,7 +64,8 @@ impl Trajectory {
             Trajectory::Sine { duration_s, .. }
             | Trajectory::Step { duration_s, .. }
             | Trajectory::Ramp { duration_s, .. }
-            | Trajectory::Chirp { duration_s, .. } => *duration_s,
+            | Trajectory::Chirp { duration_s, .. }
+            | Trajectory::Multisine { duration_s, .. } => *duration_s,
             Trajectory::Table { t_s, .. } => t_s.last().copied().unwrap_or(0.0),
         }
     }
@@ -63,7 +76,8 @@ impl Trajectory {
             Trajectory::Sine { a_m, .. }
             | Trajectory::Step { a_m, .. }
             | Trajectory::Ramp { a_m, .. }
-            | Trajectory::Chirp { a_m, .. } => a_m.abs(),
+            | Trajectory::Chirp { a_m, .. }
+            | Trajectory::Multisine { a_m, .. } => a_m.abs(),
             Trajectory::Table { x_m, .. } => x_m.iter().fold(0.0f64, |m, x| m.max(x.abs())),
         }
     }
@@ -116,6 +130,19 @@ impl Trajectory {
                     v_m_s: a_m * (dw * s + w * TAU * (f0_hz + k * ts) * c),
                 }
             }
+            Trajectory::Multisine {
+                ref lines,
+                gain_m,
+                lead_s,
+                ..
+            } => {
+                let (w, dw) = fade(t, lead_s);
+                let (x, v) = unit_multisine(lines, t);
+                RefPoint {
+                    x_m: gain_m * w * x,
+                    v_m_s: gain_m * (dw * x + w * v),
+                }
+            }
             Trajectory::Table { ref t_s, ref x_m } => table_at(t_s, x_m, t),
         };
         if moving {
@@ -126,6 +153,48 @@ impl Trajectory {
                 v_m_s: 0.0,
             }
         }
+    }
+}
+
+/// Σ sin(2π f t + φ) and its time derivative.
+fn unit_multisine(lines: &[(f64, f64)], t: f64) -> (f64, f64) {
+    use std::f64::consts::TAU;
+    lines.iter().fold((0.0, 0.0), |(x, v), &(f, ph)| {
+        let a = TAU * f * t + ph;
+        (x + libm::sin(a), v + TAU * f * libm::cos(a))
+    })
+}
+
+/// A multisine on `lines_hz` with Schroeder phases (a low crest factor), scaled to a peak of
+/// `a_m` over one period (sampled at 10 kHz).
+pub fn multisine(
+    a_m: f64,
+    lines_hz: &[f64],
+    period_s: f64,
+    lead_s: f64,
+    duration_s: f64,
+) -> Trajectory {
+    let m = lines_hz.len().max(1) as f64;
+    let lines: Vec<(f64, f64)> = lines_hz
+        .iter()
+        .enumerate()
+        .map(|(i, &f)| (f, -std::f64::consts::PI * (i * (i + 1)) as f64 / m))
+        .collect();
+    let samples = (period_s * 1e4).ceil().clamp(1.0, 1e7) as usize;
+    let peak = (0..samples)
+        .map(|k| {
+            unit_multisine(&lines, period_s * k as f64 / samples as f64)
+                .0
+                .abs()
+        })
+        .fold(0.0f64, f64::max);
+    Trajectory::Multisine {
+        a_m,
+        lines,
+        gain_m: if peak > 0.0 { a_m / peak } else { 0.0 },
+        period_s,
+        lead_s,
+        duration_s,
     }
 }
 

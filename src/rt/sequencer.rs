@@ -111,7 +111,8 @@ fn saturating_sum(v: &[u64]) -> u64 {
 
 /// The evaluation window inside the disturbance (s). A sine: its full-amplitude periods
 /// after the lead-in, less the first whole periods covering `transient_s` (all of them when
-/// fewer than two would be left). A chirp: everything after its lead-in. A step: from the
+/// fewer than two would be left). A chirp: everything after its lead-in. A multisine: its
+/// periods after the first. A step: from the
 /// step to the end. A ramp or a CSV table: all of it.
 pub fn window_s(t: &Trajectory, transient_s: f64) -> (f64, f64) {
     match *t {
@@ -131,6 +132,13 @@ pub fn window_s(t: &Trajectory, transient_s: f64) -> (f64, f64) {
         Trajectory::Chirp {
             lead_s, duration_s, ..
         } => (lead_s, duration_s),
+        // the first whole period after the lead-in is left to the transient
+        Trajectory::Multisine {
+            period_s,
+            lead_s,
+            duration_s,
+            ..
+        } => (lead_s + period_s, duration_s),
         Trajectory::Step {
             at_s, duration_s, ..
         } => (at_s, duration_s),
