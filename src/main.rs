@@ -177,6 +177,21 @@ enum Cmd {
         #[arg(required = true)]
         dirs: Vec<PathBuf>,
     },
+    /// Writes a campaign folder's report again from its files: report.md, a self-contained
+    /// report.html and the figures in plots/ (SVG and PNG).
+    Report {
+        /// The campaign's folder (a `run` or `merge` out folder).
+        dir: PathBuf,
+    },
+    /// Compares two campaign folders cell by cell (same condition and mode) into a new
+    /// folder: compare.md, compare.html and a figure.
+    Compare {
+        a: PathBuf,
+        b: PathBuf,
+        /// The comparison's folder (new or empty).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Every configured CANopen node over SDO: device type and profile, identity (vendor,
     /// product, revision, serial), name, heartbeat, TPDO1 mapping and NMT state.
     Devices {
@@ -677,6 +692,7 @@ fn run(a: &RunArgs, json: bool) -> Result<(), Failure> {
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
+    report_after(dir.path());
     if json {
         let text = serde_json::to_string_pretty(
             &serde_json::json!({ "profile": p.plan.name, "runs": o.entries }),
@@ -805,7 +821,35 @@ fn merge(out: &Path, dirs: &[PathBuf]) -> Result<(), Failure> {
         dirs.len(),
         out.display()
     ));
+    report_after(out);
     Ok(())
+}
+
+/// `report DIR` (again from the folder's files) or `compare A B --out DIR`.
+fn report(dir: &Path, compare: Option<(&Path, &Path)>) -> Result<(), Failure> {
+    use hivc_bench::host::report;
+    let w = match compare {
+        None => report::write(dir),
+        Some((a, b)) => report::compare::write(a, b, dir),
+    }
+    .map_err(input)?;
+    say(&format!(
+        "{} and {}\n",
+        w.markdown.display(),
+        w.html.display()
+    ));
+    Ok(())
+}
+
+/// The report of a campaign that has ended; a report that cannot be made is a warning (the
+/// campaign's own files are complete without it, and `report DIR` can try again).
+fn report_after(dir: &Path) {
+    if let Err(e) = hivc_bench::host::report::write(dir) {
+        say_err(&format!(
+            "warning: no report: {e} (try again with `hivc-bench report {}`)",
+            dir.display()
+        ));
+    }
 }
 
 fn margin(rig: &RigArgs, out: &Path, (step, max): (f64, f64), json: bool) -> Result<(), Failure> {
@@ -924,6 +968,8 @@ fn main() -> ExitCode {
             json,
         } => margin(&rig, &out, (step, max), json),
         Cmd::Merge { out, dirs } => merge(&out, &dirs),
+        Cmd::Report { dir } => report(&dir, None),
+        Cmd::Compare { a, b, out } => report(&out, Some((&a, &b))),
         Cmd::Dbc { bench, out } => dbc(&rig_bench(&bench), out.as_deref()),
         Cmd::Tare {
             rig,

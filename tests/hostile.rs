@@ -62,7 +62,7 @@ fn a_second_campaign_into_the_same_folder_is_refused_and_loses_nothing() {
     let subs: Vec<_> = std::fs::read_dir(&out)
         .unwrap()
         .filter_map(|e| e.ok())
-        .filter(|e| e.path().is_dir() && e.file_name() != "inputs")
+        .filter(|e| e.path().is_dir() && e.file_name() != "inputs" && e.file_name() != "plots")
         .collect();
     assert_eq!(subs.len(), 1);
     assert_eq!(

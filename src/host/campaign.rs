@@ -399,6 +399,23 @@ fn write_json<T: serde::Serialize>(out: &mut OutDir, name: &str, v: &T) -> std::
     out.write_atomic(name, text.as_bytes())
 }
 
+/// The linearised bench beside a run's frequency response (its plant with the run's factors,
+/// its compensators' constants and mode).
+fn attach_model(cfg: &BenchConfig, opts: &Options, spec: &RunSpec, report: &mut RecorderReport) {
+    if let Ok(plant) = run_plant(opts.plant, spec) {
+        let zero_load = spec.force_setpoint == crate::plan::profile::ForceSetpoint::Constant(0.0);
+        super::model::attach(
+            &plant,
+            cfg,
+            &spec.model_constants(cfg.plant_constants()),
+            spec.mode,
+            zero_load,
+            report.metrics.compliance.as_mut(),
+            report.broadband.as_mut(),
+        );
+    }
+}
+
 /// The plant of one run: the configured one with the run's plant factors.
 fn run_plant(
     mut plant: vcan_sim::PlantParams,
@@ -540,20 +557,7 @@ fn run_one(
     };
     let stop = || opts.flags.signal();
     super::boot::boot(cfg, tr.as_mut(), &mut progress, &stop)?;
-    let csv = opts
-        .csv
-        .file_name(&format!("run-{:03}-{}", spec.index, spec.name));
-    let sink = match &csv {
-        Some(name) => {
-            let file =
-                super::outdir::create_new(&dir.join(name)).map_err(|source| SetupError::Csv {
-                    path: dir.join(name),
-                    source,
-                })?;
-            Some(super::recorder::Sink::new(file, opts.csv.gzip))
-        }
-        None => None,
-    };
+    let (csv, sink) = csv_sink(opts, dir, spec)?;
     let (records, records_rx) = rtrb::RingBuffer::<CycleRecord>::new(1 << 16);
     let (status, status_rx) = rtrb::RingBuffer::<StatusSnapshot>::new(256);
     let failed = Arc::new(AtomicBool::new(false));
@@ -590,18 +594,7 @@ fn run_one(
         error: Some("the log writer panicked".into()),
         ..Default::default()
     });
-    if let Ok(plant) = run_plant(opts.plant, spec) {
-        let zero_load = spec.force_setpoint == crate::plan::profile::ForceSetpoint::Constant(0.0);
-        super::model::attach(
-            &plant,
-            cfg,
-            &spec.model_constants(cfg.plant_constants()),
-            spec.mode,
-            zero_load,
-            report.metrics.compliance.as_mut(),
-            report.broadband.as_mut(),
-        );
-    }
+    attach_model(cfg, opts, spec, &mut report);
     Ok((
         Finished {
             spec: spec.clone(),
@@ -612,6 +605,29 @@ fn run_one(
         setup,
         bus,
     ))
+}
+
+/// A run's CSV name and its new file (none with `--csv none`).
+fn csv_sink(
+    opts: &Options,
+    dir: &std::path::Path,
+    spec: &RunSpec,
+) -> Result<(Option<String>, Option<super::recorder::Sink>), SetupError> {
+    let csv = opts
+        .csv
+        .file_name(&format!("run-{:03}-{}", spec.index, spec.name));
+    let sink = match &csv {
+        Some(name) => {
+            let file =
+                super::outdir::create_new(&dir.join(name)).map_err(|source| SetupError::Csv {
+                    path: dir.join(name),
+                    source,
+                })?;
+            Some(super::recorder::Sink::new(file, opts.csv.gzip))
+        }
+        None => None,
+    };
+    Ok((csv, sink))
 }
 
 type LoopThread = std::thread::JoinHandle<(RunResult, RtSetup, String)>;

@@ -14,6 +14,7 @@ pub mod model;
 pub mod outdir;
 pub mod progress;
 pub mod recorder;
+pub mod report;
 pub mod response;
 pub mod safety;
 pub mod signals;

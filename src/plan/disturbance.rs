@@ -244,60 +244,57 @@ impl Disturbance {
                 broadband_cap(duration_s, bench, &path.key("duration_s"), c);
                 self.trajectory(lead, lead + duration_s)
             }
-            Disturbance::Multisine {
-                amplitude_mm,
-                ref frequencies_hz,
-                period_s,
-                periods,
-                lead_in_s,
-            } => {
-                let lines = multisine_lines(frequencies_hz, period_s, quarter, path, c);
-                let per_period = period_s * bench.loop_().rate_hz;
-                c.rule(
-                    path.key("period_s"),
-                    !per_period.is_finite() || (per_period - per_period.round()).abs() < 1e-6,
-                    || format!("period_s = {period_s} s is not a whole number of loop cycles"),
-                );
-                c.rule(path.key("periods"), periods >= 2, || {
-                    "periods must be at least 2 (the first is left to the transient)".into()
-                });
-                let lowest = lines.first().copied().unwrap_or(1.0);
-                let lead = lead_in(lead_in_s, lowest, "frequencies_hz", path, c);
-                let d = f64::from(periods) * period_s;
-                c.rule(
-                    path.key("periods"),
-                    d.is_nan() || d <= MAX_DISTURBANCE_S,
-                    || format!("{periods} periods of {period_s} s last {d:.0} s"),
-                );
-                broadband_cap(d - period_s, bench, &path.key("periods"), c);
-                let a_m = amplitude_mm * 1e-3;
-                Some(crate::rt::reference::multisine(
-                    a_m,
-                    &lines,
-                    period_s,
-                    lead,
-                    lead + d,
-                ))
-            }
-            Disturbance::Csv { ref file } => {
-                let t = load_table(&resolve(dir, file))
-                    .map_err(|e| c.rule(path.key("file"), false, || e.to_string()))
-                    .ok()?;
-                let peak_mm = t.peak_abs_m() * 1e3;
-                c.rule(path.key("file"), peak_mm <= limit_mm.min(25.0), || {
-                    format!(
-                        "{file}: |x| reaches {peak_mm} mm, beyond the position limit {limit_mm} mm"
-                    )
-                });
-                c.rule(
-                    path.key("file"),
-                    t.duration_s() <= MAX_DISTURBANCE_S,
-                    || format!("{file}: lasts {} s", t.duration_s()),
-                );
-                Some(t)
-            }
+            Disturbance::Multisine { .. } => self.multisine(bench, path, c),
+            Disturbance::Csv { ref file } => csv_trajectory(file, dir, limit_mm, path, c),
         };
         (c.errors.len() == before).then_some(traj).flatten()
+    }
+
+    /// A multisine's checks and trajectory (`validate`'s arm).
+    fn multisine(
+        &self,
+        bench: &BenchConfig,
+        path: &FieldPath,
+        c: &mut Checker,
+    ) -> Option<Trajectory> {
+        let Disturbance::Multisine {
+            amplitude_mm,
+            ref frequencies_hz,
+            period_s,
+            periods,
+            lead_in_s,
+        } = *self
+        else {
+            return None;
+        };
+        let quarter = 0.25 * bench.loop_().rate_hz;
+        let lines = multisine_lines(frequencies_hz, period_s, quarter, path, c);
+        let per_period = period_s * bench.loop_().rate_hz;
+        c.rule(
+            path.key("period_s"),
+            !per_period.is_finite() || (per_period - per_period.round()).abs() < 1e-6,
+            || format!("period_s = {period_s} s is not a whole number of loop cycles"),
+        );
+        c.rule(path.key("periods"), periods >= 2, || {
+            "periods must be at least 2 (the first is left to the transient)".into()
+        });
+        let lowest = lines.first().copied().unwrap_or(1.0);
+        let lead = lead_in(lead_in_s, lowest, "frequencies_hz", path, c);
+        let d = f64::from(periods) * period_s;
+        c.rule(
+            path.key("periods"),
+            d.is_nan() || d <= MAX_DISTURBANCE_S,
+            || format!("{periods} periods of {period_s} s last {d:.0} s"),
+        );
+        broadband_cap(d - period_s, bench, &path.key("periods"), c);
+        let a_m = amplitude_mm * 1e-3;
+        Some(crate::rt::reference::multisine(
+            a_m,
+            &lines,
+            period_s,
+            lead,
+            lead + d,
+        ))
     }
 
     /// The trajectory of a parametric disturbance lasting `duration_s`.
@@ -402,6 +399,29 @@ fn lead_in(lead_in_s: Option<f64>, f: f64, f_key: &str, path: &FieldPath, c: &mu
             l
         }
     }
+}
+
+/// A CSV table's trajectory, read and checked against the stroke and the position limit.
+fn csv_trajectory(
+    file: &str,
+    dir: &Path,
+    limit_mm: f64,
+    path: &FieldPath,
+    c: &mut Checker,
+) -> Option<Trajectory> {
+    let t = load_table(&resolve(dir, file))
+        .map_err(|e| c.rule(path.key("file"), false, || e.to_string()))
+        .ok()?;
+    let peak_mm = t.peak_abs_m() * 1e3;
+    c.rule(path.key("file"), peak_mm <= limit_mm.min(25.0), || {
+        format!("{file}: |x| reaches {peak_mm} mm, beyond the position limit {limit_mm} mm")
+    });
+    c.rule(
+        path.key("file"),
+        t.duration_s() <= MAX_DISTURBANCE_S,
+        || format!("{file}: lasts {} s", t.duration_s()),
+    );
+    Some(t)
 }
 
 /// A chirp's or multisine's evaluation window of `window_s` fits the samples its H1

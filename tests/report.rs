@@ -1,0 +1,209 @@
+//! The campaign report: report.md and a self-contained report.html with the figures (SVG and
+//! PNG) after a run; `report DIR` makes the same again from the files; `compare A B` reports
+//! two campaigns cell by cell; headless Chromium opens the HTML and its screenshot is not
+//! blank. Content is checked, not only existence: image sizes, a plot area that is drawn, the
+//! tables' rows.
+
+mod common;
+use common::*;
+
+use std::path::Path;
+
+const PROFILE: &str = r#"name = "rep"
+[[matrix]]
+disturbance = "sine"
+amplitude_mm = [1.0]
+frequency_hz = [0.5, 2.0]
+cycles = 2
+mode = ["none", "gcf1", "compound"]
+[[paper]]
+disturbance = "sine"
+amplitude_mm = 1.0
+frequency_hz = 0.5
+mode = "compound"
+mean_pct = 74.4
+peak_pct = 78.3
+"#;
+
+/// A PNG's size and the share of its pixels that are not white, inside the central 80 %.
+fn png_stats(p: &Path) -> ((u32, u32), f64, usize) {
+    let dec = png::Decoder::new(std::fs::File::open(p).unwrap());
+    let mut reader = dec.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    let (w, h) = (info.width as usize, info.height as usize);
+    let ch = info.line_size / w;
+    let (mut drawn, mut total) = (0usize, 0usize);
+    let mut colours = std::collections::BTreeSet::new();
+    for y in h / 10..h * 9 / 10 {
+        for x in w / 10..w * 9 / 10 {
+            let px = &buf[y * info.line_size + x * ch..][..3];
+            total += 1;
+            if px != [255, 255, 255] {
+                drawn += 1;
+                colours.insert((px[0] / 32, px[1] / 32, px[2] / 32));
+            }
+        }
+    }
+    (
+        (w as u32, h as u32),
+        drawn as f64 / total as f64,
+        colours.len(),
+    )
+}
+
+fn assert_figure(p: &Path) {
+    let (size, drawn, colours) = png_stats(p);
+    assert_eq!(size, (1000, 640), "{}", p.display());
+    assert!(
+        drawn > 0.02,
+        "{}: only {drawn} of the plot area drawn",
+        p.display()
+    );
+    assert!(colours >= 3, "{}: {colours} colours", p.display());
+    let svg = std::fs::read_to_string(p.with_extension("svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("width=\"1000\"") && svg.len() > 2000);
+}
+
+#[test]
+fn a_campaign_writes_its_report_and_report_makes_it_again() {
+    let (o, out) = run_profile("rep", PROFILE, &["--note", "report test"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.starts_with("# hivc-bench campaign `rep`"), "{md}");
+    assert!(
+        md.contains("report test") && md.contains("| sha256 |"),
+        "{md}"
+    );
+    // the results table: a row per run, the paper's value in its cell
+    let rows = md.lines().filter(|l| l.starts_with("| sine-")).count();
+    assert_eq!(rows, 6, "{md}");
+    assert!(md.contains("| 74.4 |"), "{md}");
+    let figures: Vec<&str> = md
+        .lines()
+        .filter_map(|l| l.strip_prefix("![").and_then(|l| l.split("](").nth(1)))
+        .map(|l| l.trim_end_matches(')'))
+        .collect();
+    for name in [
+        "plots/enhancement-mean.png",
+        "plots/bode.png",
+        "plots/time-000.png",
+        "plots/time-001.png",
+    ] {
+        assert!(figures.contains(&name), "{name}: {figures:?}");
+    }
+    for f in &figures {
+        assert_figure(&out.join(f));
+    }
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert_eq!(
+        html.matches("src=\"data:image/png;base64,").count(),
+        figures.len()
+    );
+    assert!(
+        !html.contains("src=\"plots/"),
+        "self-contained: no linked image"
+    );
+    // `report DIR` makes the same report from the folder's files
+    std::fs::remove_dir_all(out.join("plots")).unwrap();
+    std::fs::remove_file(out.join("report.md")).unwrap();
+    let o = hivc(&["report", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read_to_string(out.join("report.md")).unwrap(), md);
+    assert_figure(&out.join("plots/bode.png"));
+    // not a campaign: a clear error, nothing written
+    let empty = tmp("rep-empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = hivc(&["report", empty.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("manifest.json: cannot read"), "{err}");
+    assert_eq!(std::fs::read_dir(&empty).unwrap().count(), 0);
+}
+
+#[test]
+fn compare_reports_two_campaigns_cell_by_cell() {
+    let (o, a) = run_profile("cmp-a", PROFILE, &[]);
+    assert!(o.status.success());
+    let softer = bench_with("cmp", &[("kp = 0.25", "kp = 0.2")]);
+    let (o, b) = run_profile("cmp-b", PROFILE, &["--bench", softer.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = tmp("cmp-out");
+    let _ = std::fs::remove_dir_all(&out);
+    let o = hivc(&[
+        "compare",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(out.join("compare.md")).unwrap();
+    let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| sine-")).collect();
+    assert_eq!(rows.len(), 6, "{md}");
+    // a softer force loop has more error without compensation: a positive change
+    let none = rows.iter().find(|r| r.contains("| none |")).unwrap();
+    let change: f64 = none.split('|').nth(5).unwrap().trim().parse().unwrap();
+    assert!(change > 1.0, "{none}");
+    assert_figure(&out.join("plots/compare-mean.png"));
+    // an existing comparison is not overwritten
+    let before = std::fs::read(out.join("compare.md")).unwrap();
+    let o = hivc(&[
+        "compare",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not empty"));
+    assert_eq!(std::fs::read(out.join("compare.md")).unwrap(), before);
+}
+
+/// Headless Chromium renders the self-contained report: a screenshot of the size asked for
+/// with a drawn page (text and figures). CI sets HIVC_REQUIRE_CHROMIUM=1 (and installs
+/// Debian's chromium), so there a missing browser fails the test instead of skipping it.
+#[test]
+fn the_html_report_opens_in_headless_chromium() {
+    let chromium = ["chromium", "chromium-browser"].into_iter().find(|c| {
+        std::process::Command::new(c)
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success())
+    });
+    let Some(chromium) = chromium else {
+        assert!(
+            std::env::var_os("HIVC_REQUIRE_CHROMIUM").is_none(),
+            "HIVC_REQUIRE_CHROMIUM is set but no chromium is installed"
+        );
+        eprintln!("skipped: no chromium (CI installs it and requires it)");
+        return;
+    };
+    let (o, out) = run_profile("rep-chromium", PROFILE, &[]);
+    assert!(o.status.success());
+    let shot = out.join("screenshot.png");
+    let profile_dir = tmp("chromium-profile");
+    let o = std::process::Command::new(chromium)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--hide-scrollbars",
+            &format!("--user-data-dir={}", profile_dir.display()),
+            "--window-size=1200,1600",
+            &format!("--screenshot={}", shot.display()),
+            &format!("file://{}", out.join("report.html").display()),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        shot.exists(),
+        "no screenshot: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let (size, drawn, colours) = png_stats(&shot);
+    assert_eq!(size, (1200, 1600));
+    // the page's text and tables and the first figures are drawn, in colour
+    assert!(drawn > 0.05, "only {drawn} of the page drawn");
+    assert!(colours >= 4, "{colours} colours");
+}
