@@ -309,7 +309,7 @@ fn sigkill_leaves_whole_csv_lines_and_a_stale_manifest() {
     let m = json(&out.join("manifest.json"));
     assert_eq!(m["outcome"], "running");
     for f in csvs(&out) {
-        let c = Csv::read(&f);
+        let c = Csv::read_killed(&f);
         assert!(!c.header.is_empty(), "{}: the header is there", f.display());
     }
     let o = hivc(&[

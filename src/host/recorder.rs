@@ -1,7 +1,8 @@
 //! The recorder: drains the loop's ring into the CSV and accumulates the window metrics. It
 //! writes whole lines only (rows are serialized into memory and written line-complete) and at
-//! least every `FLUSH_EVERY`, so that even SIGKILL leaves a whole CSV up to about 100 ms
-//! before the end. The header is `CycleRecord`'s field names (serde). Normal priority.
+//! least every `FLUSH_EVERY`, so that SIGKILL leaves the CSV up to about 100 ms before the end,
+//! every line whole but possibly the last (Linux stops a write between pages on a fatal
+//! signal). The header is `CycleRecord`'s field names (serde). Normal priority.
 //!
 //! What is written is the campaign's choice (`CsvOptions`): every row, every N-th row (with
 //! the last one and every row where a limit was outside its bound), or none; plain or gzip.

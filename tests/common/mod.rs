@@ -85,6 +85,21 @@ impl Csv {
     /// Reads `p`; every line must be whole (as many fields as the header).
     pub fn read(p: &Path) -> Self {
         let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        Self::parse(p, &text)
+    }
+
+    /// Reads a CSV its writer was killed over (SIGKILL): the last line may be cut (a write
+    /// stopped between pages), every other one must be whole.
+    pub fn read_killed(p: &Path) -> Self {
+        let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        let whole = match text.rfind('\n') {
+            Some(i) => &text[..=i],
+            None => "",
+        };
+        Self::parse(p, whole)
+    }
+
+    fn parse(p: &Path, text: &str) -> Self {
         let mut lines = text.lines();
         let header: Vec<String> = lines
             .next()

@@ -24,8 +24,8 @@ fn font() {
 /// A drawing error, in words.
 pub type PlotResult<T = ()> = Result<T, String>;
 
-fn e<E: std::fmt::Debug>(x: E) -> String {
-    format!("{x:?}")
+fn e<E: std::fmt::Display>(x: E) -> String {
+    x.to_string()
 }
 
 /// Each mode's colour, the same in every figure.
@@ -52,19 +52,29 @@ pub fn both(stem: &Path, draw: &DrawSvg, draw_png: &DrawPng) -> PlotResult<[Path
     font();
     let svg = stem.with_extension("svg");
     let png = stem.with_extension("png");
+    let drawn = draw_files(&svg, &png, draw, draw_png);
+    if drawn.is_err() {
+        // a full disk or a drawing error leaves no half figure behind
+        let _ = std::fs::remove_file(&svg);
+        let _ = std::fs::remove_file(&png);
+    }
+    drawn.map(|()| [svg, png])
+}
+
+fn draw_files(svg: &Path, png: &Path, draw: &DrawSvg, draw_png: &DrawPng) -> PlotResult {
     {
-        let root = SVGBackend::new(&svg, SIZE).into_drawing_area();
+        let root = SVGBackend::new(svg, SIZE).into_drawing_area();
         root.fill(&WHITE).map_err(e)?;
         draw(&root)?;
         root.present().map_err(e)?;
     }
     {
-        let root = BitMapBackend::new(&png, SIZE).into_drawing_area();
+        let root = BitMapBackend::new(png, SIZE).into_drawing_area();
         root.fill(&WHITE).map_err(e)?;
         draw_png(&root)?;
         root.present().map_err(e)?;
     }
-    Ok([svg, png])
+    Ok(())
 }
 
 /// One mode's samples of a run: time, set-point, force, error, disturbance position (mm).
