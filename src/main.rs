@@ -177,6 +177,10 @@ enum Cmd {
         #[arg(required = true)]
         dirs: Vec<PathBuf>,
     },
+    /// Prints the configuration reference (every field of a profile, bench.toml and
+    /// plant.toml: type, unit, default, range, meaning), made from the code; docs/reference.md
+    /// is its output.
+    Schema,
     /// Writes a campaign folder's report again from its files: report.md, a self-contained
     /// report.html and the figures in plots/ (SVG and PNG).
     Report {
@@ -968,6 +972,10 @@ fn main() -> ExitCode {
             json,
         } => margin(&rig, &out, (step, max), json),
         Cmd::Merge { out, dirs } => merge(&out, &dirs),
+        Cmd::Schema => {
+            say(&hivc_bench::host::schema::reference());
+            Ok(())
+        }
         Cmd::Report { dir } => report(&dir, None),
         Cmd::Compare { a, b, out } => report(&out, Some((&a, &b))),
         Cmd::Dbc { bench, out } => dbc(&rig_bench(&bench), out.as_deref()),

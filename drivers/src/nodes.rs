@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use crate::canopen::{COB_EMCY, COB_HEARTBEAT, COB_RPDO1, COB_SYNC, COB_TPDO1};
 
 /// The bench's devices.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Device {
     ValveT,
@@ -50,15 +50,22 @@ pub enum NodeIdError {
 }
 
 /// CANopen node IDs (1..=127).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct NodeIds {
+    /// The controller's node ID (its heartbeat; the valves consume it).
     pub controller: u8,
+    /// Tested valve amplifier (CiA 408).
     pub valve_t: u8,
+    /// Disturbance valve amplifier (CiA 408).
     pub valve_d: u8,
+    /// Load cell between the rods (CiA 404).
     pub force: u8,
+    /// Tested rod position and speed sensor (CiA 406).
     pub position_t: u8,
+    /// Disturbance rod position and speed sensor (CiA 406).
     pub position_d: u8,
+    /// Supply pressure and chamber pressure unit.
     pub supply: u8,
 }
 
@@ -160,14 +167,20 @@ impl NodeIds {
 }
 
 /// Which bus (index into the configured bus list) each device sits on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct BusMap {
+    /// Bus of the tested valve amplifier.
     pub valve_t: usize,
+    /// Bus of the disturbance valve amplifier.
     pub valve_d: usize,
+    /// Bus of the load cell.
     pub force: usize,
+    /// Bus of the tested rod's position sensor.
     pub position_t: usize,
+    /// Bus of the disturbance rod's position sensor.
     pub position_d: usize,
+    /// Bus of the pressure unit.
     pub supply: usize,
 }
 

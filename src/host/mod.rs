@@ -17,6 +17,7 @@ pub mod recorder;
 pub mod report;
 pub mod response;
 pub mod safety;
+pub mod schema;
 pub mod signals;
 pub mod summary;
 pub mod table;

@@ -11,38 +11,54 @@ use serde::{Deserialize, Serialize};
 use crate::rt::reference::Trajectory;
 
 /// A disturbance as a profile writes it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Disturbance {
     /// A sine faded in over `lead_in_s` (default one period), then `cycles` periods at full
     /// amplitude (or `duration_s` of them, rounded up to whole periods).
     Sine {
+        /// Amplitude of the disturbance rod's motion (X_L = −x_D).
         amplitude_mm: f64,
+        /// Frequency (at most a quarter of the loop rate).
         frequency_hz: f64,
+        /// Periods at full amplitude (or give `duration_s`).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         cycles: Option<u32>,
+        /// Duration at full amplitude, rounded up to whole periods (or give `cycles`).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         duration_s: Option<f64>,
+        /// Fade-in from rest (default one period; not evaluated).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         lead_in_s: Option<f64>,
     },
     Step {
+        /// Height of the step.
         amplitude_mm: f64,
+        /// When the step comes, into the disturbance (the paper: 0.5 s).
         at_s: f64,
+        /// How long the step is held after it (evaluated from the step).
         hold_s: f64,
     },
     Ramp {
+        /// Where the ramp ends.
         amplitude_mm: f64,
+        /// Duration of the ramp.
         duration_s: f64,
+        /// Time held at the end of the ramp.
         hold_s: f64,
     },
     /// A chirp faded in at `f0_hz` over `lead_in_s` (default one period of `f0_hz`), then a
     /// linear sweep to `f1_hz` over `duration_s`.
     Chirp {
+        /// Amplitude of the sweep.
         amplitude_mm: f64,
+        /// Start frequency (the fade-in plays at it).
         f0_hz: f64,
+        /// End frequency of the linear sweep.
         f1_hz: f64,
+        /// Duration of the sweep (its evaluation window: H1 over 8 Hann segments).
         duration_s: f64,
+        /// Fade-in at f0 (default one period of f0).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         lead_in_s: Option<f64>,
     },
@@ -51,17 +67,26 @@ pub enum Disturbance {
     /// of the lowest line), then `periods` whole periods: the first is left to the transient,
     /// the others are the Welch segments of the H1 estimate and its coherence.
     Multisine {
+        /// Peak of the sum of sines.
         amplitude_mm: f64,
+        /// The lines, increasing, each a whole multiple of 1/period_s (1 to 64).
         frequencies_hz: Vec<f64>,
+        /// The period (the lines' grid is 1/period_s; a whole number of loop cycles).
         #[serde(default = "default_period_s")]
         period_s: f64,
+        /// Periods played after the fade-in; the first is left to the transient, the others are
+        /// the H1's segments.
         periods: u32,
+        /// Fade-in (default one period of the lowest line).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         lead_in_s: Option<f64>,
     },
     /// A table `t_s,x_mm` (or `t_s,x_m`), linearly interpolated; the path is relative to the
     /// profile's folder. Read and checked by `check`.
-    Csv { file: String },
+    Csv {
+        /// A `t_s,x_mm` (or `t_s,x_m`) table, relative to the profile's folder.
+        file: String,
+    },
 }
 
 /// A multisine's default period: a 0.1 Hz grid, the low end of the paper's band.
@@ -512,6 +537,7 @@ pub enum TableError {
     File(#[from] drivers::config::located::ConfigError),
     #[error("{}: {source}", file.display())]
     Csv {
+        /// A `t_s,x_mm` (or `t_s,x_m`) table, relative to the profile's folder.
         file: PathBuf,
         #[source]
         source: csv::Error,

@@ -17,7 +17,7 @@ use crate::rt::control::Mode;
 use crate::rt::reference::Trajectory;
 
 /// The force set-point: constant, or a sine about an offset.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(untagged)]
 pub enum ForceSetpoint {
     Constant(f64),
@@ -90,52 +90,72 @@ impl ForceSetpoint {
 }
 
 /// The paper's reference ratios for a cell.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PaperRef {
+    /// The paper's mean-error enhancement for this run (%).
     pub mean_pct: Option<f64>,
+    /// The paper's peak-error enhancement for this run (%).
     pub peak_pct: Option<f64>,
 }
 
 /// Settings every run inherits unless it sets its own.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 struct Defaults {
+    /// The force set-point: a number (N), or `{ offset_n, amplitude_n, frequency_hz }` for a
+    /// sine about an offset.
     #[serde(default)]
     force_setpoint_n: Option<ForceSetpoint>,
+    /// Extra settling at the set-point before the disturbance (added to `settle_s`).
     #[serde(default)]
     preload_s: Option<f64>,
+    /// Time at the set-point after the ramp, before the disturbance starts.
     #[serde(default)]
     settle_s: Option<f64>,
     /// The start of a sine's full amplitude not evaluated (whole periods of at least this).
     #[serde(default)]
     transient_s: Option<f64>,
+    /// How many times each run is played (seeds differ per repetition).
     #[serde(default)]
     repetitions: Option<u32>,
 }
 
 /// One run as written in a profile's `[[runs]]`.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 struct RawRun {
+    /// The run's name in files and tables (default: its disturbance label and mode).
     #[serde(default)]
     name: Option<String>,
+    /// What the disturbance rod plays (one of the kinds below).
     disturbance: Disturbance,
+    /// Compensation: `none`, `gcf1`, `gcf2_gcf3`, `compound`, `cross_ff` (bench-only) or
+    /// `own_motion_ff`.
     mode: String,
+    /// As `defaults.force_setpoint_n`, for this run.
     #[serde(default)]
     force_setpoint_n: Option<ForceSetpoint>,
+    /// As `defaults.preload_s`, for this run.
     #[serde(default)]
     preload_s: Option<f64>,
+    /// As `defaults.settle_s`, for this run.
     #[serde(default)]
     settle_s: Option<f64>,
+    /// As `defaults.repetitions`, for this run.
     #[serde(default)]
     repetitions: Option<u32>,
+    /// The paper's values to print beside this run's ratios.
     #[serde(default)]
     paper: Option<PaperRef>,
+    /// Plant factors for this run (`"fluid.beta_e_pa" = 1.1` multiplies it; `model.<constant>`
+    /// scales what the compensators assume instead).
     #[serde(default)]
     plant: BTreeMap<String, f64>,
+    /// Faults to inject (emulator only), each a table or the `vcan-sim --fault` text.
     #[serde(default)]
     faults: Vec<Fault>,
+    /// A sine added to the tested valve command (the loop-gain measurement).
     #[serde(default)]
     injection: Option<Injection>,
 }
@@ -143,10 +163,12 @@ struct RawRun {
 /// A sine added to the tested valve's command while the disturbance plays (the loop-gain
 /// measurement of `hivc-bench margin`): the loop's own answer to it, against what was sent,
 /// is the loop gain at that frequency.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Injection {
+    /// Amplitude of the injected sine.
     pub amplitude_v: f64,
+    /// Frequency of the injected sine.
     pub frequency_hz: f64,
 }
 
@@ -158,63 +180,93 @@ impl Injection {
 }
 
 /// A matrix: every combination of amplitudes, frequencies (sines) and modes.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 struct RawMatrix {
+    /// `sine` or `step`: the kind every cell plays.
     disturbance: String,
+    /// Amplitudes, one cell each.
     amplitude_mm: Vec<f64>,
+    /// Sine frequencies, one cell each (a stepped sine).
     #[serde(default)]
     frequency_hz: Vec<f64>,
+    /// Sine periods at full amplitude per cell.
     #[serde(default)]
     cycles: Option<u32>,
+    /// Sine duration per cell instead of `cycles` (rounded up to whole periods).
     #[serde(default)]
     duration_s: Option<f64>,
+    /// Sine fade-in (default one period).
     #[serde(default)]
     lead_in_s: Option<f64>,
+    /// Step time into the disturbance.
     #[serde(default)]
     at_s: Option<f64>,
+    /// Time the step is held.
     #[serde(default)]
     hold_s: Option<f64>,
+    /// Modes, one cell each.
     mode: Vec<String>,
+    /// Plant factors for every cell.
     #[serde(default)]
     plant: BTreeMap<String, f64>,
+    /// Sets of plant factors, one cell each (robustness).
     #[serde(default)]
     plant_variations: Vec<BTreeMap<String, f64>>,
 }
 
 /// A paper value for one cell of a matrix.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 struct RawPaper {
+    /// The matrix kind the value belongs to (`sine` or `step`).
     disturbance: String,
+    /// The cell's amplitude.
     amplitude_mm: f64,
+    /// The cell's frequency (sines).
     #[serde(default)]
     frequency_hz: Option<f64>,
+    /// The cell's mode.
     mode: String,
+    /// The paper's mean-error enhancement (%).
     #[serde(default)]
     mean_pct: Option<f64>,
+    /// The paper's peak-error enhancement (%).
     #[serde(default)]
     peak_pct: Option<f64>,
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 struct RawProfile {
+    /// The campaign's name (safe for file names: A-Z a-z 0-9 . _ -).
     name: String,
+    /// Free text, kept in the manifest.
     #[serde(default)]
     description: String,
+    /// Seed of the emulator's noise (each run adds its repetition).
     #[serde(default = "default_seed")]
     seed: u64,
+    /// What every run inherits unless it sets its own.
     #[serde(default)]
     defaults: Defaults,
+    /// Runs, one by one.
     #[serde(default)]
     runs: Vec<RawRun>,
+    /// Matrices, expanded to every combination.
     #[serde(default)]
     matrix: Vec<RawMatrix>,
+    /// The paper's values, matched to matrix cells.
     #[serde(default)]
     paper: Vec<RawPaper>,
+    /// Limits that narrow the bench's (a bound may only tighten, an action only strengthen).
     #[serde(default)]
     limits: RawLimits,
+}
+
+/// The JSON schema of a profile (the configuration reference).
+pub fn schema() -> schemars::Schema {
+    schemars::schema_for!(RawProfile)
 }
 
 fn default_seed() -> u64 {
@@ -302,7 +354,7 @@ pub struct RunPlan {
 }
 
 /// One part of a campaign split across machines: `index` of `count` (1-based, `--shard 2/3`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Shard {
     pub index: u32,
     pub count: u32,

@@ -7,7 +7,7 @@ use drivers::nodes::Device;
 use serde::{Deserialize, Serialize};
 
 /// What goes wrong.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum FaultKind {
     /// The device falls silent: no TPDO, no heartbeat.
@@ -119,15 +119,22 @@ pub struct FaultSpecError {
 /// One scheduled fault. In a profile either a table (`{ kind = "dropout", device = "force",
 /// at_s = 1.5 }`) or the same text as `vcan-sim --fault` (`"dropout:force@1.5"`): one
 /// syntax for both.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, remote = "Self")]
 pub struct Fault {
+    /// What goes wrong (each kind's meaning and `value` are in the README's fault table).
     pub kind: FaultKind,
+    /// The device it happens to (`valve_t`, `valve_d`, `force`, `position_t`, `position_d`,
+    /// `supply`); some kinds need one.
     #[serde(default)]
     pub device: Option<Device>,
+    /// When it begins, in bench seconds from the run's start.
     pub at_s: f64,
+    /// How long it lasts (none: to the end of the run).
     #[serde(default)]
     pub duration_s: Option<f64>,
+    /// The kind's own number (a noise factor, cycles late, frames per cycle, a pressure, …);
+    /// none: the kind's default.
     #[serde(default)]
     pub value: Option<f64>,
 }

@@ -10,11 +10,14 @@ use drivers::config::located::{self, Checker, ConfigErrors, FieldError, FieldPat
 use serde::{Deserialize, Serialize};
 
 /// Servo valve (spool dynamics and flow).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ValveParams {
+    /// Natural frequency ω of the spool (Table 1).
     pub omega_rad_s: f64,
+    /// Damping ratio ζ of the spool.
     pub zeta: f64,
+    /// Spool displacement per volt K_sv.
     pub k_sv_m_per_v: f64,
     /// The input the spool tends to at full opening (the asymptote of its input limit).
     pub u_sat_v: f64,
@@ -23,6 +26,7 @@ pub struct ValveParams {
     /// smoothly (tanh) toward `u_sat_v`, as a spool whose flow saturates gradually does.
     #[serde(default = "hard_knee")]
     pub saturation_knee: f64,
+    /// Orifice flow coefficient K_d (m²/s per √Pa): Q = K_d·x_v·√Δp per metering edge.
     pub k_d: f64,
     /// Smoothing of the square root near zero pressure drop (δp in φ).
     pub dp_smooth_pa: f64,
@@ -55,77 +59,107 @@ impl ValveParams {
 }
 
 /// One cylinder with the mass that moves with its rod.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CylinderParams {
+    /// Piston area A_p (double rod: both chambers).
     pub a_p_m2: f64,
+    /// Full stroke L.
     pub stroke_m: f64,
+    /// Mid-stroke position L0 (the rods start there).
     pub l0_m: f64,
+    /// Dead volume of chamber 1 (manifold channels), V1 = V_g1 + A_p·(L0 + x).
     pub v_g1_m3: f64,
+    /// Dead volume of chamber 2, V2 = V_g2 + A_p·(L0 − x).
     pub v_g2_m3: f64,
+    /// Internal leakage across the piston C_ip.
     pub c_ip_m3_s_pa: f64,
+    /// External leakage of each chamber C_ep (0 in the paper's Eq. 2).
     pub c_ep_m3_s_pa: f64,
     /// Piston, rod, half the sensor and the oil that moves with them.
     pub mass_kg: f64,
+    /// Stiffness of the end stops beyond the stroke half.
     pub end_stop_n_m: f64,
+    /// Damping of the end stops while moving into them.
     pub end_stop_damping_n_s_m: f64,
 }
 
 /// Friction of a piston: Stribeck + Coulomb (smoothed by tanh) + viscous.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FrictionParams {
+    /// Coulomb (sliding) friction force F_c.
     pub coulomb_n: f64,
+    /// Static (breakaway) friction force F_s of the Stribeck curve.
     pub static_n: f64,
+    /// Stribeck velocity v_s: how fast static friction falls to Coulomb.
     pub stribeck_m_s: f64,
+    /// Viscous friction B_v.
     pub viscous_n_s_m: f64,
+    /// Velocity v_ε of the tanh that smooths the sign of the velocity (it bounds the
+    /// integrator's step).
     pub smoothing_m_s: f64,
 }
 
 /// One side of the bench: its valve, its cylinder, its friction.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SideParams {
+    /// The servo valve.
     pub valve: ValveParams,
+    /// The cylinder and its moving mass.
     pub cylinder: CylinderParams,
+    /// The piston's friction.
     pub friction: FrictionParams,
 }
 
 /// Hydraulic supply and fluid (one supply for both sides).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FluidParams {
+    /// Supply pressure p_s.
     pub p_s_pa: f64,
+    /// Return pressure p_0.
     pub p_0_pa: f64,
+    /// Effective bulk modulus β_e of the oil.
     pub beta_e_pa: f64,
+    /// Lowest chamber pressure (cavitation floor; pressures are clipped to it).
     pub p_floor_pa: f64,
+    /// Oil temperature, reported by the emulated supply unit.
     pub oil_temp_c: f64,
 }
 
 /// The force sensor between the rods, a stiff spring-damper.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CouplingParams {
+    /// Stiffness K of the load cell, rods and frame in series.
     pub k_n_m: f64,
+    /// Damping B_p of the coupling.
     pub b_n_s_m: f64,
 }
 
 /// Sensor models: seeded Gaussian noise (σ) and an optional first-order anti-alias lag.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SensorParams {
+    /// Load cell noise (σ of a seeded Gaussian).
     pub force_sigma_n: f64,
     /// The load cell's zero error (what `hivc-bench tare` measures and removes); 0 = ideal.
     #[serde(default)]
     pub force_zero_offset_n: f64,
+    /// Position sensor noise (σ).
     pub position_sigma_m: f64,
+    /// Speed channel noise (σ).
     pub speed_sigma_m_s: f64,
+    /// Pressure sensor noise (σ).
     pub pressure_sigma_pa: f64,
+    /// Time constant of each sensor's first-order anti-alias lag (0: none).
     pub anti_alias_tau_s: f64,
 }
 
 /// The fixed-step integrator.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct IntegratorParams {
     /// Largest RK4 step; each control period is cut into ceil(period / max_step) equal steps.
@@ -133,22 +167,35 @@ pub struct IntegratorParams {
 }
 
 /// plant.toml as written: `[disturbance]` may be left out.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 struct RawPlant {
+    /// The tested side (force loop).
     tested: SideParams,
+    /// The disturbance side (position loop); a copy of `tested` when left out.
     #[serde(default)]
     disturbance: Option<SideParams>,
+    /// Supply and oil, one for both sides.
     fluid: FluidParams,
+    /// The force sensor between the rods.
     coupling: CouplingParams,
+    /// Sensor noise, zero error and lag.
     sensors: SensorParams,
+    /// The fixed-step RK4 integrator.
     integrator: IntegratorParams,
+    /// The paper's 6-state model: the disturbance rod follows its reference kinematically (no
+    /// disturbance cylinder dynamics).
     #[serde(default)]
     paper_mode: bool,
 }
 
+/// The JSON schema of plant.toml (the configuration reference).
+pub fn plant_schema() -> schemars::Schema {
+    schemars::schema_for!(RawPlant)
+}
+
 /// Every plant parameter.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(from = "RawPlant")]
 pub struct PlantParams {
     pub tested: SideParams,

@@ -7,7 +7,19 @@ use serde::{Deserialize, Serialize};
 use super::located::{Checker, FieldPath};
 
 /// What a tripped detector does; a stronger action compares greater.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    Serialize,
+    Deserialize,
+    schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Action {
     /// Logged and shown; the run goes on.
@@ -62,13 +74,18 @@ impl Detector {
 }
 
 /// A detector as a file writes it: `{ max = 8000.0, action = "stop" }`.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RawLimit {
+    /// The upper bound of an upper limit (every detector but `supply_pressure_min_pa`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max: Option<f64>,
+    /// The lower bound of a lower limit (`supply_pressure_min_pa`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub min: Option<f64>,
+    /// What a value outside the bound does: `indicate` (logged), `hold` (the disturbance
+    /// freezes until it is back inside for `hold_release_s`), `stop` (taper and disable),
+    /// `estop` (disable at once). A profile may only strengthen it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub action: Option<Action>,
 }
@@ -116,10 +133,10 @@ macro_rules! limits {
         }
 
         /// `[limits]` as a file writes it; a bench must set every detector, a profile any.
-        #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+        #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
         #[serde(deny_unknown_fields)]
         pub struct RawLimits {
-            $( #[serde(default, skip_serializing_if = "Option::is_none")] pub $field: Option<RawLimit> ),*
+            $( #[doc = $what] #[serde(default, skip_serializing_if = "Option::is_none")] pub $field: Option<RawLimit> ),*
         }
 
         impl RawLimits {

@@ -251,6 +251,29 @@ pub fn num(v: f64) -> String {
     }
 }
 
+thread_local! {
+    /// The ranges checked while `record_checks` runs on this thread.
+    static CHECKED: std::cell::RefCell<Option<Vec<(FieldPath, String)>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// Runs `f` and returns, beside its result, every range a `Checker` checked meanwhile (the
+/// configuration reference takes its ranges from the validation itself).
+pub fn record_checks<T>(f: impl FnOnce() -> T) -> (T, Vec<(FieldPath, String)>) {
+    CHECKED.with(|c| *c.borrow_mut() = Some(Vec::new()));
+    let out = f();
+    let checked = CHECKED.with(|c| c.borrow_mut().take()).unwrap_or_default();
+    (out, checked)
+}
+
+fn note(path: &FieldPath, range: impl FnOnce() -> String) {
+    CHECKED.with(|c| {
+        if let Some(v) = c.borrow_mut().as_mut() {
+            v.push((path.clone(), range()));
+        }
+    });
+}
+
 /// Collects field errors while validating; each check returns the value it checked.
 #[derive(Debug, Default)]
 pub struct Checker {
@@ -261,6 +284,8 @@ pub struct Checker {
 impl Checker {
     /// A finite number in `[lo, hi]`.
     pub fn range(&mut self, path: impl Into<FieldPath>, v: f64, lo: f64, hi: f64) -> f64 {
+        let path = path.into();
+        note(&path, || format!("{} … {}", num(lo), num(hi)));
         if !(v.is_finite() && v >= lo && v <= hi) {
             self.errors.push(FieldError::new(
                 path,
@@ -277,6 +302,8 @@ impl Checker {
 
     /// A finite number in `(0, hi]`.
     pub fn positive(&mut self, path: impl Into<FieldPath>, v: f64, hi: f64) -> f64 {
+        let path = path.into();
+        note(&path, || format!("> 0, ≤ {}", num(hi)));
         if !(v.is_finite() && v > 0.0 && v <= hi) {
             self.errors.push(FieldError::new(
                 path,
@@ -294,6 +321,8 @@ impl Checker {
         lo: T,
         hi: T,
     ) -> T {
+        let path = path.into();
+        note(&path, || format!("{lo} … {hi}"));
         if v < lo || v > hi {
             self.errors
                 .push(FieldError::new(path, format!("{v} is outside {lo}..={hi}")));

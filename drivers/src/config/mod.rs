@@ -17,7 +17,7 @@ pub use limits::{Action, Detector, Direction, LimitId, Limits, RawLimit, RawLimi
 use located::{Checker, ConfigErrors, FieldPath};
 
 /// Which buses the controller talks to.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct BusConfig {
     /// `["sim"]` for the in-process emulator, or one or two SocketCAN interface names.
@@ -34,9 +34,10 @@ pub struct BusConfig {
 }
 
 /// Loop timing and real-time settings.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct LoopConfig {
+    /// Cycles per second of the one loop that runs both force and position loops (SYNC rate).
     pub rate_hz: f64,
     /// Real time: the TPDO set is awaited until this fraction of the period.
     pub rx_deadline_fraction: f64,
@@ -44,6 +45,7 @@ pub struct LoopConfig {
     pub priority: u8,
     /// CPU to pin the loop thread to; -1 for none.
     pub cpu: i32,
+    /// Lock all memory (mlockall) in real-time mode, so that no page fault lands in the cycle.
     pub mlock: bool,
     /// Lock-step: how long (wall) to wait for the full TPDO set before the bench counts as dead.
     pub lockstep_rx_timeout_s: f64,
@@ -57,7 +59,7 @@ fn default_max_hold_s() -> f64 {
 }
 
 /// Watchdog timeouts.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Timeouts {
     /// The controller's own heartbeat period.
@@ -84,38 +86,57 @@ pub struct Timeouts {
 }
 
 /// Force PID on the voltage error U_e = K_F (F_r − F).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ForceLoopConfig {
+    /// Force sensor gain K_F (Table 1): the loop works on the voltage error U_e = K_F·(F_r −
+    /// F).
     pub k_f_v_per_n: f64,
+    /// Proportional gain on U_e (V/V).
     pub kp: f64,
+    /// Integral gain on U_e (V/(V·s)); a slow integrator stretches settling (docs/model.md §5).
     pub ki: f64,
+    /// Derivative gain (V·s/V), on the measured force, not on the error.
     pub kd: f64,
+    /// Time constant of the first-order filter on the derivative.
     pub derivative_filter_s: f64,
+    /// Tested valve command limit (the amplifier's input range).
     pub output_limit_v: f64,
 }
 
 /// Disturbance position loop.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DisturbanceLoopConfig {
+    /// Proportional gain of the disturbance rod's position loop.
     pub kp_v_per_m: f64,
+    /// Integral gain of the position loop.
     pub ki_v_per_m_s: f64,
+    /// Fraction of the profile's velocity fed forward (divided by the valve-cylinder's no-load
+    /// velocity gain).
     pub velocity_ff: f64,
+    /// Disturbance valve command limit.
     pub output_limit_v: f64,
 }
 
 /// What the compensators know of the plant (Table 1); the controller's model may differ
 /// from the emulated truth on purpose.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PlantConstants {
+    /// Piston area A_p the compensators assume.
     pub a_p_m2: f64,
+    /// Spool gain K_sv the compensators assume.
     pub k_sv_m_per_v: f64,
+    /// Orifice flow coefficient K_d the compensators assume (m²/s per √Pa).
     pub k_d: f64,
+    /// Nominal supply pressure the compensators assume.
     pub p_s_pa: f64,
+    /// Return pressure the compensators assume.
     pub p_0_pa: f64,
+    /// Valve natural frequency the compensators assume (Gcf1's second-order term).
     pub omega_rad_s: f64,
+    /// Valve damping ratio the compensators assume.
     pub zeta: f64,
 }
 
@@ -164,7 +185,7 @@ impl PlantConstants {
 }
 
 /// Where Gcf1 takes the load pressure from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum LoadPressureSource {
     Measured,
@@ -172,46 +193,64 @@ pub enum LoadPressureSource {
 }
 
 /// Gcf1 settings.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Gcf1Config {
+    /// Order of the Butterworth low-pass on the measured X_L (the paper: 2).
     pub filter_order: u32,
+    /// Cut-off of that low-pass.
     pub cutoff_hz: f64,
+    /// c in the flow gain: 1 is the paper's literal Eq. 9, 2 the flow-consistent one
+    /// (docs/model.md §2).
     pub flow_constant: f64,
+    /// Add the acceleration term of Eq. 9 (noise-amplifying; off as in the paper).
     pub second_order: bool,
+    /// Where p̂_L comes from: `measured` (p_A − p_B of the tested side) or `force` (F/A_p).
     pub load_pressure: LoadPressureSource,
 }
 
 /// Gcf2 settings.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Gcf2Config {
+    /// Adaptation gain γ_a of K_ad (MIT rule on ½U_e²).
     pub gamma: f64,
+    /// Leakage σ_a pulling K_ad back to its initial value.
     pub leakage_per_s: f64,
+    /// K_ad at the start of a run (and where the leakage pulls it).
     pub k_adapt_initial_pa: f64,
+    /// Upper bound of K_ad (projection onto [0, max]).
     pub k_adapt_max_pa: f64,
 }
 
 /// Gcf3 settings.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Gcf3Config {
+    /// Adaptation rate of Kp (gradient of ½e² with the plant's sign).
     pub gamma_p: f64,
+    /// Adaptation rate of Ki.
     pub gamma_i: f64,
+    /// Adaptation rate of Kd.
     pub gamma_d: f64,
+    /// Leakage σ_g pulling each gain back to its nominal value.
     pub leakage_per_s: f64,
+    /// β: each gain stays within [K0, β·K0]; `hivc-bench margin` measures the gain margin it
+    /// must stay below.
     pub max_gain_ratio: f64,
 }
 
 /// Disturbance-command feed-forward settings (bench-only).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CrossFfConfig {
+    /// Fraction of the disturbance valve's command mirrored onto the tested valve (bench-only
+    /// mode `cross_ff`).
     pub gain: f64,
 }
 
 /// Where the own-motion feed-forward takes the rod speed from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum VelocitySource {
     /// The position sensor's speed channel (CiA 406 speed), filtered.
@@ -222,10 +261,13 @@ pub enum VelocitySource {
 
 /// Own-motion feed-forward settings (beyond the paper, realisable on a robot joint: only
 /// the tested cylinder's own sensors). Defaults are the tuned values of `bench.toml`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct OwnFfConfig {
+    /// Where the tested rod's speed comes from: `sensor` (the speed channel) or `position` (the
+    /// difference of x_T).
     pub velocity_source: VelocitySource,
+    /// Order of the Butterworth low-pass on the speed estimate.
     pub filter_order: u32,
     /// Butterworth cut-off of the speed estimate.
     pub cutoff_hz: f64,
@@ -238,6 +280,8 @@ pub struct OwnFfConfig {
     /// The impact reaction: volts per newton of force-error change per tick, while the
     /// error changes faster than `impact_rate_n_s` (0: off).
     pub impact_gain: f64,
+    /// How fast the force error must change for the impact reaction to fire (above the sines'
+    /// error rates and the noise).
     pub impact_rate_n_s: f64,
     /// After a kick the reaction rests this long (it must not answer its own effect).
     pub impact_refractory_s: f64,
@@ -267,11 +311,14 @@ fn default_rest_position_m() -> f64 {
 }
 
 /// Start-up and shut-down timing and the plausibility of the bench at rest.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SequenceConfig {
+    /// Ramp of the force set-point from the force at rest to its first value, after enabling.
     pub ramp_s: f64,
+    /// Taper of both commands to zero at the end of a run or on a `stop`.
     pub taper_s: f64,
+    /// Both valves must report active this soon after the enable command.
     pub enable_timeout_s: f64,
     /// Before enabling: |force| at rest must be below this.
     #[serde(default = "default_rest_force_n")]
@@ -282,7 +329,7 @@ pub struct SequenceConfig {
 }
 
 /// What one campaign may ask for, so that no input runs for ever or fills the disk.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Caps {
     /// Longest run (bench time, start-up to the end of the taper).
@@ -301,7 +348,7 @@ impl Default for Caps {
 }
 
 /// The CANopen devices' descriptions and how they are asked (SDO) before a campaign.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct DevicesConfig {
     /// Each node's EDS (device name as in `[nodes]` → file, relative to the working
@@ -313,11 +360,13 @@ pub struct DevicesConfig {
     pub check_identity: bool,
     /// How long one SDO answer may take, and how often it is asked again.
     pub sdo_timeout_s: f64,
+    /// How many times an SDO request that timed out is asked again.
     pub sdo_retries: u32,
     /// How long to wait for a node's boot-up message (or heartbeat) after a reset, and how
     /// many NMT reset-node commands to send to a node that stays silent (some devices send
     /// no boot-up message until reset).
     pub boot_timeout_s: f64,
+    /// How many NMT reset-node commands a silent node gets before it is refused.
     pub boot_resets: u32,
     /// Write heartbeat, SYNC and PDO configuration into every node at boot (CiA 302 style).
     pub configure: bool,
@@ -326,7 +375,7 @@ pub struct DevicesConfig {
 }
 
 /// One node's own SDO and boot timeouts (slow devices).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct NodeTimeouts {
     pub sdo_timeout_s: Option<f64>,
@@ -335,9 +384,10 @@ pub struct NodeTimeouts {
 
 /// The load cell's zero and sign, as `hivc-bench tare` measured them: the controller uses
 /// force = sign × (reading − offset).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct TareConfig {
+    /// The load cell's reading at zero force (written by `hivc-bench tare --write`).
     pub force_offset_n: f64,
     /// +1, or −1 for a load cell mounted the other way round.
     pub force_sign: f64,
@@ -360,7 +410,7 @@ impl TareConfig {
 }
 
 /// How each device's TPDO is mapped (0x1A00), written into the devices at boot.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct PdoConfig {
     /// `hivc`: the DBC layout with a SYNC echo; `cia`: profile objects only.
@@ -437,7 +487,7 @@ impl DevicesConfig {
 }
 
 /// `bench.toml` as written.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RawBench {
     pub bus: BusConfig,
