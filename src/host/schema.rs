@@ -173,10 +173,9 @@ fn walk(root: &Value, s: &Value, path: &str, doc: &str, out: &mut Vec<Field>) {
     let mut names = path.rsplit(['.', '}']);
     let name = names.next().unwrap_or(path);
     // a limit's `max`/`min` has the unit of its detector's name
-    let unit_of = if unit(name).is_empty() {
-        names.next().unwrap_or(name)
-    } else {
-        name
+    let unit_of = match name {
+        "max" | "min" => names.next().unwrap_or(name),
+        _ => name,
     };
     let meaning = match s.get("const") {
         Some(c) if name == "type" && meaning.is_empty() => {
