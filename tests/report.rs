@@ -130,13 +130,16 @@ fn compare_reports_two_campaigns_cell_by_cell() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let out = tmp("cmp-out");
     let _ = std::fs::remove_dir_all(&out);
-    let o = hivc(&[
-        "compare",
-        a.to_str().unwrap(),
-        b.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let compare = || {
+        let args = [
+            a.to_str().unwrap(),
+            b.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        hivc(&[&["compare"], &args[..]].concat())
+    };
+    let o = compare();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let md = std::fs::read_to_string(out.join("compare.md")).unwrap();
     let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| sine-")).collect();
@@ -148,13 +151,7 @@ fn compare_reports_two_campaigns_cell_by_cell() {
     assert_figure(&out.join("plots/compare-mean.png"));
     // an existing comparison is not overwritten
     let before = std::fs::read(out.join("compare.md")).unwrap();
-    let o = hivc(&[
-        "compare",
-        a.to_str().unwrap(),
-        b.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = compare();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("not empty"));
     assert_eq!(std::fs::read(out.join("compare.md")).unwrap(), before);

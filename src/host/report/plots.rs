@@ -77,6 +77,19 @@ fn draw_files(svg: &Path, png: &Path, draw: &DrawSvg, draw_png: &DrawPng) -> Plo
     Ok(())
 }
 
+/// The series' legend in a white box.
+fn legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+    c: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+) -> PlotResult {
+    c.configure_series_labels()
+        .position(position)
+        .border_style(BLACK)
+        .background_style(WHITE.mix(0.8))
+        .draw()
+        .map_err(e)
+}
+
 /// One mode's samples of a run: time, set-point, force, error, disturbance position (mm).
 #[derive(Debug, Clone, Default)]
 pub struct Series {
@@ -162,18 +175,9 @@ pub fn time_series<DB: DrawingBackend>(
                 .map_err(e)?
                 .label("set-point")
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK));
-            c.configure_series_labels()
-                .border_style(BLACK)
-                .background_style(WHITE.mix(0.8))
-                .draw()
-                .map_err(e)?;
         }
-        if i == 1 {
-            c.configure_series_labels()
-                .border_style(BLACK)
-                .background_style(WHITE.mix(0.8))
-                .draw()
-                .map_err(e)?;
+        if i < 2 {
+            legend(&mut c, SeriesLabelPosition::UpperRight)?;
         }
     }
     Ok(())
@@ -268,12 +272,7 @@ pub fn enhancement_bars<DB: DrawingBackend>(
         }))
         .map_err(e)?;
     }
-    c.configure_series_labels()
-        .border_style(BLACK)
-        .background_style(WHITE.mix(0.8))
-        .draw()
-        .map_err(e)?;
-    Ok(())
+    legend(&mut c, SeriesLabelPosition::UpperRight)
 }
 
 /// One curve of the Bode plot: a mode's measured points (one method) or its model line.
@@ -347,12 +346,7 @@ pub fn bode<DB: DrawingBackend>(
             }
         }
         if i == 0 {
-            c.configure_series_labels()
-                .position(SeriesLabelPosition::UpperLeft)
-                .border_style(BLACK)
-                .background_style(WHITE.mix(0.8))
-                .draw()
-                .map_err(e)?;
+            legend(&mut c, SeriesLabelPosition::UpperLeft)?;
         }
     }
     Ok(())
