@@ -829,6 +829,12 @@ fn merge(out: &Path, dirs: &[PathBuf]) -> Result<(), Failure> {
     Ok(())
 }
 
+/// The configuration reference on stdout.
+fn schema() -> Result<(), Failure> {
+    say(&hivc_bench::host::schema::reference());
+    Ok(())
+}
+
 /// `report DIR` (again from the folder's files) or `compare A B --out DIR`.
 fn report(dir: &Path, compare: Option<(&Path, &Path)>) -> Result<(), Failure> {
     use hivc_bench::host::report;
@@ -972,10 +978,7 @@ fn main() -> ExitCode {
             json,
         } => margin(&rig, &out, (step, max), json),
         Cmd::Merge { out, dirs } => merge(&out, &dirs),
-        Cmd::Schema => {
-            say(&hivc_bench::host::schema::reference());
-            Ok(())
-        }
+        Cmd::Schema => schema(),
         Cmd::Report { dir } => report(&dir, None),
         Cmd::Compare { a, b, out } => report(&out, Some((&a, &b))),
         Cmd::Dbc { bench, out } => dbc(&rig_bench(&bench), out.as_deref()),

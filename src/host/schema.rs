@@ -238,7 +238,7 @@ fn strip_variants(p: &str) -> String {
 
 /// `a.b.c` in a JSON document (no arrays or variants).
 fn lookup<'a>(v: &'a Value, path: &str) -> Option<&'a Value> {
-    if path.contains('[') || path.contains('{') {
+    if path.contains("[]") || strip_variants(path) != path {
         return None;
     }
     path.split('.')
@@ -300,44 +300,7 @@ pub fn markdown(title: &str, intro: &str, f: &[Field]) -> String {
 
 /// A profile that uses every kind of run, disturbance, set-point, fault and limit, so that
 /// validating it records every range a profile's fields are checked against.
-pub const REFERENCE_PROFILE: &str = r#"name = "reference"
-[defaults]
-settle_s = 0.5
-force_setpoint_n = 0.0
-[limits]
-force_abs_n = { max = 7000.0, action = "stop" }
-[[runs]]
-disturbance = { type = "sine", amplitude_mm = 1.0, frequency_hz = 1.0, cycles = 2, lead_in_s = 1.0 }
-mode = "none"
-force_setpoint_n = { offset_n = 0.0, amplitude_n = 10.0, frequency_hz = 1.0 }
-faults = [{ kind = "noise_burst", at_s = 0.5, duration_s = 0.1, value = 2.0 }]
-plant = { "fluid.beta_e_pa" = 1.1 }
-[[runs]]
-disturbance = { type = "step", amplitude_mm = 1.0, at_s = 0.5, hold_s = 1.0 }
-mode = "gcf1"
-[[runs]]
-disturbance = { type = "ramp", amplitude_mm = 1.0, duration_s = 1.0, hold_s = 0.5 }
-mode = "none"
-[[runs]]
-disturbance = { type = "chirp", amplitude_mm = 1.0, f0_hz = 0.5, f1_hz = 2.0, duration_s = 4.0, lead_in_s = 1.0 }
-mode = "none"
-[[runs]]
-disturbance = { type = "multisine", amplitude_mm = 1.0, frequencies_hz = [0.5, 1.0], period_s = 2.0, periods = 2, lead_in_s = 1.0 }
-mode = "none"
-[[matrix]]
-disturbance = "sine"
-amplitude_mm = [1.0]
-frequency_hz = [1.0]
-cycles = 2
-mode = ["none"]
-[[paper]]
-disturbance = "sine"
-amplitude_mm = 1.0
-frequency_hz = 1.0
-mode = "gcf1"
-mean_pct = 50.0
-peak_pct = 50.0
-"#;
+pub const REFERENCE_PROFILE: &str = include_str!("../../docs/reference-profile.toml");
 
 /// The three documents: profile, bench.toml and plant.toml, as (title, intro, fields).
 pub fn documents() -> Vec<(&'static str, &'static str, Vec<Field>)> {
