@@ -104,7 +104,14 @@ fn a_campaign_writes_its_report_and_report_makes_it_again() {
         !html.contains("src=\"plots/"),
         "self-contained: no linked image"
     );
-    // `report DIR` makes the same report from the folder's files
+    // `report DIR` makes the same report from the folder's files, and removes a figure of
+    // its own naming that the report no longer draws (a stale one), nothing else
+    std::fs::copy(out.join("plots/bode.png"), out.join("plots/time-099.png")).unwrap();
+    std::fs::write(out.join("plots/mine.png"), b"not the report's").unwrap();
+    let o = hivc(&["report", out.to_str().unwrap()]);
+    assert!(o.status.success());
+    assert!(!out.join("plots/time-099.png").exists());
+    assert!(out.join("plots/mine.png").exists());
     std::fs::remove_dir_all(out.join("plots")).unwrap();
     std::fs::remove_file(out.join("report.md")).unwrap();
     let o = hivc(&["report", out.to_str().unwrap()]);

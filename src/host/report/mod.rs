@@ -293,19 +293,28 @@ pub fn curves(response: &(Vec<String>, Vec<Vec<String>>)) -> Vec<Curve> {
         .collect()
 }
 
-/// Each mode's mean enhancement over its valid runs, when some mode has at least three.
-fn spread_of(c: &Campaign) -> Option<Vec<(String, Vec<f64>)>> {
-    let mut by: Vec<(String, Vec<f64>)> = Vec::new();
+/// The mean enhancement of the runs of each disturbance and mode, when some group has at
+/// least three (repetitions or plant variations: a robustness campaign).
+fn spread_of(c: &Campaign) -> Option<Vec<plots::Group>> {
+    let mut by: Vec<plots::Group> = Vec::new();
     for r in &c.runs {
-        let (Some(mode), Some(v)) = (r["mode"].as_str(), r["mean_enhancement_pct"].as_f64()) else {
+        let (Some(label), Some(mode), Some(v)) = (
+            r["disturbance_label"].as_str(),
+            r["mode"].as_str(),
+            r["mean_enhancement_pct"].as_f64(),
+        ) else {
             continue;
         };
-        match by.iter_mut().find(|(m, _)| m == mode) {
-            Some((_, list)) => list.push(v),
-            None => by.push((mode.into(), vec![v])),
+        match by.iter_mut().find(|g| g.label == label && g.mode == mode) {
+            Some(g) => g.values.push(v),
+            None => by.push(plots::Group {
+                label: label.into(),
+                mode: mode.into(),
+                values: vec![v],
+            }),
         }
     }
-    by.iter().any(|(_, v)| v.len() >= 3).then_some(by)
+    by.iter().any(|g| g.values.len() >= 3).then_some(by)
 }
 
 /// The report's files.
@@ -354,7 +363,7 @@ pub fn write(dir: &Path) -> Result<Written, ReportError> {
         figures.push(p);
     }
     if let Some(s) = spread_of(&c) {
-        let title = "spread of the mean enhancement over runs, per mode";
+        let title = "spread of the mean enhancement over repeated or perturbed runs";
         let p = figure(&c, "spread", &|a| plots::spread(a, title, &s), &|a| {
             plots::spread(a, title, &s)
         })?;
@@ -381,7 +390,32 @@ pub fn write(dir: &Path) -> Result<Written, ReportError> {
             )));
         }
     }
+    remove_stale_figures(&c.dir.join("plots"), &figures);
     doc::write_both(&c.dir, "report", &d, figures)
+}
+
+/// Removes figures an earlier report of this folder drew and this one did not (a
+/// condition or a plot that is gone); only files with the report's own names are touched.
+fn remove_stale_figures(plots: &Path, kept: &[String]) {
+    let ours = |n: &str| {
+        ["time-", "enhancement-", "bode.", "spread."]
+            .iter()
+            .any(|p| n.starts_with(p))
+            && (n.ends_with(".png") || n.ends_with(".svg"))
+    };
+    let Ok(entries) = std::fs::read_dir(plots) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        let stem = name.trim_end_matches(".png").trim_end_matches(".svg");
+        let kept_here = kept
+            .iter()
+            .any(|k| k.trim_start_matches("plots/").trim_end_matches(".png") == stem);
+        if ours(&name) && !kept_here {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
 }
 
 impl Doc {

@@ -192,6 +192,15 @@ pub struct Bar {
     pub paper_pct: Option<f64>,
 }
 
+/// A category axis's label: the name at an integer position, nothing between.
+fn centre_label(names: &[String], x: f64) -> String {
+    let i = x.round();
+    if (x - i).abs() > 1e-6 || i < 0.0 {
+        return String::new();
+    }
+    names.get(i as usize).cloned().unwrap_or_default()
+}
+
 /// The distinct values in their first order.
 fn distinct<'a>(v: impl Iterator<Item = &'a str>) -> Vec<&'a str> {
     let mut out: Vec<&str> = Vec::new();
@@ -220,29 +229,16 @@ pub fn enhancement_bars<DB: DrawingBackend>(
     let mut c = ChartBuilder::on(root)
         .caption(title, ("sans-serif", 22))
         .margin(10)
-        .x_label_area_size(110)
+        .x_label_area_size(36)
         .y_label_area_size(56)
         .build_cartesian_2d(-0.5..n - 0.5, y)
         .map_err(e)?;
-    let labels = cells.clone();
+    let labels: Vec<String> = cells.iter().map(|c| c.to_string()).collect();
     c.configure_mesh()
         .y_desc("enhancement (%)")
-        .x_labels(cells.len().max(1))
-        .x_label_formatter(&move |x| {
-            // a label at each cell's centre only
-            let i = x.round();
-            if (x - i).abs() > 1e-6 || i < 0.0 {
-                return String::new();
-            }
-            labels
-                .get(i as usize)
-                .map_or(String::new(), |s| s.to_string())
-        })
-        .x_label_style(
-            ("sans-serif", 12)
-                .into_font()
-                .transform(FontTransform::Rotate90),
-        )
+        .x_labels(2 * cells.len() + 1)
+        .x_label_formatter(&move |x| centre_label(&labels, *x))
+        .x_label_style(("sans-serif", 11))
         .light_line_style(WHITE.mix(0.0))
         .draw()
         .map_err(e)?;
@@ -352,37 +348,49 @@ pub fn bode<DB: DrawingBackend>(
     Ok(())
 }
 
+/// One group of the spread figure: a disturbance and a mode, the mean enhancement of each of
+/// its runs (repetitions, plant variations).
+#[derive(Debug, Clone)]
+pub struct Group {
+    pub label: String,
+    pub mode: String,
+    pub values: Vec<f64>,
+}
+
 /// The spread of the mean enhancement over repeated or perturbed runs: each run a mark, the
-/// range a line, per mode.
+/// range a line, per disturbance and mode.
 pub fn spread<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     title: &str,
-    by_mode: &[(String, Vec<f64>)],
+    groups: &[Group],
 ) -> PlotResult {
     let y = range(
-        by_mode
+        groups
             .iter()
-            .flat_map(|m| m.1.iter().copied())
+            .flat_map(|g| g.values.iter().copied())
             .chain([0.0]),
     );
-    let n = by_mode.len().max(1) as f64;
+    let n = groups.len().max(1) as f64;
     let mut c = ChartBuilder::on(root)
         .caption(title, ("sans-serif", 22))
         .margin(10)
-        .x_label_area_size(40)
+        .x_label_area_size(36)
         .y_label_area_size(56)
-        .build_cartesian_2d(0.0..n, y)
+        .build_cartesian_2d(-0.5..n - 0.5, y)
         .map_err(e)?;
-    let names: Vec<String> = by_mode.iter().map(|m| m.0.clone()).collect();
+    let names: Vec<String> = groups
+        .iter()
+        .map(|g| format!("{} {}", g.label, g.mode))
+        .collect();
     c.configure_mesh()
         .y_desc("mean enhancement (%)")
-        .x_labels(by_mode.len().max(1))
-        .x_label_formatter(&move |x| names.get(x.floor() as usize).cloned().unwrap_or_default())
+        .x_labels(2 * groups.len() + 1)
+        .x_label_formatter(&move |x| centre_label(&names, *x))
+        .x_label_style(("sans-serif", 11))
         .draw()
         .map_err(e)?;
-    for (i, (mode, v)) in by_mode.iter().enumerate() {
-        let colour = mode_colour(mode);
-        let x = i as f64 + 0.5;
+    for (i, g) in groups.iter().enumerate() {
+        let (colour, x, v) = (mode_colour(&g.mode), i as f64, &g.values);
         let k = v.len().max(1) as f64;
         c.draw_series(
             v.iter()
