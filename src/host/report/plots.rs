@@ -192,6 +192,29 @@ pub struct Bar {
     pub paper_pct: Option<f64>,
 }
 
+/// A chart whose x axis holds `n` categories centred on 0, 1, …, and `y` upwards.
+fn category_chart<'a, DB: DrawingBackend>(
+    root: &'a DrawingArea<DB, Shift>,
+    title: &str,
+    n: usize,
+    y: std::ops::Range<f64>,
+) -> PlotResult<
+    ChartContext<
+        'a,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+> {
+    let n = n.max(1) as f64;
+    ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 22))
+        .margin(10)
+        .x_label_area_size(36)
+        .y_label_area_size(56)
+        .build_cartesian_2d(-0.5..n - 0.5, y)
+        .map_err(e)
+}
+
 /// A category axis's label: the name at an integer position, nothing between.
 fn centre_label(names: &[String], x: f64) -> String {
     let i = x.round();
@@ -225,14 +248,7 @@ pub fn enhancement_bars<DB: DrawingBackend>(
         .flat_map(|b| [b.measured_pct, b.paper_pct])
         .flatten();
     let y = range(values.chain([0.0, 100.0]));
-    let n = cells.len().max(1) as f64;
-    let mut c = ChartBuilder::on(root)
-        .caption(title, ("sans-serif", 22))
-        .margin(10)
-        .x_label_area_size(36)
-        .y_label_area_size(56)
-        .build_cartesian_2d(-0.5..n - 0.5, y)
-        .map_err(e)?;
+    let mut c = category_chart(root, title, cells.len(), y)?;
     let labels: Vec<String> = cells.iter().map(|c| c.to_string()).collect();
     c.configure_mesh()
         .y_desc("enhancement (%)")
@@ -370,14 +386,7 @@ pub fn spread<DB: DrawingBackend>(
             .flat_map(|g| g.values.iter().copied())
             .chain([0.0]),
     );
-    let n = groups.len().max(1) as f64;
-    let mut c = ChartBuilder::on(root)
-        .caption(title, ("sans-serif", 22))
-        .margin(10)
-        .x_label_area_size(36)
-        .y_label_area_size(56)
-        .build_cartesian_2d(-0.5..n - 0.5, y)
-        .map_err(e)?;
+    let mut c = category_chart(root, title, groups.len(), y)?;
     let names: Vec<String> = groups
         .iter()
         .map(|g| format!("{} {}", g.label, g.mode))
