@@ -270,6 +270,14 @@ struct Prepared {
     plant: vcan_sim::PlantParams,
     hash: String,
     lockstep: bool,
+    texts: Texts,
+}
+
+/// The texts of a campaign's inputs as read (each with the name it was read under).
+struct Texts {
+    bench: (String, PathBuf),
+    plant: (String, PathBuf),
+    profile: String,
 }
 
 impl RunArgs {
@@ -294,15 +302,21 @@ enum Source {
 }
 
 impl Source {
-    const BENCH: Source = Source::BuiltIn("bench.toml", drivers::config::DEFAULT_BENCH_TOML);
-    const PLANT: Source = Source::BuiltIn("plant.toml", vcan_sim::params::DEFAULT_PLANT_TOML);
+    /// The shipped files' names and texts.
+    const BENCH: (&str, &str) = ("bench.toml", drivers::config::DEFAULT_BENCH_TOML);
+    const PLANT: (&str, &str) = ("plant.toml", vcan_sim::params::DEFAULT_PLANT_TOML);
 
-    /// `explicit`, else `name` in `dir` if it is there, else the built-in `fallback`.
-    fn find(explicit: &Option<PathBuf>, dir: &Path, name: &str, fallback: Source) -> Source {
+    /// `explicit`, else the shipped file's name (`name`) in `dir` if it is there, else the
+    /// shipped `text` built in.
+    fn find(
+        explicit: &Option<PathBuf>,
+        dir: &Path,
+        (name, text): (&'static str, &'static str),
+    ) -> Source {
         match explicit {
             Some(p) => Source::File(p.clone()),
             None if dir.join(name).is_file() => Source::File(dir.join(name)),
-            None => fallback,
+            None => Source::BuiltIn(name, text),
         }
     }
 
@@ -327,32 +341,31 @@ impl Source {
 
 /// The rig commands' bench: `--bench`, else bench-profiles/bench.toml, else built in.
 fn rig_bench(explicit: &Option<PathBuf>) -> Source {
-    Source::find(
-        explicit,
-        Path::new("bench-profiles"),
-        "bench.toml",
-        Source::BENCH,
-    )
+    Source::find(explicit, Path::new("bench-profiles"), Source::BENCH)
 }
 
 /// The rig commands' plant: `--plant`, else bench-profiles/plant.toml, else built in.
 fn rig_plant(explicit: &Option<PathBuf>) -> Source {
-    Source::find(
-        explicit,
-        Path::new("bench-profiles"),
-        "plant.toml",
-        Source::PLANT,
-    )
+    Source::find(explicit, Path::new("bench-profiles"), Source::PLANT)
 }
 
 fn load_plant(src: &Source, period_s: f64) -> Result<vcan_sim::PlantParams, Failure> {
     let (text, path) = src.text()?;
-    vcan_sim::PlantParams::parse(&text, &path, period_s).map_err(input)
+    parse_plant(&text, &path, period_s)
+}
+
+fn parse_plant(text: &str, path: &Path, period_s: f64) -> Result<vcan_sim::PlantParams, Failure> {
+    vcan_sim::PlantParams::parse(text, path, period_s).map_err(input)
 }
 
 fn load_bench(src: &Source, bus: Option<&str>) -> Result<BenchConfig, Failure> {
     let (text, path) = src.text()?;
-    BenchConfig::parse_edited(&text, &path, |raw| {
+    parse_bench(&text, &path, bus)
+}
+
+/// The bench from its text, `--bus` put in place of its interfaces.
+fn parse_bench(text: &str, path: &Path, bus: Option<&str>) -> Result<BenchConfig, Failure> {
+    BenchConfig::parse_edited(text, path, |raw| {
         if let Some(b) = bus {
             raw.bus.interfaces = b.split(',').map(str::to_string).collect();
         }
@@ -367,19 +380,25 @@ impl RunArgs {
 
     /// `--bench`, else bench.toml next to the profile, else the shipped one.
     fn bench_source(&self) -> Source {
-        Source::find(&self.bench, self.profile_dir(), "bench.toml", Source::BENCH)
+        Source::find(&self.bench, self.profile_dir(), Source::BENCH)
     }
 
     /// `--plant`, else plant.toml next to the profile, else the shipped one.
     fn plant_source(&self) -> Source {
-        Source::find(&self.plant, self.profile_dir(), "plant.toml", Source::PLANT)
+        Source::find(&self.plant, self.profile_dir(), Source::PLANT)
     }
 }
 
 fn prepare(a: &RunArgs) -> Result<Prepared, Failure> {
-    let cfg = load_bench(&a.bench_source(), a.bus.as_deref())?;
-    let plant = load_plant(&a.plant_source(), cfg.period_s())?;
-    let plan = profile::load(&a.profile, &cfg).map_err(input)?;
+    // each input is read once: what is validated is what is hashed and kept in `inputs/`
+    let texts = Texts {
+        bench: a.bench_source().text()?,
+        plant: a.plant_source().text()?,
+        profile: drivers::config::located::read_text(&a.profile).map_err(input)?,
+    };
+    let cfg = parse_bench(&texts.bench.0, &texts.bench.1, a.bus.as_deref())?;
+    let plant = parse_plant(&texts.plant.0, &texts.plant.1, cfg.period_s())?;
+    let plan = profile::parse(&texts.profile, &a.profile, &cfg).map_err(input)?;
     let plan = match a.shard {
         Some(s) => plan.shard(s, &cfg),
         None => plan,
@@ -391,9 +410,9 @@ fn prepare(a: &RunArgs) -> Result<Prepared, Failure> {
             .map_err(|e| Failure::Input(format!("{}: {e}", a.bench_source().path().display())))?;
     }
     let mut h = Sha256::new();
-    h.update(a.bench_source().text()?.0);
-    h.update(std::fs::read(&a.profile).unwrap_or_default());
-    h.update(a.plant_source().text()?.0);
+    h.update(&texts.bench.0);
+    h.update(&texts.profile);
+    h.update(&texts.plant.0);
     let hash = h.finalize().iter().map(|b| format!("{b:02x}")).collect();
     let lockstep = a.lockstep || (!a.realtime && cfg.is_sim());
     Ok(Prepared {
@@ -402,6 +421,7 @@ fn prepare(a: &RunArgs) -> Result<Prepared, Failure> {
         plant,
         hash,
         lockstep,
+        texts,
     })
 }
 
@@ -542,7 +562,7 @@ fn start(a: &RunArgs) -> Result<(Prepared, OutDir, Options), Failure> {
         dir.abandon();
         return Err(e);
     }
-    let inputs = match keep_inputs(a, &p.plan, dir.path()) {
+    let inputs = match keep_inputs(a, &p, dir.path()) {
         Ok(i) => i,
         Err(e) => {
             if !matches!(&e, Failure::Input(m) if m.contains("already exists")) {
@@ -580,9 +600,10 @@ fn start(a: &RunArgs) -> Result<(Prepared, OutDir, Options), Failure> {
 /// folder, so that a campaign can be read (and run again) without the files it came from.
 fn keep_inputs(
     a: &RunArgs,
-    plan: &profile::RunPlan,
+    p: &Prepared,
     out: &Path,
 ) -> Result<Vec<hivc_bench::host::manifest::InputCopy>, Failure> {
+    let plan = &p.plan;
     use hivc_bench::host::manifest::InputCopy;
     let dir = out.join("inputs");
     if std::fs::symlink_metadata(&dir).is_ok() {
@@ -593,24 +614,24 @@ fn keep_inputs(
     }
     std::fs::create_dir_all(dir.join("trajectories"))
         .map_err(|e| Failure::Input(format!("cannot create {}: {e}", dir.display())))?;
-    let profile_text = std::fs::read(&a.profile).unwrap_or_default();
+    let t = &p.texts;
     let mut files: Vec<(&'static str, PathBuf, Vec<u8>, PathBuf)> = vec![
         (
             "profile",
             a.profile.clone(),
-            profile_text,
+            t.profile.clone().into_bytes(),
             PathBuf::from("inputs/profile.toml"),
         ),
         (
             "bench",
-            a.bench_source().path(),
-            a.bench_source().text()?.0.into_bytes(),
+            t.bench.1.clone(),
+            t.bench.0.clone().into_bytes(),
             "inputs/bench.toml".into(),
         ),
         (
             "plant",
-            a.plant_source().path(),
-            a.plant_source().text()?.0.into_bytes(),
+            t.plant.1.clone(),
+            t.plant.0.clone().into_bytes(),
             "inputs/plant.toml".into(),
         ),
     ];

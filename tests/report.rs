@@ -126,6 +126,18 @@ fn a_campaign_writes_its_report_and_report_makes_it_again() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("manifest.json: cannot read"), "{err}");
     assert_eq!(std::fs::read_dir(&empty).unwrap().count(), 0);
+    // a summary edited to point a run's log outside the folder is refused, not read
+    let summary = out.join("summary.json");
+    let text = std::fs::read_to_string(&summary).unwrap();
+    let first = json(&summary)["runs"][0]["csv"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    std::fs::write(&summary, text.replace(&first, "../../../../etc/passwd")).unwrap();
+    let o = hivc(&["report", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("leaves the campaign's folder"), "{err}");
 }
 
 #[test]

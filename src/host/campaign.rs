@@ -248,12 +248,8 @@ impl Campaign<'_> {
                 error: e.to_string(),
             }));
         }
-        if self
-            .entries
-            .iter()
-            .any(|e| e.valid && (e.compliance.is_some() || e.response.is_some()))
-        {
-            let rows: Vec<summary::ResponseRow> = self.entries.iter().map(Into::into).collect();
+        let rows: Vec<summary::ResponseRow> = self.entries.iter().map(Into::into).collect();
+        if rows.iter().any(summary::ResponseRow::has_response) {
             let csv = summary::frequency_response_csv(&rows);
             if let Err(e) = out.write_atomic("frequency_response.csv", csv.as_bytes()) {
                 return run_reason.or(Some(CampaignReason::SummaryFailed {

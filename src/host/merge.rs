@@ -202,6 +202,15 @@ fn manifest(shards: &[ShardDir]) -> Value {
 
 /// Copies a shard's CSV into the merged folder (created new, never through a symlink).
 fn copy_csv(from: &Path, out: &OutDir, name: &str) -> Result<(), MergeError> {
+    if !super::outdir::stays_inside(name) {
+        return Err(MergeError::Read {
+            path: from.join(name),
+            source: std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                "a file name in the shard's summary or manifest leaves its folder",
+            ),
+        });
+    }
     let path = out.path().join(name);
     let err = |source| MergeError::Write {
         path: path.clone(),

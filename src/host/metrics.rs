@@ -58,7 +58,8 @@ impl LockIn {
 
     /// One sample at time `t_s`: force error and X_L.
     pub fn add(&mut self, t_s: f64, error_n: f64, x_l_m: f64) {
-        let (sin, cos) = (self.omega_rad_s * t_s).sin_cos();
+        // libm: the same bits on every CPU (glibc's sin picks FMA variants at run time)
+        let (sin, cos) = libm::sincos(self.omega_rad_s * t_s);
         self.e_cos += error_n * cos;
         self.e_sin += error_n * sin;
         self.x_cos += x_l_m * cos;
@@ -86,7 +87,7 @@ impl LockIn {
         Some(Compliance {
             frequency_hz: self.omega_rad_s / std::f64::consts::TAU,
             magnitude_n_per_mm: (zr * zr + zi * zi).sqrt() * 1e-3,
-            phase_deg: zi.atan2(zr).to_degrees(),
+            phase_deg: libm::atan2(zi, zr).to_degrees(),
             harmonic_fraction: if ac_power > 0.0 {
                 (line_power / ac_power).min(1.0)
             } else {
@@ -216,7 +217,14 @@ impl BroadbandRecorder {
                     (f0_hz + edge).min(f1_hz - edge),
                     (f1_hz - edge).max(f0_hz + edge),
                 );
-                response::h1(x, y, fs_hz, seg, &response::log_grid(lo, hi, 20))
+                response::h1(
+                    x,
+                    y,
+                    fs_hz,
+                    seg,
+                    &response::log_grid(lo, hi, 20),
+                    Method::Chirp,
+                )
             }
             Excitation::Multisine {
                 ref lines_hz,
@@ -228,10 +236,7 @@ impl BroadbandRecorder {
                     hop: period_cycles,
                     hann: false,
                 };
-                response::h1(x, y, fs_hz, seg, lines_hz).map(|b| Broadband {
-                    method: Method::Multisine,
-                    ..b
-                })
+                response::h1(x, y, fs_hz, seg, lines_hz, Method::Multisine)
             }
             _ => None,
         }

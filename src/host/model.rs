@@ -107,91 +107,137 @@ impl Linear {
     }
 }
 
-/// The discrete controller's response at z = e^{jωTs}: the PID on −F (V/N) and Gcf1 on the
-/// measured X_L (V/m), for `mode`.
-fn controller(
-    bench: &BenchConfig,
-    k: &PlantConstants,
-    mode: Mode,
-    omega_rad_s: f64,
-) -> Option<(Cx, Cx)> {
-    let ts = bench.period_s();
-    let z = Cx::from_polar(1.0, omega_rad_s * ts);
-    let zi = z.inv();
-    let fl = bench.force_loop();
-    let (adapt, ff) = match mode {
-        Mode::None => (false, false),
-        Mode::Gcf1 => (false, true),
-        Mode::Gcf2Gcf3 => (true, false),
-        Mode::Compound => (true, true),
-        _ => return None,
-    };
-    let (beta, k_ad) = if adapt {
-        (bench.gcf3().max_gain_ratio, bench.gcf2().k_adapt_max_pa)
-    } else {
-        (1.0, 0.0)
-    };
-    let alpha = ts / (fl.derivative_filter_s + ts);
-    let diff = (Cx::new(1.0, 0.0) - zi) / ts;
-    let deriv = diff * alpha / (Cx::new(1.0, 0.0) - zi * (1.0 - alpha));
-    let integ = Cx::new(ts, 0.0) / (Cx::new(1.0, 0.0) - zi);
-    let pid = (Cx::from(fl.kp) + integ * fl.ki + deriv * fl.kd) * beta * fl.k_f_v_per_n;
-    // Gcf2 at rest: U_cf2 = K_ad·U_PID / (2(p_s − p_0))
-    let pid = pid * (1.0 + k_ad / (2.0 * (k.p_s_pa - k.p_0_pa)));
-    let gff = if ff {
-        let g = bench.gcf1();
-        // the same design as the loop's filter (`gcf1::butterworth`), as poles and zeros
-        let zpk = iir_filters::filter_design::butter(
-            g.filter_order,
-            iir_filters::filter_design::FilterType::LowPass(g.cutoff_hz),
-            1.0 / ts,
-        )
-        .ok()?;
-        let bw = zpk.z.iter().fold(Cx::from(zpk.k), |acc, zz| acc * (z - zz))
-            / zpk
-                .p
-                .iter()
-                .fold(Cx::new(1.0, 0.0), |acc, pp| acc * (z - pp));
-        let mut motion = diff;
-        if g.second_order {
-            motion += diff * diff * (2.0 * k.zeta / k.omega_rad_s);
-        }
-        let flow = crate::rt::control::flow_gain(k, k.p_s_pa, 0.0, 1.0, g.flow_constant);
-        bw * motion * (k.a_p_m2 / flow)
-    } else {
-        Cx::new(0.0, 0.0)
-    };
-    Some((pid, gff))
+/// e^{jφ} with libm's cos and sin (the same bits on every CPU, as the rest of the core).
+fn unit(phi: f64) -> Cx {
+    Cx::new(libm::cos(phi), libm::sin(phi))
 }
 
-/// Z_sf of the linearised bench at `f_hz` in `mode`, the compensators using the model
-/// constants `k`; none for a mode without a model.
-pub fn compliance(
-    lin: &Linear,
-    bench: &BenchConfig,
-    k: &PlantConstants,
-    mode: Mode,
-    f_hz: f64,
-) -> Option<ModelPoint> {
+/// Gcf1 at rest: the loop's Butterworth (its poles and zeros), the difference and the flow
+/// gain at zero load.
+#[derive(Debug, Clone)]
+struct Feedforward {
+    /// The Butterworth's zeros, poles and gain.
+    zeros: Vec<Cx>,
+    poles: Vec<Cx>,
+    k: f64,
+    /// The acceleration term's weight 2ζ/ω (0 without Eq. 9's second-order term).
+    second_order_s: f64,
+    /// A_p / (K_sv·K_q̂) at p̂_L = 0.
+    v_per_m_s: f64,
+}
+
+/// The discrete controller of one mode, designed once per run: the PID on −F (V/N), times
+/// Gcf3's and Gcf2's bounds when they adapt, and Gcf1 on the measured X_L (V/m).
+#[derive(Debug, Clone)]
+pub struct Controller {
+    ts: f64,
+    kp: f64,
+    ki: f64,
+    kd: f64,
+    alpha: f64,
+    /// K_F·β·(1 + K_ad/(2(p_s − p_0))): the sensor gain and the adaptive parts' bounds.
+    gain: f64,
+    ff: Option<Feedforward>,
+}
+
+impl Controller {
+    /// `mode`'s controller on `bench`, the compensators using the constants `k`; none for a
+    /// mode without a model (or a filter the design refuses).
+    pub fn new(bench: &BenchConfig, k: &PlantConstants, mode: Mode) -> Option<Self> {
+        let ts = bench.period_s();
+        let fl = bench.force_loop();
+        let (adapt, ff) = match mode {
+            Mode::None => (false, false),
+            Mode::Gcf1 => (false, true),
+            Mode::Gcf2Gcf3 => (true, false),
+            Mode::Compound => (true, true),
+            _ => return None,
+        };
+        let (beta, k_ad) = if adapt {
+            (bench.gcf3().max_gain_ratio, bench.gcf2().k_adapt_max_pa)
+        } else {
+            (1.0, 0.0)
+        };
+        let ff = if ff {
+            let g = bench.gcf1();
+            // the same design as the loop's filter (`gcf1::butterworth`), as poles and zeros
+            let zpk = iir_filters::filter_design::butter(
+                g.filter_order,
+                iir_filters::filter_design::FilterType::LowPass(g.cutoff_hz),
+                1.0 / ts,
+            )
+            .ok()?;
+            let flow = crate::rt::control::flow_gain(k, k.p_s_pa, 0.0, 1.0, g.flow_constant);
+            Some(Feedforward {
+                zeros: zpk.z.iter().map(|c| Cx::new(c.re, c.im)).collect(),
+                poles: zpk.p.iter().map(|c| Cx::new(c.re, c.im)).collect(),
+                k: zpk.k,
+                second_order_s: if g.second_order {
+                    2.0 * k.zeta / k.omega_rad_s
+                } else {
+                    0.0
+                },
+                v_per_m_s: k.a_p_m2 / flow,
+            })
+        } else {
+            None
+        };
+        Some(Self {
+            ts,
+            kp: fl.kp,
+            ki: fl.ki,
+            kd: fl.kd,
+            alpha: ts / (fl.derivative_filter_s + ts),
+            // Gcf2 at rest: U_cf2 = K_ad·U_PID / (2(p_s − p_0))
+            gain: fl.k_f_v_per_n * beta * (1.0 + k_ad / (2.0 * (k.p_s_pa - k.p_0_pa))),
+            ff,
+        })
+    }
+
+    /// (PID on −F, Gcf1 on X_L) at z = e^{jωTs}.
+    fn at(&self, omega_rad_s: f64) -> (Cx, Cx) {
+        let one = Cx::new(1.0, 0.0);
+        let z = unit(omega_rad_s * self.ts);
+        let zi = z.inv();
+        let diff = (one - zi) / self.ts;
+        let deriv = diff * self.alpha / (one - zi * (1.0 - self.alpha));
+        let integ = Cx::new(self.ts, 0.0) / (one - zi);
+        let pid = (Cx::from(self.kp) + integ * self.ki + deriv * self.kd) * self.gain;
+        let gff = self.ff.as_ref().map_or(Cx::new(0.0, 0.0), |f| {
+            let bw = f.zeros.iter().fold(Cx::from(f.k), |acc, zz| acc * (z - zz))
+                / f.poles.iter().fold(one, |acc, pp| acc * (z - pp));
+            bw * (diff + diff * diff * f.second_order_s) * f.v_per_m_s
+        });
+        (pid, gff)
+    }
+}
+
+/// |c| and arg c with libm.
+fn polar(c: Cx) -> (f64, f64) {
+    (libm::hypot(c.re, c.im), libm::atan2(c.im, c.re))
+}
+
+/// Z_sf of the linearised bench with controller `ctl` at `f_hz`.
+pub fn compliance(lin: &Linear, ctl: &Controller, f_hz: f64) -> Option<ModelPoint> {
     let w = std::f64::consts::TAU * f_hz;
-    let ts = bench.period_s();
     let (f_u, f_x) = lin.paths(w)?;
-    let (pid, gff) = controller(bench, k, mode, w)?;
+    let (pid, gff) = ctl.at(w);
     // applied one cycle after the sample, held for one cycle
-    let jwt = Cx::new(0.0, w * ts);
-    let zoh = (Cx::new(1.0, 0.0) - (-jwt).exp()) / jwt;
-    let hold = (-jwt).exp() * zoh;
+    let wt = w * ctl.ts;
+    let delay = unit(-wt);
+    let zoh = (Cx::new(1.0, 0.0) - delay) / Cx::new(0.0, wt);
+    let hold = delay * zoh;
     let loop_gain = f_u * hold * pid;
     // F = f_x·X_L + f_u·hold·u, u = −pid·F + gff·X_L; the error e = −F (F_r = 0)
     let z = -(f_x + f_u * hold * gff) / (Cx::new(1.0, 0.0) + loop_gain);
     let z1 = -f_x;
     let z2 = (z.inv() - z1.inv()).inv();
-    let n_per_mm = |c: Cx| c.norm() * 1e-3;
+    let ((mag, phase), (m1, _), (m2, _)) = (polar(z), polar(z1), polar(z2));
     let point = ModelPoint {
-        magnitude_n_per_mm: n_per_mm(z),
-        phase_deg: z.arg().to_degrees(),
-        natural_n_per_mm: n_per_mm(z1),
-        closed_loop_n_per_mm: n_per_mm(z2),
+        magnitude_n_per_mm: mag * 1e-3,
+        phase_deg: phase.to_degrees(),
+        natural_n_per_mm: m1 * 1e-3,
+        closed_loop_n_per_mm: m2 * 1e-3,
     };
     point.magnitude_n_per_mm.is_finite().then_some(point)
 }
@@ -211,13 +257,16 @@ pub fn attach(
     if !zero_load {
         return;
     }
+    let Some(ctl) = Controller::new(bench, k, mode) else {
+        return;
+    };
     let lin = linearise(plant);
     if let Some(c) = compliance_at {
-        c.model = compliance(&lin, bench, k, mode, c.frequency_hz);
+        c.model = compliance(&lin, &ctl, c.frequency_hz);
     }
     if let Some(b) = broadband {
         for p in &mut b.points {
-            p.model = compliance(&lin, bench, k, mode, p.frequency_hz);
+            p.model = compliance(&lin, &ctl, p.frequency_hz);
         }
     }
 }
@@ -266,17 +315,32 @@ mod tests {
     #[test]
     fn the_closed_loop_compliance_grows_with_frequency_and_gcf1_lowers_it() {
         let (lin, bench, _) = setup();
-        let a = compliance(&lin, &bench, bench.plant_constants(), Mode::None, 0.25).unwrap();
-        let b = compliance(&lin, &bench, bench.plant_constants(), Mode::None, 0.5).unwrap();
+        let a = compliance(
+            &lin,
+            &Controller::new(&bench, bench.plant_constants(), Mode::None).unwrap(),
+            0.25,
+        )
+        .unwrap();
+        let b = compliance(
+            &lin,
+            &Controller::new(&bench, bench.plant_constants(), Mode::None).unwrap(),
+            0.5,
+        )
+        .unwrap();
         assert!((b.magnitude_n_per_mm / a.magnitude_n_per_mm - 2.0).abs() < 0.05);
         assert!((b.phase_deg - 90.0).abs() < 5.0, "{}", b.phase_deg);
-        let g = compliance(&lin, &bench, bench.plant_constants(), Mode::Gcf1, 0.5).unwrap();
+        let g = compliance(
+            &lin,
+            &Controller::new(&bench, bench.plant_constants(), Mode::Gcf1).unwrap(),
+            0.5,
+        )
+        .unwrap();
         assert!(
             g.magnitude_n_per_mm < 0.6 * b.magnitude_n_per_mm,
             "{g:?} vs {b:?}"
         );
         // the closed-loop part dominates the series (Eq. 7): Z_sf ≈ Z_sf² ≪ Z_sf¹
         assert!(b.closed_loop_n_per_mm < 0.05 * b.natural_n_per_mm, "{b:?}");
-        assert!(compliance(&lin, &bench, bench.plant_constants(), Mode::CrossFf, 0.5).is_none());
+        assert!(Controller::new(&bench, bench.plant_constants(), Mode::CrossFf).is_none());
     }
 }

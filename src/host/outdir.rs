@@ -335,3 +335,29 @@ mod tests {
         );
     }
 }
+
+/// Whether `name` (read from a campaign's own JSON) stays inside the folder it is joined to:
+/// relative, no `..`, no root. A summary or manifest edited to point elsewhere is refused.
+pub fn stays_inside(name: &str) -> bool {
+    let p = std::path::Path::new(name);
+    !name.is_empty()
+        && p.components()
+            .all(|c| matches!(c, std::path::Component::Normal(_)))
+}
+
+#[cfg(test)]
+mod inside_tests {
+    #[test]
+    fn only_plain_relative_names_stay_inside() {
+        for ok in [
+            "run-000-x.csv",
+            "inputs/bench.toml",
+            "inputs/trajectories/1-t.csv",
+        ] {
+            assert!(super::stays_inside(ok), "{ok}");
+        }
+        for bad in ["", "../x.csv", "/etc/passwd", "inputs/../../x", "./x"] {
+            assert!(!super::stays_inside(bad), "{bad}");
+        }
+    }
+}

@@ -46,8 +46,9 @@ pub struct Point {
     pub frequency_hz: f64,
     pub magnitude_n_per_mm: f64,
     pub phase_deg: f64,
-    /// γ² in 0..1 (1: the error at this frequency is all explained by X_L).
-    pub coherence: f64,
+    /// γ² in 0..1 (1: the error at this frequency is all explained by X_L); none from a
+    /// single segment (nothing to average).
+    pub coherence: Option<f64>,
     /// The linearised bench's Z_sf at this frequency in this mode (`host::model`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub model: Option<super::model::ModelPoint>,
@@ -79,16 +80,22 @@ fn hann(n: usize, len: usize) -> f64 {
     0.5 - 0.5 * libm::cos(std::f64::consts::TAU * n as f64 / len as f64)
 }
 
-/// The DFT of `v` (mean removed, weighted by `w`) at normalised frequency `f_hz / fs_hz`.
-fn dft(v: &[f64], w: &[f64], f_over_fs: f64) -> C {
+/// `v` less its mean, weighted by `w` (one segment, prepared once for every frequency).
+fn prepared(v: &[f64], w: &[f64]) -> Vec<f64> {
     let mean = v.iter().sum::<f64>() / v.len() as f64;
+    v.iter().zip(w).map(|(x, wk)| (x - mean) * wk).collect()
+}
+
+/// The DFTs of two prepared segments at normalised frequency `f_hz / fs_hz`, in one pass
+/// (they share the phasor).
+fn dft2(x: &[f64], y: &[f64], f_over_fs: f64) -> (C, C) {
     let theta = -std::f64::consts::TAU * f_over_fs;
     let step = C(libm::cos(theta), libm::sin(theta));
     let mut rot = C(1.0, 0.0);
-    let mut acc = C::default();
-    for (k, (x, wk)) in v.iter().zip(w).enumerate() {
-        let a = (x - mean) * wk;
-        acc = C(acc.0 + a * rot.0, acc.1 + a * rot.1);
+    let (mut ax, mut ay) = (C::default(), C::default());
+    for (k, (a, b)) in x.iter().zip(y).enumerate() {
+        ax = C(ax.0 + a * rot.0, ax.1 + a * rot.1);
+        ay = C(ay.0 + b * rot.0, ay.1 + b * rot.1);
         rot = rot.mul(step);
         // the recurrence drifts by ~1e-16 per step; re-anchor it now and then
         if k % 1024 == 1023 {
@@ -96,12 +103,20 @@ fn dft(v: &[f64], w: &[f64], f_over_fs: f64) -> C {
             rot = C(libm::cos(t), libm::sin(t));
         }
     }
-    acc
+    (ax, ay)
 }
 
 /// H1 and coherence of y against x at each of `freqs_hz`, Welch-averaged over the segments
-/// of `seg`; none when not even one segment fits or a spectrum is empty.
-pub fn h1(x: &[f64], y: &[f64], fs_hz: f64, seg: Segments, freqs_hz: &[f64]) -> Option<Broadband> {
+/// of `seg`; none when not even one segment fits or a spectrum is empty. With a single
+/// segment there is no average, so no coherence (it would be 1 whatever the noise).
+pub fn h1(
+    x: &[f64],
+    y: &[f64],
+    fs_hz: f64,
+    seg: Segments,
+    freqs_hz: &[f64],
+    method: Method,
+) -> Option<Broadband> {
     let n = x.len().min(y.len());
     if seg.len < 2 || seg.hop == 0 || n < seg.len {
         return None;
@@ -109,40 +124,49 @@ pub fn h1(x: &[f64], y: &[f64], fs_hz: f64, seg: Segments, freqs_hz: &[f64]) -> 
     let w: Vec<f64> = (0..seg.len)
         .map(|k| if seg.hann { hann(k, seg.len) } else { 1.0 })
         .collect();
-    let starts: Vec<usize> = (0..=(n - seg.len)).step_by(seg.hop).collect();
+    let segments: Vec<(Vec<f64>, Vec<f64>)> = (0..=(n - seg.len))
+        .step_by(seg.hop)
+        .map(|s| {
+            (
+                prepared(&x[s..s + seg.len], &w),
+                prepared(&y[s..s + seg.len], &w),
+            )
+        })
+        .collect();
+    let averaged = segments.len() >= 2;
     let mut points = Vec::with_capacity(freqs_hz.len());
     for &f in freqs_hz {
         let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, C::default());
-        for &s in &starts {
-            let xs = dft(&x[s..s + seg.len], &w, f / fs_hz);
-            let ys = dft(&y[s..s + seg.len], &w, f / fs_hz);
-            sxx += xs.norm2();
-            syy += ys.norm2();
+        for (xs, ys) in &segments {
+            let (xf, yf) = dft2(xs, ys, f / fs_hz);
+            sxx += xf.norm2();
+            syy += yf.norm2();
             // conj(X)·Y
             sxy = C(
-                sxy.0 + xs.0 * ys.0 + xs.1 * ys.1,
-                sxy.1 + xs.0 * ys.1 - xs.1 * ys.0,
+                sxy.0 + xf.0 * yf.0 + xf.1 * yf.1,
+                sxy.1 + xf.0 * yf.1 - xf.1 * yf.0,
             );
         }
         if !(sxx > 0.0 && syy.is_finite() && sxx.is_finite()) {
             continue;
         }
         let z = C(sxy.0 / sxx, sxy.1 / sxx);
+        let coherence = if syy > 0.0 {
+            (sxy.norm2() / (sxx * syy)).min(1.0)
+        } else {
+            0.0
+        };
         points.push(Point {
             frequency_hz: f,
             magnitude_n_per_mm: z.norm2().sqrt() * 1e-3,
-            phase_deg: z.1.atan2(z.0).to_degrees(),
-            coherence: if syy > 0.0 {
-                (sxy.norm2() / (sxx * syy)).min(1.0)
-            } else {
-                0.0
-            },
+            phase_deg: libm::atan2(z.1, z.0).to_degrees(),
+            coherence: averaged.then_some(coherence),
             model: None,
         });
     }
     (!points.is_empty()).then_some(Broadband {
-        method: Method::Chirp,
-        segments: starts.len(),
+        method,
+        segments: segments.len(),
         points,
     })
 }
@@ -152,10 +176,10 @@ pub fn log_grid(f0_hz: f64, f1_hz: f64, per_decade: usize) -> Vec<f64> {
     if !(f0_hz > 0.0 && f1_hz >= f0_hz && f1_hz.is_finite()) || per_decade == 0 {
         return Vec::new();
     }
-    let decades = (f1_hz / f0_hz).log10();
+    let decades = libm::log10(f1_hz / f0_hz);
     let steps = (decades * per_decade as f64).ceil().max(1.0) as usize;
     (0..=steps)
-        .map(|k| f0_hz * 10f64.powf(decades * k as f64 / steps as f64))
+        .map(|k| f0_hz * libm::pow(10.0, decades * k as f64 / steps as f64))
         .collect()
 }
 
@@ -210,7 +234,7 @@ mod tests {
             hann: true,
         };
         let freqs = log_grid(0.5, 8.0, 10);
-        let b = h1(&x, &y, fs, seg, &freqs).unwrap();
+        let b = h1(&x, &y, fs, seg, &freqs, Method::Chirp).unwrap();
         assert_eq!(b.segments, 8);
         for p in &b.points {
             let (re, im) = g(p.frequency_hz);
@@ -223,7 +247,12 @@ mod tests {
                 p.frequency_hz,
                 p.phase_deg
             );
-            assert!(p.coherence > 0.9, "{} Hz: {}", p.frequency_hz, p.coherence);
+            assert!(
+                p.coherence.unwrap() > 0.9,
+                "{} Hz: {:?}",
+                p.frequency_hz,
+                p.coherence
+            );
         }
         // a multisine of whole periods with rectangular segments: exact at its lines
         let lines = [0.5, 1.0, 2.0, 4.0];
@@ -243,16 +272,35 @@ mod tests {
             hop: 2000,
             hann: false,
         };
-        let b = h1(&x[4000..], &y[4000..], fs, seg, &[0.5, 1.0, 2.0, 4.0, 3.0]).unwrap();
+        let b = h1(
+            &x[4000..],
+            &y[4000..],
+            fs,
+            seg,
+            &[0.5, 1.0, 2.0, 4.0, 3.0],
+            Method::Multisine,
+        )
+        .unwrap();
         for p in &b.points[..4] {
             let (re, im) = g(p.frequency_hz);
             let (mag, ph) = ((re * re + im * im).sqrt() * 1e-3, im.atan2(re).to_degrees());
             assert!((20.0 * (p.magnitude_n_per_mm / mag).log10()).abs() < 0.5);
             assert!((p.phase_deg - ph).abs() < 3.0);
-            assert!(p.coherence > 0.95, "{p:?}");
+            assert!(p.coherence.unwrap() > 0.95, "{p:?}");
         }
         // 3 Hz is not excited: noise only, low coherence
-        assert!(b.points[4].coherence < 0.5, "{:?}", b.points[4]);
+        assert!(b.points[4].coherence.unwrap() < 0.5, "{:?}", b.points[4]);
+        // one segment: no average, no coherence
+        let one = h1(
+            &x[4000..6000],
+            &y[4000..6000],
+            fs,
+            seg,
+            &[1.0],
+            Method::Multisine,
+        )
+        .unwrap();
+        assert_eq!((one.segments, one.points[0].coherence), (1, None));
     }
 
     #[test]
@@ -262,8 +310,8 @@ mod tests {
             hop: 50,
             hann: true,
         };
-        assert!(h1(&[0.0; 50], &[0.0; 50], 1000.0, seg, &[1.0]).is_none());
-        assert!(h1(&[0.0; 500], &[1.0; 500], 1000.0, seg, &[1.0]).is_none());
+        assert!(h1(&[0.0; 50], &[0.0; 50], 1000.0, seg, &[1.0], Method::Chirp).is_none());
+        assert!(h1(&[0.0; 500], &[1.0; 500], 1000.0, seg, &[1.0], Method::Chirp).is_none());
         assert!(log_grid(0.0, 1.0, 10).is_empty());
         let g = log_grid(0.1, 20.0, 10);
         assert!((g[0] - 0.1).abs() < 1e-12 && (g[g.len() - 1] - 20.0).abs() < 1e-9);

@@ -351,7 +351,7 @@ impl ResponseRow {
                 magnitude_n_per_mm: p.magnitude_n_per_mm,
                 phase_deg: p.phase_deg,
                 harmonic_fraction: None,
-                coherence: Some(p.coherence),
+                coherence: p.coherence,
                 model: p.model,
             }));
         }

@@ -98,6 +98,9 @@ fn default_period_s() -> f64 {
 /// `check` refuses a chirp or multisine whose window is longer.
 pub const MAX_BROADBAND_CYCLES: u64 = 4_000_000;
 
+/// Longest multisine period (a 0.001 Hz grid); its peak is found over one period's cycles.
+pub const MAX_MULTISINE_PERIOD_S: f64 = 1000.0;
+
 /// Most lines of a multisine (each costs a sine per cycle in the loop).
 pub const MAX_MULTISINE_LINES: usize = 64;
 
@@ -313,10 +316,12 @@ impl Disturbance {
         );
         broadband_cap(d - period_s, bench, &path.key("periods"), c);
         let a_m = amplitude_mm * 1e-3;
+        let ts = bench.period_s();
         Some(crate::rt::reference::multisine(
             a_m,
             &lines,
             period_s,
+            ts,
             lead,
             lead + d,
         ))
@@ -404,9 +409,8 @@ fn sine_cycles(
     }
 }
 
-/// The fade-in: `lead_in_s` if given (0 for none), else one period of `f`.
-/// The lead-in: as given, or one period of `f` (checked too: a tiny `f` would make it
-/// endless). `f_key` names the frequency the default comes from.
+/// The fade-in: `lead_in_s` if given (0 for none), else one period of `f` (checked too: a
+/// tiny `f` would make it endless). `f_key` names the frequency the default comes from.
 fn lead_in(lead_in_s: Option<f64>, f: f64, f_key: &str, path: &FieldPath, c: &mut Checker) -> f64 {
     match lead_in_s {
         Some(l) => c.range(path.key("lead_in_s"), l, 0.0, MAX_DISTURBANCE_S),
@@ -473,7 +477,7 @@ fn multisine_lines(
     c: &mut Checker,
 ) -> Vec<f64> {
     let before = c.errors.len();
-    let p = c.positive(path.key("period_s"), period_s, 1e5);
+    let p = c.positive(path.key("period_s"), period_s, MAX_MULTISINE_PERIOD_S);
     let key = path.key("frequencies_hz");
     c.rule(
         key.clone(),
@@ -537,7 +541,6 @@ pub enum TableError {
     File(#[from] drivers::config::located::ConfigError),
     #[error("{}: {source}", file.display())]
     Csv {
-        /// A `t_s,x_mm` (or `t_s,x_m`) table, relative to the profile's folder.
         file: PathBuf,
         #[source]
         source: csv::Error,

@@ -354,7 +354,7 @@ pub struct RunPlan {
 }
 
 /// One part of a campaign split across machines: `index` of `count` (1-based, `--shard 2/3`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Shard {
     pub index: u32,
     pub count: u32,

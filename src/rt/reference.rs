@@ -165,12 +165,14 @@ fn unit_multisine(lines: &[(f64, f64)], t: f64) -> (f64, f64) {
     })
 }
 
-/// A multisine on `lines_hz` with Schroeder phases (a low crest factor), scaled to a peak of
-/// `a_m` over one period (sampled at 10 kHz).
+/// A multisine on `lines_hz` with Schroeder phases (a low crest factor), scaled so that its
+/// peak over the loop's samples of one period (`ts` apart; the period is whole cycles, so
+/// these are every value the loop plays) is `a_m`.
 pub fn multisine(
     a_m: f64,
     lines_hz: &[f64],
     period_s: f64,
+    ts: f64,
     lead_s: f64,
     duration_s: f64,
 ) -> Trajectory {
@@ -180,13 +182,9 @@ pub fn multisine(
         .enumerate()
         .map(|(i, &f)| (f, -std::f64::consts::PI * (i * (i + 1)) as f64 / m))
         .collect();
-    let samples = (period_s * 1e4).ceil().clamp(1.0, 1e7) as usize;
+    let samples = (period_s / ts).round().clamp(1.0, 1e7) as usize;
     let peak = (0..samples)
-        .map(|k| {
-            unit_multisine(&lines, period_s * k as f64 / samples as f64)
-                .0
-                .abs()
-        })
+        .map(|k| unit_multisine(&lines, k as f64 * ts).0.abs())
         .fold(0.0f64, f64::max);
     Trajectory::Multisine {
         a_m,

@@ -195,7 +195,7 @@ pub fn plant_schema() -> schemars::Schema {
 }
 
 /// Every plant parameter.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(from = "RawPlant")]
 pub struct PlantParams {
     pub tested: SideParams,

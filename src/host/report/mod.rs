@@ -105,6 +105,13 @@ fn series(dir: &Path, run: &Value) -> Result<Option<Series>, ReportError> {
         return Ok(None);
     };
     let path = dir.join(name);
+    if !crate::host::outdir::stays_inside(name) {
+        return Err(ReportError::Parse {
+            path,
+            what: "summary's run log",
+            detail: "the file name leaves the campaign's folder".into(),
+        });
+    }
     let file = std::fs::File::open(&path).map_err(|source| ReportError::Read {
         path: path.clone(),
         source,
