@@ -217,28 +217,21 @@ fn time_series_figures(c: &Campaign) -> Result<(Vec<(String, String)>, usize), R
     }
     let mut out = Vec::new();
     for (i, (cond, runs)) in by_condition.iter().take(MAX_TIME_SERIES).enumerate() {
-        let mut series = Vec::new();
+        let mut logs = Vec::new();
         for r in runs {
-            series.extend(series_of(c, r)?);
+            logs.extend(series(&c.dir, r)?);
         }
-        if series.is_empty() {
+        if logs.is_empty() {
             continue;
         }
         let title = format!("{cond}: force, error and disturbance per mode");
         let name = format!("time-{i:03}");
-        let path = figure(
-            c,
-            &name,
-            &|a| plots::time_series(a, &title, &series),
-            &|a| plots::time_series(a, &title, &series),
-        )?;
+        let path = figure(c, &name, &|a| plots::time_series(a, &title, &logs), &|a| {
+            plots::time_series(a, &title, &logs)
+        })?;
         out.push((cond.clone(), path));
     }
     Ok((out, by_condition.len().saturating_sub(MAX_TIME_SERIES)))
-}
-
-fn series_of(c: &Campaign, r: &Value) -> Result<Option<Series>, ReportError> {
-    series(&c.dir, r)
 }
 
 /// Bars of the mean and peak enhancement per cell, the paper's beside them.
