@@ -303,7 +303,7 @@ enum Source {
 
 impl Source {
     /// The shipped files' names and texts.
-    const BENCH: (&str, &str) = ("bench.toml", drivers::config::DEFAULT_BENCH_TOML);
+    const BENCH: (&str, &str) = ("bench.toml", bench_config::DEFAULT_BENCH_TOML);
     const PLANT: (&str, &str) = ("plant.toml", vcan_sim::params::DEFAULT_PLANT_TOML);
 
     /// `explicit`, else the shipped file's name (`name`) in `dir` if it is there, else the
@@ -323,7 +323,7 @@ impl Source {
     /// The text, and the name errors give it.
     fn text(&self) -> Result<(String, PathBuf), Failure> {
         match self {
-            Source::File(p) => drivers::config::located::read_text(p)
+            Source::File(p) => bench_config::located::read_text(p)
                 .map(|t| (t, p.clone()))
                 .map_err(input),
             Source::BuiltIn(_, text) => Ok((text.to_string(), self.path())),
@@ -394,7 +394,7 @@ fn prepare(a: &RunArgs) -> Result<Prepared, Failure> {
     let texts = Texts {
         bench: a.bench_source().text()?,
         plant: a.plant_source().text()?,
-        profile: drivers::config::located::read_text(&a.profile).map_err(input)?,
+        profile: bench_config::located::read_text(&a.profile).map_err(input)?,
     };
     let cfg = parse_bench(&texts.bench.0, &texts.bench.1, a.bus.as_deref())?;
     let plant = parse_plant(&texts.plant.0, &texts.plant.1, cfg.period_s())?;

@@ -7,14 +7,15 @@ use common::*;
 
 use drivers::Bus;
 use drivers::canopen::{self, NmtCommand};
-use drivers::config::RawBench;
+use bench_config::RawBench;
 use drivers::nodes::Device;
 use drivers::pdo::{Kind, MappedObject, PdoLayout, Preset};
 use drivers::router::{ControllerRouter, RejectReason, ToController};
 use hivc_bench::host::boot::{self, BootError, ObjectWrite};
 use hivc_bench::plan::BenchConfig;
 use hivc_bench::rt::transport::SimTransport;
-use vcan_sim::faults::{Fault, FaultKind, FaultSchedule};
+use bench_config::faults::{Fault, FaultKind};
+use vcan_sim::faults::FaultSchedule;
 
 fn bench(edit: impl FnOnce(&mut RawBench)) -> BenchConfig {
     let mut raw = RawBench::shipped();
@@ -214,7 +215,7 @@ fn a_missing_bench_is_waited_for_with_progress_lines_then_refused() {
         r.devices.boot_resets = 1;
         r.devices.per_node.insert(
             "supply".into(),
-            drivers::config::NodeTimeouts {
+            bench_config::NodeTimeouts {
                 sdo_timeout_s: None,
                 boot_timeout_s: Some(5.0),
             },

@@ -225,7 +225,7 @@ fn the_dbc_follows_the_pdo_mapping_and_cantools_decodes_it() {
     let _ = std::fs::remove_file(&out);
     let o = dbc_to(&bench, &out);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let cfg = drivers::config::BenchConfig::load(&bench).unwrap();
+    let cfg = bench_config::BenchConfig::load(&bench).unwrap();
     let l = cfg.tpdo_layouts()[2];
     let f = ForceSample {
         force_n: -1234.56,

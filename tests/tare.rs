@@ -58,7 +58,7 @@ fn the_tare_removes_the_zero_error_and_is_kept_in_the_bench_file() {
         written.contains("# hivc-bench bench configuration"),
         "comments kept"
     );
-    let cfg = drivers::config::BenchConfig::load(&bench).unwrap();
+    let cfg = bench_config::BenchConfig::load(&bench).unwrap();
     assert!(
         (cfg.tare().force_offset_n - 137.5).abs() < 0.3,
         "{:?}",
@@ -132,7 +132,7 @@ fn a_loaded_cell_or_bad_arguments_write_nothing() {
 #[test]
 fn the_tare_judge_refuses_a_bench_that_is_not_at_rest() {
     use hivc_bench::host::tare::{TareError, judge};
-    let cfg = drivers::config::BenchConfig::shipped();
+    let cfg = bench_config::BenchConfig::shipped();
     let wobbly: Vec<f64> = (0..1000).map(|k| 100.0 * (k as f64 * 0.1).sin()).collect();
     assert!(matches!(
         judge(&cfg, &wobbly, 1000),

@@ -5,7 +5,6 @@
 pub mod bus;
 pub mod busload;
 pub mod canopen;
-pub mod config;
 pub mod devices;
 pub mod eds;
 pub mod frame;

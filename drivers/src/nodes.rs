@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use crate::canopen::{COB_EMCY, COB_HEARTBEAT, COB_RPDO1, COB_SYNC, COB_TPDO1};
 
 /// The bench's devices.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, schemars::JsonSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Device {
     ValveT,
@@ -50,7 +50,7 @@ pub enum NodeIdError {
 }
 
 /// CANopen node IDs (1..=127).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NodeIds {
     /// The controller's node ID (its heartbeat; the valves consume it).
@@ -167,7 +167,7 @@ impl NodeIds {
 }
 
 /// Which bus (index into the configured bus list) each device sits on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BusMap {
     /// Bus of the tested valve amplifier.

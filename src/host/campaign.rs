@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use drivers::config::BenchConfig;
+use bench_config::BenchConfig;
 
 use super::manifest::{CampaignReason, CampaignState, Manifest, ManifestRun};
 use super::outdir::OutDir;

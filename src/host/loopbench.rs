@@ -8,8 +8,8 @@ use std::fmt::Write as _;
 use std::path::Path;
 use std::process::Command;
 
-use drivers::config::BenchConfig;
-use drivers::config::located::ConfigErrors;
+use bench_config::BenchConfig;
+use bench_config::located::ConfigErrors;
 
 use super::campaign::{self, Options};
 use super::outdir::{OutDir, OutError, Reuse};

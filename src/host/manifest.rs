@@ -5,9 +5,9 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::path::PathBuf;
 
-use drivers::config::Limits;
+use bench_config::Limits;
 use serde::Serialize;
-use vcan_sim::faults::Fault;
+use bench_config::faults::Fault;
 
 use super::summary::Invalid;
 use crate::plan::budget::Budget;
@@ -176,12 +176,12 @@ pub struct Manifest {
     pub budget: Budget,
     pub limits: Limits,
     /// The effective bench configuration: gains, timeouts, limits as written, devices.
-    pub bench: drivers::config::RawBench,
+    pub bench: bench_config::RawBench,
     pub plant: vcan_sim::PlantParams,
     /// The load cell's zero and sign in use (`hivc-bench tare`).
-    pub tare: drivers::config::TareConfig,
+    pub tare: bench_config::TareConfig,
     /// The TPDO mappings written into the devices at boot.
-    pub pdo: drivers::config::PdoConfig,
+    pub pdo: bench_config::PdoConfig,
     pub runs: Vec<ManifestRun>,
 }
 

@@ -251,7 +251,7 @@ pub fn window_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, csv:
 #[derive(Debug, thiserror::Error)]
 pub enum MarginError {
     #[error("{0}")]
-    Config(#[from] drivers::config::located::ConfigErrors),
+    Config(#[from] bench_config::located::ConfigErrors),
     #[error("{0}")]
     Out(#[from] super::outdir::OutError),
     #[error("{0}")]

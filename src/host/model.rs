@@ -22,7 +22,7 @@ use vcan_sim::PlantParams;
 use vcan_sim::plant::{self, Inputs, State};
 
 use crate::rt::control::Mode;
-use drivers::config::{BenchConfig, PlantConstants};
+use bench_config::{BenchConfig, PlantConstants};
 
 type Cx = Complex<f64>;
 

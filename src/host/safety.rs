@@ -7,7 +7,7 @@ use std::sync::OnceLock;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use drivers::canopen::{self, NmtCommand};
-use drivers::config::BenchConfig;
+use bench_config::BenchConfig;
 use drivers::devices::ValveCommand;
 use drivers::nodes::{BusMap, Device, NodeIds};
 use drivers::socketcan_bus::{RxFilter, SocketCanBus};

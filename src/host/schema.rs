@@ -248,9 +248,9 @@ fn lookup<'a>(v: &'a Value, path: &str) -> Option<&'a Value> {
 
 /// The ranges a validation checked, by dotted path with array indices as `[]`.
 pub fn ranges(
-    checked: &[(drivers::config::located::FieldPath, String)],
+    checked: &[(bench_config::located::FieldPath, String)],
 ) -> BTreeMap<String, String> {
-    use drivers::config::located::Seg;
+    use bench_config::located::Seg;
     checked
         .iter()
         .map(|(p, r)| {
@@ -304,8 +304,8 @@ pub const REFERENCE_PROFILE: &str = include_str!("../../docs/reference-profile.t
 
 /// The three documents: profile, bench.toml and plant.toml, as (title, intro, fields).
 pub fn documents() -> Vec<(&'static str, &'static str, Vec<Field>)> {
-    use drivers::config::RawBench;
-    use drivers::config::located::record_checks;
+    use bench_config::RawBench;
+    use bench_config::located::record_checks;
     let json = |v: schemars::Schema| serde_json::to_value(v).unwrap_or_default();
     let shipped_bench = serde_json::to_value(RawBench::shipped()).unwrap_or_default();
     let (cfg, bench_checked) = record_checks(|| RawBench::shipped().validate());
@@ -378,7 +378,7 @@ mod tests {
             );
         }
         for (i, text) in [
-            (1, drivers::config::DEFAULT_BENCH_TOML),
+            (1, bench_config::DEFAULT_BENCH_TOML),
             (2, vcan_sim::params::DEFAULT_PLANT_TOML),
         ] {
             let v: toml::Table = toml::from_str(text).unwrap();

@@ -2,7 +2,7 @@
 
 use std::fmt::Write;
 
-use drivers::config::BenchConfig;
+use bench_config::BenchConfig;
 
 use super::summary::{Baseline, SummaryEntry};
 use crate::rt::control::Mode;

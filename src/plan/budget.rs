@@ -1,8 +1,8 @@
 //! What a campaign will cost before it starts: bench time, cycles and CSV size, and the caps
 //! of the bench config that refuse a campaign which would run for ever or fill the disk.
 
-use drivers::config::BenchConfig;
-use drivers::config::located::FieldError;
+use bench_config::BenchConfig;
+use bench_config::located::FieldError;
 use serde::Serialize;
 
 use super::profile::RunSpec;

@@ -4,8 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
-use drivers::config::located::{Checker, FieldPath, read_text};
-use drivers::config::{BenchConfig, Limits};
+use bench_config::located::{Checker, FieldPath, read_text};
+use bench_config::{BenchConfig, Limits};
 use serde::{Deserialize, Serialize};
 
 use crate::rt::reference::Trajectory;
@@ -538,7 +538,7 @@ pub fn resolve(dir: &Path, file: &str) -> PathBuf {
 #[derive(Debug, thiserror::Error)]
 pub enum TableError {
     #[error(transparent)]
-    File(#[from] drivers::config::located::ConfigError),
+    File(#[from] bench_config::located::ConfigError),
     #[error("{}: {source}", file.display())]
     Csv {
         file: PathBuf,

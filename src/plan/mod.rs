@@ -6,4 +6,4 @@ pub mod budget;
 pub mod disturbance;
 pub mod profile;
 
-pub use drivers::config::{BenchConfig, RawBench};
+pub use bench_config::{BenchConfig, RawBench};

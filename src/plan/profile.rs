@@ -6,10 +6,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use drivers::config::located::{self, Checker, ConfigErrors, FieldPath};
-use drivers::config::{BenchConfig, Limits, PlantConstants, RawLimits, limits};
+use bench_config::located::{self, Checker, ConfigErrors, FieldPath};
+use bench_config::{BenchConfig, Limits, PlantConstants, RawLimits, limits};
 use serde::{Deserialize, Serialize};
-use vcan_sim::faults::Fault;
+use bench_config::faults::Fault;
 
 use super::budget::{self, Budget};
 use super::disturbance::Disturbance;

@@ -15,11 +15,11 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-use drivers::config::{Action, BenchConfig, Limits};
+use bench_config::{Action, BenchConfig, Limits};
 use drivers::devices::ValveState;
 use drivers::nodes::Device;
 use serde::Serialize;
-use vcan_sim::faults::{Fault, FaultKind};
+use bench_config::faults::{Fault, FaultKind};
 
 use super::control::{ControlInputs, ControlOutputs, Controller};
 use super::io::{Io, IoConfig};
@@ -32,7 +32,7 @@ use super::supervisor::{Observation, Requests, Supervisor, SupervisorConfig, Ver
 use super::transport::Transport;
 use super::trip::{Requester, Trip};
 use crate::plan::profile::RunSpec;
-use drivers::config::LoadPressureSource;
+use bench_config::LoadPressureSource;
 
 /// What the operator and the shell ask of the campaign in progress, shared with the loop.
 #[derive(Debug, Default)]

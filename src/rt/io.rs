@@ -27,7 +27,7 @@ pub struct IoConfig {
     /// Each device's TPDO layout (`Device::ALL` order).
     pub layouts: [PdoLayout; 6],
     /// The load cell's zero and sign.
-    pub tare: drivers::config::TareConfig,
+    pub tare: bench_config::TareConfig,
 }
 
 /// The I/O stage's state and counters.
@@ -227,7 +227,7 @@ mod tests {
     use super::*;
     use crate::rt::sequencer::Gate;
     use crate::rt::transport::SimTransport;
-    use drivers::config::BenchConfig;
+    use bench_config::BenchConfig;
     use drivers::devices::control_word;
 
     fn io_and_bench(lockstep: bool) -> (Io, SimTransport) {

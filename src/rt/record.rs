@@ -1,7 +1,7 @@
 //! The fixed-size records each cycle hands to the non-real-time side through lock-free rings.
 //! The CSV's header is these field names (serde), so the log cannot drift from the record.
 
-use drivers::config::LimitId;
+use bench_config::LimitId;
 use serde::Serialize;
 
 use super::trip::Trip;

@@ -4,7 +4,7 @@
 //! the gate on the commands. `trip` is the only fault path: stop tapers, e-stop disables,
 //! and nothing ever re-enables a run that has started to stop.
 
-use drivers::config::{Action, BenchConfig, LimitId};
+use bench_config::{Action, BenchConfig, LimitId};
 use drivers::devices::{SUPPLY_SYNC_DIVIDER, ValveState, control_word};
 use serde::Serialize;
 

@@ -5,7 +5,7 @@
 //! to the sequencer, the only place that acts on it.
 
 use drivers::canopen::NmtState;
-use drivers::config::{Action, LimitId, Limits};
+use bench_config::{Action, LimitId, Limits};
 use drivers::devices::{SUPPLY_SYNC_DIVIDER, ValveState};
 use drivers::nodes::Device;
 
@@ -446,7 +446,7 @@ fn plausibility(o: &Observation) -> Option<Trip> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use drivers::config::BenchConfig;
+    use bench_config::BenchConfig;
 
     fn sup() -> Supervisor {
         let b = BenchConfig::shipped();
@@ -570,8 +570,8 @@ mod tests {
 
     #[test]
     fn the_valve_command_limit_watches_the_commands() {
-        let mut raw = drivers::config::RawBench::shipped();
-        raw.limits.valve_command_abs_v = Some(drivers::config::RawLimit {
+        let mut raw = bench_config::RawBench::shipped();
+        raw.limits.valve_command_abs_v = Some(bench_config::RawLimit {
             max: Some(0.05),
             min: None,
             action: Some(Action::Estop),

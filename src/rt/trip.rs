@@ -4,7 +4,7 @@
 
 use std::fmt;
 
-use drivers::config::{Action, LimitId};
+use bench_config::{Action, LimitId};
 use drivers::devices::ValveState;
 use drivers::nodes::Device;
 use serde::Serialize;

@@ -13,7 +13,8 @@ use drivers::nodes::{BusMap, Device, NodeIds};
 use drivers::pdo::{Kind, PdoLayout};
 use drivers::router::{DeviceRouter, RejectCounters, ToDevices};
 
-use crate::faults::{FaultKind, FaultSchedule};
+use crate::faults::FaultSchedule;
+use bench_config::faults::{FaultKind, FLOOD_MAX_FRAMES};
 use crate::params::PlantParams;
 use crate::plant::{self, Inputs, State};
 use crate::sensors::{Readings, SensorModel};
@@ -33,7 +34,7 @@ pub struct EmulatorConfig {
 
 impl EmulatorConfig {
     /// The emulator wired as `bench.toml` says, on `buses` buses.
-    pub fn from_bench(b: &drivers::config::BenchConfig, buses: usize, lockstep: bool) -> Self {
+    pub fn from_bench(b: &bench_config::BenchConfig, buses: usize, lockstep: bool) -> Self {
         Self {
             nodes: b.nodes(),
             bus_map: b.bus().map.fit(buses),
@@ -828,7 +829,7 @@ impl Emulator {
 
     fn send_flood(&mut self) {
         if let Some(f) = self.faults.active(FaultKind::UnknownFlood, None, self.t_s) {
-            let n = (f.value.unwrap_or(20.0) as usize).min(crate::faults::FLOOD_MAX_FRAMES);
+            let n = (f.value.unwrap_or(20.0) as usize).min(FLOOD_MAX_FRAMES);
             for k in 0..n {
                 let id = 0x600 + (k as u32 % 0x7F);
                 let frame = Frame::classic(id, &[k as u8; 8]).expect("flood frame");
@@ -897,7 +898,7 @@ fn valve_index(d: Device) -> Option<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::faults::Fault;
+    use bench_config::faults::Fault;
     use drivers::canopen::{heartbeat_frame, nmt_frame, sync_frame};
     use drivers::router::{ControllerRouter, ToController};
 

@@ -8,13 +8,14 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
-use drivers::config::BenchConfig;
-use drivers::config::located::{Checker, FieldPath};
+use bench_config::BenchConfig;
+use bench_config::located::{Checker, FieldPath};
 use drivers::socketcan_bus::{from_socketcan, id_filters, to_socketcan};
 use socketcan::SocketOptions;
 use socketcan::tokio::CanFdSocket;
 use tokio::signal::unix::{SignalKind, signal};
-use vcan_sim::faults::{Fault, FaultSchedule};
+use bench_config::faults::Fault;
+use vcan_sim::faults::FaultSchedule;
 use vcan_sim::{Emulator, EmulatorConfig, Event, PlantParams};
 
 #[derive(Parser)]

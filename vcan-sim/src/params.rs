@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use drivers::config::located::{self, Checker, ConfigErrors, FieldError, FieldPath};
+use bench_config::located::{self, Checker, ConfigErrors, FieldError, FieldPath};
 use serde::{Deserialize, Serialize};
 
 /// Servo valve (spool dynamics and flow).

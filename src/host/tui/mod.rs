@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind};
 
-use drivers::config::BenchConfig;
+use bench_config::BenchConfig;
 
 use super::campaign::{self, Options};
 use super::outdir::OutDir;

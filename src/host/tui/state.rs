@@ -72,14 +72,14 @@ pub struct TuiState {
     /// Wall seconds since the operator started the campaign (the shell sets it).
     pub wall_s: f64,
     /// The campaign's limit detectors (for the limits panel).
-    pub limits: drivers::config::Limits,
+    pub limits: bench_config::Limits,
 }
 
 const HISTORY_MAX: usize = 4000;
 
 impl TuiState {
     /// A screen for `plan`, before the start.
-    pub fn new(plan: &RunPlan, cfg: &drivers::config::BenchConfig) -> Self {
+    pub fn new(plan: &RunPlan, cfg: &bench_config::BenchConfig) -> Self {
         let bitrate_bps = cfg.bus().bitrate_bps;
         let mut modes = Vec::new();
         let mut conditions: Vec<(String, String)> = Vec::new();

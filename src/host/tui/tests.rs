@@ -29,7 +29,7 @@ peak_pct = 78.3
 "#;
 
 fn state() -> TuiState {
-    let cfg = drivers::config::BenchConfig::shipped();
+    let cfg = bench_config::BenchConfig::shipped();
     let plan = crate::plan::profile::parse(PROFILE, std::path::Path::new("t.toml"), &cfg).unwrap();
     TuiState::new(&plan, &cfg)
 }
@@ -243,7 +243,7 @@ fn the_e_stop_banner_appears() {
             name: "x".into(),
             trip: Some(crate::rt::trip::Trip::new(
                 crate::rt::trip::Cause::Estop(crate::rt::trip::Requester::Operator),
-                drivers::config::Action::Estop,
+                bench_config::Action::Estop,
                 9,
             )),
         }),

@@ -551,7 +551,7 @@ fn si(v: f64) -> String {
 /// Each limit detector's value now against its bound (`<` marks a lower bound), from the
 /// last cycle record; `!` where it is outside.
 fn limit_lines(s: &TuiState) -> Option<Vec<String>> {
-    use drivers::config::{Direction as Bound, LimitId};
+    use bench_config::{Direction as Bound, LimitId};
     let r = s.history.back()?;
     let prev = s.history.iter().rev().nth(1);
     let rate = prev.map_or(0.0, |p| {

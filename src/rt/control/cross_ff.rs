@@ -6,7 +6,7 @@
 //! (c = 2, the flow-consistent form). The load-simulator literature calls this eliminating
 //! the "extra force" with the motion system's command; it needs both axes on one controller.
 
-use drivers::config::{CrossFfConfig, PlantConstants};
+use bench_config::{CrossFfConfig, PlantConstants};
 
 /// Stateless but for its constants.
 #[derive(Debug, Clone)]
@@ -39,7 +39,7 @@ mod tests {
 
     #[test]
     fn mirrors_the_command_and_corrects_for_unequal_loads() {
-        let k = *drivers::config::BenchConfig::shipped().plant_constants();
+        let k = *bench_config::BenchConfig::shipped().plant_constants();
         let c = CrossFf::new(&CrossFfConfig { gain: 1.0 }, &k);
         assert!((c.step(0.1, 0.0, 0.0, 1e7) + 0.1).abs() < 1e-15);
         // the sensor compressed: both chambers 1 loaded; the disturbance rod extends against

@@ -10,7 +10,7 @@ use iir_filters::filter::{DirectForm2Transposed, Filter};
 use iir_filters::filter_design::{FilterType, butter};
 use iir_filters::sos::zpk2sos;
 
-use drivers::config::{Gcf1Config, PlantConstants};
+use bench_config::{Gcf1Config, PlantConstants};
 
 use super::ControlError;
 
@@ -86,7 +86,7 @@ mod tests {
     use super::*;
 
     fn consts() -> PlantConstants {
-        *drivers::config::BenchConfig::shipped().plant_constants()
+        *bench_config::BenchConfig::shipped().plant_constants()
     }
 
     fn cfg(second_order: bool) -> Gcf1Config {
@@ -95,7 +95,7 @@ mod tests {
             cutoff_hz: 4.0,
             flow_constant: 1.0,
             second_order,
-            load_pressure: drivers::config::LoadPressureSource::Measured,
+            load_pressure: bench_config::LoadPressureSource::Measured,
         }
     }
 

@@ -3,7 +3,7 @@
 //! K_ad adapts by a gradient (MIT-rule) step on ½U_e² with leakage and projection:
 //! K_ad ← Proj[0, K_max]{K_ad + T_s(γ·U_e·U_PID/D − σ_a(K_ad − K_ad0))} (docs/model.md §6).
 
-use drivers::config::{Gcf2Config, PlantConstants};
+use bench_config::{Gcf2Config, PlantConstants};
 
 /// Gcf2's state.
 #[derive(Debug, Clone)]
@@ -65,7 +65,7 @@ mod tests {
             k_adapt_initial_pa: 0.0,
             k_adapt_max_pa: 1e6,
         };
-        let k = *drivers::config::BenchConfig::shipped().plant_constants();
+        let k = *bench_config::BenchConfig::shipped().plant_constants();
         Gcf2::new(&c, &k)
     }
 
@@ -123,7 +123,7 @@ mod frequency_response {
             k_adapt_initial_pa: 4e5,
             k_adapt_max_pa: 1e6,
         };
-        let k = *drivers::config::BenchConfig::shipped().plant_constants();
+        let k = *bench_config::BenchConfig::shipped().plant_constants();
         let ts = 1e-3;
         for f in [0.5, 5.0, 50.0] {
             let mut g = Gcf2::new(&c, &k);

@@ -4,7 +4,7 @@
 //! K_p ← Proj{K_p + T_s(γ_p·e² − σ(K_p − K_p0))}, K_i with e·Σe·T_s, K_d with e·Δe/T_s,
 //! each bounded to [K0, β·K0] so it cannot run away (the loop's gain margin is small).
 
-use drivers::config::Gcf3Config;
+use bench_config::Gcf3Config;
 
 /// Gcf3's state: the three gains and the error memory.
 #[derive(Debug, Clone)]

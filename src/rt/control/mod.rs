@@ -8,7 +8,7 @@ pub mod gcf3;
 pub mod own_ff;
 pub mod pid;
 
-use drivers::config::{BenchConfig, PlantConstants};
+use bench_config::{BenchConfig, PlantConstants};
 use serde::Serialize;
 
 /// Compensation modes (Table 2's ①②③ and the ones beyond the paper).

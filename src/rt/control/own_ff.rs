@@ -20,7 +20,7 @@
 
 use iir_filters::filter::{DirectForm2Transposed, Filter};
 
-use drivers::config::{OwnFfConfig, PlantConstants, VelocitySource};
+use bench_config::{OwnFfConfig, PlantConstants, VelocitySource};
 
 use super::ControlError;
 
@@ -122,7 +122,7 @@ mod tests {
     fn own(c: OwnFfConfig) -> OwnFf {
         OwnFf::new(
             &c,
-            drivers::config::BenchConfig::shipped().plant_constants(),
+            bench_config::BenchConfig::shipped().plant_constants(),
             1e-3,
         )
         .unwrap()
@@ -135,7 +135,7 @@ mod tests {
             impact_gain: 0.0,
             ..Default::default()
         };
-        let k = *drivers::config::BenchConfig::shipped().plant_constants();
+        let k = *bench_config::BenchConfig::shipped().plant_constants();
         let mut o = own(cfg.clone());
         let mut u = 0.0;
         for _ in 0..2000 {

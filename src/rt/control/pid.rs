@@ -1,7 +1,7 @@
 //! The force PID (on the voltage error, derivative on the filtered measurement, anti-windup)
 //! and the disturbance position loop with velocity feed-forward.
 
-use drivers::config::{DisturbanceLoopConfig, PlantConstants};
+use bench_config::{DisturbanceLoopConfig, PlantConstants};
 
 /// Integrators never hold more than this (V·s or m·s): a long saturation cannot overflow.
 const MAX_INTEGRAL: f64 = 1e6;
@@ -134,7 +134,7 @@ mod tests {
             velocity_ff: 1.0,
             output_limit_v: 10.0,
         };
-        let k = *drivers::config::BenchConfig::shipped().plant_constants();
+        let k = *bench_config::BenchConfig::shipped().plant_constants();
         let mut l = PositionLoop::new(&c, &k);
         let kv = 4.5e-4 * 1.248e-4 * (4.75e6f64).sqrt() / 3.368e-4;
         let u = l.step(0.0, 0.01, 0.0, 1e-3, true);

@@ -4,15 +4,17 @@
 //! above return, heartbeat timeouts longer than heartbeat periods, gain bounds ≥ 1, node IDs
 //! distinct, the CAN map's bus load at the loop rate ≤ 100 %). Errors name `file:line:col`.
 
+pub mod faults;
 pub mod limits;
 pub mod located;
+pub mod schema_types;
 
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::busload;
-use crate::nodes::{BusMap, Device, NodeIds};
+use drivers::busload;
+use drivers::nodes::{BusMap, Device, NodeIds};
 pub use limits::{Action, Detector, Direction, LimitId, Limits, RawLimit, RawLimits};
 use located::{Checker, ConfigErrors, FieldPath};
 
@@ -30,6 +32,7 @@ pub struct BusConfig {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub data_bitrate_bps: Option<f64>,
     /// Which bus each device sits on (index into `interfaces`; folded onto bus 0 when fewer).
+    #[schemars(with = "schema_types::BusMapSchema")]
     pub map: BusMap,
 }
 
@@ -414,7 +417,8 @@ impl TareConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct PdoConfig {
     /// `hivc`: the DBC layout with a SYNC echo; `cia`: profile objects only.
-    pub layout: crate::pdo::Preset,
+    #[schemars(with = "schema_types::PresetName")]
+    pub layout: drivers::pdo::Preset,
     /// Per device, an explicit mapping (`"IIII:SS/BITS"` entries) instead of the layout's.
     pub tpdo: std::collections::BTreeMap<String, Vec<String>>,
 }
@@ -422,7 +426,7 @@ pub struct PdoConfig {
 impl Default for PdoConfig {
     fn default() -> Self {
         Self {
-            layout: crate::pdo::Preset::Hivc,
+            layout: drivers::pdo::Preset::Hivc,
             tpdo: Default::default(),
         }
     }
@@ -430,8 +434,8 @@ impl Default for PdoConfig {
 
 impl PdoConfig {
     /// Device `d`'s mapping, or why it cannot be used.
-    pub fn layout_for(&self, d: Device) -> Result<crate::pdo::PdoLayout, String> {
-        use crate::pdo::{Kind, MappedObject, PdoLayout};
+    pub fn layout_for(&self, d: Device) -> Result<drivers::pdo::PdoLayout, String> {
+        use drivers::pdo::{Kind, MappedObject, PdoLayout};
         let k = Kind::of(d);
         let Some(list) = self.tpdo.get(d.name()) else {
             return Ok(PdoLayout::preset(self.layout, k));
@@ -481,7 +485,7 @@ impl DevicesConfig {
 
     /// The EDS file the bench names for device `d` (relative to the bench file's folder);
     /// none: the shipped description of its emulated device, built in.
-    pub fn eds_for(&self, d: crate::nodes::Device) -> Option<std::path::PathBuf> {
+    pub fn eds_for(&self, d: drivers::nodes::Device) -> Option<std::path::PathBuf> {
         self.eds.get(d.name()).cloned()
     }
 }
@@ -491,6 +495,7 @@ impl DevicesConfig {
 #[serde(deny_unknown_fields)]
 pub struct RawBench {
     pub bus: BusConfig,
+    #[schemars(with = "schema_types::NodeIdsSchema")]
     pub nodes: NodeIds,
     #[serde(rename = "loop")]
     pub loop_: LoopConfig,
@@ -517,7 +522,7 @@ pub struct RawBench {
 }
 
 /// The shipped `bench-profiles/bench.toml`.
-pub const DEFAULT_BENCH_TOML: &str = include_str!("../../../bench-profiles/bench.toml");
+pub const DEFAULT_BENCH_TOML: &str = include_str!("../../bench-profiles/bench.toml");
 
 /// A validated bench configuration. It can only be made by `validate`, and only read.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -528,7 +533,7 @@ pub struct BenchConfig {
     dir: std::path::PathBuf,
     limits: Limits,
     #[serde(skip)]
-    tpdo_layouts: [crate::pdo::PdoLayout; 6],
+    tpdo_layouts: [drivers::pdo::PdoLayout; 6],
     #[serde(skip)]
     warnings: Vec<String>,
 }
@@ -554,7 +559,7 @@ impl RawBench {
             Ok(l) => l,
             Err(e) => {
                 c.rule(format!("pdo.tpdo.{}", d.name()).as_str(), false, || e);
-                crate::pdo::PdoLayout::hivc(d)
+                drivers::pdo::PdoLayout::hivc(d)
             }
         });
         let warnings = std::mem::take(&mut c.warnings);
@@ -786,7 +791,7 @@ impl RawBench {
         let dv = &self.devices;
         c.range("devices.sdo_timeout_s", dv.sdo_timeout_s, 0.001, 60.0);
         c.int("devices.sdo_retries", dv.sdo_retries, 0, 100);
-        let names = crate::nodes::Device::ALL.map(crate::nodes::Device::name);
+        let names = drivers::nodes::Device::ALL.map(drivers::nodes::Device::name);
         c.range("devices.boot_timeout_s", dv.boot_timeout_s, 0.01, 600.0);
         c.range("tare.force_offset_n", self.tare.force_offset_n, -2e4, 2e4);
         let sign = self.tare.force_sign;
@@ -998,7 +1003,7 @@ impl BenchConfig {
         &self.raw.tare
     }
     /// Each device's TPDO layout (validated), in `Device::ALL` order.
-    pub fn tpdo_layouts(&self) -> [crate::pdo::PdoLayout; 6] {
+    pub fn tpdo_layouts(&self) -> [drivers::pdo::PdoLayout; 6] {
         self.tpdo_layouts
     }
     /// The bench's own limits (before a profile narrows them).
