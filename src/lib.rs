@@ -5,6 +5,7 @@
 //! - `host`: the non-real-time shell: campaigns, recorder, output folders, signals, tables,
 //!   the operator's screen.
 
+pub mod buses;
 pub mod host;
 pub mod plan;
 pub mod rt;

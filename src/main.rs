@@ -406,7 +406,7 @@ fn prepare(a: &RunArgs) -> Result<Prepared, Failure> {
     let mut modes: Vec<Mode> = plan.runs.iter().map(|r| r.mode).collect();
     modes.dedup();
     for m in modes {
-        Controller::new(&cfg, m)
+        Controller::new(&cfg.control(), m)
             .map_err(|e| Failure::Input(format!("{}: {e}", a.bench_source().path().display())))?;
     }
     let mut h = Sha256::new();
@@ -676,7 +676,7 @@ fn keep_inputs(
 fn run(a: &RunArgs, json: bool) -> Result<(), Failure> {
     let (p, mut dir, opts) = start(a)?;
     let total = p.plan.runs.len();
-    let mut clock = hivc_bench::host::progress::CampaignClock::new(&p.plan, &p.cfg);
+    let mut clock = hivc_bench::host::progress::CampaignClock::new(&p.plan);
     let started = std::time::Instant::now();
     let bar =
         (!json && std::io::stdout().is_terminal() && std::io::stderr().is_terminal()).then(|| {

@@ -5,16 +5,16 @@
 mod common;
 use common::*;
 
+use bench_config::RawBench;
+use bench_config::faults::{Fault, FaultKind};
 use drivers::Bus;
 use drivers::canopen::{self, NmtCommand};
-use bench_config::RawBench;
 use drivers::nodes::Device;
 use drivers::pdo::{Kind, MappedObject, PdoLayout, Preset};
 use drivers::router::{ControllerRouter, RejectReason, ToController};
+use hivc_bench::buses::sim::SimTransport;
 use hivc_bench::host::boot::{self, BootError, ObjectWrite};
 use hivc_bench::plan::BenchConfig;
-use hivc_bench::rt::transport::SimTransport;
-use bench_config::faults::{Fault, FaultKind};
 use vcan_sim::faults::FaultSchedule;
 
 fn bench(edit: impl FnOnce(&mut RawBench)) -> BenchConfig {

@@ -524,6 +524,21 @@ pub struct RawBench {
 /// The shipped `bench-profiles/bench.toml`.
 pub const DEFAULT_BENCH_TOML: &str = include_str!("../../bench-profiles/bench.toml");
 
+/// What the controllers read of the bench: the loop period, both loops' gains, every
+/// compensator's settings and the plant constants (a copy, made once before a run).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControlConfig {
+    pub period_s: f64,
+    pub force_loop: ForceLoopConfig,
+    pub disturbance_loop: DisturbanceLoopConfig,
+    pub plant: PlantConstants,
+    pub gcf1: Gcf1Config,
+    pub gcf2: Gcf2Config,
+    pub gcf3: Gcf3Config,
+    pub cross_ff: CrossFfConfig,
+    pub own_ff: OwnFfConfig,
+}
+
 /// A validated bench configuration. It can only be made by `validate`, and only read.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct BenchConfig {
@@ -1014,6 +1029,22 @@ impl BenchConfig {
     /// The loop period.
     pub fn period_s(&self) -> f64 {
         1.0 / self.raw.loop_.rate_hz
+    }
+
+    /// The controllers' part of the bench.
+    pub fn control(&self) -> ControlConfig {
+        let r = &self.raw;
+        ControlConfig {
+            period_s: self.period_s(),
+            force_loop: r.force_loop.clone(),
+            disturbance_loop: r.disturbance_loop.clone(),
+            plant: r.plant_constants,
+            gcf1: r.gcf1.clone(),
+            gcf2: r.gcf2.clone(),
+            gcf3: r.gcf3.clone(),
+            cross_ff: r.cross_ff.clone(),
+            own_ff: r.own_ff.clone(),
+        }
     }
 
     /// The in-process emulator instead of SocketCAN.

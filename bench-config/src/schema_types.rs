@@ -160,11 +160,23 @@ mod tests {
         let mut devices: Vec<String> = Device::ALL.iter().map(|d| d.name().to_string()).collect();
         devices.sort();
         assert_eq!(enum_names::<DeviceName>(), devices);
-        assert_eq!(field_names::<NodeIdsSchema>(), serde_keys(&NodeIds::default()));
-        assert_eq!(field_names::<BusMapSchema>(), serde_keys(&BusMap::default()));
+        assert_eq!(
+            field_names::<NodeIdsSchema>(),
+            serde_keys(&NodeIds::default())
+        );
+        assert_eq!(
+            field_names::<BusMapSchema>(),
+            serde_keys(&BusMap::default())
+        );
         let mut presets: Vec<String> = [Preset::Hivc, Preset::Cia]
             .iter()
-            .map(|p| serde_json::to_value(p).unwrap().as_str().unwrap().to_string())
+            .map(|p| {
+                serde_json::to_value(p)
+                    .unwrap()
+                    .as_str()
+                    .unwrap()
+                    .to_string()
+            })
             .collect();
         presets.sort();
         assert_eq!(enum_names::<PresetName>(), presets);

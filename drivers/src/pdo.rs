@@ -266,9 +266,7 @@ pub struct PdoLayout {
 }
 
 /// The shipped mappings.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Preset {
     /// `drivers/hivc-bench.dbc`: status byte, SYNC echo and the values (bit-identical to the

@@ -13,12 +13,13 @@ use super::outdir::OutDir;
 use super::recorder::{Recorder, RecorderReport};
 use super::summary::{self, Finished, SummaryEntry};
 use super::telemetry::{self, Screen, TuiMsg};
+use crate::buses::sim::SimTransport;
 use crate::plan::profile::{RunPlan, RunSpec};
 use crate::rt::cycle::{self, Flags, Outcome, Panicked, RunContext, RunResult, Sinks};
 use crate::rt::record::{CycleRecord, StatusSnapshot};
-use crate::rt::sequencer::{Ending, Timing};
+use crate::rt::sequencer::Ending;
 use crate::rt::thread::RtSetup;
-use crate::rt::transport::{SimTransport, Transport};
+use crate::rt::transport::Transport;
 use drivers::socketcan_bus::SocketCanBuses;
 
 /// The files a campaign was made from (for the manifest).
@@ -133,7 +134,7 @@ impl Campaign<'_> {
             return Some(r);
         }
         let (opts, cfg) = (self.opts, self.cfg);
-        let expected_s = Timing::new(cfg, spec).nominal_cycles() as f64 * cfg.period_s();
+        let expected_s = super::progress::planned_s(spec);
         let started = TuiMsg::RunStarted {
             index: spec.index,
             expected_s,
@@ -399,7 +400,7 @@ fn write_json<T: serde::Serialize>(out: &mut OutDir, name: &str, v: &T) -> std::
 /// its compensators' constants and mode).
 fn attach_model(cfg: &BenchConfig, opts: &Options, spec: &RunSpec, report: &mut RecorderReport) {
     if let Ok(plant) = run_plant(opts.plant, spec) {
-        let zero_load = spec.force_setpoint == crate::plan::profile::ForceSetpoint::Constant(0.0);
+        let zero_load = spec.force_setpoint == crate::rt::reference::ForceSetpoint::Constant(0.0);
         super::model::attach(
             &plant,
             cfg,
@@ -568,7 +569,7 @@ fn run_one(
         written: 0,
         excitation: super::metrics::Excitation::of(
             &spec.trajectory,
-            crate::rt::sequencer::Timing::new(cfg, spec).window_cycles(),
+            spec.timing.window_cycles(),
             cfg.loop_().rate_hz,
         ),
     }
@@ -641,21 +642,18 @@ fn spawn_loop(
     writer_failed: Arc<AtomicBool>,
 ) -> Result<LoopThread, SetupError> {
     let lockstep = opts.lockstep;
-    let (cfg, spec, limits, flags) = (cfg.clone(), spec.clone(), plan.limits, opts.flags.clone());
+    let loop_spec = crate::plan::spec::loop_spec(cfg, spec, &plan.limits, lockstep);
+    let (lp, flags) = (cfg.loop_().clone(), opts.flags.clone());
     std::thread::Builder::new()
         .name("hivc-rt".into())
         .spawn(move || {
-            let lp = cfg.loop_();
             let setup = if lockstep {
                 RtSetup::default()
             } else {
                 crate::rt::thread::setup(lp.priority, lp.cpu, lp.mlock)
             };
             let ctx = RunContext {
-                cfg: &cfg,
-                spec: &spec,
-                limits: &limits,
-                lockstep,
+                spec: &loop_spec,
                 flags: &flags,
                 writer_failed: &writer_failed,
                 panicked: &super::safety::PANICKED,

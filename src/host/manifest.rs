@@ -6,8 +6,8 @@ use std::fmt;
 use std::path::PathBuf;
 
 use bench_config::Limits;
-use serde::Serialize;
 use bench_config::faults::Fault;
+use serde::Serialize;
 
 use super::summary::Invalid;
 use crate::plan::budget::Budget;

@@ -1,12 +1,11 @@
 //! Campaign progress for the terminal: bench time done of planned, and the wall time still
 //! to go at the pace so far. Pure: the shell feeds it finished runs and the wall clock.
 
-use crate::plan::BenchConfig;
 use crate::plan::profile::RunPlan;
 
 /// A run's nominal bench time (no timeouts, no holds).
-pub fn planned_s(cfg: &BenchConfig, r: &crate::plan::profile::RunSpec) -> f64 {
-    crate::rt::sequencer::Timing::new(cfg, r).nominal_cycles() as f64 * cfg.period_s()
+pub fn planned_s(r: &crate::plan::profile::RunSpec) -> f64 {
+    r.timing.nominal_cycles() as f64 * r.timing.ts
 }
 
 /// The wall time still to go when `done_s` of `total_s` bench seconds took `wall_s` (none
@@ -24,8 +23,8 @@ pub struct CampaignClock {
 
 impl CampaignClock {
     /// Every run's nominal bench time (no timeouts, no holds).
-    pub fn new(plan: &RunPlan, cfg: &BenchConfig) -> Self {
-        Self::from_planned(plan.runs.iter().map(|r| planned_s(cfg, r)).collect())
+    pub fn new(plan: &RunPlan) -> Self {
+        Self::from_planned(plan.runs.iter().map(planned_s).collect())
     }
 
     pub fn from_planned(planned_s: Vec<f64>) -> Self {

@@ -6,8 +6,8 @@
 use std::sync::OnceLock;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use drivers::canopen::{self, NmtCommand};
 use bench_config::BenchConfig;
+use drivers::canopen::{self, NmtCommand};
 use drivers::devices::ValveCommand;
 use drivers::nodes::{BusMap, Device, NodeIds};
 use drivers::socketcan_bus::{RxFilter, SocketCanBus};

@@ -247,9 +247,7 @@ fn lookup<'a>(v: &'a Value, path: &str) -> Option<&'a Value> {
 }
 
 /// The ranges a validation checked, by dotted path with array indices as `[]`.
-pub fn ranges(
-    checked: &[(bench_config::located::FieldPath, String)],
-) -> BTreeMap<String, String> {
+pub fn ranges(checked: &[(bench_config::located::FieldPath, String)]) -> BTreeMap<String, String> {
     use bench_config::located::Seg;
     checked
         .iter()

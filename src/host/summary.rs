@@ -496,17 +496,20 @@ mod tests {
             at_s: 0.5,
             hold_s: 1.0,
         };
+        let trajectory = crate::rt::reference::Trajectory::Step {
+            a_m: 1e-3,
+            at_s: 0.5,
+            duration_s: 1.5,
+        };
+        let bench = bench_config::BenchConfig::shipped();
         let spec = RunSpec {
             index,
             name: format!("r{index}"),
             disturbance,
-            trajectory: Arc::new(crate::rt::reference::Trajectory::Step {
-                a_m: 1e-3,
-                at_s: 0.5,
-                duration_s: 1.5,
-            }),
+            timing: crate::plan::spec::timing(&bench, &trajectory, 0.5, 0.0, 1.0),
+            trajectory: Arc::new(trajectory),
             mode,
-            force_setpoint: crate::plan::profile::ForceSetpoint::Constant(0.0),
+            force_setpoint: crate::rt::reference::ForceSetpoint::Constant(0.0),
             preload_s: 0.0,
             settle_s: 0.5,
             transient_s: 1.0,

@@ -6,7 +6,6 @@ use bench_config::located::FieldError;
 use serde::Serialize;
 
 use super::profile::RunSpec;
-use crate::rt::sequencer::Timing;
 
 /// Bytes of one CSV row, on average (measured on the shipped profiles: 290–330). The
 /// free-disk check adds a quarter to it.
@@ -34,7 +33,7 @@ pub fn of(bench: &BenchConfig, runs: &[RunSpec]) -> Budget {
     };
     let ts = bench.period_s();
     for r in runs {
-        let t = Timing::new(bench, r);
+        let t = &r.timing;
         let nominal = t.nominal_cycles();
         let worst = t.worst_cycles();
         b.cycles = b.cycles.saturating_add(nominal);

@@ -5,5 +5,6 @@
 pub mod budget;
 pub mod disturbance;
 pub mod profile;
+pub mod spec;
 
 pub use bench_config::{BenchConfig, RawBench};

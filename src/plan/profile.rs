@@ -6,87 +6,52 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use bench_config::faults::Fault;
 use bench_config::located::{self, Checker, ConfigErrors, FieldPath};
 use bench_config::{BenchConfig, Limits, PlantConstants, RawLimits, limits};
 use serde::{Deserialize, Serialize};
-use bench_config::faults::Fault;
 
 use super::budget::{self, Budget};
 use super::disturbance::Disturbance;
 use crate::rt::control::Mode;
-use crate::rt::reference::Trajectory;
+use crate::rt::reference::{ForceSetpoint, Injection, Trajectory};
+use crate::rt::sequencer::Timing;
 
-/// The force set-point: constant, or a sine about an offset.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
-#[serde(untagged)]
-pub enum ForceSetpoint {
-    Constant(f64),
-    Sine {
-        offset_n: f64,
-        amplitude_n: f64,
-        frequency_hz: f64,
-    },
-}
-
-impl ForceSetpoint {
-    /// The set-point at `t_s` into the disturbance window.
-    pub fn at(&self, t_s: f64) -> f64 {
-        match *self {
-            ForceSetpoint::Constant(f) => f,
-            ForceSetpoint::Sine {
-                offset_n,
-                amplitude_n,
+/// Checks a force set-point against the bench and the narrowed force limit.
+fn validate_setpoint(
+    sp: &ForceSetpoint,
+    bench: &BenchConfig,
+    limits: &Limits,
+    path: &FieldPath,
+    c: &mut Checker,
+) {
+    let bound = limits.force_abs_n.bound;
+    let finite = |c: &mut Checker, p: FieldPath, v: f64| {
+        c.rule(p, v.is_finite(), || format!("{v} is not a finite force"));
+    };
+    match *sp {
+        ForceSetpoint::Constant(f) => finite(c, path.clone(), f),
+        ForceSetpoint::Sine {
+            offset_n,
+            amplitude_n,
+            frequency_hz,
+        } => {
+            finite(c, path.key("offset_n"), offset_n);
+            finite(c, path.key("amplitude_n"), amplitude_n);
+            c.positive(
+                path.key("frequency_hz"),
                 frequency_hz,
-            } => offset_n + amplitude_n * libm::sin(std::f64::consts::TAU * frequency_hz * t_s),
+                0.25 * bench.loop_().rate_hz,
+            );
         }
     }
-
-    /// The value the ramp goes to before the disturbance starts.
-    pub fn initial(&self) -> f64 {
-        self.at(0.0)
-    }
-
-    /// The largest |set-point|.
-    pub fn peak_abs_n(&self) -> f64 {
-        match *self {
-            ForceSetpoint::Constant(f) => f.abs(),
-            ForceSetpoint::Sine {
-                offset_n,
-                amplitude_n,
-                ..
-            } => offset_n.abs() + amplitude_n.abs(),
-        }
-    }
-
-    fn validate(&self, bench: &BenchConfig, limits: &Limits, path: &FieldPath, c: &mut Checker) {
-        let bound = limits.force_abs_n.bound;
-        let finite = |c: &mut Checker, p: FieldPath, v: f64| {
-            c.rule(p, v.is_finite(), || format!("{v} is not a finite force"));
-        };
-        match *self {
-            ForceSetpoint::Constant(f) => finite(c, path.clone(), f),
-            ForceSetpoint::Sine {
-                offset_n,
-                amplitude_n,
-                frequency_hz,
-            } => {
-                finite(c, path.key("offset_n"), offset_n);
-                finite(c, path.key("amplitude_n"), amplitude_n);
-                c.positive(
-                    path.key("frequency_hz"),
-                    frequency_hz,
-                    0.25 * bench.loop_().rate_hz,
-                );
-            }
-        }
-        let peak = self.peak_abs_n();
-        c.rule(path.clone(), peak.is_nan() || peak <= bound, || {
-            format!(
-                "the set-point reaches {} N, beyond the force limit force_abs_n = {bound} N",
-                located::num(peak)
-            )
-        });
-    }
+    let peak = sp.peak_abs_n();
+    c.rule(path.clone(), peak.is_nan() || peak <= bound, || {
+        format!(
+            "the set-point reaches {} N, beyond the force limit force_abs_n = {bound} N",
+            located::num(peak)
+        )
+    });
 }
 
 /// The paper's reference ratios for a cell.
@@ -158,25 +123,6 @@ struct RawRun {
     /// A sine added to the tested valve command (the loop-gain measurement).
     #[serde(default)]
     injection: Option<Injection>,
-}
-
-/// A sine added to the tested valve's command while the disturbance plays (the loop-gain
-/// measurement of `hivc-bench margin`): the loop's own answer to it, against what was sent,
-/// is the loop gain at that frequency.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct Injection {
-    /// Amplitude of the injected sine.
-    pub amplitude_v: f64,
-    /// Frequency of the injected sine.
-    pub frequency_hz: f64,
-}
-
-impl Injection {
-    /// The injected volts at `t_s` into the disturbance.
-    pub fn at(&self, t_s: f64) -> f64 {
-        self.amplitude_v * libm::sin(std::f64::consts::TAU * self.frequency_hz * t_s)
-    }
 }
 
 /// A matrix: every combination of amplitudes, frequencies (sines) and modes.
@@ -293,6 +239,9 @@ pub struct RunSpec {
     pub paper: Option<PaperRef>,
     /// Plant parameter factors (robustness campaigns), recorded in the manifest.
     pub plant_overrides: BTreeMap<String, f64>,
+    /// The run's timing in cycles (computed once, here).
+    #[serde(skip)]
+    pub timing: Timing,
     pub faults: Vec<Fault>,
     /// A sine added to the tested valve's command (loop-gain measurement), if any.
     pub injection: Option<Injection>,
@@ -543,8 +492,13 @@ fn run_defaults(
         ),
         repetitions: d.repetitions.unwrap_or(1),
     };
-    def.force
-        .validate(bench, limits, &"defaults.force_setpoint_n".into(), c);
+    validate_setpoint(
+        &def.force,
+        bench,
+        limits,
+        &"defaults.force_setpoint_n".into(),
+        c,
+    );
     c.int("defaults.repetitions", def.repetitions, 1, u32::MAX);
     def
 }
@@ -673,7 +627,13 @@ impl Expand<'_> {
         let plant = self.plant(&r.plant, &path.key("plant"), c);
         let force = r.force_setpoint_n.unwrap_or(self.def.force);
         if r.force_setpoint_n.is_some() {
-            force.validate(self.bench, self.limits, &path.key("force_setpoint_n"), c);
+            validate_setpoint(
+                &force,
+                self.bench,
+                self.limits,
+                &path.key("force_setpoint_n"),
+                c,
+            );
         }
         let max_s = self.bench.caps().max_run_s;
         let preload_s = c.range(
@@ -720,6 +680,8 @@ impl Expand<'_> {
             .name
             .clone()
             .unwrap_or_else(|| named(&r.disturbance.label(), mode, &plant));
+        let timing =
+            super::spec::timing(self.bench, &traj, settle_s, preload_s, self.def.transient_s);
         let traj = Arc::new(traj);
         for rep in 0..reps {
             runs.push(RunSpec {
@@ -736,6 +698,7 @@ impl Expand<'_> {
                 seed: self.seed,
                 paper: r.paper,
                 plant_overrides: plant.clone(),
+                timing,
                 faults: r.faults.clone(),
                 injection: r.injection,
             });
@@ -832,6 +795,8 @@ impl Expand<'_> {
                 mean_pct: p.mean_pct,
                 peak_pct: p.peak_pct,
             });
+        let d = &self.def;
+        let timing = super::spec::timing(self.bench, traj, d.settle_s, d.preload_s, d.transient_s);
         for rep in 0..self.def.repetitions {
             runs.push(RunSpec {
                 index: 0,
@@ -847,6 +812,7 @@ impl Expand<'_> {
                 seed: self.seed,
                 paper,
                 plant_overrides: plant.clone(),
+                timing,
                 faults: Vec::new(),
                 injection: None,
             });

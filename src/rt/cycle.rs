@@ -15,23 +15,22 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-use bench_config::{Action, BenchConfig, Limits};
+use bench_config::Action;
 use drivers::devices::ValveState;
 use drivers::nodes::Device;
 use serde::Serialize;
-use bench_config::faults::{Fault, FaultKind};
 
 use super::control::{ControlInputs, ControlOutputs, Controller};
-use super::io::{Io, IoConfig};
+use super::io::Io;
 use super::record::{CycleRecord, Phase, StatusSnapshot};
 use super::reference::RefPoint;
 use super::sample::{Inbox, Sample, dev_index};
 use super::sequencer::{Ending, Gate, Readiness, SeqInputs, Sequencer, Setpoints};
+use super::spec::{LoopSpec, SelfFaults};
 use super::stats::{Histogram, TimingSummary};
-use super::supervisor::{Observation, Requests, Supervisor, SupervisorConfig, Verdict};
+use super::supervisor::{Observation, Requests, Supervisor, Verdict};
 use super::transport::Transport;
 use super::trip::{Requester, Trip};
-use crate::plan::profile::RunSpec;
 use bench_config::LoadPressureSource;
 
 /// What the operator and the shell ask of the campaign in progress, shared with the loop.
@@ -113,12 +112,9 @@ pub struct RunResult {
     pub window_cycles_expected: u64,
 }
 
-/// The run's inputs that do not change during it.
+/// The run's inputs that do not change during it: its spec and the shell's flags.
 pub struct RunContext<'a> {
-    pub cfg: &'a BenchConfig,
-    pub spec: &'a RunSpec,
-    pub limits: &'a Limits,
-    pub lockstep: bool,
+    pub spec: &'a LoopSpec,
     pub flags: &'a Flags,
     /// Set by this run's recorder when it cannot write: the run stops with that reason.
     pub writer_failed: &'a AtomicBool,
@@ -143,14 +139,6 @@ pub fn run(ctx: &RunContext, tr: &mut dyn Transport, sinks: Sinks) -> RunResult 
         lp.after_panic(tr, p);
     }
     lp.finish(tr)
-}
-
-/// Fault injection on the controller itself (tests of the panic path and the overrun
-/// watchdog): from the run's faults, in cycles.
-#[derive(Debug, Clone, Copy)]
-struct SelfFaults {
-    panic_at: Option<u64>,
-    stall: Option<Fault>,
 }
 
 /// The loop's state: the stages, the sinks and the statistics.
@@ -181,58 +169,25 @@ struct Loop<'a> {
 
 impl<'a> Loop<'a> {
     fn new(ctx: &'a RunContext<'a>, sinks: Sinks<'a>) -> Self {
-        let cfg = ctx.cfg;
-        let ts = cfg.period_s();
-        let to = cfg.timeouts();
-        let cycles = |s: f64| super::sequencer::cycles(s, ts);
-        let lp = cfg.loop_();
-        let io = Io::new(IoConfig {
-            nodes: cfg.nodes(),
-            map: cfg.bus_map(),
-            lockstep: ctx.lockstep,
-            lockstep_timeout_ns: (lp.lockstep_rx_timeout_s * 1e9) as u64,
-            rx_window_ns: (ts * lp.rx_deadline_fraction * 1e9) as u64,
-            heartbeat_every: cycles(to.heartbeat_period_s).max(1),
-            layouts: cfg.tpdo_layouts(),
-            tare: *cfg.tare(),
-        });
-        let sup = Supervisor::new(SupervisorConfig {
-            ts,
-            tpdo_stale_cycles: to.tpdo_stale_cycles as u64,
-            hb_timeout_cycles: cycles(to.heartbeat_timeout_s),
-            overrun_burst: if ctx.lockstep { 0 } else { to.overrun_burst },
-            // the in-process emulator advances exactly one period per cycle: an overrun there
-            // only delays the bench, it cannot hurt it
-            overrun_action: if cfg.is_sim() {
-                Action::Indicate
-            } else {
-                Action::Stop
-            },
-            lockstep: ctx.lockstep,
-            stuck_cycles: to.stuck_cycles,
-            limits: *ctx.limits,
-        });
-        let at = |kind| ctx.spec.faults.iter().find(|f| f.kind == kind).copied();
+        let spec = ctx.spec;
         Self {
             ctx,
             sinks,
-            io,
-            sup,
-            seq: Sequencer::new(cfg, ctx.spec, ctx.limits.supply_pressure_min_pa.bound),
+            io: Io::new(spec.io),
+            sup: Supervisor::new(spec.supervisor),
+            seq: Sequencer::new(&spec.sequencer),
             // validated by `check`, which builds every mode's controller; if it still fails
             // the run cannot close its loop and stops in start-up
-            ctl: Controller::with_model(
-                cfg,
-                ctx.spec.mode,
-                &ctx.spec.model_constants(cfg.plant_constants()),
-            )
-            .ok(),
+            ctl: Controller::with_model(&spec.control, spec.mode, &spec.model).ok(),
             sample: Sample {
-                p_s_pa: cfg.plant_constants().p_s_pa,
+                p_s_pa: spec.control.plant.p_s_pa,
                 ..Default::default()
             },
             k: 0,
-            schedule: super::thread::Schedule::new(super::thread::now_ns(), (ts * 1e9) as u64),
+            schedule: super::thread::Schedule::new(
+                super::thread::now_ns(),
+                (spec.period_s() * 1e9) as u64,
+            ),
             missed_periods: 0,
             lat: Histogram::default(),
             comp: Histogram::default(),
@@ -244,10 +199,7 @@ impl<'a> Loop<'a> {
             to_safe: None,
             to_stop: None,
             window_cycles: 0,
-            faults: SelfFaults {
-                panic_at: at(FaultKind::ControllerPanic).map(|f| cycles(f.at_s)),
-                stall: at(FaultKind::ControllerStall),
-            },
+            faults: spec.self_faults,
             panicked: None,
         }
     }
@@ -290,7 +242,7 @@ impl<'a> Loop<'a> {
     /// Real time: sleeps to the cycle's absolute deadline; returns it, the lateness and the
     /// periods skipped after a stall.
     fn wait(&mut self) -> (u64, f64, u32) {
-        if self.ctx.lockstep {
+        if self.ctx.spec.lockstep {
             return (0, 0.0, 0);
         }
         super::thread::sleep_until_ns(self.schedule.next_ns());
@@ -306,7 +258,7 @@ impl<'a> Loop<'a> {
 
     fn control(&mut self, sp: &Setpoints, r: RefPoint, v_ref: f64) -> ControlOutputs {
         let s = &self.sample;
-        let k = self.ctx.cfg.plant_constants();
+        let k = &self.ctx.spec.control.plant;
         let inp = ControlInputs {
             force_ref_n: sp.force_ref_n,
             force_n: s.force_n,
@@ -315,7 +267,7 @@ impl<'a> Loop<'a> {
             x_d_m: s.x_d_m,
             x_t_m: s.x_t_m,
             v_t_m_s: s.v_t_m_s,
-            p_l_t_pa: match self.ctx.cfg.gcf1().load_pressure {
+            p_l_t_pa: match self.ctx.spec.load_pressure {
                 LoadPressureSource::Measured => s.p_a_t_pa - s.p_b_t_pa,
                 LoadPressureSource::Force => s.force_n / k.a_p_m2,
             },
@@ -328,7 +280,7 @@ impl<'a> Loop<'a> {
             .as_mut()
             .map_or(ControlOutputs::default(), |c| c.step(&inp));
         if let (Some(inj), Some(t), true) = (self.ctx.spec.injection, sp.dist_t_s, sp.closed) {
-            let limit_v = self.ctx.cfg.force_loop().output_limit_v;
+            let limit_v = self.ctx.spec.control.force_loop.output_limit_v;
             out.u_t_v = (out.u_t_v + inj.at(t)).clamp(-limit_v, limit_v);
         }
         out
@@ -462,7 +414,7 @@ impl<'a> Loop<'a> {
         let s = &self.sample;
         CycleRecord {
             cycle: k,
-            time_s: k as f64 * self.ctx.cfg.period_s(),
+            time_s: k as f64 * self.ctx.spec.period_s(),
             phase: gate.phase,
             window: sp.window,
             force_ref_n: sp.force_ref_n,
@@ -495,7 +447,7 @@ impl<'a> Loop<'a> {
     /// cut short by a stop or e-stop request).
     fn stall(&self, k: u64) {
         let Some(f) = self.faults.stall else { return };
-        if !f.active(k as f64 * self.ctx.cfg.period_s()) {
+        if !f.active(k as f64 * self.ctx.spec.period_s()) {
             return;
         }
         let until = super::thread::now_ns() + (f.value.unwrap_or(2000.0) * 1e3) as u64;
@@ -511,7 +463,7 @@ impl<'a> Loop<'a> {
     fn timing(&mut self, c_start: u64) {
         let c_end = super::thread::now_ns();
         self.comp.add(c_end.saturating_sub(c_start));
-        self.last_overrun = !self.ctx.lockstep && self.schedule.overran(c_end);
+        self.last_overrun = !self.ctx.spec.lockstep && self.schedule.overran(c_end);
         self.overruns += self.last_overrun as u64;
     }
 
@@ -525,8 +477,8 @@ impl<'a> Loop<'a> {
             cycle: self.k,
             phase: gate.phase,
             holding: self.seq.holding(),
-            lockstep: self.ctx.lockstep,
-            rate_hz: self.ctx.cfg.loop_().rate_hz,
+            lockstep: self.ctx.spec.lockstep,
+            rate_hz: self.ctx.spec.rate_hz,
             lateness: self.lat.summary(),
             compute: self.comp.summary(),
             overruns: self.overruns,
@@ -602,78 +554,4 @@ impl<'a> Loop<'a> {
 /// Whether a trip stops the run (for the TUI and tests).
 pub fn stops(t: &Trip) -> bool {
     t.action >= Action::Stop
-}
-
-#[cfg(test)]
-mod alloc_tests {
-    use super::*;
-    use crate::test_alloc::{allocations_on_this_thread, count_on_this_thread};
-
-    /// Heap allocations made by one whole lock-step run of `cycles` sine cycles, counted on
-    /// the loop thread only (the in-process emulator runs there too).
-    fn allocations_for(cycles: u32) -> (u64, u64) {
-        let cfg = BenchConfig::shipped();
-        let text = format!(
-            "name = \"a\"\n[[runs]]\ndisturbance = {{ type = \"sine\", amplitude_mm = 2.0, frequency_hz = 1.0, cycles = {cycles} }}\nmode = \"compound\"\n"
-        );
-        let plan =
-            crate::plan::profile::parse(&text, std::path::Path::new("alloc.toml"), &cfg).unwrap();
-        let spec = plan.runs[0].clone();
-        let emu = vcan_sim::Emulator::new(
-            vcan_sim::PlantParams::default(),
-            vcan_sim::EmulatorConfig::from_bench(&cfg, cfg.bus_count(), true),
-            1,
-            Default::default(),
-        );
-        let mut tr = crate::rt::transport::SimTransport::new(emu, cfg.bus_count(), false);
-        crate::host::boot::boot(&cfg, &mut tr, &mut |_| {}, &|| None).unwrap();
-        let (mut prod, mut cons) = rtrb::RingBuffer::<CycleRecord>::new(1 << 16);
-        let flags = Flags::default();
-        let (no, panicked) = (AtomicBool::new(false), AtomicBool::new(false));
-        let ctx = RunContext {
-            cfg: &cfg,
-            spec: &spec,
-            limits: &plan.limits,
-            lockstep: true,
-            flags: &flags,
-            writer_failed: &no,
-            panicked: &panicked,
-        };
-        let (res, n) = std::thread::scope(|s| {
-            let h = s.spawn(|| {
-                count_on_this_thread(true);
-                let sinks = Sinks {
-                    records: &mut prod,
-                    status: None,
-                };
-                let r = run(&ctx, &mut tr, sinks);
-                count_on_this_thread(false);
-                (r, allocations_on_this_thread())
-            });
-            h.join().unwrap()
-        });
-        assert_eq!(res.outcome, Outcome::Completed, "{:?}", res.ending);
-        let mut drained = 0;
-        while cons.pop().is_ok() {
-            drained += 1;
-        }
-        assert_eq!(drained, res.cycles);
-        (n, res.cycles)
-    }
-
-    #[test]
-    fn the_cycle_allocates_nothing_after_start() {
-        let (short, c_short) = allocations_for(2);
-        let (long, c_long) = allocations_for(5);
-        assert!(c_long > c_short + 2500);
-        // set-up allocates (controller, filter); the cycles add nothing
-        assert!(short > 0, "the counter counts");
-        assert_eq!(
-            long,
-            short,
-            "{} more cycles allocated {} more times",
-            c_long - c_short,
-            long as i64 - short as i64
-        );
-    }
 }

@@ -225,69 +225,21 @@ impl Io {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rt::sequencer::Gate;
-    use crate::rt::transport::SimTransport;
     use bench_config::BenchConfig;
-    use drivers::devices::control_word;
 
-    fn io_and_bench(lockstep: bool) -> (Io, SimTransport) {
+    /// The I/O stage for the shipped bench with `layouts`.
+    fn io_with(layouts: [PdoLayout; 6]) -> Io {
         let cfg = BenchConfig::shipped();
-        let emu = vcan_sim::Emulator::new(
-            vcan_sim::PlantParams::default(),
-            vcan_sim::EmulatorConfig::from_bench(&cfg, cfg.bus_count(), true),
-            1,
-            Default::default(),
-        );
-        let io = Io::new(IoConfig {
+        Io::new(IoConfig {
             nodes: cfg.nodes(),
             map: cfg.bus_map(),
-            lockstep,
+            lockstep: true,
             lockstep_timeout_ns: 1_000_000,
             rx_window_ns: 600_000,
             heartbeat_every: 100,
-            layouts: Device::ALL.map(PdoLayout::hivc),
+            layouts,
             tare: Default::default(),
-        });
-        (io, SimTransport::new(emu, cfg.bus_count(), false))
-    }
-
-    /// The stage alone against the emulator: after NMT start, every SYNC brings the whole
-    /// TPDO set of that SYNC (the supply's on every 10th), decoded into the sample.
-    #[test]
-    fn each_sync_brings_its_tpdo_set_into_the_sample() {
-        let (mut io, mut tr) = io_and_bench(true);
-        io.start(&mut tr);
-        let mut s = Sample::default();
-        let nmt = [None; 6];
-        for k in 0..25u64 {
-            io.sync(&mut tr, k);
-            let need = io.due(k, &nmt);
-            let inbox = io.collect(&mut tr, k, 0, need, &mut s);
-            for d in Device::ALL {
-                let due = d != Device::Supply || k.is_multiple_of(SUPPLY_SYNC_DIVIDER);
-                assert_eq!(inbox.got[dev_index(d)], due, "cycle {k}: {}", d.name());
-            }
-            let gate = Gate {
-                phase: crate::rt::record::Phase::Enable,
-                scale: 0.0,
-                control_word: control_word::ENABLE,
-                send: true,
-                nmt_stop: false,
-            };
-            io.write(&mut tr, k, &gate, [0.0; 2]);
-        }
-        assert!(
-            (s.p_s_pa - 1e7).abs() < 1e5,
-            "the supply pressure arrived: {}",
-            s.p_s_pa
-        );
-        assert!(s.valve_state.iter().all(|v| v.is_some()));
-        assert_eq!(io.rejected.total(), 0);
-        assert_eq!(io.send_errors, [0, 0]);
-        assert_eq!(
-            tr.valve_states(),
-            Some([drivers::devices::ValveState::Active; 2])
-        );
+        })
     }
 
     /// Frames handed out in order, then nothing (what a bus delivered in one window).
@@ -335,9 +287,7 @@ mod tests {
         use drivers::devices::ForceSample;
         use drivers::pdo::{Kind, Preset};
         let cia = Device::ALL.map(|d| PdoLayout::preset(Preset::Cia, Kind::of(d)));
-        let (mut io, _) = io_and_bench(true);
-        io.cfg.layouts = cia;
-        io.router.layouts = cia;
+        let mut io = io_with(cia);
         let cob = io.cfg.nodes.tpdo(Device::Force);
         let frame = |force_n| {
             ForceSample {
@@ -360,34 +310,5 @@ mod tests {
         io.collect(&mut tr, 8, 0, [false; 6], &mut s);
         assert_eq!(s.force_n, 30.0);
         assert_eq!(io.late_frames[dev_index(Device::Force)], 1);
-    }
-
-    /// After a panic: the disable takes effect at the SYNC sent with it.
-    #[test]
-    fn disable_now_takes_effect_without_a_further_cycle() {
-        let (mut io, mut tr) = io_and_bench(true);
-        io.start(&mut tr);
-        let mut s = Sample::default();
-        let gate = Gate {
-            phase: crate::rt::record::Phase::Settle,
-            scale: 1.0,
-            control_word: control_word::ENABLE,
-            send: true,
-            nmt_stop: false,
-        };
-        for k in 0..5u64 {
-            io.sync(&mut tr, k);
-            io.collect(&mut tr, k, 0, io.due(k, &[None; 6]), &mut s);
-            io.write(&mut tr, k, &gate, [0.01, 0.0]);
-        }
-        assert_eq!(
-            tr.valve_states(),
-            Some([drivers::devices::ValveState::Active; 2])
-        );
-        io.disable_now(&mut tr, 5);
-        assert_eq!(
-            tr.valve_states(),
-            Some([drivers::devices::ValveState::Disabled; 2])
-        );
     }
 }

@@ -10,6 +10,7 @@ pub mod record;
 pub mod reference;
 pub mod sample;
 pub mod sequencer;
+pub mod spec;
 pub mod stats;
 pub mod supervisor;
 pub mod thread;

@@ -1,10 +1,13 @@
 //! Disturbance trajectories: pure, total functions of the time into the disturbance. Built
 //! from a validated profile (`plan::disturbance`), so every number here is finite; the
-//! evaluation still never panics. Trigonometry comes from the `libm` crate so the references
+//! evaluation still never panics. The force set-point and the loop-gain injection are
+//! evaluated here too. Trigonometry comes from the `libm` crate so the references
 //! are the same bits on every CPU.
 //!
 //! Positions are the disturbance rod's displacement x_D from mid-stroke, positive toward the
 //! tested cylinder (compressing the sensor); the paper's X_L is −x_D.
+
+use serde::{Deserialize, Serialize};
 
 /// A disturbance ready to evaluate. Periodic ones (sine, chirp) fade in over `lead_s`:
 /// the amplitude rises as ½(1 − cos(π t / lead_s)), so that position and velocity both
@@ -48,6 +51,68 @@ pub enum Trajectory {
     },
     /// Linear interpolation of (time, position) rows; at least two, times increasing.
     Table { t_s: Vec<f64>, x_m: Vec<f64> },
+}
+
+/// The force set-point: constant, or a sine about an offset.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(untagged)]
+pub enum ForceSetpoint {
+    Constant(f64),
+    Sine {
+        offset_n: f64,
+        amplitude_n: f64,
+        frequency_hz: f64,
+    },
+}
+
+impl ForceSetpoint {
+    /// The set-point at `t_s` into the disturbance window.
+    pub fn at(&self, t_s: f64) -> f64 {
+        match *self {
+            ForceSetpoint::Constant(f) => f,
+            ForceSetpoint::Sine {
+                offset_n,
+                amplitude_n,
+                frequency_hz,
+            } => offset_n + amplitude_n * libm::sin(std::f64::consts::TAU * frequency_hz * t_s),
+        }
+    }
+
+    /// The value the ramp goes to before the disturbance starts.
+    pub fn initial(&self) -> f64 {
+        self.at(0.0)
+    }
+
+    /// The largest |set-point|.
+    pub fn peak_abs_n(&self) -> f64 {
+        match *self {
+            ForceSetpoint::Constant(f) => f.abs(),
+            ForceSetpoint::Sine {
+                offset_n,
+                amplitude_n,
+                ..
+            } => offset_n.abs() + amplitude_n.abs(),
+        }
+    }
+}
+
+/// A sine added to the tested valve's command while the disturbance plays (the loop-gain
+/// measurement of `hivc-bench margin`): the loop's own answer to it, against what was sent,
+/// is the loop gain at that frequency.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Injection {
+    /// Amplitude of the injected sine.
+    pub amplitude_v: f64,
+    /// Frequency of the injected sine.
+    pub frequency_hz: f64,
+}
+
+impl Injection {
+    /// The injected volts at `t_s` into the disturbance.
+    pub fn at(&self, t_s: f64) -> f64 {
+        self.amplitude_v * libm::sin(std::f64::consts::TAU * self.frequency_hz * t_s)
+    }
 }
 
 /// Position and velocity of the reference at one instant.

@@ -4,15 +4,14 @@
 //! the gate on the commands. `trip` is the only fault path: stop tapers, e-stop disables,
 //! and nothing ever re-enables a run that has started to stop.
 
-use bench_config::{Action, BenchConfig, LimitId};
+use bench_config::{Action, LimitId};
 use drivers::devices::{SUPPLY_SYNC_DIVIDER, ValveState, control_word};
 use serde::Serialize;
 
 use super::record::Phase;
 use super::sample::Sample;
 use super::trip::{Cause, DeviceSet, Reading, Trip};
-use crate::plan::profile::{ForceSetpoint, RunSpec};
-use crate::rt::reference::Trajectory;
+use crate::rt::reference::{ForceSetpoint, Trajectory};
 
 /// Cycles for `s` seconds at period `ts` (a duration that is a whole number of periods up to
 /// rounding counts exactly; otherwise rounded up).
@@ -45,24 +44,36 @@ pub struct Timing {
     pub window: (u64, u64),
 }
 
+/// The durations a run's timing is made of (seconds), from the bench and the run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Durations {
+    pub startup_timeout_s: f64,
+    pub enable_timeout_s: f64,
+    pub ramp_s: f64,
+    /// The run's settle time plus its preload time.
+    pub settle_s: f64,
+    pub taper_s: f64,
+    pub hold_release_s: f64,
+    pub max_hold_s: f64,
+    /// The start of a sine's full amplitude that the window leaves out.
+    pub transient_s: f64,
+}
+
 impl Timing {
-    /// The timing of `spec` on `bench`.
-    pub fn new(bench: &BenchConfig, spec: &RunSpec) -> Self {
-        let ts = bench.period_s();
-        let (sq, to) = (bench.sequence(), bench.timeouts());
-        let traj = &*spec.trajectory;
+    /// The timing of a run playing `traj` at period `ts` (computed once, before the run).
+    pub fn new(ts: f64, d: &Durations, traj: &Trajectory) -> Self {
         let dist_cycles = cycles(traj.duration_s(), ts);
-        let (w0, w1) = window_s(traj, spec.transient_s);
+        let (w0, w1) = window_s(traj, d.transient_s);
         Self {
             ts,
-            startup_cycles: cycles(to.startup_timeout_s, ts),
-            enable_cycles: cycles(sq.enable_timeout_s, ts).max(1),
-            ramp_cycles: cycles(sq.ramp_s, ts).max(1),
-            settle_cycles: cycles(spec.settle_s + spec.preload_s, ts),
+            startup_cycles: cycles(d.startup_timeout_s, ts),
+            enable_cycles: cycles(d.enable_timeout_s, ts).max(1),
+            ramp_cycles: cycles(d.ramp_s, ts).max(1),
+            settle_cycles: cycles(d.settle_s, ts),
             dist_cycles,
-            taper_cycles: cycles(sq.taper_s, ts).max(1),
-            hold_release_cycles: cycles(to.hold_release_s, ts),
-            max_hold_cycles: cycles(to.max_hold_s, ts).max(1),
+            taper_cycles: cycles(d.taper_s, ts).max(1),
+            hold_release_cycles: cycles(d.hold_release_s, ts),
+            max_hold_cycles: cycles(d.max_hold_s, ts).max(1),
             window: (
                 cycles(w0, ts).min(dist_cycles),
                 cycles(w1, ts).min(dist_cycles),
@@ -274,14 +285,22 @@ pub struct Ending {
     pub holds: HoldLog,
 }
 
+/// What the phase machine of one run is told before it starts.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SequencerConfig {
+    pub timing: Timing,
+    pub setpoint: ForceSetpoint,
+    /// At rest before enabling: |force| and |x_D| below these.
+    pub rest_force_n: f64,
+    pub rest_position_m: f64,
+    /// The supply pressure the start-up waits for (the narrowed limit's bound).
+    pub supply_min_pa: f64,
+}
+
 /// The phase machine of one run.
 #[derive(Debug, Clone)]
 pub struct Sequencer {
-    t: Timing,
-    setpoint: ForceSetpoint,
-    rest_force_n: f64,
-    rest_position_m: f64,
-    supply_min_pa: f64,
+    c: SequencerConfig,
     phase: Phase,
     phase_start: u64,
     settle_k: u64,
@@ -297,13 +316,9 @@ pub struct Sequencer {
 
 impl Sequencer {
     /// A run about to start.
-    pub fn new(bench: &BenchConfig, spec: &RunSpec, supply_min_pa: f64) -> Self {
+    pub fn new(c: &SequencerConfig) -> Self {
         Self {
-            t: Timing::new(bench, spec),
-            setpoint: spec.force_setpoint,
-            rest_force_n: bench.sequence().rest_force_max_n,
-            rest_position_m: bench.sequence().rest_position_max_m,
-            supply_min_pa,
+            c: *c,
             phase: Phase::Startup,
             phase_start: 0,
             settle_k: 0,
@@ -326,7 +341,7 @@ impl Sequencer {
     }
 
     pub fn timing(&self) -> &Timing {
-        &self.t
+        &self.c.timing
     }
 
     /// How the run ended (or is ending).
@@ -341,19 +356,22 @@ impl Sequencer {
 
     /// The set-points for cycle `k`, from the state the last cycle left.
     pub fn setpoints(&self, k: u64) -> Setpoints {
-        let ts = self.t.ts;
+        let ts = self.c.timing.ts;
         let since = k.saturating_sub(self.phase_start);
         let dist_t = self.dist_k as f64 * ts;
-        let target = self.setpoint.initial();
+        let target = self.c.setpoint.initial();
         let (force_ref_n, dist) = match self.phase {
             Phase::Ramp => {
-                let f = (since as f64 / self.t.ramp_cycles as f64).min(1.0);
+                let f = (since as f64 / self.c.timing.ramp_cycles as f64).min(1.0);
                 (self.ramp_from_n + f * (target - self.ramp_from_n), false)
             }
             Phase::Settle => (target, false),
-            Phase::Hold => (self.setpoint.at(dist_t), self.resume == Phase::Disturbance),
-            Phase::Disturbance => (self.setpoint.at(dist_t), true),
-            Phase::Taper => (self.setpoint.at(dist_t), self.dist_k > 0),
+            Phase::Hold => (
+                self.c.setpoint.at(dist_t),
+                self.resume == Phase::Disturbance,
+            ),
+            Phase::Disturbance => (self.c.setpoint.at(dist_t), true),
+            Phase::Taper => (self.c.setpoint.at(dist_t), self.dist_k > 0),
             _ => (target, false),
         };
         let advancing = self.phase == Phase::Disturbance;
@@ -361,7 +379,9 @@ impl Sequencer {
             force_ref_n,
             dist_t_s: dist.then_some(dist_t),
             advancing,
-            window: advancing && self.dist_k >= self.t.window.0 && self.dist_k < self.t.window.1,
+            window: advancing
+                && self.dist_k >= self.c.timing.window.0
+                && self.dist_k < self.c.timing.window.1,
             closed: self.phase.closed(),
         }
     }
@@ -419,7 +439,9 @@ impl Sequencer {
     fn hold(&mut self, i: &SeqInputs) {
         let k = i.cycle;
         if let Some(d) = i.hold_limit {
-            self.release_at = self.release_at.max(k + self.t.hold_release_cycles.max(1));
+            self.release_at = self
+                .release_at
+                .max(k + self.c.timing.hold_release_cycles.max(1));
             self.hold_by = d;
         }
         let by_limit = k < self.release_at;
@@ -445,9 +467,9 @@ impl Sequencer {
         }
         if self.phase == Phase::Hold {
             self.ending.holds.cycles += 1;
-            if self.ending.holds.cycles >= self.t.max_hold_cycles {
-                let held_s = self.ending.holds.cycles as f64 * self.t.ts;
-                let max_s = self.t.max_hold_cycles as f64 * self.t.ts;
+            if self.ending.holds.cycles >= self.c.timing.max_hold_cycles {
+                let held_s = self.ending.holds.cycles as f64 * self.c.timing.ts;
+                let max_s = self.c.timing.max_hold_cycles as f64 * self.c.timing.ts;
                 self.trip(
                     Trip::measured(Cause::HoldTimeout, Action::Stop, held_s, max_s, k),
                     k,
@@ -460,7 +482,7 @@ impl Sequencer {
     fn advance(&mut self, i: &SeqInputs) {
         let k = i.cycle;
         let since = k.saturating_sub(self.phase_start);
-        let t = self.t;
+        let t = self.c.timing;
         match self.phase {
             Phase::Startup => self.startup(i, since),
             Phase::Check => self.check(i.sample, k),
@@ -504,7 +526,7 @@ impl Sequencer {
         let k = i.cycle;
         if i.readiness.ready() && k >= SUPPLY_SYNC_DIVIDER {
             self.enter(Phase::Check, k);
-        } else if since >= self.t.startup_cycles {
+        } else if since >= self.c.timing.startup_cycles {
             let cause = Cause::StartupTimeout {
                 not_operational: i.readiness.not_operational,
                 no_tpdo: i.readiness.no_tpdo,
@@ -517,20 +539,25 @@ impl Sequencer {
     /// the supply above its limit.
     fn check(&mut self, s: &Sample, k: u64) {
         let checks = [
-            (Reading::Force, s.force_n.abs(), self.rest_force_n, true),
+            (Reading::Force, s.force_n.abs(), self.c.rest_force_n, true),
             (
                 Reading::PositionT,
                 s.x_t_m.abs(),
-                self.rest_position_m,
+                self.c.rest_position_m,
                 true,
             ),
             (
                 Reading::PositionD,
                 s.x_d_m.abs(),
-                self.rest_position_m,
+                self.c.rest_position_m,
                 true,
             ),
-            (Reading::SupplyPressure, s.p_s_pa, self.supply_min_pa, false),
+            (
+                Reading::SupplyPressure,
+                s.p_s_pa,
+                self.c.supply_min_pa,
+                false,
+            ),
         ];
         for (reading, value, bound, upper) in checks {
             let ok = if upper {
@@ -553,7 +580,7 @@ impl Sequencer {
             Phase::Startup | Phase::Check | Phase::Disable | Phase::Done => (0.0, 0),
             Phase::Enable => (0.0, control_word::ENABLE),
             Phase::Taper => (
-                self.taper_from * (1.0 - since as f64 / self.t.taper_cycles as f64).max(0.0),
+                self.taper_from * (1.0 - since as f64 / self.c.timing.taper_cycles as f64).max(0.0),
                 control_word::ENABLE,
             ),
             _ => (1.0, control_word::ENABLE),
@@ -572,29 +599,31 @@ impl Sequencer {
 mod tests {
     use super::*;
     use drivers::canopen::NmtState;
-    use std::sync::Arc;
 
-    fn spec(traj: Trajectory) -> RunSpec {
-        RunSpec {
-            index: 0,
-            name: "t".into(),
-            disturbance: crate::plan::disturbance::Disturbance::Csv { file: "x".into() },
-            trajectory: Arc::new(traj),
-            mode: crate::rt::control::Mode::None,
-            force_setpoint: ForceSetpoint::Constant(0.0),
-            preload_s: 0.0,
+    /// The shipped bench's sequence for a run playing `traj` (settle 0.1 s, transient 1 s).
+    fn spec(traj: Trajectory) -> SequencerConfig {
+        let b = bench_config::BenchConfig::shipped();
+        let (sq, to) = (b.sequence(), b.timeouts());
+        let d = Durations {
+            startup_timeout_s: to.startup_timeout_s,
+            enable_timeout_s: sq.enable_timeout_s,
+            ramp_s: sq.ramp_s,
             settle_s: 0.1,
+            taper_s: sq.taper_s,
+            hold_release_s: to.hold_release_s,
+            max_hold_s: to.max_hold_s,
             transient_s: 1.0,
-            repetition: 0,
-            seed: 1,
-            paper: None,
-            plant_overrides: Default::default(),
-            faults: vec![],
-            injection: None,
+        };
+        SequencerConfig {
+            timing: Timing::new(b.period_s(), &d, &traj),
+            setpoint: ForceSetpoint::Constant(0.0),
+            rest_force_n: sq.rest_force_max_n,
+            rest_position_m: sq.rest_position_max_m,
+            supply_min_pa: 7e6,
         }
     }
 
-    fn sine() -> RunSpec {
+    fn sine() -> SequencerConfig {
         spec(Trajectory::Sine {
             a_m: 1e-3,
             f_hz: 1.0,
@@ -638,8 +667,7 @@ mod tests {
 
     #[test]
     fn a_healthy_run_goes_through_every_phase_to_done() {
-        let b = BenchConfig::shipped();
-        let mut seq = Sequencer::new(&b, &sine(), 7e6);
+        let mut seq = Sequencer::new(&sine());
         let g = play(&mut seq, |_| (None, false, None));
         let phases: Vec<Phase> = g.iter().map(|g| g.phase).collect();
         for p in [
@@ -667,8 +695,7 @@ mod tests {
 
     #[test]
     fn a_stop_tapers_an_estop_disables_and_nothing_re_enables() {
-        let b = BenchConfig::shipped();
-        let mut seq = Sequencer::new(&b, &sine(), 7e6);
+        let mut seq = Sequencer::new(&sine());
         let stop = Trip::new(Cause::Skipped, Action::Stop, 0);
         let estop = Trip::new(Cause::NoFrames, Action::Estop, 0);
         let g = play(&mut seq, |k| match k {
@@ -693,8 +720,7 @@ mod tests {
 
     #[test]
     fn a_stop_before_the_loop_is_closed_disables_at_once() {
-        let b = BenchConfig::shipped();
-        let mut seq = Sequencer::new(&b, &sine(), 7e6);
+        let mut seq = Sequencer::new(&sine());
         let g = play(&mut seq, |k| {
             let t = Trip::new(Cause::Skipped, Action::Stop, k);
             (if k == 3 { Some(t) } else { None }, false, None)
@@ -705,8 +731,7 @@ mod tests {
 
     #[test]
     fn holds_freeze_the_disturbance_are_logged_and_time_out() {
-        let b = BenchConfig::shipped();
-        let mut seq = Sequencer::new(&b, &sine(), 7e6);
+        let mut seq = Sequencer::new(&sine());
         let g = play(&mut seq, |k| (None, (1500..1700).contains(&k), None));
         let held = g.iter().filter(|g| g.phase == Phase::Hold).count();
         assert_eq!(held, 200);
@@ -719,7 +744,7 @@ mod tests {
             seq.timing().dist_cycles
         );
         // a hold limit that never clears stops the run after max_hold_s
-        let mut seq = Sequencer::new(&b, &sine(), 7e6);
+        let mut seq = Sequencer::new(&sine());
         let g = play(&mut seq, |k| {
             (None, false, (k > 1500).then_some(LimitId::ForceAbsN))
         });
@@ -736,8 +761,7 @@ mod tests {
 
     #[test]
     fn start_up_waits_for_every_device_and_says_which_is_missing() {
-        let b = BenchConfig::shipped();
-        let mut seq = Sequencer::new(&b, &sine(), 7e6);
+        let mut seq = Sequencer::new(&sine());
         let mut missing = DeviceSet::default();
         missing.insert(drivers::nodes::Device::Force);
         let s = at_rest();

@@ -4,8 +4,8 @@
 //! detectors and the operator's and the shell's requests. The strongest trip of a cycle goes
 //! to the sequencer, the only place that acts on it.
 
-use drivers::canopen::NmtState;
 use bench_config::{Action, LimitId, Limits};
+use drivers::canopen::NmtState;
 use drivers::devices::{SUPPLY_SYNC_DIVIDER, ValveState};
 use drivers::nodes::Device;
 

@@ -14,10 +14,10 @@ use drivers::pdo::{Kind, PdoLayout};
 use drivers::router::{DeviceRouter, RejectCounters, ToDevices};
 
 use crate::faults::FaultSchedule;
-use bench_config::faults::{FaultKind, FLOOD_MAX_FRAMES};
 use crate::params::PlantParams;
 use crate::plant::{self, Inputs, State};
 use crate::sensors::{Readings, SensorModel};
+use bench_config::faults::{FLOOD_MAX_FRAMES, FaultKind};
 
 /// How the emulator is wired and timed.
 #[derive(Debug, Clone, Copy)]

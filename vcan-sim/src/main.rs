@@ -7,14 +7,14 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use clap::Parser;
 use bench_config::BenchConfig;
+use bench_config::faults::Fault;
 use bench_config::located::{Checker, FieldPath};
+use clap::Parser;
 use drivers::socketcan_bus::{from_socketcan, id_filters, to_socketcan};
 use socketcan::SocketOptions;
 use socketcan::tokio::CanFdSocket;
 use tokio::signal::unix::{SignalKind, signal};
-use bench_config::faults::Fault;
 use vcan_sim::faults::FaultSchedule;
 use vcan_sim::{Emulator, EmulatorConfig, Event, PlantParams};
 

@@ -108,7 +108,7 @@ impl TuiState {
                     outcome: None,
                     valid: false,
                     result: None,
-                    planned_s: crate::host::progress::planned_s(cfg, r),
+                    planned_s: crate::host::progress::planned_s(r),
                 }
             })
             .collect();

@@ -8,7 +8,7 @@ pub mod gcf3;
 pub mod own_ff;
 pub mod pid;
 
-use bench_config::{BenchConfig, PlantConstants};
+use bench_config::{ControlConfig, PlantConstants};
 use serde::Serialize;
 
 /// Compensation modes (Table 2's ①②③ and the ones beyond the paper).
@@ -170,19 +170,19 @@ pub struct Controller {
 
 impl Controller {
     /// A controller at rest for `mode` (allocates: build it before the cycle starts).
-    pub fn new(cfg: &BenchConfig, mode: Mode) -> Result<Self, ControlError> {
-        Self::with_model(cfg, mode, cfg.plant_constants())
+    pub fn new(cfg: &ControlConfig, mode: Mode) -> Result<Self, ControlError> {
+        Self::with_model(cfg, mode, &cfg.plant)
     }
 
     /// As `new`, with the compensators' model of the plant given (a robustness run's
     /// `model.*` factors); the disturbance position loop keeps the bench's constants.
     pub fn with_model(
-        cfg: &BenchConfig,
+        cfg: &ControlConfig,
         mode: Mode,
         model: &PlantConstants,
     ) -> Result<Self, ControlError> {
-        let ts = cfg.period_s();
-        let fl = cfg.force_loop();
+        let ts = cfg.period_s;
+        let fl = &cfg.force_loop;
         let k = model;
         Ok(Self {
             mode,
@@ -190,12 +190,12 @@ impl Controller {
             k_f: fl.k_f_v_per_n,
             limit_t_v: fl.output_limit_v,
             force: pid::ForcePid::new(fl.derivative_filter_s, ts),
-            position: pid::PositionLoop::new(cfg.disturbance_loop(), cfg.plant_constants()),
-            gcf1: gcf1::Gcf1::new(cfg.gcf1(), k, ts)?,
-            gcf2: gcf2::Gcf2::new(cfg.gcf2(), k),
-            gcf3: gcf3::Gcf3::new(cfg.gcf3(), [fl.kp, fl.ki, fl.kd]),
-            cross: cross_ff::CrossFf::new(cfg.cross_ff(), k),
-            own: own_ff::OwnFf::new(cfg.own_ff(), k, ts)?,
+            position: pid::PositionLoop::new(&cfg.disturbance_loop, &cfg.plant),
+            gcf1: gcf1::Gcf1::new(&cfg.gcf1, k, ts)?,
+            gcf2: gcf2::Gcf2::new(&cfg.gcf2, k),
+            gcf3: gcf3::Gcf3::new(&cfg.gcf3, [fl.kp, fl.ki, fl.kd]),
+            cross: cross_ff::CrossFf::new(&cfg.cross_ff, k),
+            own: own_ff::OwnFf::new(&cfg.own_ff, k, ts)?,
         })
     }
 
@@ -309,7 +309,7 @@ mod tests {
 
     #[test]
     fn flow_gain_falls_with_load_pressure_in_the_flow_direction() {
-        let k = *BenchConfig::shipped().plant_constants();
+        let k = *bench_config::BenchConfig::shipped().plant_constants();
         let g0 = flow_gain(&k, 1e7, 0.0, 1.0, 1.0);
         assert!((g0 - 4.5e-4 * 1.248e-4 * 9.5e6f64.sqrt()).abs() < 1e-12);
         assert!(flow_gain(&k, 1e7, 3e6, 1.0, 1.0) < g0);
@@ -356,9 +356,9 @@ mod bumpless {
     /// switching modes between runs is bumpless.
     #[test]
     fn closing_the_loop_at_rest_does_not_kick_in_any_mode() {
-        let cfg = BenchConfig::shipped();
+        let cfg = bench_config::BenchConfig::shipped();
         for mode in Mode::ALL {
-            let mut c = Controller::new(&cfg, mode).unwrap();
+            let mut c = Controller::new(&cfg.control(), mode).unwrap();
             let mut i = ControlInputs {
                 p_s_pa: 1e7,
                 closed: false,
@@ -430,9 +430,9 @@ mod never_panics {
             seq in prop::collection::vec(inputs(), 1..40),
             mode in 0usize..Mode::ALL.len(),
         ) {
-            let cfg = BenchConfig::shipped();
+            let cfg = bench_config::BenchConfig::shipped();
             let (lt, ld) = (cfg.force_loop().output_limit_v, cfg.disturbance_loop().output_limit_v);
-            let mut c = Controller::new(&cfg, Mode::ALL[mode]).unwrap();
+            let mut c = Controller::new(&cfg.control(), Mode::ALL[mode]).unwrap();
             for i in &seq {
                 let o = c.step(i);
                 for v in [o.u_t_v, o.u_d_v, o.u_pid_v, o.u_cf1_v, o.u_cf2_v, o.u_ff_v, o.kp_gain, o.k_adapt_pa] {
@@ -445,7 +445,7 @@ mod never_panics {
 
     #[test]
     fn a_pump_that_is_off_does_not_panic_the_flow_gain_or_gcf2() {
-        let cfg = BenchConfig::shipped();
+        let cfg = bench_config::BenchConfig::shipped();
         let k = cfg.plant_constants();
         for p_s in [0.0, 1e5, k.p_0_pa, -1e6, f64::NAN] {
             for p_l in [-2e7, 0.0, 2e7] {
@@ -453,7 +453,7 @@ mod never_panics {
                 assert!(g.is_finite() && g > 0.0, "{p_s} {p_l}: {g}");
             }
         }
-        let mut c = Controller::new(&cfg, Mode::Compound).unwrap();
+        let mut c = Controller::new(&cfg.control(), Mode::Compound).unwrap();
         let o = c.step(&ControlInputs {
             force_ref_n: 100.0,
             p_s_pa: 1e5,
