@@ -1,13 +1,29 @@
-//! hivc-bench: the HIL bench controller as a library; `main.rs` is the CLI.
+//! hivc-bench: the HIL bench controller as a library; `main.rs` is the command line.
 //!
-//! - `plan`: configuration, plant and profiles validated into a `RunPlan` (non-real-time).
-//! - `rt`: what the loop thread runs: the staged cycle and its pure stages (real-time).
-//! - `host`: the non-real-time shell: campaigns, recorder, output folders, signals, tables,
-//!   the operator's screen.
+//! One folder is real time, every other one is not:
+//! - `rt`: what the loop thread runs: the staged cycle and its pure stages. It takes one
+//!   input (`rt::spec::LoopSpec`) and uses nothing of the other folders.
+//! - `plan`: configuration, plant and profiles validated into a `RunPlan`, and each run's
+//!   `LoopSpec`.
+//! - `buses`: the buses of a run (SocketCAN, the in-process emulator) and the CANopen boot.
+//! - `analysis`: metrics, frequency responses and the linearised bench.
+//! - `output`: a campaign's folder and files, scoring, tables, shards.
+//! - `campaign`: playing a campaign: loop and recorder threads, signals, progress.
+//! - `report`: report.md / report.html and figures from a campaign's files.
+//! - `tui`: the operator's screen.
+//! - `rig`: tools for the rig outside a campaign (tare, margin, loopbench).
+//!
+//! Each folder's `mod.rs` says what it owns and which folders it may use; a test holds the
+//! imports to that and finds no import circle between modules.
 
+pub mod analysis;
 pub mod buses;
-pub mod host;
+pub mod campaign;
+pub mod output;
 pub mod plan;
+pub mod report;
+pub mod rig;
 pub mod rt;
 #[cfg(test)]
 mod test_alloc;
+pub mod tui;

@@ -6,18 +6,22 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 
+use bench_config::BenchConfig;
 use clap::{Parser, Subcommand};
-use hivc_bench::host::campaign::{self, Files, Options};
-use hivc_bench::host::margin::MarginError;
-use hivc_bench::host::outdir::{self, OutDir, Reuse};
-use hivc_bench::host::recorder::CsvOptions;
-use hivc_bench::host::summary::SummaryEntry;
-use hivc_bench::host::table::{say, say_err};
-use hivc_bench::host::{loopbench, safety, signals, table, tui};
+use hivc_bench::campaign::play::{self as campaign, Files, Options};
+use hivc_bench::campaign::{safety, signals};
+use hivc_bench::output::outdir::{self, OutDir, Reuse};
+use hivc_bench::output::runlog::CsvOptions;
+use hivc_bench::output::summary::SummaryEntry;
+use hivc_bench::output::table;
+use hivc_bench::output::terminal::{say, say_err};
 use hivc_bench::plan::budget::{CSV_ROW_BYTES, human_bytes};
-use hivc_bench::plan::{BenchConfig, profile};
+use hivc_bench::plan::profile;
+use hivc_bench::rig::loopbench;
+use hivc_bench::rig::margin::MarginError;
 use hivc_bench::rt::control::{Controller, Mode};
 use hivc_bench::rt::cycle::Flags;
+use hivc_bench::tui;
 use sha2::{Digest, Sha256};
 
 #[derive(Parser)]
@@ -74,7 +78,7 @@ struct RunArgs {
     /// The CSV rows: `full`, `every:N` (every N-th cycle, the last one and every row with a
     /// limit outside its bound) or `none`; the summary's metrics are exact in every case.
     #[arg(long, default_value = "full")]
-    csv: hivc_bench::host::recorder::CsvRows,
+    csv: hivc_bench::output::runlog::CsvRows,
     /// Write the CSVs gzip-compressed (`.csv.gz`).
     #[arg(long)]
     gzip: bool,
@@ -431,8 +435,8 @@ fn verify_devices(cfg: &BenchConfig, plant: vcan_sim::PlantParams) -> Result<(),
     if !cfg.devices().check_identity {
         return Ok(());
     }
-    let mut buses = campaign::open_buses(cfg, plant).map_err(input)?;
-    hivc_bench::host::devices::verify(cfg, buses.as_mut()).map_err(input)
+    let mut buses = hivc_bench::buses::open::open_buses(cfg, plant).map_err(input)?;
+    hivc_bench::buses::devices::verify(cfg, buses.as_mut()).map_err(input)
 }
 
 /// A bus that cannot be opened is bad input, found before any folder exists.
@@ -459,7 +463,7 @@ fn out_path(a: &RunArgs, plan: &profile::RunPlan) -> PathBuf {
         let base = format!(
             "runs/{}-{}{shard}",
             plan.name,
-            hivc_bench::host::utc_now().replace(':', "")
+            hivc_bench::output::stamp::utc_now().replace(':', "")
         );
         (1..)
             .map(|n| {
@@ -502,7 +506,7 @@ fn check(a: &RunArgs) -> Result<(), Failure> {
     let p = prepare(a)?;
     // the devices are not asked (nothing moves, no bus traffic), but their EDS files must read
     for d in drivers::nodes::Device::ALL {
-        hivc_bench::host::devices::description(&p.cfg, d).map_err(input)?;
+        hivc_bench::buses::devices::description(&p.cfg, d).map_err(input)?;
     }
     for w in p.cfg.warnings() {
         say_err(&format!("warning: {w}"));
@@ -602,9 +606,9 @@ fn keep_inputs(
     a: &RunArgs,
     p: &Prepared,
     out: &Path,
-) -> Result<Vec<hivc_bench::host::manifest::InputCopy>, Failure> {
+) -> Result<Vec<hivc_bench::output::manifest::InputCopy>, Failure> {
     let plan = &p.plan;
-    use hivc_bench::host::manifest::InputCopy;
+    use hivc_bench::output::manifest::InputCopy;
     let dir = out.join("inputs");
     if std::fs::symlink_metadata(&dir).is_ok() {
         return Err(Failure::Input(format!(
@@ -676,7 +680,7 @@ fn keep_inputs(
 fn run(a: &RunArgs, json: bool) -> Result<(), Failure> {
     let (p, mut dir, opts) = start(a)?;
     let total = p.plan.runs.len();
-    let mut clock = hivc_bench::host::progress::CampaignClock::new(&p.plan);
+    let mut clock = hivc_bench::campaign::progress::CampaignClock::new(&p.plan);
     let started = std::time::Instant::now();
     let bar =
         (!json && std::io::stdout().is_terminal() && std::io::stderr().is_terminal()).then(|| {
@@ -753,13 +757,13 @@ fn devices(rig: &RigArgs, timeout_ms: u64) -> Result<(), Failure> {
     let cfg = load_bench(&bench, bus)?;
     let plant = load_plant(&plant, cfg.period_s())?;
     if !cfg.is_sim() {
-        for info in campaign::check_interfaces(&cfg).map_err(input)? {
+        for info in hivc_bench::buses::open::check_interfaces(&cfg).map_err(input)? {
             say(&format!("{info}\n"));
         }
     }
-    let mut buses = campaign::open_buses(&cfg, plant).map_err(input)?;
-    let reports = hivc_bench::host::devices::scan(&cfg, buses.as_mut(), timeout_ms);
-    say(&hivc_bench::host::devices::describe(&reports));
+    let mut buses = hivc_bench::buses::open::open_buses(&cfg, plant).map_err(input)?;
+    let reports = hivc_bench::buses::devices::scan(&cfg, buses.as_mut(), timeout_ms);
+    say(&hivc_bench::buses::devices::describe(&reports));
     let missing = reports.iter().filter(|r| r.device_type.is_err()).count();
     if missing > 0 {
         return Err(Failure::Aborted(format!(
@@ -772,7 +776,7 @@ fn devices(rig: &RigArgs, timeout_ms: u64) -> Result<(), Failure> {
 
 /// `tare`: the zero error at rest; written into the bench file only with `write`.
 fn tare(rig: &RigArgs, samples: usize, sign: Option<f64>, write: bool) -> Result<(), Failure> {
-    use hivc_bench::host::tare;
+    use hivc_bench::rig::tare;
     if !(10..=1_000_000).contains(&samples) {
         return Err(Failure::Input(format!(
             "--samples {samples}: need 10 to 1000000"
@@ -784,7 +788,7 @@ fn tare(rig: &RigArgs, samples: usize, sign: Option<f64>, write: bool) -> Result
     let bench = rig_bench(&rig.bench);
     let cfg = load_bench(&bench, rig.bus.as_deref())?;
     let plant = load_plant(&rig_plant(&rig.plant), cfg.period_s())?;
-    let mut buses = campaign::open_buses(&cfg, plant).map_err(input)?;
+    let mut buses = hivc_bench::buses::open::open_buses(&cfg, plant).map_err(input)?;
     let t = tare::measure(&cfg, buses.as_mut(), samples)
         .map_err(|e| Failure::Aborted(e.to_string()))?;
     let sign = sign.unwrap_or(cfg.tare().force_sign);
@@ -834,7 +838,7 @@ fn dbc(bench: &Source, out: Option<&Path>) -> Result<(), Failure> {
 }
 
 fn merge(out: &Path, dirs: &[PathBuf]) -> Result<(), Failure> {
-    let runs = hivc_bench::host::merge::merge(dirs, out).map_err(input)?;
+    let runs = hivc_bench::output::merge::merge(dirs, out).map_err(input)?;
     let rows: Vec<table::Row> = runs
         .into_iter()
         .filter_map(|r| serde_json::from_value(r).ok())
@@ -852,15 +856,15 @@ fn merge(out: &Path, dirs: &[PathBuf]) -> Result<(), Failure> {
 
 /// The configuration reference on stdout.
 fn schema() -> Result<(), Failure> {
-    say(&hivc_bench::host::schema::reference());
+    say(&hivc_bench::plan::reference::reference());
     Ok(())
 }
 
 /// `report DIR` (again from the folder's files) or `compare A B --out DIR`.
 fn report(dir: &Path, compare: Option<(&Path, &Path)>) -> Result<(), Failure> {
-    use hivc_bench::host::report;
+    use hivc_bench::report;
     let w = match compare {
-        None => report::write(dir),
+        None => report::make::write(dir),
         Some((a, b)) => report::compare::write(a, b, dir),
     }
     .map_err(input)?;
@@ -875,7 +879,7 @@ fn report(dir: &Path, compare: Option<(&Path, &Path)>) -> Result<(), Failure> {
 /// The report of a campaign that has ended; a report that cannot be made is a warning (the
 /// campaign's own files are complete without it, and `report DIR` can try again).
 fn report_after(dir: &Path) {
-    if let Err(e) = hivc_bench::host::report::write(dir) {
+    if let Err(e) = hivc_bench::report::make::write(dir) {
         say_err(&format!(
             "warning: no report: {e} (try again with `hivc-bench report {}`)",
             dir.display()
@@ -919,21 +923,21 @@ fn margin(rig: &RigArgs, out: &Path, (step, max): (f64, f64), json: bool) -> Res
         jobs: 1,
         csv: Default::default(),
     };
-    let rig = hivc_bench::host::margin::Rig {
+    let rig = hivc_bench::rig::margin::Rig {
         bench_path: bench,
         bench_text: &text,
         bus,
         opts: &opts,
         out,
     };
-    let m = hivc_bench::host::margin::run(&rig, (step, max)).map_err(|e| match e {
+    let m = hivc_bench::rig::margin::run(&rig, (step, max)).map_err(|e| match e {
         MarginError::Config(_) | MarginError::Out(_) => Failure::Input(e.to_string()),
         _ => Failure::Aborted(e.to_string()),
     })?;
     if json {
         say(&(serde_json::to_string_pretty(&m).unwrap_or_default() + "\n"));
     } else {
-        say(&hivc_bench::host::margin::describe(&m));
+        say(&hivc_bench::rig::margin::describe(&m));
     }
     Ok(())
 }
@@ -963,7 +967,7 @@ fn main() -> ExitCode {
             // the screen paces in real time unless asked for a fast replay
             common.realtime = !common.lockstep;
             start(&common).and_then(|(p, dir, opts)| {
-                tui::run_tui(p.plan, p.cfg, opts, dir)
+                tui::app::run_tui(p.plan, p.cfg, opts, dir)
                     .map_err(Failure::Aborted)
                     .and_then(|o| match o {
                         Some(false) => Err(Failure::Aborted("aborted (see manifest.json)".into())),

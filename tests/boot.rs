@@ -5,6 +5,7 @@
 mod common;
 use common::*;
 
+use bench_config::BenchConfig;
 use bench_config::RawBench;
 use bench_config::faults::{Fault, FaultKind};
 use drivers::Bus;
@@ -12,9 +13,8 @@ use drivers::canopen::{self, NmtCommand};
 use drivers::nodes::Device;
 use drivers::pdo::{Kind, MappedObject, PdoLayout, Preset};
 use drivers::router::{ControllerRouter, RejectReason, ToController};
+use hivc_bench::buses::boot::{self, BootError, ObjectWrite};
 use hivc_bench::buses::sim::SimTransport;
-use hivc_bench::host::boot::{self, BootError, ObjectWrite};
-use hivc_bench::plan::BenchConfig;
 use vcan_sim::faults::FaultSchedule;
 
 fn bench(edit: impl FnOnce(&mut RawBench)) -> BenchConfig {

@@ -131,7 +131,7 @@ fn a_loaded_cell_or_bad_arguments_write_nothing() {
 
 #[test]
 fn the_tare_judge_refuses_a_bench_that_is_not_at_rest() {
-    use hivc_bench::host::tare::{TareError, judge};
+    use hivc_bench::rig::tare::{TareError, judge};
     let cfg = bench_config::BenchConfig::shipped();
     let wobbly: Vec<f64> = (0..1000).map(|k| 100.0 * (k as f64 * 0.1).sin()).collect();
     assert!(matches!(

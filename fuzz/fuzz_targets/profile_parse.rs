@@ -3,7 +3,8 @@
 //! panic.
 #![no_main]
 
-use hivc_bench::plan::{BenchConfig, profile};
+use bench_config::BenchConfig;
+use hivc_bench::plan::profile;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

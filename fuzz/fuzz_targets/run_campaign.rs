@@ -8,9 +8,9 @@
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use hivc_bench::host::campaign::{self, Options};
-use hivc_bench::host::recorder::{CsvOptions, CsvRows};
-use hivc_bench::host::outdir::{OutDir, Reuse};
+use hivc_bench::campaign::play::{self, Options};
+use hivc_bench::output::runlog::{CsvOptions, CsvRows};
+use hivc_bench::output::outdir::{OutDir, Reuse};
 use hivc_bench::plan::{RawBench, profile};
 use libfuzzer_sys::arbitrary::{Result, Unstructured};
 use libfuzzer_sys::fuzz_target;
@@ -227,7 +227,7 @@ fuzz_target!(|data: &[u8]| {
             let n = lines.next().map_or(0, |h| h.split(',').count());
             // a run's log has the cycle record's columns, the frequency response its own
             let response = p.file_name().is_some_and(|f| f == "frequency_response.csv");
-            let want = hivc_bench::host::summary::FREQUENCY_RESPONSE_HEADER.split(',').count();
+            let want = hivc_bench::output::summary::FREQUENCY_RESPONSE_HEADER.split(',').count();
             assert!(if response { n == want } else { n > 20 }, "a header");
             assert!(t.ends_with('\n'), "the last line is whole");
             for l in lines {

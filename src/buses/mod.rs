@@ -1,5 +1,11 @@
-//! The buses of a run as the shell opens them: the in-process emulator as a transport
-//! (`sim`), SocketCAN, and the CANopen boot that brings the devices up before the loop.
-//! May use `rt` (the transport trait), `plan`, the emulator and the drivers.
+//! The buses of a run as the shell opens them, and the CANopen bring-up before the loop:
+//! the in-process emulator as a transport (`sim`), opening SocketCAN or the emulator
+//! (`open`), each device's identity and dictionary over SDO (`devices`) and the boot that
+//! configures and starts them (`boot`).
+//!
+//! May use: rt, plan.
 
+pub mod boot;
+pub mod devices;
+pub mod open;
 pub mod sim;

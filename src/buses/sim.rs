@@ -243,7 +243,7 @@ mod alloc_tests {
             Default::default(),
         );
         let mut tr = SimTransport::new(emu, cfg.bus_count(), false);
-        crate::host::boot::boot(&cfg, &mut tr, &mut |_| {}, &|| None).unwrap();
+        crate::buses::boot::boot(&cfg, &mut tr, &mut |_| {}, &|| None).unwrap();
         let (mut prod, mut cons) = rtrb::RingBuffer::<CycleRecord>::new(1 << 16);
         let flags = Flags::default();
         let (no, panicked) = (AtomicBool::new(false), AtomicBool::new(false));

@@ -5,7 +5,7 @@ use bench_config::BenchConfig;
 use bench_config::located::FieldError;
 use serde::Serialize;
 
-use super::profile::RunSpec;
+use crate::rt::sequencer::Timing;
 
 /// Bytes of one CSV row, on average (measured on the shipped profiles: 290–330). The
 /// free-disk check adds a quarter to it.
@@ -25,15 +25,14 @@ pub struct Budget {
     pub csv_bytes: u64,
 }
 
-/// The budget of `runs` on `bench`.
-pub fn of(bench: &BenchConfig, runs: &[RunSpec]) -> Budget {
+/// The budget of runs with these timings on `bench`.
+pub fn of<'a>(bench: &BenchConfig, runs: impl ExactSizeIterator<Item = &'a Timing>) -> Budget {
     let mut b = Budget {
         runs: runs.len(),
         ..Default::default()
     };
     let ts = bench.period_s();
-    for r in runs {
-        let t = &r.timing;
+    for t in runs {
         let nominal = t.nominal_cycles();
         let worst = t.worst_cycles();
         b.cycles = b.cycles.saturating_add(nominal);

@@ -15,7 +15,7 @@ use super::budget::{self, Budget};
 use super::disturbance::Disturbance;
 use crate::rt::control::Mode;
 use crate::rt::reference::{ForceSetpoint, Injection, Trajectory};
-use crate::rt::sequencer::Timing;
+use crate::rt::sequencer::{Durations, Timing};
 
 /// Checks a force set-point against the bench and the narrowed force limit.
 fn validate_setpoint(
@@ -286,6 +286,30 @@ impl RunSpec {
     }
 }
 
+/// The timing in cycles of a run playing `traj` on `bench` (computed once, here: the loop,
+/// the budget and the screen read it), with the run's settle, preload and
+/// transient times.
+pub fn timing(
+    bench: &BenchConfig,
+    traj: &Trajectory,
+    settle_s: f64,
+    preload_s: f64,
+    transient_s: f64,
+) -> Timing {
+    let (sq, to) = (bench.sequence(), bench.timeouts());
+    let d = Durations {
+        startup_timeout_s: to.startup_timeout_s,
+        enable_timeout_s: sq.enable_timeout_s,
+        ramp_s: sq.ramp_s,
+        settle_s: settle_s + preload_s,
+        taper_s: sq.taper_s,
+        hold_release_s: to.hold_release_s,
+        max_hold_s: to.max_hold_s,
+        transient_s,
+    };
+    Timing::new(bench.period_s(), &d, traj)
+}
+
 /// A validated campaign.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunPlan {
@@ -344,7 +368,7 @@ impl RunPlan {
             });
             group as u32 % s.count == s.index - 1
         });
-        self.budget = budget::of(bench, &self.runs);
+        self.budget = budget::of(bench, self.runs.iter().map(|r| &r.timing));
         self.shard = Some(s);
         self
     }
@@ -448,7 +472,7 @@ fn expand(
     for (i, r) in runs.iter_mut().enumerate() {
         r.index = i;
     }
-    let budget = budget::of(bench, &runs);
+    let budget = budget::of(bench, runs.iter().map(|r| &r.timing));
     c.extend(budget.check(bench));
     c.finish(RunPlan {
         name: raw.name.clone(),
@@ -680,8 +704,7 @@ impl Expand<'_> {
             .name
             .clone()
             .unwrap_or_else(|| named(&r.disturbance.label(), mode, &plant));
-        let timing =
-            super::spec::timing(self.bench, &traj, settle_s, preload_s, self.def.transient_s);
+        let timing = timing(self.bench, &traj, settle_s, preload_s, self.def.transient_s);
         let traj = Arc::new(traj);
         for rep in 0..reps {
             runs.push(RunSpec {
@@ -796,7 +819,7 @@ impl Expand<'_> {
                 peak_pct: p.peak_pct,
             });
         let d = &self.def;
-        let timing = super::spec::timing(self.bench, traj, d.settle_s, d.preload_s, d.transient_s);
+        let timing = timing(self.bench, traj, d.settle_s, d.preload_s, d.transient_s);
         for rep in 0..self.def.repetitions {
             runs.push(RunSpec {
                 index: 0,

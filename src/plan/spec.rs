@@ -1,38 +1,13 @@
-//! From a validated bench and run to the loop's one input (`rt::spec::LoopSpec`), and the
-//! run's timing in cycles: computed here once, read by the loop, the budget and the screen.
+//! From a validated bench and run to the loop's one input (`rt::spec::LoopSpec`).
 
 use bench_config::faults::FaultKind;
 use bench_config::{Action, BenchConfig, Limits};
 
 use super::profile::RunSpec;
 use crate::rt::io::IoConfig;
-use crate::rt::reference::Trajectory;
-use crate::rt::sequencer::{Durations, SequencerConfig, Timing, cycles};
+use crate::rt::sequencer::{SequencerConfig, cycles};
 use crate::rt::spec::{LoopSpec, SelfFaults};
 use crate::rt::supervisor::SupervisorConfig;
-
-/// The timing of a run playing `traj` on `bench`, with the run's settle, preload and
-/// transient times.
-pub fn timing(
-    bench: &BenchConfig,
-    traj: &Trajectory,
-    settle_s: f64,
-    preload_s: f64,
-    transient_s: f64,
-) -> Timing {
-    let (sq, to) = (bench.sequence(), bench.timeouts());
-    let d = Durations {
-        startup_timeout_s: to.startup_timeout_s,
-        enable_timeout_s: sq.enable_timeout_s,
-        ramp_s: sq.ramp_s,
-        settle_s: settle_s + preload_s,
-        taper_s: sq.taper_s,
-        hold_release_s: to.hold_release_s,
-        max_hold_s: to.max_hold_s,
-        transient_s,
-    };
-    Timing::new(bench.period_s(), &d, traj)
-}
 
 /// Everything the loop reads for `run` on `bench`, with the campaign's narrowed `limits`.
 pub fn loop_spec(bench: &BenchConfig, run: &RunSpec, limits: &Limits, lockstep: bool) -> LoopSpec {

@@ -1,0 +1,631 @@
+//! A campaign: runs one after another, each on its own real-time thread with a recorder
+//! thread beside it; then scoring, `summary.json` and `manifest.json` (atomic, after every
+//! run). The first aborted run ends the campaign; a skipped one does not.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use bench_config::BenchConfig;
+
+use crate::buses::open::make_transport;
+use crate::campaign::recorder::Recorder;
+use crate::campaign::telemetry::{self, Screen, TuiMsg};
+use crate::output::manifest::{CampaignReason, CampaignState, Manifest, ManifestRun};
+use crate::output::outdir::OutDir;
+use crate::output::runlog::RecorderReport;
+use crate::output::summary::{self, Finished, SummaryEntry};
+use crate::plan::profile::{RunPlan, RunSpec};
+use crate::rt::cycle::{self, Flags, Outcome, Panicked, RunContext, RunResult, Sinks};
+use crate::rt::record::{CycleRecord, StatusSnapshot};
+use crate::rt::sequencer::Ending;
+use crate::rt::thread::RtSetup;
+use crate::rt::transport::Transport;
+
+/// The files a campaign was made from (for the manifest).
+#[derive(Debug, Clone, Default)]
+pub struct Files {
+    pub profile: PathBuf,
+    pub bench: PathBuf,
+    pub plant: PathBuf,
+    /// The copies kept in the out folder.
+    pub inputs: Vec<crate::output::manifest::InputCopy>,
+    /// The operator's note.
+    pub note: Option<String>,
+}
+
+/// How to run a campaign.
+#[derive(Debug, Clone)]
+pub struct Options {
+    pub lockstep: bool,
+    pub seed: Option<u64>,
+    pub plant: vcan_sim::PlantParams,
+    pub config_hash: String,
+    pub files: Files,
+    /// The operator's screen, if any.
+    pub screen: Option<Screen>,
+    /// The operator's and the signals' requests for the runs of this campaign.
+    pub flags: Arc<Flags>,
+    /// Lock-step runs played at once on the in-process emulator (1: one after the other).
+    /// The CSVs are the same bit for bit, the summary and manifest in profile order.
+    pub jobs: usize,
+    /// What the CSVs hold and how they are written.
+    pub csv: crate::output::runlog::CsvOptions,
+}
+
+/// What the whole campaign produced.
+#[derive(Debug, Clone)]
+pub struct CampaignOutcome {
+    pub entries: Vec<SummaryEntry>,
+    pub reason: Option<CampaignReason>,
+    /// The last manifest write that failed, if one did.
+    pub manifest_error: Option<String>,
+}
+
+impl CampaignOutcome {
+    pub fn completed(&self) -> bool {
+        self.reason.is_none()
+    }
+}
+
+/// Runs every run of `plan` into `out`. Fails only if the first manifest cannot be
+/// written; everything later is recorded in the manifest.
+pub fn run_campaign(
+    plan: &RunPlan,
+    cfg: &BenchConfig,
+    opts: &Options,
+    out: &mut OutDir,
+    on_run: &mut dyn FnMut(usize, &SummaryEntry),
+) -> std::io::Result<CampaignOutcome> {
+    let mut c = Campaign {
+        plan,
+        cfg,
+        opts,
+        manifest: first_manifest(plan, cfg, opts),
+        finished: Vec::new(),
+        entries: Vec::new(),
+        manifest_error: None,
+        warned: Vec::new(),
+    };
+    write_json(out, "manifest.json", &c.manifest)?;
+    let parallel = opts.jobs > 1 && opts.lockstep && cfg.is_sim() && opts.screen.is_none();
+    let reason = if parallel && plan.runs.len() > 1 {
+        c.run_parallel(out, on_run)
+    } else {
+        plan.runs.iter().find_map(|spec| c.run(spec, out, on_run))
+    };
+    Ok(c.finish(reason, out))
+}
+
+/// What one run produced, or why it could not start.
+type RunOutput = Result<(Finished, RtSetup, String), SetupError>;
+
+/// A campaign in progress: what it has run and written.
+struct Campaign<'a> {
+    plan: &'a RunPlan,
+    cfg: &'a BenchConfig,
+    opts: &'a Options,
+    manifest: Manifest,
+    finished: Vec<Finished>,
+    entries: Vec<SummaryEntry>,
+    manifest_error: Option<String>,
+    warned: Vec<String>,
+}
+
+impl Campaign<'_> {
+    /// A signal that arrived between runs stops the campaign before `spec`.
+    fn stopped_before(&self, spec: &RunSpec) -> Option<CampaignReason> {
+        let signal = self.opts.flags.signal()?;
+        Some(CampaignReason::StoppedBetweenRuns {
+            next_index: spec.index,
+            next_name: spec.name.clone(),
+            by: crate::rt::trip::Requester::Signal { signal },
+        })
+    }
+
+    /// One run, scored and written; the reason to stop the campaign, if there is one.
+    fn run(
+        &mut self,
+        spec: &RunSpec,
+        out: &mut OutDir,
+        on_run: &mut dyn FnMut(usize, &SummaryEntry),
+    ) -> Option<CampaignReason> {
+        if let Some(r) = self.stopped_before(spec) {
+            return Some(r);
+        }
+        let (opts, cfg) = (self.opts, self.cfg);
+        let expected_s = crate::campaign::progress::planned_s(spec);
+        let started = TuiMsg::RunStarted {
+            index: spec.index,
+            expected_s,
+        };
+        telemetry::lifecycle(&opts.screen, started);
+        let output = run_one(self.plan, cfg, opts, out.path(), spec);
+        self.record(spec, output, out, on_run)
+    }
+
+    /// Lock-step runs on `opts.jobs` workers; each result is recorded in profile order as
+    /// soon as every earlier one is, exactly as `run` would. After a run that stops the
+    /// campaign no new run starts, and the later runs that were already under way are
+    /// left out of the campaign (their CSVs removed), as if they had never started.
+    fn run_parallel(
+        &mut self,
+        out: &mut OutDir,
+        on_run: &mut dyn FnMut(usize, &SummaryEntry),
+    ) -> Option<CampaignReason> {
+        let runs = &self.plan.runs;
+        let (plan, cfg, opts) = (self.plan, self.cfg, self.opts);
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let halt = AtomicBool::new(false);
+        let dir = out.path().to_path_buf();
+        let (tx, rx) = std::sync::mpsc::channel::<(usize, Option<RunOutput>)>();
+        std::thread::scope(|scope| {
+            for _ in 0..opts.jobs.min(runs.len()) {
+                let (tx, next, halt, dir) = (tx.clone(), &next, &halt, &dir);
+                scope.spawn(move || {
+                    loop {
+                        let i = next.fetch_add(1, Ordering::SeqCst);
+                        let Some(spec) = runs.get(i) else { break };
+                        // a stop asked before the run begins: it never starts
+                        let output = (!halt.load(Ordering::SeqCst)
+                            && opts.flags.signal().is_none())
+                        .then(|| run_one(plan, cfg, opts, dir, spec));
+                        if tx.send((i, output)).is_err() {
+                            break;
+                        }
+                    }
+                });
+            }
+            drop(tx);
+            self.record_in_order(&rx, &halt, out, on_run)
+        })
+    }
+
+    /// Takes the workers' results and records them in profile order.
+    fn record_in_order(
+        &mut self,
+        rx: &std::sync::mpsc::Receiver<(usize, Option<RunOutput>)>,
+        halt: &AtomicBool,
+        out: &mut OutDir,
+        on_run: &mut dyn FnMut(usize, &SummaryEntry),
+    ) -> Option<CampaignReason> {
+        let runs = &self.plan.runs;
+        let mut pending: std::collections::BTreeMap<usize, Option<RunOutput>> = Default::default();
+        let mut reason = None;
+        let mut done = 0;
+        for (i, output) in rx.iter() {
+            pending.insert(i, output);
+            while let Some(output) = pending.remove(&done) {
+                let spec = &runs[done];
+                done += 1;
+                match (&reason, output) {
+                    (None, Some(output)) => reason = self.record(spec, output, out, on_run),
+                    (None, None) => reason = self.stopped_before(spec),
+                    (Some(_), output) => discard(out.path(), output),
+                }
+                if reason.is_some() {
+                    halt.store(true, Ordering::SeqCst);
+                }
+            }
+        }
+        for (_, output) in pending {
+            discard(out.path(), output);
+        }
+        reason
+    }
+
+    /// Scores and writes a run's output; the reason to stop the campaign, if there is one.
+    fn record(
+        &mut self,
+        spec: &RunSpec,
+        output: RunOutput,
+        out: &mut OutDir,
+        on_run: &mut dyn FnMut(usize, &SummaryEntry),
+    ) -> Option<CampaignReason> {
+        let opts = self.opts;
+        let (f, setup, bus) = match output {
+            Ok(x) => x,
+            Err(error) => {
+                return Some(CampaignReason::Setup {
+                    index: spec.index,
+                    name: spec.name.clone(),
+                    error: error.to_string(),
+                });
+            }
+        };
+        opts.flags.skip.store(false, Ordering::Relaxed);
+        self.warn_once(&setup.warnings);
+        let run_reason = end_reason(&f);
+        self.finished.push(f);
+        self.entries = summary::score(&self.finished);
+        if let (Some(e), Some(f)) = (self.entries.last(), self.finished.last()) {
+            self.manifest.runs.push(manifest_run(f, e, &setup, bus));
+            on_run(spec.index, e);
+            telemetry::lifecycle(&opts.screen, TuiMsg::RunFinished(Box::new(e.clone())));
+        }
+        let summary = serde_json::json!({ "profile": self.plan.name, "runs": self.entries });
+        if let Err(e) = write_json(out, "summary.json", &summary) {
+            return run_reason.or(Some(CampaignReason::SummaryFailed {
+                error: e.to_string(),
+            }));
+        }
+        let rows: Vec<summary::ResponseRow> = self.entries.iter().map(Into::into).collect();
+        if rows.iter().any(summary::ResponseRow::has_response) {
+            let csv = summary::frequency_response_csv(&rows);
+            if let Err(e) = out.write_atomic("frequency_response.csv", csv.as_bytes()) {
+                return run_reason.or(Some(CampaignReason::SummaryFailed {
+                    error: format!("frequency_response.csv: {e}"),
+                }));
+            }
+        }
+        if let Err(e) = write_json(out, "manifest.json", &self.manifest) {
+            self.manifest_error = Some(e.to_string());
+        }
+        run_reason
+    }
+
+    fn warn_once(&mut self, warnings: &[String]) {
+        for w in warnings {
+            if !self.warned.contains(w) {
+                crate::output::terminal::say_err(&format!("warning: {w}"));
+                self.warned.push(w.clone());
+            }
+        }
+    }
+
+    /// The final manifest (the ballast given back first, so it fits on a full disk).
+    fn finish(mut self, reason: Option<CampaignReason>, out: &mut OutDir) -> CampaignOutcome {
+        self.manifest.end(reason.clone());
+        out.release_ballast();
+        if let Err(e) = write_json(out, "manifest.json", &self.manifest) {
+            self.manifest_error = Some(e.to_string());
+        }
+        let done = TuiMsg::CampaignDone {
+            completed: reason.is_none(),
+            reason: reason.clone(),
+            out: out.path().display().to_string(),
+        };
+        telemetry::lifecycle(&self.opts.screen, done);
+        CampaignOutcome {
+            entries: self.entries,
+            reason,
+            manifest_error: self.manifest_error,
+        }
+    }
+}
+
+/// Why the campaign must stop after this run (a skipped run does not stop it).
+fn end_reason(f: &Finished) -> Option<CampaignReason> {
+    let (index, name) = (f.spec.index, f.spec.name.clone());
+    if let Some(p) = &f.result.panicked {
+        return Some(CampaignReason::LoopPanicked {
+            index,
+            name,
+            message: p.message.clone(),
+        });
+    }
+    if let Some(error) = &f.report.error {
+        return Some(CampaignReason::WriterFailed {
+            index,
+            name,
+            error: error.clone(),
+        });
+    }
+    (f.result.outcome == Outcome::Aborted).then_some(CampaignReason::RunAborted {
+        index,
+        name,
+        trip: f.result.ending.trip,
+    })
+}
+
+fn first_manifest(plan: &RunPlan, cfg: &BenchConfig, opts: &Options) -> Manifest {
+    Manifest {
+        schema: 2,
+        outcome: CampaignState::Running,
+        reason: None,
+        reason_text: None,
+        pid: std::process::id(),
+        host: crate::output::stamp::hostname(),
+        profile: plan.name.clone(),
+        profile_file: opts.files.profile.clone(),
+        description: plan.description.clone(),
+        bench_file: opts.files.bench.clone(),
+        plant_file: opts.files.plant.clone(),
+        config_sha256: opts.config_hash.clone(),
+        version: env!("CARGO_PKG_VERSION"),
+        git_commit: env!("HIVC_GIT_COMMIT"),
+        kernel: std::fs::read_to_string("/proc/sys/kernel/osrelease")
+            .map(|s| s.trim().to_string())
+            .unwrap_or_default(),
+        cpus: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        note: opts.files.note.clone(),
+        inputs: opts.files.inputs.clone(),
+        bus: if cfg.is_sim() {
+            "sim".into()
+        } else {
+            cfg.bus().interfaces.join(",")
+        },
+        clock: if opts.lockstep {
+            "lockstep"
+        } else {
+            "realtime"
+        },
+        jobs: opts.jobs,
+        csv: opts.csv,
+        shard: plan.shard,
+        seed: opts.seed.unwrap_or(plan.seed),
+        start_utc: crate::output::stamp::utc_now(),
+        end_utc: None,
+        budget: plan.budget,
+        limits: plan.limits,
+        bench: cfg.raw().clone(),
+        plant: opts.plant,
+        tare: *cfg.tare(),
+        pdo: cfg.raw().pdo.clone(),
+        runs: Vec::new(),
+    }
+}
+
+fn manifest_run(f: &Finished, e: &SummaryEntry, setup: &RtSetup, bus: String) -> ManifestRun {
+    let (s, r) = (&f.spec, &f.result);
+    ManifestRun {
+        index: s.index,
+        name: s.name.clone(),
+        csv: f.csv.clone(),
+        mode: s.mode,
+        seed: s.seed.wrapping_add(s.repetition as u64),
+        disturbance: s.disturbance.clone(),
+        plant_overrides: s.plant_overrides.clone(),
+        faults: s.faults.clone(),
+        outcome: r.outcome,
+        valid: e.valid,
+        invalid: e.invalid.clone(),
+        reason: e.reason.clone(),
+        trip: r.ending.trip,
+        escalation: r.ending.escalation,
+        holds: r.ending.holds,
+        indications: r.indications.clone(),
+        panicked: r.panicked.clone(),
+        bus,
+        rt: setup.clone(),
+    }
+}
+
+fn write_json<T: serde::Serialize>(out: &mut OutDir, name: &str, v: &T) -> std::io::Result<()> {
+    let text = serde_json::to_string_pretty(v).map_err(std::io::Error::other)? + "\n";
+    out.write_atomic(name, text.as_bytes())
+}
+
+/// The linearised bench beside a run's frequency response (its plant with the run's factors,
+/// its compensators' constants and mode).
+fn attach_model(cfg: &BenchConfig, opts: &Options, spec: &RunSpec, report: &mut RecorderReport) {
+    if let Ok(plant) = crate::buses::open::run_plant(opts.plant, spec) {
+        let zero_load = spec.force_setpoint == crate::rt::reference::ForceSetpoint::Constant(0.0);
+        crate::analysis::model::attach(
+            &plant,
+            cfg,
+            &spec.model_constants(cfg.plant_constants()),
+            spec.mode,
+            zero_load,
+            report.metrics.compliance.as_mut(),
+            report.broadband.as_mut(),
+        );
+    }
+}
+
+/// A run that cannot start.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    #[error(transparent)]
+    Buses(#[from] crate::buses::open::OpenError),
+    #[error("boot-up: {0}")]
+    Boot(#[from] crate::buses::boot::BootError),
+    #[error("cannot create {}: {source}", path.display())]
+    Csv {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("cannot start the {what} thread: {source}")]
+    Thread {
+        what: &'static str,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// A run past the campaign's end (started in parallel before a stop): its CSV goes.
+fn discard(dir: &std::path::Path, output: Option<RunOutput>) {
+    if let Some(Ok((f, _, _))) = output
+        && let Some(csv) = &f.csv
+    {
+        let _ = std::fs::remove_file(dir.join(csv));
+    }
+}
+
+/// One run: transport, recorder and loop threads; the finished run, the real-time set-up
+/// and the bus description. Its CSV is created new in `dir`.
+fn run_one(
+    plan: &RunPlan,
+    cfg: &BenchConfig,
+    opts: &Options,
+    dir: &std::path::Path,
+    spec: &RunSpec,
+) -> RunOutput {
+    let seed = opts
+        .seed
+        .unwrap_or(spec.seed)
+        .wrapping_add(spec.repetition as u64);
+    let mut tr = make_transport(cfg, spec, opts.plant, seed)?;
+    let quiet = opts.screen.is_some();
+    let mut progress = |line: &str| {
+        if !quiet {
+            eprintln!("boot: {line}");
+        }
+    };
+    let stop = || opts.flags.signal();
+    crate::buses::boot::boot(cfg, tr.as_mut(), &mut progress, &stop)?;
+    let (csv, sink) = csv_sink(opts, dir, spec)?;
+    let (records, records_rx) = rtrb::RingBuffer::<CycleRecord>::new(1 << 16);
+    let (status, status_rx) = rtrb::RingBuffer::<StatusSnapshot>::new(256);
+    let failed = Arc::new(AtomicBool::new(false));
+    let recorder = Recorder {
+        sink,
+        csv: opts.csv,
+        path: dir.join(csv.as_deref().unwrap_or("(no CSV)")),
+        records: records_rx,
+        status: status_rx,
+        screen: opts.screen.clone(),
+        failed: failed.clone(),
+        written: 0,
+        excitation: crate::analysis::metrics::Excitation::of(
+            &spec.trajectory,
+            spec.timing.window_cycles(),
+            cfg.loop_().rate_hz,
+        ),
+    }
+    .spawn()
+    .map_err(|source| SetupError::Thread {
+        what: "recorder",
+        source,
+    })?;
+    let with_status = opts.screen.is_some().then_some(status);
+    let rt = spawn_loop(plan, cfg, opts, spec, tr, records, with_status, failed)?;
+    let (result, setup, bus) = rt.join().unwrap_or_else(|p| {
+        let message = p
+            .downcast_ref::<String>()
+            .cloned()
+            .unwrap_or_else(|| "the loop thread died".into());
+        (failed_result(message), RtSetup::default(), String::new())
+    });
+    let mut report = recorder.join().unwrap_or_else(|_| RecorderReport {
+        error: Some("the log writer panicked".into()),
+        ..Default::default()
+    });
+    attach_model(cfg, opts, spec, &mut report);
+    Ok((
+        Finished {
+            spec: spec.clone(),
+            result,
+            report,
+            csv,
+        },
+        setup,
+        bus,
+    ))
+}
+
+/// A run's CSV name and its new file (none with `--csv none`).
+fn csv_sink(
+    opts: &Options,
+    dir: &std::path::Path,
+    spec: &RunSpec,
+) -> Result<(Option<String>, Option<crate::campaign::recorder::Sink>), SetupError> {
+    let csv = opts
+        .csv
+        .file_name(&format!("run-{:03}-{}", spec.index, spec.name));
+    let sink = match &csv {
+        Some(name) => {
+            let file = crate::output::outdir::create_new(&dir.join(name)).map_err(|source| {
+                SetupError::Csv {
+                    path: dir.join(name),
+                    source,
+                }
+            })?;
+            Some(crate::campaign::recorder::Sink::new(file, opts.csv.gzip))
+        }
+        None => None,
+    };
+    Ok((csv, sink))
+}
+
+type LoopThread = std::thread::JoinHandle<(RunResult, RtSetup, String)>;
+
+/// The loop thread of one run: real-time set-up (unless lock-step), then the cycle.
+#[allow(clippy::too_many_arguments)]
+fn spawn_loop(
+    plan: &RunPlan,
+    cfg: &BenchConfig,
+    opts: &Options,
+    spec: &RunSpec,
+    mut tr: Box<dyn Transport>,
+    mut records: rtrb::Producer<CycleRecord>,
+    mut status: Option<rtrb::Producer<StatusSnapshot>>,
+    writer_failed: Arc<AtomicBool>,
+) -> Result<LoopThread, SetupError> {
+    let lockstep = opts.lockstep;
+    let loop_spec = crate::plan::spec::loop_spec(cfg, spec, &plan.limits, lockstep);
+    let (lp, flags) = (cfg.loop_().clone(), opts.flags.clone());
+    std::thread::Builder::new()
+        .name("hivc-rt".into())
+        .spawn(move || {
+            let setup = if lockstep {
+                RtSetup::default()
+            } else {
+                crate::rt::thread::setup(lp.priority, lp.cpu, lp.mlock)
+            };
+            let ctx = RunContext {
+                spec: &loop_spec,
+                flags: &flags,
+                writer_failed: &writer_failed,
+                panicked: &crate::campaign::safety::PANICKED,
+            };
+            let sinks = Sinks {
+                records: &mut records,
+                status: status.as_mut(),
+            };
+            let r = cycle::run(&ctx, tr.as_mut(), sinks);
+            (r, setup, tr.describe())
+        })
+        .map_err(|source| SetupError::Thread {
+            what: "loop",
+            source,
+        })
+}
+
+/// The result of a loop thread that died outside its own panic handling.
+fn failed_result(message: String) -> RunResult {
+    let mut r = empty_result();
+    r.panicked = Some(Panicked {
+        message,
+        cycle: 0,
+        valves_after: None,
+    });
+    r
+}
+
+/// A run that did nothing (aborted, zero cycles).
+fn empty_result() -> RunResult {
+    RunResult {
+        outcome: Outcome::Aborted,
+        ending: Ending {
+            trip: None,
+            escalation: None,
+            holds: Default::default(),
+        },
+        indications: Vec::new(),
+        panicked: None,
+        cycles: 0,
+        lateness: Default::default(),
+        compute: Default::default(),
+        overruns: 0,
+        missed_periods: 0,
+        missing_frames: [0; 6],
+        late_frames: [0; 6],
+        rejected: Default::default(),
+        send_errors: [0; 2],
+        bus: Vec::new(),
+        cycles_detection_to_safe_command: None,
+        cycles_detection_to_nmt_stop: None,
+        window_cycles: 0,
+        window_cycles_expected: 0,
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests_support {
+    /// A run that did nothing, for scoring tests to fill in.
+    pub fn empty_result() -> super::RunResult {
+        super::empty_result()
+    }
+}

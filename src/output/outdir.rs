@@ -1,0 +1,363 @@
+//! The output folder of a campaign: locked (`flock`) for the campaign, never shared with
+//! another campaign, files created new and never through a symlink, JSON written atomically
+//! (temp file + rename). A 1 MiB ballast file is set aside at the start: when the disk fills
+//! during the campaign, it is given back so the final manifest can still be written.
+
+use std::fs::{self, File, OpenOptions};
+use std::io::{self, Read, Write};
+use std::os::unix::fs::OpenOptionsExt;
+use std::path::{Path, PathBuf};
+
+/// What to do when `--out` already holds a campaign.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reuse {
+    Refuse,
+    /// Write the new campaign into a new subfolder of it.
+    NewSubfolder,
+}
+
+/// An output folder that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum OutError {
+    #[error("cannot create --out {}: {source}", path.display())]
+    Create {
+        path: PathBuf,
+        #[source]
+        source: io::Error,
+    },
+    #[error("--out {} is not writable (or the disk is full): {source}", path.display())]
+    NotWritable {
+        path: PathBuf,
+        #[source]
+        source: io::Error,
+    },
+    #[error("--out {} is in use by another campaign{}", path.display(), holder.map(|p| format!(" (pid {p})")).unwrap_or_default())]
+    Locked { path: PathBuf, holder: Option<u32> },
+    #[error("--out {} already holds a campaign ({state}); choose another folder, or pass --new-subfolder to write into a new subfolder of it", path.display())]
+    HoldsCampaign { path: PathBuf, state: String },
+}
+
+const LOCK: &str = ".hivc-bench.lock";
+const BALLAST: &str = ".hivc-bench.reserve";
+/// Bytes set aside for the final manifest and summary.
+pub const BALLAST_BYTES: usize = 1 << 20;
+
+/// A locked output folder.
+#[derive(Debug)]
+pub struct OutDir {
+    path: PathBuf,
+    _lock: File,
+    ballast: Option<PathBuf>,
+    /// This campaign created the folder.
+    created: bool,
+}
+
+/// Opens a file for writing that must not exist yet and is never a symlink.
+pub fn create_new(path: &Path) -> io::Result<File> {
+    OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC)
+        .mode(0o644)
+        .open(path)
+}
+
+impl OutDir {
+    /// Creates (if needed) and locks `path` for one campaign.
+    pub fn open(path: &Path, reuse: Reuse) -> Result<Self, OutError> {
+        let created = fs::symlink_metadata(path).is_err();
+        fs::create_dir_all(path).map_err(|source| OutError::Create {
+            path: path.into(),
+            source,
+        })?;
+        let lock = lock(path)?;
+        if fs::symlink_metadata(path.join("manifest.json")).is_ok() {
+            let state = describe_manifest(&path.join("manifest.json"));
+            drop(lock);
+            return match reuse {
+                Reuse::Refuse => Err(OutError::HoldsCampaign {
+                    path: path.into(),
+                    state,
+                }),
+                Reuse::NewSubfolder => Self::open(&fresh_subfolder(path), Reuse::Refuse),
+            };
+        }
+        let mut lock = lock;
+        let _ = lock
+            .set_len(0)
+            .and_then(|_| writeln!(lock, "{}", std::process::id()));
+        let ballast = path.join(BALLAST);
+        let _ = fs::remove_file(&ballast);
+        let dir = Self {
+            path: path.into(),
+            _lock: lock,
+            ballast: Some(ballast.clone()),
+            created,
+        };
+        match create_new(&ballast).and_then(|mut f| {
+            f.write_all(&[0u8; BALLAST_BYTES])
+                .and_then(|_| f.sync_all())
+        }) {
+            Ok(()) => Ok(dir),
+            Err(source) => {
+                dir.abandon();
+                Err(OutError::NotWritable {
+                    path: path.into(),
+                    source,
+                })
+            }
+        }
+    }
+
+    /// Gives the folder up before anything was written: ballast and lock file removed, and
+    /// the folder itself if this campaign created it and it is empty.
+    pub fn abandon(mut self) {
+        self.release_ballast();
+        let _ = fs::remove_file(self.path.join(LOCK));
+        if self.created {
+            let _ = fs::remove_dir(&self.path);
+        }
+    }
+
+    /// The folder.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Creates a new file `name` in the folder (never an existing one, never via a symlink).
+    pub fn create(&self, name: &str) -> io::Result<File> {
+        create_new(&self.path.join(name))
+    }
+
+    /// Writes `bytes` to `name` atomically: a new temp file, synced, renamed over `name` (a
+    /// rename replaces a symlink, it does not follow it). On a full disk the ballast is given
+    /// back and the write tried once more.
+    pub fn write_atomic(&mut self, name: &str, bytes: &[u8]) -> io::Result<()> {
+        match self.try_write_atomic(name, bytes) {
+            Err(e) if e.raw_os_error() == Some(libc::ENOSPC) && self.ballast.is_some() => {
+                self.release_ballast();
+                self.try_write_atomic(name, bytes)
+            }
+            r => r,
+        }
+    }
+
+    fn try_write_atomic(&self, name: &str, bytes: &[u8]) -> io::Result<()> {
+        let tmp = self
+            .path
+            .join(format!(".{name}.{}.tmp", std::process::id()));
+        let _ = fs::remove_file(&tmp);
+        let r = create_new(&tmp)
+            .and_then(|mut f| f.write_all(bytes).and_then(|_| f.sync_all()))
+            .and_then(|_| fs::rename(&tmp, self.path.join(name)))
+            .and_then(|_| File::open(&self.path).and_then(|d| d.sync_all()));
+        if r.is_err() {
+            let _ = fs::remove_file(&tmp);
+        }
+        r
+    }
+
+    /// Gives the ballast back to the file system.
+    pub fn release_ballast(&mut self) {
+        if let Some(b) = self.ballast.take() {
+            let _ = fs::remove_file(b);
+        }
+    }
+}
+
+impl Drop for OutDir {
+    fn drop(&mut self) {
+        self.release_ballast();
+    }
+}
+
+fn lock(path: &Path) -> Result<File, OutError> {
+    let p = path.join(LOCK);
+    let f = OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC)
+        .mode(0o644)
+        .open(&p)
+        .map_err(|source| OutError::NotWritable {
+            path: path.into(),
+            source,
+        })?;
+    match f.try_lock() {
+        Ok(()) => Ok(f),
+        Err(_) => {
+            let mut s = String::new();
+            let _ = (&f).read_to_string(&mut s);
+            Err(OutError::Locked {
+                path: path.into(),
+                holder: s.trim().parse().ok(),
+            })
+        }
+    }
+}
+
+/// A new subfolder `<UTC time>` (or `-2`, `-3`, … if taken) of `path`.
+fn fresh_subfolder(path: &Path) -> PathBuf {
+    let base = crate::output::stamp::utc_now().replace(':', "");
+    (1..)
+        .map(|n| {
+            if n == 1 {
+                path.join(&base)
+            } else {
+                path.join(format!("{base}-{n}"))
+            }
+        })
+        .find(|p| fs::symlink_metadata(p).is_err())
+        .unwrap_or_else(|| path.join(base))
+}
+
+/// What the manifest at `p` says of its campaign, and whether a `running` one is stale.
+pub fn describe_manifest(p: &Path) -> String {
+    let Ok(text) = fs::read_to_string(p) else {
+        return "a manifest.json that cannot be read".into();
+    };
+    let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
+        return "a manifest.json that is not valid JSON".into();
+    };
+    let outcome = v["outcome"].as_str().unwrap_or("unknown");
+    if outcome != "running" {
+        return format!(
+            "{outcome}, profile {}",
+            v["profile"].as_str().unwrap_or("?")
+        );
+    }
+    let pid = v["pid"].as_u64().unwrap_or(0) as i32;
+    let host = v["host"].as_str().unwrap_or("?");
+    if host == crate::output::stamp::hostname() && pid > 0 && !pid_alive(pid) {
+        format!("stale: it says running under pid {pid}, which is gone: that campaign was killed")
+    } else {
+        format!("running under pid {pid} on {host}")
+    }
+}
+
+fn pid_alive(pid: i32) -> bool {
+    // SAFETY: kill with signal 0 only checks for the process.
+    let r = unsafe { libc::kill(pid, 0) };
+    r == 0 || io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
+}
+
+/// Free bytes on the file system that holds `path` (or the nearest folder above it that
+/// exists).
+pub fn free_bytes(path: &Path) -> Option<u64> {
+    let mut p = path;
+    while !(p.as_os_str().is_empty() || p.exists()) {
+        p = p.parent()?;
+    }
+    let p = if p.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        p
+    };
+    let c = std::ffi::CString::new(p.as_os_str().as_encoded_bytes()).ok()?;
+    // SAFETY: c is a valid NUL-terminated path, st a valid out-pointer.
+    unsafe {
+        let mut st: libc::statvfs = std::mem::zeroed();
+        (libc::statvfs(c.as_ptr(), &mut st) == 0).then(|| st.f_bavail as u64 * st.f_frsize as u64)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tmp(name: &str) -> PathBuf {
+        let p = std::env::temp_dir().join(format!("hivc-out-{}-{name}", std::process::id()));
+        let _ = fs::remove_dir_all(&p);
+        p
+    }
+
+    #[test]
+    fn a_folder_is_locked_and_a_used_one_refused() {
+        let p = tmp("lock");
+        let mut a = OutDir::open(&p, Reuse::Refuse).unwrap();
+        let e = OutDir::open(&p, Reuse::Refuse).unwrap_err();
+        assert!(
+            matches!(e, OutError::Locked { holder: Some(pid), .. } if pid == std::process::id()),
+            "{e}"
+        );
+        a.write_atomic(
+            "manifest.json",
+            b"{\"outcome\": \"completed\", \"profile\": \"x\"}",
+        )
+        .unwrap();
+        drop(a);
+        let e = OutDir::open(&p, Reuse::Refuse).unwrap_err().to_string();
+        assert!(
+            e.contains("already holds a campaign (completed, profile x)"),
+            "{e}"
+        );
+        let b = OutDir::open(&p, Reuse::NewSubfolder).unwrap();
+        assert_eq!(b.path().parent(), Some(p.as_path()));
+    }
+
+    #[test]
+    fn files_are_never_written_through_a_symlink() {
+        let p = tmp("link");
+        let mut d = OutDir::open(&p, Reuse::Refuse).unwrap();
+        let target = p.with_extension("target");
+        fs::write(&target, "precious").unwrap();
+        std::os::unix::fs::symlink(&target, p.join("run-000-x.csv")).unwrap();
+        assert!(
+            d.create("run-000-x.csv").is_err(),
+            "create refuses a planted symlink"
+        );
+        std::os::unix::fs::symlink(&target, p.join("manifest.json")).unwrap();
+        d.write_atomic("manifest.json", b"{}").unwrap();
+        assert_eq!(fs::read_to_string(&target).unwrap(), "precious");
+        assert!(
+            !fs::symlink_metadata(p.join("manifest.json"))
+                .unwrap()
+                .file_type()
+                .is_symlink()
+        );
+    }
+
+    #[test]
+    fn a_stale_running_manifest_is_called_stale() {
+        let p = tmp("stale");
+        fs::create_dir_all(&p).unwrap();
+        let m = format!(
+            "{{\"outcome\": \"running\", \"pid\": 999999999, \"host\": \"{}\"}}",
+            crate::output::stamp::hostname()
+        );
+        fs::write(p.join("manifest.json"), m).unwrap();
+        let e = OutDir::open(&p, Reuse::Refuse).unwrap_err().to_string();
+        assert!(
+            e.contains("stale: it says running under pid 999999999, which is gone"),
+            "{e}"
+        );
+    }
+}
+
+/// Whether `name` (read from a campaign's own JSON) stays inside the folder it is joined to:
+/// relative, no `..`, no root. A summary or manifest edited to point elsewhere is refused.
+pub fn stays_inside(name: &str) -> bool {
+    let p = std::path::Path::new(name);
+    !name.is_empty()
+        && p.components()
+            .all(|c| matches!(c, std::path::Component::Normal(_)))
+}
+
+#[cfg(test)]
+mod inside_tests {
+    #[test]
+    fn only_plain_relative_names_stay_inside() {
+        for ok in [
+            "run-000-x.csv",
+            "inputs/bench.toml",
+            "inputs/trajectories/1-t.csv",
+        ] {
+            assert!(super::stays_inside(ok), "{ok}");
+        }
+        for bad in ["", "../x.csv", "/etc/passwd", "inputs/../../x", "./x"] {
+            assert!(!super::stays_inside(bad), "{bad}");
+        }
+    }
+}

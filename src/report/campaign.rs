@@ -1,0 +1,170 @@
+//! A campaign folder as the report reads it: its manifest, summary, frequency response and
+//! run logs (plot series), and the errors that can stop a report.
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use serde_json::Value;
+
+use super::plots::Series;
+
+/// What can stop a report.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    #[error("{}: cannot read: {source}", path.display())]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}: not a campaign's {what}: {detail}", path.display())]
+    Parse {
+        path: PathBuf,
+        what: &'static str,
+        detail: String,
+    },
+    #[error("{}: cannot write: {source}", path.display())]
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("figure {name}: {detail}")]
+    Plot { name: String, detail: String },
+}
+
+/// A campaign folder as the report reads it.
+#[derive(Debug, Clone)]
+pub struct Campaign {
+    pub dir: PathBuf,
+    pub manifest: Value,
+    pub runs: Vec<Value>,
+    /// `frequency_response.csv` as (header, rows), when there is one.
+    pub response: Option<(Vec<String>, Vec<Vec<String>>)>,
+}
+
+fn read_text(path: &Path) -> Result<String, ReportError> {
+    std::fs::read_to_string(path).map_err(|source| ReportError::Read {
+        path: path.into(),
+        source,
+    })
+}
+
+fn read_json(path: &Path, what: &'static str) -> Result<Value, ReportError> {
+    serde_json::from_str(&read_text(path)?).map_err(|err| ReportError::Parse {
+        path: path.into(),
+        what,
+        detail: err.to_string(),
+    })
+}
+
+/// Reads the campaign in `dir` (its manifest and summary must be there).
+pub fn load(dir: &Path) -> Result<Campaign, ReportError> {
+    let manifest = read_json(&dir.join("manifest.json"), "manifest")?;
+    let summary_path = dir.join("summary.json");
+    let summary = read_json(&summary_path, "summary")?;
+    let runs = summary["runs"]
+        .as_array()
+        .cloned()
+        .ok_or_else(|| ReportError::Parse {
+            path: summary_path,
+            what: "summary",
+            detail: "no `runs` list".into(),
+        })?;
+    let fr = dir.join("frequency_response.csv");
+    let response = fr.exists().then(|| read_text(&fr)).transpose()?.map(|t| {
+        let mut lines = t
+            .lines()
+            .map(|l| l.split(',').map(str::to_string).collect::<Vec<_>>());
+        let header = lines.next().unwrap_or_default();
+        (header, lines.collect())
+    });
+    Ok(Campaign {
+        dir: dir.into(),
+        manifest,
+        runs,
+        response,
+    })
+}
+
+/// Most samples of one series in a figure (longer logs are decimated).
+const MAX_POINTS: usize = 4000;
+
+/// Most conditions drawn as time series (the others are listed).
+pub const MAX_TIME_SERIES: usize = 12;
+
+/// A run's log as plot series (a `.csv.gz` is read through gzip); none without a log.
+pub fn series(dir: &Path, run: &Value) -> Result<Option<Series>, ReportError> {
+    let Some(name) = run["csv"].as_str() else {
+        return Ok(None);
+    };
+    let path = dir.join(name);
+    if !crate::output::outdir::stays_inside(name) {
+        return Err(ReportError::Parse {
+            path,
+            what: "summary's run log",
+            detail: "the file name leaves the campaign's folder".into(),
+        });
+    }
+    let file = std::fs::File::open(&path).map_err(|source| ReportError::Read {
+        path: path.clone(),
+        source,
+    })?;
+    let mut text = String::new();
+    let res = if name.ends_with(".gz") {
+        flate2::read::MultiGzDecoder::new(file).read_to_string(&mut text)
+    } else {
+        std::io::BufReader::new(file).read_to_string(&mut text)
+    };
+    res.map_err(|source| ReportError::Read {
+        path: path.clone(),
+        source,
+    })?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n);
+    let (Some(t), Some(fr), Some(f), Some(er), Some(xd)) = (
+        col("time_s"),
+        col("force_ref_n"),
+        col("force_n"),
+        col("force_error_n"),
+        col("x_d_m"),
+    ) else {
+        return Err(ReportError::Parse {
+            path,
+            what: "run log",
+            detail: "missing columns".into(),
+        });
+    };
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let step = rows.len().div_ceil(MAX_POINTS).max(1);
+    let mut s = Series {
+        mode: run["mode"].as_str().unwrap_or("?").into(),
+        ..Default::default()
+    };
+    for r in rows
+        .iter()
+        .step_by(step)
+        .filter(|r| r.len() == header.len())
+    {
+        let v = |i: usize| r[i].parse::<f64>().unwrap_or(f64::NAN);
+        s.t_s.push(v(t));
+        s.force_ref_n.push(v(fr));
+        s.force_n.push(v(f));
+        s.error_n.push(v(er));
+        s.x_d_mm.push(v(xd) * 1e3);
+    }
+    Ok(Some(s))
+}
+
+/// The condition a run belongs to: its disturbance, repetition and plant factors.
+pub fn condition(run: &Value) -> String {
+    let mut c = run["disturbance_label"].as_str().unwrap_or("?").to_string();
+    if let Some(r) = run["repetition"].as_u64().filter(|r| *r > 0) {
+        c += &format!(" rep {r}");
+    }
+    if let Some(o) = run["plant_overrides"].as_object().filter(|o| !o.is_empty()) {
+        for (k, v) in o {
+            c += &format!(" {k}×{v}");
+        }
+    }
+    c
+}

@@ -1,0 +1,250 @@
+//! Writing a campaign's report: the figures into `plots/`, then `report.md` and a
+//! self-contained `report.html`.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde_json::Value;
+
+use super::campaign::{Campaign, MAX_TIME_SERIES, ReportError, condition, load, series};
+use super::doc::{self, Block, Doc, Written};
+use super::plots::{self, Bar, Curve};
+
+fn plot_err(name: &str) -> impl Fn(String) -> ReportError + '_ {
+    move |detail| ReportError::Plot {
+        name: name.into(),
+        detail,
+    }
+}
+
+/// Draws one figure into `plots/<name>.{svg,png}`; returns the PNG's path relative to the
+/// folder.
+fn figure(
+    c: &Campaign,
+    name: &str,
+    svg: &dyn Fn(
+        &plotters::drawing::DrawingArea<plotters::backend::SVGBackend, plotters::coord::Shift>,
+    ) -> plots::PlotResult,
+    png: &dyn Fn(
+        &plotters::drawing::DrawingArea<plotters::backend::BitMapBackend, plotters::coord::Shift>,
+    ) -> plots::PlotResult,
+) -> Result<String, ReportError> {
+    let dir = c.dir.join("plots");
+    std::fs::create_dir_all(&dir).map_err(|source| ReportError::Write {
+        path: dir.clone(),
+        source,
+    })?;
+    plots::both(&dir.join(name), svg, png).map_err(plot_err(name))?;
+    Ok(format!("plots/{name}.png"))
+}
+
+/// The time-series figures, one per condition (the first `MAX_TIME_SERIES`).
+fn time_series_figures(c: &Campaign) -> Result<(Vec<(String, String)>, usize), ReportError> {
+    let mut by_condition: Vec<(String, Vec<&Value>)> = Vec::new();
+    for r in &c.runs {
+        let k = condition(r);
+        match by_condition.iter_mut().find(|(c, _)| *c == k) {
+            Some((_, v)) => v.push(r),
+            None => by_condition.push((k, vec![r])),
+        }
+    }
+    let mut out = Vec::new();
+    for (i, (cond, runs)) in by_condition.iter().take(MAX_TIME_SERIES).enumerate() {
+        let mut logs = Vec::new();
+        for r in runs {
+            logs.extend(series(&c.dir, r)?);
+        }
+        if logs.is_empty() {
+            continue;
+        }
+        let title = format!("{cond}: force, error and disturbance per mode");
+        let name = format!("time-{i:03}");
+        let path = figure(c, &name, &|a| plots::time_series(a, &title, &logs), &|a| {
+            plots::time_series(a, &title, &logs)
+        })?;
+        out.push((cond.clone(), path));
+    }
+    Ok((out, by_condition.len().saturating_sub(MAX_TIME_SERIES)))
+}
+
+/// Bars of the mean and peak enhancement per cell, the paper's beside them.
+fn bars(c: &Campaign, which: &str) -> Vec<Bar> {
+    c.runs
+        .iter()
+        .filter(|r| r["mode"] != "none")
+        .map(|r| Bar {
+            cell: condition(r),
+            mode: r["mode"].as_str().unwrap_or("?").into(),
+            measured_pct: r[format!("{which}_enhancement_pct")].as_f64(),
+            paper_pct: r[format!("paper_{which}_pct")].as_f64(),
+        })
+        .filter(|b| b.measured_pct.is_some() || b.paper_pct.is_some())
+        .collect()
+}
+
+/// The Bode curves from `frequency_response.csv`: measured per mode and method, the model per
+/// mode.
+pub fn curves(response: &(Vec<String>, Vec<Vec<String>>)) -> Vec<Curve> {
+    let (h, rows) = response;
+    let col = |n: &str| h.iter().position(|x| x == n);
+    let (Some(m), Some(me), Some(f), Some(z), Some(ph), Some(mz), Some(mp)) = (
+        col("mode"),
+        col("method"),
+        col("frequency_hz"),
+        col("z_n_per_mm"),
+        col("phase_deg"),
+        col("model_z_n_per_mm"),
+        col("model_phase_deg"),
+    ) else {
+        return Vec::new();
+    };
+    type Points = Vec<(f64, f64, f64)>;
+    let mut map: BTreeMap<(String, String), Points> = BTreeMap::new();
+    for r in rows.iter().filter(|r| r.len() == h.len()) {
+        let num = |i: usize| r[i].parse::<f64>().ok();
+        if let (Some(fv), Some(zv), Some(pv)) = (num(f), num(z), num(ph)) {
+            map.entry((r[m].clone(), r[me].clone()))
+                .or_default()
+                .push((fv, zv, pv));
+        }
+        if let (Some(fv), Some(zv), Some(pv)) = (num(f), num(mz), num(mp)) {
+            map.entry((r[m].clone(), "model".into()))
+                .or_default()
+                .push((fv, zv, pv));
+        }
+    }
+    map.into_iter()
+        .map(|((mode, method), mut points)| {
+            points.sort_by(|a, b| a.0.total_cmp(&b.0));
+            points.dedup_by(|a, b| a.0 == b.0);
+            Curve {
+                mode,
+                method,
+                points,
+            }
+        })
+        .collect()
+}
+
+/// The mean enhancement of the runs of each disturbance and mode, when some group has at
+/// least three (repetitions or plant variations: a robustness campaign).
+fn spread_of(c: &Campaign) -> Option<Vec<plots::Group>> {
+    let mut by: Vec<plots::Group> = Vec::new();
+    for r in &c.runs {
+        let (Some(label), Some(mode), Some(v)) = (
+            r["disturbance_label"].as_str(),
+            r["mode"].as_str(),
+            r["mean_enhancement_pct"].as_f64(),
+        ) else {
+            continue;
+        };
+        match by.iter_mut().find(|g| g.label == label && g.mode == mode) {
+            Some(g) => g.values.push(v),
+            None => by.push(plots::Group {
+                label: label.into(),
+                mode: mode.into(),
+                values: vec![v],
+            }),
+        }
+    }
+    by.iter().any(|g| g.values.len() >= 3).then_some(by)
+}
+
+/// Makes the figures and writes `report.md` and `report.html` into the campaign's folder.
+pub fn write(dir: &Path) -> Result<Written, ReportError> {
+    let c = load(dir)?;
+    let mut d = doc::campaign_head(&c);
+    let mut figures = Vec::new();
+    for which in ["mean", "peak"] {
+        let b = bars(&c, which);
+        if b.is_empty() {
+            continue;
+        }
+        let title = format!("{which} |force error| enhancement per cell (black ticks: the paper)");
+        let p = figure(
+            &c,
+            &format!("enhancement-{which}"),
+            &|a| plots::enhancement_bars(a, &title, &b),
+            &|a| plots::enhancement_bars(a, &title, &b),
+        )?;
+        d.push(Block::Image {
+            path: p.clone(),
+            alt: title.clone(),
+        });
+        figures.push(p);
+    }
+    if let Some(r) = &c.response {
+        let cv = curves(r);
+        let title = "Z_sf = e / X_L: measured (marks) and the linearised model (dashed)";
+        let p = figure(&c, "bode", &|a| plots::bode(a, title, &cv), &|a| {
+            plots::bode(a, title, &cv)
+        })?;
+        d.push(Block::Heading(2, "Dynamic compliance".into()));
+        d.push(Block::Para("Every valid run's Z_sf per frequency (frequency_response.csv); the model is linearised at rest (README, docs/model.md).".into()));
+        d.push(Block::Image {
+            path: p.clone(),
+            alt: title.into(),
+        });
+        figures.push(p);
+    }
+    if let Some(s) = spread_of(&c) {
+        let title = "spread of the mean enhancement over repeated or perturbed runs";
+        let p = figure(&c, "spread", &|a| plots::spread(a, title, &s), &|a| {
+            plots::spread(a, title, &s)
+        })?;
+        d.push(Block::Heading(2, "Robustness".into()));
+        d.push(Block::Image {
+            path: p.clone(),
+            alt: title.into(),
+        });
+        figures.push(p);
+    }
+    let (ts, left) = time_series_figures(&c)?;
+    if !ts.is_empty() {
+        d.push(Block::Heading(2, "Time series".into()));
+        for (cond, p) in &ts {
+            d.push(Block::Image {
+                path: p.clone(),
+                alt: cond.clone(),
+            });
+            figures.push(p.clone());
+        }
+        if left > 0 {
+            d.push(Block::Para(format!(
+                "{left} more conditions are not drawn (at most {MAX_TIME_SERIES})."
+            )));
+        }
+    }
+    remove_stale_figures(&c.dir.join("plots"), &figures);
+    doc::write_both(&c.dir, "report", &d, figures)
+}
+
+/// Removes figures an earlier report of this folder drew and this one did not (a
+/// condition or a plot that is gone); only files with the report's own names are touched.
+fn remove_stale_figures(plots: &Path, kept: &[String]) {
+    let ours = |n: &str| {
+        ["time-", "enhancement-", "bode.", "spread."]
+            .iter()
+            .any(|p| n.starts_with(p))
+            && (n.ends_with(".png") || n.ends_with(".svg"))
+    };
+    let Ok(entries) = std::fs::read_dir(plots) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        let stem = name.trim_end_matches(".png").trim_end_matches(".svg");
+        let kept_here = kept
+            .iter()
+            .any(|k| k.trim_start_matches("plots/").trim_end_matches(".png") == stem);
+        if ours(&name) && !kept_here {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
+impl Doc {
+    fn push(&mut self, b: Block) {
+        self.blocks.push(b);
+    }
+}

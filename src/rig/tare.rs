@@ -1,0 +1,153 @@
+//! `hivc-bench tare`: the load cell's zero, measured at rest. The bench boots as before a run
+//! (reset, identity, configuration), the devices start, the valves stay disabled, and the
+//! force TPDO of `samples` SYNCs is averaged. The offset goes into the bench configuration
+//! (`[tare] force_offset_n`, comments and layout kept) only with `--write`; the manifest of
+//! every later campaign records it. Outside the real-time cycle.
+
+use std::path::Path;
+
+use drivers::Bus;
+use drivers::canopen::{self, NmtCommand};
+use drivers::nodes::Device;
+use drivers::router::{ControllerRouter, ToController};
+use drivers::socketcan_bus::monotonic_ns;
+
+use crate::buses::boot::{BootError, boot};
+use bench_config::BenchConfig;
+
+/// What the tare measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tare {
+    pub samples: usize,
+    /// Mean and standard deviation of the raw reading (before the configured tare).
+    pub mean_n: f64,
+    pub std_n: f64,
+}
+
+/// Why no zero was taken.
+#[derive(Debug, thiserror::Error)]
+pub enum TareError {
+    #[error("boot-up: {0}")]
+    Boot(#[from] BootError),
+    #[error("only {got} of {wanted} force samples arrived; is the load cell sending?")]
+    Missing { got: usize, wanted: usize },
+    #[error(
+        "the force varies by {std_n:.1} N (standard deviation) at rest, more than {max_n} N: the bench is not at rest (pump pulsation, a moving rod?); nothing written"
+    )]
+    NotAtRest { std_n: f64, max_n: f64 },
+    #[error(
+        "the load cell reads {mean_n:.1} N at rest, more than sequence.rest_force_max_n ({max_n} N): that is a load, not a zero error; nothing written"
+    )]
+    Loaded { mean_n: f64, max_n: f64 },
+    #[error("the bus failed: {0}")]
+    Bus(String),
+    #[error("cannot update {path}: {error}")]
+    Write { path: String, error: String },
+}
+
+/// The spread above which the bench is not at rest (the shipped load cell has 2 N rms noise).
+pub const MAX_STD_N: f64 = 50.0;
+
+/// Boots the bench, starts it and averages `samples` force readings; NMT stop after.
+pub fn measure(cfg: &BenchConfig, buses: &mut dyn Bus, samples: usize) -> Result<Tare, TareError> {
+    boot(cfg, buses, &mut |l| eprintln!("boot: {l}"), &|| None)?;
+    let send_all = |buses: &mut dyn Bus, f: &drivers::Frame| -> Result<(), TareError> {
+        (0..buses.bus_count()).try_for_each(|b| {
+            buses
+                .send(b, f)
+                .map(|_| ())
+                .map_err(|e| TareError::Bus(e.to_string()))
+        })
+    };
+    send_all(buses, &canopen::nmt_frame(NmtCommand::Start, 0))?;
+    let router = ControllerRouter {
+        nodes: cfg.nodes(),
+        layouts: cfg.tpdo_layouts(),
+    };
+    let period_ns = (cfg.period_s() * 1e9) as u64;
+    let settle = 50; // cycles for every device to be operational and the sample to be current
+    let mut readings = Vec::with_capacity(samples);
+    let mut next = monotonic_ns();
+    let result = (|| -> Result<(), TareError> {
+        for k in 0..(samples + settle) as u64 {
+            let counter = canopen::sync_counter(k);
+            send_all(buses, &canopen::sync_frame(counter))?;
+            next += period_ns;
+            let deadline = if cfg.is_sim() { 0 } else { next };
+            while let Some((_, rx)) = buses
+                .recv_until(deadline)
+                .map_err(|e| TareError::Bus(e.to_string()))?
+            {
+                if rx.frame.id == cfg.nodes().tpdo(Device::Force)
+                    && let Ok(ToController::Force(f)) = router.decode(&rx.frame, counter)
+                    && k >= settle as u64
+                {
+                    readings.push(f.force_n);
+                }
+            }
+        }
+        Ok(())
+    })();
+    let _ = send_all(buses, &canopen::nmt_frame(NmtCommand::Stop, 0));
+    result?;
+    judge(cfg, &readings, samples)
+}
+
+/// The mean and spread of the readings, refused when the bench is not at rest (pure).
+pub fn judge(cfg: &BenchConfig, readings: &[f64], wanted: usize) -> Result<Tare, TareError> {
+    if readings.len() < wanted {
+        return Err(TareError::Missing {
+            got: readings.len(),
+            wanted,
+        });
+    }
+    let n = readings.len() as f64;
+    let mean_n = readings.iter().sum::<f64>() / n;
+    let std_n = (readings.iter().map(|r| (r - mean_n).powi(2)).sum::<f64>() / n).sqrt();
+    if std_n > MAX_STD_N {
+        return Err(TareError::NotAtRest {
+            std_n,
+            max_n: MAX_STD_N,
+        });
+    }
+    let max_n = cfg.sequence().rest_force_max_n;
+    if mean_n.abs() > max_n {
+        return Err(TareError::Loaded { mean_n, max_n });
+    }
+    Ok(Tare {
+        samples: readings.len(),
+        mean_n,
+        std_n,
+    })
+}
+
+/// Writes `[tare] force_offset_n` (and the sign) into the bench file, keeping its comments:
+/// written beside it and renamed over it (through a symlink, to the file it names), so that
+/// a full disk or a crash leaves the old file whole.
+pub fn write(bench: &Path, offset_n: f64, sign: f64) -> Result<(), TareError> {
+    let err = |e: &dyn std::fmt::Display| TareError::Write {
+        path: bench.display().to_string(),
+        error: e.to_string(),
+    };
+    let target = std::fs::canonicalize(bench).map_err(|e| err(&e))?;
+    let text = std::fs::read_to_string(&target).map_err(|e| err(&e))?;
+    let mut doc: toml_edit::DocumentMut = text.parse().map_err(|e| err(&e))?;
+    if !doc.contains_table("tare") {
+        doc["tare"] = toml_edit::table();
+    }
+    // round to 0.01 N, the load cell's resolution
+    doc["tare"]["force_offset_n"] = toml_edit::value((offset_n * 100.0).round() / 100.0);
+    doc["tare"]["force_sign"] = toml_edit::value(sign);
+    let tmp = target.with_extension("toml.tare-tmp");
+    let write = || -> std::io::Result<()> {
+        use std::io::Write;
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(doc.to_string().as_bytes())?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, &target)
+    };
+    write().map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        err(&e)
+    })
+}

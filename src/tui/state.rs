@@ -1,0 +1,275 @@
+//! The screen's state: plain data, updated by `apply` from telemetry messages. The view is a
+//! pure function of it (`view.rs`), so layouts are tested on ratatui's TestBackend.
+
+use std::collections::VecDeque;
+
+use crate::analysis::metrics::{RunMetrics, enhancement_pct};
+use crate::campaign::telemetry::TuiMsg;
+use crate::output::manifest::CampaignReason;
+use crate::output::summary::SummaryEntry;
+use crate::plan::profile::{PaperRef, RunPlan};
+use crate::rt::control::Mode;
+use crate::rt::cycle::Outcome;
+use crate::rt::record::{CycleRecord, StatusSnapshot};
+use crate::rt::trip::Cause;
+
+/// One run of the queue.
+#[derive(Debug, Clone)]
+pub struct QueuedRun {
+    pub name: String,
+    pub mode: Mode,
+    pub condition: String,
+    pub label: String,
+    pub paper: Option<PaperRef>,
+    pub outcome: Option<Outcome>,
+    /// The run's metrics count (completed, never held, whole window).
+    pub valid: bool,
+    pub result: Option<(f64, f64)>,
+    /// Its nominal bench time (no timeouts, no holds).
+    pub planned_s: f64,
+}
+
+/// How far the campaign is: bench time done and planned, and the wall time still to go at
+/// the pace so far (none before any bench time has passed).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Progress {
+    pub bench_done_s: f64,
+    pub bench_total_s: f64,
+    pub eta_s: Option<f64>,
+}
+
+/// The run in progress.
+#[derive(Debug, Clone)]
+pub struct Current {
+    pub index: usize,
+    pub expected_s: f64,
+    pub running: RunMetrics,
+    pub last: Option<CycleRecord>,
+}
+
+/// Everything the screen shows.
+#[derive(Debug, Clone)]
+pub struct TuiState {
+    pub profile: String,
+    pub queue: Vec<QueuedRun>,
+    pub modes: Vec<Mode>,
+    pub conditions: Vec<(String, String)>,
+    pub started: bool,
+    pub current: Option<Current>,
+    pub history: VecDeque<CycleRecord>,
+    pub window_s: f64,
+    pub status: Option<StatusSnapshot>,
+    prev_status: Option<StatusSnapshot>,
+    pub bus_fps: [f64; 2],
+    /// Measured load per bus (%), from the worst-case bits the controller saw.
+    pub bus_load_pct: [f64; 2],
+    pub bitrate_bps: f64,
+    pub done: Option<(bool, Option<CampaignReason>, String)>,
+    pub estop: bool,
+    pub confirm_quit: bool,
+    pub show_help: bool,
+    pub charts_on_small: bool,
+    /// Wall seconds since the operator started the campaign (the shell sets it).
+    pub wall_s: f64,
+    /// The campaign's limit detectors (for the limits panel).
+    pub limits: bench_config::Limits,
+}
+
+const HISTORY_MAX: usize = 4000;
+
+impl TuiState {
+    /// A screen for `plan`, before the start.
+    pub fn new(plan: &RunPlan, cfg: &bench_config::BenchConfig) -> Self {
+        let bitrate_bps = cfg.bus().bitrate_bps;
+        let mut modes = Vec::new();
+        let mut conditions: Vec<(String, String)> = Vec::new();
+        let queue = plan
+            .runs
+            .iter()
+            .map(|r| {
+                if !modes.contains(&r.mode) {
+                    modes.push(r.mode);
+                }
+                let cond = r.condition_key();
+                let label = r
+                    .name
+                    .trim_end_matches(&format!("-{}", r.mode.name()))
+                    .to_string();
+                let label = label.replace(&format!("-{}-", r.mode.name()), "-");
+                if !conditions.iter().any(|c| c.0 == cond) {
+                    conditions.push((cond.clone(), label.clone()));
+                }
+                QueuedRun {
+                    name: r.name.clone(),
+                    mode: r.mode,
+                    condition: cond,
+                    label,
+                    paper: r.paper,
+                    outcome: None,
+                    valid: false,
+                    result: None,
+                    planned_s: crate::campaign::progress::planned_s(r),
+                }
+            })
+            .collect();
+        Self {
+            profile: plan.name.clone(),
+            queue,
+            modes,
+            conditions,
+            started: false,
+            current: None,
+            history: VecDeque::with_capacity(HISTORY_MAX),
+            window_s: 4.0,
+            status: None,
+            prev_status: None,
+            bus_fps: [0.0; 2],
+            bus_load_pct: [0.0; 2],
+            bitrate_bps,
+            done: None,
+            estop: false,
+            confirm_quit: false,
+            show_help: false,
+            charts_on_small: false,
+            wall_s: 0.0,
+            limits: plan.limits,
+        }
+    }
+
+    /// Bench time done and planned, and the wall time still to go at the pace so far.
+    pub fn progress(&self) -> Progress {
+        let total: f64 = self.queue.iter().map(|q| q.planned_s).sum();
+        let finished: f64 = self
+            .queue
+            .iter()
+            .filter(|q| q.outcome.is_some())
+            .map(|q| q.planned_s)
+            .sum();
+        let live = self.current.as_ref().map_or(0.0, |c| {
+            let q = &self.queue[c.index];
+            if q.outcome.is_some() {
+                0.0
+            } else {
+                c.last.map_or(0.0, |r| r.time_s).min(q.planned_s)
+            }
+        });
+        let done = (finished + live).min(total);
+        let eta_s = crate::campaign::progress::eta_s(done, total, self.wall_s);
+        Progress {
+            bench_done_s: done,
+            bench_total_s: total,
+            eta_s,
+        }
+    }
+
+    /// Folds one telemetry message in.
+    pub fn apply(&mut self, msg: TuiMsg) {
+        match msg {
+            TuiMsg::RunStarted {
+                index, expected_s, ..
+            } => {
+                self.current = Some(Current {
+                    index,
+                    expected_s,
+                    running: RunMetrics::default(),
+                    last: None,
+                });
+                self.history.clear();
+                self.prev_status = None;
+            }
+            TuiMsg::Sample { rec, running } => {
+                if let Some(c) = &mut self.current {
+                    c.running = running;
+                    c.last = Some(rec);
+                }
+                if self.history.len() == HISTORY_MAX {
+                    self.history.pop_front();
+                }
+                self.history.push_back(rec);
+            }
+            TuiMsg::Status(st) => {
+                if let Some(p) = self.prev_status
+                    && st.cycle > p.cycle
+                {
+                    let dt = (st.cycle - p.cycle) as f64 / st.rate_hz;
+                    for b in 0..2 {
+                        let n = st.bus[b].rx_frames + st.bus[b].tx_frames
+                            - p.bus[b].rx_frames
+                            - p.bus[b].tx_frames;
+                        self.bus_fps[b] = n as f64 / dt;
+                        self.bus_load_pct[b] =
+                            (st.bus[b].bits - p.bus[b].bits) as f64 / dt / self.bitrate_bps * 100.0;
+                    }
+                }
+                self.estop |= st.trip.is_some_and(|t| matches!(t.cause, Cause::Estop(_)));
+                self.prev_status = Some(st);
+                self.status = Some(st);
+            }
+            TuiMsg::RunFinished(e) => self.finish(&e),
+            TuiMsg::CampaignDone {
+                completed,
+                reason,
+                out,
+            } => {
+                if let Some(CampaignReason::RunAborted { trip: Some(t), .. }) = &reason
+                    && matches!(t.cause, Cause::Estop(_))
+                {
+                    self.estop = true;
+                }
+                self.done = Some((completed, reason, out));
+                self.current = None;
+            }
+        }
+    }
+
+    fn finish(&mut self, e: &SummaryEntry) {
+        if let Some(q) = self.queue.get_mut(e.index) {
+            q.outcome = Some(e.outcome);
+            q.valid = e.valid;
+            if let (true, Some(m), Some(p)) = (e.valid, e.mean_abs_error_n, e.peak_abs_error_n) {
+                q.result = Some((m, p));
+            }
+        }
+    }
+
+    /// The enhancement (mean, peak %) of a finished run against its condition's `none` run.
+    pub fn ratio(&self, condition: &str, mode: Mode) -> Option<(f64, f64)> {
+        let (m, p) = self.result(condition, mode)?;
+        let (bm, bp) = self.result(condition, Mode::None)?;
+        Some((enhancement_pct(bm, m)?, enhancement_pct(bp, p)?))
+    }
+
+    fn result(&self, condition: &str, mode: Mode) -> Option<(f64, f64)> {
+        self.queue
+            .iter()
+            .find(|q| q.condition == condition && q.mode == mode)
+            .and_then(|q| q.result)
+    }
+
+    /// The paper's values for a cell.
+    pub fn paper(&self, condition: &str, mode: Mode) -> Option<PaperRef> {
+        self.queue
+            .iter()
+            .find(|q| q.condition == condition && q.mode == mode)
+            .and_then(|q| q.paper)
+    }
+
+    /// The running ratio of the run in progress against its `none` run, if that is done.
+    pub fn running_ratio(&self) -> Option<(f64, f64)> {
+        let c = self.current.as_ref()?;
+        let q = self.queue.get(c.index)?;
+        let (bm, bp) = self.result(&q.condition, Mode::None)?;
+        if q.mode == Mode::None || c.running.samples == 0 {
+            return None;
+        }
+        Some((
+            enhancement_pct(bm, c.running.mean_abs_error_n)?,
+            enhancement_pct(bp, c.running.peak_abs_error_n)?,
+        ))
+    }
+
+    /// Whether a run is live (the loop is moving the bench).
+    pub fn live(&self) -> bool {
+        self.started && self.done.is_none()
+    }
+}

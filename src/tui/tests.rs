@@ -1,0 +1,442 @@
+//! Layout tests on ratatui's TestBackend, driven by a scripted telemetry sequence.
+
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+
+use super::state::TuiState;
+use super::view;
+use crate::analysis::metrics::RunMetrics;
+use crate::campaign::telemetry::TuiMsg;
+use crate::output::summary::{Baseline, LoopStats, SummaryEntry};
+use crate::rt::control::Mode;
+use crate::rt::cycle::{Flags, Outcome};
+
+const PROFILE: &str = r#"
+name = "tui-test"
+[[matrix]]
+disturbance = "sine"
+amplitude_mm = [1.0, 2.0]
+frequency_hz = [0.5]
+duration_s = 4.0
+mode = ["none", "gcf1", "compound"]
+[[paper]]
+disturbance = "sine"
+amplitude_mm = 1.0
+frequency_hz = 0.5
+mode = "compound"
+mean_pct = 74.4
+peak_pct = 78.3
+"#;
+
+fn state() -> TuiState {
+    let cfg = bench_config::BenchConfig::shipped();
+    let plan = crate::plan::profile::parse(PROFILE, std::path::Path::new("t.toml"), &cfg).unwrap();
+    TuiState::new(&plan, &cfg)
+}
+
+fn entry(index: usize, mode: Mode, mean: f64, peak: f64) -> TuiMsg {
+    TuiMsg::RunFinished(Box::new(SummaryEntry {
+        index,
+        name: format!("run{index}"),
+        disturbance: "sine".into(),
+        disturbance_label: "sine-1mm-0.5hz".into(),
+        amplitude_mm: Some(1.0),
+        frequency_hz: Some(0.5),
+        mode,
+        repetition: 0,
+        plant_overrides: Default::default(),
+        outcome: Outcome::Completed,
+        valid: true,
+        invalid: None,
+        reason: None,
+        mean_abs_error_n: Some(mean),
+        peak_abs_error_n: Some(peak),
+        tail_pp_n: None,
+        compliance: None,
+        response: None,
+        validity_text: String::new(),
+        window_s: [0.0, 1.0],
+        window_samples: 1,
+        baseline: Baseline::Missing,
+        mean_enhancement_pct: None,
+        peak_enhancement_pct: None,
+        paper_mean_pct: None,
+        paper_peak_pct: None,
+        csv: None,
+        loop_stats: LoopStats {
+            cycles: 0,
+            lateness_us: Default::default(),
+            compute_us: Default::default(),
+            overruns: 0,
+            missed_periods: 0,
+            missing_frames: Default::default(),
+            late_frames: Default::default(),
+            rejected_frames: Default::default(),
+            send_errors: [0; 2],
+            bus: Vec::new(),
+            cycles_detection_to_safe_command: None,
+            cycles_detection_to_nmt_stop: None,
+        },
+    }))
+}
+
+fn screen(s: &TuiState, w: u16, h: u16) -> String {
+    let mut t = Terminal::new(TestBackend::new(w, h)).unwrap();
+    t.draw(|f| view::draw(f, s)).unwrap();
+    let buf = t.backend().buffer().clone();
+    (0..h)
+        .map(|y| {
+            (0..w)
+                .map(|x| buf[(x, y)].symbol().to_string())
+                .collect::<String>()
+                + "\n"
+        })
+        .collect()
+}
+
+fn sample(cycle: u64, err: f64) -> TuiMsg {
+    let rec = crate::rt::record::CycleRecord {
+        cycle,
+        time_s: cycle as f64 * 1e-3,
+        phase: crate::rt::record::Phase::Disturbance,
+        window: true,
+        force_ref_n: 0.0,
+        force_n: -err,
+        force_error_n: err,
+        x_d_ref_m: 1e-3,
+        x_d_m: 0.9e-3,
+        x_t_m: -0.9e-3,
+        p_a_t_pa: 5e6,
+        p_b_t_pa: 5e6,
+        p_a_d_pa: 5e6,
+        p_b_d_pa: 5e6,
+        p_s_pa: 1e7,
+        u_t_v: 0.01,
+        u_d_v: 0.02,
+        u_pid_v: 0.01,
+        u_cf1_v: 0.0,
+        u_cf2_v: 0.0,
+        u_ff_v: 0.0,
+        kp_gain: 0.25,
+        k_adapt_pa: 0.0,
+        lateness_us: 0.0,
+        limit_tripped: None,
+        missing_frames: 0,
+        missed_periods: 0,
+    };
+    TuiMsg::Sample {
+        rec,
+        running: RunMetrics {
+            mean_abs_error_n: err,
+            peak_abs_error_n: err * 2.0,
+            samples: cycle,
+            tail_pp_n: 0.0,
+            compliance: None,
+        },
+    }
+}
+
+#[test]
+fn the_ratio_table_fills_in_as_runs_complete() {
+    let mut s = state();
+    s.started = true;
+    let before = screen(&s, 100, 30);
+    assert!(before.contains("condition"), "{before}");
+    assert!(before.contains("sine-1mm-0.5hz"));
+    assert!(
+        before.contains("(74.4/78.3)"),
+        "paper values beside ours:\n{before}"
+    );
+    assert!(!before.contains("75.0/75.0"));
+    s.apply(TuiMsg::RunStarted {
+        index: 0,
+        expected_s: 5.0,
+    });
+    s.apply(entry(0, Mode::None, 100.0, 200.0));
+    s.apply(TuiMsg::RunStarted {
+        index: 1,
+        expected_s: 5.0,
+    });
+    s.apply(sample(500, 40.0));
+    let mid = screen(&s, 100, 30);
+    assert!(
+        mid.contains("running |e| mean 40.0 N peak 80.0 N  vs none 60.0 % / 60.0 %"),
+        "{mid}"
+    );
+    s.apply(entry(1, Mode::Gcf1, 40.0, 80.0));
+    s.apply(entry(2, Mode::Compound, 25.0, 50.0));
+    let after = screen(&s, 100, 30);
+    assert!(after.contains("60.0/60.0"), "{after}");
+    assert!(after.contains("75.0/75.0 (74.4/78.3)"), "{after}");
+}
+
+/// The header shows bench time done of planned and the ETA at the pace so far.
+#[test]
+fn progress_counts_finished_runs_and_the_live_one() {
+    let mut s = state();
+    let p0 = s.progress();
+    assert_eq!(p0.bench_done_s, 0.0);
+    assert_eq!(p0.eta_s, None);
+    let per_run = s.queue[0].planned_s;
+    assert!(
+        per_run > 4.0,
+        "a 4 s sine plus ramps and settling: {per_run}"
+    );
+    let total = p0.bench_total_s;
+    assert!((total - 6.0 * per_run).abs() < 1e-9);
+    s.started = true;
+    s.apply(TuiMsg::RunStarted {
+        index: 0,
+        expected_s: per_run,
+    });
+    s.apply(entry(0, Mode::None, 100.0, 200.0));
+    s.apply(TuiMsg::RunStarted {
+        index: 1,
+        expected_s: per_run,
+    });
+    s.apply(sample(500, 40.0)); // t = 0.5 s into run 1
+    s.wall_s = 2.0 * (per_run + 0.5);
+    let p = s.progress();
+    assert!((p.bench_done_s - (per_run + 0.5)).abs() < 1e-9);
+    let eta = p.eta_s.unwrap();
+    assert!((eta - 2.0 * (total - per_run - 0.5)).abs() < 1e-6, "{eta}");
+    let head = screen(&s, 140, 30);
+    assert!(
+        head.contains(&format!("bench {:.0}/{:.0} s", per_run + 0.5, total)),
+        "{head}"
+    );
+    assert!(head.contains("ETA "), "{head}");
+}
+
+#[test]
+fn the_e_stop_banner_appears() {
+    let mut s = state();
+    let req = Flags::default();
+    s.started = true;
+    assert!(
+        !screen(&s, 80, 24)
+            .lines()
+            .nth(1)
+            .unwrap()
+            .contains("E-STOP")
+    );
+    assert_eq!(
+        super::app::on_key(&mut s, ratatui::crossterm::event::KeyCode::Char('e'), &req),
+        super::app::KeyAction::None
+    );
+    assert!(
+        req.estop.load(std::sync::atomic::Ordering::Relaxed),
+        "the request reaches the loop"
+    );
+    let scr = screen(&s, 80, 24);
+    assert!(
+        scr.lines()
+            .nth(1)
+            .unwrap()
+            .contains("E-STOP: valves fail-safe"),
+        "{scr}"
+    );
+    s.apply(TuiMsg::CampaignDone {
+        completed: false,
+        reason: Some(crate::output::manifest::CampaignReason::RunAborted {
+            index: 1,
+            name: "x".into(),
+            trip: Some(crate::rt::trip::Trip::new(
+                crate::rt::trip::Cause::Estop(crate::rt::trip::Requester::Operator),
+                bench_config::Action::Estop,
+                9,
+            )),
+        }),
+        out: "/tmp/o".into(),
+    });
+    assert!(
+        screen(&s, 80, 24)
+            .lines()
+            .nth(1)
+            .unwrap()
+            .contains("E-STOP")
+    );
+}
+
+#[test]
+fn a_small_terminal_still_shows_the_ratios_and_the_panels() {
+    let mut s = state();
+    s.started = true;
+    s.apply(entry(0, Mode::None, 100.0, 200.0));
+    s.apply(entry(2, Mode::Compound, 25.0, 50.0));
+    let scr = screen(&s, 80, 24);
+    assert!(scr.contains("compound"), "{scr}");
+    assert!(
+        scr.contains("75/75 (74/78)"),
+        "compact cells on 80 columns:\n{scr}"
+    );
+    for panel in [" loop ", " bus ", " devices ", " runs "] {
+        assert!(scr.contains(panel), "{panel} missing:\n{scr}");
+    }
+    assert!(
+        scr.lines().last().unwrap().contains("space"),
+        "the help line"
+    );
+}
+
+#[test]
+fn keys_hold_skip_and_confirm_quit_while_live() {
+    let req = Flags::default();
+    use ratatui::crossterm::event::KeyCode;
+    use std::sync::atomic::Ordering;
+    let mut s = state();
+    assert_eq!(
+        super::app::on_key(&mut s, KeyCode::Char(' '), &req),
+        super::app::KeyAction::Start
+    );
+    assert!(s.live());
+    assert_eq!(
+        super::app::on_key(&mut s, KeyCode::Char('q'), &req),
+        super::app::KeyAction::None
+    );
+    assert!(s.confirm_quit);
+    assert!(screen(&s, 80, 24).contains("safe stop and quit? y / n"));
+    assert_eq!(
+        super::app::on_key(&mut s, KeyCode::Char('n'), &req),
+        super::app::KeyAction::None,
+        "n cancels the quit"
+    );
+    assert!(!s.confirm_quit);
+    assert!(
+        !req.stop.load(Ordering::Relaxed),
+        "cancelling the quit stops nothing"
+    );
+    super::app::on_key(&mut s, KeyCode::Char(' '), &req);
+    assert!(req.hold.load(Ordering::Relaxed), "space holds while live");
+    super::app::on_key(&mut s, KeyCode::Char(' '), &req);
+    assert!(!req.hold.load(Ordering::Relaxed), "and releases");
+    super::app::on_key(&mut s, KeyCode::Char('n'), &req);
+    assert!(req.skip.load(Ordering::Relaxed), "n skips the run");
+    s.done = Some((true, None, "/tmp".into()));
+    assert_eq!(
+        super::app::on_key(&mut s, KeyCode::Char('q'), &req),
+        super::app::KeyAction::Quit
+    );
+    assert!(
+        !req.stop.load(Ordering::Relaxed),
+        "quitting after the campaign needs no stop"
+    );
+}
+
+#[test]
+fn the_bus_panel_shows_frames_per_second_and_the_measured_load() {
+    let mut s = state();
+    s.started = true;
+    let snap = |cycle: u64, frames: u64, bits: u64| crate::rt::record::StatusSnapshot {
+        cycle,
+        phase: crate::rt::record::Phase::Disturbance,
+        holding: false,
+        lockstep: false,
+        rate_hz: 1000.0,
+        lateness: Default::default(),
+        compute: Default::default(),
+        overruns: 0,
+        buses: 2,
+        bus: [drivers::BusCounters {
+            rx_frames: frames,
+            bits,
+            ..Default::default()
+        }; 2],
+        bus_state: [drivers::BusState::ErrorActive; 2],
+        rejected: Default::default(),
+        valve_state: [None; 2],
+        nmt: [None; 6],
+        heartbeat_age_cycles: [0; 6],
+        limit_tripped: None,
+        trip: None,
+    };
+    s.apply(TuiMsg::Status(snap(1000, 0, 0)));
+    // 1 s later: 5000 frames and 548 000 bits on a 1 Mbit/s bus
+    s.apply(TuiMsg::Status(snap(2000, 5000, 548_000)));
+    let scr = screen(&s, 80, 24);
+    assert!(scr.contains("b0 5kf/s 55%"), "{scr}");
+}
+
+/// The issue's list, as seen at 80×24: every key in the footer (no stray colon), the `?` box
+/// whole and closed by Esc, legends and a time axis, the devices panel in words, run names
+/// that tell the runs apart, the limits panel, and NMT stop shown after an e-stop.
+#[test]
+fn the_operator_screen_reads_whole_at_80_by_24() {
+    use ratatui::crossterm::event::KeyCode;
+    let mut s = state();
+    let req = Flags::default();
+    s.started = true;
+    s.apply(TuiMsg::RunStarted {
+        index: 0,
+        expected_s: 4.0,
+    });
+    let mut snap = crate::rt::record::StatusSnapshot {
+        cycle: 100,
+        phase: crate::rt::record::Phase::Disturbance,
+        holding: false,
+        lockstep: true,
+        rate_hz: 1000.0,
+        lateness: Default::default(),
+        compute: Default::default(),
+        overruns: 0,
+        buses: 2,
+        bus: Default::default(),
+        bus_state: [
+            drivers::BusState::ErrorActive,
+            drivers::BusState::ErrorPassive,
+        ],
+        rejected: Default::default(),
+        valve_state: [Some(drivers::devices::ValveState::Disabled); 2],
+        nmt: [Some(drivers::canopen::NmtState::Operational); 6],
+        heartbeat_age_cycles: [0; 6],
+        limit_tripped: None,
+        trip: None,
+    };
+    s.apply(TuiMsg::Status(snap));
+    for k in 0..200 {
+        s.apply(sample(k, 12.0 + k as f64 * 0.01));
+    }
+    let scr = screen(&s, 80, 24);
+    let footer = scr.lines().nth(23).unwrap();
+    for k in [" space ", " n ", " e ", " q ", " +/- ", " c ", " ? "] {
+        assert!(footer.contains(k), "footer lacks `{k}`: {footer}");
+    }
+    assert!(!footer.contains("E-STOP:"), "{footer}");
+    assert!(scr.contains("valvT  disabled 0.0s"), "{scr}");
+    assert!(scr.contains("b1 passive"), "the bus state is shown: {scr}");
+    assert!(scr.contains("supply oper     0.0s"), "{scr}");
+    assert!(scr.contains("force  oper"), "{scr}");
+    assert!(scr.contains("pCh  5M/10.5M"), "{scr}");
+    // the runs of one condition and of two amplitudes read apart
+    assert!(scr.contains("1mm-0.5hz-none"), "{scr}");
+    assert!(scr.contains("2mm-0.5hz-none"), "{scr}");
+    assert!(scr.contains("1mm-0.5hz-gcf1"), "{scr}");
+    // limits: value against bound
+    assert!(scr.contains("F    14/8k"), "{scr}");
+    assert!(scr.contains("pS   10M/<7M"), "{scr}");
+    // charts with legend and time axis
+    s.charts_on_small = true;
+    let charts = screen(&s, 120, 50);
+    assert!(
+        charts.contains("set-point") && charts.contains("measured"),
+        "{charts}"
+    );
+    assert!(charts.contains(" s"), "{charts}");
+    // the help box: every line whole, Esc closes it
+    super::app::on_key(&mut s, KeyCode::Char('?'), &req);
+    let help = screen(&s, 80, 24);
+    assert!(
+        help.contains("start / hold (freeze the disturbance, keep the force loop)"),
+        "{help}"
+    );
+    assert!(help.contains("this help (Esc or ? closes it)"), "{help}");
+    super::app::on_key(&mut s, KeyCode::Esc, &req);
+    assert!(!screen(&s, 80, 24).contains("keys (Esc closes)"));
+    // after an e-stop the devices are shown stopped, not as they were
+    super::app::on_key(&mut s, KeyCode::Char('e'), &req);
+    snap.cycle = 300;
+    s.apply(TuiMsg::Status(snap));
+    let after = screen(&s, 80, 24);
+    assert!(after.contains("force  stopped"), "{after}");
+    assert!(!after.contains("force  oper"), "{after}");
+}

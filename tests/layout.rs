@@ -1,0 +1,310 @@
+//! The source tree's layout holds: the real-time folder uses nothing of the others, each
+//! folder imports only what its `mod.rs` says it may use, and no module imports back into
+//! one that imports it (no import circle). Read from the sources themselves.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+type Module = Vec<String>;
+
+/// Every library source file under `src/` with its module path (`src/a/b.rs` → `a::b`,
+/// `src/a/mod.rs` → `a`), tests left out (the `#[cfg(test)]` tail of a file, `tests.rs`).
+fn sources() -> Vec<(PathBuf, Module, String)> {
+    sources_raw()
+        .into_iter()
+        .map(|(p, m, t)| (p, m, code_of(&t)))
+        .collect()
+}
+
+/// The code of a file: its test tail and its comments left out (comments name modules
+/// without importing them).
+fn code_of(text: &str) -> String {
+    let text = match text.find("\n#[cfg(test)]\nmod ") {
+        Some(i) => &text[..i],
+        None => text,
+    };
+    text.lines()
+        .map(|l| l.find("//").map_or(l, |i| &l[..i]))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// Every library file as written.
+fn sources_raw() -> Vec<(PathBuf, Module, String)> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut out = Vec::new();
+    let mut stack = vec![root.clone()];
+    while let Some(dir) = stack.pop() {
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+                continue;
+            }
+            let rel = p.strip_prefix(&root).unwrap().to_path_buf();
+            let name = rel.file_name().unwrap().to_str().unwrap().to_string();
+            if !name.ends_with(".rs") || name == "main.rs" || name == "tests.rs" {
+                continue;
+            }
+            let mut m: Module = rel
+                .parent()
+                .unwrap()
+                .components()
+                .map(|c| c.as_os_str().to_str().unwrap().to_string())
+                .collect();
+            let stem = name.trim_end_matches(".rs");
+            if stem != "mod" && stem != "lib" {
+                m.push(stem.to_string());
+            }
+            let text = std::fs::read_to_string(&p).unwrap();
+            out.push((rel, m, text));
+        }
+    }
+    out.sort();
+    out
+}
+
+fn ident_at(s: &str) -> Option<(&str, &str)> {
+    let end = s
+        .find(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
+        .unwrap_or(s.len());
+    (end > 0).then(|| (&s[..end], &s[end..]))
+}
+
+/// The module paths a file names: `crate::a::b`, `super::c`, `use crate::a::{b, c}`.
+fn references(module: &Module, is_mod_rs: bool, text: &str) -> Vec<Module> {
+    let mut out = Vec::new();
+    let mut rest = text;
+    while let Some(i) = rest.find(|c: char| c == 'c' || c == 's') {
+        let at = &rest[i..];
+        let before = rest[..i].chars().last();
+        rest = &rest[i + 1..];
+        if before.is_some_and(|c| c.is_ascii_alphanumeric() || c == '_' || c == ':') {
+            continue;
+        }
+        let (mut base, mut tail): (Module, &str) = if let Some(t) = at.strip_prefix("crate::") {
+            (Vec::new(), t)
+        } else if at.starts_with("super::") {
+            // a file `a/b.rs` is module a::b; its parent is `a`. `a/mod.rs` is `a`; its parent
+            // is the crate root
+            let mut m = module.clone();
+            let _ = is_mod_rs;
+            let mut t = at;
+            while let Some(x) = t.strip_prefix("super::") {
+                m.pop();
+                t = x;
+            }
+            (m, t)
+        } else {
+            continue;
+        };
+        loop {
+            if let Some(t) = tail.strip_prefix('{') {
+                let close = t.find('}').unwrap_or(t.len());
+                for item in t[..close].split(',') {
+                    if let Some((id, _)) = ident_at(item.trim()) {
+                        let mut m = base.clone();
+                        m.push(id.to_string());
+                        out.push(m);
+                    }
+                }
+                break;
+            }
+            let Some((id, t)) = ident_at(tail) else { break };
+            base.push(id.to_string());
+            match t.strip_prefix("::") {
+                Some(t) => tail = t,
+                None => break,
+            }
+        }
+        out.push(base);
+    }
+    out
+}
+
+/// The longest module that `path` starts with.
+fn resolve(path: &Module, modules: &BTreeSet<Module>) -> Option<Module> {
+    (1..=path.len())
+        .rev()
+        .map(|n| path[..n].to_vec())
+        .find(|m| modules.contains(m))
+}
+
+fn graph() -> BTreeMap<Module, BTreeSet<Module>> {
+    let files = sources();
+    let modules: BTreeSet<Module> = files.iter().map(|(_, m, _)| m.clone()).collect();
+    let mut g: BTreeMap<Module, BTreeSet<Module>> = BTreeMap::new();
+    for (rel, m, text) in &files {
+        let is_mod = rel.ends_with("mod.rs");
+        let e = g.entry(m.clone()).or_default();
+        for r in references(m, is_mod, text) {
+            if let Some(t) = resolve(&r, &modules)
+                && &t != m
+                && !t.is_empty()
+            {
+                e.insert(t);
+            }
+        }
+    }
+    g
+}
+
+fn name(m: &Module) -> String {
+    m.join("::")
+}
+
+/// A circle through `start`, if any (depth-first search).
+fn circle(g: &BTreeMap<Module, BTreeSet<Module>>) -> Option<Vec<Module>> {
+    #[derive(Clone, Copy, PartialEq)]
+    enum Mark {
+        Open,
+        Done,
+    }
+    fn visit(
+        n: &Module,
+        g: &BTreeMap<Module, BTreeSet<Module>>,
+        marks: &mut BTreeMap<Module, Mark>,
+        path: &mut Vec<Module>,
+    ) -> Option<Vec<Module>> {
+        match marks.get(n) {
+            Some(Mark::Done) => return None,
+            Some(Mark::Open) => {
+                let i = path.iter().position(|p| p == n).unwrap();
+                let mut c = path[i..].to_vec();
+                c.push(n.clone());
+                return Some(c);
+            }
+            None => {}
+        }
+        marks.insert(n.clone(), Mark::Open);
+        path.push(n.clone());
+        for t in g.get(n).into_iter().flatten() {
+            if let Some(c) = visit(t, g, marks, path) {
+                return Some(c);
+            }
+        }
+        path.pop();
+        marks.insert(n.clone(), Mark::Done);
+        None
+    }
+    let mut marks = BTreeMap::new();
+    g.keys()
+        .find_map(|n| visit(n, g, &mut marks, &mut Vec::new()))
+}
+
+#[test]
+fn no_module_imports_back_into_one_that_imports_it() {
+    let g = graph();
+    assert!(g.len() > 40, "the sources were found: {} modules", g.len());
+    if let Some(c) = circle(&g) {
+        let names: Vec<String> = c.iter().map(name).collect();
+        panic!("import circle: {}", names.join(" → "));
+    }
+}
+
+/// Each folder's `mod.rs` says `May use: a, b.` (or `nothing`).
+fn may_use() -> BTreeMap<String, BTreeSet<String>> {
+    let mut out = BTreeMap::new();
+    for (rel, m, text) in sources_raw() {
+        if m.len() != 1 || !rel.ends_with("mod.rs") {
+            continue;
+        }
+        let line = text
+            .lines()
+            .find(|l| l.starts_with("//! May use:"))
+            .unwrap_or_else(|| panic!("src/{} does not say what it may use", rel.display()));
+        let list = line.trim_start_matches("//! May use:").trim();
+        let names: BTreeSet<String> = if list.starts_with("nothing") {
+            BTreeSet::new()
+        } else {
+            list.trim_end_matches('.')
+                .split(',')
+                .map(|s| s.trim().to_string())
+                .collect()
+        };
+        out.insert(m[0].clone(), names);
+    }
+    out
+}
+
+#[test]
+fn each_folder_uses_only_what_its_mod_rs_allows() {
+    let allowed = may_use();
+    let folders: BTreeSet<String> = allowed.keys().cloned().collect();
+    assert!(
+        folders.contains("rt") && folders.contains("campaign"),
+        "{folders:?}"
+    );
+    let mut wrong = Vec::new();
+    for (from, to) in graph() {
+        for t in to {
+            let (f, t0) = (&from[0], &t[0]);
+            if f == t0 || !folders.contains(f) {
+                continue;
+            }
+            if !allowed[f].contains(t0) {
+                wrong.push(format!(
+                    "{} uses {} ({f} may use {:?})",
+                    name(&from),
+                    name(&t),
+                    allowed[f]
+                ));
+            }
+        }
+    }
+    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+}
+
+/// The loop is independent of the plan, the shell and its simulation.
+#[test]
+fn the_real_time_folder_imports_nothing_of_plan_host_or_the_emulator() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("src/rt");
+    let mut stack = vec![root];
+    let mut seen = 0;
+    while let Some(dir) = stack.pop() {
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+                continue;
+            }
+            let text = std::fs::read_to_string(&p).unwrap();
+            seen += 1;
+            for bad in [
+                "use crate::plan",
+                "use vcan_sim",
+                "vcan_sim::",
+                "crate::plan::",
+            ] {
+                assert!(!text.contains(bad), "{} has `{bad}`", p.display());
+            }
+        }
+    }
+    assert!(seen > 10);
+}
+
+/// The checks above can fail: a planted circle and a planted forbidden import are found.
+#[test]
+fn a_planted_circle_and_a_forbidden_import_are_found() {
+    let mut g: BTreeMap<Module, BTreeSet<Module>> = BTreeMap::new();
+    let m = |s: &str| s.split("::").map(str::to_string).collect::<Module>();
+    g.entry(m("output::summary"))
+        .or_default()
+        .insert(m("output::table"));
+    g.entry(m("output::table"))
+        .or_default()
+        .insert(m("output::summary"));
+    assert!(circle(&g).is_some());
+    let r = references(
+        &m("rt::cycle"),
+        false,
+        "use crate::plan::profile::{RunSpec, X};",
+    );
+    assert!(r.contains(&m("plan::profile::RunSpec")), "{r:?}");
+    let r = references(
+        &m("output::table"),
+        false,
+        "use super::summary::{Baseline};",
+    );
+    assert!(r.contains(&m("output::summary::Baseline")), "{r:?}");
+}
