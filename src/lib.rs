@@ -12,6 +12,7 @@
 //! - `report`: report.md / report.html and figures from a campaign's files.
 //! - `tui`: the operator's screen.
 //! - `rig`: tools for the rig outside a campaign (tare, margin, loopbench).
+//! - `cli`: the command line, one file per command (`main.rs` only dispatches).
 //!
 //! Each folder's `mod.rs` says what it owns and which folders it may use; a test holds the
 //! imports to that and finds no import circle between modules.
@@ -19,6 +20,7 @@
 pub mod analysis;
 pub mod buses;
 pub mod campaign;
+pub mod cli;
 pub mod output;
 pub mod plan;
 pub mod report;

@@ -72,10 +72,10 @@ fn ident_at(s: &str) -> Option<(&str, &str)> {
 }
 
 /// The module paths a file names: `crate::a::b`, `super::c`, `use crate::a::{b, c}`.
-fn references(module: &Module, is_mod_rs: bool, text: &str) -> Vec<Module> {
+fn references(module: &Module, text: &str) -> Vec<Module> {
     let mut out = Vec::new();
     let mut rest = text;
-    while let Some(i) = rest.find(|c: char| c == 'c' || c == 's') {
+    while let Some(i) = rest.find(['c', 's']) {
         let at = &rest[i..];
         let before = rest[..i].chars().last();
         rest = &rest[i + 1..];
@@ -85,10 +85,9 @@ fn references(module: &Module, is_mod_rs: bool, text: &str) -> Vec<Module> {
         let (mut base, mut tail): (Module, &str) = if let Some(t) = at.strip_prefix("crate::") {
             (Vec::new(), t)
         } else if at.starts_with("super::") {
-            // a file `a/b.rs` is module a::b; its parent is `a`. `a/mod.rs` is `a`; its parent
-            // is the crate root
+            // `a/b.rs` is module a::b, its `super` is `a`; `a/mod.rs` is `a`, its `super` the
+            // crate root
             let mut m = module.clone();
-            let _ = is_mod_rs;
             let mut t = at;
             while let Some(x) = t.strip_prefix("super::") {
                 m.pop();
@@ -134,10 +133,9 @@ fn graph() -> BTreeMap<Module, BTreeSet<Module>> {
     let files = sources();
     let modules: BTreeSet<Module> = files.iter().map(|(_, m, _)| m.clone()).collect();
     let mut g: BTreeMap<Module, BTreeSet<Module>> = BTreeMap::new();
-    for (rel, m, text) in &files {
-        let is_mod = rel.ends_with("mod.rs");
+    for (_, m, text) in &files {
         let e = g.entry(m.clone()).or_default();
-        for r in references(m, is_mod, text) {
+        for r in references(m, text) {
             if let Some(t) = resolve(&r, &modules)
                 && &t != m
                 && !t.is_empty()
@@ -295,16 +293,8 @@ fn a_planted_circle_and_a_forbidden_import_are_found() {
         .or_default()
         .insert(m("output::summary"));
     assert!(circle(&g).is_some());
-    let r = references(
-        &m("rt::cycle"),
-        false,
-        "use crate::plan::profile::{RunSpec, X};",
-    );
+    let r = references(&m("rt::cycle"), "use crate::plan::profile::{RunSpec, X};");
     assert!(r.contains(&m("plan::profile::RunSpec")), "{r:?}");
-    let r = references(
-        &m("output::table"),
-        false,
-        "use super::summary::{Baseline};",
-    );
+    let r = references(&m("output::table"), "use super::summary::{Baseline};");
     assert!(r.contains(&m("output::summary::Baseline")), "{r:?}");
 }

@@ -8,10 +8,11 @@
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use hivc_bench::campaign::play::{self, Options};
+use hivc_bench::campaign::play::{self as campaign, Options};
 use hivc_bench::output::runlog::{CsvOptions, CsvRows};
 use hivc_bench::output::outdir::{OutDir, Reuse};
-use hivc_bench::plan::{RawBench, profile};
+use bench_config::RawBench;
+use hivc_bench::plan::profile;
 use libfuzzer_sys::arbitrary::{Result, Unstructured};
 use libfuzzer_sys::fuzz_target;
 
@@ -204,13 +205,7 @@ fuzz_target!(|data: &[u8]| {
     let opts = Options {
         jobs,
         csv: CsvOptions { rows, gzip: false },
-        lockstep: true,
-        seed: None,
-        plant: vcan_sim::PlantParams::default(),
-        config_hash: String::new(),
-        files: Default::default(),
-        screen: None,
-        flags: Default::default(),
+        ..Options::new(vcan_sim::PlantParams::default(), true)
     };
     let o = campaign::run_campaign(&plan, &cfg, &opts, &mut dir, &mut |_, _| {}).expect("the first manifest is written");
     drop(dir);

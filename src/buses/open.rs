@@ -103,3 +103,22 @@ pub fn check_interfaces(
     }
     Ok(infos)
 }
+
+/// A bus that cannot be opened is bad input, found before any folder exists.
+pub fn preflight(cfg: &BenchConfig) -> Result<(), OpenError> {
+    if cfg.is_sim() {
+        return Ok(());
+    }
+    for iface in &cfg.bus().interfaces {
+        drivers::socketcan_bus::SocketCanBus::open(
+            iface,
+            cfg.bus().fd,
+            &drivers::socketcan_bus::RxFilter::Ids(vec![]),
+        )
+        .map_err(|source| OpenError::Open {
+            iface: iface.clone(),
+            source,
+        })?;
+    }
+    Ok(())
+}

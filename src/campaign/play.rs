@@ -53,6 +53,24 @@ pub struct Options {
     pub csv: crate::output::runlog::CsvOptions,
 }
 
+impl Options {
+    /// A campaign's options with nothing chosen but the plant and the pacing: no seed
+    /// override, no screen, fresh flags, one job, full plain CSVs.
+    pub fn new(plant: vcan_sim::PlantParams, lockstep: bool) -> Self {
+        Self {
+            lockstep,
+            seed: None,
+            plant,
+            config_hash: String::new(),
+            files: Files::default(),
+            screen: None,
+            flags: Arc::default(),
+            jobs: 1,
+            csv: Default::default(),
+        }
+    }
+}
+
 /// What the whole campaign produced.
 #[derive(Debug, Clone)]
 pub struct CampaignOutcome {

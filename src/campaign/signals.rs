@@ -17,3 +17,12 @@ pub fn install(flag: &Arc<AtomicUsize>) -> std::io::Result<()> {
     }
     Ok(())
 }
+
+/// What a campaign needs before it moves, once: the stop signals stored in a new set of
+/// flags, and the panic hook for the buses of `cfg`.
+pub fn arm(cfg: &bench_config::BenchConfig) -> std::io::Result<Arc<crate::rt::cycle::Flags>> {
+    let flags = Arc::new(crate::rt::cycle::Flags::default());
+    install(&flags.signal)?;
+    super::safety::install_panic_hook(cfg);
+    Ok(flags)
+}

@@ -4,6 +4,7 @@
 //!
 //! May use: rt, plan, analysis.
 
+pub mod inputs;
 pub mod manifest;
 pub mod merge;
 pub mod outdir;

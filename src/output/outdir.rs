@@ -263,6 +263,66 @@ pub fn free_bytes(path: &Path) -> Option<u64> {
     }
 }
 
+/// The default output folder of a campaign: `runs/<profile>-<UTC time>[-shard-I-of-N]`, with
+/// `-2`, `-3`, … when that exists.
+pub fn default_path(plan: &crate::plan::profile::RunPlan) -> PathBuf {
+    let shard = plan.shard.map_or(String::new(), |s| {
+        format!("-shard-{}-of-{}", s.index, s.count)
+    });
+    let base = format!(
+        "runs/{}-{}{shard}",
+        plan.name,
+        crate::output::stamp::utc_now().replace(':', "")
+    );
+    (1..)
+        .map(|n| {
+            if n == 1 {
+                PathBuf::from(&base)
+            } else {
+                PathBuf::from(format!("{base}-{n}"))
+            }
+        })
+        .find(|p| !p.exists())
+        .unwrap_or_else(|| PathBuf::from(base))
+}
+
+/// A campaign whose CSVs would not fit the free disk.
+#[derive(Debug, thiserror::Error)]
+#[error("the campaign's CSVs need about {}, but {} has only {} free", crate::plan::budget::human_bytes(*.need), .path.display(), crate::plan::budget::human_bytes(*.free))]
+pub struct NoSpace {
+    pub need: u64,
+    pub free: u64,
+    pub path: PathBuf,
+}
+
+/// The campaign's CSVs must fit the free disk at `out` (with a quarter to spare); the free
+/// bytes, when known.
+pub fn check_disk(
+    out: &Path,
+    plan: &crate::plan::profile::RunPlan,
+    csv: crate::output::runlog::CsvOptions,
+) -> Result<Option<u64>, NoSpace> {
+    let free = free_bytes(out);
+    let need = csv
+        .planned_bytes(
+            plan.budget
+                .cycles
+                .saturating_mul(crate::plan::budget::CSV_ROW_BYTES),
+        )
+        .saturating_mul(5)
+        / 4;
+    if let Some(f) = free
+        && need > f
+    {
+        return Err(NoSpace {
+            need,
+            free: f,
+            path: out.to_path_buf(),
+        });
+    }
+    Ok(free)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -7,6 +7,7 @@
 
 pub mod budget;
 pub mod disturbance;
+pub mod inputs;
 pub mod profile;
 pub mod reference;
 pub mod spec;

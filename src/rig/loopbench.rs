@@ -151,17 +151,7 @@ fn loop_trial(
         seconds.ceil().max(1.0) as u32
     );
     let plan = profile::parse(&text, Path::new("loopbench"), cfg)?;
-    let opts = Options {
-        lockstep: false,
-        seed: None,
-        plant,
-        config_hash: String::new(),
-        files: Default::default(),
-        screen: None,
-        flags: Default::default(),
-        jobs: 1,
-        csv: Default::default(),
-    };
+    let opts = Options::new(plant, false);
     let mut dir = OutDir::open(out, Reuse::NewSubfolder)?;
     let o = campaign::run_campaign(&plan, cfg, &opts, &mut dir, &mut |_, _| {})
         .map_err(|e| LoopbenchError::Campaign(e.to_string()))?;

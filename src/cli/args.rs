@@ -1,0 +1,298 @@
+//! The command line's arguments (clap), and what they turn into: where the inputs come
+//! from (`RunArgs::request`) and a campaign's options (`RunArgs::options`, the one builder
+//! besides `Options::new`).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use clap::{Parser, Subcommand};
+
+use crate::campaign::play::{Files, Options};
+use crate::output::manifest::InputCopy;
+use crate::output::runlog::CsvOptions;
+use crate::plan::inputs::{Prepared, Request, Source};
+use crate::plan::profile;
+use crate::rt::cycle::Flags;
+
+/// hivc-bench's command line.
+#[derive(Parser)]
+#[command(
+    name = "hivc-bench",
+    version,
+    about = "HIL test-bench controller for servo-hydraulic actuators"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub cmd: Cmd,
+}
+
+/// The bench, the plant of the in-process emulator and the bus, for the commands that talk
+/// to the bench outside a campaign (`margin`, `devices`).
+#[derive(clap::Args, Clone)]
+pub struct RigArgs {
+    /// The bench configuration (default: bench-profiles/bench.toml if there, else the
+    /// shipped one built in).
+    #[arg(long)]
+    pub bench: Option<PathBuf>,
+    /// The plant of the in-process emulator (default: bench-profiles/plant.toml if there,
+    /// else the shipped one).
+    #[arg(long)]
+    pub plant: Option<PathBuf>,
+    /// `sim`, or SocketCAN interfaces `IFACE[,IFACE2]` (overrides [bus] interfaces).
+    #[arg(long)]
+    pub bus: Option<String>,
+}
+
+/// What `run`, `tui` and `check` share.
+#[derive(clap::Args, Clone)]
+pub struct RunArgs {
+    pub profile: PathBuf,
+    /// The bench configuration (default: bench.toml next to the profile, else the shipped
+    /// one built in).
+    #[arg(long)]
+    pub bench: Option<PathBuf>,
+    /// `sim`, or SocketCAN interfaces `IFACE[,IFACE2]` (overrides [bus] interfaces).
+    #[arg(long)]
+    pub bus: Option<String>,
+    /// The output folder (default `runs/<profile>-<UTC time>`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// When --out already holds a campaign, write into a new subfolder of it.
+    #[arg(long)]
+    pub new_subfolder: bool,
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Lock-step runs played at once on the in-process emulator (default: the number of
+    /// cores; real-time campaigns and the TUI play one run at a time).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
+    pub jobs: Option<u32>,
+    /// The CSV rows: `full`, `every:N` (every N-th cycle, the last one and every row with a
+    /// limit outside its bound) or `none`; the summary's metrics are exact in every case.
+    #[arg(long, default_value = "full")]
+    pub csv: crate::output::runlog::CsvRows,
+    /// Write the CSVs gzip-compressed (`.csv.gz`).
+    #[arg(long)]
+    pub gzip: bool,
+    /// Run only shard I of N of the campaign (every N-th condition, with all its modes);
+    /// `hivc-bench merge` joins the shards' folders.
+    #[arg(long)]
+    pub shard: Option<profile::Shard>,
+    /// Plant parameters of the in-process emulator (default: plant.toml next to the
+    /// profile, else the shipped one built in).
+    #[arg(long)]
+    pub plant: Option<PathBuf>,
+    /// Lock-step (the default on the in-process emulator).
+    #[arg(long, conflicts_with = "realtime")]
+    pub lockstep: bool,
+    /// Wall-clock pacing (the default on SocketCAN).
+    #[arg(long)]
+    pub realtime: bool,
+    /// A note for the manifest (what this campaign is for, the rig's state).
+    #[arg(long, value_parser = parse_note)]
+    pub note: Option<String>,
+}
+
+/// A note is one paragraph of printable text, at most 2000 characters.
+fn parse_note(s: &str) -> Result<String, String> {
+    if s.chars().count() > 2000 {
+        return Err("at most 2000 characters".into());
+    }
+    if s.chars().any(|c| c.is_control() && c != '\n' && c != '\t') {
+        return Err("no control characters".into());
+    }
+    Ok(s.to_string())
+}
+
+#[derive(Subcommand)]
+pub enum Cmd {
+    /// Play a profile on the bench (or the in-process emulator).
+    Run {
+        #[command(flatten)]
+        common: RunArgs,
+        /// Print summary.json on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Play a profile with the operator's screen (same loop, logs and outputs as `run`;
+    /// real-time pacing unless --lockstep).
+    Tui {
+        #[command(flatten)]
+        common: RunArgs,
+    },
+    /// Validate everything `run` would use, without moving anything: file:line:col errors,
+    /// the planned bench time, cycles and CSV size against the free disk.
+    Check {
+        #[command(flatten)]
+        common: RunArgs,
+    },
+    /// The real-time loop on the in-process emulator: lateness and compute time per trial;
+    /// with --cyclictest, cyclictest at the same priority in alternating trials, and the
+    /// median ratio of the p99 latenesses.
+    Loopbench {
+        /// Seconds per trial.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Trials (each: cyclictest, then the loop).
+        #[arg(long, default_value_t = 5)]
+        trials: usize,
+        /// Default: bench-profiles/bench.toml if there, else the shipped one built in.
+        #[arg(long)]
+        bench: Option<PathBuf>,
+        #[arg(long)]
+        cyclictest: bool,
+        #[arg(long, default_value = "runs/loopbench")]
+        out: PathBuf,
+    },
+    /// The force loop's stability margin on this bench: a stepped-gain test (the PID times a
+    /// rising factor, a 1 mm disturbance step each) for the gain margin, a loop-gain sweep
+    /// (a sine injected into the valve command) for the gain and phase margin, and the Gcf3
+    /// gain bound they allow.
+    Margin {
+        #[command(flatten)]
+        rig: RigArgs,
+        #[arg(long, default_value = "runs/margin")]
+        out: PathBuf,
+        /// The factor's increment.
+        #[arg(long, default_value_t = 0.05)]
+        step: f64,
+        /// The largest factor tried.
+        #[arg(long, default_value_t = 4.0)]
+        max: f64,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Join the folders of a campaign's shards (`run --shard I/N`) into one campaign
+    /// folder: CSVs, one summary and one manifest in profile order, the tables.
+    Merge {
+        /// The merged campaign's folder (new).
+        #[arg(long)]
+        out: PathBuf,
+        /// The shards' folders, all N of them.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+    },
+    /// Prints the configuration reference (every field of a profile, bench.toml and
+    /// plant.toml: type, unit, default, range, meaning), made from the code; docs/reference.md
+    /// is its output.
+    Schema,
+    /// Writes a campaign folder's report again from its files: report.md, a self-contained
+    /// report.html and the figures in plots/ (SVG and PNG).
+    Report {
+        /// The campaign's folder (a `run` or `merge` out folder).
+        dir: PathBuf,
+    },
+    /// Compares two campaign folders cell by cell (same condition and mode) into a new
+    /// folder: compare.md, compare.html and a figure.
+    Compare {
+        a: PathBuf,
+        b: PathBuf,
+        /// The comparison's folder (new or empty).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Every configured CANopen node over SDO: device type and profile, identity (vendor,
+    /// product, revision, serial), name, heartbeat, TPDO1 mapping and NMT state.
+    Devices {
+        #[command(flatten)]
+        rig: RigArgs,
+        /// How long each SDO answer may take.
+        #[arg(long, default_value_t = 100)]
+        sdo_timeout_ms: u64,
+    },
+    /// Zeroes the load cell: boots the bench, averages the force at rest (valves disabled)
+    /// and, with --write, keeps the offset in the bench file's [tare].
+    Tare {
+        #[command(flatten)]
+        rig: RigArgs,
+        /// Force samples to average (one per SYNC).
+        #[arg(long, default_value_t = 1000)]
+        samples: usize,
+        /// The load cell's sign: -1 for a cell mounted the other way round.
+        #[arg(long, allow_negative_numbers = true)]
+        sign: Option<f64>,
+        /// Write the offset (and sign) into the bench file.
+        #[arg(long)]
+        write: bool,
+    },
+    /// The CAN map (DBC) for the configured node IDs, for candump + cantools on a real bench.
+    Dbc {
+        /// Default: bench-profiles/bench.toml if there, else the shipped one built in.
+        #[arg(long)]
+        bench: Option<PathBuf>,
+        /// Write it to this new file instead of stdout.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Bus load of the configured CAN map.
+    Busload {
+        /// Default: bench-profiles/bench.toml if there, else the shipped one built in.
+        #[arg(long)]
+        bench: Option<PathBuf>,
+        #[arg(long)]
+        bus: Option<String>,
+    },
+}
+
+impl RunArgs {
+    pub fn csv_options(&self) -> CsvOptions {
+        CsvOptions {
+            rows: self.csv,
+            gzip: self.gzip,
+        }
+    }
+
+    fn profile_dir(&self) -> &Path {
+        self.profile.parent().unwrap_or(Path::new("."))
+    }
+
+    /// `--bench`, else bench.toml next to the profile, else the shipped one.
+    pub fn bench_source(&self) -> Source {
+        Source::find(&self.bench, self.profile_dir(), Source::BENCH)
+    }
+
+    /// `--plant`, else plant.toml next to the profile, else the shipped one.
+    pub fn plant_source(&self) -> Source {
+        Source::find(&self.plant, self.profile_dir(), Source::PLANT)
+    }
+
+    /// What the campaign is asked to play.
+    pub fn request(&self) -> Request {
+        Request {
+            profile: self.profile.clone(),
+            bench: self.bench_source(),
+            plant: self.plant_source(),
+            bus: self.bus.clone(),
+            shard: self.shard,
+            lockstep: match (self.lockstep, self.realtime) {
+                (true, _) => Some(true),
+                (_, true) => Some(false),
+                _ => None,
+            },
+        }
+    }
+
+    /// The campaign's options: the prepared inputs, the copies kept and the armed flags.
+    pub fn options(&self, p: &Prepared, inputs: Vec<InputCopy>, flags: Arc<Flags>) -> Options {
+        Options {
+            seed: self.seed,
+            config_hash: p.hash.clone(),
+            files: Files {
+                profile: self.profile.clone(),
+                bench: self.bench_source().path(),
+                plant: self.plant_source().path(),
+                inputs,
+                note: self.note.clone(),
+            },
+            flags,
+            jobs: self.jobs.map_or_else(default_jobs, |j| j as usize),
+            csv: self.csv_options(),
+            ..Options::new(p.plant, p.lockstep)
+        }
+    }
+}
+
+/// One job per core.
+fn default_jobs() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}

@@ -1,0 +1,52 @@
+//! From a parsed command to the file that runs it.
+
+use super::args::Cmd;
+use super::error::CliError;
+use crate::plan::inputs::Source;
+
+/// Runs `cmd`.
+pub fn dispatch(cmd: Cmd) -> Result<(), CliError> {
+    match cmd {
+        Cmd::Check { common } => super::run::check(&common),
+        Cmd::Run { common, json } => super::run::run(&common, json),
+        Cmd::Tui { common } => super::run::tui(common),
+        Cmd::Loopbench {
+            seconds,
+            trials,
+            bench,
+            cyclictest,
+            out,
+        } => super::loopbench::loopbench(
+            &Source::rig_bench(&bench),
+            seconds,
+            trials,
+            cyclictest,
+            &out,
+        ),
+        Cmd::Margin {
+            rig,
+            out,
+            step,
+            max,
+            json,
+        } => super::margin::margin(&rig, &out, (step, max), json),
+        Cmd::Merge { out, dirs } => super::merge::merge(&out, &dirs),
+        Cmd::Schema => super::schema::schema(),
+        Cmd::Report { dir } => super::report::report(&dir, None),
+        Cmd::Compare { a, b, out } => super::report::report(&out, Some((&a, &b))),
+        Cmd::Dbc { bench, out } => super::dbc::dbc(&Source::rig_bench(&bench), out.as_deref()),
+        Cmd::Tare {
+            rig,
+            samples,
+            sign,
+            write,
+        } => super::tare::tare(&rig, samples, sign, write),
+        Cmd::Devices {
+            rig,
+            sdo_timeout_ms,
+        } => super::devices::devices(&rig, sdo_timeout_ms),
+        Cmd::Busload { bench, bus } => {
+            super::busload::busload(&Source::rig_bench(&bench), bus.as_deref())
+        }
+    }
+}

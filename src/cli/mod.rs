@@ -1,0 +1,18 @@
+//! The command line: the arguments (`args`), one file per command, and the typed error whose
+//! kind is the exit code (`error`). `main.rs` only parses, dispatches and exits.
+//!
+//! May use: rt, plan, buses, campaign, output, analysis, report, tui, rig.
+
+pub mod args;
+pub mod busload;
+pub mod dbc;
+pub mod devices;
+pub mod dispatch;
+pub mod error;
+pub mod loopbench;
+pub mod margin;
+pub mod merge;
+pub mod report;
+pub mod run;
+pub mod schema;
+pub mod tare;

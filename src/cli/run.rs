@@ -1,0 +1,202 @@
+//! `check`, `run` and `tui`: the same inputs, validated once; `check` stops before anything
+//! moves, `run` plays the campaign with a progress line, `tui` with the operator's screen.
+
+use std::io::IsTerminal;
+
+use super::args::RunArgs;
+use super::error::CliError;
+use crate::campaign::play::{self as campaign, Options};
+use crate::output::inputs::KeepError;
+use crate::output::outdir::{self, OutDir, Reuse};
+use crate::output::runlog::CsvOptions;
+use crate::output::summary::SummaryEntry;
+use crate::output::table;
+use crate::output::terminal::{say, say_err};
+use crate::plan::budget::human_bytes;
+use crate::plan::inputs::{self, Prepared};
+
+fn warn(p: &Prepared) {
+    for w in p.cfg.warnings() {
+        say_err(&format!("warning: {w}"));
+    }
+}
+
+/// `check`: everything `run` would use, without moving anything.
+pub fn check(a: &RunArgs) -> Result<(), CliError> {
+    let p = inputs::prepare(&a.request()).map_err(CliError::input)?;
+    // the devices are not asked (nothing moves, no bus traffic), but their EDS files must read
+    for d in drivers::nodes::Device::ALL {
+        crate::buses::devices::description(&p.cfg, d).map_err(CliError::input)?;
+    }
+    warn(&p);
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| outdir::default_path(&p.plan));
+    if std::fs::symlink_metadata(out.join("manifest.json")).is_ok() && !a.new_subfolder {
+        return Err(CliError::input(outdir::OutError::HoldsCampaign {
+            state: outdir::describe_manifest(&out.join("manifest.json")),
+            path: out,
+        }));
+    }
+    let free = outdir::check_disk(&out, &p.plan, a.csv_options()).map_err(CliError::input)?;
+    let csv = a.csv_options();
+    let written = if csv == CsvOptions::default() {
+        String::new()
+    } else {
+        let b = csv.planned_bytes(p.plan.budget.csv_bytes);
+        format!(
+            " (written with --csv {}{}: at most {})",
+            csv.rows,
+            if csv.gzip { " --gzip" } else { "" },
+            human_bytes(b)
+        )
+    };
+    say(&format!(
+        "{}: ok ({}, {}): {}{written}; {} free for {}\n",
+        a.profile.display(),
+        p.plan.name,
+        if p.lockstep { "lock-step" } else { "real time" },
+        p.plan.budget.describe(p.cfg.loop_().rate_hz),
+        free.map_or("unknown".into(), human_bytes),
+        out.display(),
+    ));
+    Ok(())
+}
+
+/// `run` and `tui` alike: everything validated, the bus opened once, the folder created and
+/// locked, the inputs kept, the signal handlers and the panic hook installed.
+pub fn start(a: &RunArgs) -> Result<(Prepared, OutDir, Options), CliError> {
+    let p = inputs::prepare(&a.request()).map_err(CliError::input)?;
+    warn(&p);
+    crate::buses::open::preflight(&p.cfg).map_err(CliError::input)?;
+    if p.cfg.devices().check_identity {
+        let mut buses = crate::buses::open::open_buses(&p.cfg, p.plant).map_err(CliError::input)?;
+        crate::buses::devices::verify(&p.cfg, buses.as_mut()).map_err(CliError::input)?;
+    }
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| outdir::default_path(&p.plan));
+    let reuse = if a.new_subfolder {
+        Reuse::NewSubfolder
+    } else {
+        Reuse::Refuse
+    };
+    let dir = OutDir::open(&out, reuse).map_err(CliError::input)?;
+    if let Err(e) = outdir::check_disk(dir.path(), &p.plan, a.csv_options()) {
+        dir.abandon();
+        return Err(CliError::input(e));
+    }
+    let kept = match crate::output::inputs::keep(&a.profile, &p, dir.path()) {
+        Ok(k) => k,
+        Err(e) => {
+            if !matches!(e, KeepError::Exists(_)) {
+                let _ = std::fs::remove_dir_all(dir.path().join("inputs"));
+            }
+            dir.abandon();
+            return Err(CliError::input(e));
+        }
+    };
+    let flags = crate::campaign::signals::arm(&p.cfg)
+        .map_err(|e| CliError::Input(format!("cannot install signal handlers: {e}")))?;
+    let opts = a.options(&p, kept, flags);
+    Ok((p, dir, opts))
+}
+
+/// `run`: the campaign with a progress bar (or lines), then the tables and the report.
+pub fn run(a: &RunArgs, json: bool) -> Result<(), CliError> {
+    let (p, mut dir, opts) = start(a)?;
+    let total = p.plan.runs.len();
+    let mut clock = crate::campaign::progress::CampaignClock::new(&p.plan);
+    let started = std::time::Instant::now();
+    let bar = (!json && std::io::stdout().is_terminal() && std::io::stderr().is_terminal())
+        .then(|| progress_bar(total, &clock));
+    let mut progress = |i: usize, e: &SummaryEntry| {
+        let line = progress_line(i, total, e);
+        if let Some(k) = p.plan.runs.iter().position(|r| r.index == e.index) {
+            clock.finished(k);
+        }
+        let when = clock.describe(started.elapsed().as_secs_f64());
+        match &bar {
+            Some(b) => {
+                b.set_message(line);
+                b.set_prefix(when);
+                b.inc(1);
+            }
+            None if !json => say_err(&format!("{line}  | {when}")),
+            None => {}
+        }
+    };
+    let o =
+        campaign::run_campaign(&p.plan, &p.cfg, &opts, &mut dir, &mut progress).map_err(|e| {
+            CliError::Aborted(format!(
+                "cannot write the manifest in {}: {e}",
+                dir.path().display()
+            ))
+        })?;
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    super::report::after(dir.path());
+    if json {
+        let text = serde_json::to_string_pretty(
+            &serde_json::json!({ "profile": p.plan.name, "runs": o.entries }),
+        )
+        .unwrap_or_default();
+        say(&(text + "\n"));
+    } else {
+        let rows = table::rows(&o.entries);
+        say(&table::results_table(&rows));
+        say(&table::variation_table(&rows));
+        say(&format!("outputs: {}\n", dir.path().display()));
+    }
+    if let Some(e) = &o.manifest_error {
+        say_err(&format!("error: the manifest could not be written: {e}"));
+    }
+    match &o.reason {
+        None => Ok(()),
+        Some(r) => Err(CliError::Aborted(format!("aborted: {r}"))),
+    }
+}
+
+/// `tui`: the same campaign on the operator's screen, paced in real time unless asked for
+/// a fast replay (`--lockstep`).
+pub fn tui(mut a: RunArgs) -> Result<(), CliError> {
+    a.realtime = !a.lockstep;
+    let (p, dir, opts) = start(&a)?;
+    match crate::tui::app::run_tui(p.plan, p.cfg, opts, dir).map_err(CliError::Aborted)? {
+        Some(false) => Err(CliError::Aborted("aborted (see manifest.json)".into())),
+        _ => Ok(()),
+    }
+}
+
+fn progress_bar(
+    total: usize,
+    clock: &crate::campaign::progress::CampaignClock,
+) -> indicatif::ProgressBar {
+    let b = indicatif::ProgressBar::new(total as u64);
+    b.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} runs  {prefix}\n{msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    b.set_prefix(clock.describe(0.0));
+    b.enable_steady_tick(std::time::Duration::from_millis(500));
+    b
+}
+
+fn progress_line(i: usize, total: usize, e: &SummaryEntry) -> String {
+    let f = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.1}"));
+    format!(
+        "[{:>3}/{total}] {:<40} {:<10} mean |e| {:>8} N  peak {:>8} N{}",
+        i + 1,
+        e.name,
+        format!("{:?}", e.outcome).to_lowercase(),
+        f(e.mean_abs_error_n),
+        f(e.peak_abs_error_n),
+        e.invalid
+            .as_ref()
+            .map(|i| format!("  INVALID: {i}"))
+            .unwrap_or_default()
+    )
+}

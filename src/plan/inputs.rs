@@ -1,0 +1,172 @@
+//! A campaign's inputs, found and read once: the profile, the bench and the plant (each a
+//! file, or the shipped one built in), validated into types and hashed. What is validated is
+//! what is hashed and kept in the campaign's `inputs/` folder: every file is read once.
+
+use std::path::{Path, PathBuf};
+
+use bench_config::BenchConfig;
+use bench_config::located::{ConfigError, ConfigErrors};
+use sha2::{Digest, Sha256};
+
+use super::profile::{self, RunPlan, Shard};
+use crate::rt::control::{ControlError, Controller, Mode};
+
+/// Inputs that cannot be used (nothing has moved).
+#[derive(Debug, thiserror::Error)]
+pub enum InputError {
+    #[error(transparent)]
+    Read(#[from] ConfigError),
+    #[error(transparent)]
+    Invalid(#[from] ConfigErrors),
+    #[error("{}: {source}", bench.display())]
+    Controller {
+        bench: PathBuf,
+        #[source]
+        source: ControlError,
+    },
+}
+
+/// Where a configuration comes from: a file, or the shipped one built into the binary.
+#[derive(Debug, Clone)]
+pub enum Source {
+    File(PathBuf),
+    BuiltIn(&'static str, &'static str),
+}
+
+impl Source {
+    /// The shipped files' names and texts.
+    pub const BENCH: (&str, &str) = ("bench.toml", bench_config::DEFAULT_BENCH_TOML);
+    pub const PLANT: (&str, &str) = ("plant.toml", vcan_sim::params::DEFAULT_PLANT_TOML);
+
+    /// `explicit`, else the shipped file's name (`name`) in `dir` if it is there, else the
+    /// shipped `text` built in.
+    pub fn find(
+        explicit: &Option<PathBuf>,
+        dir: &Path,
+        (name, text): (&'static str, &'static str),
+    ) -> Source {
+        match explicit {
+            Some(p) => Source::File(p.clone()),
+            None if dir.join(name).is_file() => Source::File(dir.join(name)),
+            None => Source::BuiltIn(name, text),
+        }
+    }
+
+    /// The rig commands' bench: `explicit`, else bench-profiles/bench.toml, else built in.
+    pub fn rig_bench(explicit: &Option<PathBuf>) -> Source {
+        Source::find(explicit, Path::new("bench-profiles"), Source::BENCH)
+    }
+
+    /// The rig commands' plant: `explicit`, else bench-profiles/plant.toml, else built in.
+    pub fn rig_plant(explicit: &Option<PathBuf>) -> Source {
+        Source::find(explicit, Path::new("bench-profiles"), Source::PLANT)
+    }
+
+    /// The text, and the name errors give it.
+    pub fn text(&self) -> Result<(String, PathBuf), InputError> {
+        match self {
+            Source::File(p) => Ok((bench_config::located::read_text(p)?, p.clone())),
+            Source::BuiltIn(_, text) => Ok((text.to_string(), self.path())),
+        }
+    }
+
+    /// The file, or `(built-in NAME)` (for messages and the manifest).
+    pub fn path(&self) -> PathBuf {
+        match self {
+            Source::File(p) => p.clone(),
+            Source::BuiltIn(name, _) => PathBuf::from(format!("(built-in {name})")),
+        }
+    }
+
+    /// The bench it holds, `bus` (`--bus`) put in place of its interfaces.
+    pub fn bench(&self, bus: Option<&str>) -> Result<BenchConfig, InputError> {
+        let (text, path) = self.text()?;
+        parse_bench(&text, &path, bus)
+    }
+
+    /// The plant it holds, for a loop at `period_s`.
+    pub fn plant(&self, period_s: f64) -> Result<vcan_sim::PlantParams, InputError> {
+        let (text, path) = self.text()?;
+        Ok(vcan_sim::PlantParams::parse(&text, &path, period_s)?)
+    }
+}
+
+/// The bench from its text, `bus` put in place of its interfaces.
+pub fn parse_bench(text: &str, path: &Path, bus: Option<&str>) -> Result<BenchConfig, InputError> {
+    Ok(BenchConfig::parse_edited(text, path, |raw| {
+        if let Some(b) = bus {
+            raw.bus.interfaces = b.split(',').map(str::to_string).collect();
+        }
+    })?)
+}
+
+/// What a campaign is asked to play: the profile, where its bench and plant come from, and
+/// the command line's choices.
+#[derive(Debug, Clone)]
+pub struct Request {
+    pub profile: PathBuf,
+    pub bench: Source,
+    pub plant: Source,
+    pub bus: Option<String>,
+    pub shard: Option<Shard>,
+    /// `--lockstep` / `--realtime` (none: lock-step on the emulator, real time on SocketCAN).
+    pub lockstep: Option<bool>,
+}
+
+/// The texts of a campaign's inputs as read (each with the name it was read under).
+#[derive(Debug, Clone)]
+pub struct Texts {
+    pub bench: (String, PathBuf),
+    pub plant: (String, PathBuf),
+    pub profile: String,
+}
+
+/// Everything validated before anything moves.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    pub cfg: BenchConfig,
+    pub plan: RunPlan,
+    pub plant: vcan_sim::PlantParams,
+    /// SHA-256 of the bench, profile and plant texts.
+    pub hash: String,
+    pub lockstep: bool,
+    pub texts: Texts,
+}
+
+/// Reads, validates and hashes a campaign's inputs; builds every mode's controller once.
+pub fn prepare(r: &Request) -> Result<Prepared, InputError> {
+    let texts = Texts {
+        bench: r.bench.text()?,
+        plant: r.plant.text()?,
+        profile: bench_config::located::read_text(&r.profile)?,
+    };
+    let cfg = parse_bench(&texts.bench.0, &texts.bench.1, r.bus.as_deref())?;
+    let plant = vcan_sim::PlantParams::parse(&texts.plant.0, &texts.plant.1, cfg.period_s())?;
+    let plan = profile::parse(&texts.profile, &r.profile, &cfg)?;
+    let plan = match r.shard {
+        Some(s) => plan.shard(s, &cfg),
+        None => plan,
+    };
+    let mut modes: Vec<Mode> = plan.runs.iter().map(|r| r.mode).collect();
+    modes.dedup();
+    for m in modes {
+        Controller::new(&cfg.control(), m).map_err(|source| InputError::Controller {
+            bench: r.bench.path(),
+            source,
+        })?;
+    }
+    let mut h = Sha256::new();
+    h.update(&texts.bench.0);
+    h.update(&texts.profile);
+    h.update(&texts.plant.0);
+    let hash = h.finalize().iter().map(|b| format!("{b:02x}")).collect();
+    let lockstep = r.lockstep.unwrap_or(cfg.is_sim());
+    Ok(Prepared {
+        cfg,
+        plan,
+        plant,
+        hash,
+        lockstep,
+        texts,
+    })
+}
