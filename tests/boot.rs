@@ -2,8 +2,7 @@
 //! written by SDO takes effect in the devices, a refused write, a node without a boot-up
 //! message, a missing node, and the CiA layout end to end.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 use bench_config::BenchConfig;
 use bench_config::RawBench;

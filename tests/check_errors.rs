@@ -2,8 +2,7 @@
 //! engineer can rely on what the tool says: the line and column point at the offending
 //! value, for profiles, CSV trajectories, bench.toml and plant.toml alike. Bad input exits 2.
 
-mod common;
-use common::{hivc, tmp};
+use crate::common::{self, hivc, tmp};
 
 const STEP: &str =
     r#"disturbance = { type = "step", amplitude_mm = 1.0, at_s = 0.5, hold_s = 1.0 }"#;

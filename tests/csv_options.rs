@@ -2,11 +2,9 @@
 //! whatever is written; `every:N` keeps every N-th cycle, the last row and every row where a
 //! limit was outside its bound; gzip holds exactly the plain CSV's bytes; `none` writes none.
 
-mod common;
-
 use std::io::Read;
 
-use common::*;
+use crate::common::*;
 
 const PROFILE: &str = r#"name = "csvopt"
 seed = 2

@@ -1,9 +1,7 @@
 //! `hivc-bench devices` (issue #14, first part) on the in-process emulator: every configured
 //! node answers SDO uploads from its object dictionary, built from the shipped EDS files.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 
 #[test]
 fn every_node_reports_its_profile_identity_and_mapping() {

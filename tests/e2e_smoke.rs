@@ -1,8 +1,7 @@
 //! End to end, in-process, lock-step: `smoke.toml` twice gives bit-identical CSV logs, and
 //! every output file has the content it should.
 
-mod common;
-use common::{Csv, csvs, hivc, json, tmp};
+use crate::common::{self, Csv, csvs, hivc, json, tmp};
 
 fn run(profile: &str, out: &std::path::Path, extra: &[&str]) -> std::process::Output {
     let _ = std::fs::remove_dir_all(out);

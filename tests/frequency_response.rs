@@ -3,8 +3,7 @@
 //! the run's own mean error, against each other, against the linearised model beside them
 //! and against what the bench's physics says of it (velocity-driven: |Z| ∝ f, phase +90°).
 
-mod common;
-use common::*;
+use crate::common::*;
 
 const PROFILE: &str = r#"name = "fr"
 [[matrix]]

@@ -2,8 +2,7 @@
 //! output folders (reuse, concurrency, symlinks), buses that do not exist, closed pipes,
 //! stop requests in every phase, and scoring of what is not valid.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 use std::os::unix::fs::symlink;
 use std::process::{Command, Stdio};

@@ -3,8 +3,7 @@
 //! disturbance as a `hold` phase and unscores the run, `stop` tapers, `estop` disables in the
 //! cycle of the detection. Then the regressions: a profile can never remove a bench limit.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 const SINE: &str =
     r#"disturbance = { type = "sine", amplitude_mm = 2.0, frequency_hz = 1.0, cycles = 3 }"#;

@@ -1,9 +1,7 @@
 //! `hivc-bench margin`: the stepped-gain test finds the force loop's gain margin on the
 //! emulator, and the Gcf3 bound shipped in bench.toml is the one it derives (issue #12).
 
-mod common;
-
-use common::*;
+use crate::common::*;
 
 #[test]
 fn the_stepped_gain_test_finds_the_margin_that_bounds_gcf3() {

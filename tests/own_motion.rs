@@ -5,9 +5,7 @@
 //! peak-to-peak of the smoothed force error in the hold's last 100 ms) nominally, stable
 //! (≤ 15 N) in every mismatch case.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 
 const SINES: &str = r#"
 [[matrix]]

@@ -3,9 +3,7 @@
 //! (only the measured compute times differ), and a run that stops the campaign stops it at
 //! the same place as in a sequential run.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 
 const PROFILE: &str = r#"name = "par"
 seed = 3

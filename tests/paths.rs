@@ -1,8 +1,7 @@
 //! Where the inputs are found: a profile's bench and plant files next to it (or the shipped
 //! ones, built in), CSV trajectories relative to the profile, from any working folder.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 use std::process::Command;
 

@@ -2,8 +2,7 @@
 //! or re-documented without regenerating the page fails here
 //! (`cargo run --release -- schema > docs/reference.md`).
 
-mod common;
-use common::*;
+use crate::common::*;
 
 #[test]
 fn the_reference_page_is_what_the_code_makes() {

@@ -4,8 +4,7 @@
 //! blank. Content is checked, not only existence: image sizes, a plot area that is drawn, the
 //! tables' rows.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 use std::path::Path;
 

@@ -3,8 +3,7 @@
 //! the reason in the manifest and that the log is complete to the safe state. The limit
 //! detectors have their own table-driven test (`limits.rs`).
 
-mod common;
-use common::*;
+use crate::common::*;
 
 const SINE: &str = r#"disturbance = { type = "sine", amplitude_mm = 2.0, frequency_hz = 1.0, cycles = 3 }
 mode = "none""#;

@@ -2,9 +2,7 @@
 //! unsharded campaign bit for bit (CSVs; the summary but for measured compute times); bad
 //! merges are refused with a clear error and leave nothing behind.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 
 const PROFILE: &str = r#"name = "shards"
 seed = 5

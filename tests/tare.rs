@@ -3,8 +3,7 @@
 //! tared bench gives the results of an ideal load cell, and a loaded or unsteady cell is
 //! refused with nothing written.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 fn plant_with_offset(name: &str, offset_n: f64) -> std::path::PathBuf {
     let text = std::fs::read_to_string(repo("bench-profiles/plant.toml")).unwrap();

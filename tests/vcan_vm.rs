@@ -1,11 +1,10 @@
 //! The two-process bench on real SocketCAN inside a QEMU VM (this kernel has no CAN):
 //! `tests/vcan-vm/run.sh` boots a Debian kernel with vcan, runs vcan-sim and hivc-bench as
 //! separate processes and brings the results back; this test asserts on them.
-//! Run: `cargo test --release --features vm-tests --test vcan_vm -- --nocapture`
+//! Run: `cargo test --release --features vm-tests --test integration vcan_vm -- --nocapture`
 //! (`.ci/run` does, after the unit tests). A VM that cannot boot fails the test.
 
-mod common;
-use common::{csvs, json};
+use crate::common::{csvs, json};
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};

@@ -1,0 +1,28 @@
+//! hivc-bench's integration tests: one binary (it links the crate once), a module per
+//! topic. The vcan VM harness is a module too, built with `--features vm-tests`.
+
+mod common;
+
+mod boot;
+mod calibration;
+mod check_errors;
+mod csv_options;
+mod devices;
+mod digests;
+mod e2e_smoke;
+mod frequency_response;
+mod hostile;
+mod layout;
+mod limits;
+mod margin;
+mod own_motion;
+mod parallel;
+mod paths;
+mod reference;
+mod report;
+mod safety;
+mod shards;
+mod tare;
+mod tui_tmux;
+#[cfg(feature = "vm-tests")]
+mod vcan_vm;
