@@ -47,6 +47,70 @@ fn num(v: &NumericValue) -> f64 {
     }
 }
 
+/// Panics unless `s` fits what the drivers decode: little-endian, inside the frame, ≤ 32 bits.
+fn check_signal(m: &can_dbc::Message, s: &can_dbc::Signal) {
+    assert!(
+        s.byte_order == ByteOrder::LittleEndian,
+        "{}.{}: only little-endian (CANopen) signals are supported",
+        m.name,
+        s.name
+    );
+    assert!(
+        s.start_bit + s.size <= m.size * 8,
+        "{}.{}: signal does not fit in {} bytes",
+        m.name,
+        s.name,
+        m.size
+    );
+    assert!(
+        s.size <= 32,
+        "{}.{}: signals are at most 32 bits",
+        m.name,
+        s.name
+    );
+}
+
+/// One message's module of constants; returns its layout signature (size and signals).
+fn message_module(code: &mut String, m: &can_dbc::Message, id: u32, module: &str) -> String {
+    writeln!(code, "    /// `{}` (0x{id:03X}, {} bytes)", m.name, m.size).unwrap();
+    writeln!(
+        code,
+        "    pub mod {module} {{\n        use super::SignalSpec;"
+    )
+    .unwrap();
+    writeln!(code, "        pub const NAME: &str = {:?};", m.name).unwrap();
+    writeln!(code, "        pub const ID: u32 = 0x{id:03X};").unwrap();
+    writeln!(code, "        pub const DLC: u8 = {};", m.size).unwrap();
+    let mut names = Vec::new();
+    let mut signature = String::new();
+    for s in &m.signals {
+        check_signal(m, s);
+        let signed = matches!(s.value_type, ValueType::Signed);
+        let konst = snake(&s.name).to_ascii_uppercase();
+        writeln!(
+            code,
+            "        pub const {konst}: SignalSpec = SignalSpec {{ name: {:?}, start_bit: {}, size: {}, signed: {signed}, factor: {:?}, offset: {:?}, min: {:?}, max: {:?}, unit: {:?} }};",
+            s.name, s.start_bit, s.size, s.factor, s.offset, num(&s.min), num(&s.max), s.unit
+        )
+        .unwrap();
+        write!(
+            signature,
+            "{}:{}:{}:{}:{}:{};",
+            s.name, s.start_bit, s.size, signed, s.factor, s.offset
+        )
+        .unwrap();
+        names.push(konst);
+    }
+    writeln!(
+        code,
+        "        pub const SIGNALS: &[SignalSpec] = &[{}];",
+        names.join(", ")
+    )
+    .unwrap();
+    writeln!(code, "    }}").unwrap();
+    format!("{}|{}", m.size, signature)
+}
+
 fn main() {
     let dbc_path = "hivc-bench.dbc";
     println!("cargo:rerun-if-changed={dbc_path}");
@@ -70,67 +134,13 @@ fn main() {
             MessageId::Extended(_) => panic!("{}: extended IDs are not used on the bench", m.name),
         };
         let module = snake(&m.name);
-        writeln!(code, "    /// `{}` (0x{id:03X}, {} bytes)", m.name, m.size).unwrap();
-        writeln!(
-            code,
-            "    pub mod {module} {{\n        use super::SignalSpec;"
-        )
-        .unwrap();
-        writeln!(code, "        pub const NAME: &str = {:?};", m.name).unwrap();
-        writeln!(code, "        pub const ID: u32 = 0x{id:03X};").unwrap();
-        writeln!(code, "        pub const DLC: u8 = {};", m.size).unwrap();
-        let mut names = Vec::new();
-        let mut signature = String::new();
-        for s in &m.signals {
-            assert!(
-                s.byte_order == ByteOrder::LittleEndian,
-                "{}.{}: only little-endian (CANopen) signals are supported",
-                m.name,
-                s.name
-            );
-            assert!(
-                s.start_bit + s.size <= m.size * 8,
-                "{}.{}: signal does not fit in {} bytes",
-                m.name,
-                s.name,
-                m.size
-            );
-            assert!(
-                s.size <= 32,
-                "{}.{}: signals are at most 32 bits",
-                m.name,
-                s.name
-            );
-            let signed = matches!(s.value_type, ValueType::Signed);
-            let konst = snake(&s.name).to_ascii_uppercase();
-            writeln!(
-                code,
-                "        pub const {konst}: SignalSpec = SignalSpec {{ name: {:?}, start_bit: {}, size: {}, signed: {signed}, factor: {:?}, offset: {:?}, min: {:?}, max: {:?}, unit: {:?} }};",
-                s.name, s.start_bit, s.size, s.factor, s.offset, num(&s.min), num(&s.max), s.unit
-            )
-            .unwrap();
-            write!(
-                signature,
-                "{}:{}:{}:{}:{}:{};",
-                s.name, s.start_bit, s.size, signed, s.factor, s.offset
-            )
-            .unwrap();
-            names.push(konst);
-        }
-        writeln!(
-            code,
-            "        pub const SIGNALS: &[SignalSpec] = &[{}];",
-            names.join(", ")
-        )
-        .unwrap();
-        code.push_str("    }\n");
+        let sig = message_module(&mut code, m, id, &module);
         writeln!(
             table,
             "    MessageSpec {{ name: msg::{module}::NAME, id: msg::{module}::ID, dlc: msg::{module}::DLC, signals: msg::{module}::SIGNALS }},"
         )
         .unwrap();
         if let Some(kind) = layout_kind(&m.name) {
-            let sig = format!("{}|{}", m.size, signature);
             match layouts.get(&kind) {
                 Some((first, other)) => assert!(
                     *other == sig,

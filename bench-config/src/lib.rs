@@ -14,7 +14,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use drivers::busload;
-use drivers::nodes::{BusMap, Device, NodeIds};
+use drivers::nodes::{BusMap, Device, NodeIds, PerDevice};
 pub use limits::{Action, Detector, Direction, LimitId, Limits, RawLimit, RawLimits};
 use located::{Checker, ConfigErrors, FieldPath};
 
@@ -548,7 +548,7 @@ pub struct BenchConfig {
     dir: std::path::PathBuf,
     limits: Limits,
     #[serde(skip)]
-    tpdo_layouts: [drivers::pdo::PdoLayout; 6],
+    tpdo_layouts: PerDevice<drivers::pdo::PdoLayout>,
     #[serde(skip)]
     warnings: Vec<String>,
 }
@@ -570,7 +570,7 @@ impl RawBench {
         let limits = limits::bench_limits(&self.limits, &"limits".into(), &mut c);
         self.check_limits(&limits, &mut c);
         self.check_busload(&mut c);
-        let tpdo_layouts = Device::ALL.map(|d| match self.pdo.layout_for(d) {
+        let tpdo_layouts = PerDevice::from_fn(|d| match self.pdo.layout_for(d) {
             Ok(l) => l,
             Err(e) => {
                 c.rule(format!("pdo.tpdo.{}", d.name()).as_str(), false, || e);
@@ -1018,7 +1018,7 @@ impl BenchConfig {
         &self.raw.tare
     }
     /// Each device's TPDO layout (validated), in `Device::ALL` order.
-    pub fn tpdo_layouts(&self) -> [drivers::pdo::PdoLayout; 6] {
+    pub fn tpdo_layouts(&self) -> PerDevice<drivers::pdo::PdoLayout> {
         self.tpdo_layouts
     }
     /// The bench's own limits (before a profile narrows them).

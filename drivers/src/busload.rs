@@ -7,7 +7,7 @@
 //! (stuffed), stuff count and CRC (17 bits up to 16 bytes, 21 above, fixed stuff bit per 4)
 //! run at the data rate.
 
-use crate::nodes::{BusMap, Device};
+use crate::nodes::BusMap;
 
 /// Worst-case bits of a classic frame with `len` payload bytes.
 pub fn classic_frame_bits(len: usize) -> u64 {
@@ -34,78 +34,38 @@ pub struct PeriodicFrame {
     pub rate_hz: f64,
 }
 
-/// The bench's frames at loop rate `loop_hz`, placed by `map`. Heartbeats at `heartbeat_hz`.
+/// The bench's periodic frames at loop rate `loop_hz`, placed by `map`, from the generated
+/// CAN map: SYNC on every bus, each device's samples and status and each valve's command at
+/// the loop rate (the supply unit's every `SUPPLY_SYNC_DIVIDER`-th SYNC), every heartbeat at
+/// `heartbeat_hz` (the controller's on every bus). NMT and EMCY are events, not load.
 pub fn bench_frames(map: &BusMap, loop_hz: f64, heartbeat_hz: f64) -> Vec<PeriodicFrame> {
-    use crate::can_map::msg;
-    let buses = map.bus_count();
+    use crate::nodes::{Owner, owner_of};
     let mut v = Vec::new();
-    let mut add = |name: &str, bus: usize, len: u8, rate: f64| {
-        v.push(PeriodicFrame {
-            name: name.to_string(),
-            bus,
-            len: len as usize,
-            rate_hz: rate,
-        })
-    };
-    for b in 0..buses {
-        add("SYNC", b, msg::sync::DLC, loop_hz);
-        add("Controller_Heartbeat", b, 1, heartbeat_hz);
-    }
-    add(
-        "ValveT_Command",
-        map.of(Device::ValveT),
-        msg::valve_t_command::DLC,
-        loop_hz,
-    );
-    add(
-        "ValveD_Command",
-        map.of(Device::ValveD),
-        msg::valve_d_command::DLC,
-        loop_hz,
-    );
-    add(
-        "ValveT_Status",
-        map.of(Device::ValveT),
-        msg::valve_t_status::DLC,
-        loop_hz,
-    );
-    add(
-        "ValveD_Status",
-        map.of(Device::ValveD),
-        msg::valve_d_status::DLC,
-        loop_hz,
-    );
-    add(
-        "ForceSensor_Sample",
-        map.of(Device::Force),
-        msg::force_sensor_sample::DLC,
-        loop_hz,
-    );
-    add(
-        "PositionT_Sample",
-        map.of(Device::PositionT),
-        msg::position_t_sample::DLC,
-        loop_hz,
-    );
-    add(
-        "PositionD_Sample",
-        map.of(Device::PositionD),
-        msg::position_d_sample::DLC,
-        loop_hz,
-    );
-    add(
-        "SupplyUnit_Sample",
-        map.of(Device::Supply),
-        msg::supply_unit_sample::DLC,
-        loop_hz / crate::devices::SUPPLY_SYNC_DIVIDER as f64,
-    );
-    for d in Device::ALL {
-        add(
-            &format!("{}_Heartbeat", d.name()),
-            map.of(d),
-            1,
-            heartbeat_hz,
-        );
+    for m in crate::can_map::MESSAGES {
+        if m.name == "NMT_Command" || m.name.ends_with("_EMCY") {
+            continue;
+        }
+        let rate_hz = if m.name.ends_with("_Heartbeat") {
+            heartbeat_hz
+        } else if m.name.starts_with("SupplyUnit_") {
+            loop_hz / crate::devices::SUPPLY_SYNC_DIVIDER as f64
+        } else {
+            loop_hz
+        };
+        // a device's frames (a valve's command too) on its bus; SYNC and the controller's
+        // heartbeat on every bus
+        let buses: Vec<usize> = match owner_of(m.name) {
+            Some(Owner::Device(d)) => vec![map.of(d)],
+            Some(Owner::Controller) | None => (0..map.bus_count()).collect(),
+        };
+        for bus in buses {
+            v.push(PeriodicFrame {
+                name: m.name.to_string(),
+                bus,
+                len: m.dlc as usize,
+                rate_hz,
+            });
+        }
     }
     v
 }

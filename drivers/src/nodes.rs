@@ -17,8 +17,11 @@ pub enum Device {
 }
 
 impl Device {
+    /// How many devices the bench has.
+    pub const COUNT: usize = 6;
+
     /// Every device, in a fixed order (index = `as usize`).
-    pub const ALL: [Device; 6] = [
+    pub const ALL: [Device; Device::COUNT] = [
         Device::ValveT,
         Device::ValveD,
         Device::Force,
@@ -37,6 +40,85 @@ impl Device {
             Device::PositionD => "position_d",
             Device::Supply => "supply",
         }
+    }
+}
+
+/// One value per device, indexed by the device (or its place in `Device::ALL`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct PerDevice<T>(pub [T; Device::COUNT]);
+
+impl<T: Copy> PerDevice<T> {
+    /// `v` for every device.
+    pub const fn splat(v: T) -> Self {
+        Self([v; Device::COUNT])
+    }
+}
+
+impl<T> PerDevice<T> {
+    /// `f(d)` for every device `d`.
+    pub fn from_fn(f: impl FnMut(Device) -> T) -> Self {
+        Self(Device::ALL.map(f))
+    }
+
+    /// `f` of every device's value.
+    pub fn map<U>(self, f: impl FnMut(T) -> U) -> PerDevice<U> {
+        PerDevice(self.0.map(f))
+    }
+}
+
+impl<T> IntoIterator for PerDevice<T> {
+    type Item = T;
+    type IntoIter = std::array::IntoIter<T, { Device::COUNT }>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.0.into_iter()
+    }
+}
+
+impl<'a, T> IntoIterator for &'a PerDevice<T> {
+    type Item = &'a T;
+    type IntoIter = std::slice::Iter<'a, T>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.0.iter()
+    }
+}
+
+impl<T> std::ops::Deref for PerDevice<T> {
+    type Target = [T; Device::COUNT];
+    fn deref(&self) -> &Self::Target {
+        &self.0
+    }
+}
+
+impl<T> std::ops::DerefMut for PerDevice<T> {
+    fn deref_mut(&mut self) -> &mut Self::Target {
+        &mut self.0
+    }
+}
+
+impl<T> std::ops::Index<Device> for PerDevice<T> {
+    type Output = T;
+    fn index(&self, d: Device) -> &T {
+        &self.0[d as usize]
+    }
+}
+
+impl<T> std::ops::IndexMut<Device> for PerDevice<T> {
+    fn index_mut(&mut self, d: Device) -> &mut T {
+        &mut self.0[d as usize]
+    }
+}
+
+impl<T> std::ops::Index<usize> for PerDevice<T> {
+    type Output = T;
+    fn index(&self, i: usize) -> &T {
+        &self.0[i]
+    }
+}
+
+impl<T> std::ops::IndexMut<usize> for PerDevice<T> {
+    fn index_mut(&mut self, i: usize) -> &mut T {
+        &mut self.0[i]
     }
 }
 
@@ -283,6 +365,28 @@ mod tests {
     }
 }
 
+/// Who sends a message of the CAN map: the controller or one of the devices.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Owner {
+    Controller,
+    Device(Device),
+}
+
+/// The owner of a DBC message is the prefix of its name (`ValveT_Status` → ValveT); none for
+/// the bus-wide ones (NMT, SYNC).
+pub fn owner_of(message: &str) -> Option<Owner> {
+    Some(Owner::Device(match message.split('_').next()? {
+        "Controller" => return Some(Owner::Controller),
+        "ValveT" => Device::ValveT,
+        "ValveD" => Device::ValveD,
+        "ForceSensor" => Device::Force,
+        "PositionT" => Device::PositionT,
+        "PositionD" => Device::PositionD,
+        "SupplyUnit" => Device::Supply,
+        _ => return None,
+    }))
+}
+
 /// The CAN map for `nodes`: the DBC's COB-IDs are written for the default node IDs; every
 /// node-based ID (EMCY 0x080, TPDO1 0x180, RPDO1 0x200, heartbeat 0x700 + node) is moved to
 /// the configured node, in `BO_`, `CM_ BO_`, `CM_ SG_` and `VAL_` lines alike. NMT and SYNC
@@ -290,17 +394,10 @@ mod tests {
 pub fn dbc_for(nodes: &NodeIds) -> String {
     let d = NodeIds::default();
     let owner = |name: &str| -> Option<(u8, u8)> {
-        let dev = match name.split('_').next()? {
-            "Controller" => return Some((d.controller, nodes.controller)),
-            "ValveT" => Device::ValveT,
-            "ValveD" => Device::ValveD,
-            "ForceSensor" => Device::Force,
-            "PositionT" => Device::PositionT,
-            "PositionD" => Device::PositionD,
-            "SupplyUnit" => Device::Supply,
-            _ => return None,
-        };
-        Some((d.of(dev), nodes.of(dev)))
+        match owner_of(name)? {
+            Owner::Controller => Some((d.controller, nodes.controller)),
+            Owner::Device(dev) => Some((d.of(dev), nodes.of(dev))),
+        }
     };
     let mut moved: std::collections::BTreeMap<u32, u32> = Default::default();
     for line in crate::DBC_TEXT.lines() {
@@ -341,7 +438,7 @@ pub fn dbc_for(nodes: &NodeIds) -> String {
 /// `dbc_for` with each device's TPDO as `layouts` maps it (`Device::ALL` order): a TPDO whose
 /// layout is not the DBC's gets its length and signals from the layout, and comments on
 /// signals it no longer has are dropped.
-pub fn dbc_with_layouts(nodes: &NodeIds, layouts: &[crate::pdo::PdoLayout; 6]) -> String {
+pub fn dbc_with_layouts(nodes: &NodeIds, layouts: &PerDevice<crate::pdo::PdoLayout>) -> String {
     let text = dbc_for(nodes);
     let mut out = String::new();
     let mut skipping = false;

@@ -6,7 +6,7 @@ use crate::devices::{
     CodecError, ForceSample, PositionSample, SupplySample, ValveCommand, ValveStatus,
 };
 use crate::frame::Frame;
-use crate::nodes::{Device, NodeIds};
+use crate::nodes::{Device, NodeIds, PerDevice};
 use crate::pdo::PdoLayout;
 use crate::signal::SignalError;
 
@@ -106,7 +106,7 @@ pub enum ToController {
 #[derive(Debug, Clone, Copy)]
 pub struct ControllerRouter {
     pub nodes: NodeIds,
-    pub layouts: [PdoLayout; 6],
+    pub layouts: PerDevice<PdoLayout>,
 }
 
 impl ControllerRouter {
@@ -114,7 +114,7 @@ impl ControllerRouter {
     pub fn hivc(nodes: NodeIds) -> Self {
         Self {
             nodes,
-            layouts: Device::ALL.map(PdoLayout::hivc),
+            layouts: PerDevice::from_fn(PdoLayout::hivc),
         }
     }
 

@@ -3,7 +3,7 @@
 
 use std::io;
 use std::os::fd::{AsRawFd, RawFd};
-use std::time::{SystemTime, UNIX_EPOCH};
+use std::time::UNIX_EPOCH;
 
 use socketcan::errors::{CanError, ControllerProblems, ErrorCause};
 use socketcan::frame::CanErrorFrame;
@@ -87,16 +87,6 @@ impl SocketCanBus {
             Sock::Classic(s) => f(s),
             Sock::Fd(s) => f(s),
         }
-    }
-
-    /// Limits the socket's send buffer (the kernel's minimum applies): a full buffer makes
-    /// sends fail with a counted overflow instead of queueing without bound.
-    pub fn set_send_buffer(&self, bytes: usize) -> io::Result<()> {
-        let sock = match &self.sock {
-            Sock::Classic(s) => s.as_raw_socket(),
-            Sock::Fd(s) => s.as_raw_socket(),
-        };
-        sock.set_send_buffer_size(bytes)
     }
 
     /// The interface name.
@@ -320,11 +310,6 @@ impl SocketCanBus {
         }
     }
 
-    /// Whether FD frames may be sent.
-    pub fn fd_capable(&self) -> bool {
-        matches!(self.sock, Sock::Fd(_))
-    }
-
     /// The counters so far.
     pub fn counters(&self) -> BusCounters {
         self.counters
@@ -481,14 +466,6 @@ pub fn id_filters(ids: &[u32]) -> Vec<CanFilter> {
     ids.iter()
         .map(|&id| CanFilter::new(id, 0x7FF | 0x4000_0000))
         .collect()
-}
-
-/// Nanoseconds since the Unix epoch, for comparing with RX timestamps.
-pub fn wall_ns() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map(|d| d.as_nanos() as u64)
-        .unwrap_or(0)
 }
 
 #[cfg(test)]

@@ -86,17 +86,20 @@ fn faults(u: &mut Unstructured) -> Result<String> {
     const DEVICES: [&str; 6] = ["valve_t", "valve_d", "force", "position_t", "position_d", "supply"];
     let mut v = Vec::new();
     for _ in 0..u.int_in_range(0..=2u8)? {
-        let mut f = format!("{{ kind = \"{}\", at_s = {}", KINDS[u.choose_index(KINDS.len())?], t(num(u, 0.0, 1.5)?));
+        let mut fields = vec![
+            format!("kind = \"{}\"", KINDS[u.choose_index(KINDS.len())?]),
+            format!("at_s = {}", t(num(u, 0.0, 1.5)?)),
+        ];
         if u.arbitrary()? {
-            f += &format!(", device = \"{}\"", DEVICES[u.choose_index(DEVICES.len())?]);
+            fields.push(format!("device = \"{}\"", DEVICES[u.choose_index(DEVICES.len())?]));
         }
         if u.arbitrary()? {
-            f += &format!(", duration_s = {}", t(num(u, 0.0, 1.0)?));
+            fields.push(format!("duration_s = {}", t(num(u, 0.0, 1.0)?)));
         }
         if u.arbitrary()? {
-            f += &format!(", value = {}", t(num(u, 0.0, 50.0)?));
+            fields.push(format!("value = {}", t(num(u, 0.0, 50.0)?)));
         }
-        v.push(f + " }");
+        v.push(format!("{{ {} }}", fields.join(", ")));
     }
     Ok(format!("faults = [{}]", v.join(", ")))
 }

@@ -10,7 +10,7 @@
 use drivers::Bus;
 use drivers::canopen::{self, COB_HEARTBEAT, NmtCommand};
 use drivers::devices::SUPPLY_SYNC_DIVIDER;
-use drivers::nodes::Device;
+use drivers::nodes::{Device, PerDevice};
 use drivers::sdo::{SdoClient, SdoError, transfer};
 use drivers::socketcan_bus::monotonic_ns;
 
@@ -271,11 +271,11 @@ fn heartbeat_node(f: &drivers::Frame) -> Option<u8> {
 struct BootWait<'a> {
     cfg: &'a BenchConfig,
     map: drivers::nodes::BusMap,
-    timeout_ns: [u64; 6],
-    deadline: [u64; 6],
-    waiting_since: [u64; 6],
-    seen: [bool; 6],
-    resets: [u32; 6],
+    timeout_ns: PerDevice<u64>,
+    deadline: PerDevice<u64>,
+    waiting_since: PerDevice<u64>,
+    seen: PerDevice<bool>,
+    resets: PerDevice<u32>,
 }
 
 impl BootWait<'_> {
@@ -361,15 +361,15 @@ fn wait_for_boot(
     stop: StopCheck,
 ) -> Result<(), BootError> {
     let start = monotonic_ns();
-    let timeout_ns = Device::ALL.map(|d| (cfg.devices().boot_timeout_for(d) * 1e9) as u64);
+    let timeout_ns = PerDevice::from_fn(|d| (cfg.devices().boot_timeout_for(d) * 1e9) as u64);
     let mut w = BootWait {
         cfg,
         map: cfg.bus().map.fit(buses.bus_count()),
         timeout_ns,
         deadline: timeout_ns.map(|t| start + t),
-        waiting_since: [start; 6],
-        seen: [false; 6],
-        resets: [0; 6],
+        waiting_since: PerDevice::splat(start),
+        seen: PerDevice::splat(false),
+        resets: PerDevice::splat(0),
     };
     let mut next_note = start + 1_000_000_000;
     while w.seen.iter().any(|s| !s) {

@@ -142,7 +142,7 @@ mod tests {
             lockstep_timeout_ns: 1_000_000,
             rx_window_ns: 600_000,
             heartbeat_every: 100,
-            layouts: Device::ALL.map(PdoLayout::hivc),
+            layouts: drivers::nodes::PerDevice::from_fn(PdoLayout::hivc),
             tare: Default::default(),
         });
         (io, SimTransport::new(emu, cfg.bus_count(), false))
@@ -155,7 +155,7 @@ mod tests {
         let (mut io, mut tr) = io_and_bench(true);
         io.start(&mut tr);
         let mut s = Sample::default();
-        let nmt = [None; 6];
+        let nmt = drivers::nodes::PerDevice::splat(None);
         for k in 0..25u64 {
             io.sync(&mut tr, k);
             let need = io.due(k, &nmt);
@@ -202,7 +202,13 @@ mod tests {
         };
         for k in 0..5u64 {
             io.sync(&mut tr, k);
-            io.collect(&mut tr, k, 0, io.due(k, &[None; 6]), &mut s);
+            io.collect(
+                &mut tr,
+                k,
+                0,
+                io.due(k, &drivers::nodes::PerDevice::splat(None)),
+                &mut s,
+            );
             io.write(&mut tr, k, &gate, [0.01, 0.0]);
         }
         assert_eq!(

@@ -639,6 +639,26 @@ impl Expand<'_> {
         );
     }
 
+    /// A run's faults, injection and name.
+    fn run_extras(&self, r: &RawRun, path: &FieldPath, max_s: f64, c: &mut Checker) {
+        for (i, f) in r.faults.iter().enumerate() {
+            f.validate(
+                &path.key("faults").index(i),
+                self.bench.bus_count(),
+                max_s,
+                c,
+            );
+        }
+        if let Some(inj) = &r.injection {
+            self.injection(inj, &path.key("injection"), c);
+        }
+        if let Some(n) = &r.name {
+            c.rule(path.key("name"), is_safe_name(n), || {
+                format!("`{n}` is not a safe run name (1-{MAX_NAME} of A-Z a-z 0-9 . _ -, not starting with . or -)")
+            });
+        }
+    }
+
     fn run(&self, r: &RawRun, path: &FieldPath, runs: &mut Vec<RunSpec>, c: &mut Checker) {
         let mode = self.mode(&r.mode, path.key("mode"), c);
         let traj = r.disturbance.validate(
@@ -678,22 +698,7 @@ impl Expand<'_> {
             1,
             u32::MAX,
         );
-        for (i, f) in r.faults.iter().enumerate() {
-            f.validate(
-                &path.key("faults").index(i),
-                self.bench.bus_count(),
-                max_s,
-                c,
-            );
-        }
-        if let Some(inj) = &r.injection {
-            self.injection(inj, &path.key("injection"), c);
-        }
-        if let Some(n) = &r.name {
-            c.rule(path.key("name"), is_safe_name(n), || {
-                format!("`{n}` is not a safe run name (1-{MAX_NAME} of A-Z a-z 0-9 . _ -, not starting with . or -)")
-            });
-        }
+        self.run_extras(r, path, max_s, c);
         let (Some(mode), Some(traj)) = (mode, traj) else {
             return;
         };

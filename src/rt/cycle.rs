@@ -17,7 +17,7 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use bench_config::Action;
 use drivers::devices::ValveState;
-use drivers::nodes::Device;
+use drivers::nodes::{Device, PerDevice};
 use serde::Serialize;
 
 use super::control::{ControlInputs, ControlOutputs, Controller};
@@ -97,9 +97,9 @@ pub struct RunResult {
     pub overruns: u64,
     /// Whole periods skipped after stalls (real time), never made up in a burst.
     pub missed_periods: u64,
-    pub missing_frames: [u64; 6],
+    pub missing_frames: PerDevice<u64>,
     /// TPDOs that arrived for an earlier SYNC, per device.
-    pub late_frames: [u64; 6],
+    pub late_frames: PerDevice<u64>,
     pub rejected: drivers::router::RejectCounters,
     pub send_errors: [u64; 2],
     pub bus: Vec<drivers::BusCounters>,
@@ -158,7 +158,7 @@ struct Loop<'a> {
     overruns: u64,
     last_overrun: bool,
     ring_full: bool,
-    missing: [u64; 6],
+    missing: PerDevice<u64>,
     indications: [Option<Trip>; 9],
     to_safe: Option<u64>,
     to_stop: Option<u64>,
@@ -194,7 +194,7 @@ impl<'a> Loop<'a> {
             overruns: 0,
             last_overrun: false,
             ring_full: false,
-            missing: [0; 6],
+            missing: PerDevice::splat(0),
             indications: [None; 9],
             to_safe: None,
             to_stop: None,

@@ -4,7 +4,7 @@
 
 use drivers::canopen::{self, NmtCommand, NmtState};
 use drivers::devices::{SUPPLY_SYNC_DIVIDER, ValveCommand};
-use drivers::nodes::{BusMap, Device, NodeIds};
+use drivers::nodes::{BusMap, Device, NodeIds, PerDevice};
 use drivers::pdo::PdoLayout;
 use drivers::router::{ControllerRouter, RejectCounters, RejectReason, ToController};
 
@@ -25,7 +25,7 @@ pub struct IoConfig {
     /// The controller's heartbeat every this many cycles.
     pub heartbeat_every: u64,
     /// Each device's TPDO layout (`Device::ALL` order).
-    pub layouts: [PdoLayout; 6],
+    pub layouts: PerDevice<PdoLayout>,
     /// The load cell's zero and sign.
     pub tare: bench_config::TareConfig,
 }
@@ -36,7 +36,7 @@ pub struct Io {
     cfg: IoConfig,
     router: ControllerRouter,
     /// TPDOs that arrived for an earlier SYNC, per device.
-    pub late_frames: [u64; 6],
+    pub late_frames: PerDevice<u64>,
     pub rejected: RejectCounters,
     /// Sends that failed, per bus (all of them, for the manifest).
     pub send_errors: [u64; 2],
@@ -53,7 +53,7 @@ impl Io {
                 nodes: cfg.nodes,
                 layouts: cfg.layouts,
             },
-            late_frames: [0; 6],
+            late_frames: PerDevice::splat(0),
             rejected: RejectCounters::default(),
             send_errors: [0; 2],
             send_failed: [false; 2],
@@ -88,9 +88,9 @@ impl Io {
 
     /// The devices whose TPDO cycle `k` waits for: in lock-step every due one (deterministic
     /// whatever the transport), in real time only those known to be operational.
-    pub fn due(&self, k: u64, nmt: &[Option<NmtState>; 6]) -> [bool; 6] {
+    pub fn due(&self, k: u64, nmt: &PerDevice<Option<NmtState>>) -> PerDevice<bool> {
         let supply_due = k.is_multiple_of(SUPPLY_SYNC_DIVIDER);
-        let mut need = [false; 6];
+        let mut need = PerDevice::splat(false);
         for d in Device::ALL {
             let i = dev_index(d);
             need[i] = (d != Device::Supply || supply_due)
@@ -107,7 +107,7 @@ impl Io {
         tr: &mut dyn Transport,
         k: u64,
         cycle_start_ns: u64,
-        need: [bool; 6],
+        need: PerDevice<bool>,
         s: &mut Sample,
     ) -> Inbox {
         let sync = canopen::sync_counter(k);
@@ -228,7 +228,7 @@ mod tests {
     use bench_config::BenchConfig;
 
     /// The I/O stage for the shipped bench with `layouts`.
-    fn io_with(layouts: [PdoLayout; 6]) -> Io {
+    fn io_with(layouts: PerDevice<PdoLayout>) -> Io {
         let cfg = BenchConfig::shipped();
         Io::new(IoConfig {
             nodes: cfg.nodes(),
@@ -286,7 +286,7 @@ mod tests {
     fn without_a_sync_echo_a_second_tpdo_in_one_window_is_stale() {
         use drivers::devices::ForceSample;
         use drivers::pdo::{Kind, Preset};
-        let cia = Device::ALL.map(|d| PdoLayout::preset(Preset::Cia, Kind::of(d)));
+        let cia = PerDevice::from_fn(|d| PdoLayout::preset(Preset::Cia, Kind::of(d)));
         let mut io = io_with(cia);
         let cob = io.cfg.nodes.tpdo(Device::Force);
         let frame = |force_n| {
@@ -300,14 +300,14 @@ mod tests {
         };
         let mut tr = Scripted([frame(10.0), frame(20.0)].into());
         let mut s = Sample::default();
-        let inbox = io.collect(&mut tr, 7, 0, [false; 6], &mut s);
+        let inbox = io.collect(&mut tr, 7, 0, PerDevice::splat(false), &mut s);
         assert!(inbox.got[dev_index(Device::Force)]);
         assert_eq!(s.force_n, 10.0);
         assert_eq!(io.late_frames[dev_index(Device::Force)], 1);
         assert_eq!(io.rejected.get(RejectReason::StaleSync), 1);
         // the next window takes the next one again
         let mut tr = Scripted([frame(30.0)].into());
-        io.collect(&mut tr, 8, 0, [false; 6], &mut s);
+        io.collect(&mut tr, 8, 0, PerDevice::splat(false), &mut s);
         assert_eq!(s.force_n, 30.0);
         assert_eq!(io.late_frames[dev_index(Device::Force)], 1);
     }

@@ -106,8 +106,8 @@ pub struct StatusSnapshot {
     pub bus_state: [drivers::BusState; 2],
     pub rejected: drivers::router::RejectCounters,
     pub valve_state: [Option<drivers::devices::ValveState>; 2],
-    pub nmt: [Option<drivers::canopen::NmtState>; 6],
-    pub heartbeat_age_cycles: [u64; 6],
+    pub nmt: drivers::nodes::PerDevice<Option<drivers::canopen::NmtState>>,
+    pub heartbeat_age_cycles: drivers::nodes::PerDevice<u64>,
     pub limit_tripped: Option<LimitId>,
     /// The run's trip, once there is one.
     pub trip: Option<Trip>,

@@ -3,7 +3,7 @@
 
 use drivers::canopen::{NmtState, emcy_code};
 use drivers::devices::ValveState;
-use drivers::nodes::Device;
+use drivers::nodes::{Device, PerDevice};
 use drivers::router::ToController;
 
 /// Latest decoded measurements (held from the last cycle a device answered).
@@ -33,12 +33,12 @@ pub struct EmcyEvent {
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Inbox {
     /// A TPDO of the current SYNC arrived, per device (`Device::ALL` order).
-    pub got: [bool; 6],
+    pub got: PerDevice<bool>,
     /// A heartbeat arrived, with its NMT state, per device.
-    pub heartbeat: [Option<NmtState>; 6],
+    pub heartbeat: PerDevice<Option<NmtState>>,
     /// A boot-up message arrived (the device reset itself), per device; kept even when the
     /// pre-operational heartbeat follows it in the same cycle.
-    pub boot_up: [bool; 6],
+    pub boot_up: PerDevice<bool>,
     /// The first error EMCY of the cycle.
     pub emcy: Option<EmcyEvent>,
     /// Frames received (any).

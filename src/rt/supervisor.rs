@@ -7,7 +7,7 @@
 use bench_config::{Action, LimitId, Limits};
 use drivers::canopen::NmtState;
 use drivers::devices::{SUPPLY_SYNC_DIVIDER, ValveState};
-use drivers::nodes::Device;
+use drivers::nodes::{Device, PerDevice};
 
 use super::record::Phase;
 use super::sample::{Inbox, Sample, dev_index};
@@ -81,9 +81,9 @@ pub struct Verdict {
 #[derive(Debug, Clone)]
 pub struct Supervisor {
     cfg: SupervisorConfig,
-    last_tpdo: [u64; 6],
-    last_hb: [Option<u64>; 6],
-    nmt: [Option<NmtState>; 6],
+    last_tpdo: PerDevice<u64>,
+    last_hb: PerDevice<Option<u64>>,
+    nmt: PerDevice<Option<NmtState>>,
     silent: u64,
     send_failed: [u64; 2],
     stuck_force: StuckWatch,
@@ -99,9 +99,9 @@ impl Supervisor {
     pub fn new(cfg: SupervisorConfig) -> Self {
         Self {
             cfg,
-            last_tpdo: [0; 6],
-            last_hb: [None; 6],
-            nmt: [None; 6],
+            last_tpdo: PerDevice::splat(0),
+            last_hb: PerDevice::splat(None),
+            nmt: PerDevice::splat(None),
             silent: 0,
             send_failed: [0; 2],
             stuck_force: StuckWatch::new(cfg.stuck_cycles),
@@ -114,19 +114,14 @@ impl Supervisor {
     }
 
     /// NMT state of each device, from its heartbeats.
-    pub fn nmt(&self) -> [Option<NmtState>; 6] {
+    pub fn nmt(&self) -> PerDevice<Option<NmtState>> {
         self.nmt
     }
 
     /// Cycles since each device's last heartbeat (`u64::MAX`: none yet).
-    pub fn heartbeat_age(&self, cycle: u64) -> [u64; 6] {
+    pub fn heartbeat_age(&self, cycle: u64) -> PerDevice<u64> {
         self.last_hb
             .map(|h| h.map_or(u64::MAX, |h| cycle.saturating_sub(h)))
-    }
-
-    /// Whether every device is operational.
-    pub fn all_operational(&self) -> bool {
-        self.nmt.iter().all(|n| *n == Some(NmtState::Operational))
     }
 
     /// Every supervisor on one cycle; the strongest trip wins.
@@ -474,9 +469,9 @@ mod tests {
             ..Default::default()
         };
         let i = Inbox {
-            got: [true; 6],
-            heartbeat: [Some(NmtState::Operational); 6],
-            boot_up: [false; 6],
+            got: PerDevice::splat(true),
+            heartbeat: PerDevice::splat(Some(NmtState::Operational)),
+            boot_up: PerDevice::splat(false),
             emcy: None,
             frames: 8,
         };

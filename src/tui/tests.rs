@@ -345,8 +345,8 @@ fn the_bus_panel_shows_frames_per_second_and_the_measured_load() {
         bus_state: [drivers::BusState::ErrorActive; 2],
         rejected: Default::default(),
         valve_state: [None; 2],
-        nmt: [None; 6],
-        heartbeat_age_cycles: [0; 6],
+        nmt: drivers::nodes::PerDevice::splat(None),
+        heartbeat_age_cycles: drivers::nodes::PerDevice::splat(0),
         limit_tripped: None,
         trip: None,
     };
@@ -387,8 +387,8 @@ fn the_operator_screen_reads_whole_at_80_by_24() {
         ],
         rejected: Default::default(),
         valve_state: [Some(drivers::devices::ValveState::Disabled); 2],
-        nmt: [Some(drivers::canopen::NmtState::Operational); 6],
-        heartbeat_age_cycles: [0; 6],
+        nmt: drivers::nodes::PerDevice::splat(Some(drivers::canopen::NmtState::Operational)),
+        heartbeat_age_cycles: drivers::nodes::PerDevice::splat(0),
         limit_tripped: None,
         trip: None,
     };

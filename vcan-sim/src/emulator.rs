@@ -9,7 +9,7 @@ use drivers::devices::{
     ForceSample, PositionSample, SupplySample, ValveCommand, ValveState, ValveStatus, control_word,
 };
 use drivers::frame::Frame;
-use drivers::nodes::{BusMap, Device, NodeIds};
+use drivers::nodes::{BusMap, Device, NodeIds, PerDevice};
 use drivers::pdo::{Kind, PdoLayout};
 use drivers::router::{DeviceRouter, RejectCounters, ToDevices};
 
@@ -137,23 +137,23 @@ pub struct Emulator {
     t_s: f64,
     sensors: SensorModel,
     valves: [ValveAmp; 2],
-    nmt: [NmtState; 6],
+    nmt: PerDevice<NmtState>,
     sync_counter: Option<u8>,
     sync_done: [bool; 2],
     readings: Readings,
-    heartbeat_due: [bool; 6],
+    heartbeat_due: PerDevice<bool>,
     reset_seen: [bool; 2],
     seed: u64,
     syncs: u64,
     last_sync_s: f64,
     last_controller_hb_s: Option<f64>,
-    next_heartbeat_s: [f64; 6],
+    next_heartbeat_s: PerDevice<f64>,
     outbox: Vec<(usize, Frame)>,
     events: Vec<Event>,
     faults: FaultSchedule,
     fault_started: Vec<bool>,
-    stuck: [Option<Readings>; 6],
-    late: [[Option<Frame>; LATE_RING]; 6],
+    stuck: PerDevice<Option<Readings>>,
+    late: PerDevice<[Option<Frame>; LATE_RING]>,
     /// Frames the devices received that were not for them or were malformed.
     pub rejects: RejectCounters,
     /// Each device's object dictionary (from its EDS) and SDO server (`Device::ALL` order).
@@ -163,7 +163,7 @@ pub struct Emulator {
     power_on: Vec<ObjectDictionary>,
     sdo: Vec<drivers::sdo::SdoServer>,
     /// What the dictionaries say about heartbeats and the TPDO, per device.
-    comm: [Comm; 6],
+    comm: PerDevice<Comm>,
 }
 
 /// A device's communication set-up as its object dictionary has it now.
@@ -223,23 +223,23 @@ impl Emulator {
             t_s: 0.0,
             sensors: SensorModel::new(seed),
             valves: [ValveAmp::new(); 2],
-            nmt: [NmtState::BootUp; 6],
+            nmt: PerDevice::splat(NmtState::BootUp),
             sync_counter: None,
             sync_done: [false; 2],
             readings: Readings::default(),
-            heartbeat_due: [false; 6],
+            heartbeat_due: PerDevice::splat(false),
             reset_seen: [false; 2],
             seed,
             syncs: 0,
             last_sync_s: 0.0,
             last_controller_hb_s: None,
-            next_heartbeat_s: [0.0; 6],
+            next_heartbeat_s: PerDevice::splat(0.0),
             outbox: Vec::with_capacity(OUTBOX_CAPACITY),
             events: Vec::with_capacity(64),
             faults,
             fault_started: vec![false; n],
-            stuck: [None; 6],
-            late: [[None; LATE_RING]; 6],
+            stuck: PerDevice::splat(None),
+            late: PerDevice::splat([None; LATE_RING]),
             rejects: RejectCounters::default(),
             od: Vec::new(),
             power_on: Device::ALL.iter().map(|&d| power_on_od(d, &cfg)).collect(),
@@ -247,11 +247,11 @@ impl Emulator {
                 .iter()
                 .map(|&d| drivers::sdo::SdoServer::new(cfg.nodes.of(d)))
                 .collect(),
-            comm: [Comm {
+            comm: PerDevice::splat(Comm {
                 tpdo: None,
                 heartbeat_s: 0.0,
                 consumer_timeout_s: None,
-            }; 6],
+            }),
         };
         e.od = e.power_on.clone();
         for i in 0..6 {
@@ -473,8 +473,8 @@ impl Emulator {
         self.next_heartbeat_s = self.comm.map(|c| c.heartbeat_s);
         self.sensors = SensorModel::new(self.seed);
         self.fault_started.iter_mut().for_each(|f| *f = false);
-        self.stuck = [None; 6];
-        self.late = [[None; LATE_RING]; 6];
+        self.stuck = PerDevice::splat(None);
+        self.late = PerDevice::splat([None; LATE_RING]);
         for v in &mut self.valves {
             v.pending = None;
             v.active_cmd_v = 0.0;
@@ -684,8 +684,8 @@ impl Emulator {
 
     /// This SYNC's readings as each device reports them: a stuck sensor keeps answering
     /// every SYNC with the value it had when it stuck.
-    fn readings_per_device(&mut self) -> [Readings; 6] {
-        let mut rs = [self.readings; 6];
+    fn readings_per_device(&mut self) -> PerDevice<Readings> {
+        let mut rs = PerDevice::splat(self.readings);
         for (i, d) in Device::ALL.into_iter().enumerate() {
             if self
                 .faults
@@ -701,7 +701,7 @@ impl Emulator {
     }
 
     /// The valve amplifiers' status TPDOs on `bus`.
-    fn send_valve_status(&mut self, bus: usize, sync: u8, rs: &[Readings; 6]) {
+    fn send_valve_status(&mut self, bus: usize, sync: u8, rs: &PerDevice<Readings>) {
         for (i, d) in [Device::ValveT, Device::ValveD].into_iter().enumerate() {
             if !self.on_bus(d, bus) {
                 continue;
@@ -737,7 +737,7 @@ impl Emulator {
     }
 
     /// The load cell's, the position sensors' and (every 10th SYNC) the supply's TPDOs.
-    fn send_sensor_samples(&mut self, bus: usize, sync: u8, rs: &[Readings; 6]) {
+    fn send_sensor_samples(&mut self, bus: usize, sync: u8, rs: &PerDevice<Readings>) {
         let r = |d: Device| rs[dev_index(d)];
         if self.on_bus(Device::Force, bus)
             && let Some((cob, l)) = self.tpdo_due(Device::Force, sync)
@@ -874,11 +874,6 @@ impl Emulator {
         self.faults
             .active(FaultKind::BusOff, None, self.t_s)
             .is_some_and(|f| f.value.unwrap_or(0.0) as usize == bus)
-    }
-
-    /// Seconds of bench time since the last SYNC was acted on.
-    pub fn since_sync_s(&self) -> f64 {
-        self.t_s - self.last_sync_s
     }
 
     /// The valve states (tested, disturbance).

@@ -272,16 +272,6 @@ const BENCH_FIELDS: &[&str] = &[
     "coupling.b_n_s_m",
 ];
 
-/// Every name `scale` takes: the bench-wide ones, then each side field as `tested.…`,
-/// `disturbance.…` or (unprefixed) both sides.
-pub fn overridable() -> Vec<String> {
-    let mut v: Vec<String> = BENCH_FIELDS.iter().map(|s| s.to_string()).collect();
-    for prefix in ["", "tested.", "disturbance."] {
-        v.extend(SIDE_FIELDS.iter().map(|f| format!("{prefix}{f}")));
-    }
-    v
-}
-
 impl SideParams {
     fn field_mut(&mut self, name: &str) -> Option<&mut f64> {
         let (v, c, f) = (&mut self.valve, &mut self.cylinder, &mut self.friction);
