@@ -9,8 +9,8 @@ type Module = Vec<String>;
 
 /// Every library source file under `src/` with its module path (`src/a/b.rs` → `a::b`,
 /// `src/a/mod.rs` → `a`), tests left out (the `#[cfg(test)]` tail of a file, `tests.rs`).
-fn sources() -> Vec<(PathBuf, Module, String)> {
-    sources_raw()
+fn sources(root: &str) -> Vec<(PathBuf, Module, String)> {
+    sources_raw(root)
         .into_iter()
         .map(|(p, m, t)| (p, m, code_of(&t)))
         .collect()
@@ -29,9 +29,10 @@ fn code_of(text: &str) -> String {
         .join("\n")
 }
 
-/// Every library file as written.
-fn sources_raw() -> Vec<(PathBuf, Module, String)> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+/// Every library file of the crate whose sources are in `root` (`src`, `drivers/src`, …),
+/// as written.
+fn sources_raw(root: &str) -> Vec<(PathBuf, Module, String)> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join(root);
     let mut out = Vec::new();
     let mut stack = vec![root.clone()];
     while let Some(dir) = stack.pop() {
@@ -129,8 +130,8 @@ fn resolve(path: &Module, modules: &BTreeSet<Module>) -> Option<Module> {
         .find(|m| modules.contains(m))
 }
 
-fn graph() -> BTreeMap<Module, BTreeSet<Module>> {
-    let files = sources();
+fn graph(root: &str) -> BTreeMap<Module, BTreeSet<Module>> {
+    let files = sources(root);
     let modules: BTreeSet<Module> = files.iter().map(|(_, m, _)| m.clone()).collect();
     let mut g: BTreeMap<Module, BTreeSet<Module>> = BTreeMap::new();
     for (_, m, text) in &files {
@@ -190,20 +191,30 @@ fn circle(g: &BTreeMap<Module, BTreeSet<Module>>) -> Option<Vec<Module>> {
         .find_map(|n| visit(n, g, &mut marks, &mut Vec::new()))
 }
 
+/// The crates' sources: the controller, the CAN crate, the bench schema, the emulator.
+const CRATES: [(&str, usize); 4] = [
+    ("src", 40),
+    ("drivers/src", 15),
+    ("bench-config/src", 4),
+    ("vcan-sim/src", 6),
+];
+
 #[test]
 fn no_module_imports_back_into_one_that_imports_it() {
-    let g = graph();
-    assert!(g.len() > 40, "the sources were found: {} modules", g.len());
-    if let Some(c) = circle(&g) {
-        let names: Vec<String> = c.iter().map(name).collect();
-        panic!("import circle: {}", names.join(" → "));
+    for (root, at_least) in CRATES {
+        let g = graph(root);
+        assert!(g.len() >= at_least, "{root}: {} modules found", g.len());
+        if let Some(c) = circle(&g) {
+            let names: Vec<String> = c.iter().map(name).collect();
+            panic!("import circle in {root}: {}", names.join(" → "));
+        }
     }
 }
 
 /// Each folder's `mod.rs` says `May use: a, b.` (or `nothing`).
 fn may_use() -> BTreeMap<String, BTreeSet<String>> {
     let mut out = BTreeMap::new();
-    for (rel, m, text) in sources_raw() {
+    for (rel, m, text) in sources_raw("src") {
         if m.len() != 1 || !rel.ends_with("mod.rs") {
             continue;
         }
@@ -234,7 +245,7 @@ fn each_folder_uses_only_what_its_mod_rs_allows() {
         "{folders:?}"
     );
     let mut wrong = Vec::new();
-    for (from, to) in graph() {
+    for (from, to) in graph("src") {
         for t in to {
             let (f, t0) = (&from[0], &t[0]);
             if f == t0 || !folders.contains(f) {

@@ -39,7 +39,7 @@ pub struct PeriodicFrame {
 /// the loop rate (the supply unit's every `SUPPLY_SYNC_DIVIDER`-th SYNC), every heartbeat at
 /// `heartbeat_hz` (the controller's on every bus). NMT and EMCY are events, not load.
 pub fn bench_frames(map: &BusMap, loop_hz: f64, heartbeat_hz: f64) -> Vec<PeriodicFrame> {
-    use crate::nodes::{Owner, owner_of};
+    use crate::dbc::{Owner, owner_of};
     let mut v = Vec::new();
     for m in crate::can_map::MESSAGES {
         if m.name == "NMT_Command" || m.name.ends_with("_EMCY") {

@@ -8,7 +8,7 @@ use crate::plan::inputs::Source;
 /// On stdout, or into a new file.
 pub fn dbc(bench: &Source, out: Option<&Path>) -> Result<(), CliError> {
     let cfg = bench.bench(None).map_err(CliError::input)?;
-    let text = drivers::nodes::dbc_with_layouts(&cfg.nodes(), &cfg.tpdo_layouts());
+    let text = drivers::dbc::dbc_with_layouts(&cfg.nodes(), &cfg.tpdo_layouts());
     match out {
         None => {
             crate::output::terminal::say(&text);
