@@ -28,7 +28,7 @@ fn digests_of(dir: &std::path::Path) -> Vec<(String, String)> {
 }
 
 #[test]
-fn table_2_and_3_logs_are_bit_identical_to_their_pinned_digests() {
+fn table_2_and_3_logs_are_bit_identical_to_their_pinned_digests_and_docs_tables() {
     let pinned = std::fs::read_to_string(repo("tests/data/paper-table-digests.txt")).unwrap();
     for table in ["table2", "table3"] {
         let out = tmp(&format!("digests-{table}"));
@@ -42,6 +42,7 @@ fn table_2_and_3_logs_are_bit_identical_to_their_pinned_digests() {
             "--lockstep",
         ]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        docs_table_matches(table, &String::from_utf8_lossy(&o.stdout));
         let mut want: Vec<(String, String)> = pinned
             .lines()
             .filter_map(|l| l.strip_prefix(&format!("{table} ")))
@@ -72,4 +73,32 @@ fn table_2_and_3_logs_are_bit_identical_to_their_pinned_digests() {
         );
         let _ = std::fs::remove_dir_all(&out);
     }
+}
+
+/// The table in docs/results.md marked `table` is the run's results table (without the
+/// validity column, which is empty for these campaigns).
+fn docs_table_matches(table: &str, stdout: &str) {
+    let doc = std::fs::read_to_string(repo("docs/results.md")).unwrap();
+    let marker = format!(": {table} -->");
+    let at = doc
+        .find(&marker)
+        .unwrap_or_else(|| panic!("docs/results.md has no table marked `{table}`"));
+    let block = &doc[at..];
+    let start = block.find("```\n").unwrap() + 4;
+    let end = start + block[start..].find("```").unwrap();
+    let want: Vec<&str> = block[start..end].lines().map(str::trim_end).collect();
+    let got: Vec<String> = stdout
+        .lines()
+        .take_while(|l| !l.trim().is_empty() && !l.starts_with("outputs:"))
+        .map(|l| {
+            l.trim_end()
+                .trim_end_matches("validity")
+                .trim_end()
+                .to_string()
+        })
+        .collect();
+    assert_eq!(
+        got, want,
+        "docs/results.md's {table} table differs from the run: regenerate it from `hivc-bench run bench-profiles/paper-{table}.toml`"
+    );
 }

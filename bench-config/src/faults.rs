@@ -122,7 +122,7 @@ pub struct FaultSpecError {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, remote = "Self")]
 pub struct Fault {
-    /// What goes wrong (each kind's meaning and `value` are in the README's fault table).
+    /// What goes wrong (each kind's meaning and `value` are in docs/safety.md's fault table).
     pub kind: FaultKind,
     /// The device it happens to (`valve_t`, `valve_d`, `force`, `position_t`, `position_d`,
     /// `supply`); some kinds need one.
