@@ -13,82 +13,21 @@ pub const SDO_TX_BASE: u32 = 0x580;
 /// The largest object a transfer carries (segmented; a bench device's objects are small).
 pub const MAX_OBJECT_BYTES: usize = 4096;
 
-/// An SDO abort code (CiA 301 Table 22) with its meaning.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct AbortCode(pub u32);
+mod abort;
+mod server;
 
-impl AbortCode {
-    pub const TOGGLE: AbortCode = AbortCode(0x0503_0000);
-    pub const TIMEOUT: AbortCode = AbortCode(0x0504_0000);
-    pub const BAD_COMMAND: AbortCode = AbortCode(0x0504_0001);
-    pub const OUT_OF_MEMORY: AbortCode = AbortCode(0x0504_0005);
-    pub const WRITE_ONLY: AbortCode = AbortCode(0x0601_0001);
-    pub const READ_ONLY: AbortCode = AbortCode(0x0601_0002);
-    pub const NO_OBJECT: AbortCode = AbortCode(0x0602_0000);
-    pub const LENGTH_MISMATCH: AbortCode = AbortCode(0x0607_0010);
-    pub const NO_SUBINDEX: AbortCode = AbortCode(0x0609_0011);
-    pub const INVALID_VALUE: AbortCode = AbortCode(0x0609_0030);
-    pub const NOT_MAPPABLE: AbortCode = AbortCode(0x0604_0041);
-    pub const PDO_TOO_LONG: AbortCode = AbortCode(0x0604_0042);
-    pub const INCOMPATIBLE: AbortCode = AbortCode(0x0604_0043);
-    pub const GENERAL: AbortCode = AbortCode(0x0800_0000);
-    pub const DEVICE_STATE: AbortCode = AbortCode(0x0800_0022);
+pub use abort::{AbortCode, retry_delay_ns};
+pub use server::{Dictionary, SdoServer};
 
-    /// The meaning CiA 301 gives the code.
-    pub fn text(self) -> &'static str {
-        match self.0 {
-            0x0503_0000 => "toggle bit not alternated",
-            0x0504_0000 => "SDO protocol timed out",
-            0x0504_0001 => "client/server command specifier not valid or unknown",
-            0x0504_0002 => "invalid block size",
-            0x0504_0003 => "invalid sequence number",
-            0x0504_0004 => "CRC error",
-            0x0504_0005 => "out of memory",
-            0x0601_0000 => "unsupported access to an object",
-            0x0601_0001 => "attempt to read a write-only object",
-            0x0601_0002 => "attempt to write a read-only object",
-            0x0602_0000 => "object does not exist in the object dictionary",
-            0x0604_0041 => "object cannot be mapped to the PDO",
-            0x0604_0042 => {
-                "the number and length of the objects to be mapped would exceed the PDO length"
-            }
-            0x0604_0043 => "general parameter incompatibility",
-            0x0604_0047 => "general internal incompatibility in the device",
-            0x0606_0000 => "access failed due to a hardware error",
-            0x0607_0010 => "data type does not match, length of service parameter does not match",
-            0x0607_0012 => "data type does not match, length of service parameter too high",
-            0x0607_0013 => "data type does not match, length of service parameter too low",
-            0x0609_0011 => "sub-index does not exist",
-            0x0609_0030 => "invalid value for parameter (download only)",
-            0x0609_0031 => "value of parameter written too high (download only)",
-            0x0609_0032 => "value of parameter written too low (download only)",
-            0x0609_0036 => "maximum value is less than minimum value",
-            0x060A_0023 => "resource not available: SDO connection",
-            0x0800_0000 => "general error",
-            0x0800_0020 => "data cannot be transferred or stored to the application",
-            0x0800_0021 => "data cannot be transferred or stored because of local control",
-            0x0800_0022 => {
-                "data cannot be transferred or stored because of the present device state"
-            }
-            0x0800_0023 => {
-                "object dictionary dynamic generation fails or no object dictionary is present"
-            }
-            0x0800_0024 => "no data available",
-            _ => "unknown abort code",
-        }
-    }
-}
-
-impl std::fmt::Display for AbortCode {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "0x{:08X} ({})", self.0, self.text())
-    }
-}
-
-/// Why a transfer failed.
+/// Why a transfer failed. Displayed, an abort the device sent says "SDO abort 0x…
+/// (CiA text)" (the node answered and refused), a timeout "no answer within … ms" (silence),
+/// and an abort this client sent says so.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum SdoError {
-    #[error("node {node}: SDO {dir} of 0x{index:04X}:{sub:02X} aborted by the device: {code}")]
+    /// The device answered with an abort: it refused.
+    #[error(
+        "node {node}: SDO {dir} of 0x{index:04X}:{sub:02X}: the device answered SDO abort {code}"
+    )]
     Aborted {
         node: u8,
         dir: Direction,
@@ -96,6 +35,7 @@ pub enum SdoError {
         sub: u8,
         code: AbortCode,
     },
+    /// No answer in time (this client told the device with abort 0x05040000).
     #[error("node {node}: SDO {dir} of 0x{index:04X}:{sub:02X}: no answer within {timeout_ms} ms")]
     Timeout {
         node: u8,
@@ -104,7 +44,10 @@ pub enum SdoError {
         sub: u8,
         timeout_ms: u64,
     },
-    #[error("node {node}: SDO {dir} of 0x{index:04X}:{sub:02X}: {what} (aborted with {code})")]
+    /// The device's answer broke the protocol; this client aborted the transfer with `code`.
+    #[error(
+        "node {node}: SDO {dir} of 0x{index:04X}:{sub:02X}: {what}; this client sent SDO abort {code}"
+    )]
     Protocol {
         node: u8,
         dir: Direction,
@@ -307,14 +250,18 @@ impl SdoClient {
     }
 
     /// A frame from the bus; the events it causes (none when it is not this node's answer).
+    ///
+    /// A frame whose length is not 8 is ignored (no event, no change of state, the deadline
+    /// not moved): CiA 301 SDO frames have 8 data bytes, so a shorter one is no answer of this
+    /// transfer, and CANopenNode's client ignores it too.
     pub fn on_frame(&mut self, f: &Frame, now_ns: u64) -> Vec<Event> {
         if self.idle() || f.id != SDO_TX_BASE + self.node as u32 || f.extended {
             return vec![];
         }
-        let d = f.data();
-        if d.len() < 8 {
-            return self.fail("an SDO answer shorter than 8 bytes", AbortCode::BAD_COMMAND);
-        }
+        let Ok(d) = <[u8; 8]>::try_from(f.data()) else {
+            return vec![];
+        };
+        let d = &d[..];
         let (cmd, index, sub) = (d[0], u16::from_le_bytes([d[1], d[2]]), d[3]);
         if cmd == 0x80 {
             self.state = State::Idle;
@@ -329,8 +276,9 @@ impl SdoClient {
         }
         self.deadline_ns = now_ns.saturating_add(self.timeout_ns);
         match self.state.clone() {
+            // CANopenNode's client answers this with 0x06040043 too
             State::Initiated if (index, sub) != (self.index, self.sub) => {
-                self.fail("the answer is for another object", AbortCode::GENERAL)
+                self.fail("the answer is for another object", AbortCode::INCOMPATIBLE)
             }
             State::Initiated => self.on_initiate(cmd, d),
             State::DownSegments { sent, toggle } => {
@@ -408,17 +356,27 @@ impl SdoClient {
         }
         let n = 7 - ((cmd >> 1) & 0x07) as usize;
         self.data.extend_from_slice(&d[1..1 + n]);
-        if self.data.len() > size.unwrap_or(MAX_OBJECT_BYTES) {
-            return self.fail(
-                "more data than the device announced",
-                AbortCode::LENGTH_MISMATCH,
-            );
+        // the codes CANopenNode's client uses for the same checks
+        match size {
+            Some(s) if self.data.len() > s => {
+                return self.fail(
+                    "more data than the device announced",
+                    AbortCode::LENGTH_TOO_HIGH,
+                );
+            }
+            None if self.data.len() > MAX_OBJECT_BYTES => {
+                return self.fail(
+                    "the object is larger than this client takes",
+                    AbortCode::OUT_OF_MEMORY,
+                );
+            }
+            _ => {}
         }
         if cmd & 0x01 != 0 {
             if size.is_some_and(|s| s != self.data.len()) {
                 return self.fail(
                     "less data than the device announced",
-                    AbortCode::LENGTH_MISMATCH,
+                    AbortCode::LENGTH_TOO_LOW,
                 );
             }
             return self.finish();
@@ -452,172 +410,6 @@ impl SdoClient {
                 timeout_ms: self.timeout_ns / 1_000_000,
             })),
         ]
-    }
-}
-
-/// What a device's object dictionary answers an SDO server with.
-pub trait Dictionary {
-    /// The value of `index:sub`, or why it cannot be read.
-    fn read(&self, index: u16, sub: u8) -> Result<Vec<u8>, AbortCode>;
-    /// Writes `data` to `index:sub`, or says why not.
-    fn write(&mut self, index: u16, sub: u8, data: &[u8]) -> Result<(), AbortCode>;
-}
-
-/// The server side of one node (the emulated devices): answers one transfer at a time.
-#[derive(Debug, Clone, Default)]
-pub struct SdoServer {
-    node: u8,
-    /// A segmented transfer under way: (index, sub, upload?, data, position, next toggle).
-    segmented: Option<(u16, u8, bool, Vec<u8>, usize, bool)>,
-}
-
-impl SdoServer {
-    pub fn new(node: u8) -> Self {
-        Self {
-            node,
-            segmented: None,
-        }
-    }
-
-    fn tx(&self, b: [u8; 8]) -> Frame {
-        sdo_frame(SDO_TX_BASE + self.node as u32, b)
-    }
-
-    fn abort(&mut self, index: u16, sub: u8, code: AbortCode) -> Option<Frame> {
-        self.segmented = None;
-        Some(abort_frame(
-            SDO_TX_BASE + self.node as u32,
-            index,
-            sub,
-            code,
-        ))
-    }
-
-    /// A request frame; the answer, if it is one of this node's requests.
-    pub fn on_frame(&mut self, f: &Frame, od: &mut dyn Dictionary) -> Option<Frame> {
-        if f.id != SDO_RX_BASE + self.node as u32 || f.extended {
-            return None;
-        }
-        let d = f.data();
-        if d.len() < 8 {
-            return self.abort(0, 0, AbortCode::BAD_COMMAND);
-        }
-        let (cmd, index, sub) = (d[0], u16::from_le_bytes([d[1], d[2]]), d[3]);
-        match cmd >> 5 {
-            4 => {
-                self.segmented = None;
-                None
-            }
-            1 => Some(self.initiate_download(cmd, d, index, sub, od)),
-            2 => Some(self.initiate_upload(index, sub, od)),
-            0 => self.download_segment(cmd, d, od),
-            3 => self.upload_segment(cmd),
-            _ => self.abort(index, sub, AbortCode::BAD_COMMAND),
-        }
-    }
-
-    fn initiate_download(
-        &mut self,
-        cmd: u8,
-        d: &[u8],
-        index: u16,
-        sub: u8,
-        od: &mut dyn Dictionary,
-    ) -> Frame {
-        let m = mux(index, sub);
-        let ok = self.tx([0x60, m[0], m[1], m[2], 0, 0, 0, 0]);
-        if cmd & 0x02 != 0 {
-            let n = if cmd & 0x01 != 0 {
-                4 - ((cmd >> 2) & 0x03) as usize
-            } else {
-                4
-            };
-            return match od.write(index, sub, &d[4..4 + n]) {
-                Ok(()) => ok,
-                Err(code) => abort_frame(SDO_TX_BASE + self.node as u32, index, sub, code),
-            };
-        }
-        let size = u32::from_le_bytes([d[4], d[5], d[6], d[7]]) as usize;
-        if size > MAX_OBJECT_BYTES {
-            return abort_frame(
-                SDO_TX_BASE + self.node as u32,
-                index,
-                sub,
-                AbortCode::OUT_OF_MEMORY,
-            );
-        }
-        self.segmented = Some((index, sub, false, Vec::with_capacity(size), size, false));
-        ok
-    }
-
-    fn initiate_upload(&mut self, index: u16, sub: u8, od: &mut dyn Dictionary) -> Frame {
-        let m = mux(index, sub);
-        match od.read(index, sub) {
-            Err(code) => abort_frame(SDO_TX_BASE + self.node as u32, index, sub, code),
-            Ok(v) if (1..=4).contains(&v.len()) => {
-                let mut b = [
-                    0x43 | (((4 - v.len()) as u8) << 2),
-                    m[0],
-                    m[1],
-                    m[2],
-                    0,
-                    0,
-                    0,
-                    0,
-                ];
-                b[4..4 + v.len()].copy_from_slice(&v);
-                self.tx(b)
-            }
-            Ok(v) => {
-                let s = (v.len() as u32).to_le_bytes();
-                self.segmented = Some((index, sub, true, v, 0, false));
-                self.tx([0x41, m[0], m[1], m[2], s[0], s[1], s[2], s[3]])
-            }
-        }
-    }
-
-    fn download_segment(&mut self, cmd: u8, d: &[u8], od: &mut dyn Dictionary) -> Option<Frame> {
-        let Some((index, sub, false, mut data, size, toggle)) = self.segmented.take() else {
-            return self.abort(0, 0, AbortCode::BAD_COMMAND);
-        };
-        if (cmd & 0x10 != 0) != toggle {
-            return self.abort(index, sub, AbortCode::TOGGLE);
-        }
-        let n = 7 - ((cmd >> 1) & 0x07) as usize;
-        data.extend_from_slice(&d[1..1 + n]);
-        if data.len() > size {
-            return self.abort(index, sub, AbortCode::LENGTH_MISMATCH);
-        }
-        let ack = self.tx([0x20 | ((toggle as u8) << 4), 0, 0, 0, 0, 0, 0, 0]);
-        if cmd & 0x01 == 0 {
-            self.segmented = Some((index, sub, false, data, size, !toggle));
-            return Some(ack);
-        }
-        if data.len() != size {
-            return self.abort(index, sub, AbortCode::LENGTH_MISMATCH);
-        }
-        match od.write(index, sub, &data) {
-            Ok(()) => Some(ack),
-            Err(code) => self.abort(index, sub, code),
-        }
-    }
-
-    fn upload_segment(&mut self, cmd: u8) -> Option<Frame> {
-        let Some((index, sub, true, data, pos, toggle)) = self.segmented.take() else {
-            return self.abort(0, 0, AbortCode::BAD_COMMAND);
-        };
-        if (cmd & 0x10 != 0) != toggle {
-            return self.abort(index, sub, AbortCode::TOGGLE);
-        }
-        let n = (data.len() - pos).min(7);
-        let last = pos + n == data.len();
-        let mut b = [0u8; 8];
-        b[0] = ((toggle as u8) << 4) | (((7 - n) as u8) << 1) | last as u8;
-        b[1..1 + n].copy_from_slice(&data[pos..pos + n]);
-        if !last {
-            self.segmented = Some((index, sub, true, data, pos + n, !toggle));
-        }
-        Some(self.tx(b))
     }
 }
 

@@ -118,7 +118,7 @@ fn aborts_come_back_with_their_code_and_text() {
     let e = r.unwrap_err();
     assert_eq!(
         e.to_string(),
-        "node 16: SDO download of 0x1000:00 aborted by the device: 0x06010002 (attempt to write a read-only object)"
+        "node 16: SDO download of 0x1000:00: the device answered SDO abort 0x06010002 (attempt to write a read only object)"
     );
     let f = c.upload(0x6000, 1, 0).unwrap();
     let (r, _) = exchange(&mut c, &mut s, &mut d, f);
@@ -225,5 +225,363 @@ proptest! {
         }
         let _ = c.on_time(10_000);
         prop_assert!(c.idle());
+    }
+}
+
+/// A request frame to node `node`'s server.
+fn rx(node: u8, b: [u8; 8]) -> Frame {
+    Frame::classic(SDO_RX_BASE + node as u32, &b).unwrap()
+}
+
+/// An answer frame from node `node`'s server.
+fn tx(node: u8, b: [u8; 8]) -> Frame {
+    Frame::classic(SDO_TX_BASE + node as u32, &b).unwrap()
+}
+
+/// The abort code of an abort frame, with its multiplexer.
+fn abort_of(f: &Frame) -> Option<(u16, u8, u32)> {
+    let d = f.data();
+    (d[0] == 0x80).then(|| {
+        (
+            u16::from_le_bytes([d[1], d[2]]),
+            d[3],
+            u32::from_le_bytes([d[4], d[5], d[6], d[7]]),
+        )
+    })
+}
+
+/// python-canopen's `sdo.open(index, sub, 'wb', size=None)`: a segmented download whose
+/// initiate indicates no size (e = 0, s = 0); it is as long as its segments up to c = 1.
+#[test]
+fn a_segmented_download_without_a_size_takes_what_the_segments_carry() {
+    for reserved in [[0u8; 4], [0xFF, 0xFF, 0, 0]] {
+        let (mut s, mut d) = (SdoServer::new(5), od());
+        // bytes 4..8 are reserved when s = 0: never a size
+        let b = [0x20, 0x01, 0x21, 0x02, reserved[0], reserved[1], 0, 0];
+        let a = s.on_frame(&rx(5, b), &mut d).unwrap();
+        assert_eq!(a.data(), &[0x60, 0x01, 0x21, 0x02, 0, 0, 0, 0]);
+        let a = s.on_frame(
+            &rx(5, [0x00, b't', b'w', b'e', b'l', b'v', b'e', b' ']),
+            &mut d,
+        );
+        assert_eq!(a.unwrap().data(), &[0x20, 0, 0, 0, 0, 0, 0, 0]);
+        // toggle 1, n = 2 unused bytes, c = 1
+        let a = s.on_frame(&rx(5, [0x15, b'b', b'y', b't', b'e', b's', 0, 0]), &mut d);
+        assert_eq!(a.unwrap().data(), &[0x30, 0, 0, 0, 0, 0, 0, 0]);
+        assert_eq!(d.objects[&(0x2101, 2)], b"twelve bytes");
+        // python-canopen ends an unsized download with an empty segment (n = 7, c = 1)
+        s.on_frame(&rx(5, [0x20, 0x02, 0x21, 0x00, 0, 0, 0, 0]), &mut d);
+        s.on_frame(&rx(5, [0x00, 1, 2, 3, 4, 5, 6, 7]), &mut d);
+        let a = s
+            .on_frame(&rx(5, [0x1F, 0, 0, 0, 0, 0, 0, 0]), &mut d)
+            .unwrap();
+        assert_eq!(a.data()[0], 0x30);
+        assert_eq!(d.objects[&(0x2102, 0)], [1, 2, 3, 4, 5, 6, 7]);
+    }
+    // unsized, but more than a transfer here carries: out of memory
+    let (mut s, mut d) = (SdoServer::new(5), od());
+    s.on_frame(&rx(5, [0x20, 0x03, 0x21, 0, 0, 0, 0, 0]), &mut d);
+    let mut last = None;
+    for i in 0..=MAX_OBJECT_BYTES / 7 {
+        last = s.on_frame(&rx(5, [((i % 2) as u8) << 4, 1, 2, 3, 4, 5, 6, 7]), &mut d);
+    }
+    assert_eq!(abort_of(&last.unwrap()), Some((0x2103, 0, 0x0504_0005)));
+}
+
+/// s = 1: what arrives must be the size the initiate indicated, else 0x06070010.
+#[test]
+fn a_segmented_download_must_carry_the_size_it_indicates() {
+    let seg = |t: u8, n: usize, c: bool| {
+        rx(
+            5,
+            [
+                (t << 4) | (((7 - n) as u8) << 1) | c as u8,
+                9,
+                9,
+                9,
+                9,
+                9,
+                9,
+                9,
+            ],
+        )
+    };
+    // 10 indicated: 7 + 3 is right, 7 + 7 too much, 7 (then c = 1) too little
+    for (second, ok) in [(Some(3), true), (Some(7), false), (None, false)] {
+        let (mut s, mut d) = (SdoServer::new(5), od());
+        let a = s
+            .on_frame(&rx(5, [0x21, 0x04, 0x21, 0, 10, 0, 0, 0]), &mut d)
+            .unwrap();
+        assert_eq!(a.data()[0], 0x60);
+        let a = match second {
+            Some(n) => {
+                s.on_frame(&seg(0, 7, false), &mut d).unwrap();
+                s.on_frame(&seg(1, n, true), &mut d).unwrap()
+            }
+            None => s.on_frame(&seg(0, 7, true), &mut d).unwrap(),
+        };
+        if ok {
+            assert_eq!(a.data()[0], 0x30);
+            assert_eq!(d.objects[&(0x2104, 0)], [9; 10]);
+        } else {
+            assert_eq!(abort_of(&a), Some((0x2104, 0, 0x0607_0010)), "{second:?}");
+            assert!(!d.objects.contains_key(&(0x2104, 0)));
+        }
+    }
+}
+
+/// The expedited initiate's bits: e = 1, s = 1: 4 − n bytes; e = 1, s = 0: size unspecified,
+/// all 4 bytes (n means nothing then).
+#[test]
+fn an_expedited_download_reads_its_e_s_n_bits() {
+    for (cmd, len) in [
+        (0x2F, 1),
+        (0x2B, 2),
+        (0x27, 3),
+        (0x23, 4),
+        (0x22, 4),
+        (0x2E, 4),
+    ] {
+        let (mut s, mut d) = (SdoServer::new(5), od());
+        let a = s
+            .on_frame(&rx(5, [cmd, 0x05, 0x21, 1, 1, 2, 3, 4]), &mut d)
+            .unwrap();
+        assert_eq!(a.data(), &[0x60, 0x05, 0x21, 1, 0, 0, 0, 0], "{cmd:02X}");
+        assert_eq!(d.objects[&(0x2105, 1)], [1, 2, 3, 4][..len], "{cmd:02X}");
+    }
+}
+
+/// CiA 301 SDO frames are 8 bytes: a shorter one is not part of a transfer (CANopenNode
+/// ignores it too); server and client neither answer nor change state.
+#[test]
+fn frames_shorter_than_8_bytes_are_ignored_by_server_and_client() {
+    let (mut c, mut s, mut d) = (SdoClient::new(5, 1_000_000_000), SdoServer::new(5), od());
+    for len in 0..8 {
+        let short = Frame::classic(0x605, &[0x40, 0x08, 0x10, 0, 0, 0, 0][..len]).unwrap();
+        assert_eq!(s.on_frame(&short, &mut d), None, "{len}");
+    }
+    // in the middle of a segmented upload
+    let f = c.upload(0x1008, 0, 0).unwrap();
+    let init = s.on_frame(&f, &mut d).unwrap();
+    let ev = c.on_frame(&init, 0);
+    let Event::Send(req) = &ev[0] else {
+        panic!("{ev:?}")
+    };
+    for len in 0..8 {
+        let short = Frame::classic(0x605, &req.data()[..len]).unwrap();
+        assert_eq!(s.on_frame(&short, &mut d), None, "{len}");
+        // a short answer, a short abort: not this transfer's
+        let short = Frame::classic(0x585, &[0x80, 0x08, 0x10, 0, 0, 0, 0][..len]).unwrap();
+        assert!(c.on_frame(&short, 0).is_empty(), "{len}");
+        assert!(!c.idle());
+    }
+    let (r, _) = exchange(&mut c, &mut s, &mut d, *req);
+    assert_eq!(r.unwrap(), b"HIVC load cell, emulated");
+}
+
+/// An answer for another object than the one asked for: CANopenNode's client aborts with
+/// 0x06040043 (general parameter incompatibility reason), not 0x08000000.
+#[test]
+fn an_answer_for_another_object_is_aborted_as_a_parameter_incompatibility() {
+    let mut c = SdoClient::new(5, 1_000_000_000);
+    c.upload(0x1008, 0, 0).unwrap();
+    let ev = c.on_frame(&tx(5, [0x43, 0x09, 0x10, 0, 1, 2, 3, 4]), 0);
+    let Event::Send(abort) = &ev[0] else {
+        panic!("{ev:?}")
+    };
+    assert_eq!(abort_of(abort), Some((0x1008, 0, 0x0604_0043)));
+    assert!(matches!(
+        &ev[1],
+        Event::Done(Err(SdoError::Protocol {
+            code: AbortCode::INCOMPATIBLE,
+            ..
+        }))
+    ));
+    assert!(c.idle());
+}
+
+/// A segmented upload longer or shorter than announced: 0x06070012 / 0x06070013 (as
+/// CANopenNode's client); longer than this client takes, size unannounced: 0x05040005.
+#[test]
+fn an_upload_of_the_wrong_length_is_too_high_or_too_low() {
+    let seg = |t: u8, c: bool| tx(5, [(t << 4) | c as u8, 1, 2, 3, 4, 5, 6, 7]);
+    for (size, last_first, code) in [(10u8, false, 0x0607_0012), (10, true, 0x0607_0013)] {
+        let mut c = SdoClient::new(5, 1_000_000_000);
+        c.upload(0x2000, 1, 0).unwrap();
+        c.on_frame(&tx(5, [0x41, 0x00, 0x20, 1, size, 0, 0, 0]), 0);
+        let mut ev = c.on_frame(&seg(0, last_first), 0);
+        if !last_first {
+            ev = c.on_frame(&seg(1, false), 0);
+        }
+        let Event::Send(abort) = &ev[0] else {
+            panic!("{ev:?}")
+        };
+        assert_eq!(abort_of(abort), Some((0x2000, 1, code)));
+        assert!(c.idle());
+    }
+    let mut c = SdoClient::new(5, 1_000_000_000);
+    c.upload(0x2000, 1, 0).unwrap();
+    c.on_frame(&tx(5, [0x40, 0x00, 0x20, 1, 0, 0, 0, 0]), 0);
+    let mut ev = vec![];
+    for i in 0..=MAX_OBJECT_BYTES / 7 {
+        ev = c.on_frame(&seg((i % 2) as u8, false), 0);
+    }
+    let Event::Send(abort) = &ev[0] else {
+        panic!("{ev:?}")
+    };
+    assert_eq!(abort_of(abort), Some((0x2000, 1, 0x0504_0005)));
+}
+
+/// The server's protocol errors, each with its CiA 301 code and the transfer's multiplexer.
+#[test]
+fn the_server_answers_protocol_errors_with_their_codes() {
+    let (mut s, mut d) = (SdoServer::new(5), od());
+    // a segment with no transfer under way
+    let a = s
+        .on_frame(&rx(5, [0x00, 1, 2, 3, 4, 5, 6, 7]), &mut d)
+        .unwrap();
+    assert_eq!(abort_of(&a).map(|a| a.2), Some(0x0504_0001));
+    let a = s
+        .on_frame(&rx(5, [0x60, 0, 0, 0, 0, 0, 0, 0]), &mut d)
+        .unwrap();
+    assert_eq!(abort_of(&a).map(|a| a.2), Some(0x0504_0001));
+    // block download and block upload (not supported here), ccs 7
+    for cmd in [0xC6, 0xC0, 0xA4, 0xA0, 0xE0] {
+        let a = s
+            .on_frame(&rx(5, [cmd, 0x08, 0x10, 0, 127, 0, 0, 0]), &mut d)
+            .unwrap();
+        assert_eq!(abort_of(&a), Some((0x1008, 0, 0x0504_0001)), "{cmd:02X}");
+    }
+    // an upload segment request in the middle of a download
+    s.on_frame(&rx(5, [0x21, 0x00, 0x21, 2, 20, 0, 0, 0]), &mut d)
+        .unwrap();
+    let a = s
+        .on_frame(&rx(5, [0x60, 0, 0, 0, 0, 0, 0, 0]), &mut d)
+        .unwrap();
+    assert_eq!(abort_of(&a), Some((0x2100, 2, 0x0504_0001)));
+    // the toggle bit not alternated
+    s.on_frame(&rx(5, [0x21, 0x00, 0x21, 2, 20, 0, 0, 0]), &mut d)
+        .unwrap();
+    s.on_frame(&rx(5, [0x00, 1, 2, 3, 4, 5, 6, 7]), &mut d)
+        .unwrap();
+    let a = s
+        .on_frame(&rx(5, [0x00, 1, 2, 3, 4, 5, 6, 7]), &mut d)
+        .unwrap();
+    assert_eq!(abort_of(&a), Some((0x2100, 2, 0x0503_0000)));
+    // an expedited upload in the middle of a segmented download ends the download
+    s.on_frame(&rx(5, [0x21, 0x00, 0x21, 2, 20, 0, 0, 0]), &mut d)
+        .unwrap();
+    let a = s
+        .on_frame(&rx(5, [0x40, 0x00, 0x10, 0, 0, 0, 0, 0]), &mut d)
+        .unwrap();
+    assert_eq!(a.data()[0], 0x43);
+    let a = s
+        .on_frame(&rx(5, [0x00, 1, 2, 3, 4, 5, 6, 7]), &mut d)
+        .unwrap();
+    assert_eq!(abort_of(&a).map(|a| a.2), Some(0x0504_0001));
+}
+
+/// Every code of CiA 301 Table 22 has its text; the codes the bench's callers quote keep
+/// the words they quote (tests/boot.rs).
+#[test]
+fn every_table_22_code_has_its_cia_text() {
+    let mut seen = std::collections::BTreeSet::new();
+    for code in AbortCode::TABLE_22 {
+        assert_ne!(code.text(), "unknown abort code", "{:08X}", code.0);
+        assert!(seen.insert(code.0), "{:08X} twice", code.0);
+    }
+    assert_eq!(seen.len(), 31);
+    for (code, text) in [
+        (0x0503_0000, "toggle bit not alternated"),
+        (
+            0x0504_0001,
+            "client/server command specifier not valid or unknown",
+        ),
+        (
+            0x0602_0000,
+            "object does not exist in the object dictionary",
+        ),
+        (0x0604_0041, "object cannot be mapped to the PDO"),
+        (0x0604_0043, "general parameter incompatibility reason"),
+        (
+            0x0607_0010,
+            "data type does not match, length of service parameter does not match",
+        ),
+        (0x0609_0011, "sub-index does not exist"),
+        (0x060A_0023, "resource not available: SDO connection"),
+        (
+            0x0800_0022,
+            "data cannot be transferred or stored to the application because of the present device state",
+        ),
+    ] {
+        assert_eq!(AbortCode(code).text(), text);
+    }
+    assert_eq!(
+        AbortCode::NOT_MAPPABLE.to_string(),
+        "0x06040041 (object cannot be mapped to the PDO)"
+    );
+}
+
+/// An abort the device sent reads as a refusal with its code and CiA text, a timeout as
+/// silence, an abort this client sent as this client's.
+#[test]
+fn an_abort_a_timeout_and_a_protocol_error_read_differently() {
+    let (node, dir, index, sub) = (32, Direction::Download, 0x1A00, 1);
+    let aborted = SdoError::Aborted {
+        node,
+        dir,
+        index,
+        sub,
+        code: AbortCode::NOT_MAPPABLE,
+    };
+    assert_eq!(
+        aborted.to_string(),
+        "node 32: SDO download of 0x1A00:01: the device answered SDO abort 0x06040041 (object cannot be mapped to the PDO)"
+    );
+    let timeout = SdoError::Timeout {
+        node,
+        dir,
+        index,
+        sub,
+        timeout_ms: 5,
+    };
+    assert_eq!(
+        timeout.to_string(),
+        "node 32: SDO download of 0x1A00:01: no answer within 5 ms"
+    );
+    let protocol = SdoError::Protocol {
+        node,
+        dir,
+        index,
+        sub,
+        what: "toggle bit not alternated",
+        code: AbortCode::TOGGLE,
+    };
+    assert_eq!(
+        protocol.to_string(),
+        "node 32: SDO download of 0x1A00:01: toggle bit not alternated; this client sent SDO abort 0x05030000 (toggle bit not alternated)"
+    );
+}
+
+#[test]
+fn busy_codes_are_the_ones_that_may_pass_later() {
+    let busy: Vec<u32> = AbortCode::TABLE_22
+        .iter()
+        .filter(|c| c.is_busy())
+        .map(|c| c.0)
+        .collect();
+    assert_eq!(busy, [0x060A_0023, 0x0800_0021, 0x0800_0022]);
+    // a wrong store signature (1010h) is answered 0x08000020: asking again does not help
+    assert!(!AbortCode::NOT_STORED.is_busy());
+    assert!(!AbortCode::TIMEOUT.is_busy());
+    assert!(!AbortCode(0x1234_5678).is_busy());
+}
+
+#[test]
+fn the_retry_delay_doubles_from_10_ms_up_to_500_ms() {
+    let ms: Vec<u64> = (0..9).map(|a| retry_delay_ns(a) / 1_000_000).collect();
+    assert_eq!(ms, [10, 20, 40, 80, 160, 320, 500, 500, 500]);
+    for a in [31, 32, 63, 64, 65, u32::MAX] {
+        assert_eq!(retry_delay_ns(a), 500_000_000, "{a}");
     }
 }
