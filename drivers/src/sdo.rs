@@ -3,6 +3,10 @@
 //! object dictionary. Both are pure state machines: frames and the time go in, frames and
 //! results come out; the bus and the clock are the caller's. Never used inside the
 //! real-time cycle (configuration before a run, `devices`, `tare`).
+//!
+//! Block transfers are not supported (the server aborts them with 0x05040001); frames that
+//! are not 8 bytes long are no SDO frames and are ignored by both ends. Checked against
+//! python-canopen in `drivers/tests/python_canopen_sdo.rs`.
 
 use crate::frame::Frame;
 
