@@ -232,6 +232,19 @@ pub enum Cmd {
         #[arg(long)]
         bus: Option<String>,
     },
+    /// An EDS or DCF file's object dictionary as read (CiA 306): index, sub-index, name,
+    /// object type, data type, access, PDO-mappable, default and (DCF) value.
+    Eds {
+        /// The EDS or DCF file.
+        file: PathBuf,
+        /// The node ID that $NODEID stands for (default: the DCF's [DeviceComissioning]
+        /// NodeID).
+        #[arg(long, value_parser = clap::value_parser!(u8).range(1..=127))]
+        node: Option<u8>,
+        /// Print JSON (one entry per object and variable) instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 impl RunArgs {

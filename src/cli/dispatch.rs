@@ -48,5 +48,6 @@ pub fn dispatch(cmd: Cmd) -> Result<(), CliError> {
         Cmd::Busload { bench, bus } => {
             super::busload::busload(&Source::rig_bench(&bench), bus.as_deref())
         }
+        Cmd::Eds { file, node, json } => super::eds::eds(&file, node, json),
     }
 }

@@ -8,6 +8,7 @@ pub mod busload;
 pub mod dbc;
 pub mod devices;
 pub mod dispatch;
+pub mod eds;
 pub mod error;
 pub mod loopbench;
 pub mod margin;
