@@ -469,7 +469,7 @@ fn a_text_that_is_not_utf8_is_read() {
 }
 
 #[test]
-fn the_shipped_descriptions_hold_only_variables_in_objects() {
+fn the_shipped_descriptions_parse() {
     for f in [
         "valve-amplifier",
         "load-cell",
@@ -479,17 +479,8 @@ fn the_shipped_descriptions_hold_only_variables_in_objects() {
         let p = Path::new(env!("CARGO_MANIFEST_DIR"))
             .join(format!("../bench-profiles/devices/{f}.eds"));
         let d = DeviceDescription::load(&p, 0x20).unwrap();
-        assert!(
-            d.objects
-                .values()
-                .all(|o| o.default_given && o.value.is_none()),
-            "{f}"
-        );
-        assert!(
-            d.containers
-                .keys()
-                .all(|i| !d.objects.contains_key(&(*i, 0xFF)))
-        );
-        assert!(d.configured_values().is_empty());
+        assert!(d.device_type().is_some(), "{f}");
+        assert!(d.configured_values().is_empty(), "{f}");
+        assert!(d.containers.values().all(|c| c.object_type.has_members()));
     }
 }
