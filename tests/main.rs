@@ -10,6 +10,7 @@ mod csv_options;
 mod devices;
 mod digests;
 mod e2e_smoke;
+mod eds;
 mod frequency_response;
 mod hostile;
 mod layout;

@@ -113,16 +113,38 @@ fn rows(d: &DeviceDescription) -> Vec<Row> {
     out
 }
 
-fn text_of(v: &Option<Shown>) -> String {
+/// A value for the table: unsigned values of 32 bits and more (COB-IDs, mappings, device
+/// types) in hex.
+fn text_of(v: &Option<Shown>, t: Option<DataType>) -> String {
+    let wide = t.and_then(DataType::size).is_some_and(|n| n >= 4);
     match v {
         None => String::new(),
-        Some(Shown::Unsigned(x)) if *x >= 0x100 => format!("0x{x:X}"),
+        Some(Shown::Unsigned(x)) if wide => format!("0x{x:X}"),
         Some(Shown::Unsigned(x)) => x.to_string(),
         Some(Shown::Signed(x)) => x.to_string(),
         Some(Shown::Real32(x)) => x.to_string(),
         Some(Shown::Real64(x)) => x.to_string(),
         Some(Shown::Text(s)) => format!("{s:?}"),
     }
+}
+
+/// The table's cells of one row.
+fn cells(r: &Row) -> [String; 8] {
+    let at = r.subindex.map_or(format!("{:04X}", r.index), |k| {
+        format!("{:04X}:{k:02X}", r.index)
+    });
+    let t = r.data_type.map(DataType::of);
+    let pdo = r.pdo_mappable.map_or("", |p| if p { "yes" } else { "-" });
+    [
+        at,
+        r.object_type.to_string(),
+        t.map_or(String::new(), DataType::name),
+        r.access.unwrap_or("").to_string(),
+        pdo.to_string(),
+        text_of(&r.default, t),
+        text_of(&r.value, t),
+        r.name.clone(),
+    ]
 }
 
 fn table(d: &DeviceDescription, file: &Path, rows: &[Row]) -> String {
@@ -137,26 +159,34 @@ fn table(d: &DeviceDescription, file: &Path, rows: &[Row]) -> String {
         d.objects.len(),
         d.configured_values().len(),
     );
-    s += &format!(
-        "{:<8} {:<9} {:<14} {:<6} {:<3} {:<14} {:<14} name\n",
-        "index", "object", "data type", "access", "PDO", "default", "value"
-    );
-    for r in rows {
-        let at = r.subindex.map_or(format!("{:04X}", r.index), |k| {
-            format!("{:04X}:{k:02X}", r.index)
-        });
-        let dt = r
-            .data_type
-            .map_or(String::new(), |c| DataType::of(c).name());
-        let pdo = r.pdo_mappable.map_or("", |p| if p { "yes" } else { "-" });
-        s += &format!(
-            "{at:<8} {:<9} {dt:<14} {:<6} {pdo:<3} {:<14} {:<14} {}\n",
-            r.object_type,
-            r.access.unwrap_or(""),
-            text_of(&r.default),
-            text_of(&r.value),
-            r.name
-        );
+    let head = [
+        "index",
+        "object",
+        "data type",
+        "access",
+        "PDO",
+        "default",
+        "value",
+        "name",
+    ]
+    .map(String::from);
+    let all: Vec<[String; 8]> = std::iter::once(head)
+        .chain(rows.iter().map(cells))
+        .collect();
+    let mut width = [0usize; 8];
+    for r in &all {
+        for (w, c) in width.iter_mut().zip(r) {
+            *w = (*w).max(c.chars().count()).min(40);
+        }
+    }
+    for r in &all {
+        let line: Vec<String> = r
+            .iter()
+            .zip(width)
+            .map(|(c, w)| format!("{c:<w$}"))
+            .collect();
+        s += line.join(" ").trim_end();
+        s += "\n";
     }
     s
 }
