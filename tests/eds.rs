@@ -624,7 +624,7 @@ fn files_that_are_no_usable_description_are_refused() {
     refused(
         &[&p],
         &format!(
-            "{p}: line 124: [1018subX] is no object section (XXXX, XXXXsubNN, XXXXName or XXXXValue, hex)"
+            "{p}: line 124: [1018subX] is no object section (XXXX, XXXXsubNN, XXXXName, XXXXValue, XXXXObjectLinks or XXXXDenotation; hex)"
         ),
     );
 }

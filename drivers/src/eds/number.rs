@@ -7,8 +7,10 @@
 //!
 //! The result must fit the object's type, else the file is refused (it is not cut):
 //! * unsigned types: 0 ..= 2^n-1; `-1` for an UNSIGNED8 is out of range, as are `300`
-//!   and, for an UNSIGNED32, `0x100000194`. (python-canopen keeps any Python int, L236-241
-//!   of its eds.py, and only fails when it packs the value.)
+//!   and, for an UNSIGNED32, `0x100000194`. CiA 306 gives an object's value, and an
+//!   unsigned type has no negative values. (python-canopen 2.4.1 keeps any Python int as the
+//!   default, eds.py L236-241, and fails only when it encodes it for an SDO write:
+//!   `ValueError: Value does not fit in specified type`.)
 //! * signed types: -2^(n-1) ..= 2^(n-1)-1, and a value written as one unsigned hex number
 //!   is the type's bit pattern, two's complement: INTEGER16 `0xFFFF` is -1, INTEGER32
 //!   `0x80000001` is -2147483647 (the writers of vendor files mean the bits; python-canopen

@@ -56,6 +56,9 @@ pub fn classify(name: &str) -> Result<SectionKind, String> {
         "" => SectionKind::Object(index),
         "name" => SectionKind::Names(index),
         "value" => SectionKind::Values(index),
+        // CiA 306's other per-object sections: links to other objects, a DCF's names of a
+        // compact array's members; nothing the bench uses
+        "objectlinks" | "denotation" => SectionKind::Other,
         r => {
             let sub = r
                 .strip_prefix("sub")
@@ -63,7 +66,7 @@ pub fn classify(name: &str) -> Result<SectionKind, String> {
                 .and_then(|s| u8::from_str_radix(s, 16).ok())
                 .ok_or_else(|| {
                     format!(
-                        "[{name}] is no object section (XXXX, XXXXsubNN, XXXXName or XXXXValue, hex)"
+                        "[{name}] is no object section (XXXX, XXXXsubNN, XXXXName, XXXXValue, XXXXObjectLinks or XXXXDenotation; hex)"
                     )
                 })?;
             SectionKind::Member(index, sub)

@@ -97,7 +97,7 @@ fn bad_descriptions_name_their_section_and_key() {
     assert_eq!(
         err("[1400subX]\nParameterName=x\n"),
         format!(
-            "t.eds: line {}: [1400subX] is no object section (XXXX, XXXXsubNN, XXXXName or XXXXValue, hex)",
+            "t.eds: line {}: [1400subX] is no object section (XXXX, XXXXsubNN, XXXXName, XXXXValue, XXXXObjectLinks or XXXXDenotation; hex)",
             EDS.lines().count() + 2
         )
     );
@@ -254,6 +254,10 @@ fn object_types_access_types_and_pdo_mapping() {
     )
     .unwrap();
     let o = |k: (u16, u8)| &d.objects[&k];
+    assert!(
+        with("[1000ObjectLinks]\nObjectLinks=1\n1=0x1001\n[1F81Denotation]\nNrOfEntries=0\n")
+            .is_ok()
+    );
     assert_eq!(
         o((0x2001, 0)).object_type,
         ObjectType::Var,
