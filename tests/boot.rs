@@ -42,7 +42,7 @@ fn u32_at(tr: &SimTransport, d: Device, index: u16, sub: u8) -> u32 {
 fn boot_lines(cfg: &BenchConfig, tr: &mut dyn Bus) -> (Result<(), BootError>, Vec<String>) {
     let mut lines = Vec::new();
     let r = boot::boot(cfg, tr, &mut |l| lines.push(l.to_string()), &|| None);
-    (r, lines)
+    (r.map(|_| ()), lines)
 }
 
 #[test]
@@ -93,6 +93,7 @@ fn the_boot_writes_the_bench_configuration_and_the_devices_send_what_is_mapped()
     let cia = ControllerRouter {
         nodes: cfg.nodes(),
         layouts: cfg.tpdo_layouts(),
+        spool: Default::default(),
     };
     assert!(matches!(cia.decode(force, 1), Ok(ToController::Force(_))));
     let hivc = ControllerRouter::hivc(cfg.nodes());

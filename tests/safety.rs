@@ -83,19 +83,19 @@ fn each_injected_fault_ends_in_its_safe_state_with_its_reason() {
         (
             "valve",
             r#"{ kind = "valve_fault", device = "valve_t", at_s = 1.5 }"#,
-            "EMCY from valve_t (error code 0x5000",
+            "EMCY error from valve_t: 0x5000 device hardware",
             "estop",
         ),
         (
             "supply",
             r#"{ kind = "supply_loss", at_s = 1.5, value = 2e6 }"#,
-            "EMCY from supply (error code 0x3100",
+            "EMCY error from supply: 0x3100 voltage",
             "estop",
         ),
         (
             "pump-off",
             r#"{ kind = "supply_loss", at_s = 1.5, value = 0 }"#,
-            "EMCY from supply (error code 0x3100",
+            "EMCY error from supply: 0x3100 voltage",
             "estop",
         ),
         (

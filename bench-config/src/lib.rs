@@ -4,6 +4,7 @@
 //! above return, heartbeat timeouts longer than heartbeat periods, gain bounds ≥ 1, node IDs
 //! distinct, the CAN map's bus load at the loop rate ≤ 100 %). Errors name `file:line:col`.
 
+pub mod boot;
 pub mod faults;
 pub mod limits;
 pub mod located;
@@ -34,6 +35,15 @@ pub struct BusConfig {
     /// Which bus each device sits on (index into `interfaces`; folded onto bus 0 when fewer).
     #[schemars(with = "schema_types::BusMapSchema")]
     pub map: BusMap,
+    /// The SYNC counter's overflow value (CiA 301 0x1019, written into every device at
+    /// boot): SYNC frames count 1..=this; 0: SYNC carries no counter (then no layout may
+    /// have a SYNC echo). 2..=240.
+    #[serde(default = "default_sync_counter")]
+    pub sync_counter: u8,
+}
+
+fn default_sync_counter() -> u8 {
+    240
 }
 
 /// Loop timing and real-time settings.
@@ -375,6 +385,14 @@ pub struct DevicesConfig {
     pub configure: bool,
     /// Per-node overrides of the timeouts (device name → values).
     pub per_node: std::collections::BTreeMap<String, NodeTimeouts>,
+    /// Per device, objects written at boot after the communication set-up, in order, each
+    /// read back (`sdo = { position_t = [{ index = 0x6200, type = "u16", value = 0 }] }`).
+    pub sdo: std::collections::BTreeMap<String, Vec<boot::RawSdoWrite>>,
+    /// The CiA 408 control mode written into each valve's 0x6043 at boot (2: spool position
+    /// closed loop, what the bench's valves do; 1: open loop).
+    pub valve_control_mode: i64,
+    /// Per device, what an EMCY does (default: an error e-stops, a warning indicates).
+    pub emcy: std::collections::BTreeMap<String, boot::EmcyPolicy>,
 }
 
 /// One node's own SDO and boot timeouts (slow devices).
@@ -462,6 +480,9 @@ impl Default for DevicesConfig {
             boot_resets: 2,
             configure: true,
             per_node: Default::default(),
+            sdo: Default::default(),
+            valve_control_mode: 2,
+            emcy: Default::default(),
         }
     }
 }
@@ -481,6 +502,11 @@ impl DevicesConfig {
             .get(d.name())
             .and_then(|n| n.boot_timeout_s)
             .unwrap_or(self.boot_timeout_s)
+    }
+
+    /// Device `d`'s EMCY policy.
+    pub fn emcy_for(&self, d: Device) -> boot::EmcyPolicy {
+        self.emcy.get(d.name()).cloned().unwrap_or_default()
     }
 
     /// The EDS file the bench names for device `d` (relative to the bench file's folder);
@@ -549,6 +575,9 @@ pub struct BenchConfig {
     limits: Limits,
     #[serde(skip)]
     tpdo_layouts: PerDevice<drivers::pdo::PdoLayout>,
+    /// Each device's `devices.sdo` writes, validated.
+    #[serde(skip)]
+    sdo_writes: PerDevice<Vec<boot::ConfiguredWrite>>,
     #[serde(skip)]
     warnings: Vec<String>,
 }
@@ -577,12 +606,18 @@ impl RawBench {
                 drivers::pdo::PdoLayout::hivc(d)
             }
         });
+        let echo = tpdo_layouts.iter().any(|l| l.has_sync_echo());
+        c.rule("bus.sync_counter", self.bus.sync_counter > 0 || !echo, || {
+            "0 (no SYNC counter), but a TPDO layout echoes the SYNC counter (`pdo.layout = \"hivc\"`): set a counter (240) or use the `cia` layout".into()
+        });
+        let sdo_writes = self.check_sdo_writes(&mut c);
         let warnings = std::mem::take(&mut c.warnings);
         c.finish(BenchConfig {
             dir: std::path::PathBuf::new(),
             raw: self,
             limits,
             tpdo_layouts,
+            sdo_writes,
             warnings,
         })
     }
@@ -614,6 +649,16 @@ impl RawBench {
             });
         }
         c.range("bus.bitrate_bps", b.bitrate_bps, 10e3, 1e6);
+        c.rule(
+            "bus.sync_counter",
+            b.sync_counter == 0 || (2..=240).contains(&b.sync_counter),
+            || {
+                format!(
+                    "{}: 0 (no counter) or 2..=240 (CiA 301 0x1019)",
+                    b.sync_counter
+                )
+            },
+        );
         if let Some(d) = b.data_bitrate_bps {
             c.rule("bus.data_bitrate_bps", b.fd, || {
                 "a data bit rate needs `fd = true`".into()
@@ -849,6 +894,41 @@ impl RawBench {
         }
     }
 
+    /// The `devices.sdo` lists as bytes, the `devices.emcy` policies and the valves'
+    /// control mode checked.
+    fn check_sdo_writes(&self, c: &mut Checker) -> PerDevice<Vec<boot::ConfiguredWrite>> {
+        let dv = &self.devices;
+        let names = Device::ALL.map(Device::name);
+        for k in dv.sdo.keys().chain(dv.emcy.keys()) {
+            c.rule("devices", names.contains(&k.as_str()), || {
+                format!("`{k}` is not a device (devices are: {})", names.join(", "))
+            });
+        }
+        for (k, p) in &dv.emcy {
+            p.validate(&FieldPath::from("devices.emcy").key(k), c);
+        }
+        c.int(
+            "devices.valve_control_mode",
+            dv.valve_control_mode,
+            -128,
+            127,
+        );
+        PerDevice::from_fn(|d| {
+            let list = dv.sdo.get(d.name()).map_or(&[][..], |v| v.as_slice());
+            c.rule(
+                FieldPath::from("devices.sdo").key(d.name()),
+                list.len() <= 64,
+                || format!("{} writes: at most 64", list.len()),
+            );
+            list.iter()
+                .enumerate()
+                .filter_map(|(i, w)| {
+                    w.validate(&FieldPath::from("devices.sdo").key(d.name()).index(i), c)
+                })
+                .collect()
+        })
+    }
+
     fn check_limits(&self, l: &Limits, c: &mut Checker) {
         let k = &self.plant_constants;
         let s = l.supply_pressure_min_pa.bound;
@@ -1018,6 +1098,11 @@ impl BenchConfig {
         &self.raw.tare
     }
     /// Each device's TPDO layout (validated), in `Device::ALL` order.
+    /// Device `d`'s `devices.sdo` writes, in order.
+    pub fn sdo_writes(&self, d: Device) -> &[boot::ConfiguredWrite] {
+        &self.sdo_writes[d]
+    }
+
     pub fn tpdo_layouts(&self) -> PerDevice<drivers::pdo::PdoLayout> {
         self.tpdo_layouts
     }

@@ -19,6 +19,29 @@ pub fn sync_counter(cycle: u64) -> u8 {
     (cycle % SYNC_COUNTER_MAX as u64) as u8 + 1
 }
 
+/// The counter of cycle `cycle` with overflow value `overflow` (CiA 301 0x1019): 1..=overflow;
+/// none when 0 (the SYNC carries no counter).
+pub fn sync_counter_in(cycle: u64, overflow: u8) -> Option<u8> {
+    (overflow > 0).then(|| (cycle % u64::from(overflow)) as u8 + 1)
+}
+
+/// A SYNC with a counter, or without one (DLC 0).
+pub fn sync_frame_of(counter: Option<u8>) -> Frame {
+    match counter {
+        Some(c) => sync_frame(c),
+        None => Frame::classic(COB_SYNC, &[]).expect("SYNC frame"),
+    }
+}
+
+/// A SYNC frame's counter: `Some(None)` for a SYNC without one (DLC 0), none for a frame
+/// that is not a well-formed SYNC.
+pub fn parse_sync_any(frame: &Frame) -> Option<Option<u8>> {
+    if frame.id == COB_SYNC && !frame.fd && frame.is_empty() {
+        return Some(None);
+    }
+    parse_sync(frame).map(Some)
+}
+
 /// The counter after `c`.
 pub fn next_sync_counter(c: u8) -> u8 {
     if c >= SYNC_COUNTER_MAX { 1 } else { c + 1 }
@@ -129,8 +152,47 @@ pub mod emcy_code {
     pub const HARDWARE: u16 = 0x5000;
     /// Monitoring: communication (heartbeat / SYNC lost).
     pub const COMMUNICATION: u16 = 0x8100;
+    /// Communication: life guard or heartbeat error (a heartbeat consumer timed out).
+    pub const HEARTBEAT: u16 = 0x8130;
     /// Monitoring: control deviation.
     pub const CONTROL_DEVIATION: u16 = 0x8611;
+    /// Protocol error: unexpected SYNC data length (CiA 301).
+    pub const SYNC_LENGTH: u16 = 0x8240;
+}
+
+/// What an EMCY error code means (CiA 301 Table 21, "Emergency error codes", and the
+/// communication and protocol codes of 0x81xx / 0x82xx); device profiles define the rest of
+/// their classes (CiA 408 for valves, CiA 404 for sensors).
+pub fn emcy_meaning(code: u16) -> &'static str {
+    match code {
+        0x0000 => "error reset or no error",
+        0x8110 => "CAN overrun (objects lost)",
+        0x8120 => "CAN in error passive mode",
+        0x8130 => "life guard error or heartbeat error",
+        0x8140 => "recovered from bus off",
+        0x8150 => "CAN-ID collision",
+        0x8210 => "PDO not processed due to length error",
+        0x8220 => "PDO length exceeded",
+        0x8230 => "DAM MPDO not processed, destination object not available",
+        0x8240 => "unexpected SYNC data length",
+        0x8250 => "RPDO timeout",
+        _ => match code >> 8 {
+            0x10 => "generic error",
+            0x20..=0x2F => "current",
+            0x30..=0x3F => "voltage",
+            0x40..=0x4F => "temperature",
+            0x50..=0x5F => "device hardware",
+            0x60..=0x6F => "device software",
+            0x70..=0x7F => "additional modules",
+            0x80 | 0x83..=0x8F => "monitoring",
+            0x81 => "communication",
+            0x82 => "protocol error",
+            0x90..=0x9F => "external error",
+            0xF0..=0xF0 => "additional functions",
+            0xFF => "device specific",
+            _ => "not a CiA 301 error class",
+        },
+    }
 }
 
 impl Emcy {

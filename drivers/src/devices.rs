@@ -6,44 +6,7 @@ use crate::frame::Frame;
 use crate::pdo::{PdoLayout, Quantity};
 use crate::signal::SignalError;
 
-/// The valve amplifier's device state (CiA 408-like).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "SCREAMING_SNAKE_CASE")]
-pub enum ValveState {
-    NotReady = 0,
-    Disabled = 1,
-    Hold = 2,
-    Active = 3,
-    Fault = 4,
-}
-
-impl ValveState {
-    fn from_bits(v: u8) -> Option<Self> {
-        Some(match v {
-            0 => Self::NotReady,
-            1 => Self::Disabled,
-            2 => Self::Hold,
-            3 => Self::Active,
-            4 => Self::Fault,
-            _ => return None,
-        })
-    }
-}
-
-/// Control word bits of the valve RPDO.
-pub mod control_word {
-    /// Enable the spool command (DISABLED → ACTIVE).
-    pub const ENABLE: u16 = 0x0001;
-    /// Hold: spool to the fail-safe position, stay enabled.
-    pub const HOLD: u16 = 0x0002;
-    /// Leave FAULT on a rising edge.
-    pub const FAULT_RESET: u16 = 0x0080;
-}
-
-const STATUS_LIMIT: u8 = 0x08;
-const STATUS_DEVIATION: u8 = 0x10;
-const STATUS_FAIL_SAFE: u8 = 0x20;
-const STATUS_STATE_MASK: u8 = 0x07;
+pub use crate::cia408::{SpoolScale, StatusWord, ValveState, control_word};
 
 /// Why a frame was not accepted as a device sample.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
@@ -73,7 +36,7 @@ fn check_shape(frame: &Frame, dlc: u8) -> Result<(), CodecError> {
     Ok(())
 }
 
-/// The valve amplifier's RPDO: control word and spool command.
+/// The valve amplifier's RPDO: control word (0x6040) and spool set-point (0x6300:1).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ValveCommand {
     pub control: u16,
@@ -81,39 +44,31 @@ pub struct ValveCommand {
 }
 
 impl ValveCommand {
-    /// The RPDO frame; the command is clamped to the DBC's ±10 V first.
-    pub fn encode(&self, cob_id: u32) -> Result<Frame, CodecError> {
+    /// The RPDO frame; the set-point in `scale`'s increments, within ±100 %.
+    pub fn encode(&self, cob_id: u32, scale: &SpoolScale) -> Result<Frame, CodecError> {
         use msg::valve_t_command as m;
         let mut d = [0u8; m::DLC as usize];
         m::CONTROL_WORD.encode(&mut d, self.control as f64)?;
-        let v = if self.spool_cmd_v.is_nan() {
-            0.0
-        } else {
-            self.spool_cmd_v
-                .clamp(m::SPOOL_COMMAND.min, m::SPOOL_COMMAND.max)
-        };
-        m::SPOOL_COMMAND.encode(&mut d, v)?;
+        d[2..4].copy_from_slice(&scale.to_increments(self.spool_cmd_v).to_le_bytes());
         Ok(Frame::classic(cob_id, &d).expect("RPDO fits"))
     }
 
     /// Decodes an RPDO frame.
-    pub fn decode(frame: &Frame) -> Result<Self, CodecError> {
+    pub fn decode(frame: &Frame, scale: &SpoolScale) -> Result<Self, CodecError> {
         use msg::valve_t_command as m;
         check_shape(frame, m::DLC)?;
+        let d = frame.data();
         Ok(Self {
-            control: m::CONTROL_WORD.decode(frame.data())? as u16,
-            spool_cmd_v: m::SPOOL_COMMAND.decode(frame.data())?,
+            control: m::CONTROL_WORD.decode(d)? as u16,
+            spool_cmd_v: scale.to_volts(i16::from_le_bytes([d[2], d[3]])),
         })
     }
 }
 
-/// The valve amplifier's TPDO: status, actual spool and both chamber pressures.
+/// The valve amplifier's TPDO: status word, actual spool and both chamber pressures.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ValveStatus {
-    pub state: ValveState,
-    pub limit_touched: bool,
-    pub control_deviation: bool,
-    pub fail_safe: bool,
+    pub status: StatusWord,
     /// The SYNC counter echoed (layouts with a SYNC echo only).
     pub sync: Option<u8>,
     pub spool_v: f64,
@@ -121,43 +76,60 @@ pub struct ValveStatus {
     pub p_b_pa: f64,
 }
 
+/// Whether the layout's status is CiA 408's word (0x6041) or the DBC's packed byte.
+fn status_is_word(layout: &PdoLayout) -> bool {
+    layout
+        .object_of(Quantity::Status)
+        .is_some_and(|o| o.index == 0x6041)
+}
+
 impl ValveStatus {
+    pub fn state(&self) -> ValveState {
+        self.status.state
+    }
+
     /// The TPDO frame in `layout`; pressures and spool are clamped into the field's range
-    /// (a sensor saturates).
-    pub fn encode(&self, layout: &PdoLayout, cob_id: u32) -> Result<Frame, CodecError> {
+    /// (a sensor saturates). The spool counts in `scale`'s increments.
+    pub fn encode(
+        &self,
+        layout: &PdoLayout,
+        cob_id: u32,
+        scale: &SpoolScale,
+    ) -> Result<Frame, CodecError> {
         let mut d = [0u8; 8];
-        let mut status = self.state as u8;
-        if self.limit_touched {
-            status |= STATUS_LIMIT;
-        }
-        if self.control_deviation {
-            status |= STATUS_DEVIATION;
-        }
-        if self.fail_safe {
-            status |= STATUS_FAIL_SAFE;
-        }
-        put(layout, &mut d, Quantity::Status, status as f64)?;
+        let status = if status_is_word(layout) {
+            f64::from(self.status.to_word())
+        } else {
+            f64::from(self.status.to_packed())
+        };
+        put(layout, &mut d, Quantity::Status, status)?;
         put_sync(layout, &mut d, self.sync)?;
-        put_saturated(layout, &mut d, Quantity::SpoolActual, self.spool_v)?;
+        let spool = f64::from(scale.to_increments(self.spool_v));
+        put_raw(layout, &mut d, Quantity::SpoolActual, spool)?;
         put_saturated(layout, &mut d, Quantity::PressureA, self.p_a_pa)?;
         put_saturated(layout, &mut d, Quantity::PressureB, self.p_b_pa)?;
         frame(layout, cob_id, &d)
     }
 
     /// Decodes a TPDO frame in `layout`.
-    pub fn decode(layout: &PdoLayout, frame: &Frame) -> Result<Self, CodecError> {
+    pub fn decode(
+        layout: &PdoLayout,
+        frame: &Frame,
+        scale: &SpoolScale,
+    ) -> Result<Self, CodecError> {
         check_shape(frame, layout.dlc())?;
         let d = frame.data();
-        let status = get(layout, d, Quantity::Status)? as u16 as u8;
-        let state = ValveState::from_bits(status & STATUS_STATE_MASK)
-            .ok_or(CodecError::BadState(status & STATUS_STATE_MASK))?;
+        let raw = get(layout, d, Quantity::Status)? as u16;
+        let status = if status_is_word(layout) {
+            StatusWord::from_word(raw)
+        } else {
+            StatusWord::from_packed(raw as u8)
+        }
+        .map_err(|bits| CodecError::BadState(bits as u8))?;
         Ok(Self {
-            state,
-            limit_touched: status & STATUS_LIMIT != 0,
-            control_deviation: status & STATUS_DEVIATION != 0,
-            fail_safe: status & STATUS_FAIL_SAFE != 0,
+            status,
             sync: get_sync(layout, d)?,
-            spool_v: get(layout, d, Quantity::SpoolActual)?,
+            spool_v: scale.to_volts(get_raw(layout, d, Quantity::SpoolActual)? as i16),
             p_a_pa: get(layout, d, Quantity::PressureA)?,
             p_b_pa: get(layout, d, Quantity::PressureB)?,
         })
@@ -191,6 +163,20 @@ fn put_saturated(l: &PdoLayout, d: &mut [u8; 8], q: Quantity, v: f64) -> Result<
 
 fn put_sync(l: &PdoLayout, d: &mut [u8; 8], sync: Option<u8>) -> Result<(), CodecError> {
     put(l, d, Quantity::SyncEcho, sync.unwrap_or(0) as f64)
+}
+
+/// Writes the raw integer `n` into the field of `q` (its factor undone), if mapped.
+fn put_raw(l: &PdoLayout, d: &mut [u8; 8], q: Quantity, n: f64) -> Result<(), CodecError> {
+    match l.field(q) {
+        Some(s) => put(l, d, q, n * s.factor + s.offset),
+        None => Ok(()),
+    }
+}
+
+/// The raw integer of `q`'s field (its factor undone).
+fn get_raw(l: &PdoLayout, d: &[u8], q: Quantity) -> Result<f64, CodecError> {
+    let s = l.field(q).ok_or(CodecError::NotMapped(q))?;
+    Ok(((s.decode(d)? - s.offset) / s.factor).round())
 }
 
 /// The value of `q` (which a validated layout always maps).
@@ -336,23 +322,39 @@ mod tests {
     #[test]
     fn valve_status_round_trips_with_flags() {
         let s = ValveStatus {
-            state: ValveState::Active,
-            limit_touched: true,
-            control_deviation: false,
-            fail_safe: true,
+            status: StatusWord {
+                limit_touched: true,
+                ..StatusWord::of(ValveState::Active)
+            },
             sync: Some(12),
             spool_v: 0.1234,
             p_a_pa: 6.1e6,
             p_b_pa: 4.4e6,
         };
+        let scale = SpoolScale::default();
+        for l in [
+            PdoLayout::hivc(Device::ValveT),
+            PdoLayout::preset(crate::pdo::Preset::Cia, crate::pdo::Kind::Valve),
+        ] {
+            let f = s.encode(&l, 0x190, &scale).unwrap();
+            let back = ValveStatus::decode(&l, &f, &scale).unwrap();
+            assert_eq!(back.state(), ValveState::Active);
+            assert!(back.status.limit_touched && !back.status.control_deviation);
+            assert!((back.spool_v - 0.1234).abs() < 4e-4, "{}", back.spool_v);
+            assert!((back.p_a_pa - 6.1e6).abs() <= 200.0);
+        }
         let l = PdoLayout::hivc(Device::ValveT);
-        let f = s.encode(&l, 0x190).unwrap();
-        let back = ValveStatus::decode(&l, &f).unwrap();
-        assert_eq!(back.state, ValveState::Active);
-        assert!(back.limit_touched && back.fail_safe && !back.control_deviation);
-        assert_eq!(back.sync, Some(12));
-        assert!((back.spool_v - 0.1234).abs() < 2e-4);
-        assert!((back.p_a_pa - 6.1e6).abs() <= 200.0);
+        let f = s.encode(&l, 0x190, &scale).unwrap();
+        assert_eq!(ValveStatus::decode(&l, &f, &scale).unwrap().sync, Some(12));
+        // the CiA layout carries 0x6041 as the profile writes it: ACTIVE is 0x000F
+        let cia = PdoLayout::preset(crate::pdo::Preset::Cia, crate::pdo::Kind::Valve);
+        let f = ValveStatus {
+            status: StatusWord::of(ValveState::Active),
+            ..s
+        }
+        .encode(&cia, 0x190, &scale)
+        .unwrap();
+        assert_eq!(&f.data()[..2], &[0x0F, 0x00]);
     }
 
     #[test]
@@ -370,10 +372,15 @@ mod tests {
             ForceSample::decode(&PdoLayout::hivc(Device::Force), &fd),
             Err(CodecError::FdWhereClassic)
         );
-        let bad_state = Frame::classic(0x190, &[7, 1, 0, 0, 0, 0, 0, 0]).unwrap();
+        // 0101: no CiA 408 state has those bits
+        let bad_state = Frame::classic(0x190, &[5, 1, 0, 0, 0, 0, 0, 0]).unwrap();
         assert_eq!(
-            ValveStatus::decode(&PdoLayout::hivc(Device::ValveT), &bad_state),
-            Err(CodecError::BadState(7))
+            ValveStatus::decode(
+                &PdoLayout::hivc(Device::ValveT),
+                &bad_state,
+                &SpoolScale::default()
+            ),
+            Err(CodecError::BadState(5))
         );
     }
 
@@ -392,15 +399,24 @@ mod tests {
     }
 
     #[test]
-    fn commands_clamp_to_full_scale() {
+    fn commands_clamp_to_100_percent_in_the_devices_increments() {
+        let scale = SpoolScale::default();
         let f = ValveCommand {
-            control: control_word::ENABLE,
+            control: control_word::ACTIVE,
             spool_cmd_v: 42.0,
         }
-        .encode(0x210)
+        .encode(0x210, &scale)
         .unwrap();
-        let back = ValveCommand::decode(&f).unwrap();
-        assert!((back.spool_cmd_v - 9.99969482421875).abs() < 1e-12);
-        assert_eq!(back.control, control_word::ENABLE);
+        assert_eq!(f.data(), &[0x07, 0x00, 0x00, 0x40], "0x0007, 16384");
+        let back = ValveCommand::decode(&f, &scale).unwrap();
+        assert_eq!(back.spool_cmd_v, 10.0);
+        assert_eq!(back.control, control_word::ACTIVE);
+        let f = ValveCommand {
+            control: control_word::ACTIVE,
+            spool_cmd_v: -2.5,
+        }
+        .encode(0x210, &scale)
+        .unwrap();
+        assert_eq!(i16::from_le_bytes([f.data()[2], f.data()[3]]), -4096);
     }
 }

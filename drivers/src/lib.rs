@@ -5,6 +5,7 @@
 pub mod bus;
 pub mod busload;
 pub mod canopen;
+pub mod cia408;
 pub mod dbc;
 pub mod devices;
 pub mod eds;

@@ -420,6 +420,11 @@ impl PdoLayout {
         self.fields().find(|f| f.quantity == q).map(|f| &f.spec)
     }
 
+    /// The object that carries `q`, if mapped.
+    pub fn object_of(&self, q: Quantity) -> Option<MappedObject> {
+        self.fields().find(|f| f.quantity == q).map(|f| f.object)
+    }
+
     /// The frame length in bytes.
     pub fn dlc(&self) -> u8 {
         self.dlc

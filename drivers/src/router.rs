@@ -3,7 +3,7 @@
 
 use crate::canopen::{self, COB_HEARTBEAT, Emcy, NmtCommand, NmtState};
 use crate::devices::{
-    CodecError, ForceSample, PositionSample, SupplySample, ValveCommand, ValveStatus,
+    CodecError, ForceSample, PositionSample, SpoolScale, SupplySample, ValveCommand, ValveStatus,
 };
 use crate::frame::Frame;
 use crate::nodes::{Device, NodeIds, PerDevice};
@@ -107,6 +107,8 @@ pub enum ToController {
 pub struct ControllerRouter {
     pub nodes: NodeIds,
     pub layouts: PerDevice<PdoLayout>,
+    /// Each valve's spool scaling (its 0x6311:1, read at boot), tested valve first.
+    pub spool: [SpoolScale; 2],
 }
 
 impl ControllerRouter {
@@ -115,6 +117,7 @@ impl ControllerRouter {
         Self {
             nodes,
             layouts: PerDevice::from_fn(PdoLayout::hivc),
+            spool: [SpoolScale::default(); 2],
         }
     }
 
@@ -128,7 +131,8 @@ impl ControllerRouter {
                 let l = &self.layouts[i];
                 let msg = match dev {
                     Device::ValveT | Device::ValveD => {
-                        let s = ValveStatus::decode(l, frame)?;
+                        let scale = &self.spool[(dev == Device::ValveD) as usize];
+                        let s = ValveStatus::decode(l, frame, scale)?;
                         check_sync(s.sync, expected_sync)?;
                         ToController::Valve(dev, s)
                     }
@@ -184,7 +188,8 @@ fn check_sync(echo: Option<u8>, expected: u8) -> Result<(), RejectReason> {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ToDevices {
     Nmt(NmtCommand, u8),
-    Sync(u8),
+    /// A SYNC, with its counter if it carries one.
+    Sync(Option<u8>),
     ValveCommand(Device, ValveCommand),
     ControllerHeartbeat(NmtState),
 }
@@ -193,6 +198,8 @@ pub enum ToDevices {
 #[derive(Debug, Clone, Copy)]
 pub struct DeviceRouter {
     pub nodes: NodeIds,
+    /// Each valve's spool scaling (its own 0x6311:1), tested valve first.
+    pub spool: [SpoolScale; 2],
 }
 
 impl DeviceRouter {
@@ -205,13 +212,14 @@ impl DeviceRouter {
                 .ok_or(shape_reason(frame, 2));
         }
         if frame.id == canopen::COB_SYNC {
-            return canopen::parse_sync(frame)
+            return canopen::parse_sync_any(frame)
                 .map(ToDevices::Sync)
                 .ok_or(shape_reason(frame, 1));
         }
-        for dev in [Device::ValveT, Device::ValveD] {
+        for (i, dev) in [Device::ValveT, Device::ValveD].into_iter().enumerate() {
             if frame.id == n.rpdo(dev) {
-                return Ok(ToDevices::ValveCommand(dev, ValveCommand::decode(frame)?));
+                let cmd = ValveCommand::decode(frame, &self.spool[i])?;
+                return Ok(ToDevices::ValveCommand(dev, cmd));
             }
         }
         if frame.id == COB_HEARTBEAT + n.controller as u32 {
@@ -287,10 +295,7 @@ mod tests {
             Err(RejectReason::BadContent)
         );
         let v = ValveStatus {
-            state: ValveState::Hold,
-            limit_touched: false,
-            control_deviation: false,
-            fail_safe: true,
+            status: crate::cia408::StatusWord::of(ValveState::Hold),
             sync: Some(1),
             spool_v: 0.0,
             p_a_pa: 5e6,
@@ -298,7 +303,12 @@ mod tests {
         };
         assert!(matches!(
             r.decode(
-                &v.encode(&PdoLayout::hivc(Device::ValveD), 0x191).unwrap(),
+                &v.encode(
+                    &PdoLayout::hivc(Device::ValveD),
+                    0x191,
+                    &SpoolScale::default()
+                )
+                .unwrap(),
                 1
             ),
             Ok(ToController::Valve(Device::ValveD, _))
@@ -321,7 +331,10 @@ mod tests {
         fn arbitrary_frames_never_panic(id in 0u32..0x800, data in proptest::collection::vec(any::<u8>(), 0..=8), sync in 1u8..=240) {
             let f = Frame::classic(id, &data).unwrap();
             let _ = router().decode(&f, sync);
-            let _ = DeviceRouter { nodes: NodeIds::default() }.decode(&f);
+            let _ = DeviceRouter {
+                nodes: NodeIds::default(),
+                spool: [SpoolScale::default(); 2],
+            }.decode(&f);
         }
     }
 }

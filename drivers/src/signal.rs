@@ -141,7 +141,8 @@ mod tests {
         let s = msg::valve_t_status::SPOOL_ACTUAL;
         let mut d = [0u8; 8];
         s.encode(&mut d, -2.5).unwrap();
-        assert_eq!(s.extract_raw(&d).unwrap(), -8192);
+        // CiA 408: 16384 increments = 100 % = 10 V, so -2.5 V is -25 %
+        assert_eq!(s.extract_raw(&d).unwrap(), -4096);
         assert!((s.decode(&d).unwrap() + 2.5).abs() < 1e-12);
     }
 

@@ -7,6 +7,8 @@ use drivers::Frame;
 use drivers::can_map::MESSAGES;
 use drivers::nodes::{Device, NodeIds};
 use drivers::pdo::{Kind, MappedObject, PdoLayout, Preset};
+use drivers::devices::SpoolScale;
+use drivers::nodes::PerDevice;
 use drivers::router::{ControllerRouter, DeviceRouter};
 use libfuzzer_sys::fuzz_target;
 
@@ -27,8 +29,11 @@ fuzz_target!(|data: &[u8]| {
     let Ok(frame) = frame else { return };
     let nodes = NodeIds::default();
     let _ = ControllerRouter::hivc(nodes).decode(&frame, sync);
-    let cia = Device::ALL.map(|d| PdoLayout::preset(Preset::Cia, Kind::of(d)));
-    let _ = ControllerRouter { nodes, layouts: cia }.decode(&frame, sync);
+    let cia = PerDevice::from_fn(|d| PdoLayout::preset(Preset::Cia, Kind::of(d)));
+    // an odd spool scaling from the input, as a device could report it (0x6311:1)
+    let reference = i16::from_le_bytes([data[1], data[2]]);
+    let spool = [SpoolScale { reference, ..SpoolScale::default() }; 2];
+    let _ = ControllerRouter { nodes, layouts: cia, spool }.decode(&frame, sync);
     // a mapping from the input's first bytes (any that builds)
     let objects: Vec<MappedObject> = payload
         .chunks_exact(4)
@@ -37,12 +42,12 @@ fuzz_target!(|data: &[u8]| {
         .collect();
     for d in Device::ALL {
         if let Ok(l) = PdoLayout::build(Kind::of(d), &objects, false) {
-            let mut layouts = Device::ALL.map(PdoLayout::hivc);
-            layouts[d as usize] = l;
-            let _ = ControllerRouter { nodes, layouts }.decode(&frame, sync);
+            let mut layouts = PerDevice::from_fn(PdoLayout::hivc);
+            layouts[d] = l;
+            let _ = ControllerRouter { nodes, layouts, spool }.decode(&frame, sync);
         }
     }
-    let _ = DeviceRouter { nodes: NodeIds::default() }.decode(&frame);
+    let _ = DeviceRouter { nodes: NodeIds::default(), spool }.decode(&frame);
     for m in MESSAGES {
         for s in m.signals {
             let _ = s.decode(frame.data());

@@ -2,8 +2,12 @@
 //! each node's boot-up message (an NMT reset-node to a node that stays silent, as some
 //! devices send none until reset), check its identity against its EDS, then write the bench
 //! configuration into it: heartbeat producer (0x1017) and, on the valves, consumer of the
-//! controller's heartbeat (0x1016), SYNC COB-ID (0x1005), TPDO/RPDO communication
-//! (0x1800/0x1400) and mapping (0x1A00/0x1600) from `[pdo]`. NMT start follows at cycle 0.
+//! controller's heartbeat (0x1016), SYNC COB-ID (0x1005) and counter (0x1019) where they
+//! differ, TPDO/RPDO communication (0x1800/0x1400) and mapping (0x1A00/0x1600) from
+//! `[pdo]`, every other PDO invalidated, a valve's device and control mode (0x6042/0x6043),
+//! then the bench file's `devices.sdo` list, each value read back; it reads each valve's
+//! spool scaling (0x6311). An SDO timeout, or a device that answers "busy", is asked again.
+//! NMT start follows at cycle 0.
 //! Outside the real-time cycle; every step has its node's timeout; nothing moves before it
 //! succeeds. In lock-step on the emulator it takes no bench time, so logs stay bit-identical.
 
@@ -14,8 +18,10 @@ use drivers::nodes::{Device, PerDevice};
 use drivers::sdo::{SdoClient, SdoError, transfer};
 use drivers::socketcan_bus::monotonic_ns;
 
-use crate::buses::devices::{DeviceError, verify_node};
+use crate::buses::devices::{DeviceError, description, verify_node};
 use bench_config::BenchConfig;
+use drivers::devices::SpoolScale;
+use drivers::eds::DeviceDescription;
 
 /// One object written at boot.
 #[derive(Debug, Clone, PartialEq)]
@@ -57,6 +63,16 @@ pub enum BootError {
     },
     #[error(transparent)]
     Identity(#[from] DeviceError),
+    #[error(
+        "node {node} ({device}): {what}: wrote {wrote:02X?}, the device reads back {read:02X?}"
+    )]
+    ReadBack {
+        device: &'static str,
+        node: u8,
+        what: String,
+        wrote: Vec<u8>,
+        read: Vec<u8>,
+    },
     #[error("bus {bus}: {error}")]
     Bus { bus: usize, error: String },
     #[error("stopped by signal {signal} during the boot-up; nothing moved")]
@@ -70,19 +86,61 @@ fn ms(s: f64) -> u32 {
     (s * 1e3).round().clamp(0.0, 65535.0) as u32
 }
 
-/// What the boot writes into device `d`, in order (pure: a function of the configuration).
-/// A PDO is invalidated (COB-ID bit 31) and its mapping cleared before it is remapped, as
-/// CiA 301 requires, then made valid again.
-pub fn writes(cfg: &BenchConfig, d: Device) -> Vec<ObjectWrite> {
+/// What the boot read from a device before it wrote (its communication objects as they
+/// are): writes keep the bits the device sets and skip what is already right.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Current {
+    /// 0x1005, if the device answered.
+    pub sync_cob: Option<u32>,
+    /// 0x1019, if the device answered.
+    pub sync_overflow: Option<u8>,
+    /// Each PDO communication parameter's COB-ID (0x1400 + n:1, 0x1800 + n:1) as read.
+    pub pdo_cobs: std::collections::BTreeMap<u16, u32>,
+}
+
+/// The PDO communication parameters a device may have (CiA 301: four of each by default).
+const PDO_COMMS: [u16; 8] = [
+    0x1400, 0x1401, 0x1402, 0x1403, 0x1800, 0x1801, 0x1802, 0x1803,
+];
+
+/// The device's objects that `writes` needs to read first (those its EDS has).
+pub fn reads(desc: &DeviceDescription) -> Vec<(u16, u8)> {
+    [(0x1005, 0), (0x1019, 0)]
+        .into_iter()
+        .chain(PDO_COMMS.iter().map(|&c| (c, 1)))
+        .filter(|k| desc.objects.contains_key(k))
+        .collect()
+}
+
+/// The size in bytes of an object as the device's EDS types it (`fallback` if it says none).
+fn size_of(desc: &DeviceDescription, index: u16, sub: u8, fallback: usize) -> usize {
+    desc.objects
+        .get(&(index, sub))
+        .and_then(|o| o.data_type.size())
+        .unwrap_or(fallback)
+}
+
+/// What the boot writes into device `d`, in order (pure: a function of the configuration,
+/// the device's description and what it reported). A PDO is invalidated (COB-ID bit 31)
+/// and its mapping cleared before it is remapped, as CiA 301 requires, then made valid
+/// again; the bits the device keeps in a COB-ID (30: no RTR) stay; PDOs the bench does not
+/// use are invalidated; 0x1005 and 0x1019 are written only where they differ.
+pub fn writes(
+    cfg: &BenchConfig,
+    d: Device,
+    desc: &DeviceDescription,
+    now: &Current,
+) -> Vec<ObjectWrite> {
     let n = cfg.nodes();
     let to = cfg.timeouts();
+    let valve = matches!(d, Device::ValveT | Device::ValveD);
     let mut v = vec![w(
         0x1017,
         0,
         &(ms(to.device_heartbeat_period_s) as u16).to_le_bytes(),
         "the producer heartbeat time (0x1017)",
     )];
-    if matches!(d, Device::ValveT | Device::ValveD) {
+    if valve {
         let consumer = u32::from(n.controller) << 16 | ms(to.heartbeat_timeout_s);
         v.push(w(
             0x1016,
@@ -91,32 +149,103 @@ pub fn writes(cfg: &BenchConfig, d: Device) -> Vec<ObjectWrite> {
             "the consumer heartbeat time of the controller (0x1016:1)",
         ));
     }
-    v.push(w(
-        0x1005,
-        0,
-        &0x80u32.to_le_bytes(),
-        "the SYNC COB-ID (0x1005)",
-    ));
-    let layout = cfg.tpdo_layouts()[crate::rt::sample::dev_index(d)];
+    if now.sync_cob.is_none_or(|c| c & 0x3FFF_FFFF != 0x80) {
+        v.push(w(
+            0x1005,
+            0,
+            &0x80u32.to_le_bytes(),
+            "the SYNC COB-ID (0x1005)",
+        ));
+    }
+    let overflow = cfg.bus().sync_counter;
+    if desc.objects.contains_key(&(0x1019, 0)) && now.sync_overflow != Some(overflow) {
+        v.push(w(
+            0x1019,
+            0,
+            &[overflow],
+            format!("the SYNC counter overflow value {overflow} (0x1019)"),
+        ));
+    }
+    v.extend(pdo_set_up(cfg, d, desc, now));
+    if valve {
+        v.extend(valve_mode(cfg, desc));
+    }
+    v
+}
+
+/// TPDO1 (and RPDO1 of a valve) as the bench maps them; every other PDO the device has
+/// invalidated.
+fn pdo_set_up(
+    cfg: &BenchConfig,
+    d: Device,
+    desc: &DeviceDescription,
+    now: &Current,
+) -> Vec<ObjectWrite> {
+    let n = cfg.nodes();
+    let kept = |comm: u16, cob: u32| now.pdo_cobs.get(&comm).map_or(0, |c| c & 0x4000_0000) | cob;
+    let layout = cfg.tpdo_layouts()[d];
     let every = if d == Device::Supply {
         SUPPLY_SYNC_DIVIDER as u8
     } else {
         1
     };
     let objects: Vec<u32> = layout.objects().map(|o| o.entry()).collect();
-    v.extend(pdo_writes(
+    let mut v = pdo_writes(
         0x1800,
         0x1A00,
         "TPDO1",
-        n.tpdo(d),
+        kept(0x1800, n.tpdo(d)),
         every,
         &objects,
-    ));
-    if matches!(d, Device::ValveT | Device::ValveD) {
+    );
+    let valve = matches!(d, Device::ValveT | Device::ValveD);
+    if valve {
         let rpdo = [0x6040_0010, 0x6300_0110];
-        v.extend(pdo_writes(0x1400, 0x1600, "RPDO1", n.rpdo(d), 1, &rpdo));
+        let cob = kept(0x1400, n.rpdo(d));
+        v.extend(pdo_writes(0x1400, 0x1600, "RPDO1", cob, 1, &rpdo));
+    }
+    for comm in PDO_COMMS {
+        let used = comm == 0x1800 || (valve && comm == 0x1400);
+        let Some(&cob) = now.pdo_cobs.get(&comm) else {
+            continue;
+        };
+        if !used && cob & 0x8000_0000 == 0 && desc.objects.contains_key(&(comm, 1)) {
+            let name = format!(
+                "{}PDO{}",
+                if comm >= 0x1800 { "T" } else { "R" },
+                comm % 0x100 + 1
+            );
+            v.push(w(
+                comm,
+                1,
+                &(cob | 0x8000_0000).to_le_bytes(),
+                format!("{name} invalid, the bench does not use it (0x{comm:04X}:1)"),
+            ));
+        }
     }
     v
+}
+
+/// A CiA 408 valve takes its set-point from the bus (0x6042 = 1) in the bench's control
+/// mode (0x6043), each written in the size its EDS gives.
+fn valve_mode(cfg: &BenchConfig, desc: &DeviceDescription) -> Vec<ObjectWrite> {
+    let mode = cfg.devices().valve_control_mode;
+    let n6042 = size_of(desc, 0x6042, 0, 1);
+    let n6043 = size_of(desc, 0x6043, 0, 1);
+    vec![
+        w(
+            0x6042,
+            0,
+            &1i64.to_le_bytes()[..n6042.min(8)],
+            "the device mode: set-point via the bus (0x6042 = 1)",
+        ),
+        w(
+            0x6043,
+            0,
+            &mode.to_le_bytes()[..n6043.min(8)],
+            format!("the control mode {mode} (0x6043)"),
+        ),
+    ]
 }
 
 /// One PDO's communication and mapping writes.
@@ -179,13 +308,22 @@ fn pdo_writes(
     v
 }
 
-/// Resets every node, waits for each to boot, checks and configures it.
+/// What the boot learned of the bench that the loop needs: each valve's spool scaling
+/// (0x6311:1, with its unit and prefix 0x6311:2/3 for the manifest), tested valve first.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BootReport {
+    pub spool: [SpoolScale; 2],
+    pub spool_unit_prefix: [Option<(u8, i8)>; 2],
+}
+
+/// Resets every node, waits for each to boot, checks and configures it; reads what the loop
+/// needs of the valves.
 pub fn boot(
     cfg: &BenchConfig,
     buses: &mut dyn Bus,
     progress: &mut dyn FnMut(&str),
     stop: StopCheck,
-) -> Result<(), BootError> {
+) -> Result<BootReport, BootError> {
     // what is already queued (heartbeats from before the reset) says nothing of the boot
     for _ in 0..100_000 {
         if !matches!(buses.recv_until(0), Ok(Some(_))) {
@@ -202,6 +340,7 @@ pub fn boot(
     }
     wait_for_boot(cfg, buses, progress, stop)?;
     let dv = cfg.devices();
+    let mut report = BootReport::default();
     for d in Device::ALL {
         if let Some(signal) = stop() {
             return Err(BootError::Stopped { signal });
@@ -210,61 +349,187 @@ pub fn boot(
             verify_node(cfg, buses, d)?;
         }
         if dv.configure {
-            write_all(cfg, buses, d, &writes(cfg, d))?;
+            configure(cfg, buses, d)?;
+        }
+        if let Some(i) = [Device::ValveT, Device::ValveD]
+            .iter()
+            .position(|&v| v == d)
+        {
+            let (scale, unit) = spool_scale(cfg, buses, d)?;
+            report.spool[i] = scale;
+            report.spool_unit_prefix[i] = unit;
+        }
+    }
+    Ok(report)
+}
+
+/// Reads what `writes` needs, writes the bench's configuration, then the bench file's own
+/// `devices.sdo` list with each value read back.
+fn configure(cfg: &BenchConfig, buses: &mut dyn Bus, d: Device) -> Result<(), BootError> {
+    let (_, desc) = description(cfg, d).map_err(DeviceError::from)?;
+    let mut now = Current::default();
+    for (index, sub) in reads(&desc) {
+        let Ok(v) = upload(cfg, buses, d, index, sub) else {
+            continue; // an object the device does not have after all is not written either
+        };
+        let u = u32_of(&v);
+        match index {
+            0x1005 => now.sync_cob = Some(u),
+            0x1019 => now.sync_overflow = Some(u as u8),
+            _ => {
+                now.pdo_cobs.insert(index, u);
+            }
+        }
+    }
+    write_all(cfg, buses, d, &writes(cfg, d, &desc, &now))?;
+    for c in cfg.sdo_writes(d) {
+        let what = format!("devices.sdo 0x{:04X}:{:02X}", c.index, c.sub);
+        write_all(cfg, buses, d, &[w(c.index, c.sub, &c.bytes, what.clone())])?;
+        let back =
+            upload(cfg, buses, d, c.index, c.sub).map_err(|error| refused(cfg, d, &what, error))?;
+        if back.get(..c.bytes.len()) != Some(&c.bytes[..]) {
+            return Err(BootError::ReadBack {
+                device: d.name(),
+                node: cfg.nodes().of(d),
+                what,
+                wrote: c.bytes.clone(),
+                read: back,
+            });
         }
     }
     Ok(())
 }
 
-/// Writes `list` into device `d`, each write asked again on a timeout.
+/// A valve's spool scaling: 0x6311:1 (increments per 100 %), 0x6311:2/3 (unit, prefix); the
+/// CiA 408 default where the device has no 0x6311.
+fn spool_scale(
+    cfg: &BenchConfig,
+    buses: &mut dyn Bus,
+    d: Device,
+) -> Result<(SpoolScale, Option<(u8, i8)>), BootError> {
+    let Ok(v) = upload(cfg, buses, d, 0x6311, 1) else {
+        return Ok((SpoolScale::default(), None));
+    };
+    let reference = i16::from_le_bytes([
+        v.first().copied().unwrap_or(0),
+        v.get(1).copied().unwrap_or(0),
+    ]);
+    if reference <= 0 {
+        return Err(BootError::ReadBack {
+            device: d.name(),
+            node: cfg.nodes().of(d),
+            what: "the spool reference value 0x6311:1 (increments per 100 %) must be positive"
+                .into(),
+            wrote: Vec::new(),
+            read: v,
+        });
+    }
+    let unit = upload(cfg, buses, d, 0x6311, 2)
+        .ok()
+        .and_then(|u| u.first().copied());
+    let prefix = upload(cfg, buses, d, 0x6311, 3)
+        .ok()
+        .and_then(|p| p.first().map(|&b| b as i8));
+    Ok((
+        SpoolScale {
+            reference,
+            ..SpoolScale::default()
+        },
+        unit.zip(prefix),
+    ))
+}
+
+fn u32_of(v: &[u8]) -> u32 {
+    let mut b = [0u8; 4];
+    for (d, s) in b.iter_mut().zip(v) {
+        *d = *s;
+    }
+    u32::from_le_bytes(b)
+}
+
+fn refused(cfg: &BenchConfig, d: Device, what: &str, error: SdoError) -> BootError {
+    BootError::Refused {
+        device: d.name(),
+        node: cfg.nodes().of(d),
+        what: what.to_string(),
+        error,
+    }
+}
+
+/// One SDO transfer to device `d`, asked again on a timeout (`devices.sdo_retries` times)
+/// and, after a pause that doubles, when the device answers "busy" (an abort that means try
+/// again later).
+fn transfer_to(
+    cfg: &BenchConfig,
+    buses: &mut dyn Bus,
+    d: Device,
+    start: &dyn Fn(&mut SdoClient) -> Result<drivers::Frame, SdoError>,
+) -> Result<Vec<u8>, SdoError> {
+    let node = cfg.nodes().of(d);
+    let bus = cfg.bus().map.fit(buses.bus_count()).of(d);
+    let dv = cfg.devices();
+    let timeout_ns = (dv.sdo_timeout_for(d) * 1e9) as u64;
+    let mut tries = 0;
+    loop {
+        let mut client = SdoClient::new(node, timeout_ns);
+        let r = start(&mut client).and_then(|first| {
+            transfer(
+                buses,
+                bus,
+                &mut client,
+                first,
+                &monotonic_ns,
+                &mut |_, _| {},
+            )
+        });
+        let again = match &r {
+            Err(SdoError::Timeout { .. }) => Some(0),
+            Err(SdoError::Aborted { code, .. }) if code.is_busy() => {
+                Some(drivers::sdo::retry_delay_ns(tries))
+            }
+            _ => None,
+        };
+        match again {
+            Some(pause_ns) if tries < dv.sdo_retries => {
+                tries += 1;
+                std::thread::sleep(std::time::Duration::from_nanos(pause_ns));
+            }
+            _ => return r,
+        }
+    }
+}
+
+fn upload(
+    cfg: &BenchConfig,
+    buses: &mut dyn Bus,
+    d: Device,
+    index: u16,
+    sub: u8,
+) -> Result<Vec<u8>, SdoError> {
+    transfer_to(cfg, buses, d, &|c| c.upload(index, sub, monotonic_ns()))
+}
+
+/// Writes `list` into device `d`, each write asked again on a timeout or a busy answer.
 pub fn write_all(
     cfg: &BenchConfig,
     buses: &mut dyn Bus,
     d: Device,
     list: &[ObjectWrite],
 ) -> Result<(), BootError> {
-    let node = cfg.nodes().of(d);
-    let bus = cfg.bus().map.fit(buses.bus_count()).of(d);
-    let dv = cfg.devices();
-    let timeout_ns = (dv.sdo_timeout_for(d) * 1e9) as u64;
     for o in list {
-        let mut tries = 0;
-        loop {
-            tries += 1;
-            let mut client = SdoClient::new(node, timeout_ns);
-            let r = client
-                .download(o.index, o.sub, &o.data, monotonic_ns())
-                .and_then(|first| {
-                    transfer(
-                        buses,
-                        bus,
-                        &mut client,
-                        first,
-                        &monotonic_ns,
-                        &mut |_, _| {},
-                    )
-                });
-            match r {
-                Ok(_) => break,
-                Err(SdoError::Timeout { .. }) if tries <= dv.sdo_retries => continue,
-                Err(error) => {
-                    return Err(BootError::Refused {
-                        device: d.name(),
-                        node,
-                        what: o.what.clone(),
-                        error,
-                    });
-                }
-            }
-        }
+        transfer_to(cfg, buses, d, &|c| {
+            c.download(o.index, o.sub, &o.data, monotonic_ns())
+        })
+        .map_err(|error| refused(cfg, d, &o.what, error))?;
     }
     Ok(())
 }
 
-/// The heartbeat (or boot-up) frame's node, if `f` is one.
-fn heartbeat_node(f: &drivers::Frame) -> Option<u8> {
+/// The node of a boot-up message (a heartbeat with state 0x00), if `f` is one: after the
+/// reset only a boot-up counts (a heartbeat in flight from before the reset says nothing).
+fn boot_up_node(f: &drivers::Frame) -> Option<u8> {
     let node = f.id.checked_sub(COB_HEARTBEAT)?;
-    (f.len() == 1 && (1..128).contains(&node)).then_some(node as u8)
+    (f.len() == 1 && f.data()[0] == 0 && (1..128).contains(&node)).then_some(node as u8)
 }
 
 /// The boot-up wait's state per node (`Device::ALL` order).
@@ -385,7 +650,7 @@ fn wait_for_boot(
         let until = w.next_deadline().min(next_note).min(now + 100_000_000);
         match buses.recv_until(until) {
             Ok(Some((b, rx))) => {
-                if let Some(node) = heartbeat_node(&rx.frame) {
+                if let Some(node) = boot_up_node(&rx.frame) {
                     w.heard(node, b, buses.bus_count());
                 }
             }

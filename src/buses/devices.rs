@@ -17,8 +17,9 @@ pub struct NodeReport {
     pub node: u8,
     pub bus: usize,
     pub device_type: Result<u32, SdoError>,
-    /// Vendor, product, revision, serial (0x1018:1..4).
-    pub identity: Result<[u32; 4], SdoError>,
+    /// Vendor, product, revision, serial (0x1018:1..4; 2..4 are optional in CiA 301: none
+    /// where the device has no such sub-index).
+    pub identity: Result<[Option<u32>; 4], SdoError>,
     pub name: Option<String>,
     pub heartbeat_ms: Option<u16>,
     /// The objects mapped into TPDO1 (0x1A00:1..n), as index, sub-index, bits.
@@ -51,8 +52,14 @@ struct Identity {
     node: u8,
     bus: usize,
     device_type: Result<u32, SdoError>,
-    /// Vendor, product, revision, serial.
-    identity: Result<[u32; 4], SdoError>,
+    /// Vendor, product, revision, serial (none: the sub-index does not exist).
+    identity: Result<[Option<u32>; 4], SdoError>,
+}
+
+/// Whether an SDO error says the object or sub-index is not there (CiA 301 0x06020000,
+/// 0x06090011): an optional entry the device does not have.
+fn absent(e: &SdoError) -> bool {
+    matches!(e, SdoError::Aborted { code, .. } if matches!(code.0, 0x0602_0000 | 0x0609_0011))
 }
 
 /// A session on the buses: uploads with one clock, heartbeats noted as they pass.
@@ -83,9 +90,13 @@ impl Scan<'_> {
         let bus = cfg.bus().map.fit(self.buses.bus_count()).of(d);
         let device_type = self.upload(node, bus, 0x1000, 0).map(|v| u32_of(&v));
         let identity = (|| {
-            let mut id = [0u32; 4];
+            let mut id = [None; 4];
             for (k, v) in id.iter_mut().enumerate() {
-                *v = u32_of(&self.upload(node, bus, 0x1018, k as u8 + 1)?);
+                match self.upload(node, bus, 0x1018, k as u8 + 1) {
+                    Ok(bytes) => *v = Some(u32_of(&bytes)),
+                    Err(e) if k > 0 && absent(&e) => {}
+                    Err(e) => return Err(e),
+                }
             }
             Ok(id)
         })();
@@ -153,6 +164,13 @@ pub enum DeviceError {
         tries: u32,
         error: SdoError,
     },
+    #[error("node {node} ({device}) on bus {bus} answered but refused: {error}")]
+    Refused {
+        device: &'static str,
+        node: u8,
+        bus: usize,
+        error: SdoError,
+    },
     #[error(
         "node {node} ({device}) is not the device {eds} describes:\n  the device: {found}\n  expected:   {expected}"
     )]
@@ -165,21 +183,63 @@ pub enum DeviceError {
     },
 }
 
+fn hex_or_none(v: Option<u32>) -> String {
+    v.map_or("(none)".into(), |v| format!("0x{v:08X}"))
+}
+
 /// Device type and identity as one line.
-fn identity_text(t: u32, vendor: u32, product: u32, revision: u32, serial: Option<u32>) -> String {
-    let serial = serial.map_or(String::new(), |s| format!(", serial 0x{s:08X}"));
+fn identity_text(t: u32, id: [Option<u32>; 4], serial: bool) -> String {
+    let serial = if serial {
+        format!(", serial {}", hex_or_none(id[3]))
+    } else {
+        String::new()
+    };
     format!(
-        "device type 0x{t:08X} ({}), vendor 0x{vendor:08X}, product 0x{product:08X}, revision 0x{revision:08X}{serial}",
-        profile(t)
+        "device type 0x{t:08X} ({}), vendor {}, product {}, revision {}{serial}",
+        profile(t),
+        hex_or_none(id[0]),
+        hex_or_none(id[1]),
+        hex_or_none(id[2]),
     )
+}
+
+/// Whether the device's answers are the ones its EDS (and the bench) expect: a field is
+/// compared only where the EDS gives a non-zero value (CiA 302, and Lely, skip a zero).
+fn matches_eds(
+    t: u32,
+    id: [Option<u32>; 4],
+    eds: &drivers::eds::DeviceDescription,
+    serial: Option<u32>,
+) -> bool {
+    let want = [eds.vendor_id, eds.product_code, eds.revision];
+    let type_ok = eds.device_type().is_none_or(|w| w == 0 || w == t);
+    let ids_ok = want
+        .iter()
+        .zip(id)
+        .all(|(&w, got)| w == 0 || got == Some(w));
+    type_ok && ids_ok && serial.is_none_or(|s| id[3] == Some(s))
 }
 
 /// Before a campaign: every node answers (with retries) and is the device its EDS describes
 /// (device type, vendor, product, revision; the serial number when the bench gives one).
+///
+/// Every node is first sent NMT enter-pre-operational: CiA 301 devices answer SDO in
+/// pre-operational and operational only, and the last campaign left them stopped.
 pub fn verify(cfg: &BenchConfig, buses: &mut dyn Bus) -> Result<(), DeviceError> {
+    pre_operational(buses);
     Device::ALL
         .into_iter()
         .try_for_each(|d| verify_node(cfg, buses, d))
+}
+
+/// NMT enter-pre-operational to every node on every bus (SDO works there, PDOs stop).
+pub fn pre_operational(buses: &mut dyn Bus) {
+    for b in 0..buses.bus_count() {
+        let _ = buses.send(
+            b,
+            &drivers::canopen::nmt_frame(drivers::canopen::NmtCommand::PreOperational, 0),
+        );
+    }
 }
 
 /// Device `d`'s description: the EDS file the bench names (relative to the bench file), or
@@ -228,32 +288,42 @@ pub fn verify_node(cfg: &BenchConfig, buses: &mut dyn Bus, d: Device) -> Result<
         let (t, id) = match (r.device_type, r.identity) {
             (Ok(t), Ok(id)) => (t, id),
             (Err(error), _) | (_, Err(error)) => {
-                return Err(DeviceError::Missing {
-                    device: d.name(),
-                    node,
-                    bus: r.bus,
-                    tries,
-                    error,
+                let (device, bus) = (d.name(), r.bus);
+                return Err(match error {
+                    SdoError::Timeout { .. } => DeviceError::Missing {
+                        device,
+                        node,
+                        bus,
+                        tries,
+                        error,
+                    },
+                    _ => DeviceError::Refused {
+                        device,
+                        node,
+                        bus,
+                        error,
+                    },
                 });
             }
         };
         let serial = dv.serial.get(d.name()).copied();
-        let want_t = eds.device_type().unwrap_or(t);
-        let ok = t == want_t
-            && [id[0], id[1], id[2]] == [eds.vendor_id, eds.product_code, eds.revision]
-            && serial.is_none_or(|s| s == id[3]);
-        if !ok {
+        if !matches_eds(t, id, &eds, serial) {
+            let want_t = eds.device_type().filter(|&w| w != 0).unwrap_or(t);
+            let nz = |v: u32| (v != 0).then_some(v);
             return Err(DeviceError::Mismatch {
                 device: d.name(),
                 node,
                 eds: path,
-                found: identity_text(t, id[0], id[1], id[2], serial.map(|_| id[3])),
+                found: identity_text(t, id, serial.is_some()),
                 expected: identity_text(
                     want_t,
-                    eds.vendor_id,
-                    eds.product_code,
-                    eds.revision,
-                    serial,
+                    [
+                        nz(eds.vendor_id),
+                        nz(eds.product_code),
+                        nz(eds.revision),
+                        serial,
+                    ],
+                    serial.is_some(),
                 ),
             });
         }
@@ -263,6 +333,7 @@ pub fn verify_node(cfg: &BenchConfig, buses: &mut dyn Bus, d: Device) -> Result<
 
 /// Asks every configured node on `buses`; `timeout_ms` per SDO answer.
 pub fn scan(cfg: &BenchConfig, buses: &mut dyn Bus, timeout_ms: u64) -> Vec<NodeReport> {
+    pre_operational(buses);
     let mut s = Scan {
         buses,
         timeout_ns: timeout_ms * 1_000_000,
@@ -287,15 +358,15 @@ pub fn describe(reports: &[NodeReport]) -> String {
                         .join(" ")
                 });
                 s += &format!(
-                    "{:<11} {:>4} {:>3}  0x{t:08X}  {:<24}  0x{:08X}  0x{:08X}  0x{:08X}  0x{:08X}  {:>5}  {:<14}  {} [{}]\n",
+                    "{:<11} {:>4} {:>3}  0x{t:08X}  {:<24}  {:<10}  {:<10}  {:<10}  {:<10}  {:>5}  {:<14}  {} [{}]\n",
                     r.device.name(),
                     r.node,
                     r.bus,
                     profile(*t),
-                    id[0],
-                    id[1],
-                    id[2],
-                    id[3],
+                    hex_or_none(id[0]),
+                    hex_or_none(id[1]),
+                    hex_or_none(id[2]),
+                    hex_or_none(id[3]),
                     r.heartbeat_ms.map_or("-".into(), |h| h.to_string()),
                     nmt,
                     r.name.clone().unwrap_or_default(),

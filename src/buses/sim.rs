@@ -127,6 +127,7 @@ mod tests {
     use drivers::nodes::Device;
     use drivers::pdo::PdoLayout;
 
+    /// The I/O stage and the emulated bench, booted (0x1019, mappings, valve modes).
     fn io_and_bench(lockstep: bool) -> (Io, SimTransport) {
         let cfg = BenchConfig::shipped();
         let emu = vcan_sim::Emulator::new(
@@ -144,8 +145,25 @@ mod tests {
             heartbeat_every: 100,
             layouts: drivers::nodes::PerDevice::from_fn(PdoLayout::hivc),
             tare: Default::default(),
+            spool: Default::default(),
+            sync_counter: 240,
         });
-        (io, SimTransport::new(emu, cfg.bus_count(), false))
+        let mut tr = SimTransport::new(emu, cfg.bus_count(), false);
+        crate::buses::boot::boot(&cfg, &mut tr, &mut |_| {}, &|| None).unwrap();
+        (io, tr)
+    }
+
+    /// The enable step a controller sends each valve for the states it reported.
+    fn enabling(s: &Sample) -> Gate {
+        Gate {
+            phase: crate::rt::record::Phase::Enable,
+            scale: 0.0,
+            control_words: s
+                .valve_state
+                .map(|v| v.map_or(control_word::DISABLED, |v| v.toward_active())),
+            send: true,
+            nmt_stop: false,
+        }
     }
 
     /// The stage alone against the emulator: after NMT start, every SYNC brings the whole
@@ -164,14 +182,7 @@ mod tests {
                 let due = d != Device::Supply || k.is_multiple_of(SUPPLY_SYNC_DIVIDER);
                 assert_eq!(inbox.got[dev_index(d)], due, "cycle {k}: {}", d.name());
             }
-            let gate = Gate {
-                phase: crate::rt::record::Phase::Enable,
-                scale: 0.0,
-                control_word: control_word::ENABLE,
-                send: true,
-                nmt_stop: false,
-            };
-            io.write(&mut tr, k, &gate, [0.0; 2]);
+            io.write(&mut tr, k, &enabling(&s), [0.0; 2]);
         }
         assert!(
             (s.p_s_pa - 1e7).abs() < 1e5,
@@ -193,14 +204,7 @@ mod tests {
         let (mut io, mut tr) = io_and_bench(true);
         io.start(&mut tr);
         let mut s = Sample::default();
-        let gate = Gate {
-            phase: crate::rt::record::Phase::Settle,
-            scale: 1.0,
-            control_word: control_word::ENABLE,
-            send: true,
-            nmt_stop: false,
-        };
-        for k in 0..5u64 {
+        for k in 0..12u64 {
             io.sync(&mut tr, k);
             io.collect(
                 &mut tr,
@@ -209,7 +213,7 @@ mod tests {
                 io.due(k, &drivers::nodes::PerDevice::splat(None)),
                 &mut s,
             );
-            io.write(&mut tr, k, &gate, [0.01, 0.0]);
+            io.write(&mut tr, k, &enabling(&s), [0.01, 0.0]);
         }
         assert_eq!(
             tr.valve_states(),

@@ -482,7 +482,7 @@ fn run_one(
         }
     };
     let stop = || opts.flags.signal();
-    crate::buses::boot::boot(cfg, tr.as_mut(), &mut progress, &stop)?;
+    let booted = crate::buses::boot::boot(cfg, tr.as_mut(), &mut progress, &stop)?;
     let (csv, sink) = csv_sink(opts, dir, spec)?;
     let (records, records_rx) = rtrb::RingBuffer::<CycleRecord>::new(1 << 16);
     let (status, status_rx) = rtrb::RingBuffer::<StatusSnapshot>::new(256);
@@ -508,7 +508,17 @@ fn run_one(
         source,
     })?;
     let with_status = opts.screen.is_some().then_some(status);
-    let rt = spawn_loop(plan, cfg, opts, spec, tr, records, with_status, failed)?;
+    let rt = spawn_loop(
+        plan,
+        cfg,
+        opts,
+        spec,
+        &booted,
+        tr,
+        records,
+        with_status,
+        failed,
+    )?;
     let (result, setup, bus) = rt.join().unwrap_or_else(|p| {
         let message = p
             .downcast_ref::<String>()
@@ -566,13 +576,16 @@ fn spawn_loop(
     cfg: &BenchConfig,
     opts: &Options,
     spec: &RunSpec,
+    booted: &crate::buses::boot::BootReport,
     mut tr: Box<dyn Transport>,
     mut records: rtrb::Producer<CycleRecord>,
     mut status: Option<rtrb::Producer<StatusSnapshot>>,
     writer_failed: Arc<AtomicBool>,
 ) -> Result<LoopThread, SetupError> {
     let lockstep = opts.lockstep;
-    let loop_spec = crate::plan::spec::loop_spec(cfg, spec, &plan.limits, lockstep);
+    let mut loop_spec = crate::plan::spec::loop_spec(cfg, spec, &plan.limits, lockstep);
+    // the valves' own scaling, as they reported it at boot
+    loop_spec.io.spool = booted.spool;
     let (lp, flags) = (cfg.loop_().clone(), opts.flags.clone());
     std::thread::Builder::new()
         .name("hivc-rt".into())

@@ -60,12 +60,13 @@ fn command_safe(s: &SafeStop) -> String {
             continue;
         };
         for d in [Device::ValveT, Device::ValveD] {
+            // DISABLED (CiA 408): the fail-safe spool, whatever the set-point's scaling
             let cmd = ValveCommand {
-                control: 0,
+                control: drivers::devices::control_word::DISABLED,
                 spool_cmd_v: 0.0,
             };
             if s.map.of(d) == b
-                && let Ok(f) = cmd.encode(s.nodes.rpdo(d))
+                && let Ok(f) = cmd.encode(s.nodes.rpdo(d), &Default::default())
             {
                 let _ = bus.send(&f);
             }

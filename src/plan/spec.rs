@@ -53,6 +53,9 @@ pub fn io_config(bench: &BenchConfig, lockstep: bool) -> IoConfig {
         heartbeat_every: cycles(bench.timeouts().heartbeat_period_s, ts).max(1),
         layouts: bench.tpdo_layouts(),
         tare: *bench.tare(),
+        // the CiA 408 default until the boot reads the valves' own 0x6311:1
+        spool: [drivers::devices::SpoolScale::default(); 2],
+        sync_counter: bench.bus().sync_counter,
     }
 }
 
@@ -75,5 +78,6 @@ fn supervisor_config(bench: &BenchConfig, limits: &Limits, lockstep: bool) -> Su
         lockstep,
         stuck_cycles: to.stuck_cycles,
         limits: *limits,
+        emcy: drivers::nodes::PerDevice::from_fn(|d| (&bench.devices().emcy_for(d)).into()),
     }
 }

@@ -63,6 +63,7 @@ pub fn measure(cfg: &BenchConfig, buses: &mut dyn Bus, samples: usize) -> Result
     let router = ControllerRouter {
         nodes: cfg.nodes(),
         layouts: cfg.tpdo_layouts(),
+        spool: Default::default(),
     };
     let period_ns = (cfg.period_s() * 1e9) as u64;
     let settle = 50; // cycles for every device to be operational and the sample to be current
@@ -70,8 +71,11 @@ pub fn measure(cfg: &BenchConfig, buses: &mut dyn Bus, samples: usize) -> Result
     let mut next = monotonic_ns();
     let result = (|| -> Result<(), TareError> {
         for k in 0..(samples + settle) as u64 {
-            let counter = canopen::sync_counter(k);
-            send_all(buses, &canopen::sync_frame(counter))?;
+            let counter = canopen::sync_counter_in(k, cfg.bus().sync_counter).unwrap_or(0);
+            send_all(
+                buses,
+                &canopen::sync_frame_of(canopen::sync_counter_in(k, cfg.bus().sync_counter)),
+            )?;
             next += period_ns;
             let deadline = if cfg.is_sim() { 0 } else { next };
             while let Some((_, rx)) = buses

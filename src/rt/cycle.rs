@@ -223,7 +223,7 @@ impl<'a> Loop<'a> {
         let out = self.control(&sp, r, v_ref);
         let verdict = self.supervise(tr, &inbox, &sp, &out, v_ref);
         let gate = self.sequence(&inbox, &verdict);
-        let sent = [gate.apply(out.u_t_v), gate.apply(out.u_d_v)];
+        let sent = [gate.apply(0, out.u_t_v), gate.apply(1, out.u_d_v)];
         self.io.write(tr, k, &gate, sent);
         self.note_safety(&gate, sent);
         let missing = self.count_missing(&inbox, &gate);
@@ -333,9 +333,13 @@ impl<'a> Loop<'a> {
             overrun: self.last_overrun,
             requests: self.requests(),
         });
-        for t in [v.first_indication, v.overrun_indication]
-            .into_iter()
-            .flatten()
+        for t in [
+            v.first_indication,
+            v.overrun_indication,
+            v.device_indication,
+        ]
+        .into_iter()
+        .flatten()
         {
             if let Some(slot) = self.indications.iter_mut().find(|s| s.is_none()) {
                 *slot = Some(t);
@@ -373,7 +377,7 @@ impl<'a> Loop<'a> {
         let Some(d) = self.seq.ending().trip.map(|t| t.cycle) else {
             return;
         };
-        if self.to_safe.is_none() && (gate.control_word == 0 || sent == [0.0, 0.0]) {
+        if self.to_safe.is_none() && (!gate.any_active() || sent == [0.0, 0.0]) {
             self.to_safe = Some(self.k - d);
         }
         if gate.nmt_stop {

@@ -3,7 +3,7 @@
 //! counted (rejected, late, failed sends), nothing is dropped silently.
 
 use drivers::canopen::{self, NmtCommand, NmtState};
-use drivers::devices::{SUPPLY_SYNC_DIVIDER, ValveCommand};
+use drivers::devices::{SUPPLY_SYNC_DIVIDER, SpoolScale, ValveCommand, control_word};
 use drivers::nodes::{BusMap, Device, NodeIds, PerDevice};
 use drivers::pdo::PdoLayout;
 use drivers::router::{ControllerRouter, RejectCounters, RejectReason, ToController};
@@ -28,6 +28,10 @@ pub struct IoConfig {
     pub layouts: PerDevice<PdoLayout>,
     /// The load cell's zero and sign.
     pub tare: bench_config::TareConfig,
+    /// Each valve's spool scaling, as it reported it at boot (0x6311:1), tested first.
+    pub spool: [SpoolScale; 2],
+    /// The SYNC counter's overflow value (0x1019); 0: SYNC without a counter.
+    pub sync_counter: u8,
 }
 
 /// The I/O stage's state and counters.
@@ -52,6 +56,7 @@ impl Io {
             router: ControllerRouter {
                 nodes: cfg.nodes,
                 layouts: cfg.layouts,
+                spool: cfg.spool,
             },
             late_frames: PerDevice::splat(0),
             rejected: RejectCounters::default(),
@@ -79,7 +84,7 @@ impl Io {
 
     /// SYNC `k` on every bus.
     pub fn sync(&mut self, tr: &mut dyn Transport, k: u64) {
-        let f = canopen::sync_frame(canopen::sync_counter(k));
+        let f = canopen::sync_frame_of(canopen::sync_counter_in(k, self.cfg.sync_counter));
         for b in 0..tr.bus_count() {
             let ok = tr.send(b, &f).is_ok();
             self.count(b, ok);
@@ -110,7 +115,8 @@ impl Io {
         need: PerDevice<bool>,
         s: &mut Sample,
     ) -> Inbox {
-        let sync = canopen::sync_counter(k);
+        // the echo a TPDO carries (layouts with an echo need a counter: `check` says so)
+        let sync = canopen::sync_counter_in(k, self.cfg.sync_counter).unwrap_or(0);
         let mut inbox = Inbox::default();
         let deadline = if self.cfg.lockstep {
             super::thread::now_ns() + self.cfg.lockstep_timeout_ns
@@ -164,12 +170,12 @@ impl Io {
             }
         };
         if gate.send {
-            for (d, u) in [(Device::ValveT, u_v[0]), (Device::ValveD, u_v[1])] {
+            for (i, d) in [Device::ValveT, Device::ValveD].into_iter().enumerate() {
                 let cmd = ValveCommand {
-                    control: gate.control_word,
-                    spool_cmd_v: u,
+                    control: gate.control_words[i],
+                    spool_cmd_v: u_v[i],
                 };
-                if let Ok(f) = cmd.encode(self.cfg.nodes.rpdo(d)) {
+                if let Ok(f) = cmd.encode(self.cfg.nodes.rpdo(d), &self.cfg.spool[i]) {
                     let b = self.cfg.map.of(d);
                     tally(b, tr.send(b, &f).is_ok());
                 }
@@ -195,16 +201,16 @@ impl Io {
         }
     }
 
-    /// The last resort after a panic in the loop, first half: both valves disabled with a
+    /// The last resort after a panic in the loop, first half: both valves DISABLED (CiA 408, fail-safe spool) with a
     /// 0 V spool and a SYNC so that the devices apply it now (CANopen devices act on RPDOs at
     /// SYNC). `nmt_stop_all` follows.
     pub fn disable_now(&mut self, tr: &mut dyn Transport, k: u64) {
-        for d in [Device::ValveT, Device::ValveD] {
+        for (i, d) in [Device::ValveT, Device::ValveD].into_iter().enumerate() {
             let cmd = ValveCommand {
-                control: 0,
+                control: control_word::DISABLED,
                 spool_cmd_v: 0.0,
             };
-            if let Ok(f) = cmd.encode(self.cfg.nodes.rpdo(d)) {
+            if let Ok(f) = cmd.encode(self.cfg.nodes.rpdo(d), &self.cfg.spool[i]) {
                 let b = self.cfg.map.of(d);
                 let ok = tr.send(b, &f).is_ok();
                 self.count(b, ok);
@@ -239,6 +245,8 @@ mod tests {
             heartbeat_every: 100,
             layouts,
             tare: Default::default(),
+            spool: Default::default(),
+            sync_counter: 240,
         })
     }
 

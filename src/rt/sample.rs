@@ -19,6 +19,9 @@ pub struct Sample {
     pub p_b_d_pa: f64,
     pub p_s_pa: f64,
     pub valve_state: [Option<ValveState>; 2],
+    /// Each valve's last CiA 408 status word (0x6041), its flags included (limit touched,
+    /// control deviation).
+    pub valve_word: [u16; 2],
 }
 
 /// An EMCY that reports an error.
@@ -26,6 +29,8 @@ pub struct Sample {
 pub struct EmcyEvent {
     pub device: Device,
     pub error_code: u16,
+    /// The device's error register (0x1001) as the EMCY carries it.
+    pub error_register: u8,
     pub fault_code: u8,
 }
 
@@ -56,10 +61,13 @@ pub fn apply(m: ToController, s: &mut Sample, inbox: &mut Inbox) {
         ToController::Valve(d, v) => {
             inbox.got[dev_index(d)] = true;
             if d == Device::ValveT {
-                (s.p_a_t_pa, s.p_b_t_pa, s.valve_state[0]) = (v.p_a_pa, v.p_b_pa, Some(v.state));
+                (s.p_a_t_pa, s.p_b_t_pa) = (v.p_a_pa, v.p_b_pa);
             } else {
-                (s.p_a_d_pa, s.p_b_d_pa, s.valve_state[1]) = (v.p_a_pa, v.p_b_pa, Some(v.state));
+                (s.p_a_d_pa, s.p_b_d_pa) = (v.p_a_pa, v.p_b_pa);
             }
+            let i = (d == Device::ValveD) as usize;
+            s.valve_state[i] = Some(v.state());
+            s.valve_word[i] = v.status.to_word();
         }
         ToController::Force(f) => {
             inbox.got[dev_index(Device::Force)] = true;
@@ -86,6 +94,7 @@ pub fn apply(m: ToController, s: &mut Sample, inbox: &mut Inbox) {
                 inbox.emcy = Some(EmcyEvent {
                     device: d,
                     error_code: e.error_code,
+                    error_register: e.error_register,
                     fault_code: e.fault_code,
                 });
             }

@@ -256,7 +256,8 @@ pub struct Gate {
     pub phase: Phase,
     /// 0..1: multiplies both commands (the taper; 0 while disabled).
     pub scale: f64,
-    pub control_word: u16,
+    /// Each valve's CiA 408 control word (tested valve first).
+    pub control_words: [u16; 2],
     /// Whether commands are sent at all (not once the run is done).
     pub send: bool,
     /// NMT stop to every node this cycle (the end of the run).
@@ -264,14 +265,20 @@ pub struct Gate {
 }
 
 impl Gate {
-    /// The commands actually sent: scaled, zero while disabled, never non-finite.
-    pub fn apply(&self, u_v: f64) -> f64 {
-        let u = if self.control_word == 0 {
-            0.0
-        } else {
+    /// Valve `i`'s command actually sent: scaled, zero unless the valve is asked to be
+    /// ACTIVE, never non-finite.
+    pub fn apply(&self, i: usize, u_v: f64) -> f64 {
+        let u = if self.control_words[i] == control_word::ACTIVE {
             u_v * self.scale
+        } else {
+            0.0
         };
         if u.is_finite() { u } else { 0.0 }
+    }
+
+    /// Whether either valve is asked to be ACTIVE.
+    pub fn any_active(&self) -> bool {
+        self.control_words.contains(&control_word::ACTIVE)
     }
 }
 
@@ -396,7 +403,7 @@ impl Sequencer {
         let before = self.phase;
         self.advance(i);
         let nmt_stop = before == Phase::Disable && self.phase == Phase::Done;
-        self.gate(k, nmt_stop)
+        self.gate(k, nmt_stop, i.sample.valve_state)
     }
 
     /// The only fault path: a stop tapers (or disables before the loop is closed), an e-stop
@@ -574,21 +581,28 @@ impl Sequencer {
         self.enter(Phase::Enable, k);
     }
 
-    fn gate(&self, k: u64, nmt_stop: bool) -> Gate {
+    /// The gate of this cycle: the taper's scale and each valve's CiA 408 control word:
+    /// INIT before the enable, the enable sequence one state per answer (INIT → DISABLED →
+    /// HOLD → ACTIVE), ACTIVE while the loop runs, DISABLED (fail-safe spool) at the end.
+    fn gate(&self, k: u64, nmt_stop: bool, valves: [Option<ValveState>; 2]) -> Gate {
         let since = k.saturating_sub(self.phase_start);
-        let (scale, control_word) = match self.phase {
-            Phase::Startup | Phase::Check | Phase::Disable | Phase::Done => (0.0, 0),
-            Phase::Enable => (0.0, control_word::ENABLE),
+        let (scale, control_words) = match self.phase {
+            Phase::Startup | Phase::Check => (0.0, [control_word::INIT; 2]),
+            Phase::Disable | Phase::Done => (0.0, [control_word::DISABLED; 2]),
+            Phase::Enable => (
+                0.0,
+                valves.map(|v| v.map_or(control_word::DISABLED, ValveState::toward_active)),
+            ),
             Phase::Taper => (
                 self.taper_from * (1.0 - since as f64 / self.c.timing.taper_cycles as f64).max(0.0),
-                control_word::ENABLE,
+                [control_word::ACTIVE; 2],
             ),
-            _ => (1.0, control_word::ENABLE),
+            _ => (1.0, [control_word::ACTIVE; 2]),
         };
         Gate {
             phase: self.phase,
             scale,
-            control_word,
+            control_words,
             send: self.phase != Phase::Done,
             nmt_stop,
         }
@@ -707,11 +721,15 @@ mod tests {
         assert_eq!(g[1000].phase, Phase::Taper);
         assert_eq!(g[1000].scale, 1.0);
         assert!(g[1049].scale < 1.0 && g[1049].scale > 0.0);
-        assert_eq!((g[1050].phase, g[1050].control_word), (Phase::Disable, 0));
+        let disabled = [control_word::DISABLED; 2];
+        assert_eq!(
+            (g[1050].phase, g[1050].control_words),
+            (Phase::Disable, disabled)
+        );
         assert!(
             g[1051..]
                 .iter()
-                .all(|g| g.control_word == 0 && g.scale == 0.0)
+                .all(|g| g.control_words == disabled && g.scale == 0.0)
         );
         let e = seq.ending();
         assert_eq!(e.trip.unwrap().cause, Cause::Skipped);
@@ -815,11 +833,51 @@ mod tests {
         let g = Gate {
             phase: Phase::Disturbance,
             scale: 1.0,
-            control_word: control_word::ENABLE,
+            control_words: [control_word::ACTIVE, control_word::HOLD],
             send: true,
             nmt_stop: false,
         };
-        assert_eq!(g.apply(f64::NAN), 0.0);
-        assert_eq!(g.apply(0.5), 0.5);
+        assert_eq!(g.apply(0, f64::NAN), 0.0);
+        assert_eq!(g.apply(0, 0.5), 0.5);
+        assert_eq!(
+            g.apply(1, 0.5),
+            0.0,
+            "a valve not asked to be ACTIVE gets 0"
+        );
+    }
+
+    /// The enable phase steps each valve through CiA 408's DISABLED, HOLD, ACTIVE by the
+    /// state it reports (Moog's table), one state per answer, each valve on its own.
+    #[test]
+    fn the_enable_phase_asks_each_valve_for_its_next_state() {
+        let mut seq = Sequencer::new(&sine());
+        let mut s = at_rest();
+        s.valve_state = [Some(ValveState::Init), Some(ValveState::Disabled)];
+        let mut k = 0;
+        let g = loop {
+            let g = seq.step(&SeqInputs {
+                cycle: k,
+                trip: None,
+                readiness: Readiness::default(),
+                sample: &s,
+                hold_operator: false,
+                hold_limit: None,
+            });
+            k += 1;
+            if g.phase == Phase::Enable || k > 100 {
+                break g;
+            }
+        };
+        assert_eq!(g.control_words, [0x0001, 0x0003]);
+        s.valve_state = [Some(ValveState::Hold), Some(ValveState::Active)];
+        let g = seq.step(&SeqInputs {
+            cycle: k,
+            trip: None,
+            readiness: Readiness::default(),
+            sample: &s,
+            hold_operator: false,
+            hold_limit: None,
+        });
+        assert_eq!(g.control_words, [0x0007, 0x0007]);
     }
 }

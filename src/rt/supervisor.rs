@@ -30,6 +30,8 @@ pub struct SupervisorConfig {
     pub lockstep: bool,
     pub stuck_cycles: u32,
     pub limits: Limits,
+    /// What each device's EMCY does (`devices.emcy`).
+    pub emcy: PerDevice<bench_config::boot::EmcyRule>,
 }
 
 /// What the shell asks for this cycle (read from its flags before the supervisors run).
@@ -75,6 +77,8 @@ pub struct Verdict {
     pub first_indication: Option<Trip>,
     /// The first overrun burst of the run, where overruns only indicate.
     pub overrun_indication: Option<Trip>,
+    /// An EMCY whose action only indicates, or a valve's first status flag of the run.
+    pub device_indication: Option<Trip>,
 }
 
 /// The supervisors' state.
@@ -92,6 +96,8 @@ pub struct Supervisor {
     prev_force: Option<f64>,
     indicated: [bool; 8],
     overrun_indicated: bool,
+    /// Each valve's status flags already indicated this run.
+    flagged: [bool; 2],
 }
 
 impl Supervisor {
@@ -110,6 +116,7 @@ impl Supervisor {
             prev_force: None,
             indicated: [false; 8],
             overrun_indicated: false,
+            flagged: [false; 2],
         }
     }
 
@@ -128,9 +135,17 @@ impl Supervisor {
     pub fn supervise(&mut self, o: &Observation) -> Verdict {
         self.note(o);
         let mut trip = requests(o);
+        // an EMCY first: it says why a valve went to FAULT in the same cycle
+        let (emcy, flag) = (self.emcy(o), self.valve_flags(o));
+        let mut device_indication = None;
+        match emcy {
+            Some(e) if e.action > Action::Indicate => trip = Trip::stronger(trip, Some(e)),
+            _ => device_indication = emcy.or(flag),
+        }
         trip = Trip::stronger(trip, self.watchdogs(o));
         trip = Trip::stronger(trip, plausibility(o));
         let mut v = self.limits(o);
+        v.device_indication = device_indication;
         match self.overrun(o) {
             Some(t) if t.action >= Action::Stop => trip = Trip::stronger(trip, Some(t)),
             Some(t) if !self.overrun_indicated => {
@@ -165,6 +180,45 @@ impl Supervisor {
         ))
     }
 
+    /// An EMCY as its device's policy takes it: a reset does nothing, a warning and an
+    /// error do what `devices.emcy` says (by default: indicate, e-stop).
+    fn emcy(&self, o: &Observation) -> Option<Trip> {
+        let e = o.inbox.emcy?;
+        let rule = &self.cfg.emcy[e.device];
+        let class = rule.classify(e.error_code, e.error_register);
+        let action = rule.action(class)?;
+        let cause = Cause::Emcy {
+            device: e.device,
+            error_code: e.error_code,
+            error_register: e.error_register,
+            fault_code: e.fault_code,
+            warning: class == bench_config::boot::EmcyClass::Warning,
+        };
+        Some(Trip::new(cause, action, o.cycle))
+    }
+
+    /// A valve's first CiA 408 status flag of the run (limit touched, control deviation)
+    /// while the loop is closed: an indication.
+    fn valve_flags(&mut self, o: &Observation) -> Option<Trip> {
+        use drivers::cia408::status_bit::{CONTROL_DEVIATION, LIMIT_TOUCHED};
+        if !o.phase.closed() {
+            return None;
+        }
+        for (i, d) in [Device::ValveT, Device::ValveD].into_iter().enumerate() {
+            let w = o.sample.valve_word[i];
+            if !self.flagged[i] && w & (LIMIT_TOUCHED | CONTROL_DEVIATION) != 0 {
+                self.flagged[i] = true;
+                let cause = Cause::ValveFlag {
+                    device: d,
+                    limit_touched: w & LIMIT_TOUCHED != 0,
+                    control_deviation: w & CONTROL_DEVIATION != 0,
+                };
+                return Some(Trip::new(cause, Action::Indicate, o.cycle));
+            }
+        }
+        None
+    }
+
     /// Updates the bookkeeping of what arrived.
     fn note(&mut self, o: &Observation) {
         for i in 0..6 {
@@ -195,13 +249,7 @@ impl Supervisor {
     fn watchdogs(&mut self, o: &Observation) -> Option<Trip> {
         let k = o.cycle;
         let estop = |cause| Some(Trip::new(cause, Action::Estop, k));
-        let mut t = o.inbox.emcy.and_then(|e| {
-            estop(Cause::Emcy {
-                device: e.device,
-                error_code: e.error_code,
-                fault_code: e.fault_code,
-            })
-        });
+        let mut t = None;
         for d in Device::ALL {
             if o.inbox.boot_up[dev_index(d)] && t.is_none() {
                 t = estop(Cause::Rebooted { device: d });
@@ -281,7 +329,7 @@ impl Supervisor {
             }
         }
         for (i, d) in [Device::ValveT, Device::ValveD].into_iter().enumerate() {
-            if o.sample.valve_state[i] == Some(ValveState::Fault) {
+            if o.sample.valve_state[i].is_some_and(ValveState::is_fault) {
                 return Some(Trip::new(Cause::ValveFault { device: d }, Action::Estop, k));
             }
         }
@@ -454,6 +502,7 @@ mod tests {
             lockstep: true,
             stuck_cycles: 50,
             limits: *b.limits(),
+            emcy: PerDevice::splat((&bench_config::boot::EmcyPolicy::default()).into()),
         })
     }
 
@@ -547,6 +596,7 @@ mod tests {
         i.emcy = Some(super::super::sample::EmcyEvent {
             device: Device::Supply,
             error_code: 0x3100,
+            error_register: 0x01,
             fault_code: 3,
         });
         let t = sup()
@@ -558,9 +608,26 @@ mod tests {
             t.cause,
             Cause::Emcy {
                 device: Device::Supply,
+                warning: false,
                 ..
             }
         ));
+        // a warning (error register 0: no error pending) only indicates, with its meaning
+        i.emcy = Some(super::super::sample::EmcyEvent {
+            device: Device::Force,
+            error_code: 0x4210,
+            error_register: 0,
+            fault_code: 0,
+        });
+        let v = sup().supervise(&obs(0, Phase::Startup, &smp, &i));
+        assert_eq!(v.trip, None);
+        let w = v.device_indication.expect("indicated");
+        assert_eq!(w.action, Action::Indicate);
+        assert!(
+            w.cause.to_string().contains("0x4210 temperature"),
+            "{}",
+            w.cause
+        );
     }
 
     #[test]

@@ -101,7 +101,17 @@ pub enum Cause {
     Emcy {
         device: Device,
         error_code: u16,
+        error_register: u8,
         fault_code: u8,
+        /// The device's EMCY policy took it as a warning (no error pending).
+        warning: bool,
+    },
+    /// A valve reports a CiA 408 status flag (0x6041 bit 10 limit touched, bit 11 control
+    /// deviation): an indication.
+    ValveFlag {
+        device: Device,
+        limit_touched: bool,
+        control_deviation: bool,
     },
     BusOff {
         bus: u8,
@@ -248,15 +258,7 @@ impl fmt::Display for Cause {
                 "{} rebooted mid-run (boot-up message); its configuration is gone",
                 device.name()
             ),
-            Cause::Emcy {
-                device,
-                error_code,
-                fault_code,
-            } => write!(
-                f,
-                "EMCY from {} (error code 0x{error_code:04X}, fault {fault_code})",
-                device.name()
-            ),
+            Cause::Emcy { .. } | Cause::ValveFlag { .. } => device_report(self, f),
             Cause::BusOff { bus } => write!(f, "bus-off on bus {bus}"),
             Cause::SendFailed { bus } => write!(f, "commands cannot be sent on bus {bus}"),
             Cause::OverrunBurst {
@@ -305,6 +307,45 @@ impl fmt::Display for Trip {
             write!(f, "; {r}")?;
         }
         Ok(())
+    }
+}
+
+/// The text of a device's own report (an EMCY, a valve's status flag).
+fn device_report(c: &Cause, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+    match *c {
+        Cause::Emcy {
+            device,
+            error_code,
+            error_register,
+            fault_code,
+            warning,
+        } => write!(
+            f,
+            "EMCY {} from {}: 0x{error_code:04X} {} (error register 0x{error_register:02X}, fault {fault_code})",
+            if warning { "warning" } else { "error" },
+            device.name(),
+            drivers::canopen::emcy_meaning(error_code)
+        ),
+        Cause::ValveFlag {
+            device,
+            limit_touched,
+            control_deviation,
+        } => write!(
+            f,
+            "{} reports{}{}",
+            device.name(),
+            if limit_touched {
+                " its set-point limited (0x6041 bit 10)"
+            } else {
+                ""
+            },
+            if control_deviation {
+                " a control deviation (0x6041 bit 11)"
+            } else {
+                ""
+            }
+        ),
+        _ => Ok(()),
     }
 }
 

@@ -6,7 +6,8 @@
 use crate::od::{DeviceDictionary, ObjectDictionary};
 use drivers::canopen::{self, Emcy, NmtCommand, NmtState, emcy_code};
 use drivers::devices::{
-    ForceSample, PositionSample, SupplySample, ValveCommand, ValveState, ValveStatus, control_word,
+    ForceSample, PositionSample, SpoolScale, StatusWord, SupplySample, ValveCommand, ValveState,
+    ValveStatus,
 };
 use drivers::frame::Frame;
 use drivers::nodes::{BusMap, Device, NodeIds, PerDevice};
@@ -68,7 +69,9 @@ pub enum Event {
     FaultStarted(FaultKind),
 }
 
-/// One emulated valve amplifier.
+/// One emulated valve amplifier: the CiA 408 device state machine as the vendors run it
+/// (`drivers::cia408`), the set-point acting only when ACTIVE and taken from the bus
+/// (0x6042 = 1) in spool position control (0x6043 = 2).
 #[derive(Debug, Clone, Copy)]
 struct ValveAmp {
     state: ValveState,
@@ -77,8 +80,6 @@ struct ValveAmp {
     /// The command in force.
     active_cmd_v: f64,
     last_control: u16,
-    /// Held by the communication watchdog until the controller disables and re-enables.
-    watchdog_hold: bool,
 }
 
 impl ValveAmp {
@@ -88,37 +89,29 @@ impl ValveAmp {
             pending: None,
             active_cmd_v: 0.0,
             last_control: 0,
-            watchdog_hold: false,
         }
     }
 
-    /// The voltage the spool sees: the command only when ACTIVE, the fail-safe 0 V otherwise.
-    fn spool_input_v(&self) -> f64 {
-        if self.state == ValveState::Active {
+    /// The voltage the spool sees: the bus set-point only when ACTIVE (and taken from the
+    /// bus), the hold or fail-safe position (0 V) otherwise.
+    fn spool_input_v(&self, via_bus: bool) -> f64 {
+        if self.state == ValveState::Active && via_bus {
             self.active_cmd_v
         } else {
             0.0
         }
     }
 
-    /// Applies the pending RPDO at SYNC (CiA 408-like state machine).
+    /// At SYNC: a fault reaction ends in FAULT_HOLD; the pending RPDO's control word steps
+    /// the state machine.
     fn apply_pending(&mut self) {
+        if self.state == ValveState::FaultReaction {
+            self.state = ValveState::FaultHold;
+        }
         let Some(cmd) = self.pending.take() else {
             return;
         };
-        let rising = |bit: u16| cmd.control & bit != 0 && self.last_control & bit == 0;
-        let enable = cmd.control & control_word::ENABLE != 0;
-        self.state = match self.state {
-            ValveState::Fault if rising(control_word::FAULT_RESET) => ValveState::Disabled,
-            ValveState::Fault | ValveState::NotReady => self.state,
-            _ if !enable => {
-                self.watchdog_hold = false;
-                ValveState::Disabled
-            }
-            _ if self.watchdog_hold => ValveState::Hold,
-            _ if cmd.control & control_word::HOLD != 0 => ValveState::Hold,
-            _ => ValveState::Active,
-        };
+        self.state = self.state.next(cmd.control, self.last_control);
         self.active_cmd_v = cmd.spool_cmd_v;
         self.last_control = cmd.control;
     }
@@ -164,6 +157,8 @@ pub struct Emulator {
     sdo: Vec<drivers::sdo::SdoServer>,
     /// What the dictionaries say about heartbeats and the TPDO, per device.
     comm: PerDevice<Comm>,
+    /// The device ignores this cycle's SYNC (its length is not what 0x1019 says).
+    sync_ignored: PerDevice<bool>,
 }
 
 /// A device's communication set-up as its object dictionary has it now.
@@ -175,6 +170,15 @@ struct Comm {
     heartbeat_s: f64,
     /// How old the controller's heartbeat may get (0x1016:1 naming the controller); valves.
     consumer_timeout_s: Option<f64>,
+    /// A second TPDO (the valves ship one valid, as vendors do); none while invalid.
+    tpdo2: Option<(u32, u8, PdoLayout)>,
+    /// Valves: the set-point comes from the bus (0x6042 = 1) in spool position closed loop
+    /// (0x6043 = 2), the only control the emulated valve models.
+    setpoint_via_bus: bool,
+    /// Valves: increments per 100 % (0x6311:1).
+    spool: SpoolScale,
+    /// The SYNC counter overflow value the device expects (0x1019; 0: SYNC without data).
+    sync_overflow: u8,
 }
 
 impl Comm {
@@ -182,10 +186,20 @@ impl Comm {
         let consumer = od
             .unsigned(0x1016, 1)
             .filter(|v| (v >> 16) & 0x7F == u32::from(controller) && v & 0xFFFF != 0);
+        let valve = Kind::of(d) == Kind::Valve;
         Self {
             tpdo: od.tpdo(Kind::of(d)),
             heartbeat_s: f64::from(od.unsigned(0x1017, 0).unwrap_or(0) as u16) / 1000.0,
             consumer_timeout_s: consumer.map(|v| f64::from(v as u16) / 1000.0),
+            tpdo2: od.tpdo_n(Kind::of(d), 1),
+            setpoint_via_bus: valve
+                && od.unsigned(0x6042, 0) == Some(1)
+                && od.unsigned(0x6043, 0) == Some(2),
+            spool: SpoolScale {
+                reference: od.signed16(0x6311, 1).unwrap_or(16384),
+                ..SpoolScale::default()
+            },
+            sync_overflow: od.unsigned(0x1019, 0).unwrap_or(0) as u8,
         }
     }
 }
@@ -218,7 +232,10 @@ impl Emulator {
         let mut e = Self {
             cfg,
             params,
-            router: DeviceRouter { nodes: cfg.nodes },
+            router: DeviceRouter {
+                nodes: cfg.nodes,
+                spool: [SpoolScale::default(); 2],
+            },
             state: plant::initial_state(&params),
             t_s: 0.0,
             sensors: SensorModel::new(seed),
@@ -251,7 +268,12 @@ impl Emulator {
                 tpdo: None,
                 heartbeat_s: 0.0,
                 consumer_timeout_s: None,
+                tpdo2: None,
+                setpoint_via_bus: false,
+                spool: SpoolScale::default(),
+                sync_overflow: 0,
             }),
+            sync_ignored: PerDevice::splat(false),
         };
         e.od = e.power_on.clone();
         for i in 0..6 {
@@ -327,18 +349,16 @@ impl Emulator {
             self.push(self.cfg.bus_map.of(d), hb);
         }
         if let Some(v) = valve_index(d) {
-            let new = match s {
-                NmtState::BootUp => ValveState::NotReady,
-                NmtState::PreOperational | NmtState::Operational => {
-                    if self.valves[v].state == ValveState::NotReady
-                        || self.valves[v].state == ValveState::Active
-                    {
-                        ValveState::Disabled
-                    } else {
-                        self.valves[v].state
-                    }
+            let now = self.valves[v].state;
+            // NMT moves communication, not the device state machine: it only finishes the
+            // initialisation after a boot-up, and an ACTIVE valve that loses its RPDOs holds
+            let new = match (s, now) {
+                (NmtState::BootUp, _) => ValveState::NotReady,
+                (_, ValveState::NotReady) => ValveState::Init,
+                (NmtState::PreOperational | NmtState::Stopped, ValveState::Active) => {
+                    ValveState::Hold
                 }
-                NmtState::Stopped => ValveState::Hold,
+                _ => now,
             };
             self.set_valve(d, new);
         }
@@ -377,6 +397,9 @@ impl Emulator {
     /// period restarts the producer (CiA 301).
     fn refresh_comm(&mut self, i: usize) {
         let new = Comm::of(&self.od[i], Device::ALL[i], self.cfg.nodes.controller);
+        if let Some(v) = valve_index(Device::ALL[i]) {
+            self.router.spool[v] = new.spool;
+        }
         if new.heartbeat_s != self.comm[i].heartbeat_s {
             self.next_heartbeat_s[i] = self.t_s + new.heartbeat_s;
         }
@@ -406,7 +429,10 @@ impl Emulator {
         }
         match self.router.decode(frame) {
             Ok(ToDevices::Nmt(cmd, node)) => self.on_nmt(bus, cmd, node),
-            Ok(ToDevices::Sync(c)) => self.on_sync_frame(bus, c),
+            Ok(ToDevices::Sync(c)) => {
+                self.check_sync_length(bus, c.is_some());
+                self.on_sync_frame(bus, c)
+            }
             Ok(ToDevices::ValveCommand(d, cmd)) => {
                 let v = valve_index(d).expect("valve");
                 if self.nmt[dev_index(d)] == NmtState::Operational {
@@ -479,7 +505,6 @@ impl Emulator {
             v.pending = None;
             v.active_cmd_v = 0.0;
             v.last_control = 0;
-            v.watchdog_hold = false;
         }
     }
 
@@ -488,11 +513,17 @@ impl Emulator {
     /// own bus's SYNC arrives, as real devices do. In lock-step the plant advances one period
     /// once the SYNC has arrived on every bus: by then every RPDO of the previous cycle is in
     /// (frames keep their order per bus), whatever the interleaving of the buses.
-    fn on_sync_frame(&mut self, bus: usize, counter: u8) {
+    fn on_sync_frame(&mut self, bus: usize, counter: Option<u8>) {
         let buses = self.cfg.bus_map.bus_count().min(2);
         if bus >= buses {
             return;
         }
+        // a SYNC without a counter is the next cycle's once this bus had the current one's
+        let counter = counter.unwrap_or_else(|| match self.sync_counter {
+            Some(c) if !self.sync_done[bus] => c,
+            Some(c) => canopen::next_sync_counter(c),
+            None => 1,
+        });
         if self.sync_counter != Some(counter) {
             self.begin_sync(counter);
         }
@@ -501,7 +532,10 @@ impl Emulator {
         }
         self.sync_done[bus] = true;
         for (i, d) in [Device::ValveT, Device::ValveD].into_iter().enumerate() {
-            if self.on_bus(d, bus) && self.nmt[dev_index(d)] == NmtState::Operational {
+            if self.on_bus(d, bus)
+                && self.nmt[dev_index(d)] == NmtState::Operational
+                && !self.sync_ignored[d]
+            {
                 let before = self.valves[i].state;
                 self.valves[i].apply_pending();
                 if self.valves[i].state != before {
@@ -530,6 +564,30 @@ impl Emulator {
         }
         if self.sync_done[..buses].iter().all(|&d| d) && self.cfg.lockstep {
             self.advance(self.cfg.period_s);
+        }
+    }
+
+    /// CiA 301: a device whose 0x1019 is 0 expects a SYNC without data, one with a counter
+    /// overflow value a SYNC with a counter; another length is a protocol error (EMCY 0x8240,
+    /// "unexpected SYNC data length", once until it is right again), and the device ignores
+    /// that SYNC (CANopenNode does the same).
+    fn check_sync_length(&mut self, bus: usize, has_counter: bool) {
+        for d in Device::ALL {
+            if !self.on_bus(d, bus) || self.nmt[d] == NmtState::Stopped {
+                continue;
+            }
+            let wrong = has_counter != (self.comm[d].sync_overflow > 0);
+            if wrong && !self.sync_ignored[d] {
+                self.emcy(
+                    d,
+                    Emcy {
+                        error_code: emcy_code::SYNC_LENGTH,
+                        error_register: 0x11,
+                        fault_code: 0,
+                    },
+                );
+            }
+            self.sync_ignored[d] = wrong;
         }
     }
 
@@ -571,7 +629,7 @@ impl Emulator {
                 if f.kind == FaultKind::ValveFault {
                     for d in [Device::ValveT, Device::ValveD] {
                         if f.hits(d) {
-                            self.set_valve(d, ValveState::Fault);
+                            self.set_valve(d, ValveState::FaultReaction);
                             self.emcy(
                                 d,
                                 Emcy {
@@ -638,8 +696,8 @@ impl Emulator {
     fn valve_communication_lost(&mut self, i: usize) {
         let d = [Device::ValveT, Device::ValveD][i];
         if matches!(self.valves[i].state, ValveState::Active) {
-            self.valves[i].watchdog_hold = true;
-            self.set_valve(d, ValveState::Hold);
+            // the fault reaction of a valve that lost its master: FAULT_HOLD, reset needed
+            self.set_valve(d, ValveState::FaultReaction);
             self.emcy(
                 d,
                 Emcy {
@@ -711,7 +769,6 @@ impl Emulator {
             } else {
                 &self.params.disturbance
             };
-            let u_sat = side.valve.u_sat_v;
             let r = rs[dev_index(d)];
             let (spool, pa, pb) = if i == 0 {
                 (r.spool_t_v, r.p_a_t_pa, r.p_b_t_pa)
@@ -719,19 +776,34 @@ impl Emulator {
                 (r.spool_d_v, r.p_a_d_pa, r.p_b_d_pa)
             };
             let v = &self.valves[i];
-            let cmd = v.spool_input_v();
+            let comm = self.comm[d];
+            let cmd = v.spool_input_v(comm.setpoint_via_bus);
             let s = ValveStatus {
-                state: v.state,
-                limit_touched: cmd.abs() >= side.valve.saturation_knee * u_sat,
-                control_deviation: (spool - side.valve.limited_input_v(cmd)).abs() > 0.5 * u_sat,
-                fail_safe: v.state != ValveState::Active,
+                // CiA 408: bit 10 when the set-point limit (0x6320/0x6321, ±100 %) clamps the
+                // set-point; bit 11 when the spool is further from its set-point than the
+                // monitoring window (here 10 % of full scale: a stuck or broken spool)
+                status: StatusWord {
+                    limit_touched: v.active_cmd_v.abs() >= comm.spool.full_scale_v,
+                    control_deviation: (spool - side.valve.limited_input_v(cmd)).abs()
+                        > 0.1 * comm.spool.full_scale_v,
+                    ..StatusWord::of(v.state)
+                },
                 sync: Some(sync),
                 spool_v: spool,
                 p_a_pa: pa,
                 p_b_pa: pb,
             };
             if let Some((cob, l)) = self.tpdo_due(d, sync) {
-                self.emit(d, s.encode(&l, cob));
+                self.emit(d, s.encode(&l, cob, &comm.spool));
+            }
+            if let Some((cob, every, l)) = comm.tpdo2
+                && u64::from(sync - 1).is_multiple_of(u64::from(every.max(1)))
+                && self.nmt[d] == NmtState::Operational
+                && !self.silent(d)
+                && !self.sync_ignored[d]
+                && let Ok(f) = s.encode(&l, cob, &comm.spool)
+            {
+                self.push(self.cfg.bus_map.of(d), f);
             }
         }
     }
@@ -792,6 +864,9 @@ impl Emulator {
     /// transmission type n sends on every n-th counter (1, 1 + n, ...), so a lost SYNC does
     /// not shift its cycle.
     fn tpdo_due(&self, d: Device, sync: u8) -> Option<(u32, PdoLayout)> {
+        if self.sync_ignored[d] {
+            return None;
+        }
         let (cob, every, layout) = self.comm[dev_index(d)].tpdo?;
         u64::from(sync - 1)
             .is_multiple_of(u64::from(every.max(1)))
@@ -844,8 +919,8 @@ impl Emulator {
         let substeps = p.substeps(dt_s);
         let h = dt_s / substeps as f64;
         let mut inp = Inputs {
-            u_t_v: self.valves[0].spool_input_v(),
-            u_d_v: self.valves[1].spool_input_v(),
+            u_t_v: self.valves[0].spool_input_v(self.comm[Device::ValveT].setpoint_via_bus),
+            u_d_v: self.valves[1].spool_input_v(self.comm[Device::ValveD].setpoint_via_bus),
             p_s_pa: self.supply_pa(),
             x_d_imposed_m: 0.0,
             v_d_imposed_m_s: 0.0,
@@ -895,6 +970,7 @@ mod tests {
     use super::*;
     use bench_config::faults::Fault;
     use drivers::canopen::{heartbeat_frame, nmt_frame, sync_frame};
+    use drivers::devices::control_word;
     use drivers::router::{ControllerRouter, ToController};
 
     fn emu(faults: Vec<Fault>) -> Emulator {
@@ -911,8 +987,22 @@ mod tests {
         e.on_frame(1, f);
     }
 
-    /// Starts every node and returns the frames of the first SYNC.
+    /// Writes `v` into `index:0` of every device over SDO (as the boot does).
+    fn write_all_devices(e: &mut Emulator, index: u16, v: &[u8]) {
+        let n = NodeIds::default();
+        let map = EmulatorConfig::default().bus_map;
+        for d in Device::ALL {
+            let mut c = drivers::sdo::SdoClient::new(n.of(d), 1_000_000);
+            let f = c.download(index, 0, v, 0).unwrap();
+            e.on_frame(map.of(d), &f);
+        }
+    }
+
+    /// Sets every device's SYNC counter (0x1019 = 240, as the boot does), starts every node
+    /// and returns the frames of the first SYNC.
     fn started(e: &mut Emulator) -> Vec<(usize, Frame)> {
+        write_all_devices(e, 0x1019, &[240]);
+        e.drain_outbox().for_each(drop);
         both(e, &nmt_frame(NmtCommand::Start, 0));
         both(e, &sync_frame(1));
         e.drain_outbox().collect()
@@ -934,7 +1024,7 @@ mod tests {
                 control,
                 spool_cmd_v: v,
             }
-            .encode(n.rpdo(Device::ValveT))
+            .encode(n.rpdo(Device::ValveT), &SpoolScale::default())
             .unwrap(),
         );
         e.on_frame(
@@ -943,10 +1033,45 @@ mod tests {
                 control,
                 spool_cmd_v: 0.0,
             }
-            .encode(n.rpdo(Device::ValveD))
+            .encode(n.rpdo(Device::ValveD), &SpoolScale::default())
             .unwrap(),
         );
         both(e, &heartbeat_frame(n.controller, NmtState::Operational));
+    }
+
+    /// Both valves take their set-point from the bus (0x6042 = 1) in spool position closed
+    /// loop (0x6043 = 2), written over SDO as the boot does.
+    fn setpoint_via_bus(e: &mut Emulator) {
+        let n = NodeIds::default();
+        for (d, bus) in [(Device::ValveT, 0), (Device::ValveD, 1)] {
+            for (index, v) in [(0x6042u16, vec![1u8]), (0x6043, vec![2, 0])] {
+                let mut c = drivers::sdo::SdoClient::new(n.of(d), 1_000_000);
+                let f = c.download(index, 0, &v, 0).unwrap();
+                e.on_frame(bus, &f);
+            }
+        }
+        let answers: Vec<_> = e
+            .drain_outbox()
+            .filter(|(_, f)| (0x580..0x600).contains(&f.id))
+            .collect();
+        assert!(
+            answers.len() == 4 && answers.iter().all(|(_, f)| f.data()[0] == 0x60),
+            "written: {answers:?}"
+        );
+    }
+
+    /// The enable sequence of the CiA 408 state machine: DISABLED, HOLD, ACTIVE.
+    fn activate(e: &mut Emulator, mut counter: u8) -> u8 {
+        for cw in [
+            control_word::DISABLED,
+            control_word::HOLD,
+            control_word::ACTIVE,
+        ] {
+            command(e, cw, 0.0);
+            both(e, &sync_frame(counter));
+            counter += 1;
+        }
+        counter
     }
 
     #[test]
@@ -1006,35 +1131,58 @@ mod tests {
     }
 
     #[test]
-    fn the_valve_needs_an_enable_and_applies_rpdos_at_the_next_sync() {
+    fn the_valve_steps_disabled_hold_active_and_applies_rpdos_at_the_next_sync() {
         let mut e = emu(vec![]);
         started(&mut e);
-        assert_eq!(e.valve_states(), [ValveState::Disabled; 2]);
-        command(&mut e, control_word::ENABLE, 0.2);
-        assert_eq!(
-            e.valve_states()[0],
-            ValveState::Disabled,
-            "not before the SYNC"
-        );
-        let spool_before = e.state()[plant::T + plant::XV];
+        setpoint_via_bus(&mut e);
+        assert_eq!(e.valve_states(), [ValveState::Init; 2]);
+        // CiA 402's enable (bit 0) only disables a CiA 408 valve: it never becomes active
+        command(&mut e, 0x0001, 0.2);
         both(&mut e, &sync_frame(2));
+        assert_eq!(e.valve_states()[0], ValveState::Disabled);
+        command(&mut e, control_word::HOLD, 0.2);
+        both(&mut e, &sync_frame(3));
+        assert_eq!(e.valve_states()[0], ValveState::Hold);
+        command(&mut e, control_word::ACTIVE, 0.2);
+        assert_eq!(e.valve_states()[0], ValveState::Hold, "not before the SYNC");
+        let spool_before = e.state()[plant::T + plant::XV];
+        both(&mut e, &sync_frame(4));
         assert_eq!(e.valve_states()[0], ValveState::Active);
         assert!(
             e.state()[plant::T + plant::XV] > spool_before + 1e-6,
             "the spool moves once the command is in force"
         );
-        // without the enable bit the amplifier disables and the spool returns
-        command(&mut e, 0, 0.2);
-        both(&mut e, &sync_frame(3));
+        // DISABLED: through HOLD to DISABLED at once, the spool returns
+        command(&mut e, control_word::DISABLED, 0.2);
+        both(&mut e, &sync_frame(5));
         assert_eq!(e.valve_states()[0], ValveState::Disabled);
     }
 
+    /// Out of the box the set-point comes locally (0x6042 = 2): ACTIVE, the bus command does
+    /// not move the spool until the device mode says "via the bus".
     #[test]
-    fn without_the_controller_heartbeat_the_valves_hold_and_send_emcy() {
+    fn a_bus_set_point_acts_only_in_device_mode_bus() {
         let mut e = emu(vec![]);
         started(&mut e);
-        command(&mut e, control_word::ENABLE, 0.0);
-        both(&mut e, &sync_frame(2));
+        let c = activate(&mut e, 2);
+        assert_eq!(e.valve_states()[0], ValveState::Active);
+        let before = e.state()[plant::T + plant::XV];
+        command(&mut e, control_word::ACTIVE, 0.2);
+        both(&mut e, &sync_frame(c));
+        both(&mut e, &sync_frame(c + 1));
+        assert!((e.state()[plant::T + plant::XV] - before).abs() < 1e-9);
+        setpoint_via_bus(&mut e);
+        command(&mut e, control_word::ACTIVE, 0.2);
+        both(&mut e, &sync_frame(c + 2));
+        both(&mut e, &sync_frame(c + 3));
+        assert!(e.state()[plant::T + plant::XV] > before + 1e-6);
+    }
+
+    #[test]
+    fn without_the_controller_heartbeat_the_valves_go_to_fault_hold_and_send_emcy() {
+        let mut e = emu(vec![]);
+        started(&mut e);
+        let c = activate(&mut e, 2);
         assert_eq!(e.valve_states(), [ValveState::Active; 2]);
         e.drain_outbox().for_each(drop);
         let mut emcy = Vec::new();
@@ -1044,13 +1192,13 @@ mod tests {
             e.on_frame(
                 0,
                 &ValveCommand {
-                    control: control_word::ENABLE,
+                    control: control_word::ACTIVE,
                     spool_cmd_v: 0.0,
                 }
-                .encode(n.rpdo(Device::ValveT))
+                .encode(n.rpdo(Device::ValveT), &SpoolScale::default())
                 .unwrap(),
             );
-            both(&mut e, &sync_frame(canopen::sync_counter(k + 2)));
+            both(&mut e, &sync_frame(canopen::sync_counter(k + c as u64)));
             emcy.extend(
                 e.drain_outbox()
                     .filter(|(_, f)| f.id == 0x090)
@@ -1059,24 +1207,59 @@ mod tests {
         }
         assert_eq!(
             e.valve_states(),
-            [ValveState::Hold; 2],
-            "held by the amplifiers' own watchdog"
+            [ValveState::FaultHold; 2],
+            "the amplifiers' own fault reaction"
         );
         let first = Emcy::parse(emcy.first().expect("EMCY sent").data()).unwrap();
         assert_eq!(first.error_code, emcy_code::COMMUNICATION);
-        // the hold is latched: enabling again does not release it without a disable first
-        command(&mut e, control_word::ENABLE, 0.0);
+        // a fault is latched: ACTIVE does not release it, a rising reset bit does
+        command(&mut e, control_word::ACTIVE, 0.0);
         both(&mut e, &sync_frame(200));
-        assert_eq!(e.valve_states()[0], ValveState::Hold);
-        command(&mut e, 0, 0.0);
+        assert_eq!(e.valve_states()[0], ValveState::FaultHold);
+        command(&mut e, control_word::HOLD | control_word::R, 0.0);
         both(&mut e, &sync_frame(201));
-        command(&mut e, control_word::ENABLE, 0.0);
+        assert_eq!(e.valve_states()[0], ValveState::Hold);
+        command(&mut e, control_word::ACTIVE, 0.0);
         both(&mut e, &sync_frame(202));
         assert_eq!(e.valve_states()[0], ValveState::Active);
     }
 
+    /// CiA 301: a device whose 0x1019 is 0 takes a SYNC without data; a SYNC with a counter
+    /// is a protocol error (EMCY 0x8240) and is ignored until 0x1019 says otherwise.
     #[test]
-    fn a_valve_fault_needs_a_fault_reset_edge() {
+    fn a_sync_of_the_wrong_length_is_an_emcy_and_ignored() {
+        let mut e = emu(vec![]);
+        e.drain_outbox().for_each(drop);
+        both(&mut e, &nmt_frame(NmtCommand::Start, 0));
+        both(&mut e, &sync_frame(1));
+        let frames: Vec<_> = e.drain_outbox().collect();
+        let tpdos = |f: &[(usize, Frame)]| {
+            f.iter()
+                .filter(|(_, f)| (0x180..0x300).contains(&f.id))
+                .count()
+        };
+        assert_eq!(tpdos(&frames), 0, "no TPDO answers the SYNC");
+        let emcy: Vec<u16> = frames
+            .iter()
+            .filter(|(_, f)| (0x81..0x100).contains(&f.id))
+            .filter_map(|(_, f)| Emcy::parse(f.data()).map(|x| x.error_code))
+            .collect();
+        assert_eq!(emcy, [emcy_code::SYNC_LENGTH; 6], "one EMCY per device");
+        both(&mut e, &sync_frame(2));
+        assert!(
+            e.drain_outbox()
+                .all(|(_, f)| !(0x81..0x100).contains(&f.id)),
+            "reported once"
+        );
+        // without data it is right for 0x1019 = 0
+        both(&mut e, &canopen::sync_frame_of(None));
+        let frames: Vec<_> = e.drain_outbox().collect();
+        // TPDO1 of each but the supply (every 10th SYNC: this is the third), the valves' TPDO2s
+        assert_eq!(tpdos(&frames), 5 + 2);
+    }
+
+    #[test]
+    fn a_valve_fault_needs_a_rising_reset_bit() {
         let mut e = emu(vec![Fault {
             kind: FaultKind::ValveFault,
             device: Some(Device::ValveT),
@@ -1087,17 +1270,21 @@ mod tests {
         let frames = started(&mut e);
         assert!(frames.iter().any(|(_, f)| f.id == 0x090
             && Emcy::parse(f.data()).unwrap().error_code == emcy_code::HARDWARE));
-        assert_eq!(e.valve_states()[0], ValveState::Fault);
-        command(&mut e, control_word::ENABLE, 0.1);
+        assert!(e.valve_states()[0].is_fault());
+        command(&mut e, control_word::ACTIVE, 0.1);
         both(&mut e, &sync_frame(2));
         assert_eq!(
             e.valve_states()[0],
-            ValveState::Fault,
-            "enable alone does not clear a fault"
+            ValveState::FaultHold,
+            "ACTIVE alone does not clear a fault"
         );
-        command(&mut e, control_word::FAULT_RESET, 0.0);
+        // CiA 402's fault reset (bit 7) is not CiA 408's (bit 3)
+        command(&mut e, control_word::HOLD | 0x0080, 0.0);
         both(&mut e, &sync_frame(3));
-        assert_eq!(e.valve_states()[0], ValveState::Disabled);
+        assert_eq!(e.valve_states()[0], ValveState::FaultHold);
+        command(&mut e, control_word::HOLD | control_word::R, 0.0);
+        both(&mut e, &sync_frame(4));
+        assert_eq!(e.valve_states()[0], ValveState::Hold);
     }
 
     #[test]
@@ -1109,7 +1296,7 @@ mod tests {
             for k in 0..300u64 {
                 command(
                     &mut e,
-                    control_word::ENABLE,
+                    control_word::ACTIVE,
                     0.05 * ((k as f64) * 0.05).sin(),
                 );
                 both(&mut e, &sync_frame(canopen::sync_counter(k + 1)));
@@ -1124,15 +1311,17 @@ mod tests {
     fn a_reset_to_all_nodes_power_cycles_the_bench() {
         let mut e = emu(vec![]);
         started(&mut e);
-        command(&mut e, control_word::ENABLE, 0.2);
-        for k in 2..50 {
+        setpoint_via_bus(&mut e);
+        let c = activate(&mut e, 2);
+        command(&mut e, control_word::ACTIVE, 0.2);
+        for k in c..50 {
             both(&mut e, &sync_frame(k));
         }
         assert!(e.state()[plant::T + plant::X].abs() > 1e-6 && e.time_s() > 0.04);
         both(&mut e, &nmt_frame(NmtCommand::ResetNode, 0));
         assert_eq!(e.time_s(), 0.0);
         assert_eq!(*e.state(), plant::initial_state(e.params()));
-        assert_eq!(e.valve_states(), [ValveState::Disabled; 2]);
+        assert_eq!(e.valve_states(), [ValveState::Init; 2]);
     }
 
     #[test]

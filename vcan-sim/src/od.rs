@@ -89,10 +89,20 @@ impl ObjectDictionary {
     /// The TPDO as the device will send it: COB-ID (none while invalid, bit 31), every how
     /// many SYNCs, and the layout of its mapping.
     pub fn tpdo(&self, kind: Kind) -> Option<(u32, u8, PdoLayout)> {
-        let cob = self.unsigned(0x1800, 1)?;
-        let every = self.unsigned(0x1800, 2)? as u8;
-        let layout = PdoLayout::build(kind, &self.mapped(0x1A00, None), false).ok()?;
+        self.tpdo_n(kind, 0)
+    }
+
+    /// TPDO `n + 1` (0x1800 + n, 0x1A00 + n) as `tpdo` says.
+    pub fn tpdo_n(&self, kind: Kind, n: u16) -> Option<(u32, u8, PdoLayout)> {
+        let cob = self.unsigned(0x1800 + n, 1)?;
+        let every = self.unsigned(0x1800 + n, 2)? as u8;
+        let layout = PdoLayout::build(kind, &self.mapped(0x1A00 + n, None), false).ok()?;
         (cob & 0x8000_0000 == 0 && layout.dlc() > 0).then_some((cob & 0x7FF, every, layout))
+    }
+
+    /// A signed 16-bit value, if the object exists.
+    pub fn signed16(&self, index: u16, sub: u8) -> Option<i16> {
+        Some(self.unsigned(index, sub)? as u16 as i16)
     }
 }
 
