@@ -340,3 +340,75 @@ fn a_signal_during_a_long_boot_up_wait_stops_it_at_once() {
     assert!(t0.elapsed().as_secs_f64() < 2.0, "{:?}", t0.elapsed());
     assert!(e.to_string().contains("nothing moved"));
 }
+
+/// CiA 301 devices answer SDO only in pre-operational and operational; every run ends with
+/// NMT stop. The next campaign's identity check and boot must first bring them back (a
+/// second campaign against one long-running bench, or a `run` after `tare`).
+#[test]
+fn a_bench_left_stopped_by_the_last_run_is_checked_and_booted_again() {
+    let cfg = BenchConfig::shipped();
+    let mut tr = sim(&cfg, vec![]);
+    boot_lines(&cfg, &mut tr).0.unwrap();
+    for b in 0..tr.bus_count() {
+        tr.send(b, &canopen::nmt_frame(NmtCommand::Stop, 0))
+            .unwrap();
+    }
+    while let Ok(Some(_)) = tr.recv_until(0) {}
+    hivc_bench::buses::devices::verify(&cfg, &mut tr).unwrap();
+    boot_lines(&cfg, &mut tr).0.unwrap();
+}
+
+/// What the boot writes that a vendor's device needs: the SYNC counter (0x1019), the valve's
+/// device and control mode (0x6042 = 1, 0x6043 = 2), every unused PDO invalid (the valve's
+/// shipped TPDO2), the bench file's own `devices.sdo` writes read back; the valve's spool
+/// reference read from 0x6311.
+#[test]
+fn the_boot_writes_what_vendors_devices_need_and_reads_the_spool_scaling() {
+    let cfg = bench(|r| {
+        r.devices.sdo.insert(
+            "position_t".into(),
+            vec![bench_config::boot::RawSdoWrite {
+                index: 0x6200,
+                sub: 0,
+                data_type: bench_config::boot::SdoType::U16,
+                value: toml::Value::Integer(0),
+            }],
+        );
+    });
+    let mut tr = sim(&cfg, vec![]);
+    assert_eq!(
+        u32_at(&tr, Device::ValveT, 0x1801, 1),
+        0x280 + 16,
+        "shipped valid"
+    );
+    let report = boot::boot(&cfg, &mut tr, &mut |_| {}, &|| None).unwrap();
+    for d in Device::ALL {
+        assert_eq!(u32_at(&tr, d, 0x1019, 0), 240, "{d:?}");
+    }
+    for v in [Device::ValveT, Device::ValveD] {
+        assert_eq!(u32_at(&tr, v, 0x6042, 0), 1);
+        assert_eq!(u32_at(&tr, v, 0x6043, 0), 2);
+        assert_ne!(u32_at(&tr, v, 0x1801, 1) & 0x8000_0000, 0, "TPDO2 invalid");
+    }
+    assert_eq!(report.spool[0].reference, 16384);
+    assert_eq!(report.spool_unit_prefix[0], Some((0, 0)));
+    // an object the device does not have is refused with the device's own abort and text
+    let cfg = bench(|r| {
+        r.devices.sdo.insert(
+            "force".into(),
+            vec![bench_config::boot::RawSdoWrite {
+                index: 0x6200,
+                sub: 0,
+                data_type: bench_config::boot::SdoType::U16,
+                value: toml::Value::Integer(1),
+            }],
+        );
+    });
+    let mut tr = sim(&cfg, vec![]);
+    let e = boot_lines(&cfg, &mut tr).0.unwrap_err().to_string();
+    assert!(
+        e.contains("node 32 (force) refused devices.sdo 0x6200:00"),
+        "{e}"
+    );
+    assert!(e.contains("0x06020000 (object does not exist"), "{e}");
+}

@@ -49,6 +49,10 @@ fn two_process_bench_on_vcan_matches_in_process() {
         }
     };
     println!("VM scenario log:\n{}", read(&results.join("vm-tests.log")));
+    if std::env::var("HIVC_VM_ONLY").as_deref() == Ok("canopen") {
+        canopen_peers(&results); // run.sh ran the canopen group only
+        return;
+    }
 
     // 4. the drivers' SocketCAN backend tests, inside the VM
     let t = read(&results.join("socketcan-tests.txt"));
@@ -231,73 +235,160 @@ fn canopen_peers(results: &Path) {
     assert!(d.contains("vcan0: up, no bit timing (virtual)"), "{d}");
     assert!(d.contains("exit 0"), "{d}");
 
-    // 7b. python-canopen LocalNodes play the devices; hivc-bench boots, configures and runs
-    assert_eq!(
-        read(&results.join("canopen.exit")).trim(),
-        "0",
-        "{}\n{}",
-        read(&results.join("hivc-canopen.txt")),
-        read(&results.join("canopen-devices.txt"))
-    );
-    let man = json(&results.join("canopen/manifest.json"));
-    assert_eq!(man["outcome"], "completed");
-    assert_eq!(man["pdo"]["layout"], "cia");
-    let dev = json(&results.join("canopen-devices.json"));
-    println!("{}", serde_json::to_string_pretty(&dev).unwrap());
-    let cia = |d: &str| -> Vec<u64> {
-        let k = drivers::pdo::Kind::of(
-            *drivers::nodes::Device::ALL
-                .iter()
-                .find(|x| x.name() == d)
-                .unwrap(),
-        );
-        drivers::pdo::Preset::Cia
-            .objects(k)
-            .iter()
-            .map(|o| u64::from(o.entry()))
-            .collect()
-    };
-    for name in [
-        "valve_t",
-        "valve_d",
-        "force",
-        "position_t",
-        "position_d",
-        "supply",
+    // 7b. one long-running vcan-sim: a campaign, a second one, tare, a third (each run ends
+    // with NMT stop; CiA 301 devices do not answer SDO in Stopped)
+    for (name, exit) in [
+        ("again-1", "again-1.exit"),
+        ("again-2", "again-2.exit"),
+        ("tare", "tare.exit"),
+        ("again-3", "again-3.exit"),
     ] {
+        assert_eq!(
+            read(&results.join(exit)).trim(),
+            "0",
+            "{name}: {}",
+            read(&results.join(format!("hivc-{name}.txt")))
+        );
+    }
+    for k in 1..=3 {
+        let m = json(&results.join(format!("again-{k}/manifest.json")));
+        assert_eq!(m["outcome"], "completed", "campaign {k} on one vcan-sim");
+    }
+    println!("tare: {}", read(&results.join("hivc-tare.txt")).trim());
+
+    // 7c. strict python-canopen devices, the valves from a vendor-style EDS: two campaigns
+    for k in 1..=2 {
+        assert_eq!(
+            read(&results.join(format!("canopen-{k}.exit"))).trim(),
+            "0",
+            "{}\n{}",
+            read(&results.join(format!("hivc-canopen-{k}.txt"))),
+            read(&results.join("canopen-devices.txt"))
+        );
+        let man = json(&results.join(format!("canopen-{k}/manifest.json")));
+        assert_eq!(man["outcome"], "completed");
+        assert_eq!(man["pdo"]["layout"], "cia");
+    }
+    strict_devices(results, &json(&results.join("canopen-devices.json")));
+}
+
+/// What the strict python-canopen devices saw. Every expected value is written here from the
+/// standards and the vendor-style EDS (tests/vcan-vm/vendor-eds), none from hivc-bench's
+/// presets: mapping entries are CiA 301 (index << 16 | sub << 8 | bits) of the profiles'
+/// objects (CiA 404 0x9130:1 field value, 0x6150:1 status; CiA 406 0x6004 position,
+/// 0x6030:1 speed; CiA 408 0x6041 status word, 0x6301:1 actual spool, 0x6040 control word,
+/// 0x6300:1 set-point; the vendor's 0x3204:1/2 pressures).
+fn strict_devices(results: &Path, dev: &serde_json::Value) {
+    println!("{}", serde_json::to_string(dev).unwrap());
+    let valve = [0x6041_0010u64, 0x6301_0110, 0x3204_0110, 0x3204_0210];
+    let expected: [(&str, &[u64]); 6] = [
+        ("valve_t", &valve),
+        ("valve_d", &valve),
+        ("force", &[0x9130_0120, 0x6150_0108]),
+        ("position_t", &[0x6004_0020, 0x6030_0110, 0x2001_0008]),
+        ("position_d", &[0x6004_0020, 0x6030_0110, 0x2001_0008]),
+        (
+            "supply",
+            &[0x7130_0110, 0x7130_0210, 0x7130_0310, 0x6150_0108],
+        ),
+    ];
+    for (name, mapping) in expected {
         let n = &dev[name];
-        let mapping: Vec<u64> = n["tpdo_mapping"]
+        let got: Vec<u64> = n["tpdo_mapping"]
             .as_array()
             .unwrap()
             .iter()
             .map(|v| v.as_u64().unwrap())
             .collect();
-        assert_eq!(mapping, cia(name), "{name}: the mapping hivc-bench wrote");
+        assert_eq!(got, mapping, "{name}: the mapping hivc-bench wrote");
         assert_eq!(n["heartbeat_ms"], 100, "{name}");
         assert_eq!(n["sync_cob_id"], 0x80, "{name}");
+        assert_eq!(n["refused_writes"], serde_json::json!([]), "{name}");
+        assert_eq!(
+            n["sdo_requests_in_stopped"], 0,
+            "{name}: SDO only when served"
+        );
+        assert_eq!(n["syncs_of_wrong_length"], 0, "{name}: SYNC as 0x1019 says");
+        assert_eq!(n["other_pdos_valid"], serde_json::json!([]), "{name}");
         let node = n["node"].as_u64().unwrap();
+        // the vendor's valve EDS sets bit 30 (no RTR); the boot keeps the device's bits
+        let bit30 = if name.starts_with("valve") {
+            1 << 30
+        } else {
+            0
+        };
         assert_eq!(
             n["tpdo_cob_id"].as_u64(),
-            Some(0x180 + node),
-            "{name}: TPDO valid"
+            Some(bit30 | (0x180 + node)),
+            "{name}"
         );
         let every = if name == "supply" { 10 } else { 1 };
         assert_eq!(n["tpdo_transmission_type"], every, "{name}");
-        assert!(n["bootups"].as_u64().unwrap() >= 1, "{name}: reset at boot");
-        assert!(n["tpdos_sent"].as_u64().unwrap() > 100, "{name}");
+        assert_eq!(
+            n["bootups"].as_u64(),
+            Some(3),
+            "{name}: power-on and one reset per campaign"
+        );
     }
-    for name in ["valve_t", "valve_d"] {
+    for (i, name) in ["valve_t", "valve_d"].into_iter().enumerate() {
         let n = &dev[name];
         assert_eq!(n["consumer_heartbeat"], 1 << 16 | 350, "{name}");
         assert_eq!(
             n["rpdo_mapping"],
             serde_json::json!([0x6040_0010u32, 0x6300_0110u32])
         );
-        assert!(n["rpdos"].as_u64().unwrap() > 100, "{name}: RPDOs received");
+        // 0x6042 = 1 set-point via the bus, 0x6043 = 2 spool position closed loop (the
+        // vendor's factory values are 2 and 1)
         assert_eq!(
-            n["max_control_word"].as_u64().unwrap() & 1,
-            1,
-            "{name}: enabled"
+            (&n["device_mode"], &n["control_mode"]),
+            (&1.into(), &2.into())
         );
+        let boots = n["boots"].as_array().unwrap();
+        assert_eq!(boots.len(), 2, "{name}: both campaigns drove it");
+        for (k, boot) in boots.iter().enumerate() {
+            assert_eq!(
+                boot["states"],
+                serde_json::json!(["INIT", "DISABLED", "HOLD", "ACTIVE", "HOLD", "DISABLED"]),
+                "{name}, campaign {}: the CiA 408 enable and disable, one state per step",
+                k + 1
+            );
+            let csv = results.join(format!("canopen-{}/run-000-sine-1mm-2hz-none.csv", k + 1));
+            rpdos_match_the_log(name, i, boot, &read(&csv));
+        }
     }
+}
+
+/// Every RPDO set-point the valve received is the log's command of that cycle in CiA 408
+/// increments: 16384 = 100 % (0x6311:1 of the vendor's EDS) = 10 V (the bench's valves).
+fn rpdos_match_the_log(name: &str, valve: usize, boot: &serde_json::Value, csv: &str) {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = header
+        .iter()
+        .position(|h| *h == ["u_t_v", "u_d_v"][valve])
+        .unwrap();
+    let logged: Vec<f64> = lines
+        .map(|l| l.split(',').nth(col).unwrap().parse().unwrap())
+        .collect();
+    let got: Vec<i64> = boot["rpdos"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r[1].as_i64().unwrap())
+        .collect();
+    assert!(got.len() > 2000, "{name}: {} RPDOs", got.len());
+    assert!(
+        got.len() <= logged.len(),
+        "{name}: one RPDO per logged cycle at most"
+    );
+    let mut moved = 0;
+    for (k, (&sp, &u_v)) in got.iter().zip(&logged).enumerate() {
+        let want = (u_v * 16384.0 / 10.0).round() as i64;
+        assert!(
+            (sp - want).abs() <= 1,
+            "{name}, cycle {k}: RPDO {sp}, log {u_v} V = {want}"
+        );
+        moved += (sp != 0) as usize;
+    }
+    assert!(moved > 100, "{name}: {moved} non-zero set-points");
 }

@@ -439,6 +439,67 @@ pub struct PdoConfig {
     pub layout: drivers::pdo::Preset,
     /// Per device, an explicit mapping (`"IIII:SS/BITS"` entries) instead of the layout's.
     pub tpdo: std::collections::BTreeMap<String, Vec<String>>,
+    /// Per device, the vendor's own objects a mapping may use beside the profile's
+    /// (`vendor = { valve_t = [{ index = 0x3204, bits = 16, signed = true, quantity =
+    /// "pressure_a", factor = 1000.0 }] }`).
+    pub vendor: std::collections::BTreeMap<String, Vec<RawVendorObject>>,
+}
+
+/// A vendor's object the bench maps: what it carries and how it scales
+/// (value = raw × factor + offset, in the quantity's SI unit).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RawVendorObject {
+    /// Object index (hex: `0x3204`).
+    pub index: u16,
+    /// Sub-index.
+    #[serde(default)]
+    pub sub: u8,
+    /// Its length: 8, 16, 24 or 32.
+    pub bits: u8,
+    /// A signed integer (INTEGERn) rather than unsigned.
+    #[serde(default)]
+    pub signed: bool,
+    /// What it carries.
+    #[schemars(with = "schema_types::QuantityName")]
+    pub quantity: drivers::pdo::Quantity,
+    /// SI units per increment.
+    pub factor: f64,
+    /// SI units at raw 0.
+    #[serde(default)]
+    pub offset: f64,
+}
+
+impl RawVendorObject {
+    fn object(&self) -> drivers::pdo::VendorObject {
+        drivers::pdo::VendorObject {
+            index: self.index,
+            sub: self.sub,
+            bits: self.bits,
+            signed: self.signed,
+            quantity: self.quantity,
+            factor: self.factor,
+            offset: self.offset,
+        }
+    }
+
+    fn validate(&self, path: &FieldPath, c: &mut Checker) {
+        c.rule(
+            path.key("bits"),
+            matches!(self.bits, 8 | 16 | 24 | 32),
+            || format!("{}: 8, 16, 24 or 32", self.bits),
+        );
+        c.rule(
+            path.key("factor"),
+            self.factor.is_finite() && self.factor != 0.0 && self.factor.abs() < 1e12,
+            || format!("{} is not a usable factor", located::num(self.factor)),
+        );
+        c.rule(
+            path.key("offset"),
+            self.offset.is_finite() && self.offset.abs() < 1e12,
+            || format!("{} is not a finite offset", located::num(self.offset)),
+        );
+    }
 }
 
 impl Default for PdoConfig {
@@ -446,6 +507,7 @@ impl Default for PdoConfig {
         Self {
             layout: drivers::pdo::Preset::Hivc,
             tpdo: Default::default(),
+            vendor: Default::default(),
         }
     }
 }
@@ -464,7 +526,14 @@ impl PdoConfig {
                 format!("`{e}` is not a mapping entry (IIII:SS/BITS, e.g. \"9130:01/32\")")
             })?);
         }
-        PdoLayout::build(k, &objects, true).map_err(|e| e.to_string())
+        let vendor: Vec<_> = self
+            .vendor
+            .get(d.name())
+            .map_or(&[][..], |v| v.as_slice())
+            .iter()
+            .map(RawVendorObject::object)
+            .collect();
+        PdoLayout::build_with(k, &objects, &vendor, true).map_err(|e| e.to_string())
     }
 }
 
@@ -877,10 +946,15 @@ impl RawBench {
                 );
             }
         }
-        for k in self.pdo.tpdo.keys() {
-            c.rule("pdo.tpdo", names.contains(&k.as_str()), || {
+        for k in self.pdo.tpdo.keys().chain(self.pdo.vendor.keys()) {
+            c.rule("pdo", names.contains(&k.as_str()), || {
                 format!("`{k}` is not a device (devices are: {})", names.join(", "))
             });
+        }
+        for (k, list) in &self.pdo.vendor {
+            for (i, v) in list.iter().enumerate() {
+                v.validate(&FieldPath::from("pdo.vendor").key(k).index(i), c);
+            }
         }
         for k in dv
             .eds

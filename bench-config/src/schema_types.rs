@@ -99,6 +99,24 @@ pub enum PresetName {
     Cia,
 }
 
+/// What a mapped object carries (`drivers::pdo::Quantity`).
+#[allow(dead_code)]
+#[derive(JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum QuantityName {
+    Status,
+    SyncEcho,
+    SpoolActual,
+    PressureA,
+    PressureB,
+    Force,
+    Position,
+    Speed,
+    SupplyPressure,
+    ReturnPressure,
+    OilTemperature,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -180,5 +198,30 @@ mod tests {
             .collect();
         presets.sort();
         assert_eq!(enum_names::<PresetName>(), presets);
+        use drivers::pdo::Quantity::*;
+        let mut q: Vec<String> = [
+            Status,
+            SyncEcho,
+            SpoolActual,
+            PressureA,
+            PressureB,
+            Force,
+            Position,
+            Speed,
+            SupplyPressure,
+            ReturnPressure,
+            OilTemperature,
+        ]
+        .iter()
+        .map(|p| {
+            serde_json::to_value(p)
+                .unwrap()
+                .as_str()
+                .unwrap()
+                .to_string()
+        })
+        .collect();
+        q.sort();
+        assert_eq!(enum_names::<QuantityName>(), q);
     }
 }

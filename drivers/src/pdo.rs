@@ -67,7 +67,7 @@ impl std::fmt::Display for MappedObject {
 }
 
 /// What a mapped object carries.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Quantity {
     /// The device's status bits (valve: state and flags; sensors: fault bits).
@@ -222,6 +222,50 @@ fn catalog(k: Kind) -> &'static [CatalogEntry] {
     }
 }
 
+/// A vendor's own object a bench maps (from the bench file): what it carries and how its
+/// raw value scales (value = raw × factor + offset, in the quantity's SI unit).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VendorObject {
+    pub index: u16,
+    pub sub: u8,
+    pub bits: u8,
+    pub signed: bool,
+    pub quantity: Quantity,
+    pub factor: f64,
+    pub offset: f64,
+}
+
+impl VendorObject {
+    fn entry(&self) -> CatalogEntry {
+        let span = 2f64.powi(self.bits as i32);
+        let (lo, hi) = if self.signed {
+            (-span / 2.0, span / 2.0 - 1.0)
+        } else {
+            (0.0, span - 1.0)
+        };
+        let (a, b) = (
+            lo * self.factor + self.offset,
+            hi * self.factor + self.offset,
+        );
+        entry(
+            self.index,
+            self.sub,
+            self.quantity,
+            SignalSpec {
+                name: "vendor",
+                start_bit: 0,
+                size: self.bits,
+                signed: self.signed,
+                factor: self.factor,
+                offset: self.offset,
+                min: a.min(b),
+                max: a.max(b),
+                unit: "",
+            },
+        )
+    }
+}
+
 /// The catalogue's entry for an object, if this kind can map it.
 fn lookup(k: Kind, index: u16, sub: u8) -> Option<&'static CatalogEntry> {
     catalog(k).iter().find(|c| c.index == index && c.sub == sub)
@@ -336,6 +380,18 @@ impl PdoLayout {
     /// The layout of `objects` for a device of kind `k`, or why it cannot be. `require`
     /// also asks for every quantity the controller needs.
     pub fn build(k: Kind, objects: &[MappedObject], require: bool) -> Result<Self, PdoError> {
+        Self::build_with(k, objects, &[], require)
+    }
+
+    /// As `build`, with a vendor's own objects (`vendor`) beside the kind's catalogue: an
+    /// object the profiles have none for (a valve's pressure transducer input, say), with
+    /// the scaling the bench file gives.
+    pub fn build_with(
+        k: Kind,
+        objects: &[MappedObject],
+        vendor: &[VendorObject],
+        require: bool,
+    ) -> Result<Self, PdoError> {
         if objects.len() > MAX_MAPPED {
             return Err(PdoError::TooMany {
                 count: objects.len(),
@@ -344,10 +400,19 @@ impl PdoLayout {
         let mut fields = [None; MAX_MAPPED];
         let mut bit = 0u32;
         for (slot, &object) in fields.iter_mut().zip(objects) {
-            let Some(c) = lookup(k, object.index, object.sub) else {
+            let own = vendor
+                .iter()
+                .find(|v| v.index == object.index && v.sub == object.sub)
+                .map(VendorObject::entry);
+            let Some(c) = own.or_else(|| lookup(k, object.index, object.sub).copied()) else {
                 let known = catalog(k)
                     .iter()
                     .map(|c| format!("{:04X}:{:02X}/{}", c.index, c.sub, c.spec.size))
+                    .chain(
+                        vendor
+                            .iter()
+                            .map(|v| format!("{:04X}:{:02X}/{}", v.index, v.sub, v.bits)),
+                    )
                     .collect::<Vec<_>>()
                     .join(", ");
                 return Err(PdoError::NotMappable { object, known });
@@ -520,5 +585,33 @@ mod tests {
         assert_eq!(MappedObject::parse("6004/32").unwrap().entry(), 0x6004_0020);
         assert_eq!(MappedObject::parse("6004:xx/32"), None);
         assert_eq!(MappedObject::parse("6004:00"), None);
+    }
+
+    /// A vendor's object (a pressure input in 1 kPa, signed 16 bits) maps beside the
+    /// profile's and decodes with the bench file's scaling; an unknown one is still refused.
+    #[test]
+    fn a_vendor_object_maps_with_its_own_scaling() {
+        let v = VendorObject {
+            index: 0x3204,
+            sub: 0,
+            bits: 16,
+            signed: true,
+            quantity: Quantity::PressureA,
+            factor: 1000.0,
+            offset: 0.0,
+        };
+        let objects = [
+            MappedObject::parse("6041:00/16").unwrap(),
+            MappedObject::parse("6301:01/16").unwrap(),
+            MappedObject::parse("3204:00/16").unwrap(),
+            MappedObject::parse("2200:02/16").unwrap(),
+        ];
+        let l = PdoLayout::build_with(Kind::Valve, &objects, &[v], true).unwrap();
+        let f = l.field(Quantity::PressureA).unwrap();
+        let mut d = [0u8; 8];
+        d[4..6].copy_from_slice(&(-1234i16).to_le_bytes());
+        assert_eq!(f.decode(&d).unwrap(), -1_234_000.0);
+        let e = PdoLayout::build(Kind::Valve, &objects, true).unwrap_err();
+        assert!(matches!(e, PdoError::NotMappable { .. }), "{e}");
     }
 }

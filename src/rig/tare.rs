@@ -48,6 +48,11 @@ pub enum TareError {
 /// The spread above which the bench is not at rest (the shipped load cell has 2 N rms noise).
 pub const MAX_STD_N: f64 = 50.0;
 
+/// How long one SYNC's force answer is waited for.
+const ANSWER_NS: u64 = 100_000_000;
+/// SYNCs in a row without a force answer after which the tare gives up.
+const SILENT_SYNCS: u32 = 20;
+
 /// Boots the bench, starts it and averages `samples` force readings; NMT stop after.
 pub fn measure(cfg: &BenchConfig, buses: &mut dyn Bus, samples: usize) -> Result<Tare, TareError> {
     boot(cfg, buses, &mut |l| eprintln!("boot: {l}"), &|| None)?;
@@ -69,26 +74,49 @@ pub fn measure(cfg: &BenchConfig, buses: &mut dyn Bus, samples: usize) -> Result
     let settle = 50; // cycles for every device to be operational and the sample to be current
     let mut readings = Vec::with_capacity(samples);
     let mut next = monotonic_ns();
+    let force_id = cfg.nodes().tpdo(Device::Force);
+    let mut take = |rx: &drivers::Frame, counter: u8, counted: bool| -> bool {
+        let is_force = rx.id == force_id;
+        if is_force
+            && let Ok(ToController::Force(f)) = router.decode(rx, counter)
+            && counted
+        {
+            readings.push(f.force_n);
+        }
+        is_force
+    };
     let result = (|| -> Result<(), TareError> {
+        let mut silent = 0;
         for k in 0..(samples + settle) as u64 {
             let counter = canopen::sync_counter_in(k, cfg.bus().sync_counter).unwrap_or(0);
             send_all(
                 buses,
                 &canopen::sync_frame_of(canopen::sync_counter_in(k, cfg.bus().sync_counter)),
             )?;
+            let sent = monotonic_ns();
             next += period_ns;
-            let deadline = if cfg.is_sim() { 0 } else { next };
-            while let Some((_, rx)) = buses
-                .recv_until(deadline)
-                .map_err(|e| TareError::Bus(e.to_string()))?
-            {
-                if rx.frame.id == cfg.nodes().tpdo(Device::Force)
-                    && let Ok(ToController::Force(f)) = router.decode(&rx.frame, counter)
-                    && k >= settle as u64
+            // one SYNC per period, but each waits for the load cell's answer a while (a
+            // lock-step emulator answers when it has computed, a real cell within the period)
+            let mut answered = false;
+            loop {
+                let deadline = match (cfg.is_sim(), answered) {
+                    (true, _) => 0,
+                    (false, true) => next,
+                    (false, false) => next.max(sent + ANSWER_NS),
+                };
+                match buses
+                    .recv_until(deadline)
+                    .map_err(|e| TareError::Bus(e.to_string()))?
                 {
-                    readings.push(f.force_n);
+                    Some((_, rx)) => answered |= take(&rx.frame, counter, k >= settle as u64),
+                    None => break,
                 }
             }
+            silent = if answered { 0 } else { silent + 1 };
+            if silent >= SILENT_SYNCS {
+                break; // the load cell is not sending: judged below, not waited for
+            }
+            next = next.max(monotonic_ns());
         }
         Ok(())
     })();

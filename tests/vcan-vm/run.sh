@@ -2,7 +2,7 @@
 # The vcan VM harness: builds the release binaries and a busybox initramfs (CAN modules of
 # the Debian kernel, can-utils, iproute2, hivc-bench, vcan-sim, the drivers' SocketCAN test
 # binary, the profiles), boots it in QEMU (TCG) and copies the results back to the host.
-#   tests/vcan-vm/run.sh [RESULTS_DIR]
+#   tests/vcan-vm/run.sh [RESULTS_DIR]     (HIVC_VM_ONLY=base|canopen: one group of scenarios)
 # Needs: qemu-system-x86 busybox-static can-utils cpio iproute2 (apt, --no-install-recommends).
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
@@ -94,6 +94,9 @@ for so in "$root/usr/lib/$pyver"/lib-dynload/*.so; do
 done
 cp -r "$pydir/site/." "$root/pylib/"
 cp "$here/canopen_devices.py" "$here/canopen_master.py" "$root/bench/"
+cp -r "$here/vendor-eds" "$root/bench/"
+rm -f "$root/bench/only"
+[ -z "${HIVC_VM_ONLY:-}" ] || echo "$HIVC_VM_ONLY" > "$root/bench/only"
 cp -r bench-profiles "$root/bench/"
 cp "$here/init" "$root/init"
 cp "$here/vm-tests.sh" "$root/bench/vm-tests.sh"
