@@ -412,3 +412,46 @@ fn the_boot_writes_what_vendors_devices_need_and_reads_the_spool_scaling() {
     );
     assert!(e.contains("0x06020000 (object does not exist"), "{e}");
 }
+
+/// A DCF (the valve's EDS with `ParameterValue`s, as a configuration tool writes it): its
+/// value of a writable profile object is written at boot, before the bench's own; its values
+/// of objects the bench configures itself (a PDO's COB-ID) and of a read-only object are not.
+#[test]
+fn a_dcf_configures_its_values_and_leaves_the_benchs_own_to_the_bench() {
+    let eds = std::fs::read_to_string("bench-profiles/devices/valve-amplifier.eds").unwrap();
+    let with = |text: &str, section: &str, value: &str| {
+        let head = format!("[{section}]\n");
+        let at = text.find(&head).unwrap() + head.len();
+        format!("{}ParameterValue={value}\n{}", &text[..at], &text[at..])
+    };
+    let dcf = with(&eds, "6314sub1", "0x0123");
+    let dcf = with(&dcf, "1800sub1", "0x00000555");
+    let dcf = with(&dcf, "6301sub1", "0x0042");
+    let dir = tmp("boot-dcf");
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("valve_t.dcf");
+    std::fs::write(&path, dcf).unwrap();
+    let cfg = bench(|r| {
+        r.devices.eds.insert("valve_t".into(), path.clone());
+    });
+    let mut tr = sim(&cfg, vec![]);
+    assert_eq!(u32_at(&tr, Device::ValveT, 0x6314, 1), 0);
+    let (r, lines) = boot_lines(&cfg, &mut tr);
+    r.unwrap();
+    assert_eq!(u32_at(&tr, Device::ValveT, 0x6314, 1), 0x0123, "{lines:?}");
+    assert_eq!(
+        u32_at(&tr, Device::ValveT, 0x1800, 1),
+        0x190,
+        "the bench's TPDO"
+    );
+    assert_eq!(
+        u32_at(&tr, Device::ValveT, 0x6301, 1),
+        0,
+        "read-only: not written"
+    );
+    assert_eq!(
+        u32_at(&tr, Device::ValveD, 0x6314, 1),
+        0,
+        "the other valve has no DCF"
+    );
+}

@@ -5,7 +5,8 @@
 //! controller's heartbeat (0x1016), SYNC COB-ID (0x1005) and counter (0x1019) where they
 //! differ, TPDO/RPDO communication (0x1800/0x1400) and mapping (0x1A00/0x1600) from
 //! `[pdo]`, every other PDO invalidated, a valve's device and control mode (0x6042/0x6043),
-//! then the bench file's `devices.sdo` list, each value read back; it reads each valve's
+//! then the bench file's `devices.sdo` list, each value read back (a DCF's configured values
+//! go first, except those the bench writes itself); it reads each valve's
 //! spool scaling (0x6311). An SDO timeout, or a device that answers "busy", is asked again.
 //! NMT start follows at cycle 0.
 //! Outside the real-time cycle; every step has its node's timeout; nothing moves before it
@@ -171,6 +172,35 @@ pub fn writes(
         v.extend(valve_mode(cfg, desc));
     }
     v
+}
+
+/// Whether a DCF value for `index` is left to the bench: the communication objects the boot
+/// writes from the bench file (SYNC, heartbeats, every PDO, so that no remap is out of
+/// order), and the commands a write would trigger (0x1010 store, 0x1011 restore, 0x1F50..
+/// program download and control).
+fn dcf_leaves(index: u16) -> bool {
+    matches!(index, 0x1005 | 0x1010 | 0x1011 | 0x1016 | 0x1017 | 0x1019)
+        || (0x1400..=0x1BFF).contains(&index)
+        || (0x1F50..=0x1F5F).contains(&index)
+}
+
+/// The values a DCF configures (`ParameterValue`, `[xxxxValue]`) into objects the device
+/// lets be written, in index order, written before the bench's own (CiA 302's
+/// configuration download); what the bench writes itself is left out (pure).
+pub fn dcf_writes(desc: &DeviceDescription) -> Vec<ObjectWrite> {
+    desc.configured_values()
+        .into_iter()
+        .filter(|c| !dcf_leaves(c.index))
+        .filter(|c| {
+            desc.objects
+                .get(&(c.index, c.sub))
+                .is_some_and(|o| o.access.writable())
+        })
+        .map(|c| {
+            let what = format!("the DCF's value of 0x{:04X}:{:02X}", c.index, c.sub);
+            w(c.index, c.sub, &c.bytes, what)
+        })
+        .collect()
 }
 
 /// TPDO1 (and RPDO1 of a valve) as the bench maps them; every other PDO the device has
@@ -381,7 +411,9 @@ fn configure(cfg: &BenchConfig, buses: &mut dyn Bus, d: Device) -> Result<(), Bo
             }
         }
     }
-    write_all(cfg, buses, d, &writes(cfg, d, &desc, &now))?;
+    let mut all = dcf_writes(&desc);
+    all.extend(writes(cfg, d, &desc, &now));
+    write_all(cfg, buses, d, &all)?;
     for c in cfg.sdo_writes(d) {
         let what = format!("devices.sdo 0x{:04X}:{:02X}", c.index, c.sub);
         write_all(cfg, buses, d, &[w(c.index, c.sub, &c.bytes, what.clone())])?;
