@@ -111,6 +111,18 @@ fn each_injected_fault_ends_in_its_safe_state_with_its_reason() {
             "estop",
         ),
         (
+            "force-invalid",
+            r#"{ kind = "sensor_invalid", device = "force", at_s = 1.5 }"#,
+            "force: value not valid (CiA 404 status 0x01)",
+            "estop",
+        ),
+        (
+            "supply-invalid",
+            r#"{ kind = "sensor_invalid", device = "supply", at_s = 1.5 }"#,
+            "supply: value not valid (CiA 404 status 0x01)",
+            "stop",
+        ),
+        (
             "busoff",
             r#"{ kind = "bus_off", at_s = 1.5, value = 1 }"#,
             "bus-off on bus 1",

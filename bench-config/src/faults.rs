@@ -32,6 +32,9 @@ pub enum FaultKind {
     SupplySag,
     /// The device stops its heartbeat but keeps sending TPDOs.
     HeartbeatLoss,
+    /// The load cell's or the supply's analogue input reports its value not valid (CiA 404
+    /// 0x6150 bit 0, a broken wire) while it goes on sending a number.
+    SensorInvalid,
     /// Bus `value` (default 0) goes bus-off (in-process: the transport reports it).
     BusOff,
     /// The device reboots (a brown-out): boot-up message, pre-operational, its dictionary
@@ -48,7 +51,7 @@ pub enum FaultKind {
 
 impl FaultKind {
     /// Every kind, for error messages.
-    pub const ALL: [FaultKind; 15] = [
+    pub const ALL: [FaultKind; 16] = [
         FaultKind::Dropout,
         FaultKind::Stuck,
         FaultKind::NoiseBurst,
@@ -59,6 +62,7 @@ impl FaultKind {
         FaultKind::SupplyLoss,
         FaultKind::SupplySag,
         FaultKind::HeartbeatLoss,
+        FaultKind::SensorInvalid,
         FaultKind::BusOff,
         FaultKind::Reboot,
         FaultKind::NoBootUp,
@@ -79,6 +83,7 @@ impl FaultKind {
             FaultKind::SupplyLoss => "supply_loss",
             FaultKind::SupplySag => "supply_sag",
             FaultKind::HeartbeatLoss => "heartbeat_loss",
+            FaultKind::SensorInvalid => "sensor_invalid",
             FaultKind::BusOff => "bus_off",
             FaultKind::Reboot => "reboot",
             FaultKind::NoBootUp => "no_boot_up",

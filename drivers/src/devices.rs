@@ -205,24 +205,32 @@ pub struct ForceSample {
     pub sync: Option<u8>,
 }
 
-/// Force status bits.
-pub mod force_status {
-    pub const OVERLOAD: u8 = 0x01;
-    pub const SENSOR_FAULT: u8 = 0x02;
+/// A CiA 404 analogue input's status (0x6150:n), the load cell's and the supply's status
+/// byte in either layout.
+pub mod ai_status {
+    /// The value is not valid (sensor fault, broken wire, not yet measured).
+    pub const NOT_VALID: u8 = 0x01;
+    /// Beyond the positive end of the input's range.
+    pub const POSITIVE_OVERLOAD: u8 = 0x02;
+    /// Beyond the negative end of the input's range.
+    pub const NEGATIVE_OVERLOAD: u8 = 0x04;
+    /// The bits the profile defines; the others are the vendor's.
+    pub const DEFINED: u8 = NOT_VALID | POSITIVE_OVERLOAD | NEGATIVE_OVERLOAD;
 }
 
 impl ForceSample {
-    /// The TPDO frame; beyond the range the value saturates and the overload bit is set.
+    /// The TPDO frame; beyond the range the value saturates and the overload bit of its
+    /// side is set (CiA 404: positive or negative overload).
     pub fn encode(&self, layout: &PdoLayout, cob_id: u32) -> Result<Frame, CodecError> {
         let mut d = [0u8; 8];
         let spec = layout
             .field(Quantity::Force)
             .ok_or(CodecError::NotMapped(Quantity::Force))?;
         let f = saturate(self.force_n, spec);
-        let status = if f != self.force_n {
-            self.status | force_status::OVERLOAD
-        } else {
-            self.status
+        let status = match f.partial_cmp(&self.force_n) {
+            Some(std::cmp::Ordering::Less) => self.status | ai_status::POSITIVE_OVERLOAD,
+            Some(std::cmp::Ordering::Greater) => self.status | ai_status::NEGATIVE_OVERLOAD,
+            _ => self.status,
         };
         put(layout, &mut d, Quantity::Force, f)?;
         put(layout, &mut d, Quantity::Status, status as f64)?;
@@ -395,7 +403,17 @@ mod tests {
         .unwrap();
         let back = ForceSample::decode(&PdoLayout::hivc(Device::Force), &f).unwrap();
         assert_eq!(back.force_n, 20_000.0);
-        assert_eq!(back.status & force_status::OVERLOAD, force_status::OVERLOAD);
+        assert_eq!(back.status, ai_status::POSITIVE_OVERLOAD);
+        let f = ForceSample {
+            force_n: -25_000.0,
+            status: 0,
+            sync: Some(1),
+        }
+        .encode(&PdoLayout::hivc(Device::Force), 0x1A0)
+        .unwrap();
+        let back = ForceSample::decode(&PdoLayout::hivc(Device::Force), &f).unwrap();
+        assert_eq!(back.force_n, -20_000.0);
+        assert_eq!(back.status, ai_status::NEGATIVE_OVERLOAD);
     }
 
     #[test]

@@ -22,6 +22,10 @@ pub struct Sample {
     /// Each valve's last CiA 408 status word (0x6041), its flags included (limit touched,
     /// control deviation).
     pub valve_word: [u16; 2],
+    /// The load cell's and the supply's CiA 404 input status (0x6150 bits: not valid,
+    /// positive and negative overload).
+    pub force_status: u8,
+    pub supply_status: u8,
 }
 
 /// An EMCY that reports an error.
@@ -72,6 +76,7 @@ pub fn apply(m: ToController, s: &mut Sample, inbox: &mut Inbox) {
         ToController::Force(f) => {
             inbox.got[dev_index(Device::Force)] = true;
             s.force_n = f.force_n;
+            s.force_status = f.status;
         }
         ToController::Position(d, p) => {
             inbox.got[dev_index(d)] = true;
@@ -84,6 +89,7 @@ pub fn apply(m: ToController, s: &mut Sample, inbox: &mut Inbox) {
         ToController::Supply(p) => {
             inbox.got[dev_index(Device::Supply)] = true;
             s.p_s_pa = p.p_supply_pa;
+            s.supply_status = p.status;
         }
         ToController::Heartbeat(d, st) => {
             inbox.heartbeat[dev_index(d)] = Some(st);

@@ -333,6 +333,9 @@ impl Supervisor {
                 return Some(Trip::new(Cause::ValveFault { device: d }, Action::Estop, k));
             }
         }
+        if let Some(t) = sensor_status(o.sample, k) {
+            return Some(t);
+        }
         let closed = o.phase.closed();
         let s = o.sample;
         if self
@@ -484,6 +487,23 @@ fn plausibility(o: &Observation) -> Option<Trip> {
         Action::Estop,
         o.cycle,
     ))
+}
+
+/// A CiA 404 input that says its number is not to be trusted: the load cell (the force
+/// loop is blind) e-stops, the supply (its limit is blind) stops. Vendor bits beyond the
+/// profile's are left alone.
+fn sensor_status(s: &Sample, k: u64) -> Option<Trip> {
+    use drivers::devices::ai_status::DEFINED;
+    [
+        (Device::Force, s.force_status, Action::Estop),
+        (Device::Supply, s.supply_status, Action::Stop),
+    ]
+    .into_iter()
+    .find(|(_, status, _)| status & DEFINED != 0)
+    .map(|(device, status, action)| {
+        let status = status & DEFINED;
+        Trip::new(Cause::SensorStatus { device, status }, action, k)
+    })
 }
 
 #[cfg(test)]

@@ -98,6 +98,11 @@ pub enum Cause {
     ValveFault {
         device: Device,
     },
+    /// A CiA 404 input says its value is not valid or beyond its range (0x6150 bits).
+    SensorStatus {
+        device: Device,
+        status: u8,
+    },
     Emcy {
         device: Device,
         error_code: u16,
@@ -253,6 +258,24 @@ impl fmt::Display for Cause {
                 write!(f, "watchdog: {} heartbeat timeout", device.name())
             }
             Cause::ValveFault { device } => write!(f, "{}: FAULT state", device.name()),
+            Cause::SensorStatus { device, status } => {
+                use drivers::devices::ai_status::*;
+                let said: Vec<&str> = [
+                    (NOT_VALID, "value not valid"),
+                    (POSITIVE_OVERLOAD, "positive overload"),
+                    (NEGATIVE_OVERLOAD, "negative overload"),
+                ]
+                .into_iter()
+                .filter(|(bit, _)| status & bit != 0)
+                .map(|(_, text)| text)
+                .collect();
+                write!(
+                    f,
+                    "{}: {} (CiA 404 status 0x{status:02X})",
+                    device.name(),
+                    said.join(", ")
+                )
+            }
             Cause::Rebooted { device } => write!(
                 f,
                 "{} rebooted mid-run (boot-up message); its configuration is gone",

@@ -808,6 +808,18 @@ impl Emulator {
         }
     }
 
+    /// A CiA 404 input's status byte: not valid while a `sensor_invalid` fault is on it.
+    fn ai_status(&self, d: Device) -> u8 {
+        let invalid = self
+            .faults
+            .active(FaultKind::SensorInvalid, Some(d), self.t_s);
+        if invalid.is_some() {
+            drivers::devices::ai_status::NOT_VALID
+        } else {
+            0
+        }
+    }
+
     /// The load cell's, the position sensors' and (every 10th SYNC) the supply's TPDOs.
     fn send_sensor_samples(&mut self, bus: usize, sync: u8, rs: &PerDevice<Readings>) {
         let r = |d: Device| rs[dev_index(d)];
@@ -816,7 +828,7 @@ impl Emulator {
         {
             let f = ForceSample {
                 force_n: r(Device::Force).force_n + self.params.sensors.force_zero_offset_n,
-                status: 0,
+                status: self.ai_status(Device::Force),
                 sync: Some(sync),
             };
             self.emit(Device::Force, f.encode(&l, cob));
@@ -853,7 +865,7 @@ impl Emulator {
                 p_supply_pa: r(Device::Supply).p_supply_pa,
                 p_return_pa: fl.p_0_pa,
                 oil_temp_c: fl.oil_temp_c,
-                status: 0,
+                status: self.ai_status(Device::Supply),
                 sync: Some(sync),
             };
             self.emit(Device::Supply, s.encode(&l, cob));
