@@ -52,7 +52,7 @@ fn every_profile_error_has_its_exact_message() {
         ("chirp", run(r#"{ type = "chirp", amplitude_mm = 1.0, f0_hz = 0.0, f1_hz = 2.0, duration_s = 4.0 }"#), "3:61: runs[0].disturbance.f0_hz: 0 must be positive and at most 250"),
         ("chirp-tiny-f0", run(r#"{ type = "chirp", amplitude_mm = 1.0, f0_hz = 1e-192, f1_hz = 2.0, duration_s = 4.0 }"#), "3:61: runs[0].disturbance.f0_hz: f0_hz = 1.000e-192 makes the default lead-in (one period) 1.000e192 s; set lead_in_s or raise f0_hz"),
         ("csv-missing", run(r#"{ type = "csv", file = "/nonexistent/x.csv" }"#), "3:38: runs[0].disturbance.file: /nonexistent/x.csv: cannot read: No such file or directory (os error 2)"),
-        ("csv-dev-zero", run(r#"{ type = "csv", file = "/dev/zero" }"#), "3:38: runs[0].disturbance.file: /dev/zero: not a regular file"),
+        ("csv-dev-zero", run(r#"{ type = "csv", file = "/dev/zero" }"#), "3:38: runs[0].disturbance.file: /dev/zero: a device, not a regular file; a configuration or trajectory file must be one"),
         ("settle-inf", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nsettle_s = inf\n"), "5:12: runs[0].settle_s: inf is outside [0, 86400] (a finite number is needed)"),
         ("setpoint-nan", format!("name = \"x\"\n[defaults]\nforce_setpoint_n = nan\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:20: defaults.force_setpoint_n: NaN is not a finite force"),
         ("setpoint-sine-nan", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nforce_setpoint_n = {{ offset_n = 0.0, amplitude_n = nan, frequency_hz = 1.0 }}\n"), "5:52: runs[0].force_setpoint_n.amplitude_n: NaN is not a finite force"),
@@ -339,7 +339,7 @@ fn bench_and_plant_errors_name_the_file_line_and_column() {
     let o = hivc(&["check", "bench-profiles/smoke.toml", "--bench", "/etc"]);
     assert_eq!(
         String::from_utf8_lossy(&o.stderr).trim_end(),
-        "error: /etc: not a regular file"
+        "error: /etc: a folder, not a regular file; a configuration or trajectory file must be one"
     );
 }
 

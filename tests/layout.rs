@@ -309,3 +309,50 @@ fn a_planted_circle_and_a_forbidden_import_are_found() {
     let r = references(&m("output::table"), "use super::summary::{Baseline};");
     assert!(r.contains(&m("output::summary::Baseline")), "{r:?}");
 }
+
+/// One way to touch files: outside `bench_config::fsio` no library or binary source creates,
+/// writes or reads a file by itself (tests, the `#[cfg(test)]` tails and build scripts are
+/// left out; comments too).
+#[test]
+fn every_file_is_touched_through_the_file_module() {
+    let forbidden = [
+        "File::create",
+        "File::open",
+        "OpenOptions",
+        "fs::write",
+        "fs::read(",
+        "fs::read_to_string",
+        "fs::copy",
+        "create_dir_all",
+        "SVGBackend::new",
+        "BitMapBackend::new",
+    ];
+    let mut found = Vec::new();
+    for root in ["src", "drivers/src", "vcan-sim/src", "bench-config/src"] {
+        let mut files: Vec<(PathBuf, String)> = sources(root)
+            .into_iter()
+            .map(|(p, _, t)| (Path::new(root).join(p), t))
+            .collect();
+        let main = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join(root)
+            .join("main.rs");
+        if let Ok(t) = std::fs::read_to_string(&main) {
+            files.push((Path::new(root).join("main.rs"), code_of(&t)));
+        }
+        for (path, code) in files {
+            if path.ends_with("bench-config/src/fsio.rs") {
+                continue;
+            }
+            for (n, line) in code.lines().enumerate() {
+                for f in forbidden.iter().filter(|f| line.contains(*f)) {
+                    found.push(format!("{}:{}: {f}", path.display(), n + 1));
+                }
+            }
+        }
+    }
+    assert!(
+        found.is_empty(),
+        "file access outside bench_config::fsio:\n{}",
+        found.join("\n")
+    );
+}

@@ -11,6 +11,7 @@ mod devices;
 mod digests;
 mod e2e_smoke;
 mod eds;
+mod files;
 mod frequency_response;
 mod hostile;
 mod layout;

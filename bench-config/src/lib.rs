@@ -6,6 +6,7 @@
 
 pub mod boot;
 pub mod faults;
+pub mod fsio;
 pub mod limits;
 pub mod located;
 pub mod schema_types;

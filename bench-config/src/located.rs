@@ -208,35 +208,28 @@ pub fn place_toml(file: &Path, text: &str, e: &toml::de::Error) -> ConfigErrors 
     .into()
 }
 
-/// Largest configuration or trajectory file read (a profile is a few KiB; this refuses
-/// `/dev/zero` and mistakes without reading them).
-pub const MAX_FILE_BYTES: u64 = 64 << 20;
+/// Largest configuration or trajectory file read.
+pub use crate::fsio::MAX_CONFIG_BYTES as MAX_FILE_BYTES;
 
-/// Reads a regular file of at most `MAX_FILE_BYTES` as UTF-8.
+/// Reads a regular file of at most `MAX_FILE_BYTES` as UTF-8 (through the file module).
 pub fn read_text(file: &Path) -> Result<String, ConfigError> {
-    let meta = std::fs::metadata(file).map_err(|source| ConfigError::Read {
-        file: file.into(),
-        source,
-    })?;
-    if !meta.is_file() {
-        return Err(ConfigError::NotAFile {
+    use crate::fsio::{FileError, Kind};
+    crate::fsio::read_text(file, Kind::Config).map_err(|e| match e {
+        FileError::Io { source, .. } => ConfigError::Read {
             file: file.into(),
-            reason: "not a regular file".into(),
-        });
-    }
-    if meta.len() > MAX_FILE_BYTES {
-        return Err(ConfigError::NotAFile {
+            source,
+        },
+        e @ FileError::TooBig { .. } => ConfigError::NotAFile {
             file: file.into(),
             reason: format!(
-                "{} bytes, more than the {} MiB a configuration or trajectory may have",
-                meta.len(),
+                "more than the {} MiB a configuration or trajectory may have ({e})",
                 MAX_FILE_BYTES >> 20
             ),
-        });
-    }
-    std::fs::read_to_string(file).map_err(|source| ConfigError::Read {
-        file: file.into(),
-        source,
+        },
+        e => ConfigError::NotAFile {
+            file: file.into(),
+            reason: e.reason(),
+        },
     })
 }
 
@@ -403,7 +396,10 @@ mod tests {
     #[test]
     fn special_files_are_refused_before_reading() {
         let e = read_text(Path::new("/dev/zero")).unwrap_err();
-        assert_eq!(e.to_string(), "/dev/zero: not a regular file");
+        assert_eq!(
+            e.to_string(),
+            "/dev/zero: a device, not a regular file; a configuration or trajectory file must be one"
+        );
         let e = read_text(Path::new("/nonexistent/x.toml")).unwrap_err();
         assert!(
             e.to_string()

@@ -252,7 +252,7 @@ pub fn description(
     match cfg.devices().eds_for(d) {
         Some(p) => {
             let path = cfg.dir().join(p);
-            let desc = drivers::eds::DeviceDescription::load(&path, node)?;
+            let desc = load_eds(&path, Some(node))?;
             Ok((path.display().to_string(), desc))
         }
         None => {
@@ -379,6 +379,21 @@ pub fn describe(reports: &[NodeReport]) -> String {
         }
     }
     s
+}
+
+/// Reads an EDS/DCF through the file module (a regular file of at most 16 MiB: a FIFO or
+/// `/dev/zero` is refused, not read) and parses it for the device at `node`.
+pub fn load_eds(
+    path: &std::path::Path,
+    node: Option<u8>,
+) -> Result<drivers::eds::DeviceDescription, drivers::eds::EdsError> {
+    let bytes = bench_config::fsio::read(path, bench_config::fsio::Kind::Eds).map_err(|e| {
+        drivers::eds::EdsError::Parse {
+            file: path.display().to_string(),
+            message: e.reason(),
+        }
+    })?;
+    drivers::eds::DeviceDescription::from_bytes(&bytes, path, node)
 }
 
 #[cfg(test)]

@@ -352,9 +352,12 @@ fn first_manifest(plan: &RunPlan, cfg: &BenchConfig, opts: &Options) -> Manifest
         config_sha256: opts.config_hash.clone(),
         version: env!("CARGO_PKG_VERSION"),
         git_commit: env!("HIVC_GIT_COMMIT"),
-        kernel: std::fs::read_to_string("/proc/sys/kernel/osrelease")
-            .map(|s| s.trim().to_string())
-            .unwrap_or_default(),
+        kernel: bench_config::fsio::read_text(
+            std::path::Path::new("/proc/sys/kernel/osrelease"),
+            bench_config::fsio::Kind::System,
+        )
+        .map(|s| s.trim().to_string())
+        .unwrap_or_default(),
         cpus: std::thread::available_parallelism().map_or(1, |n| n.get()),
         note: opts.files.note.clone(),
         inputs: opts.files.inputs.clone(),

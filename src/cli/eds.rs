@@ -193,7 +193,7 @@ fn table(d: &DeviceDescription, file: &Path, rows: &[Row]) -> String {
 
 /// Prints what `file` holds for the device at `node` (else the file's NodeID).
 pub fn eds(file: &Path, node: Option<u8>, json: bool) -> Result<(), CliError> {
-    let d = DeviceDescription::read_file(file, node).map_err(CliError::input)?;
+    let d = crate::buses::devices::load_eds(file, node).map_err(CliError::input)?;
     let rows = rows(&d);
     let text = if json {
         let dump = Dump {

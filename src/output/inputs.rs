@@ -64,7 +64,10 @@ fn files(profile: &Path, p: &Prepared) -> Vec<Kept> {
         if let Disturbance::Csv { file } = &r.disturbance {
             let src = disturbance::resolve(dir, file);
             if seen.insert(src.clone()) {
-                let bytes = std::fs::read(&src).unwrap_or_default();
+                // read (and validated) by the plan already; unreadable now: an empty copy,
+                // its digest says so
+                let bytes = bench_config::fsio::read(&src, bench_config::fsio::Kind::Trajectory)
+                    .unwrap_or_default();
                 let copy = PathBuf::from(format!(
                     "inputs/trajectories/{}-{}",
                     seen.len(),
@@ -84,14 +87,16 @@ pub fn keep(profile: &Path, p: &Prepared, out: &Path) -> Result<Vec<InputCopy>, 
     if std::fs::symlink_metadata(&dir).is_ok() {
         return Err(KeepError::Exists(dir));
     }
-    std::fs::create_dir_all(dir.join("trajectories")).map_err(|source| KeepError::Create {
-        path: dir.clone(),
-        source,
-    })?;
+    bench_config::fsio::subdir(out, "inputs")
+        .and_then(|d| bench_config::fsio::subdir(&d, "trajectories"))
+        .map_err(|e| KeepError::Create {
+            path: dir.clone(),
+            source: std::io::Error::other(e.to_string()),
+        })?;
     let mut kept = Vec::new();
     for (role, source, bytes, copy) in files(profile, p) {
         let path = out.join(&copy);
-        super::outdir::create_new(&path)
+        bench_config::fsio::create_new(&path)
             .and_then(|mut f| std::io::Write::write_all(&mut f, &bytes))
             .map_err(|source| KeepError::Write {
                 path: path.clone(),

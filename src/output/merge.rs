@@ -14,6 +14,8 @@ use crate::output::outdir::{OutDir, OutError, Reuse};
 /// Why shards cannot be merged.
 #[derive(Debug, thiserror::Error)]
 pub enum MergeError {
+    #[error(transparent)]
+    File(Box<bench_config::fsio::FileError>),
     #[error("cannot read {}: {source}", path.display())]
     Read {
         path: PathBuf,
@@ -68,10 +70,8 @@ struct ShardDir {
 }
 
 fn read_json(path: PathBuf) -> Result<Value, MergeError> {
-    let text = std::fs::read_to_string(&path).map_err(|source| MergeError::Read {
-        path: path.clone(),
-        source,
-    })?;
+    let text = bench_config::fsio::read_text_inside(&path, bench_config::fsio::Kind::Summary)
+        .map_err(|e| MergeError::File(Box::new(e)))?;
     serde_json::from_str(&text).map_err(|source| MergeError::Json { path, source })
 }
 
@@ -216,10 +216,10 @@ fn copy_csv(from: &Path, out: &OutDir, name: &str) -> Result<(), MergeError> {
         path: path.clone(),
         source,
     };
-    let mut src = std::fs::File::open(from.join(name)).map_err(|source| MergeError::Read {
-        path: from.join(name),
-        source,
-    })?;
+    // a shard's log must be its own: a link to a file elsewhere is refused
+    let mut src =
+        bench_config::fsio::open_inside(&from.join(name), bench_config::fsio::Kind::RunLog)
+            .map_err(|e| MergeError::File(Box::new(e)))?;
     let mut dst = out.create(name).map_err(err)?;
     std::io::copy(&mut src, &mut dst).map_err(err)?;
     dst.sync_all().map_err(err)
@@ -247,8 +247,10 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Vec<Value>, MergeError> {
         .cloned()
         .unwrap_or_default();
     if !inputs.is_empty() {
-        let d = dir.path().join("inputs/trajectories");
-        std::fs::create_dir_all(&d).map_err(|source| MergeError::Write { path: d, source })?;
+        let inputs = bench_config::fsio::subdir(dir.path(), "inputs")
+            .map_err(|e| MergeError::File(Box::new(e)))?;
+        bench_config::fsio::subdir(&inputs, "trajectories")
+            .map_err(|e| MergeError::File(Box::new(e)))?;
     }
     for i in &inputs {
         if let Some(copy) = i["copy"].as_str() {

@@ -3,9 +3,8 @@
 //! (temp file + rename). A 1 MiB ballast file is set aside at the start: when the disk fills
 //! during the campaign, it is given back so the final manifest can still be written.
 
-use std::fs::{self, File, OpenOptions};
+use std::fs::{self, File};
 use std::io::{self, Read, Write};
-use std::os::unix::fs::OpenOptionsExt;
 use std::path::{Path, PathBuf};
 
 /// What to do when `--out` already holds a campaign.
@@ -53,22 +52,15 @@ pub struct OutDir {
 }
 
 /// Opens a file for writing that must not exist yet and is never a symlink.
-pub fn create_new(path: &Path) -> io::Result<File> {
-    OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC)
-        .mode(0o644)
-        .open(path)
-}
+pub use bench_config::fsio::create_new;
 
 impl OutDir {
     /// Creates (if needed) and locks `path` for one campaign.
     pub fn open(path: &Path, reuse: Reuse) -> Result<Self, OutError> {
         let created = fs::symlink_metadata(path).is_err();
-        fs::create_dir_all(path).map_err(|source| OutError::Create {
+        bench_config::fsio::create_dirs(path).map_err(|e| OutError::Create {
             path: path.into(),
-            source,
+            source: io::Error::other(e.to_string()),
         })?;
         let lock = lock(path)?;
         if fs::symlink_metadata(path.join("manifest.json")).is_ok() {
@@ -143,18 +135,7 @@ impl OutDir {
     }
 
     fn try_write_atomic(&self, name: &str, bytes: &[u8]) -> io::Result<()> {
-        let tmp = self
-            .path
-            .join(format!(".{name}.{}.tmp", std::process::id()));
-        let _ = fs::remove_file(&tmp);
-        let r = create_new(&tmp)
-            .and_then(|mut f| f.write_all(bytes).and_then(|_| f.sync_all()))
-            .and_then(|_| fs::rename(&tmp, self.path.join(name)))
-            .and_then(|_| File::open(&self.path).and_then(|d| d.sync_all()));
-        if r.is_err() {
-            let _ = fs::remove_file(&tmp);
-        }
-        r
+        bench_config::fsio::write_atomic(&self.path.join(name), bytes).map_err(|e| e.into_io())
     }
 
     /// Gives the ballast back to the file system.
@@ -173,23 +154,15 @@ impl Drop for OutDir {
 
 fn lock(path: &Path) -> Result<File, OutError> {
     let p = path.join(LOCK);
-    let f = OpenOptions::new()
-        .read(true)
-        .write(true)
-        .create(true)
-        .truncate(false)
-        .custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC)
-        .mode(0o644)
-        .open(&p)
-        .map_err(|source| OutError::NotWritable {
-            path: path.into(),
-            source,
-        })?;
+    let f = bench_config::fsio::open_lock(&p).map_err(|source| OutError::NotWritable {
+        path: path.into(),
+        source,
+    })?;
     match f.try_lock() {
         Ok(()) => Ok(f),
         Err(_) => {
             let mut s = String::new();
-            let _ = (&f).read_to_string(&mut s);
+            let _ = Read::take(&f, 64).read_to_string(&mut s);
             Err(OutError::Locked {
                 path: path.into(),
                 holder: s.trim().parse().ok(),
@@ -215,7 +188,7 @@ fn fresh_subfolder(path: &Path) -> PathBuf {
 
 /// What the manifest at `p` says of its campaign, and whether a `running` one is stale.
 pub fn describe_manifest(p: &Path) -> String {
-    let Ok(text) = fs::read_to_string(p) else {
+    let Ok(text) = bench_config::fsio::read_text(p, bench_config::fsio::Kind::Summary) else {
         return "a manifest.json that cannot be read".into();
     };
     let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {

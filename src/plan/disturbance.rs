@@ -697,6 +697,9 @@ mod tests {
             assert!(e.ends_with(want), "{name}: {e}");
         }
         let e = load_table(Path::new("/dev/zero")).unwrap_err();
-        assert_eq!(e.to_string(), "/dev/zero: not a regular file");
+        assert_eq!(
+            e.to_string(),
+            "/dev/zero: a device, not a regular file; a configuration or trajectory file must be one"
+        );
     }
 }

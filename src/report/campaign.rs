@@ -29,6 +29,8 @@ pub enum ReportError {
     },
     #[error("figure {name}: {detail}")]
     Plot { name: String, detail: String },
+    #[error(transparent)]
+    File(#[from] bench_config::fsio::FileError),
 }
 
 /// A campaign folder as the report reads it.
@@ -42,9 +44,10 @@ pub struct Campaign {
 }
 
 fn read_text(path: &Path) -> Result<String, ReportError> {
-    std::fs::read_to_string(path).map_err(|source| ReportError::Read {
-        path: path.into(),
-        source,
+    use bench_config::fsio::{FileError, Kind};
+    bench_config::fsio::read_text(path, Kind::Summary).map_err(|e| match e {
+        FileError::Io { path, source } => ReportError::Read { path, source },
+        e => ReportError::File(e),
     })
 }
 
@@ -104,20 +107,7 @@ pub fn series(dir: &Path, run: &Value) -> Result<Option<Series>, ReportError> {
             detail: "the file name leaves the campaign's folder".into(),
         });
     }
-    let file = std::fs::File::open(&path).map_err(|source| ReportError::Read {
-        path: path.clone(),
-        source,
-    })?;
-    let mut text = String::new();
-    let res = if name.ends_with(".gz") {
-        flate2::read::MultiGzDecoder::new(file).read_to_string(&mut text)
-    } else {
-        std::io::BufReader::new(file).read_to_string(&mut text)
-    };
-    res.map_err(|source| ReportError::Read {
-        path: path.clone(),
-        source,
-    })?;
+    let (text, cut) = read_log(&path, name.ends_with(".gz"))?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
     let col = |n: &str| header.iter().position(|h| *h == n);
@@ -138,6 +128,7 @@ pub fn series(dir: &Path, run: &Value) -> Result<Option<Series>, ReportError> {
     let step = rows.len().div_ceil(MAX_POINTS).max(1);
     let mut s = Series {
         mode: run["mode"].as_str().unwrap_or("?").into(),
+        cut,
         ..Default::default()
     };
     for r in rows
@@ -153,6 +144,41 @@ pub fn series(dir: &Path, run: &Value) -> Result<Option<Series>, ReportError> {
         s.x_d_mm.push(v(xd) * 1e3);
     }
     Ok(Some(s))
+}
+
+/// A run log's whole lines, and whether it was cut: a gzip stream that ends before its end
+/// (what a full disk or a kill leaves after the last flush) or a last line without its end
+/// keeps every line before the cut, as a plain CSV does.
+fn read_log(path: &Path, gz: bool) -> Result<(String, bool), ReportError> {
+    use bench_config::fsio::{Kind, open_inside};
+    let file = open_inside(path, Kind::RunLog)?;
+    let mut bytes = Vec::new();
+    let res = if gz {
+        flate2::read::MultiGzDecoder::new(file).read_to_end(&mut bytes)
+    } else {
+        std::io::BufReader::new(file).read_to_end(&mut bytes)
+    };
+    let mut cut = match res {
+        Ok(_) => false,
+        Err(_) if gz => true,
+        Err(source) => {
+            return Err(ReportError::Read {
+                path: path.into(),
+                source,
+            });
+        }
+    };
+    if bytes.last().is_some_and(|&b| b != b'\n') {
+        let end = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+        bytes.truncate(end);
+        cut = true;
+    }
+    let text = String::from_utf8(bytes).map_err(|e| ReportError::Parse {
+        path: path.into(),
+        what: "run log",
+        detail: format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
+    })?;
+    Ok((text, cut))
 }
 
 /// The condition a run belongs to: its disturbance, repetition and plant factors.

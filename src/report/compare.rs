@@ -88,10 +88,7 @@ pub fn write(a: &Path, b: &Path, out: &Path) -> Result<Written, ReportError> {
             ),
         });
     }
-    std::fs::create_dir_all(out).map_err(|source| ReportError::Write {
-        path: out.into(),
-        source,
-    })?;
+    bench_config::fsio::create_dirs(out)?;
     let p = pairs(&ca, &cb);
     let mut d = Doc {
         title: format!("comparison: {} (A) and {} (B)", a.display(), b.display()),
@@ -123,11 +120,7 @@ pub fn write(a: &Path, b: &Path, out: &Path) -> Result<Written, ReportError> {
     let mut figures = Vec::new();
     if !bars.is_empty() {
         let title = "mean enhancement, A and B (black ticks: the paper)";
-        let dir = out.join("plots");
-        std::fs::create_dir_all(&dir).map_err(|source| ReportError::Write {
-            path: dir.clone(),
-            source,
-        })?;
+        let dir = bench_config::fsio::subdir(out, "plots")?;
         plots::both(
             &dir.join("compare-mean"),
             &|x| plots::enhancement_bars(x, title, &bars),

@@ -246,8 +246,7 @@ pub fn html(d: &Doc, dir: &Path) -> Result<String, ReportError> {
             }
             Block::Image { path, alt } => {
                 let p = dir.join(path);
-                let bytes =
-                    std::fs::read(&p).map_err(|source| ReportError::Read { path: p, source })?;
+                let bytes = bench_config::fsio::read(&p, bench_config::fsio::Kind::Summary)?;
                 let b64 = base64::engine::general_purpose::STANDARD.encode(bytes);
                 out += &format!(
                     "<figure><img alt=\"{}\" src=\"data:image/png;base64,{b64}\"><figcaption>{}</figcaption></figure>\n",
@@ -280,14 +279,6 @@ pub fn write_both(
     })
 }
 
-fn atomic(path: &PathBuf, bytes: &[u8]) -> Result<(), ReportError> {
-    let tmp = path.with_extension("tmp");
-    let res = std::fs::write(&tmp, bytes).and_then(|()| std::fs::rename(&tmp, path));
-    res.map_err(|source| {
-        let _ = std::fs::remove_file(&tmp);
-        ReportError::Write {
-            path: path.clone(),
-            source,
-        }
-    })
+fn atomic(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
+    Ok(bench_config::fsio::write_atomic(path, bytes)?)
 }

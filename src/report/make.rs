@@ -29,11 +29,7 @@ fn figure(
         &plotters::drawing::DrawingArea<plotters::backend::BitMapBackend, plotters::coord::Shift>,
     ) -> plots::PlotResult,
 ) -> Result<String, ReportError> {
-    let dir = c.dir.join("plots");
-    std::fs::create_dir_all(&dir).map_err(|source| ReportError::Write {
-        path: dir.clone(),
-        source,
-    })?;
+    let dir = bench_config::fsio::subdir(&c.dir, "plots")?;
     plots::both(&dir.join(name), svg, png).map_err(plot_err(name))?;
     Ok(format!("plots/{name}.png"))
 }
@@ -62,7 +58,12 @@ fn time_series_figures(c: &Campaign) -> Result<(Vec<(String, String)>, usize), R
         let path = figure(c, &name, &|a| plots::time_series(a, &title, &logs), &|a| {
             plots::time_series(a, &title, &logs)
         })?;
-        out.push((cond.clone(), path));
+        let caption = if logs.iter().any(|l| l.cut) {
+            format!("{cond} (a log was cut; drawn to its last whole line)")
+        } else {
+            cond.clone()
+        };
+        out.push((caption, path));
     }
     Ok((out, by_condition.len().saturating_sub(MAX_TIME_SERIES)))
 }
@@ -228,6 +229,10 @@ fn remove_stale_figures(plots: &Path, kept: &[String]) {
             .any(|p| n.starts_with(p))
             && (n.ends_with(".png") || n.ends_with(".svg"))
     };
+    // a `plots` that is a link (to another folder) is not ours to clean
+    if !std::fs::symlink_metadata(plots).is_ok_and(|m| m.is_dir()) {
+        return;
+    }
     let Ok(entries) = std::fs::read_dir(plots) else {
         return;
     };

@@ -47,34 +47,43 @@ pub fn mode_colour(mode: &str) -> RGBColor {
 pub type DrawSvg<'a> = dyn for<'b> Fn(&DrawingArea<SVGBackend<'b>, Shift>) -> PlotResult + 'a;
 pub type DrawPng<'a> = dyn for<'b> Fn(&DrawingArea<BitMapBackend<'b>, Shift>) -> PlotResult + 'a;
 
-/// Draws `draw` into `<stem>.svg` and `<stem>.png`; returns both paths.
+/// Draws `draw` into `<stem>.svg` and `<stem>.png`; returns both paths. Both are drawn in
+/// memory and written atomically (never through a planted link, never half a figure).
 pub fn both(stem: &Path, draw: &DrawSvg, draw_png: &DrawPng) -> PlotResult<[PathBuf; 2]> {
     font();
     let svg = stem.with_extension("svg");
     let png = stem.with_extension("png");
-    let drawn = draw_files(&svg, &png, draw, draw_png);
-    if drawn.is_err() {
-        // a full disk or a drawing error leaves no half figure behind
-        let _ = std::fs::remove_file(&svg);
-        let _ = std::fs::remove_file(&png);
-    }
-    drawn.map(|()| [svg, png])
+    let (svg_text, png_bytes) = draw_in_memory(draw, draw_png)?;
+    let write = |p: &Path, b: &[u8]| bench_config::fsio::write_atomic(p, b).map_err(e);
+    write(&svg, svg_text.as_bytes())?;
+    write(&png, &png_bytes)?;
+    Ok([svg, png])
 }
 
-fn draw_files(svg: &Path, png: &Path, draw: &DrawSvg, draw_png: &DrawPng) -> PlotResult {
+fn draw_in_memory(draw: &DrawSvg, draw_png: &DrawPng) -> PlotResult<(String, Vec<u8>)> {
+    let mut text = String::new();
     {
-        let root = SVGBackend::new(svg, SIZE).into_drawing_area();
+        let root = SVGBackend::with_string(&mut text, SIZE).into_drawing_area();
         root.fill(&WHITE).map_err(e)?;
         draw(&root)?;
         root.present().map_err(e)?;
     }
+    let mut rgb = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
     {
-        let root = BitMapBackend::new(png, SIZE).into_drawing_area();
+        let root = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
         root.fill(&WHITE).map_err(e)?;
         draw_png(&root)?;
         root.present().map_err(e)?;
     }
-    Ok(())
+    let mut png_bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut png_bytes, SIZE.0, SIZE.1);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut w = enc.write_header().map_err(e)?;
+        w.write_image_data(&rgb).map_err(e)?;
+    }
+    Ok((text, png_bytes))
 }
 
 /// The series' legend in a white box.
@@ -99,6 +108,9 @@ pub struct Series {
     pub force_n: Vec<f64>,
     pub error_n: Vec<f64>,
     pub x_d_mm: Vec<f64>,
+    /// The log ended inside a line or a gzip stream (a full disk, a kill): read to its last
+    /// whole line.
+    pub cut: bool,
 }
 
 fn range(v: impl Iterator<Item = f64>) -> std::ops::Range<f64> {

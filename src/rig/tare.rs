@@ -162,7 +162,8 @@ pub fn write(bench: &Path, offset_n: f64, sign: f64) -> Result<(), TareError> {
         error: e.to_string(),
     };
     let target = std::fs::canonicalize(bench).map_err(|e| err(&e))?;
-    let text = std::fs::read_to_string(&target).map_err(|e| err(&e))?;
+    let text = bench_config::fsio::read_text(&target, bench_config::fsio::Kind::Config)
+        .map_err(|e| err(&e))?;
     let mut doc: toml_edit::DocumentMut = text.parse().map_err(|e| err(&e))?;
     if !doc.contains_table("tare") {
         doc["tare"] = toml_edit::table();
@@ -170,16 +171,6 @@ pub fn write(bench: &Path, offset_n: f64, sign: f64) -> Result<(), TareError> {
     // round to 0.01 N, the load cell's resolution
     doc["tare"]["force_offset_n"] = toml_edit::value((offset_n * 100.0).round() / 100.0);
     doc["tare"]["force_sign"] = toml_edit::value(sign);
-    let tmp = target.with_extension("toml.tare-tmp");
-    let write = || -> std::io::Result<()> {
-        use std::io::Write;
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(doc.to_string().as_bytes())?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, &target)
-    };
-    write().map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        err(&e)
-    })
+    // a new temp file (never a planted one), the bench file's mode kept
+    bench_config::fsio::write_atomic(&target, doc.to_string().as_bytes()).map_err(|e| err(&e))
 }

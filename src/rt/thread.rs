@@ -71,10 +71,10 @@ fn hold_cpu_dma_latency_zero() -> bool {
     use std::io::Write;
     static HELD: std::sync::OnceLock<Option<std::fs::File>> = std::sync::OnceLock::new();
     HELD.get_or_init(|| {
-        let mut f = std::fs::OpenOptions::new()
-            .write(true)
-            .open("/dev/cpu_dma_latency")
-            .ok()?;
+        let mut f = bench_config::fsio::open_existing_for_write(std::path::Path::new(
+            "/dev/cpu_dma_latency",
+        ))
+        .ok()?;
         f.write_all(&0i32.to_ne_bytes()).ok()?;
         Some(f)
     })

@@ -49,8 +49,9 @@ impl ValveParams {
             return u_v;
         }
         let room_v = self.u_sat_v - knee_v;
+        // never past the asymptote, not even by the rounding of knee + room × tanh ≈ 1
         let bent = if room_v > 0.0 {
-            knee_v + room_v * ((a - knee_v) / room_v).tanh()
+            (knee_v + room_v * ((a - knee_v) / room_v).tanh()).min(self.u_sat_v)
         } else {
             self.u_sat_v
         };

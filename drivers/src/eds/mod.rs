@@ -108,19 +108,14 @@ impl DeviceDescription {
         })
     }
 
-    /// Reads and parses `path` for the device at `node`.
-    pub fn load(path: &Path, node: u8) -> Result<Self, EdsError> {
-        Self::read_file(path, Some(node))
-    }
-
-    /// Reads and parses `path` (see `read`).
-    pub fn read_file(path: &Path, node: Option<u8>) -> Result<Self, EdsError> {
-        let file = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|e| EdsError::Parse {
-            file: file.clone(),
-            message: e.to_string(),
-        })?;
-        Self::read(&String::from_utf8_lossy(&bytes), &file, node)
+    /// Parses the bytes of file `path` (read by the caller's file module; a non-UTF-8
+    /// byte, as in a code-page vendor file, reads as U+FFFD).
+    pub fn from_bytes(bytes: &[u8], path: &Path, node: Option<u8>) -> Result<Self, EdsError> {
+        Self::read(
+            &String::from_utf8_lossy(bytes),
+            &path.display().to_string(),
+            node,
+        )
     }
 
     /// The device type (0x1000), if the description has it.

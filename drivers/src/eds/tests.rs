@@ -467,7 +467,7 @@ fn a_text_that_is_not_utf8_is_read() {
     let mut bytes = b"[Comments]\nLines=1\nLine1=Sch\x94naich\n".to_vec();
     bytes.extend_from_slice(EDS.as_bytes());
     std::fs::write(&p, bytes).unwrap();
-    let d = DeviceDescription::load(&p, 1).unwrap();
+    let d = DeviceDescription::from_bytes(&std::fs::read(&p).unwrap(), &p, Some(1)).unwrap();
     assert_eq!(d.device_type(), Some(0x198));
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -482,7 +482,7 @@ fn the_shipped_descriptions_parse() {
     ] {
         let p = Path::new(env!("CARGO_MANIFEST_DIR"))
             .join(format!("../bench-profiles/devices/{f}.eds"));
-        let d = DeviceDescription::load(&p, 0x20).unwrap();
+        let d = DeviceDescription::from_bytes(&std::fs::read(&p).unwrap(), &p, Some(0x20)).unwrap();
         assert!(d.device_type().is_some(), "{f}");
         assert!(d.configured_values().is_empty(), "{f}");
         assert!(d.containers.values().all(|c| c.object_type.has_members()));
