@@ -28,16 +28,26 @@ fn mkfifo(p: &Path) {
     assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o644) }, 0);
 }
 
-/// `hivc ARGS`, which must end (not hang on a FIFO) within a minute.
+/// `hivc ARGS`, which must end (not hang on a FIFO or in a figure) within a minute: killed
+/// and failed after that.
 fn bounded(args: &[&str]) -> std::process::Output {
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_hivc-bench"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
     let t = Instant::now();
-    let o = hivc(args);
-    assert!(
-        t.elapsed() < Duration::from_secs(60),
-        "{args:?} took {:?}",
-        t.elapsed()
-    );
-    o
+    while child.try_wait().unwrap().is_none() {
+        if t.elapsed() > Duration::from_secs(60) {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{args:?} did not end within 60 s");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap()
 }
 
 #[test]
@@ -194,4 +204,65 @@ fn tare_write_keeps_the_bench_files_mode() {
     assert_eq!(mode, 0o600);
     assert_eq!(std::fs::read_to_string(&v).unwrap(), "precious");
     assert!(std::fs::read_to_string(&bench).unwrap().contains("[tare]"));
+}
+
+/// Figures from absurd numbers end: ±1e308, 1e-308, inf and NaN in an edited summary and
+/// frequency response are left out of the axes and drawn at their edges, within seconds.
+#[test]
+fn figures_from_absurd_numbers_never_hang() {
+    let profile = "name = \"absurd\"\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [1.0]\nfrequency_hz = [0.5, 2.0]\ncycles = 2\nmode = [\"none\", \"gcf1\"]\n";
+    let (o, dir) = run_profile("files-absurd", profile, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let absurd = ["1e308", "-1e308", "1e-308", "-1e-308"];
+    let summary = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+    let mut k = 0;
+    let edited: String = summary
+        .lines()
+        .map(|l| {
+            let key = ["\"mean_enhancement_pct\": ", "\"peak_enhancement_pct\": "]
+                .into_iter()
+                .find(|key| l.contains(key));
+            match key {
+                Some(key) => {
+                    k += 1;
+                    let at = l.find(key).unwrap() + key.len();
+                    let comma = if l.trim_end().ends_with(',') { "," } else { "" };
+                    format!("{}{}{comma}", &l[..at], absurd[k % absurd.len()])
+                }
+                None => l.to_string(),
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    assert!(k >= 4, "{k} values edited");
+    std::fs::write(dir.join("summary.json"), edited).unwrap();
+    let fr = dir.join("frequency_response.csv");
+    let text = std::fs::read_to_string(&fr).unwrap();
+    let wild = ["1e308", "-inf", "NaN", "1e-308", "inf", "-1e308"];
+    let mut n = 0;
+    let edited: Vec<String> = text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            if i == 0 {
+                return l.to_string();
+            }
+            l.split(',')
+                .map(|f| {
+                    if f.parse::<f64>().is_ok() {
+                        n += 1;
+                        wild[n % wild.len()].to_string()
+                    } else {
+                        f.to_string()
+                    }
+                })
+                .collect::<Vec<_>>()
+                .join(",")
+        })
+        .collect();
+    assert!(n > 4, "{n} values edited");
+    std::fs::write(&fr, edited.join("\n") + "\n").unwrap();
+    let o = bounded(&["report", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(dir.join("plots/enhancement-mean.png").exists());
 }

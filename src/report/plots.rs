@@ -113,17 +113,36 @@ pub struct Series {
     pub cut: bool,
 }
 
+/// Beyond this magnitude a value is absurd for any axis of the report: it is left out of
+/// the axis range and drawn at the axis' edge (an edited summary with 1e308 once made the
+/// padding infinite and the plotting library loop for ever).
+const PLOT_LIMIT: f64 = 1e15;
+
+/// An axis range that always has a finite, non-zero width: from the finite, not absurd
+/// values, padded by 5 % (and by a millionth of its magnitude, so that one value repeated
+/// still spans something).
 fn range(v: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
     let (lo, hi) = v
-        .filter(|x| x.is_finite())
+        .filter(|x| x.is_finite() && x.abs() <= PLOT_LIMIT)
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
             (a.min(x), b.max(x))
         });
     if !lo.is_finite() {
         return -1.0..1.0;
     }
-    let pad = ((hi - lo) * 0.05).max(1e-9);
+    let pad = ((hi - lo) * 0.05)
+        .max(hi.abs().max(lo.abs()) * 1e-6)
+        .max(1e-9);
     (lo - pad)..(hi + pad)
+}
+
+/// `v` as drawn on an axis `r`: inside it (a value beyond is drawn at the edge), NaN as NaN.
+fn clip(v: f64, r: &std::ops::Range<f64>) -> f64 {
+    if v.is_nan() {
+        v
+    } else {
+        v.clamp(r.start, r.end)
+    }
 }
 
 /// A condition's time series: force (set-point dashed), force error, disturbance position,
@@ -154,7 +173,7 @@ pub fn time_series<DB: DrawingBackend>(
             .margin(6)
             .x_label_area_size(if i == 2 { 34 } else { 16 })
             .y_label_area_size(64)
-            .build_cartesian_2d(t.clone(), y)
+            .build_cartesian_2d(t.clone(), y.clone())
             .map_err(e)?;
         let mut mesh = c.configure_mesh();
         mesh.y_desc(label).light_line_style(WHITE.mix(0.0));
@@ -164,7 +183,11 @@ pub fn time_series<DB: DrawingBackend>(
         mesh.draw().map_err(e)?;
         for r in runs {
             let colour = mode_colour(&r.mode);
-            let pts = r.t_s.iter().copied().zip(pick(r).iter().copied());
+            let pts = r
+                .t_s
+                .iter()
+                .zip(pick(r))
+                .map(|(&x, &v)| (clip(x, &t), clip(v, &y)));
             let s = c
                 .draw_series(LineSeries::new(pts, colour.stroke_width(1)))
                 .map_err(e)?;
@@ -182,6 +205,7 @@ pub fn time_series<DB: DrawingBackend>(
                 .iter()
                 .copied()
                 .zip(r.force_ref_n.iter().copied())
+                .map(|(x, v)| (clip(x, &t), clip(v, &y)))
                 .collect();
             c.draw_series(DashedLineSeries::new(pts, 6, 4, BLACK.stroke_width(1)))
                 .map_err(e)?
@@ -260,7 +284,7 @@ pub fn enhancement_bars<DB: DrawingBackend>(
         .flat_map(|b| [b.measured_pct, b.paper_pct])
         .flatten();
     let y = range(values.chain([0.0, 100.0]));
-    let mut c = category_chart(root, title, cells.len(), y)?;
+    let mut c = category_chart(root, title, cells.len(), y.clone())?;
     let labels: Vec<String> = cells.iter().map(|c| c.to_string()).collect();
     c.configure_mesh()
         .y_desc("enhancement (%)")
@@ -285,14 +309,16 @@ pub fn enhancement_bars<DB: DrawingBackend>(
             .collect();
         c.draw_series(mine.iter().filter_map(|(x, b)| {
             b.measured_pct
-                .map(|v| Rectangle::new([(*x, 0.0), (x + w * 0.9, v)], colour.filled()))
+                .map(|v| Rectangle::new([(*x, 0.0), (x + w * 0.9, clip(v, &y))], colour.filled()))
         }))
         .map_err(e)?
         .label(mode.to_string())
         .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], colour.filled()));
         c.draw_series(mine.iter().filter_map(|(x, b)| {
-            b.paper_pct
-                .map(|v| PathElement::new(vec![(*x, v), (x + w * 0.9, v)], BLACK.stroke_width(3)))
+            b.paper_pct.map(|v| {
+                let v = clip(v, &y);
+                PathElement::new(vec![(*x, v), (x + w * 0.9, v)], BLACK.stroke_width(3))
+            })
         }))
         .map_err(e)?;
     }
@@ -320,7 +346,7 @@ pub fn bode<DB: DrawingBackend>(
     let f = curves
         .iter()
         .flat_map(|c| c.points.iter().map(|p| p.0))
-        .filter(|f| *f > 0.0);
+        .filter(|f| *f > 0.0 && *f <= PLOT_LIMIT);
     let (lo, hi) = f.fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
     let (lo, hi) = if lo.is_finite() && hi > lo {
         (lo / 1.2, hi * 1.2)
@@ -334,7 +360,7 @@ pub fn bode<DB: DrawingBackend>(
             .margin(8)
             .x_label_area_size(if i == 1 { 34 } else { 16 })
             .y_label_area_size(64)
-            .build_cartesian_2d((lo..hi).log_scale(), y)
+            .build_cartesian_2d((lo..hi).log_scale(), y.clone())
             .map_err(e)?;
         let mut mesh = c.configure_mesh();
         mesh.y_desc(if i == 0 {
@@ -348,7 +374,11 @@ pub fn bode<DB: DrawingBackend>(
         mesh.draw().map_err(e)?;
         for cv in curves {
             let colour = mode_colour(&cv.mode);
-            let pts: Vec<(f64, f64)> = cv.points.iter().map(|p| (p.0, pick(p))).collect();
+            let pts: Vec<(f64, f64)> = cv
+                .points
+                .iter()
+                .map(|p| (p.0.clamp(lo, hi), clip(pick(p), &y)))
+                .collect();
             let name = format!("{} {}", cv.mode, cv.method);
             if cv.method == "model" {
                 let s = c
@@ -398,7 +428,7 @@ pub fn spread<DB: DrawingBackend>(
             .flat_map(|g| g.values.iter().copied())
             .chain([0.0]),
     );
-    let mut c = category_chart(root, title, groups.len(), y)?;
+    let mut c = category_chart(root, title, groups.len(), y.clone())?;
     let names: Vec<String> = groups
         .iter()
         .map(|g| format!("{} {}", g.label, g.mode))
@@ -413,11 +443,13 @@ pub fn spread<DB: DrawingBackend>(
     for (i, g) in groups.iter().enumerate() {
         let (colour, x, v) = (mode_colour(&g.mode), i as f64, &g.values);
         let k = v.len().max(1) as f64;
-        c.draw_series(
-            v.iter()
-                .enumerate()
-                .map(|(j, y)| Circle::new((x - 0.2 + 0.4 * j as f64 / k, *y), 3, colour.filled())),
-        )
+        c.draw_series(v.iter().enumerate().map(|(j, v)| {
+            Circle::new(
+                (x - 0.2 + 0.4 * j as f64 / k, clip(*v, &y)),
+                3,
+                colour.filled(),
+            )
+        }))
         .map_err(e)?;
         let (lo, hi) = v
             .iter()
@@ -426,7 +458,7 @@ pub fn spread<DB: DrawingBackend>(
             });
         if lo.is_finite() {
             c.draw_series([PathElement::new(
-                vec![(x, lo), (x, hi)],
+                vec![(x, clip(lo, &y)), (x, clip(hi, &y))],
                 colour.stroke_width(2),
             )])
             .map_err(e)?;
