@@ -217,6 +217,21 @@ impl Fault {
                 || format!("bus {b} does not exist: the bench has {buses}"),
             );
         }
+        if self.kind == FaultKind::SensorInvalid {
+            c.rule(
+                path.key("device"),
+                matches!(self.device, Some(Device::Force | Device::Supply)),
+                || "sensor_invalid needs a CiA 404 input: force or supply".into(),
+            );
+        }
+        if self.kind == FaultKind::NoBootUp {
+            c.rule(path.key("at_s"), self.at_s == 0.0, || {
+                format!(
+                    "{}: no_boot_up acts only at the bench's power-on, so at_s = 0",
+                    num(self.at_s)
+                )
+            });
+        }
         if self.kind == FaultKind::ValveFault {
             c.rule(
                 path.key("device"),
