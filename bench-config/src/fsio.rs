@@ -169,13 +169,8 @@ fn too_big(path: &Path, kind: Kind) -> FileError {
     }
 }
 
-/// Opens a regular file for reading (a link to one is followed); the reader stops at the
-/// kind's cap (a file that grows past it reads as cut there: use `read` to be told).
-pub fn open(path: &Path, kind: Kind) -> Result<io::Take<File>, FileError> {
-    Ok(open_regular(path, kind, true)?.take(kind.cap_bytes()))
-}
-
-/// As `open`, but a symbolic link is refused.
+/// Opens a regular file of `kind` that is not a symbolic link, for a streamed read that
+/// stops at the kind's cap.
 pub fn open_inside(path: &Path, kind: Kind) -> Result<io::Take<File>, FileError> {
     Ok(open_regular(path, kind, false)?.take(kind.cap_bytes()))
 }
