@@ -150,3 +150,163 @@ fn bad_shard_arguments_are_refused() {
         assert!(!dir.exists());
     }
 }
+
+const SMALL: &str = r#"name = "shards-small"
+seed = 3
+[defaults]
+settle_s = 0.1
+[[matrix]]
+disturbance = "step"
+amplitude_mm = [1.0, 2.0]
+at_s = 0.1
+hold_s = 0.1
+mode = ["none", "gcf1"]
+"#;
+
+/// A copy of a shard folder (`cp -a`) with its JSON files edited.
+fn edited_copy(
+    from: &std::path::Path,
+    name: &str,
+    edit: impl Fn(&mut serde_json::Value, &mut serde_json::Value),
+) -> std::path::PathBuf {
+    let to = tmp(name);
+    let _ = std::fs::remove_dir_all(&to);
+    assert!(
+        std::process::Command::new("cp")
+            .args(["-a"])
+            .arg(from)
+            .arg(&to)
+            .status()
+            .unwrap()
+            .success()
+    );
+    let (mut m, mut s) = (
+        json(&to.join("manifest.json")),
+        json(&to.join("summary.json")),
+    );
+    edit(&mut m, &mut s);
+    std::fs::write(to.join("manifest.json"), m.to_string()).unwrap();
+    std::fs::write(to.join("summary.json"), s.to_string()).unwrap();
+    to
+}
+
+/// An empty shard is refused by `check` and `run` with the number of conditions; merge checks
+/// every shard's manifest, build, shard plan and runs before it writes, and a refusal leaves no
+/// folder (issue #21: a shard claiming another index, two versions, a run twice, a summary that
+/// is not its manifest's, a missing run, a FIFO log, and a disk out of inodes mid-copy).
+#[test]
+fn merge_checks_everything_before_it_writes() {
+    for cmd in ["check", "run"] {
+        let prof = tmp("sm-empty.toml");
+        std::fs::write(&prof, SMALL).unwrap();
+        let out = tmp("sm-empty");
+        let o = hivc(&[
+            cmd,
+            prof.to_str().unwrap(),
+            "--shard",
+            "3/3",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{cmd}: {err}");
+        assert!(
+            err.contains("--shard 3/3: the campaign has only 2 condition(s)"),
+            "{err}"
+        );
+        assert!(err.contains("use at most 2 shards"), "{err}");
+        assert!(!out.exists());
+    }
+    let (o1, s1) = run_profile("sm-1", SMALL, &["--shard", "1/2"]);
+    let (o2, s2) = run_profile("sm-2", SMALL, &["--shard", "2/2"]);
+    assert!(o1.status.success() && o2.status.success());
+    let m1 = json(&s1.join("manifest.json"));
+    assert_eq!(m1["shard"]["conditions"], 2);
+    assert_eq!(m1["shard"]["campaign_runs"], 4);
+    // runs 0, 1 are condition 0 (none, gcf1 of 1 mm), runs 2, 3 condition 1
+    let conds: Vec<_> = m1["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| (r["index"].as_u64(), r["condition"].as_u64()))
+        .collect();
+    assert_eq!(conds, [(Some(0), Some(0)), (Some(1), Some(0))]);
+
+    let relabelled = edited_copy(&s1, "sm-relabel", |m, _| m["shard"]["index"] = 2.into());
+    let version = edited_copy(&s2, "sm-version", |m, _| m["version"] = "0.0.1".into());
+    let commit = edited_copy(&s2, "sm-commit", |m, _| m["git_commit"] = "0000000".into());
+    let twice = edited_copy(&s2, "sm-twice", |m, s| {
+        m["runs"][0]["index"] = 0.into();
+        s["runs"][0]["index"] = 0.into();
+    });
+    let summary = edited_copy(&s2, "sm-summary", |_, s| s["runs"][1]["index"] = 7.into());
+    let missing = edited_copy(&s2, "sm-missing", |m, s| {
+        m["runs"].as_array_mut().unwrap().pop();
+        s["runs"].as_array_mut().unwrap().pop();
+    });
+    let fifo = edited_copy(&s2, "sm-fifo", |_, _| ());
+    let log = csvs(&fifo)[0].clone();
+    std::fs::remove_file(&log).unwrap();
+    assert!(
+        std::process::Command::new("mkfifo")
+            .arg(&log)
+            .status()
+            .unwrap()
+            .success()
+    );
+    let bad_out = tmp("sm-bad");
+    for (second, want) in [
+        (
+            &relabelled,
+            "run 0 is of condition 0, which shard 2/2 does not hold",
+        ),
+        (&version, "is of another campaign: its version is \"0.0.1\""),
+        (&commit, "its git_commit is \"0000000\""),
+        (&twice, "run 0 is also in"),
+        (
+            &summary,
+            "its summary.json lists runs {2, 7}, its manifest.json {2, 3}",
+        ),
+        (&missing, "runs missing from completed shards: [3] of 4"),
+        (&fifo, "not a regular file"),
+    ] {
+        let o = hivc(&[
+            "merge",
+            "--out",
+            bad_out.to_str().unwrap(),
+            s1.to_str().unwrap(),
+            second.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{want}: {err}");
+        assert!(err.contains(want), "{want}: {err}");
+        assert!(!bad_out.exists(), "{want}: a refusal leaves no folder");
+    }
+    // a disk with room for the bytes but few inodes: the copy fails mid-way and what was
+    // written is taken back (root mounts a tmpfs; without it the test says so)
+    let mnt = tmp("sm-tmpfs");
+    std::fs::create_dir_all(&mnt).unwrap();
+    let mounted = std::process::Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=50m,nr_inodes=7", "tmpfs"])
+        .arg(&mnt)
+        .status()
+        .is_ok_and(|s| s.success());
+    if !mounted {
+        println!("NOT RUN: cannot mount a tmpfs here (needs root)");
+        return;
+    }
+    let out = mnt.join("merged");
+    let o = hivc(&[
+        "merge",
+        "--out",
+        out.to_str().unwrap(),
+        s1.to_str().unwrap(),
+        s2.to_str().unwrap(),
+    ]);
+    let left = std::fs::read_dir(&mnt).unwrap().count();
+    let _ = std::process::Command::new("umount").arg(&mnt).status();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("No space left on device"), "{err}");
+    assert_eq!(left, 0, "the failed merge took back what it wrote");
+}

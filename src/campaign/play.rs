@@ -38,7 +38,6 @@ pub struct Files {
 #[derive(Debug, Clone)]
 pub struct Options {
     pub lockstep: bool,
-    pub seed: Option<u64>,
     pub plant: vcan_sim::PlantParams,
     pub config_hash: String,
     pub files: Files,
@@ -54,12 +53,10 @@ pub struct Options {
 }
 
 impl Options {
-    /// A campaign's options with nothing chosen but the plant and the pacing: no seed
-    /// override, no screen, fresh flags, one job, full plain CSVs.
+    /// A campaign's options with nothing chosen but the plant and the pacing: no screen, fresh flags, one job, full plain CSVs.
     pub fn new(plant: vcan_sim::PlantParams, lockstep: bool) -> Self {
         Self {
             lockstep,
-            seed: None,
             plant,
             config_hash: String::new(),
             files: Files::default(),
@@ -374,7 +371,7 @@ fn first_manifest(plan: &RunPlan, cfg: &BenchConfig, opts: &Options) -> Manifest
         jobs: opts.jobs,
         csv: opts.csv,
         shard: plan.shard,
-        seed: opts.seed.unwrap_or(plan.seed),
+        seed: plan.seed,
         start_utc: crate::output::stamp::utc_now(),
         end_utc: None,
         budget: plan.budget,
@@ -394,7 +391,8 @@ fn manifest_run(f: &Finished, e: &SummaryEntry, setup: &RtSetup, bus: String) ->
         name: s.name.clone(),
         csv: f.csv.clone(),
         mode: s.mode,
-        seed: s.seed.wrapping_add(s.repetition as u64),
+        condition: s.condition,
+        seed: s.played_seed(),
         disturbance: s.disturbance.clone(),
         plant_overrides: s.plant_overrides.clone(),
         faults: s.faults.clone(),
@@ -473,11 +471,7 @@ fn run_one(
     dir: &std::path::Path,
     spec: &RunSpec,
 ) -> RunOutput {
-    let seed = opts
-        .seed
-        .unwrap_or(spec.seed)
-        .wrapping_add(spec.repetition as u64);
-    let mut tr = make_transport(cfg, spec, opts.plant, seed)?;
+    let mut tr = make_transport(cfg, spec, opts.plant, spec.played_seed())?;
     let quiet = opts.screen.is_some();
     let mut progress = |line: &str| {
         if !quiet {

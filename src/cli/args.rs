@@ -277,6 +277,7 @@ impl RunArgs {
             plant: self.plant_source(),
             bus: self.bus.clone(),
             shard: self.shard,
+            seed: self.seed,
             lockstep: match (self.lockstep, self.realtime) {
                 (true, _) => Some(true),
                 (_, true) => Some(false),
@@ -288,7 +289,6 @@ impl RunArgs {
     /// The campaign's options: the prepared inputs, the copies kept and the armed flags.
     pub fn options(&self, p: &Prepared, inputs: Vec<InputCopy>, flags: Arc<Flags>) -> Options {
         Options {
-            seed: self.seed,
             config_hash: p.hash.clone(),
             files: Files {
                 profile: self.profile.clone(),

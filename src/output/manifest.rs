@@ -109,6 +109,9 @@ pub struct ManifestRun {
     /// The run's CSV in the folder (none with `--csv none`).
     pub csv: Option<String>,
     pub mode: Mode,
+    /// The run's condition (its `none` run and every mode of it share it).
+    pub condition: usize,
+    /// The emulator's noise seed as played (the campaign's seed plus the repetition).
     pub seed: u64,
     pub disturbance: Disturbance,
     pub plant_overrides: BTreeMap<String, f64>,
@@ -169,7 +172,7 @@ pub struct Manifest {
     pub jobs: usize,
     pub csv: crate::output::runlog::CsvOptions,
     /// The part of a campaign split with `--shard` this folder holds (`merge` joins them).
-    pub shard: Option<crate::plan::profile::Shard>,
+    pub shard: Option<crate::plan::profile::ShardPart>,
     pub seed: u64,
     pub start_utc: String,
     pub end_utc: Option<String>,

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use serde_json::{Value, json};
 
 use crate::output::outdir::{OutDir, OutError, Reuse};
+use crate::plan::profile::ShardPart;
 
 /// Why shards cannot be merged.
 #[derive(Debug, thiserror::Error)]
@@ -46,8 +47,14 @@ pub enum MergeError {
         first: PathBuf,
         second: PathBuf,
     },
+    #[error("{}: {what}", dir.display())]
+    BadRun { dir: PathBuf, what: String },
+    #[error("runs missing from completed shards: {missing:?} of {runs}")]
+    RunsMissing { missing: Vec<u64>, runs: u64 },
     #[error("shards missing: {missing:?} of {count}")]
     Missing { missing: Vec<u64>, count: u64 },
+    #[error("the merged campaign needs about {} (its copies, JSON and the 1 MiB reserve), but {} has only {} free", crate::plan::budget::human_bytes(*.need), .path.display(), crate::plan::budget::human_bytes(*.free))]
+    NoSpace { need: u64, free: u64, path: PathBuf },
     #[error("no shard folders given")]
     Empty,
     #[error(transparent)]
@@ -63,10 +70,25 @@ pub enum MergeError {
 /// One shard folder as read.
 struct ShardDir {
     dir: PathBuf,
-    index: u64,
-    count: u64,
+    part: ShardPart,
     manifest: Value,
     summary: Value,
+}
+
+impl ShardDir {
+    /// The runs of `file` (`manifest` or `summary`) of this shard.
+    fn runs<'a>(&'a self, file: &'a Value) -> impl Iterator<Item = &'a Value> + 'a {
+        self.runs_of(file, "runs")
+    }
+
+    /// The elements of the array `key` of `file`.
+    fn runs_of<'a>(
+        &'a self,
+        file: &'a Value,
+        key: &'a str,
+    ) -> impl Iterator<Item = &'a Value> + 'a {
+        file[key].as_array().into_iter().flatten()
+    }
 }
 
 fn read_json(path: PathBuf) -> Result<Value, MergeError> {
@@ -78,20 +100,65 @@ fn read_json(path: PathBuf) -> Result<Value, MergeError> {
 fn read_shard(dir: &Path) -> Result<ShardDir, MergeError> {
     let manifest = read_json(dir.join("manifest.json"))?;
     let summary = read_json(dir.join("summary.json"))?;
-    let shard = &manifest["shard"];
-    let (Some(index), Some(count)) = (shard["index"].as_u64(), shard["count"].as_u64()) else {
+    let Ok(part) = serde_json::from_value::<ShardPart>(manifest["shard"].clone()) else {
         return Err(MergeError::NotAShard { dir: dir.into() });
     };
     if manifest["outcome"] == "running" {
         return Err(MergeError::Running { dir: dir.into() });
     }
+    if part.index < 1 || part.index > part.count || part.conditions < part.count as usize {
+        return Err(MergeError::BadRun {
+            dir: dir.into(),
+            what: format!(
+                "its manifest's shard {}/{} of {} conditions is not one `run --shard` writes",
+                part.index, part.count, part.conditions
+            ),
+        });
+    }
     Ok(ShardDir {
         dir: dir.into(),
-        index,
-        count,
+        part,
         manifest,
         summary,
     })
+}
+
+/// What every shard of one campaign has the same: the inputs, the build and the shard plan.
+const SAME: [&str; 7] = [
+    "profile",
+    "config_sha256",
+    "seed",
+    "bus",
+    "clock",
+    "version",
+    "git_commit",
+];
+
+fn same_campaign(first: &ShardDir, s: &ShardDir) -> Result<(), MergeError> {
+    let mismatch = |what: &'static str, ours: String, theirs: String| MergeError::Mismatch {
+        dir: s.dir.clone(),
+        what,
+        ours,
+        theirs,
+    };
+    for what in SAME {
+        if s.manifest[what] != first.manifest[what] {
+            let (ours, theirs) = (&first.manifest[what], &s.manifest[what]);
+            return Err(mismatch(what, ours.to_string(), theirs.to_string()));
+        }
+    }
+    let (a, b) = (first.part, s.part);
+    let pairs = [
+        ("shard count", a.count as usize, b.count as usize),
+        ("number of conditions", a.conditions, b.conditions),
+        ("number of runs", a.campaign_runs, b.campaign_runs),
+    ];
+    for (what, ours, theirs) in pairs {
+        if ours != theirs {
+            return Err(mismatch(what, ours.to_string(), theirs.to_string()));
+        }
+    }
+    Ok(())
 }
 
 /// The shards, checked to be the whole of one campaign, in shard order.
@@ -99,32 +166,15 @@ fn check(mut shards: Vec<ShardDir>) -> Result<Vec<ShardDir>, MergeError> {
     let Some(first) = shards.first() else {
         return Err(MergeError::Empty);
     };
-    let (count, base) = (first.count, first.manifest.clone());
     for s in &shards {
-        for what in ["profile", "config_sha256", "seed", "bus", "clock"] {
-            if s.manifest[what] != base[what] {
-                return Err(MergeError::Mismatch {
-                    dir: s.dir.clone(),
-                    what,
-                    ours: base[what].to_string(),
-                    theirs: s.manifest[what].to_string(),
-                });
-            }
-        }
-        if s.count != count {
-            return Err(MergeError::Mismatch {
-                dir: s.dir.clone(),
-                what: "shard count",
-                ours: count.to_string(),
-                theirs: s.count.to_string(),
-            });
-        }
+        same_campaign(first, s)?;
     }
-    shards.sort_by_key(|s| s.index);
+    let count = first.part.count as u64;
+    shards.sort_by_key(|s| s.part.index);
     for w in shards.windows(2) {
-        if w[0].index == w[1].index {
+        if w[0].part.index == w[1].part.index {
             return Err(MergeError::Twice {
-                index: w[0].index,
+                index: w[0].part.index as u64,
                 count,
                 first: w[0].dir.clone(),
                 second: w[1].dir.clone(),
@@ -132,12 +182,85 @@ fn check(mut shards: Vec<ShardDir>) -> Result<Vec<ShardDir>, MergeError> {
         }
     }
     let missing: Vec<u64> = (1..=count)
-        .filter(|i| !shards.iter().any(|s| s.index == *i))
+        .filter(|i| !shards.iter().any(|s| s.part.index as u64 == *i))
         .collect();
     if !missing.is_empty() {
         return Err(MergeError::Missing { missing, count });
     }
+    check_runs(&shards)?;
     Ok(shards)
+}
+
+/// Every run of every shard belongs to it (its condition is one of the shard's), no run index
+/// or CSV name is claimed twice, each summary lists the runs its manifest lists, and a
+/// campaign of completed shards has every run.
+fn check_runs(shards: &[ShardDir]) -> Result<(), MergeError> {
+    let mut seen = std::collections::BTreeMap::new();
+    let mut csvs = std::collections::BTreeSet::new();
+    for s in shards {
+        let bad = |what: String| MergeError::BadRun {
+            dir: s.dir.clone(),
+            what,
+        };
+        let mut listed = std::collections::BTreeSet::new();
+        for r in s.runs(&s.manifest) {
+            let index = run_number(r, &s.part).map_err(bad)?;
+            if let Some(other) = seen.insert(index, s.dir.clone()) {
+                return Err(bad(format!("run {index} is also in {}", other.display())));
+            }
+            listed.insert(index);
+        }
+        let mut summarised = std::collections::BTreeSet::new();
+        for r in s.runs(&s.summary) {
+            let index = r["index"].as_u64().unwrap_or(u64::MAX);
+            summarised.insert(index);
+            if let Some(name) = r["csv"].as_str()
+                && !csvs.insert(name.to_string())
+            {
+                return Err(bad(format!("the log {name} is named by two runs")));
+            }
+        }
+        if summarised != listed {
+            return Err(bad(format!(
+                "its summary.json lists runs {summarised:?}, its manifest.json {listed:?}"
+            )));
+        }
+    }
+    let campaign_runs = shards[0].part.campaign_runs as u64;
+    let completed = shards.iter().all(|s| s.manifest["outcome"] == "completed");
+    let absent: Vec<u64> = (0..campaign_runs)
+        .filter(|i| !seen.contains_key(i))
+        .collect();
+    if completed && !absent.is_empty() {
+        return Err(MergeError::RunsMissing {
+            missing: absent,
+            runs: campaign_runs,
+        });
+    }
+    Ok(())
+}
+
+/// A manifest run's index, its condition checked to belong to shard `part`.
+fn run_number(r: &Value, part: &ShardPart) -> Result<u64, String> {
+    let (Some(index), Some(condition)) = (r["index"].as_u64(), r["condition"].as_u64()) else {
+        return Err("a run of its manifest has no index or condition".into());
+    };
+    if index >= part.campaign_runs as u64 || condition >= part.conditions as u64 {
+        return Err(format!(
+            "run {index} (condition {condition}) is not one of the campaign's {} runs of {} conditions",
+            part.campaign_runs, part.conditions
+        ));
+    }
+    if condition % part.count as u64 != part.index as u64 - 1 {
+        return Err(format!(
+            "run {index} is of condition {condition}, which shard {}/{} does not hold (its conditions are {}, {}, …)",
+            part.index,
+            part.count,
+            part.index - 1,
+            part.index - 1 + part.count
+        ));
+    }
+    Ok(index)
 }
 
 /// Every element of `key` in the shards' JSON, sorted by its `index`.
@@ -190,7 +313,7 @@ fn manifest(shards: &[ShardDir]) -> Value {
             .map(|s| {
                 json!({
                     "dir": s.dir,
-                    "shard": { "index": s.index, "count": s.count },
+                    "shard": s.part,
                     "host": s.manifest["host"],
                     "outcome": s.manifest["outcome"],
                 })
@@ -200,17 +323,65 @@ fn manifest(shards: &[ShardDir]) -> Value {
     m
 }
 
-/// Copies a shard's CSV into the merged folder (created new, never through a symlink).
-fn copy_csv(from: &Path, out: &OutDir, name: &str) -> Result<(), MergeError> {
-    if !crate::output::outdir::stays_inside(name) {
-        return Err(MergeError::Read {
-            path: from.join(name),
-            source: std::io::Error::new(
-                std::io::ErrorKind::InvalidData,
-                "a file name in the shard's summary or manifest leaves its folder",
-            ),
-        });
+/// Files copied from the shards (shard folder, name in both folders), and their bytes in all.
+type Copies = (Vec<(PathBuf, String)>, u64);
+
+/// The files copied from the shards. Every name stays inside its folder and is a regular file
+/// there (not a link), checked before anything is written.
+fn files_to_copy(shards: &[ShardDir]) -> Result<Copies, MergeError> {
+    let (mut files, mut bytes) = (Vec::new(), 0u64);
+    for s in shards {
+        for r in s.runs(&s.summary) {
+            if let Some(name) = r["csv"].as_str() {
+                files.push((s.dir.clone(), name.to_string()));
+            }
+        }
     }
+    // the inputs are the same for every shard (one config digest): the first shard's copies
+    for i in shards[0].runs_of(&shards[0].manifest, "inputs") {
+        if let Some(copy) = i["copy"].as_str() {
+            files.push((shards[0].dir.clone(), copy.to_string()));
+        }
+    }
+    for (dir, name) in &files {
+        let path = dir.join(name);
+        if !crate::output::outdir::stays_inside(name) {
+            return Err(MergeError::Read {
+                path,
+                source: std::io::Error::new(
+                    std::io::ErrorKind::InvalidData,
+                    "a file name in the shard's summary or manifest leaves its folder",
+                ),
+            });
+        }
+        let f = bench_config::fsio::open_inside(&path, bench_config::fsio::Kind::RunLog)
+            .map_err(|e| MergeError::File(Box::new(e)))?;
+        bytes = bytes.saturating_add(f.get_ref().metadata().map_or(0, |m| m.len()));
+    }
+    Ok((files, bytes))
+}
+
+/// The copies and the merged JSON must fit the free disk at `out`, with the 1 MiB reserve.
+fn check_disk(out: &Path, copies_bytes: u64, shards: &[ShardDir]) -> Result<(), MergeError> {
+    let json_bytes: u64 = shards
+        .iter()
+        .map(|s| (s.summary.to_string().len() + s.manifest.to_string().len()) as u64 * 2)
+        .sum();
+    let need = copies_bytes
+        .saturating_add(json_bytes)
+        .saturating_add(crate::output::outdir::BALLAST_BYTES as u64);
+    match crate::output::outdir::free_bytes(out) {
+        Some(free) if need > free => Err(MergeError::NoSpace {
+            need,
+            free,
+            path: out.into(),
+        }),
+        _ => Ok(()),
+    }
+}
+
+/// Copies a shard's file into the merged folder (created new, never through a symlink).
+fn copy_file(from: &Path, out: &OutDir, name: &str) -> Result<(), MergeError> {
     let path = out.path().join(name);
     let err = |source| MergeError::Write {
         path: path.clone(),
@@ -220,57 +391,67 @@ fn copy_csv(from: &Path, out: &OutDir, name: &str) -> Result<(), MergeError> {
     let mut src =
         bench_config::fsio::open_inside(&from.join(name), bench_config::fsio::Kind::RunLog)
             .map_err(|e| MergeError::File(Box::new(e)))?;
+    if let Some(parent) = Path::new(name)
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+    {
+        let mut at = out.path().to_path_buf();
+        for part in parent.iter() {
+            at = bench_config::fsio::subdir(&at, &part.to_string_lossy())
+                .map_err(|e| MergeError::File(Box::new(e)))?;
+        }
+    }
     let mut dst = out.create(name).map_err(err)?;
     std::io::copy(&mut src, &mut dst).map_err(err)?;
     dst.sync_all().map_err(err)
 }
 
-/// Merges `dirs` into `out`; the merged summary's runs.
+/// The files the merge writes besides the copies.
+const WRITTEN: [&str; 3] = ["summary.json", "frequency_response.csv", "manifest.json"];
+
+/// Merges `dirs` into `out`; the merged summary's runs. Everything is checked before `out` is
+/// made; when a write fails after that (a full disk), what was written is taken away again.
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Vec<Value>, MergeError> {
     let shards = check(
         dirs.iter()
             .map(|d| read_shard(d))
             .collect::<Result<_, _>>()?,
     )?;
-    let runs = joined(&shards, |s| &s.summary["runs"]);
+    let (files, bytes) = files_to_copy(&shards)?;
+    check_disk(out, bytes, &shards)?;
     let mut dir = OutDir::open(out, Reuse::Refuse)?;
-    for s in &shards {
-        for r in s.summary["runs"].as_array().into_iter().flatten() {
-            if let Some(name) = r["csv"].as_str() {
-                copy_csv(&s.dir, &dir, name)?;
-            }
+    match write_merged(&shards, &files, &mut dir) {
+        Ok(runs) => Ok(runs),
+        Err(e) => {
+            let mut names: Vec<&str> = files.iter().map(|(_, n)| n.as_str()).collect();
+            names.extend(WRITTEN);
+            dir.discard(&names);
+            Err(e)
         }
     }
-    // the inputs are the same for every shard (one config digest): the first shard's copies
-    let inputs = shards[0].manifest["inputs"]
-        .as_array()
-        .cloned()
-        .unwrap_or_default();
-    if !inputs.is_empty() {
-        let inputs = bench_config::fsio::subdir(dir.path(), "inputs")
-            .map_err(|e| MergeError::File(Box::new(e)))?;
-        bench_config::fsio::subdir(&inputs, "trajectories")
-            .map_err(|e| MergeError::File(Box::new(e)))?;
+}
+
+fn write_merged(
+    shards: &[ShardDir],
+    files: &[(PathBuf, String)],
+    dir: &mut OutDir,
+) -> Result<Vec<Value>, MergeError> {
+    for (from, name) in files {
+        copy_file(from, dir, name)?;
     }
-    for i in &inputs {
-        if let Some(copy) = i["copy"].as_str() {
-            copy_csv(&shards[0].dir, &dir, copy)?;
-        }
-    }
-    let write = |dir: &mut OutDir, name: &str, v: &Value| {
-        let text = serde_json::to_string_pretty(v).unwrap_or_default() + "\n";
-        dir.write_atomic(name, text.as_bytes())
+    let out = dir.path().to_path_buf();
+    let write = |dir: &mut OutDir, name: &str, bytes: &[u8]| {
+        dir.write_atomic(name, bytes)
             .map_err(|source| MergeError::Write {
                 path: out.join(name),
                 source,
             })
     };
+    let pretty = |v: &Value| serde_json::to_string_pretty(v).unwrap_or_default() + "\n";
+    let runs = joined(shards, |s| &s.summary["runs"]);
     let profile = shards[0].summary["profile"].clone();
-    write(
-        &mut dir,
-        "summary.json",
-        &json!({ "profile": profile, "runs": runs }),
-    )?;
+    let summary = json!({ "profile": profile, "runs": runs });
+    write(dir, "summary.json", pretty(&summary).as_bytes())?;
     let response: Vec<crate::output::summary::ResponseRow> =
         serde_json::from_value(Value::Array(runs.clone())).unwrap_or_default();
     if response
@@ -278,13 +459,9 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Vec<Value>, MergeError> {
         .any(crate::output::summary::ResponseRow::has_response)
     {
         let csv = crate::output::summary::frequency_response_csv(&response);
-        dir.write_atomic("frequency_response.csv", csv.as_bytes())
-            .map_err(|source| MergeError::Write {
-                path: out.join("frequency_response.csv"),
-                source,
-            })?;
+        write(dir, "frequency_response.csv", csv.as_bytes())?;
     }
     dir.release_ballast();
-    write(&mut dir, "manifest.json", &manifest(&shards))?;
+    write(dir, "manifest.json", pretty(&manifest(shards)).as_bytes())?;
     Ok(runs)
 }

@@ -111,6 +111,26 @@ impl OutDir {
         }
     }
 
+    /// Takes back what a failed command wrote: the files `names` (paths inside the folder),
+    /// the subfolders they made when empty, the ballast and the lock, and the folder itself
+    /// if this command created it and it is empty then.
+    pub fn discard(self, names: &[&str]) {
+        let mut dirs = std::collections::BTreeSet::new();
+        for name in names.iter().filter(|n| stays_inside(n)) {
+            let _ = fs::remove_file(self.path.join(name));
+            let mut p = Path::new(name).parent();
+            while let Some(d) = p.filter(|d| !d.as_os_str().is_empty()) {
+                dirs.insert(d.to_path_buf());
+                p = d.parent();
+            }
+        }
+        // the deepest first
+        for d in dirs.iter().rev() {
+            let _ = fs::remove_dir(self.path.join(d));
+        }
+        self.abandon();
+    }
+
     /// The folder.
     pub fn path(&self) -> &Path {
         &self.path

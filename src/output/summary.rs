@@ -524,6 +524,7 @@ mod tests {
             settle_s: 0.5,
             transient_s: 1.0,
             repetition: 0,
+            condition: 0,
             seed: 1,
             paper: None,
             plant_overrides: Default::default(),

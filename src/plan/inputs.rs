@@ -24,6 +24,8 @@ pub enum InputError {
         #[source]
         source: ControlError,
     },
+    #[error(transparent)]
+    EmptyShard(#[from] crate::plan::profile::EmptyShard),
 }
 
 /// Where a configuration comes from: a file, or the shipped one built into the binary.
@@ -109,6 +111,8 @@ pub struct Request {
     pub plant: Source,
     pub bus: Option<String>,
     pub shard: Option<Shard>,
+    /// `--seed`: the seed of every run instead of the profile's (each repetition adds one).
+    pub seed: Option<u64>,
     /// `--lockstep` / `--realtime` (none: lock-step on the emulator, real time on SocketCAN).
     pub lockstep: Option<bool>,
 }
@@ -143,8 +147,12 @@ pub fn prepare(r: &Request) -> Result<Prepared, InputError> {
     let cfg = parse_bench(&texts.bench.0, &texts.bench.1, r.bus.as_deref())?;
     let plant = vcan_sim::PlantParams::parse(&texts.plant.0, &texts.plant.1, cfg.period_s())?;
     let plan = profile::parse(&texts.profile, &r.profile, &cfg)?;
+    let plan = match r.seed {
+        Some(seed) => plan.with_seed(seed),
+        None => plan,
+    };
     let plan = match r.shard {
-        Some(s) => plan.shard(s, &cfg),
+        Some(s) => plan.shard(s, &cfg)?,
         None => plan,
     };
     let mut modes: Vec<Mode> = plan.runs.iter().map(|r| r.mode).collect();

@@ -235,6 +235,9 @@ pub struct RunSpec {
     /// The start of a sine's full amplitude that the window leaves out.
     pub transient_s: f64,
     pub repetition: u32,
+    /// The number of this run's condition in the campaign (runs of one condition are scored
+    /// together and never split across shards).
+    pub condition: usize,
     pub seed: u64,
     pub paper: Option<PaperRef>,
     /// Plant parameter factors (robustness campaigns), recorded in the manifest.
@@ -252,6 +255,11 @@ pub struct RunSpec {
 pub const MODEL_PREFIX: &str = "model.";
 
 impl RunSpec {
+    /// The emulator's noise seed as played: the campaign's seed plus the repetition.
+    pub fn played_seed(&self) -> u64 {
+        self.seed.wrapping_add(self.repetition as u64)
+    }
+
     /// The emulated plant's factors (every key but `model.*`).
     pub fn plant_factors(&self) -> impl Iterator<Item = (&str, f64)> {
         self.plant_overrides
@@ -323,7 +331,29 @@ pub struct RunPlan {
     /// Planned bench time, cycles and CSV size.
     pub budget: Budget,
     /// The part of the campaign this plan is, if it is one.
-    pub shard: Option<Shard>,
+    pub shard: Option<ShardPart>,
+}
+
+/// A shard as played: which part, and of what campaign (`merge` checks every run against it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ShardPart {
+    pub index: u32,
+    pub count: u32,
+    /// Conditions of the whole campaign; this shard holds every `count`-th from `index - 1`.
+    pub conditions: usize,
+    /// Runs of the whole campaign (indexes 0..campaign_runs).
+    pub campaign_runs: usize,
+}
+
+/// A shard that would hold no run.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "--shard {index}/{count}: the campaign has only {conditions} condition(s) (a disturbance with its plant variation and repetition; shards split conditions), so shard {index} would hold no run; use at most {conditions} shards"
+)]
+pub struct EmptyShard {
+    pub index: u32,
+    pub count: u32,
+    pub conditions: usize,
 }
 
 /// One part of a campaign split across machines: `index` of `count` (1-based, `--shard 2/3`).
@@ -354,23 +384,39 @@ impl std::str::FromStr for Shard {
 }
 
 impl RunPlan {
+    /// The campaign with `seed` in place of the profile's (`--seed`), for every run.
+    pub fn with_seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        for r in &mut self.runs {
+            r.seed = seed;
+        }
+        self
+    }
+
     /// The shard `s` of this campaign: every `count`-th *condition* (a disturbance with its
     /// plant variation and repetition), all of its modes together, since each mode is scored
     /// against the `none` run of its condition. Runs keep their campaign-wide index (and so
     /// their CSV names); the budget is the shard's.
-    pub fn shard(mut self, s: Shard, bench: &BenchConfig) -> Self {
-        let mut keys: Vec<String> = Vec::new();
-        self.runs.retain(|r| {
-            let key = r.condition_key();
-            let group = keys.iter().position(|k| *k == key).unwrap_or_else(|| {
-                keys.push(key);
-                keys.len() - 1
+    pub fn shard(mut self, s: Shard, bench: &BenchConfig) -> Result<Self, EmptyShard> {
+        let conditions = self.runs.iter().map(|r| r.condition + 1).max().unwrap_or(0);
+        let campaign_runs = self.runs.len();
+        self.runs
+            .retain(|r| r.condition % s.count as usize == s.index as usize - 1);
+        if self.runs.is_empty() {
+            return Err(EmptyShard {
+                index: s.index,
+                count: s.count,
+                conditions,
             });
-            group as u32 % s.count == s.index - 1
-        });
+        }
         self.budget = budget::of(bench, self.runs.iter().map(|r| &r.timing));
-        self.shard = Some(s);
-        self
+        self.shard = Some(ShardPart {
+            index: s.index,
+            count: s.count,
+            conditions,
+            campaign_runs,
+        });
+        Ok(self)
     }
 }
 
@@ -469,8 +515,14 @@ fn expand(
     for (i, m) in raw.matrix.iter().enumerate() {
         cx.matrix(m, &root().key("matrix").index(i), &mut runs, &mut c);
     }
+    let mut keys: Vec<String> = Vec::new();
     for (i, r) in runs.iter_mut().enumerate() {
         r.index = i;
+        let key = r.condition_key();
+        r.condition = keys.iter().position(|k| *k == key).unwrap_or_else(|| {
+            keys.push(key);
+            keys.len() - 1
+        });
     }
     let budget = budget::of(bench, runs.iter().map(|r| &r.timing));
     c.extend(budget.check(bench));
@@ -723,6 +775,7 @@ impl Expand<'_> {
                 settle_s,
                 transient_s: self.def.transient_s,
                 repetition: rep,
+                condition: 0,
                 seed: self.seed,
                 paper: r.paper,
                 plant_overrides: plant.clone(),
@@ -837,6 +890,7 @@ impl Expand<'_> {
                 settle_s: self.def.settle_s,
                 transient_s: self.def.transient_s,
                 repetition: rep,
+                condition: 0,
                 seed: self.seed,
                 paper,
                 plant_overrides: plant.clone(),
