@@ -366,7 +366,7 @@ fn check_takes_the_options_of_run() {
         "{text}"
     );
     assert!(
-        text.contains(" cycles at 1000 Hz") && text.contains("CSV about "),
+        text.contains(" cycles at 1000 Hz") && text.contains("; CSVs about "),
         "{text}"
     );
     // a map that loads a bus beyond 100 % is refused, above 60 % warned

@@ -20,6 +20,7 @@ mod margin;
 mod own_motion;
 mod parallel;
 mod paths;
+mod preflight;
 mod reference;
 mod report;
 mod safety;

@@ -458,15 +458,24 @@ fn a_full_disk_is_found_before_the_start_or_stops_the_run() {
     let (code, err) = refused(prof.to_str().unwrap());
     assert_eq!(code, Some(2), "{err}");
     assert!(
-        err.contains("is not writable (or the disk is full)"),
-        "no room for the ballast: {err}"
+        err.contains("the 1 MiB reserve for the final manifest"),
+        "no room for the reserve: {err}"
     );
+    // check says the same, with the same arithmetic
+    let o = hivc(&[
+        "check",
+        prof.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(String::from_utf8_lossy(&o.stderr), err);
     assert!(!out.exists(), "nothing is left behind");
     let _ = umount();
     assert!(mount("2m"));
     let (code, err) = refused("bench-profiles/smoke.toml");
     assert_eq!(code, Some(2), "{err}");
-    assert!(err.contains("the campaign's CSVs need about"), "{err}");
+    assert!(err.contains("the campaign needs about"), "{err}");
     assert!(!out.exists(), "nothing is left behind");
     let _ = umount();
     // room for the start; the disk is filled from outside while the run records

@@ -151,6 +151,7 @@ impl Recorder {
         let mut acc = Accumulator::for_frequency(self.excitation.frequency_hz());
         let mut broadband = BroadbandRecorder::new(self.excitation.clone());
         let mut report = RecorderReport::default();
+        let mut filter = crate::output::runlog::RowFilter::default();
         // the first row (and the header) reach the file at once, later ones within FLUSH_EVERY
         let mut last_flush = Instant::now() - FLUSH_EVERY;
         let timed = self.sink.as_ref().is_none_or(Sink::timed);
@@ -169,7 +170,7 @@ impl Recorder {
             };
             acc.add(&r);
             broadband.add(&r);
-            let kept = self.sink.is_some() && self.csv.keeps(&r);
+            let kept = self.sink.is_some() && filter.keeps(&self.csv, &r);
             if kept {
                 report.rows += 1;
                 if report.error.is_none()

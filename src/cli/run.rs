@@ -21,59 +21,8 @@ fn warn(p: &Prepared) {
     }
 }
 
-/// `check`: everything `run` would use, without moving anything.
-pub fn check(a: &RunArgs) -> Result<(), CliError> {
-    let p = inputs::prepare(&a.request()).map_err(CliError::input)?;
-    // the devices are not asked (nothing moves, no bus traffic), but their EDS files must read
-    for d in drivers::nodes::Device::ALL {
-        crate::buses::devices::description(&p.cfg, d).map_err(CliError::input)?;
-    }
-    warn(&p);
-    let out = a
-        .out
-        .clone()
-        .unwrap_or_else(|| outdir::default_path(&p.plan));
-    if std::fs::symlink_metadata(out.join("manifest.json")).is_ok() && !a.new_subfolder {
-        return Err(CliError::input(outdir::OutError::HoldsCampaign {
-            state: outdir::describe_manifest(&out.join("manifest.json")),
-            path: out,
-        }));
-    }
-    let free = outdir::check_disk(&out, &p.plan, a.csv_options()).map_err(CliError::input)?;
-    let csv = a.csv_options();
-    let written = if csv == CsvOptions::default() {
-        String::new()
-    } else {
-        let b = csv.planned_bytes(p.plan.budget.csv_bytes);
-        format!(
-            " (written with --csv {}{}: at most {})",
-            csv.rows,
-            if csv.gzip { " --gzip" } else { "" },
-            human_bytes(b)
-        )
-    };
-    say(&format!(
-        "{}: ok ({}, {}): {}{written}; {} free for {}\n",
-        a.profile.display(),
-        p.plan.name,
-        if p.lockstep { "lock-step" } else { "real time" },
-        p.plan.budget.describe(p.cfg.loop_().rate_hz),
-        free.map_or("unknown".into(), human_bytes),
-        out.display(),
-    ));
-    Ok(())
-}
-
-/// `run` and `tui` alike: everything validated, the bus opened once, the folder created and
-/// locked, the inputs kept, the signal handlers and the panic hook installed.
-pub fn start(a: &RunArgs) -> Result<(Prepared, OutDir, Options), CliError> {
-    let p = inputs::prepare(&a.request()).map_err(CliError::input)?;
-    warn(&p);
-    crate::buses::open::preflight(&p.cfg).map_err(CliError::input)?;
-    if p.cfg.devices().check_identity {
-        let mut buses = crate::buses::open::open_buses(&p.cfg, p.plant).map_err(CliError::input)?;
-        crate::buses::devices::verify(&p.cfg, buses.as_mut()).map_err(CliError::input)?;
-    }
+/// `--out` (or the default folder) and how it is reused.
+fn out_folder(a: &RunArgs, p: &Prepared) -> (std::path::PathBuf, Reuse) {
     let out = a
         .out
         .clone()
@@ -83,11 +32,82 @@ pub fn start(a: &RunArgs) -> Result<(Prepared, OutDir, Options), CliError> {
     } else {
         Reuse::Refuse
     };
-    let dir = OutDir::open(&out, reuse).map_err(CliError::input)?;
-    if let Err(e) = outdir::check_disk(dir.path(), &p.plan, a.csv_options()) {
-        dir.abandon();
-        return Err(CliError::input(e));
+    (out, reuse)
+}
+
+/// The preflight `check` and `run` share (the same folder rules and disk arithmetic).
+fn preflight(a: &RunArgs, p: &Prepared) -> Result<outdir::DiskPlan, CliError> {
+    let (out, reuse) = out_folder(a, p);
+    let copies = [&p.texts.bench.0, &p.texts.plant.0, &p.texts.profile]
+        .iter()
+        .map(|t| t.len() as u64)
+        .sum();
+    outdir::preflight(&out, reuse, &p.plan, a.csv_options(), copies).map_err(CliError::input)
+}
+
+/// `check`: everything `run` would use, without moving anything.
+pub fn check(a: &RunArgs) -> Result<(), CliError> {
+    let p = inputs::prepare(&a.request()).map_err(CliError::input)?;
+    // the devices are not asked (nothing moves, no bus traffic), but their EDS files must read
+    for d in drivers::nodes::Device::ALL {
+        crate::buses::devices::description(&p.cfg, d).map_err(CliError::input)?;
     }
+    warn(&p);
+    let disk = preflight(a, &p)?;
+    let csv = a.csv_options();
+    let written = if csv == CsvOptions::default() {
+        String::new()
+    } else {
+        format!(
+            " (written with --csv {}{})",
+            csv.rows,
+            if csv.gzip { " --gzip" } else { "" },
+        )
+    };
+    let (out, _) = out_folder(a, &p);
+    say(&format!(
+        "{}: ok ({}, {}): {}; CSVs{written} about {}, at most {}; {} free for {}\n",
+        a.profile.display(),
+        p.plan.name,
+        if p.lockstep { "lock-step" } else { "real time" },
+        p.plan.budget.describe(p.cfg.loop_().rate_hz),
+        human_bytes(disk.csv_expected),
+        human_bytes(disk.csv_max),
+        disk.free.map_or("unknown".into(), human_bytes),
+        out.display(),
+    ));
+    warn_disk(&disk);
+    Ok(())
+}
+
+/// The CSVs' upper bound beyond the free disk is said (not refused: it needs every run at its
+/// longest hold; a disk that fills stops the run and keeps the manifest).
+fn warn_disk(disk: &outdir::DiskPlan) {
+    if let Some(free) = disk.free
+        && disk.csv_max > free
+    {
+        say_err(&format!(
+            "warning: if every run took its longest (every timeout and hold), the CSVs could reach {}, more than the {} free; a disk that fills stops the run and keeps its manifest",
+            human_bytes(disk.csv_max),
+            human_bytes(free)
+        ));
+    }
+}
+
+/// `run` and `tui` alike: everything validated, the bus opened once, the folder created and
+/// locked, the inputs kept, the signal handlers and the panic hook installed.
+pub fn start(a: &RunArgs) -> Result<(Prepared, OutDir, Options), CliError> {
+    let p = inputs::prepare(&a.request()).map_err(CliError::input)?;
+    warn(&p);
+    let disk = preflight(a, &p)?;
+    warn_disk(&disk);
+    crate::buses::open::preflight(&p.cfg).map_err(CliError::input)?;
+    if p.cfg.devices().check_identity {
+        let mut buses = crate::buses::open::open_buses(&p.cfg, p.plant).map_err(CliError::input)?;
+        crate::buses::devices::verify(&p.cfg, buses.as_mut()).map_err(CliError::input)?;
+    }
+    let (out, reuse) = out_folder(a, &p);
+    let dir = OutDir::open(&out, reuse).map_err(CliError::input)?;
     let kept = match crate::output::inputs::keep(&a.profile, &p, dir.path()) {
         Ok(k) => k,
         Err(e) => {

@@ -279,41 +279,128 @@ pub fn default_path(plan: &crate::plan::profile::RunPlan) -> PathBuf {
         .unwrap_or_else(|| PathBuf::from(base))
 }
 
-/// A campaign whose CSVs would not fit the free disk.
+/// A campaign that would not fit the free disk.
 #[derive(Debug, thiserror::Error)]
-#[error("the campaign's CSVs need about {}, but {} has only {} free", crate::plan::budget::human_bytes(*.need), .path.display(), crate::plan::budget::human_bytes(*.free))]
+#[error("the campaign needs about {} on disk (its CSVs about {}, the 1 MiB reserve for the final manifest and the inputs' copies), but {} has only {} free", crate::plan::budget::human_bytes(*.need), crate::plan::budget::human_bytes(*.csv), .path.display(), crate::plan::budget::human_bytes(*.free))]
 pub struct NoSpace {
     pub need: u64,
+    pub csv: u64,
     pub free: u64,
     pub path: PathBuf,
 }
 
-/// The campaign's CSVs must fit the free disk at `out` (with a quarter to spare); the free
-/// bytes, when known.
-pub fn check_disk(
+/// `--out` as `check` and `run` both judge it before anything is written.
+#[derive(Debug, thiserror::Error)]
+pub enum PreflightError {
+    #[error(transparent)]
+    Out(#[from] OutError),
+    #[error(transparent)]
+    NoSpace(#[from] NoSpace),
+    #[error("--out {}: {} is not a folder", out.display(), at.display())]
+    NotAFolder { out: PathBuf, at: PathBuf },
+    #[error("--out {} is a symbolic link; give the folder it points to", out.display())]
+    Link { out: PathBuf },
+}
+
+/// What the disk must hold for a campaign, and has.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DiskPlan {
+    /// The CSVs' expected size (the average row, a quarter added).
+    pub csv_expected: u64,
+    /// Their upper bound (every run at its longest, every row its widest).
+    pub csv_max: u64,
+    /// What is refused when it is more than `free`: expected CSVs, reserve, copies.
+    pub need: u64,
+    pub free: Option<u64>,
+}
+
+/// The one preflight of `--out` that `check` and `run` share: the folder can be made there
+/// (no file on the way, the folder itself not a link, the nearest folder writable), it holds
+/// no campaign unless a new subfolder is asked for, and the disk holds the expected CSVs, the
+/// 1 MiB reserve and `copies_bytes` of input copies.
+pub fn preflight(
     out: &Path,
+    reuse: Reuse,
     plan: &crate::plan::profile::RunPlan,
     csv: crate::output::runlog::CsvOptions,
-) -> Result<Option<u64>, NoSpace> {
-    let free = free_bytes(out);
-    let need = csv
-        .planned_bytes(
-            plan.budget
-                .cycles
-                .saturating_mul(crate::plan::budget::CSV_ROW_BYTES),
-        )
-        .saturating_mul(5)
-        / 4;
-    if let Some(f) = free
-        && need > f
+    copies_bytes: u64,
+) -> Result<DiskPlan, PreflightError> {
+    let existing = nearest_existing(out)?;
+    if existing == out
+        && fs::symlink_metadata(out.join("manifest.json")).is_ok()
+        && reuse == Reuse::Refuse
     {
-        return Err(NoSpace {
-            need,
-            free: f,
-            path: out.to_path_buf(),
-        });
+        return Err(OutError::HoldsCampaign {
+            state: describe_manifest(&out.join("manifest.json")),
+            path: out.into(),
+        }
+        .into());
     }
-    Ok(free)
+    let writable = std::ffi::CString::new(existing.as_os_str().as_encoded_bytes())
+        .ok()
+        // SAFETY: a valid NUL-terminated path; access(2) only reads it.
+        .is_some_and(|c| unsafe { libc::access(c.as_ptr(), libc::W_OK | libc::X_OK) } == 0);
+    if !writable {
+        return Err(OutError::NotWritable {
+            path: out.into(),
+            source: io::Error::from(io::ErrorKind::PermissionDenied),
+        }
+        .into());
+    }
+    let csv_expected = csv.planned_bytes(plan.budget.csv_bytes).saturating_mul(5) / 4;
+    let plan = DiskPlan {
+        csv_expected,
+        csv_max: csv.max_bytes(&plan.budget),
+        need: csv_expected
+            .saturating_add(BALLAST_BYTES as u64)
+            .saturating_add(copies_bytes),
+        free: free_bytes(out),
+    };
+    match plan.free {
+        Some(free) if plan.need > free => Err(NoSpace {
+            need: plan.need,
+            csv: csv_expected,
+            free,
+            path: out.into(),
+        }
+        .into()),
+        _ => Ok(plan),
+    }
+}
+
+/// `out` itself if it is there (a folder, not a link), else the nearest folder above it that
+/// is, with no file on the way.
+fn nearest_existing(out: &Path) -> Result<PathBuf, PreflightError> {
+    match fs::symlink_metadata(out) {
+        Ok(m) if m.file_type().is_symlink() => {
+            return Err(PreflightError::Link { out: out.into() });
+        }
+        Ok(m) if m.is_dir() => return Ok(out.into()),
+        Ok(_) => {
+            return Err(PreflightError::NotAFolder {
+                out: out.into(),
+                at: out.into(),
+            });
+        }
+        Err(_) => {}
+    }
+    let mut p = out;
+    loop {
+        p = match p.parent() {
+            Some(q) if !q.as_os_str().is_empty() => q,
+            _ => return Ok(PathBuf::from(".")),
+        };
+        match fs::metadata(p) {
+            Ok(m) if m.is_dir() => return Ok(p.into()),
+            Ok(_) => {
+                return Err(PreflightError::NotAFolder {
+                    out: out.into(),
+                    at: p.into(),
+                });
+            }
+            Err(_) => {}
+        }
+    }
 }
 
 #[cfg(test)]

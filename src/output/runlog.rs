@@ -79,17 +79,101 @@ impl CsvOptions {
             (_, true) => Some(format!("{stem}.csv.gz")),
         }
     }
+}
 
-    /// Whether row `r` is written.
-    pub fn keeps(&self, r: &CycleRecord) -> bool {
-        match self.rows {
+/// Rows kept by `every:N` where the limit outside its bound changes, at most, per run (so the
+/// size `check` promises is a bound even when a limit flickers every cycle).
+pub const MAX_LIMIT_ROWS: u64 = 100;
+
+/// Which rows of one run are written.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RowFilter {
+    last_limit: Option<bench_config::LimitId>,
+    limit_rows: u64,
+}
+
+impl RowFilter {
+    /// Whether row `r` is written: every row of `full`; of `every:N` every N-th cycle, the last
+    /// row and each row where the limit outside its bound changes (the first
+    /// `MAX_LIMIT_ROWS` of those).
+    pub fn keeps(&mut self, csv: &CsvOptions, r: &CycleRecord) -> bool {
+        match csv.rows {
             CsvRows::Full => true,
             CsvRows::None => false,
             CsvRows::Every(n) => {
-                r.cycle.is_multiple_of(n as u64)
-                    || r.phase == Phase::Done
-                    || r.limit_tripped.is_some()
+                let changed = r.limit_tripped != self.last_limit;
+                self.last_limit = r.limit_tripped;
+                let limit_row = changed && self.limit_rows < MAX_LIMIT_ROWS;
+                self.limit_rows += limit_row as u64;
+                r.cycle.is_multiple_of(n as u64) || r.phase == Phase::Done || limit_row
             }
+        }
+    }
+}
+
+/// The longest CSV row the writer can produce: every number as long as a float can be written
+/// (`-2.2250738585072014e-308`, 24 characters), every name its longest.
+pub fn max_row_bytes() -> u64 {
+    let f = -2.225_073_858_507_201_4e-308;
+    let r = CycleRecord {
+        cycle: u64::MAX,
+        missing_frames: u32::MAX,
+        missed_periods: u32::MAX,
+        phase: Phase::Disturbance,
+        window: false,
+        limit_tripped: bench_config::LimitId::ALL
+            .iter()
+            .copied()
+            .max_by_key(|l| serde_json::to_string(l).map_or(0, |s| s.len())),
+        ..CycleRecord::filled(f)
+    };
+    row_bytes(&r, false)
+}
+
+/// The bytes of the header line.
+pub fn header_bytes() -> u64 {
+    row_bytes(&CycleRecord::filled(0.0), true) - row_bytes(&CycleRecord::filled(0.0), false)
+}
+
+fn row_bytes(r: &CycleRecord, header: bool) -> u64 {
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(header)
+        .from_writer(Vec::new());
+    let _ = w.serialize(r);
+    w.into_inner().map_or(0, |v| v.len() as u64)
+}
+
+impl CsvOptions {
+    /// At most this many rows in all: every cycle of every run at its longest for `full`;
+    /// for `every:N`, every N-th of those, each run's first and last row and at most
+    /// `MAX_LIMIT_ROWS` rows where the limit outside its bound changes.
+    pub fn max_rows(&self, budget: &crate::plan::budget::Budget) -> u64 {
+        let runs = budget.runs as u64;
+        match self.rows {
+            CsvRows::Full => budget.worst_cycles,
+            CsvRows::None => 0,
+            CsvRows::Every(n) => (budget.worst_cycles / n as u64)
+                .saturating_add(runs.saturating_mul(2 + MAX_LIMIT_ROWS))
+                .min(budget.worst_cycles),
+        }
+    }
+
+    /// An upper bound of the CSVs' bytes: `max_rows` of the longest row the writer can
+    /// produce, a header per run; gzip's stored blocks, sync flushes and trailer added (a
+    /// compressed log is never counted smaller than its rows could make it).
+    pub fn max_bytes(&self, budget: &crate::plan::budget::Budget) -> u64 {
+        let rows = self.max_rows(budget);
+        if rows == 0 {
+            return 0;
+        }
+        let runs = budget.runs as u64;
+        let plain = rows
+            .saturating_mul(max_row_bytes())
+            .saturating_add(runs.saturating_mul(header_bytes()));
+        if self.gzip {
+            plain.saturating_add(plain / 1000).saturating_add(runs * 64)
+        } else {
+            plain
         }
     }
 
@@ -115,4 +199,44 @@ pub struct RecorderReport {
     pub rows: u64,
     /// Why it stopped writing, if it did.
     pub error: Option<String>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// No row is wider than `max_row_bytes`, whatever its numbers: the widest floats Rust can
+    /// print shortest-round-trip (17 digits, a sign and a three-digit exponent) and the
+    /// extremes of every integer and name.
+    #[test]
+    fn no_row_is_wider_than_the_bound() {
+        let bound = max_row_bytes();
+        let floats = [
+            -2.225_073_858_507_201e-308,
+            -1.234_567_890_123_456_7e-300,
+            -f64::MAX,
+            f64::MIN_POSITIVE,
+            -5e-324,
+            f64::NAN,
+            f64::NEG_INFINITY,
+            -0.000_123_456_789_012_345_67,
+            -123_456_789_012_345_680.0,
+        ];
+        for (k, f) in floats.into_iter().enumerate() {
+            for l in bench_config::LimitId::ALL {
+                let r = CycleRecord {
+                    cycle: u64::MAX - k as u64,
+                    missing_frames: u32::MAX,
+                    missed_periods: u32::MAX,
+                    window: k % 2 == 0,
+                    phase: Phase::Disturbance,
+                    limit_tripped: Some(*l),
+                    ..CycleRecord::filled(f)
+                };
+                let n = row_bytes(&r, false);
+                assert!(n <= bound, "{f:e} {l:?}: {n} > {bound}");
+            }
+        }
+        assert!(bound >= 27 * 20, "{bound}");
+    }
 }

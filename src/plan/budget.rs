@@ -22,6 +22,9 @@ pub struct Budget {
     /// The longest single run, worst case.
     pub longest_run_s: f64,
     pub cycles: u64,
+    /// The cycles of every run at its longest (every timeout and the longest hold).
+    pub worst_cycles: u64,
+    /// The full CSVs' expected size (nominal cycles of `CSV_ROW_BYTES`).
     pub csv_bytes: u64,
 }
 
@@ -36,6 +39,7 @@ pub fn of<'a>(bench: &BenchConfig, runs: impl ExactSizeIterator<Item = &'a Timin
         let nominal = t.nominal_cycles();
         let worst = t.worst_cycles();
         b.cycles = b.cycles.saturating_add(nominal);
+        b.worst_cycles = b.worst_cycles.saturating_add(worst);
         b.bench_s += nominal as f64 * ts;
         b.worst_bench_s += worst as f64 * ts;
         b.longest_run_s = b.longest_run_s.max(worst as f64 * ts);
@@ -65,12 +69,11 @@ impl Budget {
     /// One line for `check` and `run`.
     pub fn describe(&self, rate_hz: f64) -> String {
         format!(
-            "{} runs, bench time {} ({} cycles at {rate_hz} Hz; at most {} with every timeout and hold), CSV about {}",
+            "{} runs, bench time {} ({} cycles at {rate_hz} Hz; at most {} with every timeout and hold)",
             self.runs,
             human_s(self.bench_s),
             self.cycles,
             human_s(self.worst_bench_s),
-            human_bytes(self.csv_bytes)
         )
     }
 }

@@ -87,6 +87,42 @@ pub struct CycleRecord {
     pub missed_periods: u32,
 }
 
+impl CycleRecord {
+    /// A startup record of cycle 0 with every number `v` (the CSV's widest row is sized with
+    /// it).
+    pub fn filled(v: f64) -> Self {
+        Self {
+            cycle: 0,
+            phase: Phase::Startup,
+            window: false,
+            time_s: v,
+            force_ref_n: v,
+            force_n: v,
+            force_error_n: v,
+            x_d_ref_m: v,
+            x_d_m: v,
+            x_t_m: v,
+            p_a_t_pa: v,
+            p_b_t_pa: v,
+            p_a_d_pa: v,
+            p_b_d_pa: v,
+            p_s_pa: v,
+            u_t_v: v,
+            u_d_v: v,
+            u_pid_v: v,
+            u_cf1_v: v,
+            u_cf2_v: v,
+            u_ff_v: v,
+            kp_gain: v,
+            k_adapt_pa: v,
+            lateness_us: v,
+            limit_tripped: None,
+            missing_frames: 0,
+            missed_periods: 0,
+        }
+    }
+}
+
 /// What the operator's screen needs beyond the cycle records: loop, bus and device state.
 /// Sent every few cycles through its own ring; `Copy`, no heap.
 #[derive(Debug, Clone, Copy)]

@@ -1,0 +1,169 @@
+//! `check` promises what `run` does (issue #21): the same `--out` rules, the same disk
+//! arithmetic, a CSV size that is an upper bound, and the seeds recorded as played.
+
+use crate::common::*;
+
+const STEPS: &str = r#"name = "pf"
+seed = 7
+[defaults]
+settle_s = 0.1
+repetitions = 2
+[[runs]]
+disturbance = { type = "step", amplitude_mm = 1.0, at_s = 0.1, hold_s = 0.2 }
+mode = "gcf1"
+"#;
+
+fn both(profile: &std::path::Path, out: &str, extra: &[&str]) -> [(Option<i32>, String); 2] {
+    ["check", "run"].map(|cmd| {
+        let mut a = vec![cmd, profile.to_str().unwrap(), "--out", out];
+        a.extend_from_slice(extra);
+        let o = hivc(&a);
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    })
+}
+
+#[test]
+fn check_and_run_judge_out_alike() {
+    let prof = tmp("pf.toml");
+    std::fs::write(&prof, STEPS).unwrap();
+    let dir = tmp("pf-dir");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("FILE");
+    std::fs::write(&file, "keep me").unwrap();
+    std::os::unix::fs::symlink(dir.join("elsewhere"), dir.join("link")).unwrap();
+    std::fs::create_dir(dir.join("elsewhere")).unwrap();
+    let cases = [
+        (file.clone(), "FILE is not a folder"),
+        (file.join("sub"), "FILE is not a folder"),
+        (dir.join("link"), "is a symbolic link"),
+    ];
+    for (out, want) in cases {
+        let [check, run] = both(&prof, out.to_str().unwrap(), &[]);
+        assert_eq!(check.0, Some(2), "check {}: {}", out.display(), check.1);
+        assert!(check.1.contains(want), "{}", check.1);
+        assert_eq!(
+            check,
+            run,
+            "check and run say the same of {}",
+            out.display()
+        );
+    }
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "keep me");
+    assert_eq!(std::fs::read_dir(dir.join("elsewhere")).unwrap().count(), 0);
+    // a folder that holds a campaign: both refuse, both accept it with --new-subfolder
+    let used = dir.join("used");
+    let [check, run] = both(&prof, used.to_str().unwrap(), &[]);
+    assert_eq!(
+        (check.0, run.0),
+        (Some(0), Some(0)),
+        "{} {}",
+        check.1,
+        run.1
+    );
+    let [check, run] = both(&prof, used.to_str().unwrap(), &[]);
+    assert_eq!((check.0, run.0), (Some(2), Some(2)));
+    assert!(
+        check.1.contains("already holds a campaign") && run.1 == check.1,
+        "{}",
+        run.1
+    );
+    let [check, run] = both(&prof, used.to_str().unwrap(), &["--new-subfolder"]);
+    assert_eq!(
+        (check.0, run.0),
+        (Some(0), Some(0)),
+        "{} {}",
+        check.1,
+        run.1
+    );
+}
+
+/// The seeds in the manifest are the seeds played: `--seed 100` over a profile's `seed = 7`
+/// plays what a profile of `seed = 100` plays, bit for bit, and both say 100, 101.
+#[test]
+fn the_manifest_records_the_seeds_played() {
+    let (a, dir_a) = run_profile("pf-seed-a", STEPS, &["--seed", "100"]);
+    let (b, dir_b) = run_profile("pf-seed-b", &STEPS.replace("seed = 7", "seed = 100"), &[]);
+    assert!(a.status.success() && b.status.success());
+    for d in [&dir_a, &dir_b] {
+        let m = json(&d.join("manifest.json"));
+        let seeds: Vec<_> = m["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r["seed"].as_u64())
+            .collect();
+        assert_eq!(seeds, [Some(100), Some(101)], "{}", d.display());
+        assert_eq!(m["seed"], 100);
+    }
+    for (x, y) in csvs(&dir_a).iter().zip(csvs(&dir_b).iter()) {
+        assert!(
+            std::fs::read(x).unwrap() == std::fs::read(y).unwrap(),
+            "{}",
+            x.display()
+        );
+    }
+}
+
+/// The bytes `check` says the CSVs take at most are not exceeded, even when a limit is
+/// outside its bound on nearly every row (`every:N` used to keep each such row: "at most
+/// 0 kB", 218 kB written).
+#[test]
+fn the_csv_size_check_promises_is_an_upper_bound() {
+    let flicker = format!(
+        "{STEPS}[limits]\nvalve_command_abs_v = {{ max = 0.001, action = \"indicate\" }}\n"
+    )
+    .replace("repetitions = 2", "repetitions = 1")
+    .replace("hold_s = 0.2", "hold_s = 2.0");
+    for csv in [
+        &["--csv", "every:1000"][..],
+        &["--csv", "every:1000", "--gzip"],
+        &[],
+    ] {
+        let name = format!("pf-bound-{}", csv.len());
+        let prof = tmp(&format!("{name}.toml"));
+        std::fs::write(&prof, &flicker).unwrap();
+        let out = tmp(&name);
+        let _ = std::fs::remove_dir_all(&out);
+        let mut a = vec![
+            "check",
+            prof.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        a.extend_from_slice(csv);
+        let o = hivc(&a);
+        let text = String::from_utf8_lossy(&o.stdout).into_owned();
+        assert!(o.status.success(), "{text}");
+        let at_most = text
+            .split(", at most ")
+            .nth(1)
+            .and_then(|t| t.split(';').next())
+            .unwrap();
+        let (n, unit) = at_most.split_once(' ').unwrap();
+        let bound = n.parse::<f64>().unwrap()
+            * match unit {
+                "kB" => 1e3,
+                "MB" => 1e6,
+                _ => 1e9,
+            };
+        a[0] = "run";
+        let o = hivc(&a);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let written: u64 = std::fs::read_dir(&out)
+            .unwrap()
+            .map(|e| e.unwrap())
+            .filter(|e| e.file_name().to_string_lossy().starts_with("run-"))
+            .map(|e| e.metadata().unwrap().len())
+            .sum();
+        assert!(written > 0);
+        // the printed bound is rounded to its shown digits
+        assert!(
+            (written as f64) <= bound * 1.01,
+            "{csv:?}: {written} B written, at most {at_most} promised"
+        );
+    }
+}
