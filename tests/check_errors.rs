@@ -77,6 +77,16 @@ fn every_profile_error_has_its_exact_message() {
         ("fault-noise-huge", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"noise_burst\", at_s = 0.5, value = 1e300 }}]\n"), "5:55: runs[0].faults[0].value: 1e300 is outside [0, 1000] (noise sigma factor of `noise_burst`)"),
         ("fault-stall-huge", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"controller_stall\", at_s = 0.5, value = 1e12 }}]\n"), "5:60: runs[0].faults[0].value: 1e12 is outside [1, 100000] (extra microseconds per cycle of `controller_stall`)"),
         ("fault-flood-huge", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"unknown_flood\", at_s = 0.5, value = 1e9 }}]\n"), "5:57: runs[0].faults[0].value: 1e9 is outside [1, 400] (frames per cycle of `unknown_flood`)"),
+        // no silent zero (issue #21): below one position step, a period of too few cycles, a
+        // hold shorter than the loop can play, a fault after its run's end
+        ("amp-tiny", run(r#"{ type = "sine", amplitude_mm = 5e-324, frequency_hz = 1.0, cycles = 2 }"#), "3:47: runs[0].disturbance.amplitude_mm: amplitude 5e-324 mm is less than one step of the disturbance rod's position sensor; the smallest is 0.0001 mm"),
+        ("amp-below-step", run(r#"{ type = "step", amplitude_mm = -0.00005, at_s = 0.5, hold_s = 1.0 }"#), "3:47: runs[0].disturbance.amplitude_mm: amplitude -5e-5 mm is less than one step of the disturbance rod's position sensor; the smallest is 0.0001 mm"),
+        ("multisine-period-tiny", run(r#"{ type = "multisine", amplitude_mm = 1.0, frequencies_hz = [1.0], period_s = 5e-324, periods = 2 }"#), "3:92: runs[0].disturbance.period_s: period_s = 5e-324 s is fewer than 4 loop cycles; the smallest is 0.004 s"),
+        ("multisine-below-grid", run(r#"{ type = "multisine", amplitude_mm = 1.0, frequencies_hz = [1e-9, 1.0], period_s = 1.0, periods = 2, lead_in_s = 1.0 }"#), "3:75: runs[0].disturbance.frequencies_hz[0]: 1e-9 Hz is below the period's grid (1/period_s = 1 Hz); the lowest line is 1/period_s"),
+        ("hold-tiny", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = 0.5, hold_s = 5e-324 }"#), "3:73: runs[0].disturbance.hold_s: 5e-324 s is fewer than 10 loop cycles; the smallest is 0.01 s"),
+        ("ramp-short", run(r#"{ type = "ramp", amplitude_mm = 1.0, duration_s = 0.009, hold_s = 0.5 }"#), "3:65: runs[0].disturbance.duration_s: 0.009 s is fewer than 10 loop cycles; the smallest is 0.01 s"),
+        ("chirp-short", run(r#"{ type = "chirp", amplitude_mm = 1.0, f0_hz = 1.0, f1_hz = 5.0, duration_s = 0.001 }"#), "3:92: runs[0].disturbance.duration_s: 0.001 s is fewer than 10 loop cycles; the smallest is 0.01 s"),
+        ("fault-after-end", format!("name = \"x\"\n[defaults]\nsettle_s = 0.1\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"dropout\", device = \"force\", at_s = 100.0 }}]\n"), "7:56: runs[0].faults[0].at_s: the fault at 100 s starts after its run ends (2.117 s planned, without holds); it would never act"),
         ("fault-bus", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"bus_off\", at_s = 0.5, value = 2 }}]\n"), "5:51: runs[0].faults[0].value: 2 is outside [0, 1] (bus index of `bus_off`)"),
     ];
     let mut failed = Vec::new();

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use bench_config::located::{Checker, FieldPath, read_text};
+use bench_config::located::{Checker, FieldPath, num, read_text};
 use bench_config::{BenchConfig, Limits};
 use serde::{Deserialize, Serialize};
 
@@ -224,9 +224,11 @@ impl Disturbance {
         let before = c.errors.len();
         let quarter = 0.25 * bench.loop_().rate_hz;
         let limit_mm = limits.position_d_abs_m.bound * 1e3;
+        let step_mm = position_step_mm(bench);
         if let Some(a) = self.amplitude_mm() {
-            check_amplitude(a, limit_mm, &path.key("amplitude_mm"), c);
+            check_amplitude(a, limit_mm, step_mm, &path.key("amplitude_mm"), c);
         }
+        let min_s = MIN_DURATION_CYCLES as f64 * bench.period_s();
         let traj = match *self {
             Disturbance::Sine {
                 frequency_hz,
@@ -249,12 +251,14 @@ impl Disturbance {
             Disturbance::Step { at_s, hold_s, .. } => {
                 c.range(path.key("at_s"), at_s, 0.0, MAX_DISTURBANCE_S);
                 c.positive(path.key("hold_s"), hold_s, MAX_DISTURBANCE_S);
+                at_least(path.key("hold_s"), hold_s, min_s, c);
                 self.trajectory(0.0, at_s + hold_s)
             }
             Disturbance::Ramp {
                 duration_s, hold_s, ..
             } => {
                 c.positive(path.key("duration_s"), duration_s, MAX_DISTURBANCE_S);
+                at_least(path.key("duration_s"), duration_s, min_s, c);
                 c.range(path.key("hold_s"), hold_s, 0.0, MAX_DISTURBANCE_S);
                 self.trajectory(0.0, duration_s + hold_s)
             }
@@ -268,12 +272,15 @@ impl Disturbance {
                 let f0 = c.positive(path.key("f0_hz"), f0_hz, quarter);
                 c.positive(path.key("f1_hz"), f1_hz, quarter);
                 c.positive(path.key("duration_s"), duration_s, MAX_DISTURBANCE_S);
+                at_least(path.key("duration_s"), duration_s, min_s, c);
                 let lead = lead_in(lead_in_s, f0, "f0_hz", path, c);
                 broadband_cap(duration_s, bench, &path.key("duration_s"), c);
                 self.trajectory(lead, lead + duration_s)
             }
             Disturbance::Multisine { .. } => self.multisine(bench, path, c),
-            Disturbance::Csv { ref file } => csv_trajectory(file, dir, limit_mm, path, c),
+            Disturbance::Csv { ref file } => {
+                csv_trajectory(file, dir, (step_mm, limit_mm), path, c)
+            }
         };
         (c.errors.len() == before).then_some(traj).flatten()
     }
@@ -298,6 +305,17 @@ impl Disturbance {
         let quarter = 0.25 * bench.loop_().rate_hz;
         let lines = multisine_lines(frequencies_hz, period_s, quarter, path, c);
         let per_period = period_s * bench.loop_().rate_hz;
+        c.rule(
+            path.key("period_s"),
+            !(per_period > 0.0) || per_period.round() >= MIN_PERIOD_CYCLES as f64,
+            || {
+                format!(
+                    "period_s = {} s is fewer than {MIN_PERIOD_CYCLES} loop cycles; the smallest is {} s",
+                    num(period_s),
+                    num(MIN_PERIOD_CYCLES as f64 * bench.period_s())
+                )
+            },
+        );
         c.rule(
             path.key("period_s"),
             !per_period.is_finite() || (per_period - per_period.round()).abs() < 1e-6,
@@ -434,7 +452,7 @@ fn lead_in(lead_in_s: Option<f64>, f: f64, f_key: &str, path: &FieldPath, c: &mu
 fn csv_trajectory(
     file: &str,
     dir: &Path,
-    limit_mm: f64,
+    (step_mm, limit_mm): (f64, f64),
     path: &FieldPath,
     c: &mut Checker,
 ) -> Option<Trajectory> {
@@ -442,6 +460,9 @@ fn csv_trajectory(
         .map_err(|e| c.rule(path.key("file"), false, || e.to_string()))
         .ok()?;
     let peak_mm = t.peak_abs_m() * 1e3;
+    c.rule(path.key("file"), peak_mm >= step_mm, || {
+        format!("{file}: |x| reaches only {} mm, less than one step of the disturbance rod's position sensor ({} mm); it would play as nothing", num(peak_mm), num(step_mm))
+    });
     c.rule(path.key("file"), peak_mm <= limit_mm.min(25.0), || {
         format!("{file}: |x| reaches {peak_mm} mm, beyond the position limit {limit_mm} mm")
     });
@@ -492,6 +513,14 @@ fn multisine_lines(
     for (i, &fi) in f.iter().enumerate() {
         c.positive(key.index(i), fi, quarter_hz);
         let k = fi * p;
+        let grid_fits = 1.0 / p <= quarter_hz;
+        c.rule(key.index(i), !(k > 0.0 && grid_fits) || k.round() >= 1.0, || {
+            format!(
+                "{} Hz is below the period's grid (1/period_s = {} Hz); the lowest line is 1/period_s",
+                num(fi),
+                short(1.0 / p)
+            )
+        });
         c.rule(key.index(i), !k.is_finite() || (k - k.round()).abs() < 1e-6 * k.max(1.0), || {
             format!(
                 "{fi} Hz is not a whole multiple of 1/period_s = {} Hz (the lines must sit on the period's grid)",
@@ -510,9 +539,46 @@ fn multisine_lines(
 }
 
 /// A non-zero finite amplitude inside the stroke half and the narrowed position limit.
-fn check_amplitude(a: f64, limit_mm: f64, p: &FieldPath, c: &mut Checker) {
+/// The fewest loop cycles of a multisine's period (its highest line is at most a quarter of
+/// the loop rate, so its period holds at least four cycles).
+pub const MIN_PERIOD_CYCLES: u64 = 4;
+
+/// The fewest loop cycles a hold, ramp or sweep may last (a shorter one plays as nothing).
+pub const MIN_DURATION_CYCLES: u64 = 10;
+
+/// One step of the disturbance rod's position sensor as its TPDO scales it, in mm: the
+/// smallest movement the loop can see.
+pub fn position_step_mm(bench: &BenchConfig) -> f64 {
+    bench.tpdo_layouts()[drivers::nodes::Device::PositionD]
+        .field(drivers::pdo::Quantity::Position)
+        .map_or(0.0, |s| {
+            // the factor in mm, rounded to 12 digits (1e-7 m is 1e-4 mm, not 9.999…e-5)
+            let mm = s.factor.abs() * 1e3;
+            format!("{mm:.11e}").parse().unwrap_or(mm)
+        })
+}
+
+/// `v` (seconds, already checked to be a positive number) is at least `min_s`.
+fn at_least(p: FieldPath, v: f64, min_s: f64, c: &mut Checker) {
+    c.rule(p, !(v > 0.0) || v >= min_s * (1.0 - 1e-9), || {
+        format!(
+            "{} s is fewer than {MIN_DURATION_CYCLES} loop cycles; the smallest is {} s",
+            num(v),
+            num(min_s)
+        )
+    });
+}
+
+fn check_amplitude(a: f64, limit_mm: f64, step_mm: f64, p: &FieldPath, c: &mut Checker) {
     c.rule(p.clone(), a.is_finite() && a != 0.0, || {
         format!("amplitude_mm must be a non-zero number, got {a}")
+    });
+    c.rule(p.clone(), !a.is_finite() || a == 0.0 || a.abs() >= step_mm, || {
+        format!(
+            "amplitude {} mm is less than one step of the disturbance rod's position sensor; the smallest is {} mm",
+            num(a),
+            num(step_mm)
+        )
     });
     c.rule(p.clone(), a.is_nan() || a.abs() <= 25.0, || {
         format!("amplitude {a} mm is outside the ±25 mm stroke half")

@@ -420,6 +420,21 @@ impl RunPlan {
     }
 }
 
+/// Every fault starts before its run's planned end (its nominal cycles, without holds): one
+/// later would never act.
+fn faults_within(faults: &[Fault], timing: &Timing, ts: f64, path: &FieldPath, c: &mut Checker) {
+    let end_s = timing.nominal_cycles() as f64 * ts;
+    for (i, f) in faults.iter().enumerate() {
+        c.rule(path.key("faults").index(i).key("at_s"), f.at_s < end_s, || {
+            format!(
+                "the fault at {} s starts after its run ends ({} s planned, without holds); it would never act",
+                f.at_s,
+                (end_s * 1e3).round() / 1e3
+            )
+        });
+    }
+}
+
 /// Longest name of a profile or a run (file names must fit the file system).
 pub const MAX_NAME: usize = 100;
 
@@ -762,6 +777,7 @@ impl Expand<'_> {
             .clone()
             .unwrap_or_else(|| named(&r.disturbance.label(), mode, &plant));
         let timing = timing(self.bench, &traj, settle_s, preload_s, self.def.transient_s);
+        faults_within(&r.faults, &timing, self.bench.period_s(), path, c);
         let traj = Arc::new(traj);
         for rep in 0..reps {
             runs.push(RunSpec {
