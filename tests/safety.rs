@@ -347,9 +347,23 @@ fn an_unwritable_out_is_refused_before_anything_moves() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
+    // root may write anywhere as access(2) sees it, but /proc has no free blocks
     assert!(
-        err.contains("cannot create --out /proc/hivc-cannot-write-here"),
+        err.contains("cannot create --out /proc/hivc-cannot-write-here")
+            || err.contains("/proc/hivc-cannot-write-here is not writable")
+            || err.contains("but /proc/hivc-cannot-write-here has only 0 kB free"),
         "{err}"
+    );
+    let c = hivc(&[
+        "check",
+        "bench-profiles/smoke.toml",
+        "--out",
+        "/proc/hivc-cannot-write-here",
+    ]);
+    assert_eq!(
+        String::from_utf8_lossy(&c.stderr),
+        err,
+        "check says what run says"
     );
 }
 

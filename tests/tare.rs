@@ -144,3 +144,100 @@ fn the_tare_judge_refuses_a_bench_that_is_not_at_rest() {
     let t = judge(&cfg, &[1.0, 3.0], 2).unwrap();
     assert_eq!((t.mean_n, t.std_n), (2.0, 1.0));
 }
+
+/// `tare --write` keeps every comment (end-of-line ones too), CRLF line endings and the file's
+/// mode; a second `tare --write` of the file while the first measures is refused at once, and
+/// a bench file edited while the tare measures is not overwritten (issue #21).
+#[test]
+fn tare_write_keeps_the_file_and_loses_no_race() {
+    use std::os::unix::fs::PermissionsExt;
+    let plant = plant_with_offset("tare-crlf", 61.25);
+    let p = plant.to_str().unwrap();
+    let text = std::fs::read_to_string(repo("bench-profiles/bench.toml")).unwrap()
+        + "\n[tare]  # zeroed by hand\nforce_offset_n = 1.0   # 2026-01-01, before the new cell\nforce_sign = 1.0 # rod up\n";
+    let bench = tmp("tare-crlf-bench.toml");
+    std::fs::write(&bench, text.replace('\n', "\r\n")).unwrap();
+    std::fs::set_permissions(&bench, std::fs::Permissions::from_mode(0o600)).unwrap();
+    let b = bench.to_str().unwrap();
+    let o = hivc(&["tare", "--bench", b, "--plant", p, "--write"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let written = std::fs::read_to_string(&bench).unwrap();
+    for kept in [
+        "[tare]  # zeroed by hand\r\n",
+        "   # 2026-01-01, before the new cell\r\n",
+        "force_sign = 1.0 # rod up\r\n",
+        "# hivc-bench bench configuration",
+    ] {
+        assert!(written.contains(kept), "{kept:?} kept:\n{written}");
+    }
+    assert!(written.contains("force_offset_n = 61.2"), "{written}");
+    assert_eq!(
+        written.matches('\n').count(),
+        written.matches("\r\n").count(),
+        "CRLF kept"
+    );
+    assert_eq!(
+        written.lines().count(),
+        text.lines().count(),
+        "no line added or lost"
+    );
+    let mode = std::fs::metadata(&bench).unwrap().permissions().mode() & 0o777;
+    assert_eq!(mode, 0o600);
+
+    // two at once: the second is refused before it measures; the file has the first's value
+    let slow = |plant: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_hivc-bench"))
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .args([
+                "tare",
+                "--bench",
+                b,
+                "--plant",
+                plant,
+                "--write",
+                "--samples",
+                "300000",
+            ])
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let other = plant_with_offset("tare-other", -42.0);
+    let first = slow(p);
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let started = std::time::Instant::now();
+    let second = slow(other.to_str().unwrap()).wait_with_output().unwrap();
+    let first_done = first.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert_eq!(second.status.code(), Some(2), "{err}");
+    assert!(err.contains("another `tare --write` holds"), "{err}");
+    assert!(started.elapsed().as_secs_f64() < 60.0);
+    assert!(
+        first_done.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first_done.stderr)
+    );
+    assert!(String::from_utf8_lossy(&first_done.stdout).contains("written to"));
+    let cfg = bench_config::BenchConfig::load(&bench).unwrap();
+    assert!(
+        (cfg.tare().force_offset_n - 61.25).abs() < 0.3,
+        "{:?}",
+        cfg.tare()
+    );
+
+    // an edit while the tare measures wins: the tare says so and writes nothing
+    let racing = slow(other.to_str().unwrap());
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let edited = std::fs::read_to_string(&bench).unwrap() + "# edited meanwhile\r\n";
+    std::fs::write(&bench, &edited).unwrap();
+    let lost = racing.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&lost.stderr);
+    assert_eq!(lost.status.code(), Some(1), "{err}");
+    assert!(err.contains("changed while the tare measured"), "{err}");
+    assert_eq!(
+        std::fs::read_to_string(&bench).unwrap(),
+        edited,
+        "the edit is kept"
+    );
+}

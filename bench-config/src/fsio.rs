@@ -233,6 +233,19 @@ pub fn open_lock(path: &Path) -> io::Result<File> {
         .open(path)
 }
 
+/// Opens an existing regular file read-only to `flock` it (nothing is created), never through
+/// a symbolic link and never blocking on a FIFO.
+pub fn open_file_lock(path: &Path) -> io::Result<File> {
+    let f = OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NOFOLLOW | libc::O_NONBLOCK | libc::O_CLOEXEC)
+        .open(path)?;
+    if !f.metadata()?.is_file() {
+        return Err(io::Error::other("not a regular file"));
+    }
+    Ok(f)
+}
+
 /// Opens an existing file or device for writing (a kernel interface such as
 /// `/dev/cpu_dma_latency`); nothing is created.
 pub fn open_existing_for_write(path: &Path) -> io::Result<File> {

@@ -16,6 +16,17 @@ pub fn tare(rig: &RigArgs, samples: usize, sign: Option<f64>, write: bool) -> Re
         return Err(CliError::Input("--sign: 1 or -1".into()));
     }
     let bench = Source::rig_bench(&rig.bench);
+    // the file is held before anything is measured: a second tare of it is refused at once
+    let held = match (&bench, write) {
+        (Source::File(file), true) => Some(tare::HeldBench::hold(file).map_err(CliError::input)?),
+        (_, true) => {
+            return Err(CliError::Input(
+                "--write: the bench is the built-in one; give the file to write with --bench"
+                    .into(),
+            ));
+        }
+        _ => None,
+    };
     let cfg = bench.bench(rig.bus.as_deref()).map_err(CliError::input)?;
     let plant = Source::rig_plant(&rig.plant)
         .plant(cfg.period_s())
@@ -31,22 +42,17 @@ pub fn tare(rig: &RigArgs, samples: usize, sign: Option<f64>, write: bool) -> Re
         cfg.tare().force_offset_n,
         cfg.tare().force_sign
     ));
-    if !write {
+    let Some(held) = held else {
         say(&format!(
             "not written (use --write); the bench file would get:\n[tare]\nforce_offset_n = {:.2}\nforce_sign = {sign}\n",
             t.mean_n
         ));
         return Ok(());
-    }
-    let Source::File(file) = &bench else {
-        return Err(CliError::Input(
-            "--write: the bench is the built-in one; give the file to write with --bench".into(),
-        ));
     };
-    tare::write(file, t.mean_n, sign).map_err(CliError::aborted)?;
+    held.write(t.mean_n, sign).map_err(CliError::aborted)?;
     say(&format!(
         "written to {}: [tare] force_offset_n = {:.2}, force_sign = {sign}\n",
-        file.display(),
+        bench.path().display(),
         t.mean_n
     ));
     Ok(())

@@ -43,6 +43,12 @@ pub enum TareError {
     Bus(String),
     #[error("cannot update {path}: {error}")]
     Write { path: String, error: String },
+    #[error("another `tare --write` holds {path}; nothing measured or written")]
+    Busy { path: String },
+    #[error(
+        "{path} changed while the tare measured (another tare or an editor won the race); not written: run the tare again"
+    )]
+    Changed { path: String },
 }
 
 /// The spread above which the bench is not at rest (the shipped load cell has 2 N rms noise).
@@ -153,24 +159,95 @@ pub fn judge(cfg: &BenchConfig, readings: &[f64], wanted: usize) -> Result<Tare,
     })
 }
 
-/// Writes `[tare] force_offset_n` (and the sign) into the bench file, keeping its comments:
-/// written beside it and renamed over it (through a symlink, to the file it names), so that
-/// a full disk or a crash leaves the old file whole.
-pub fn write(bench: &Path, offset_n: f64, sign: f64) -> Result<(), TareError> {
-    let err = |e: &dyn std::fmt::Display| TareError::Write {
-        path: bench.display().to_string(),
-        error: e.to_string(),
-    };
-    let target = std::fs::canonicalize(bench).map_err(|e| err(&e))?;
-    let text = bench_config::fsio::read_text(&target, bench_config::fsio::Kind::Config)
-        .map_err(|e| err(&e))?;
-    let mut doc: toml_edit::DocumentMut = text.parse().map_err(|e| err(&e))?;
+/// The bench file held for `tare --write` from before the measurement to the write: the file
+/// locked (`flock`; a second `tare --write` of it is refused at once, not after measuring),
+/// its text as it was when the tare began (a file changed meanwhile is not overwritten).
+#[derive(Debug)]
+pub struct HeldBench {
+    /// The file the bench path names (a link's target).
+    target: std::path::PathBuf,
+    shown: String,
+    text: String,
+    _lock: std::fs::File,
+}
+
+impl HeldBench {
+    /// Locks `bench` (the file it names) and reads it.
+    pub fn hold(bench: &Path) -> Result<Self, TareError> {
+        let err = |e: &dyn std::fmt::Display| TareError::Write {
+            path: bench.display().to_string(),
+            error: e.to_string(),
+        };
+        let target = std::fs::canonicalize(bench).map_err(|e| err(&e))?;
+        let lock = bench_config::fsio::open_file_lock(&target).map_err(|e| err(&e))?;
+        if lock.try_lock().is_err() {
+            return Err(TareError::Busy {
+                path: bench.display().to_string(),
+            });
+        }
+        // a writer that renamed its new file over this one between our open and our lock
+        // leaves us the old file: the tare must be of the file the path names now
+        let same = |a: &std::fs::Metadata, b: &std::fs::Metadata| {
+            use std::os::unix::fs::MetadataExt;
+            a.dev() == b.dev() && a.ino() == b.ino()
+        };
+        let now = std::fs::metadata(&target).map_err(|e| err(&e))?;
+        if !same(&lock.metadata().map_err(|e| err(&e))?, &now) {
+            return Err(TareError::Changed {
+                path: bench.display().to_string(),
+            });
+        }
+        let text = bench_config::fsio::read_text(&target, bench_config::fsio::Kind::Config)
+            .map_err(|e| err(&e))?;
+        Ok(Self {
+            target,
+            shown: bench.display().to_string(),
+            text,
+            _lock: lock,
+        })
+    }
+
+    /// Writes `[tare] force_offset_n` and `force_sign` into the file: every comment (an
+    /// end-of-line one too), the layout and the line endings kept; a new temp file renamed
+    /// over the file it names (a full disk or a crash leaves the old file whole), its mode
+    /// kept. Refused when the file changed since `hold`.
+    pub fn write(self, offset_n: f64, sign: f64) -> Result<(), TareError> {
+        let err = |e: &dyn std::fmt::Display| TareError::Write {
+            path: self.shown.clone(),
+            error: e.to_string(),
+        };
+        let now = bench_config::fsio::read_text(&self.target, bench_config::fsio::Kind::Config)
+            .map_err(|e| err(&e))?;
+        if now != self.text {
+            return Err(TareError::Changed { path: self.shown });
+        }
+        let edited = edited(&self.text, offset_n, sign).map_err(|e| err(&e))?;
+        bench_config::fsio::write_atomic(&self.target, edited.as_bytes()).map_err(|e| err(&e))
+    }
+}
+
+/// `text` with `[tare] force_offset_n` (rounded to 0.01 N, the load cell's resolution) and
+/// `force_sign` set; each value's comment and spacing kept, CRLF kept where the file has it.
+pub fn edited(text: &str, offset_n: f64, sign: f64) -> Result<String, toml_edit::TomlError> {
+    let crlf = text.contains("\r\n");
+    let lf = text.replace("\r\n", "\n");
+    let mut doc: toml_edit::DocumentMut = lf.parse()?;
     if !doc.contains_table("tare") {
         doc["tare"] = toml_edit::table();
     }
-    // round to 0.01 N, the load cell's resolution
-    doc["tare"]["force_offset_n"] = toml_edit::value((offset_n * 100.0).round() / 100.0);
-    doc["tare"]["force_sign"] = toml_edit::value(sign);
-    // a new temp file (never a planted one), the bench file's mode kept
-    bench_config::fsio::write_atomic(&target, doc.to_string().as_bytes()).map_err(|e| err(&e))
+    let set = |doc: &mut toml_edit::DocumentMut, key: &str, v: f64| {
+        let mut value = toml_edit::Value::from(v);
+        if let Some(old) = doc["tare"].get(key).and_then(|i| i.as_value()) {
+            *value.decor_mut() = old.decor().clone();
+        }
+        doc["tare"][key] = toml_edit::Item::Value(value);
+    };
+    set(
+        &mut doc,
+        "force_offset_n",
+        (offset_n * 100.0).round() / 100.0,
+    );
+    set(&mut doc, "force_sign", sign);
+    let out = doc.to_string();
+    Ok(if crlf { out.replace('\n', "\r\n") } else { out })
 }
