@@ -261,8 +261,31 @@ fn figures_from_absurd_numbers_never_hang() {
         })
         .collect();
     assert!(n > 4, "{n} values edited");
+    // the untouched campaign's report says nothing is out of range
+    let before = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(!before.contains("Out of range"), "{before}");
     std::fs::write(&fr, edited.join("\n") + "\n").unwrap();
     let o = bounded(&["report", dir.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(dir.join("plots/enhancement-mean.png").exists());
+    // each figure with values it cannot place says how many, under it
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    let notes: Vec<&str> = md
+        .lines()
+        .filter(|l| l.starts_with("Out of range: "))
+        .collect();
+    // the Bode figure and at least one of the bars (which edited values land on the
+    // modes' bars depends on the order of the runs)
+    assert!(notes.len() >= 2, "{md}");
+    assert!(md.contains("## Dynamic compliance"));
+    let bode_note = md.split("## Dynamic compliance").nth(1).unwrap();
+    assert!(
+        bode_note.contains("Out of range: 20 value(s)"),
+        "{bode_note}"
+    );
+    assert!(
+        std::fs::read_to_string(dir.join("report.html"))
+            .unwrap()
+            .contains("Out of range: ")
+    );
 }

@@ -35,7 +35,7 @@ fn figure(
 }
 
 /// The time-series figures, one per condition (the first `MAX_TIME_SERIES`).
-fn time_series_figures(c: &Campaign) -> Result<(Vec<(String, String)>, usize), ReportError> {
+fn time_series_figures(c: &Campaign) -> Result<(Vec<(String, String, usize)>, usize), ReportError> {
     let mut by_condition: Vec<(String, Vec<&Value>)> = Vec::new();
     for r in &c.runs {
         let k = condition(r);
@@ -63,7 +63,8 @@ fn time_series_figures(c: &Campaign) -> Result<(Vec<(String, String)>, usize), R
         } else {
             cond.clone()
         };
-        out.push((caption, path));
+        let absurd = logs.iter().map(plots::Series::out_of_range).sum();
+        out.push((caption, path, absurd));
     }
     Ok((out, by_condition.len().saturating_sub(MAX_TIME_SERIES)))
 }
@@ -151,6 +152,13 @@ fn spread_of(c: &Campaign) -> Option<Vec<plots::Group>> {
     by.iter().any(|g| g.values.len() >= 3).then_some(by)
 }
 
+/// Says under a figure how many of its values could not be placed, if any.
+fn say_out_of_range(d: &mut Doc, n: usize) {
+    if let Some(t) = plots::out_of_range_note(n) {
+        d.push(Block::Para(t));
+    }
+}
+
 /// Makes the figures and writes `report.md` and `report.html` into the campaign's folder.
 pub fn write(dir: &Path) -> Result<Written, ReportError> {
     let c = load(dir)?;
@@ -172,6 +180,11 @@ pub fn write(dir: &Path) -> Result<Written, ReportError> {
             path: p.clone(),
             alt: title.clone(),
         });
+        let values = b
+            .iter()
+            .flat_map(|b| [b.measured_pct, b.paper_pct])
+            .flatten();
+        say_out_of_range(&mut d, plots::out_of_range(values));
         figures.push(p);
     }
     if let Some(r) = &c.response {
@@ -186,6 +199,10 @@ pub fn write(dir: &Path) -> Result<Written, ReportError> {
             path: p.clone(),
             alt: title.into(),
         });
+        let values = cv
+            .iter()
+            .flat_map(|c| c.points.iter().flat_map(|p| [p.0, p.1, p.2]));
+        say_out_of_range(&mut d, plots::out_of_range(values));
         figures.push(p);
     }
     if let Some(s) = spread_of(&c) {
@@ -198,16 +215,19 @@ pub fn write(dir: &Path) -> Result<Written, ReportError> {
             path: p.clone(),
             alt: title.into(),
         });
+        let values = s.iter().flat_map(|g| g.values.iter().copied());
+        say_out_of_range(&mut d, plots::out_of_range(values));
         figures.push(p);
     }
     let (ts, left) = time_series_figures(&c)?;
     if !ts.is_empty() {
         d.push(Block::Heading(2, "Time series".into()));
-        for (cond, p) in &ts {
+        for (cond, p, absurd) in &ts {
             d.push(Block::Image {
                 path: p.clone(),
                 alt: cond.clone(),
             });
+            say_out_of_range(&mut d, *absurd);
             figures.push(p.clone());
         }
         if left > 0 {

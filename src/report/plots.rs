@@ -118,6 +118,38 @@ pub struct Series {
 /// padding infinite and the plotting library loop for ever).
 const PLOT_LIMIT: f64 = 1e15;
 
+/// How many of `v` a figure cannot place: not finite, or beyond `PLOT_LIMIT`.
+pub fn out_of_range(v: impl IntoIterator<Item = f64>) -> usize {
+    v.into_iter()
+        .filter(|x| !(x.is_finite() && x.abs() <= PLOT_LIMIT))
+        .count()
+}
+
+impl Series {
+    /// Values of this log a figure cannot place.
+    pub fn out_of_range(&self) -> usize {
+        [
+            &self.t_s,
+            &self.force_ref_n,
+            &self.force_n,
+            &self.error_n,
+            &self.x_d_mm,
+        ]
+        .iter()
+        .map(|v| out_of_range(v.iter().copied()))
+        .sum()
+    }
+}
+
+/// What the report says under a figure with `n` values it could not place.
+pub fn out_of_range_note(n: usize) -> Option<String> {
+    (n > 0).then(|| {
+        format!(
+            "Out of range: {n} value(s) of this figure are not finite or beyond ±{PLOT_LIMIT:e} (an edited or damaged file?); they are drawn at the axis' edge (NaN not at all) and left out of its range."
+        )
+    })
+}
+
 /// An axis range that always has a finite, non-zero width: from the finite, not absurd
 /// values, padded by 5 % (and by a millionth of its magnitude, so that one value repeated
 /// still spans something).
