@@ -18,6 +18,7 @@ mod layout;
 mod limits;
 mod margin;
 mod own_motion;
+mod pairing;
 mod parallel;
 mod paths;
 mod preflight;

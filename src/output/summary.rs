@@ -208,11 +208,11 @@ fn baseline(runs: &[Finished], validity: &[Option<Invalid>], f: &Finished) -> Ba
     if f.spec.mode == Mode::None {
         return Baseline::Itself;
     }
-    let key = f.spec.condition_key();
+    // the condition numbers were given once, from the whole condition key, at expansion
     match runs
         .iter()
         .zip(validity)
-        .find(|(r, _)| r.spec.mode == Mode::None && r.spec.condition_key() == key)
+        .find(|(r, _)| r.spec.mode == Mode::None && r.spec.condition == f.spec.condition)
     {
         Some((r, None)) => Baseline::Used {
             index: r.spec.index,
@@ -473,7 +473,7 @@ fn tidy_pair<S: serde::Serializer>(v: &[f64; 2], s: S) -> Result<S::Ok, S::Error
 pub fn validity(e: &SummaryEntry) -> String {
     match (&e.invalid, e.baseline) {
         (Some(i), _) => format!("INVALID: {i}"),
-        (None, Baseline::Missing) => "no none run to compare".into(),
+        (None, Baseline::Missing) => "no none run of the same condition (disturbance, trajectory, set-point, preload, settle, faults, injection, plant variation, repetition) to compare".into(),
         (None, Baseline::Invalid { index }) => format!("none run {index} is invalid"),
         _ => String::new(),
     }

@@ -277,20 +277,40 @@ impl RunSpec {
             .fold(*base, |k, (name, f)| k.scaled(name, f).unwrap_or(k))
     }
 
-    /// The condition this run belongs to (disturbance, plant variation, repetition), for
-    /// pairing a mode's run with the `none` run of the same condition.
+    /// The condition this run belongs to: everything that defines the run but its mode (the
+    /// disturbance with all its fields, the trajectory it expands to, set-point, preload,
+    /// settle and transient times, faults, injection, plant variation, repetition). A mode's
+    /// run is scored against the `none` run of the same condition, or not at all.
     pub fn condition_key(&self) -> String {
-        let plant: Vec<String> = self
-            .plant_overrides
-            .iter()
-            .map(|(k, v)| format!("{k}={v}"))
-            .collect();
-        format!(
-            "{}|{}|{}",
-            self.disturbance.label(),
-            plant.join(","),
-            self.repetition
-        )
+        use sha2::Digest;
+        #[derive(Serialize)]
+        struct Key<'a> {
+            disturbance: &'a Disturbance,
+            trajectory_sha256: String,
+            force_setpoint: &'a ForceSetpoint,
+            preload_s: f64,
+            settle_s: f64,
+            transient_s: f64,
+            faults: &'a [Fault],
+            injection: &'a Option<Injection>,
+            plant_overrides: &'a BTreeMap<String, f64>,
+            repetition: u32,
+        }
+        // the trajectory as played (a CSV table's samples, not its file name), exactly
+        let digest = sha2::Sha256::digest(format!("{:?}", self.trajectory).as_bytes());
+        let key = Key {
+            disturbance: &self.disturbance,
+            trajectory_sha256: digest.iter().map(|b| format!("{b:02x}")).collect(),
+            force_setpoint: &self.force_setpoint,
+            preload_s: self.preload_s,
+            settle_s: self.settle_s,
+            transient_s: self.transient_s,
+            faults: &self.faults,
+            injection: &self.injection,
+            plant_overrides: &self.plant_overrides,
+            repetition: self.repetition,
+        };
+        serde_json::to_string(&key).unwrap_or_default()
     }
 }
 

@@ -90,7 +90,7 @@ impl TuiState {
                 if !modes.contains(&r.mode) {
                     modes.push(r.mode);
                 }
-                let cond = r.condition_key();
+                let cond = r.condition.to_string();
                 let label = r
                     .name
                     .trim_end_matches(&format!("-{}", r.mode.name()))

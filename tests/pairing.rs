@@ -1,0 +1,87 @@
+//! A mode's run is scored against the `none` run of the same condition: everything that
+//! defines the run but its mode (issue #20). A gcf1 run at a 2 kN set-point was once paired
+//! with the 0 N `none` run of the same disturbance (−45.8 % instead of +19.6 %).
+
+use crate::common::*;
+
+const STEP: &str =
+    r#"disturbance = { type = "step", amplitude_mm = 1.0, at_s = 0.2, hold_s = 0.3 }"#;
+
+#[test]
+fn a_baseline_is_the_none_run_of_the_same_condition() {
+    let profile = format!(
+        r#"name = "pairing"
+[defaults]
+settle_s = 0.3
+[[runs]]
+{STEP}
+mode = "none"
+[[runs]]
+{STEP}
+mode = "none"
+force_setpoint_n = 2000.0
+[[runs]]
+{STEP}
+mode = "gcf1"
+force_setpoint_n = 2000.0
+[[runs]]
+{STEP}
+mode = "gcf1"
+[[runs]]
+{STEP}
+mode = "gcf1"
+settle_s = 0.4
+[[runs]]
+{STEP}
+mode = "gcf1"
+faults = [{{ kind = "noise_burst", device = "force", at_s = 0.9, duration_s = 0.1, value = 2.0 }}]
+"#
+    );
+    let (o, dir) = run_profile("pairing", &profile, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = json(&dir.join("summary.json"));
+    let runs = s["runs"].as_array().unwrap();
+    let baseline = |i: usize| runs[i]["baseline"].clone();
+    assert_eq!(
+        baseline(2),
+        serde_json::json!({"kind": "used", "index": 1}),
+        "2 kN with 2 kN"
+    );
+    assert_eq!(
+        baseline(3),
+        serde_json::json!({"kind": "used", "index": 0}),
+        "0 N with 0 N"
+    );
+    for i in [4, 5] {
+        // another settle time, a fault: no `none` run of that condition, and no ratio
+        assert_eq!(
+            baseline(i),
+            serde_json::json!({"kind": "missing"}),
+            "run {i}"
+        );
+        assert!(runs[i]["mean_enhancement_pct"].is_null());
+        assert!(
+            runs[i]["validity_text"]
+                .as_str()
+                .unwrap()
+                .contains("no none run of the same condition"),
+            "{}",
+            runs[i]["validity_text"]
+        );
+    }
+    // the ratio is the paired runs' own: 1 - e_mode / e_none, in %
+    let e = |i: usize| runs[i]["mean_abs_error_n"].as_f64().unwrap();
+    for (m, b) in [(2, 1), (3, 0)] {
+        let want = 100.0 * (1.0 - e(m) / e(b));
+        let got = runs[m]["mean_enhancement_pct"].as_f64().unwrap();
+        assert!((got - want).abs() < 1e-6, "run {m}: {got} vs {want}");
+    }
+    let m = json(&dir.join("manifest.json"));
+    let conditions: Vec<u64> = m["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["condition"].as_u64().unwrap())
+        .collect();
+    assert_eq!(conditions, [0, 1, 1, 0, 2, 3]);
+}
