@@ -17,6 +17,7 @@ mod hostile;
 mod layout;
 mod limits;
 mod margin;
+mod oscillation;
 mod own_motion;
 mod pairing;
 mod parallel;

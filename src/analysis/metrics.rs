@@ -17,6 +17,8 @@ pub struct RunMetrics {
     pub tail_pp_n: f64,
     /// A sine run's dynamic compliance at its excitation frequency (lock-in over the window).
     pub compliance: Option<Compliance>,
+    /// A limit cycle in the window (`analysis::oscillation`): the run is not valid.
+    pub oscillation: Option<crate::analysis::oscillation::Oscillation>,
 }
 
 /// Z_sf = ΔF / X_L at one frequency, by lock-in (a one-bin DFT over the window): the force
@@ -324,6 +326,7 @@ impl Accumulator {
             samples: self.n,
             tail_pp_n: self.tail_pp_n(),
             compliance: self.lock_in.and_then(|l| l.finish()),
+            oscillation: None,
         }
     }
 }

@@ -498,6 +498,8 @@ fn run_one(
             spec.timing.window_cycles(),
             cfg.loop_().rate_hz,
         ),
+        oscillation: crate::analysis::oscillation::highest_hz(&spec.trajectory)
+            .and_then(|f| crate::analysis::oscillation::Detector::new(f, cfg.loop_().rate_hz)),
     }
     .spawn()
     .map_err(|source| SetupError::Thread {

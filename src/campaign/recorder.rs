@@ -136,6 +136,9 @@ pub struct Recorder {
     pub written: u64,
     /// What the run excites: a sine's compliance by lock-in, a chirp's or multisine's by H1.
     pub excitation: Excitation,
+    /// The limit-cycle detector of the run (none where it cannot watch: a table, a sweep
+    /// close to the Nyquist frequency).
+    pub oscillation: Option<crate::analysis::oscillation::Detector>,
 }
 
 impl Recorder {
@@ -169,6 +172,9 @@ impl Recorder {
                 }
             };
             acc.add(&r);
+            if let Some(d) = &mut self.oscillation {
+                d.add(r.force_error_n, r.phase == Phase::Settle, r.window);
+            }
             broadband.add(&r);
             let kept = self.sink.is_some() && filter.keeps(&self.csv, &r);
             if kept {
@@ -201,6 +207,7 @@ impl Recorder {
             self.fail(&mut report, e.to_string());
         }
         report.metrics = acc.finish();
+        report.metrics.oscillation = self.oscillation.and_then(|d| d.found());
         report.broadband = broadband.finish();
         report
     }

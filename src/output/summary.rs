@@ -42,6 +42,13 @@ pub enum Invalid {
         recorded: u64,
         expected: u64,
     },
+    /// The force loop limit-cycled in the window (`analysis::oscillation`).
+    Oscillating {
+        rms_n: f64,
+        floor_n: f64,
+        corner_hz: f64,
+        from_s: f64,
+    },
 }
 
 impl std::fmt::Display for Invalid {
@@ -58,6 +65,15 @@ impl std::fmt::Display for Invalid {
                     "window incomplete: {recorded} of {expected} cycles recorded"
                 )
             }
+            Invalid::Oscillating {
+                rms_n,
+                floor_n,
+                corner_hz,
+                from_s,
+            } => write!(
+                f,
+                "oscillating: the force error above {corner_hz:.0} Hz reached {rms_n:.1} N rms from {from_s:.2} s into the window ({floor_n:.1} N at rest)"
+            ),
         }
     }
 }
@@ -172,6 +188,14 @@ pub fn invalid(f: &Finished) -> Option<Invalid> {
     let (recorded, expected) = (f.report.metrics.samples, r.window_cycles_expected);
     if recorded != expected || expected == 0 {
         return Some(Invalid::WindowIncomplete { recorded, expected });
+    }
+    if let Some(o) = f.report.metrics.oscillation {
+        return Some(Invalid::Oscillating {
+            rms_n: o.rms_n,
+            floor_n: o.floor_n,
+            corner_hz: o.corner_hz,
+            from_s: o.from_s,
+        });
     }
     None
 }
@@ -548,6 +572,7 @@ mod tests {
                     harmonic_fraction: 1.0,
                     model: None,
                 }),
+                oscillation: None,
             },
             broadband: Some(crate::analysis::response::Broadband {
                 method: crate::analysis::response::Method::Chirp,

@@ -307,7 +307,7 @@ impl Disturbance {
         let per_period = period_s * bench.loop_().rate_hz;
         c.rule(
             path.key("period_s"),
-            !(per_period > 0.0) || per_period.round() >= MIN_PERIOD_CYCLES as f64,
+            per_period.is_nan() || per_period <= 0.0 || per_period.round() >= MIN_PERIOD_CYCLES as f64,
             || {
                 format!(
                     "period_s = {} s is fewer than {MIN_PERIOD_CYCLES} loop cycles; the smallest is {} s",
@@ -560,13 +560,17 @@ pub fn position_step_mm(bench: &BenchConfig) -> f64 {
 
 /// `v` (seconds, already checked to be a positive number) is at least `min_s`.
 fn at_least(p: FieldPath, v: f64, min_s: f64, c: &mut Checker) {
-    c.rule(p, !(v > 0.0) || v >= min_s * (1.0 - 1e-9), || {
-        format!(
-            "{} s is fewer than {MIN_DURATION_CYCLES} loop cycles; the smallest is {} s",
-            num(v),
-            num(min_s)
-        )
-    });
+    c.rule(
+        p,
+        v.is_nan() || v <= 0.0 || v >= min_s * (1.0 - 1e-9),
+        || {
+            format!(
+                "{} s is fewer than {MIN_DURATION_CYCLES} loop cycles; the smallest is {} s",
+                num(v),
+                num(min_s)
+            )
+        },
+    );
 }
 
 fn check_amplitude(a: f64, limit_mm: f64, step_mm: f64, p: &FieldPath, c: &mut Checker) {

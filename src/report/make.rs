@@ -35,7 +35,10 @@ fn figure(
 }
 
 /// The time-series figures, one per condition (the first `MAX_TIME_SERIES`).
-fn time_series_figures(c: &Campaign) -> Result<(Vec<(String, String, usize)>, usize), ReportError> {
+/// A drawn time-series figure: its caption, its path and the values it could not place.
+type TimeFigure = (String, String, usize);
+
+fn time_series_figures(c: &Campaign) -> Result<(Vec<TimeFigure>, usize), ReportError> {
     let mut by_condition: Vec<(String, Vec<&Value>)> = Vec::new();
     for r in &c.runs {
         let k = condition(r);

@@ -132,6 +132,7 @@ fn sample(cycle: u64, err: f64) -> TuiMsg {
             samples: cycle,
             tail_pp_n: 0.0,
             compliance: None,
+            oscillation: None,
         },
     }
 }
