@@ -167,3 +167,34 @@ fn the_csv_size_check_promises_is_an_upper_bound() {
         );
     }
 }
+
+/// A folder without a manifest that holds a file the campaign would write (a run log, a
+/// summary, a report) is refused by check and run alike, before anything is played, and the
+/// file is kept (run used to play run 0 and abort at run 1 with "File exists").
+#[test]
+fn a_folder_holding_a_file_the_campaign_writes_is_refused_up_front() {
+    let prof = tmp("pf-taken.toml");
+    std::fs::write(&prof, STEPS).unwrap();
+    for name in ["run-001-step-1mm-gcf1.csv", "report.md", "summary.json"] {
+        let out = tmp(&format!("pf-taken-{name}"));
+        let _ = std::fs::remove_dir_all(&out);
+        std::fs::create_dir_all(&out).unwrap();
+        std::fs::write(out.join(name), "keep\n").unwrap();
+        let [check, run] = both(&prof, out.to_str().unwrap(), &[]);
+        assert_eq!(check.0, Some(2), "{name}: {}", check.1);
+        assert!(
+            check.1.contains(&format!(
+                "already has {name}, which the campaign would write"
+            )),
+            "{}",
+            check.1
+        );
+        assert_eq!(check, run, "{name}");
+        assert_eq!(
+            std::fs::read_dir(&out).unwrap().count(),
+            1,
+            "{name}: nothing else written"
+        );
+        assert_eq!(std::fs::read_to_string(out.join(name)).unwrap(), "keep\n");
+    }
+}

@@ -244,6 +244,17 @@ fn merge_checks_everything_before_it_writes() {
         m["runs"].as_array_mut().unwrap().pop();
         s["runs"].as_array_mut().unwrap().pop();
     });
+    let csv_twice = edited_copy(&s2, "sm-csv-twice", |m, _| {
+        m["runs"][0]["csv"] = "run-000-step-1mm-none.csv".into();
+    });
+    let json_log = edited_copy(&s2, "sm-json-log", |m, s| {
+        m["runs"][0]["csv"] = "manifest.json".into();
+        s["runs"][0]["csv"] = "manifest.json".into();
+    });
+    let sub_log = edited_copy(&s2, "sm-sub-log", |m, s| {
+        m["runs"][0]["csv"] = "sub/x.csv".into();
+        s["runs"][0]["csv"] = "sub/x.csv".into();
+    });
     let fifo = edited_copy(&s2, "sm-fifo", |_, _| ());
     let log = csvs(&fifo)[0].clone();
     std::fs::remove_file(&log).unwrap();
@@ -265,10 +276,19 @@ fn merge_checks_everything_before_it_writes() {
         (&twice, "run 0 is also in"),
         (
             &summary,
-            "its summary.json lists runs {2, 7}, its manifest.json {2, 3}",
+            "its summary.json lists runs 2 (\"run-002-step-2mm-none.csv\"), 7 (\"run-003-step-2mm-gcf1.csv\"), its manifest.json 2 (\"run-002-step-2mm-none.csv\"), 3 (\"run-003-step-2mm-gcf1.csv\")",
         ),
         (&missing, "runs missing from completed shards: [3] of 4"),
         (&fifo, "not a regular file"),
+        (
+            &csv_twice,
+            "its summary.json lists runs 2 (\"run-002-step-2mm-none.csv\")",
+        ),
+        (
+            &json_log,
+            "run 2's log `manifest.json` is not a run log's name",
+        ),
+        (&sub_log, "run 2's log `sub/x.csv` is not a run log's name"),
     ] {
         let o = hivc(&[
             "merge",
@@ -282,6 +302,27 @@ fn merge_checks_everything_before_it_writes() {
         assert!(err.contains(want), "{want}: {err}");
         assert!(!bad_out.exists(), "{want}: a refusal leaves no folder");
     }
+    // a folder that holds a file the merge would write: refused before anything, the file kept
+    std::fs::create_dir_all(&bad_out).unwrap();
+    let mine = bad_out.join("run-002-step-2mm-none.csv");
+    std::fs::write(&mine, "mine\n").unwrap();
+    let o = hivc(&[
+        "merge",
+        "--out",
+        bad_out.to_str().unwrap(),
+        s1.to_str().unwrap(),
+        s2.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("run-002-step-2mm-none.csv is there already")
+    );
+    assert_eq!(std::fs::read_to_string(&mine).unwrap(), "mine\n");
+    assert_eq!(
+        std::fs::read_dir(&bad_out).unwrap().count(),
+        1,
+        "nothing written beside it"
+    );
     // a disk with room for the bytes but few inodes: the copy fails mid-way and what was
     // written is taken back (root mounts a tmpfs; without it the test says so)
     let mnt = tmp("sm-tmpfs");

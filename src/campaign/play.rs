@@ -548,9 +548,7 @@ fn csv_sink(
     dir: &std::path::Path,
     spec: &RunSpec,
 ) -> Result<(Option<String>, Option<crate::campaign::recorder::Sink>), SetupError> {
-    let csv = opts
-        .csv
-        .file_name(&format!("run-{:03}-{}", spec.index, spec.name));
+    let csv = opts.csv.file_name(&crate::output::runlog::stem(spec));
     let sink = match &csv {
         Some(name) => {
             let file = crate::output::outdir::create_new(&dir.join(name)).map_err(|source| {

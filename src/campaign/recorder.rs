@@ -5,7 +5,8 @@
 //! signal). The header is `CycleRecord`'s field names (serde). Normal priority.
 //!
 //! What is written is the campaign's choice (`CsvOptions`): every row, every N-th row (with
-//! the last one and every row where a limit was outside its bound), or none; plain or gzip.
+//! the last one and each row where the limit outside its bound changes, at most 100 per
+//! run), or none; plain or gzip.
 //! The metrics always see every row, so the summary is the same whatever is written.
 
 use std::fs::File;

@@ -66,8 +66,9 @@ pub struct RunArgs {
     /// cores; real-time campaigns and the TUI play one run at a time).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
     pub jobs: Option<u32>,
-    /// The CSV rows: `full`, `every:N` (every N-th cycle, the last one and every row with a
-    /// limit outside its bound) or `none`; the summary's metrics are exact in every case.
+    /// The CSV rows: `full`, `every:N` (every N-th cycle, the last one and, up to 100 per run,
+    /// each row where the limit outside its bound changes) or `none`; the summary's metrics
+    /// are exact in every case.
     #[arg(long, default_value = "full")]
     pub csv: crate::output::runlog::CsvRows,
     /// Write the CSVs gzip-compressed (`.csv.gz`).

@@ -132,9 +132,11 @@ pub fn run(a: &RunArgs, json: bool) -> Result<(), CliError> {
     let started = std::time::Instant::now();
     let bar = (!json && std::io::stdout().is_terminal() && std::io::stderr().is_terminal())
         .then(|| progress_bar(total, &clock));
-    let mut progress = |i: usize, e: &SummaryEntry| {
-        let line = progress_line(i, total, e);
-        if let Some(k) = p.plan.runs.iter().position(|r| r.index == e.index) {
+    let mut progress = |_: usize, e: &SummaryEntry| {
+        // the run's place in this plan (a shard's runs keep their campaign-wide index)
+        let k = p.plan.runs.iter().position(|r| r.index == e.index);
+        let line = progress_line(k.unwrap_or(e.index), total, e);
+        if let Some(k) = k {
             clock.finished(k);
         }
         let when = clock.describe(started.elapsed().as_secs_f64());

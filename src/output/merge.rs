@@ -55,6 +55,8 @@ pub enum MergeError {
     Missing { missing: Vec<u64>, count: u64 },
     #[error("the merged campaign needs about {} (its copies, JSON and the 1 MiB reserve), but {} has only {} free", crate::plan::budget::human_bytes(*.need), .path.display(), crate::plan::budget::human_bytes(*.free))]
     NoSpace { need: u64, free: u64, path: PathBuf },
+    #[error("{} is there already; merge into a new folder (nothing was written)", path.display())]
+    Taken { path: PathBuf },
     #[error("no shard folders given")]
     Empty,
     #[error(transparent)]
@@ -124,7 +126,7 @@ fn read_shard(dir: &Path) -> Result<ShardDir, MergeError> {
 }
 
 /// What every shard of one campaign has the same: the inputs, the build and the shard plan.
-const SAME: [&str; 7] = [
+const SAME: [&str; 8] = [
     "profile",
     "config_sha256",
     "seed",
@@ -132,6 +134,7 @@ const SAME: [&str; 7] = [
     "clock",
     "version",
     "git_commit",
+    "csv",
 ];
 
 fn same_campaign(first: &ShardDir, s: &ShardDir) -> Result<(), MergeError> {
@@ -202,27 +205,41 @@ fn check_runs(shards: &[ShardDir]) -> Result<(), MergeError> {
             dir: s.dir.clone(),
             what,
         };
-        let mut listed = std::collections::BTreeSet::new();
+        let mut listed = std::collections::BTreeMap::new();
         for r in s.runs(&s.manifest) {
             let index = run_number(r, &s.part).map_err(bad)?;
             if let Some(other) = seen.insert(index, s.dir.clone()) {
                 return Err(bad(format!("run {index} is also in {}", other.display())));
             }
-            listed.insert(index);
+            listed.insert(index, r["csv"].clone());
         }
-        let mut summarised = std::collections::BTreeSet::new();
+        let mut summarised = std::collections::BTreeMap::new();
         for r in s.runs(&s.summary) {
             let index = r["index"].as_u64().unwrap_or(u64::MAX);
-            summarised.insert(index);
-            if let Some(name) = r["csv"].as_str()
-                && !csvs.insert(name.to_string())
-            {
-                return Err(bad(format!("the log {name} is named by two runs")));
+            summarised.insert(index, r["csv"].clone());
+            if let Some(name) = r["csv"].as_str() {
+                if !is_run_log_name(name) {
+                    return Err(bad(format!(
+                        "run {index}'s log `{name}` is not a run log's name (run-….csv or run-….csv.gz in the folder itself)"
+                    )));
+                }
+                if !csvs.insert(name.to_string()) {
+                    return Err(bad(format!("the log {name} is named by two runs")));
+                }
             }
         }
         if summarised != listed {
+            let (summarised, listed): (Vec<_>, Vec<_>) = (
+                summarised
+                    .iter()
+                    .map(|(i, c)| format!("{i} ({c})"))
+                    .collect(),
+                listed.iter().map(|(i, c)| format!("{i} ({c})")).collect(),
+            );
             return Err(bad(format!(
-                "its summary.json lists runs {summarised:?}, its manifest.json {listed:?}"
+                "its summary.json lists runs {}, its manifest.json {} (index and log)",
+                summarised.join(", "),
+                listed.join(", ")
             )));
         }
     }
@@ -238,6 +255,28 @@ fn check_runs(shards: &[ShardDir]) -> Result<(), MergeError> {
         });
     }
     Ok(())
+}
+
+/// A run log's name as `run` writes it: `run-<index>-<name>.csv[.gz]`, no folder in it.
+fn is_run_log_name(name: &str) -> bool {
+    name.starts_with("run-")
+        && (name.ends_with(".csv") || name.ends_with(".csv.gz"))
+        && !name.contains('/')
+        && crate::output::outdir::stays_inside(name)
+}
+
+/// An input copy's name: inside `inputs/`, no folder on the way a link.
+fn input_copy_ok(dir: &Path, name: &str) -> bool {
+    let rel = Path::new(name);
+    if !name.starts_with("inputs/") || !crate::output::outdir::stays_inside(name) {
+        return false;
+    }
+    let mut at = dir.to_path_buf();
+    let parents: Vec<_> = rel.parent().into_iter().flat_map(|p| p.iter()).collect();
+    parents.iter().all(|part| {
+        at.push(part);
+        std::fs::symlink_metadata(&at).is_ok_and(|m| m.is_dir())
+    })
 }
 
 /// A manifest run's index, its condition checked to belong to shard `part`.
@@ -340,6 +379,14 @@ fn files_to_copy(shards: &[ShardDir]) -> Result<Copies, MergeError> {
     // the inputs are the same for every shard (one config digest): the first shard's copies
     for i in shards[0].runs_of(&shards[0].manifest, "inputs") {
         if let Some(copy) = i["copy"].as_str() {
+            if !input_copy_ok(&shards[0].dir, copy) {
+                return Err(MergeError::BadRun {
+                    dir: shards[0].dir.clone(),
+                    what: format!(
+                        "the input copy `{copy}` is not a file of its inputs/ folder (or a folder on the way is a link)"
+                    ),
+                });
+            }
             files.push((shards[0].dir.clone(), copy.to_string()));
         }
     }
@@ -419,13 +466,23 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Vec<Value>, MergeError> {
     )?;
     let (files, bytes) = files_to_copy(&shards)?;
     check_disk(out, bytes, &shards)?;
+    let names = files.iter().map(|(_, n)| n.as_str()).chain(WRITTEN);
+    if let Some(taken) = names
+        .clone()
+        .find(|n| std::fs::symlink_metadata(out.join(n)).is_ok())
+    {
+        return Err(MergeError::Taken {
+            path: out.join(taken),
+        });
+    }
     let mut dir = OutDir::open(out, Reuse::Refuse)?;
-    match write_merged(&shards, &files, &mut dir) {
+    let mut created = Vec::new();
+    match write_merged(&shards, &files, &mut dir, &mut created) {
         Ok(runs) => Ok(runs),
         Err(e) => {
-            let mut names: Vec<&str> = files.iter().map(|(_, n)| n.as_str()).collect();
-            names.extend(WRITTEN);
-            dir.discard(&names);
+            // only what this merge made is taken back (a file that was there stays)
+            let made: Vec<&str> = created.iter().map(String::as_str).collect();
+            dir.discard(&made);
             Err(e)
         }
     }
@@ -435,9 +492,11 @@ fn write_merged(
     shards: &[ShardDir],
     files: &[(PathBuf, String)],
     dir: &mut OutDir,
+    created: &mut Vec<String>,
 ) -> Result<Vec<Value>, MergeError> {
     for (from, name) in files {
         copy_file(from, dir, name)?;
+        created.push(name.clone());
     }
     let out = dir.path().to_path_buf();
     let write = |dir: &mut OutDir, name: &str, bytes: &[u8]| {
@@ -451,6 +510,7 @@ fn write_merged(
     let runs = joined(shards, |s| &s.summary["runs"]);
     let profile = shards[0].summary["profile"].clone();
     let summary = json!({ "profile": profile, "runs": runs });
+    created.push("summary.json".into());
     write(dir, "summary.json", pretty(&summary).as_bytes())?;
     let response: Vec<crate::output::summary::ResponseRow> =
         serde_json::from_value(Value::Array(runs.clone())).unwrap_or_default();
@@ -459,9 +519,11 @@ fn write_merged(
         .any(crate::output::summary::ResponseRow::has_response)
     {
         let csv = crate::output::summary::frequency_response_csv(&response);
+        created.push("frequency_response.csv".into());
         write(dir, "frequency_response.csv", csv.as_bytes())?;
     }
     dir.release_ballast();
+    created.push("manifest.json".into());
     write(dir, "manifest.json", pretty(&manifest(shards)).as_bytes())?;
     Ok(runs)
 }

@@ -300,6 +300,8 @@ pub enum PreflightError {
     NotAFolder { out: PathBuf, at: PathBuf },
     #[error("--out {} is a symbolic link; give the folder it points to", out.display())]
     Link { out: PathBuf },
+    #[error("--out {} already has {name}, which the campaign would write; choose another folder, or pass --new-subfolder", out.display())]
+    Taken { out: PathBuf, name: String },
 }
 
 /// What the disk must hold for a campaign, and has.
@@ -326,15 +328,22 @@ pub fn preflight(
     copies_bytes: u64,
 ) -> Result<DiskPlan, PreflightError> {
     let existing = nearest_existing(out)?;
-    if existing == out
-        && fs::symlink_metadata(out.join("manifest.json")).is_ok()
-        && reuse == Reuse::Refuse
-    {
-        return Err(OutError::HoldsCampaign {
-            state: describe_manifest(&out.join("manifest.json")),
-            path: out.into(),
+    if existing == out && reuse == Reuse::Refuse {
+        if fs::symlink_metadata(out.join("manifest.json")).is_ok() {
+            return Err(OutError::HoldsCampaign {
+                state: describe_manifest(&out.join("manifest.json")),
+                path: out.into(),
+            }
+            .into());
         }
-        .into());
+        if let Some(name) =
+            campaign_files(plan, csv).find(|n| fs::symlink_metadata(out.join(n)).is_ok())
+        {
+            return Err(PreflightError::Taken {
+                out: out.into(),
+                name,
+            });
+        }
     }
     let writable = std::ffi::CString::new(existing.as_os_str().as_encoded_bytes())
         .ok()
@@ -366,6 +375,24 @@ pub fn preflight(
         .into()),
         _ => Ok(plan),
     }
+}
+
+/// The files a campaign writes into its folder (besides `inputs/` and `plots/`).
+fn campaign_files(
+    plan: &crate::plan::profile::RunPlan,
+    csv: crate::output::runlog::CsvOptions,
+) -> impl Iterator<Item = String> + '_ {
+    let fixed = [
+        "summary.json",
+        "frequency_response.csv",
+        "report.md",
+        "report.html",
+    ];
+    fixed.into_iter().map(str::to_string).chain(
+        plan.runs
+            .iter()
+            .filter_map(move |r| csv.file_name(&crate::output::runlog::stem(r))),
+    )
 }
 
 /// `out` itself if it is there (a folder, not a link), else the nearest folder above it that

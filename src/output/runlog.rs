@@ -9,7 +9,8 @@ use crate::rt::record::{CycleRecord, Phase};
 #[serde(rename_all = "snake_case")]
 pub enum CsvRows {
     Full,
-    /// Every N-th cycle, the last row and every row where a limit was outside its bound.
+    /// Every N-th cycle, the last row and (at most `MAX_LIMIT_ROWS` per run) each row where
+    /// the limit outside its bound changes.
     Every(u32),
     /// No CSV at all (the summary and manifest still have every metric).
     None,
@@ -68,6 +69,11 @@ impl Default for CsvOptions {
             gzip: false,
         }
     }
+}
+
+/// A run's log name without its extension: `run-<index>-<name>`.
+pub fn stem(r: &crate::plan::profile::RunSpec) -> String {
+    format!("run-{:03}-{}", r.index, r.name)
 }
 
 impl CsvOptions {

@@ -260,6 +260,10 @@ impl Disturbance {
                 c.positive(path.key("duration_s"), duration_s, MAX_DISTURBANCE_S);
                 at_least(path.key("duration_s"), duration_s, min_s, c);
                 c.range(path.key("hold_s"), hold_s, 0.0, MAX_DISTURBANCE_S);
+                // no hold is 0; one shorter than the loop can play is refused
+                if hold_s != 0.0 {
+                    at_least(path.key("hold_s"), hold_s, min_s, c);
+                }
                 self.trajectory(0.0, duration_s + hold_s)
             }
             Disturbance::Chirp {
