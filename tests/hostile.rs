@@ -125,19 +125,16 @@ fn planted_symlinks_are_never_followed() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert_eq!(
-        o.status.code(),
-        Some(1),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
+    // refused before anything moves: the folder holds a file the campaign writes (a link
+    // planted later still meets O_EXCL | O_NOFOLLOW: bench_config::fsio's tests)
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("already has run-000-sine-2mm-1hz-none.csv, which the campaign would write"),
+        "{err}"
     );
     assert_eq!(std::fs::read_to_string(&victim).unwrap(), "precious");
-    let m = json(&out.join("manifest.json"));
-    assert!(
-        m["reason_text"].as_str().unwrap().contains("cannot create"),
-        "{}",
-        m["reason_text"]
-    );
+    assert!(!out.join("manifest.json").exists(), "nothing played");
     // a planted manifest.json symlink: the folder counts as used, the target is untouched
     let out2 = tmp("links2");
     let _ = std::fs::remove_dir_all(&out2);

@@ -406,6 +406,22 @@ mod tests {
     }
 
     #[test]
+    fn a_new_file_is_never_created_through_a_planted_link() {
+        let d = tmp("create-link");
+        let victim = d.join("victim");
+        fs::write(&victim, "precious").unwrap();
+        std::os::unix::fs::symlink(&victim, d.join("log.csv")).unwrap();
+        std::os::unix::fs::symlink(d.join("absent"), d.join("dangling.csv")).unwrap();
+        assert!(create_new(&d.join("log.csv")).is_err());
+        assert!(create_new(&d.join("dangling.csv")).is_err());
+        assert!(
+            !d.join("absent").exists(),
+            "a dangling link's target is not made"
+        );
+        assert_eq!(fs::read_to_string(&victim).unwrap(), "precious");
+    }
+
+    #[test]
     fn a_subfolder_that_is_a_link_is_refused() {
         let d = tmp("subdir");
         let elsewhere = tmp("subdir-elsewhere");
