@@ -1,5 +1,6 @@
 //! Hostile campaign folders for `report`, `compare` and `merge` (issue #21). Two shards of a
-//! small campaign are played once (in-process emulator, lock-step, one plain and one gzip);
+//! small campaign are played once (in-process emulator, lock-step, plain CSVs: merge refuses
+//! shards of different CSV options, and a gzip cut is tests/files.rs's);
 //! each case copies them, damages them as a hostile user or a full disk would (JSON values
 //! replaced by huge, negative, wrong-typed or path-like ones, files cut or replaced by bytes,
 //! links to a victim file or folder, FIFOs, sparse files beyond the caps, CSV fields made
@@ -42,7 +43,7 @@ fn template() -> &'static PathBuf {
         let root = std::env::temp_dir().join(format!("hivc-fuzz-folder-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&root);
         let cfg = BenchConfig::shipped();
-        for (i, gzip) in [(1, false), (2, true)] {
+        for (i, gzip) in [(1, false), (2, false)] {
             let plan = profile::parse(PROFILE, Path::new("fuzz.toml"), &cfg)
                 .expect("the profile")
                 .shard(Shard { index: i, count: 2 }, &cfg)

@@ -80,15 +80,11 @@ struct ShardDir {
 impl ShardDir {
     /// The runs of `file` (`manifest` or `summary`) of this shard.
     fn runs<'a>(&'a self, file: &'a Value) -> impl Iterator<Item = &'a Value> + 'a {
-        self.runs_of(file, "runs")
+        self.array(file, "runs")
     }
 
     /// The elements of the array `key` of `file`.
-    fn runs_of<'a>(
-        &'a self,
-        file: &'a Value,
-        key: &'a str,
-    ) -> impl Iterator<Item = &'a Value> + 'a {
+    fn array<'a>(&'a self, file: &'a Value, key: &'a str) -> impl Iterator<Item = &'a Value> + 'a {
         file[key].as_array().into_iter().flatten()
     }
 }
@@ -377,7 +373,7 @@ fn files_to_copy(shards: &[ShardDir]) -> Result<Copies, MergeError> {
         }
     }
     // the inputs are the same for every shard (one config digest): the first shard's copies
-    for i in shards[0].runs_of(&shards[0].manifest, "inputs") {
+    for i in shards[0].array(&shards[0].manifest, "inputs") {
         if let Some(copy) = i["copy"].as_str() {
             if !input_copy_ok(&shards[0].dir, copy) {
                 return Err(MergeError::BadRun {

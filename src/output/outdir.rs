@@ -398,25 +398,10 @@ fn campaign_files(
 /// `out` itself if it is there (a folder, not a link), else the nearest folder above it that
 /// is, with no file on the way.
 fn nearest_existing(out: &Path) -> Result<PathBuf, PreflightError> {
-    match fs::symlink_metadata(out) {
-        Ok(m) if m.file_type().is_symlink() => {
-            return Err(PreflightError::Link { out: out.into() });
-        }
-        Ok(m) if m.is_dir() => return Ok(out.into()),
-        Ok(_) => {
-            return Err(PreflightError::NotAFolder {
-                out: out.into(),
-                at: out.into(),
-            });
-        }
-        Err(_) => {}
+    if fs::symlink_metadata(out).is_ok_and(|m| m.file_type().is_symlink()) {
+        return Err(PreflightError::Link { out: out.into() });
     }
-    let mut p = out;
-    loop {
-        p = match p.parent() {
-            Some(q) if !q.as_os_str().is_empty() => q,
-            _ => return Ok(PathBuf::from(".")),
-        };
+    for p in out.ancestors().filter(|p| !p.as_os_str().is_empty()) {
         match fs::metadata(p) {
             Ok(m) if m.is_dir() => return Ok(p.into()),
             Ok(_) => {
@@ -428,6 +413,7 @@ fn nearest_existing(out: &Path) -> Result<PathBuf, PreflightError> {
             Err(_) => {}
         }
     }
+    Ok(PathBuf::from("."))
 }
 
 #[cfg(test)]
