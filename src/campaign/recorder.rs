@@ -18,6 +18,7 @@ use std::time::{Duration, Instant};
 
 use crate::analysis::metrics::{Accumulator, BroadbandRecorder, Excitation};
 use crate::campaign::telemetry::{self, Screen, TuiMsg};
+use crate::output::csvrow;
 use crate::output::runlog::{CsvOptions, RecorderReport};
 use crate::rt::record::{CycleRecord, Phase, StatusSnapshot};
 
@@ -93,14 +94,19 @@ struct Rows {
 }
 
 impl Rows {
-    fn writer(&mut self) -> &mut csv::Writer<Vec<u8>> {
-        let header = !self.header_written;
+    /// Appends `r`'s row, the header first in a log's first chunk.
+    fn write(&mut self, r: &CycleRecord) -> csv::Result<()> {
+        let first = self.writer.is_none() && !self.header_written;
         let spare = std::mem::take(&mut self.spare);
-        self.writer.get_or_insert_with(|| {
+        let w = self.writer.get_or_insert_with(|| {
             csv::WriterBuilder::new()
-                .has_headers(header)
+                .has_headers(false)
                 .from_writer(spare)
-        })
+        });
+        if first {
+            csvrow::write_header(w)?;
+        }
+        csvrow::write_row(w, r)
     }
 
     fn len(&self) -> usize {
@@ -181,7 +187,7 @@ impl Recorder {
             if kept {
                 report.rows += 1;
                 if report.error.is_none()
-                    && let Err(e) = rows.writer().serialize(r)
+                    && let Err(e) = rows.write(&r)
                 {
                     self.fail(&mut report, e.to_string());
                 }

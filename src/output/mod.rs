@@ -4,6 +4,7 @@
 //!
 //! May use: rt, plan, analysis.
 
+pub mod csvrow;
 pub mod inputs;
 pub mod manifest;
 pub mod merge;

@@ -117,10 +117,10 @@ impl RowFilter {
     }
 }
 
-/// The longest CSV row the writer can produce: every number as long as a float can be written
-/// (`-2.2250738585072014e-308`, 24 characters), every name its longest.
+/// The longest CSV row the writer can produce: every number as long as the writer can write
+/// one (`-1.7976931348623157e308`, `csvrow::WIDEST_NUMBER` characters), every name its longest.
 pub fn max_row_bytes() -> u64 {
-    let f = -2.225_073_858_507_201_4e-308;
+    let f = -f64::MAX;
     let r = CycleRecord {
         cycle: u64::MAX,
         missing_frames: u32::MAX,
@@ -142,11 +142,7 @@ pub fn header_bytes() -> u64 {
 }
 
 fn row_bytes(r: &CycleRecord, header: bool) -> u64 {
-    let mut w = csv::WriterBuilder::new()
-        .has_headers(header)
-        .from_writer(Vec::new());
-    let _ = w.serialize(r);
-    w.into_inner().map_or(0, |v| v.len() as u64)
+    super::csvrow::row_bytes(r, header)
 }
 
 impl CsvOptions {

@@ -124,18 +124,28 @@ pub fn series(dir: &Path, run: &Value) -> Result<Option<Series>, ReportError> {
             detail: "missing columns".into(),
         });
     };
-    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
-    let step = rows.len().div_ceil(MAX_POINTS).max(1);
+    // count the rows first and split only those drawn (splitting every row was most of the
+    // report's time)
+    let rows = text
+        .as_bytes()
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        .saturating_sub(1);
+    let step = rows.div_ceil(MAX_POINTS).max(1);
     let mut s = Series {
         mode: run["mode"].as_str().unwrap_or("?").into(),
         cut,
         ..Default::default()
     };
-    for r in rows
-        .iter()
-        .step_by(step)
-        .filter(|r| r.len() == header.len())
-    {
+    let mut fields = Vec::with_capacity(header.len());
+    for line in lines.step_by(step) {
+        fields.clear();
+        fields.extend(line.split(','));
+        if fields.len() != header.len() {
+            continue;
+        }
+        let r = &fields;
         let v = |i: usize| r[i].parse::<f64>().unwrap_or(f64::NAN);
         s.t_s.push(v(t));
         s.force_ref_n.push(v(fr));

@@ -945,11 +945,12 @@ impl Emulator {
             inp.v_d_imposed_m_s = u * v.k_sv_m_per_v * v.k_d * dp.sqrt() / c.a_p_m2;
         }
         let tau = p.sensors.anti_alias_tau_s;
+        let mut held = inp.held(p);
         for _ in 0..substeps {
-            inp.x_d_imposed_m = self.state[plant::D + plant::X] + inp.v_d_imposed_m_s * h;
-            self.state = plant::rk4_step(&self.state, &inp, &self.params, h);
+            held.x_d_imposed_m = self.state[plant::D + plant::X] + held.v_d_imposed_m_s * h;
+            self.state = plant::rk4_step(&self.state, &held, &self.params, h);
             if tau > 0.0 {
-                let truth = Readings::of_state(&self.state, &self.params, inp.p_s_pa);
+                let truth = Readings::of_state(&self.state, &self.params, held.p_s_pa);
                 self.sensors.track(&truth, h, tau);
             }
         }

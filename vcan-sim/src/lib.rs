@@ -2,6 +2,7 @@
 //! every CAN device on it, speaking the `drivers` crate's CAN map.
 
 pub mod emulator;
+pub mod fastexp;
 pub mod faults;
 pub mod od;
 pub mod params;

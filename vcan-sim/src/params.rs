@@ -51,7 +51,7 @@ impl ValveParams {
         let room_v = self.u_sat_v - knee_v;
         // never past the asymptote, not even by the rounding of knee + room × tanh ≈ 1
         let bent = if room_v > 0.0 {
-            (knee_v + room_v * ((a - knee_v) / room_v).tanh()).min(self.u_sat_v)
+            (knee_v + room_v * libm::tanh((a - knee_v) / room_v)).min(self.u_sat_v)
         } else {
             self.u_sat_v
         };
@@ -328,9 +328,52 @@ impl SideParams {
 }
 
 impl PlantParams {
-    /// RK4 steps per control period of `period_s`.
+    /// RK4 steps per control period of `period_s`: the step is the smaller of
+    /// `integrator.max_step_s` (accuracy) and the plant's own stability limit
+    /// (`stable_step_s`, physics), so a stiffer plant takes more steps instead of diverging.
     pub fn substeps(&self, period_s: f64) -> u32 {
-        ((period_s / self.integrator.max_step_s - 1e-9).ceil() as u32).clamp(1, MAX_SUBSTEPS)
+        self.substeps_unclamped(period_s)
+            .clamp(1.0, f64::from(MAX_SUBSTEPS)) as u32
+    }
+
+    fn substeps_unclamped(&self, period_s: f64) -> f64 {
+        let step_s = self.integrator.max_step_s.min(self.stable_step_s());
+        (period_s / step_s - 1e-9).ceil()
+    }
+
+    /// The largest RK4 step this plant's stiffest motions allow, with margin. RK4 is stable
+    /// for real eigenvalues down to −2.785/h and imaginary ones up to 2.83/h; the bounds used
+    /// are 2.5 and 2.0. The stiffest real eigenvalue is the friction's slope at rest (the tanh
+    /// smoothing: max(F_s, F_c)/v_ε + viscous, plus the Stribeck bump's slope when F_s < F_c)
+    /// with both rods' share of the coupling damping, over the piston mass (−3.2e4 1/s on the
+    /// shipped plant); the fastest oscillation is the coupling mode √((k_h + 2K)/m) at mid
+    /// stroke (docs/model.md §4). End-stop contact is not in the bound.
+    pub fn stable_step_s(&self) -> f64 {
+        let side = |s: &SideParams| {
+            let f = &s.friction;
+            let rest_n_s_m = f.static_n.max(f.coulomb_n) / f.smoothing_m_s
+                + (f.coulomb_n - f.static_n).max(0.0) * STRIBECK_MAX_SLOPE / f.stribeck_m_s
+                + f.viscous_n_s_m
+                + 2.0 * self.coupling.b_n_s_m;
+            let real_step_s = RK4_REAL_BOUND * s.cylinder.mass_kg / rest_n_s_m;
+            let omega = (self.mid_stroke_stiffness_n_m(s) / s.cylinder.mass_kg).sqrt();
+            real_step_s.min(RK4_IMAG_BOUND / omega)
+        };
+        let tested = side(&self.tested);
+        if self.paper_mode {
+            tested
+        } else {
+            tested.min(side(&self.disturbance))
+        }
+    }
+
+    /// Hydraulic plus twice the coupling stiffness of one side at mid stroke.
+    fn mid_stroke_stiffness_n_m(&self, s: &SideParams) -> f64 {
+        let cy = &s.cylinder;
+        let v1 = cy.v_g1_m3 + cy.a_p_m2 * cy.l0_m;
+        let v2 = cy.v_g2_m3 + cy.a_p_m2 * cy.l0_m;
+        self.fluid.beta_e_pa * cy.a_p_m2 * cy.a_p_m2 * (1.0 / v1 + 1.0 / v2)
+            + 2.0 * self.coupling.k_n_m
     }
 
     /// A bench-wide parameter by its dotted name.
@@ -406,9 +449,7 @@ impl PlantParams {
         c.range("sensors.speed_sigma_m_s", sn.speed_sigma_m_s, 0.0, 10.0);
         c.range("sensors.pressure_sigma_pa", sn.pressure_sigma_pa, 0.0, 1e7);
         c.range("sensors.anti_alias_tau_s", sn.anti_alias_tau_s, 0.0, 1.0);
-        // RK4 is stable up to ~92 µs with the default friction smoothing; a cheaper plant with
-        // more smoothing may take more (the VM's does). An unstable one produces readings
-        // the codecs refuse: TPDO missing, e-stop.
+        // The accuracy bound; the stability bound is the plant's own (`stable_step_s`).
         c.range(
             "integrator.max_step_s",
             self.integrator.max_step_s,
@@ -422,13 +463,20 @@ impl PlantParams {
     /// steps per period, so that one cycle's plant step is bounded.
     pub fn validate_for_period(&self, period_s: f64) -> Result<(), Vec<FieldError>> {
         self.validate()?;
-        let n = period_s / self.integrator.max_step_s;
-        if n > MAX_SUBSTEPS as f64 {
+        let n = self.substeps_unclamped(period_s);
+        if n > f64::from(MAX_SUBSTEPS) {
+            let stable_s = self.stable_step_s();
+            let why = if stable_s < self.integrator.max_step_s {
+                format!(
+                    "this plant's stiffest motion (friction smoothing over the piston mass, or the coupling mode) allows RK4 steps of at most {stable_s:.3e} s"
+                )
+            } else {
+                format!("integrator.max_step_s is {} s", self.integrator.max_step_s)
+            };
             return Err(vec![FieldError::new(
                 "integrator.max_step_s",
                 format!(
-                    "{} s needs {n:.0} RK4 steps per {period_s} s loop period; at most {MAX_SUBSTEPS} are allowed",
-                    self.integrator.max_step_s
+                    "{why}: {n:.0} steps per {period_s} s loop period; at most {MAX_SUBSTEPS} are allowed"
                 ),
             )]);
         }
@@ -453,6 +501,12 @@ impl PlantParams {
 
 /// Most RK4 steps in one control period.
 pub const MAX_SUBSTEPS: u32 = 1000;
+/// RK4's stability interval on the negative real axis is −2.785; the step keeps to −2.5.
+const RK4_REAL_BOUND: f64 = 2.5;
+/// RK4's stability interval on the imaginary axis is ±2.83; the step keeps to ±2.0.
+const RK4_IMAG_BOUND: f64 = 2.0;
+/// The largest slope of the Stribeck bump e^{−(v/v_s)²} times v_s: √(2/e).
+const STRIBECK_MAX_SLOPE: f64 = 0.857_763_884_960_706_8;
 
 #[cfg(test)]
 mod tests {

@@ -3,6 +3,7 @@
 
 use nalgebra::SVector;
 
+use crate::fastexp;
 use crate::params::{CylinderParams, FluidParams, FrictionParams, PlantParams, SideParams};
 
 /// 12 states: per cylinder [x, v, p1, p2, xv, w]; tested cylinder first.
@@ -55,12 +56,47 @@ pub fn coupling_force_n(s: &State, p: &PlantParams) -> f64 {
     p.coupling.k_n_m * (s[T + X] + s[D + X]) + p.coupling.b_n_s_m * (s[T + V] + s[D + V])
 }
 
-/// Friction force of a piston moving at `v` (opposes motion).
+/// `|x|` beyond which tanh(x) is ±1 in f64 (1 − 2e⁻⁴⁰ rounds to 1).
+const TANH_IS_ONE: f64 = 20.0;
+/// `x` beyond which exp(−x) is below the smallest subnormal (libm returns 0).
+const EXP_NEG_IS_ZERO: f64 = 745.2;
+
+/// tanh from one exponential: tanh|x| = (1 − e^{−2|x|}) / (1 + e^{−2|x|}). Near 0 the
+/// difference loses relative precision but not absolute (≈ 1e-16, 6e-15 N of friction).
 #[inline]
-fn friction_n(v: f64, f: &FrictionParams) -> f64 {
-    let stribeck = (v / f.stribeck_m_s) * (v / f.stribeck_m_s);
-    (f.coulomb_n + (f.static_n - f.coulomb_n) * libm::exp(-stribeck))
-        * libm::tanh(v / f.smoothing_m_s)
+fn tanh(x: f64) -> f64 {
+    let a = x.abs();
+    if a >= TANH_IS_ONE {
+        return x.signum();
+    }
+    let e = fastexp::exp(-2.0 * a);
+    ((1.0 - e) / (1.0 + e)).copysign(x)
+}
+
+/// Friction force of a piston moving at `v` (opposes motion): Coulomb plus a Stribeck bump,
+/// its sign smoothed by tanh over `smoothing_m_s`, plus viscous.
+#[inline]
+pub fn friction_n(v: f64, f: &FrictionParams) -> f64 {
+    friction_with(
+        v,
+        f,
+        &Reciprocals {
+            per_mass_1_kg: 1.0,
+            per_stribeck_s_m: 1.0 / f.stribeck_m_s,
+            per_smoothing_s_m: 1.0 / f.smoothing_m_s,
+        },
+    )
+}
+
+#[inline]
+fn friction_with(v: f64, f: &FrictionParams, r: &Reciprocals) -> f64 {
+    let stribeck = v * r.per_stribeck_s_m;
+    let bump = if stribeck * stribeck > EXP_NEG_IS_ZERO {
+        0.0
+    } else {
+        fastexp::exp(-(stribeck * stribeck))
+    };
+    (f.coulomb_n + (f.static_n - f.coulomb_n) * bump) * tanh(v * r.per_smoothing_s_m)
         + f.viscous_n_s_m * v
 }
 
@@ -77,17 +113,78 @@ fn end_stop_n(x: f64, v: f64, c: &CylinderParams) -> f64 {
     }
 }
 
+/// The inputs as the equations see them over a held period: each spool's input after its
+/// valve's input limit, worked out once per period rather than in every stage.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Held {
+    pub spool_in_t_v: f64,
+    pub spool_in_d_v: f64,
+    pub p_s_pa: f64,
+    pub x_d_imposed_m: f64,
+    pub v_d_imposed_m_s: f64,
+    /// Each side's reciprocals (tested, disturbance): multiplications in the stages instead
+    /// of divisions, whose latency was half the cost of a stage.
+    pub recip: [Reciprocals; 2],
+}
+
+/// Reciprocals of one side's parameters, worked out once per held period.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reciprocals {
+    pub per_mass_1_kg: f64,
+    pub per_stribeck_s_m: f64,
+    pub per_smoothing_s_m: f64,
+}
+
+impl Reciprocals {
+    fn of(side: &SideParams) -> Self {
+        Self {
+            per_mass_1_kg: 1.0 / side.cylinder.mass_kg,
+            per_stribeck_s_m: 1.0 / side.friction.stribeck_m_s,
+            per_smoothing_s_m: 1.0 / side.friction.smoothing_m_s,
+        }
+    }
+}
+
+impl Inputs {
+    /// The held form of these inputs for the plant `p`.
+    pub fn held(&self, p: &PlantParams) -> Held {
+        Held {
+            spool_in_t_v: p.tested.valve.limited_input_v(self.u_t_v),
+            spool_in_d_v: p.disturbance.valve.limited_input_v(self.u_d_v),
+            p_s_pa: self.p_s_pa,
+            x_d_imposed_m: self.x_d_imposed_m,
+            v_d_imposed_m_s: self.v_d_imposed_m_s,
+            recip: [Reciprocals::of(&p.tested), Reciprocals::of(&p.disturbance)],
+        }
+    }
+}
+
+/// Orifice flows into chamber 1 and out of chamber 2 of a spool at `xv`: only the metering
+/// edges the spool opens carry flow (the closed ones are multiplied by zero in the model).
+#[inline]
+fn orifice_flows(xv: f64, p1: f64, p2: f64, ps: f64, p0: f64, k_d: f64, d: f64) -> (f64, f64) {
+    if xv > 0.0 {
+        (k_d * (xv * phi(ps - p1, d)), k_d * (xv * phi(p2 - p0, d)))
+    } else if xv < 0.0 {
+        let xn = -xv;
+        (k_d * -(xn * phi(p1 - p0, d)), k_d * -(xn * phi(ps - p2, d)))
+    } else {
+        (0.0, 0.0)
+    }
+}
+
 /// Derivatives of one cylinder's block given the sensor force acting against its rod.
 #[inline]
 fn cylinder_rhs(
     s: &State,
     c: usize,
-    u_v: f64,
+    u: f64,
     force_n: f64,
     ps: f64,
-    side: &SideParams,
+    side: (&SideParams, &Reciprocals),
     fl: &FluidParams,
 ) -> [f64; 6] {
+    let (side, recip) = side;
     let (vp, cy) = (&side.valve, &side.cylinder);
     let (x, v, p1, p2, xv, w) = (
         s[c + X],
@@ -97,27 +194,26 @@ fn cylinder_rhs(
         s[c + XV],
         s[c + W],
     );
-    let u = vp.limited_input_v(u_v);
     let dw = vp.omega_rad_s * vp.omega_rad_s * (vp.k_sv_m_per_v * u - xv)
         - 2.0 * vp.zeta * vp.omega_rad_s * w;
-    let (xp, xn) = (xv.max(0.0), (-xv).max(0.0));
-    let d = vp.dp_smooth_pa;
     let p0 = fl.p_0_pa;
-    let q1 = vp.k_d * (xp * phi(ps - p1, d) - xn * phi(p1 - p0, d));
-    let q2 = vp.k_d * (xp * phi(p2 - p0, d) - xn * phi(ps - p2, d));
+    let (q1, q2) = orifice_flows(xv, p1, p2, ps, p0, vp.k_d, vp.dp_smooth_pa);
     let null = vp.null_leak_m3_s_pa;
     let q1_null = null * ((ps - p1) - (p1 - p0));
     let q2_null = null * ((ps - p2) - (p2 - p0));
     let v1 = (cy.v_g1_m3 + cy.a_p_m2 * (cy.l0_m + x)).max(0.2 * cy.v_g1_m3);
     let v2 = (cy.v_g2_m3 + cy.a_p_m2 * (cy.l0_m - x)).max(0.2 * cy.v_g2_m3);
     let leak = cy.c_ip_m3_s_pa * (p1 - p2);
-    let mut dp1 = fl.beta_e_pa / v1 * (q1 + q1_null - cy.a_p_m2 * v - leak - cy.c_ep_m3_s_pa * p1);
-    let mut dp2 = fl.beta_e_pa / v2 * (-q2 + q2_null + cy.a_p_m2 * v + leak - cy.c_ep_m3_s_pa * p2);
+    // β/V1 and β/V2 from one division
+    let beta_per_v1v2 = fl.beta_e_pa / (v1 * v2);
+    let mut dp1 = beta_per_v1v2 * v2 * (q1 + q1_null - cy.a_p_m2 * v - leak - cy.c_ep_m3_s_pa * p1);
+    let mut dp2 =
+        beta_per_v1v2 * v1 * (-q2 + q2_null + cy.a_p_m2 * v + leak - cy.c_ep_m3_s_pa * p2);
     dp1 = guard(p1, dp1, fl.p_floor_pa, ps);
     dp2 = guard(p2, dp2, fl.p_floor_pa, ps);
-    let dv = (cy.a_p_m2 * (p1 - p2) - force_n - friction_n(v, &side.friction)
-        + end_stop_n(x, v, cy))
-        / cy.mass_kg;
+    let friction = friction_with(v, &side.friction, recip);
+    let dv =
+        (cy.a_p_m2 * (p1 - p2) - force_n - friction + end_stop_n(x, v, cy)) * recip.per_mass_1_kg;
     [v, dv, dp1, dp2, w, dw]
 }
 
@@ -131,30 +227,30 @@ fn guard(pr: f64, dp: f64, lo: f64, hi: f64) -> f64 {
     }
 }
 
-/// The right-hand side ds/dt.
-pub fn rhs(s: &State, inp: &Inputs, p: &PlantParams) -> State {
+/// ds/dt with the inputs held.
+fn rhs_held(s: &State, inp: &Held, p: &PlantParams) -> State {
     let mut s_eff = *s;
     if p.paper_mode {
         s_eff[D + X] = inp.x_d_imposed_m;
         s_eff[D + V] = inp.v_d_imposed_m_s;
     }
     let f = coupling_force_n(&s_eff, p);
-    let t = cylinder_rhs(&s_eff, T, inp.u_t_v, f, inp.p_s_pa, &p.tested, &p.fluid);
+    let ps = inp.p_s_pa;
+    let tested = (&p.tested, &inp.recip[0]);
+    let t = cylinder_rhs(&s_eff, T, inp.spool_in_t_v, f, ps, tested, &p.fluid);
     let mut out = State::zeros();
     out.fixed_rows_mut::<6>(T).copy_from_slice(&t);
     if !p.paper_mode {
-        let d = cylinder_rhs(
-            &s_eff,
-            D,
-            inp.u_d_v,
-            f,
-            inp.p_s_pa,
-            &p.disturbance,
-            &p.fluid,
-        );
+        let dist = (&p.disturbance, &inp.recip[1]);
+        let d = cylinder_rhs(&s_eff, D, inp.spool_in_d_v, f, ps, dist, &p.fluid);
         out.fixed_rows_mut::<6>(D).copy_from_slice(&d);
     }
     out
+}
+
+/// The right-hand side ds/dt.
+pub fn rhs(s: &State, inp: &Inputs, p: &PlantParams) -> State {
+    rhs_held(s, &inp.held(p), p)
 }
 
 /// Keeps pressures in [floor, p_s] after an integration stage.
@@ -167,34 +263,43 @@ fn clip(s: &mut State, p: &PlantParams, ps: f64) {
     }
 }
 
-/// One classic RK4 step of length `h_s`, pressures clipped after every stage.
-pub fn rk4_step(s: &State, inp: &Inputs, p: &PlantParams, h_s: f64) -> State {
+/// Pins an imposed disturbance rod (paper mode) to its input after a step.
+#[inline]
+fn impose(s: &mut State, inp: &Held, p: &PlantParams) {
+    if p.paper_mode {
+        s[D + X] = inp.x_d_imposed_m;
+        s[D + V] = inp.v_d_imposed_m_s;
+    }
+}
+
+/// One classic RK4 step of length `h_s`, pressures clipped after every stage. Explicit, so
+/// the step must stay inside its stability limit: `PlantParams::substeps` sees to it.
+pub fn rk4_step(s: &State, inp: &Held, p: &PlantParams, h_s: f64) -> State {
     let ps = inp.p_s_pa;
-    let k1 = rhs(s, inp, p);
+    let f = |y: &State| rhs_held(y, inp, p);
+    let k1 = f(s);
     let mut s2 = s + k1 * (0.5 * h_s);
     clip(&mut s2, p, ps);
-    let k2 = rhs(&s2, inp, p);
+    let k2 = f(&s2);
     let mut s3 = s + k2 * (0.5 * h_s);
     clip(&mut s3, p, ps);
-    let k3 = rhs(&s3, inp, p);
+    let k3 = f(&s3);
     let mut s4 = s + k3 * h_s;
     clip(&mut s4, p, ps);
-    let k4 = rhs(&s4, inp, p);
+    let k4 = f(&s4);
     let mut out = s + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h_s / 6.0);
     clip(&mut out, p, ps);
-    if p.paper_mode {
-        out[D + X] = inp.x_d_imposed_m;
-        out[D + V] = inp.v_d_imposed_m_s;
-    }
+    impose(&mut out, inp, p);
     out
 }
 
 /// Advances `period_s` in `substeps` RK4 steps with the inputs held (zero-order hold).
 pub fn advance(s: &State, inp: &Inputs, p: &PlantParams, period_s: f64, substeps: u32) -> State {
     let h = period_s / substeps as f64;
+    let held = inp.held(p);
     let mut x = *s;
     for _ in 0..substeps {
-        x = rk4_step(&x, inp, p, h);
+        x = rk4_step(&x, &held, p, h);
     }
     x
 }
@@ -340,21 +445,26 @@ mod tests {
 mod convergence {
     use super::*;
 
-    /// Peak sensor force of a 3 mm disturbance step under a PD force loop (the bench's
-    /// default gains, one period of command delay as over CANopen), with `substeps` RK4 steps
-    /// per 1 ms period.
-    fn peak_force_3mm(substeps: u32) -> f64 {
-        let p = PlantParams::default();
+    /// The sensor force over 2 s of a disturbance step (3 mm at 0.1 s) or sine (4 mm, 2 Hz)
+    /// under a PD force loop (the bench's default gains, one period of command delay as over
+    /// CANopen), with `substeps` RK4 steps per 1 ms period.
+    fn force_trace(p: &PlantParams, substeps: u32, sine: bool) -> Vec<f64> {
         let (kf, kp, kd, tf, ts) = (7.7e-4, 0.25, 3e-4, 2e-3, 1e-3);
-        let mut s = initial_state(&p);
-        let (mut d, mut prev_y, mut pending, mut peak) = (0.0, 0.0, (0.0, 0.0), 0.0f64);
-        for k in 0..600 {
-            let f = coupling_force_n(&s, &p);
+        let mut s = initial_state(p);
+        let (mut d, mut prev_y, mut pending) = (0.0, 0.0, (0.0, 0.0));
+        let mut out = Vec::new();
+        for k in 0..2000 {
+            let f = coupling_force_n(&s, p);
             let y = kf * f;
             d += ts / (tf + ts) * ((y - prev_y) / ts - d);
             prev_y = y;
             let u_t = kp * kf * -f - kd * d;
-            let x_ref = if k >= 100 { 3e-3 } else { 0.0 };
+            let t_s = k as f64 * ts;
+            let x_ref = match (sine, k >= 100) {
+                (true, _) => 4e-3 * libm::sin(std::f64::consts::TAU * 2.0 * t_s),
+                (false, true) => 3e-3,
+                (false, false) => 0.0,
+            };
             let u_d = 130.0 * (x_ref - s[D + X]);
             let inp = Inputs {
                 u_t_v: pending.0,
@@ -364,21 +474,59 @@ mod convergence {
                 v_d_imposed_m_s: 0.0,
             };
             pending = (u_t, u_d);
-            s = advance(&s, &inp, &p, ts, substeps);
-            peak = peak.max(coupling_force_n(&s, &p).abs());
+            s = advance(&s, &inp, p, ts, substeps);
+            out.push(coupling_force_n(&s, p));
         }
-        peak
+        out
+    }
+
+    fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+    }
+
+    /// RK4 at 2.5 µs (400 steps per period) is the reference: a twentieth of any step used.
+    const REFERENCE_SUBSTEPS: u32 = 400;
+
+    #[test]
+    fn the_chosen_step_meets_the_error_budget_on_a_step_and_a_sine() {
+        // docs/model.md §4: within 0.05 N of the reference over the whole 3 mm step (peak
+        // ≈ 1228 N) and 0.1 N over the 4 mm 2 Hz sine
+        let p = PlantParams::default();
+        let n = p.substeps(1e-3);
+        assert_eq!(
+            n, 13,
+            "the shipped plant: the friction's stability limit sets 77 µs"
+        );
+        for (sine, budget_n) in [(false, 0.05), (true, 0.1)] {
+            let (a, r) = (
+                force_trace(&p, n, sine),
+                force_trace(&p, REFERENCE_SUBSTEPS, sine),
+            );
+            let err = max_abs_diff(&a, &r);
+            let peak = r.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            assert!(peak > 500.0, "a real transient: {peak} N");
+            assert!(err < budget_n, "sine {sine}: {err} N from the reference");
+        }
     }
 
     #[test]
-    fn halving_the_step_changes_the_3mm_step_peak_by_less_than_half_a_percent() {
-        let (a, b) = (peak_force_3mm(20), peak_force_3mm(40));
-        let change = ((a - b) / b).abs();
-        assert!(a > 500.0, "a real impact: {a} N");
-        assert!(
-            change < 0.005,
-            "h = 50 us: {a} N, h = 25 us: {b} N, change {:.4} %",
-            change * 100.0
-        );
+    fn a_stiffer_plant_takes_more_steps_and_stays_accurate() {
+        // half the piston mass and 1.5x the static friction: the friction's eigenvalue is
+        // 2.8x the shipped one, beyond RK4's limit at the old fixed 20 steps (50 µs)
+        let mut p = PlantParams::default();
+        for side in [&mut p.tested, &mut p.disturbance] {
+            side.cylinder.mass_kg *= 0.5;
+            side.friction.static_n *= 1.5;
+        }
+        let n = p.substeps(1e-3);
+        assert!(n > 30, "{n} steps");
+        let r = force_trace(&p, REFERENCE_SUBSTEPS, true);
+        let fixed = max_abs_diff(&force_trace(&p, 20, true), &r);
+        let chosen = max_abs_diff(&force_trace(&p, n, true), &r);
+        assert!(fixed > 5.0, "20 fixed steps chatter: {fixed} N");
+        assert!(chosen < 0.5, "{n} steps: {chosen} N");
     }
 }

@@ -1,0 +1,272 @@
+//! A run log's CSV row: every number with a fixed count of decimals, set per column at (or
+//! finer than) the resolution of the signal it logs, written by an integer formatter instead
+//! of a general float formatter. The shortest round-trip form (`0.009000000000000001`,
+//! `-7.3635724522733635e-6`) was half the cost of a campaign's logs and carried digits no
+//! sensor has; a fixed column is cheaper, shorter and reads the same in every row. The
+//! header is `CycleRecord`'s serde field names (a test holds the two together).
+
+use crate::rt::record::CycleRecord;
+
+/// How one numeric column is written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Column {
+    pub name: &'static str,
+    /// Digits after the decimal point.
+    pub decimals: u32,
+    /// What sets the resolution (for the CSV reference).
+    pub why: &'static str,
+}
+
+const fn col(name: &'static str, decimals: u32, why: &'static str) -> Column {
+    Column {
+        name,
+        decimals,
+        why,
+    }
+}
+
+const FORCE: &str = "1 mN; the load cell's PDO step is 10 mN";
+const POSITION: &str = "10 nm; the position sensors' PDO step is 100 nm";
+const PRESSURE: &str = "1 Pa; the pressure PDO step is 400 Pa";
+const VOLTS: &str = "0.1 µV; the valve set-point's step is 610 µV, Gcf2's share can be µV";
+
+/// The numeric columns in the order of the row (between the text and integer ones).
+pub const NUMERIC: [Column; 20] = [
+    col("force_ref_n", 3, FORCE),
+    col("force_n", 3, FORCE),
+    col("force_error_n", 3, FORCE),
+    col("x_d_ref_m", 8, POSITION),
+    col("x_d_m", 8, POSITION),
+    col("x_t_m", 8, POSITION),
+    col("p_a_t_pa", 0, PRESSURE),
+    col("p_b_t_pa", 0, PRESSURE),
+    col("p_a_d_pa", 0, PRESSURE),
+    col("p_b_d_pa", 0, PRESSURE),
+    col("p_s_pa", 0, PRESSURE),
+    col("u_t_v", 7, VOLTS),
+    col("u_d_v", 7, VOLTS),
+    col("u_pid_v", 7, VOLTS),
+    col("u_cf1_v", 7, VOLTS),
+    col("u_cf2_v", 7, VOLTS),
+    col("u_ff_v", 7, VOLTS),
+    col("kp_gain", 6, "1e-6 of the P gain (Gcf3 tunes it)"),
+    col("k_adapt_pa", 3, "1 mPa of Gcf2's adaptive gain"),
+    col(
+        "lateness_us",
+        3,
+        "1 ns of wake-up lateness (0 in lock-step)",
+    ),
+];
+
+/// `time_s`: the cycle's time, 1 µs (loop periods are whole µs).
+pub const TIME_DECIMALS: u32 = 6;
+
+/// The widest number the formatter writes (`-1.7976931348623157e308`).
+pub const WIDEST_NUMBER: usize = 23;
+
+/// |v|·10^decimals at or above this is written in exponent form (an i64 below 2^53 holds
+/// every integer exactly).
+const EXACT_LIMIT: f64 = 9_007_199_254_740_992.0;
+
+const POW10: [f64; 10] = [1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9];
+
+/// `v` with `decimals` digits after the point, rounded half away from zero, into `buf`; a
+/// value that rounds to zero is `0.000` (never `-0.000`); NaN and ±inf as `NaN`, `inf`,
+/// `-inf`; a magnitude too large for the fixed form in exponent form. Returns the bytes.
+pub fn fixed(buf: &mut [u8; 32], v: f64, decimals: u32) -> &[u8] {
+    let d = decimals.min(9) as usize;
+    let scaled = v * POW10[d];
+    if !scaled.is_finite() || scaled.abs() >= EXACT_LIMIT {
+        return fallback(buf, v);
+    }
+    let n = scaled.round() as i64;
+    let mut digits = n.unsigned_abs();
+    let mut end = buf.len();
+    for _ in 0..d {
+        end -= 1;
+        buf[end] = b'0' + (digits % 10) as u8;
+        digits /= 10;
+    }
+    if d > 0 {
+        end -= 1;
+        buf[end] = b'.';
+    }
+    loop {
+        end -= 1;
+        buf[end] = b'0' + (digits % 10) as u8;
+        digits /= 10;
+        if digits == 0 {
+            break;
+        }
+    }
+    if n < 0 {
+        end -= 1;
+        buf[end] = b'-';
+    }
+    &buf[end..]
+}
+
+fn fallback(buf: &mut [u8; 32], v: f64) -> &[u8] {
+    use std::io::Write;
+    let text = if v.is_nan() {
+        "NaN".to_string()
+    } else if v.is_infinite() {
+        (if v > 0.0 { "inf" } else { "-inf" }).to_string()
+    } else {
+        format!("{v:e}")
+    };
+    let mut cursor = std::io::Cursor::new(&mut buf[..]);
+    let _ = cursor.write_all(text.as_bytes());
+    let n = cursor.position() as usize;
+    &buf[..n]
+}
+
+/// An unsigned integer in decimal.
+fn integer(buf: &mut [u8; 32], mut n: u64) -> &[u8] {
+    let mut end = buf.len();
+    loop {
+        end -= 1;
+        buf[end] = b'0' + (n % 10) as u8;
+        n /= 10;
+        if n == 0 {
+            break;
+        }
+    }
+    &buf[end..]
+}
+
+/// The header line's fields.
+pub fn header() -> Vec<&'static str> {
+    let mut h = vec!["cycle", "time_s", "phase", "window"];
+    h.extend(NUMERIC.iter().map(|c| c.name));
+    h.extend(["limit_tripped", "missing_frames", "missed_periods"]);
+    h
+}
+
+/// The numeric fields of `r` in `NUMERIC`'s order.
+fn numbers(r: &CycleRecord) -> [f64; 20] {
+    [
+        r.force_ref_n,
+        r.force_n,
+        r.force_error_n,
+        r.x_d_ref_m,
+        r.x_d_m,
+        r.x_t_m,
+        r.p_a_t_pa,
+        r.p_b_t_pa,
+        r.p_a_d_pa,
+        r.p_b_d_pa,
+        r.p_s_pa,
+        r.u_t_v,
+        r.u_d_v,
+        r.u_pid_v,
+        r.u_cf1_v,
+        r.u_cf2_v,
+        r.u_ff_v,
+        r.kp_gain,
+        r.k_adapt_pa,
+        r.lateness_us,
+    ]
+}
+
+/// Writes the header record.
+pub fn write_header<W: std::io::Write>(w: &mut csv::Writer<W>) -> csv::Result<()> {
+    w.write_record(header())
+}
+
+/// Writes one record as a row.
+pub fn write_row<W: std::io::Write>(w: &mut csv::Writer<W>, r: &CycleRecord) -> csv::Result<()> {
+    let mut buf = [0u8; 32];
+    w.write_field(integer(&mut buf, r.cycle))?;
+    w.write_field(fixed(&mut buf, r.time_s, TIME_DECIMALS))?;
+    w.write_field(r.phase.name())?;
+    w.write_field(if r.window { "true" } else { "false" })?;
+    for (c, v) in NUMERIC.iter().zip(numbers(r)) {
+        w.write_field(fixed(&mut buf, v, c.decimals))?;
+    }
+    w.write_field(r.limit_tripped.map_or("", |l| l.name()))?;
+    w.write_field(integer(&mut buf, u64::from(r.missing_frames)))?;
+    w.write_field(integer(&mut buf, u64::from(r.missed_periods)))?;
+    w.write_record(None::<&[u8]>)
+}
+
+/// The bytes of `r`'s row (with the header line when `with_header`).
+pub fn row_bytes(r: &CycleRecord, with_header: bool) -> u64 {
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(Vec::new());
+    if with_header {
+        let _ = write_header(&mut w);
+    }
+    let _ = write_row(&mut w, r);
+    w.into_inner().map_or(0, |v| v.len() as u64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn text(v: f64, d: u32) -> String {
+        let mut b = [0u8; 32];
+        String::from_utf8(fixed(&mut b, v, d).to_vec()).unwrap()
+    }
+
+    #[test]
+    fn fixed_decimals_as_a_person_writes_them() {
+        assert_eq!(text(0.0, 3), "0.000");
+        assert_eq!(text(-0.0, 3), "0.000");
+        assert_eq!(text(-0.0004, 3), "0.000", "no -0.000");
+        assert_eq!(text(0.009000000000000001, 6), "0.009000");
+        assert_eq!(text(29.330000000000002, 3), "29.330");
+        assert_eq!(text(-29.33, 3), "-29.330");
+        assert_eq!(text(0.0005453999999999999, 8), "0.00054540");
+        assert_eq!(text(-7.3635724522733635e-6, 7), "-0.0000074");
+        assert_eq!(text(5254000.0, 0), "5254000");
+        assert_eq!(text(-3.0, 0), "-3");
+        assert_eq!(text(0.4, 0), "0");
+        assert_eq!(text(0.5, 0), "1", "half away from zero");
+        assert_eq!(text(-2.5, 0), "-3");
+        assert_eq!(text(1234.5678, 2), "1234.57");
+        assert_eq!(text(0.999, 2), "1.00");
+        assert_eq!(text(f64::NAN, 3), "NaN");
+        assert_eq!(text(f64::INFINITY, 3), "inf");
+        assert_eq!(text(f64::NEG_INFINITY, 3), "-inf");
+        assert_eq!(text(1e300, 3), "1e300");
+        assert_eq!(text(-f64::MAX, 3).len(), WIDEST_NUMBER);
+        assert_eq!(text(2.2250738585072014e-308, 8), "0.00000000");
+    }
+
+    #[test]
+    fn the_header_is_the_records_serde_names() {
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.serialize(CycleRecord::filled(0.0)).unwrap();
+        let serde = String::from_utf8(w.into_inner().unwrap()).unwrap();
+        let serde_header = serde.lines().next().unwrap();
+        assert_eq!(serde_header, header().join(","));
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(5000))]
+        /// Read back, the number is the value rounded to the column's step (the parser is
+        /// Rust's own, not this formatter's); never wider than the widest.
+        #[test]
+        fn reads_back_within_half_a_step(v in -1e9f64..1e9, d in 0u32..=8) {
+            let t = text(v, d);
+            prop_assert!(t.len() <= WIDEST_NUMBER);
+            let back: f64 = t.parse().unwrap();
+            let step = 10f64.powi(-(d as i32));
+            prop_assert!((back - v).abs() <= 0.5 * step * (1.0 + 1e-9) + v.abs() * 1e-15,
+                "{v} at {d}: {t}");
+            if d > 0 {
+                prop_assert_eq!(t.split('.').nth(1).map(str::len), Some(d as usize));
+            }
+        }
+
+        #[test]
+        fn any_float_is_written_and_bounded(bits in any::<u64>(), d in 0u32..=8) {
+            let t = text(f64::from_bits(bits), d);
+            prop_assert!(!t.is_empty() && t.len() <= WIDEST_NUMBER, "{t}");
+        }
+    }
+}
