@@ -305,7 +305,7 @@ fn bench_and_plant_errors_name_the_file_line_and_column() {
         (
             "plant-step",
             false,
-            "max_step_s = 5.0e-5",
+            "max_step_s = 1.0e-4",
             "max_step_s = 1e-12",
             format!(
                 "{}:14: integrator.max_step_s: 1e-12 is outside [1e-7, 0.001] (a finite number is needed)",

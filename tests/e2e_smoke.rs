@@ -84,7 +84,7 @@ fn smoke_runs_are_bit_identical_and_complete() {
     }
     assert!(!phases.contains(&"hold"), "nothing held this run");
     assert!(
-        csv.column("lateness_us").iter().all(|v| *v == "0.0"),
+        csv.column("lateness_us").iter().all(|v| *v == "0.000"),
         "lock-step logs carry no wall-clock lateness"
     );
     assert!(csv.column("limit_tripped").iter().all(|v| v.is_empty()));
@@ -162,7 +162,7 @@ fn a_sensor_dropout_stops_the_run_safely_with_a_complete_log() {
         let r = csv.at(k);
         assert_eq!(
             (csv.get(r, "u_t_v"), csv.get(r, "u_d_v")),
-            ("0.0", "0.0"),
+            ("0.0000000", "0.0000000"),
             "cycle {k}"
         );
     }

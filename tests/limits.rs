@@ -157,7 +157,7 @@ fn every_detector_trips_with_every_action() {
                         assert_eq!(csv.get(after, "phase"), "disable", "{case}");
                         assert_eq!(
                             (csv.get(after, "u_t_v"), csv.get(after, "u_d_v")),
-                            ("0.0", "0.0"),
+                            ("0.0000000", "0.0000000"),
                             "{case}"
                         );
                     } else {
@@ -165,7 +165,7 @@ fn every_detector_trips_with_every_action() {
                         let later = csv.at(c + 201);
                         assert_eq!(
                             (csv.get(later, "u_t_v"), csv.get(later, "u_d_v")),
-                            ("0.0", "0.0"),
+                            ("0.0000000", "0.0000000"),
                             "{case}"
                         );
                     }

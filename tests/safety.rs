@@ -47,7 +47,7 @@ fn safe_from(csv: &Csv, from: u64) {
     {
         assert_eq!(
             (csv.get(r, "u_t_v"), csv.get(r, "u_d_v")),
-            ("0.0", "0.0"),
+            ("0.0000000", "0.0000000"),
             "{r:?}"
         );
     }

@@ -5,6 +5,7 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
 
 use bench_config::BenchConfig;
 
@@ -99,6 +100,8 @@ pub fn run_campaign(
         manifest: first_manifest(plan, cfg, opts),
         finished: Vec::new(),
         entries: Vec::new(),
+        scorer: summary::Scorer::default(),
+        books: Books::default(),
         manifest_error: None,
         warned: Vec::new(),
     };
@@ -123,8 +126,31 @@ struct Campaign<'a> {
     manifest: Manifest,
     finished: Vec<Finished>,
     entries: Vec<SummaryEntry>,
+    /// Scores each run as it finishes, in constant time.
+    scorer: summary::Scorer,
+    books: Books,
     manifest_error: Option<String>,
     warned: Vec<String>,
+}
+
+/// When summary.json, frequency_response.csv and manifest.json were last rewritten and what
+/// it cost. They are rewritten whole after a run only when at least `BOOKS_MIN_INTERVAL` and
+/// ten times the last rewrite's cost have passed (and always at the end, on INT/TERM/HUP and
+/// after an abort), so that bookkeeping stays under a tenth of a campaign however many runs
+/// it has: rewriting them after every run made a campaign quadratic in its runs.
+#[derive(Debug, Default)]
+struct Books {
+    last: Option<(Instant, Duration)>,
+}
+
+/// The least time between two rewrites of the campaign's files during a campaign.
+const BOOKS_MIN_INTERVAL: Duration = Duration::from_secs(1);
+
+impl Books {
+    fn due(&self) -> bool {
+        self.last
+            .is_none_or(|(at, cost)| at.elapsed() >= BOOKS_MIN_INTERVAL.max(cost * 10))
+    }
 }
 
 impl Campaign<'_> {
@@ -251,32 +277,53 @@ impl Campaign<'_> {
         opts.flags.skip.store(false, Ordering::Relaxed);
         self.warn_once(&setup.warnings);
         let run_reason = end_reason(&f);
+        let entry = self.scorer.add(&f);
+        self.manifest
+            .runs
+            .push(manifest_run(&f, &entry, &setup, bus));
+        on_run(spec.index, &entry);
+        telemetry::lifecycle(&opts.screen, TuiMsg::RunFinished(Box::new(entry.clone())));
         self.finished.push(f);
-        self.entries = summary::score(&self.finished);
-        if let (Some(e), Some(f)) = (self.entries.last(), self.finished.last()) {
-            self.manifest.runs.push(manifest_run(f, e, &setup, bus));
-            on_run(spec.index, e);
-            telemetry::lifecycle(&opts.screen, TuiMsg::RunFinished(Box::new(e.clone())));
+        self.entries.push(entry);
+        if self.books.due()
+            && let Some(reason) = self.write_books(out)
+        {
+            return run_reason.or(Some(reason));
         }
+        run_reason
+    }
+
+    /// Scores the whole campaign again (a run whose `none` run came later gets its baseline)
+    /// and rewrites summary.json, frequency_response.csv and manifest.json; the reason to stop
+    /// if the summary could not be written.
+    fn write_books(&mut self, out: &mut OutDir) -> Option<CampaignReason> {
+        let start = Instant::now();
+        let reason = self.write_summary(out);
+        if let Err(e) = write_json(out, "manifest.json", &self.manifest) {
+            self.manifest_error = Some(e.to_string());
+        }
+        self.books.last = Some((Instant::now(), start.elapsed()));
+        reason
+    }
+
+    fn write_summary(&mut self, out: &mut OutDir) -> Option<CampaignReason> {
+        self.entries = summary::score(&self.finished);
         let summary = serde_json::json!({ "profile": self.plan.name, "runs": self.entries });
         if let Err(e) = write_json(out, "summary.json", &summary) {
-            return run_reason.or(Some(CampaignReason::SummaryFailed {
+            return Some(CampaignReason::SummaryFailed {
                 error: e.to_string(),
-            }));
+            });
         }
         let rows: Vec<summary::ResponseRow> = self.entries.iter().map(Into::into).collect();
         if rows.iter().any(summary::ResponseRow::has_response) {
             let csv = summary::frequency_response_csv(&rows);
             if let Err(e) = out.write_atomic("frequency_response.csv", csv.as_bytes()) {
-                return run_reason.or(Some(CampaignReason::SummaryFailed {
+                return Some(CampaignReason::SummaryFailed {
                     error: format!("frequency_response.csv: {e}"),
-                }));
+                });
             }
         }
-        if let Err(e) = write_json(out, "manifest.json", &self.manifest) {
-            self.manifest_error = Some(e.to_string());
-        }
-        run_reason
+        None
     }
 
     fn warn_once(&mut self, warnings: &[String]) {
@@ -288,10 +335,14 @@ impl Campaign<'_> {
         }
     }
 
-    /// The final manifest (the ballast given back first, so it fits on a full disk).
-    fn finish(mut self, reason: Option<CampaignReason>, out: &mut OutDir) -> CampaignOutcome {
-        self.manifest.end(reason.clone());
+    /// The final summary and manifest (the ballast given back first, so that they fit on a
+    /// full disk).
+    fn finish(mut self, mut reason: Option<CampaignReason>, out: &mut OutDir) -> CampaignOutcome {
         out.release_ballast();
+        if let Some(failed) = self.write_summary(out) {
+            reason = reason.or(Some(failed));
+        }
+        self.manifest.end(reason.clone());
         if let Err(e) = write_json(out, "manifest.json", &self.manifest) {
             self.manifest_error = Some(e.to_string());
         }

@@ -252,6 +252,8 @@ mod tests {
         /// Rust's own, not this formatter's); never wider than the widest.
         #[test]
         fn reads_back_within_half_a_step(v in -1e9f64..1e9, d in 0u32..=8) {
+            // in fixed form while |v|·10^d < 2^53 (beyond, exponent form: tested below)
+            prop_assume!(v.abs() * 10f64.powi(d as i32) < EXACT_LIMIT);
             let t = text(v, d);
             prop_assert!(t.len() <= WIDEST_NUMBER);
             let back: f64 = t.parse().unwrap();

@@ -200,51 +200,82 @@ pub fn invalid(f: &Finished) -> Option<Invalid> {
     None
 }
 
-/// Scores every finished run.
+/// Scores every finished run: one pass for the baselines, one for the entries (the whole
+/// campaign is scored in time linear in its runs).
 pub fn score(runs: &[Finished]) -> Vec<SummaryEntry> {
+    let mut scorer = Scorer::default();
     let validity: Vec<Option<Invalid>> = runs.iter().map(invalid).collect();
+    for (f, inv) in runs.iter().zip(&validity) {
+        scorer.note_baseline(f, inv);
+    }
     runs.iter()
-        .zip(&validity)
-        .map(|(f, inv)| {
-            let baseline = baseline(runs, &validity, f);
-            let ratios = match (inv, baseline) {
-                (None, Baseline::Used { index }) => {
-                    let b = &runs
-                        .iter()
-                        .find(|r| r.spec.index == index)
-                        .map(|r| r.report.metrics);
-                    b.map(|b| {
-                        let m = f.report.metrics;
-                        (
-                            enhancement_pct(b.mean_abs_error_n, m.mean_abs_error_n),
-                            enhancement_pct(b.peak_abs_error_n, m.peak_abs_error_n),
-                        )
-                    })
-                }
-                _ => None,
-            };
-            entry(f, inv.clone(), baseline, ratios.unwrap_or((None, None)))
-        })
+        .zip(validity)
+        .map(|(f, inv)| scorer.entry_for(f, inv))
         .collect()
 }
 
-fn baseline(runs: &[Finished], validity: &[Option<Invalid>], f: &Finished) -> Baseline {
-    if f.spec.mode == Mode::None {
-        return Baseline::Itself;
+/// The first `none` run of a condition: what the condition's other runs are scored against.
+#[derive(Debug, Clone)]
+struct BaselineRun {
+    index: usize,
+    valid: bool,
+    mean_abs_error_n: f64,
+    peak_abs_error_n: f64,
+}
+
+/// Scores runs one by one as they finish (each in constant time): a run whose `none` run
+/// comes later has its baseline `Missing` until `score` is run over the whole campaign.
+#[derive(Debug, Default)]
+pub struct Scorer {
+    /// The condition number (given once at expansion, from the whole condition key) to its
+    /// first `none` run.
+    baselines: std::collections::HashMap<usize, BaselineRun>,
+}
+
+impl Scorer {
+    /// Scores `f`, the newest finished run.
+    pub fn add(&mut self, f: &Finished) -> SummaryEntry {
+        let inv = invalid(f);
+        self.note_baseline(f, &inv);
+        self.entry_for(f, inv)
     }
-    // the condition numbers were given once, from the whole condition key, at expansion
-    match runs
-        .iter()
-        .zip(validity)
-        .find(|(r, _)| r.spec.mode == Mode::None && r.spec.condition == f.spec.condition)
-    {
-        Some((r, None)) => Baseline::Used {
-            index: r.spec.index,
-        },
-        Some((r, Some(_))) => Baseline::Invalid {
-            index: r.spec.index,
-        },
-        None => Baseline::Missing,
+
+    fn note_baseline(&mut self, f: &Finished, inv: &Option<Invalid>) {
+        if f.spec.mode == Mode::None {
+            let m = f.report.metrics;
+            self.baselines
+                .entry(f.spec.condition)
+                .or_insert(BaselineRun {
+                    index: f.spec.index,
+                    valid: inv.is_none(),
+                    mean_abs_error_n: m.mean_abs_error_n,
+                    peak_abs_error_n: m.peak_abs_error_n,
+                });
+        }
+    }
+
+    fn entry_for(&self, f: &Finished, inv: Option<Invalid>) -> SummaryEntry {
+        let baseline = if f.spec.mode == Mode::None {
+            Baseline::Itself
+        } else {
+            match self.baselines.get(&f.spec.condition) {
+                Some(b) if b.valid => Baseline::Used { index: b.index },
+                Some(b) => Baseline::Invalid { index: b.index },
+                None => Baseline::Missing,
+            }
+        };
+        let ratios = match (&inv, &baseline) {
+            (None, Baseline::Used { .. }) => {
+                let b = &self.baselines[&f.spec.condition];
+                let m = f.report.metrics;
+                (
+                    enhancement_pct(b.mean_abs_error_n, m.mean_abs_error_n),
+                    enhancement_pct(b.peak_abs_error_n, m.peak_abs_error_n),
+                )
+            }
+            _ => (None, None),
+        };
+        entry(f, inv, baseline, ratios)
     }
 }
 
