@@ -1,21 +1,22 @@
 //! Wall time of the Table 2 + Table 3 campaign (lock-step, in-process emulator) with one job
 //! and with one job per core, measured side by side: trials alternate (1 job, N jobs, 1 job,
 //! …) so that the host's load hits both alike, and the median ratio is reported. Goal on a
-//! 2-core machine: ≤ 0.6. Run: `cargo bench --bench campaign_jobs` (it runs the binary cargo
-//! built for the bench; the outputs go to a temporary folder and are removed).
+//! 2-core machine: ≤ 0.55. Run: `cargo bench --bench campaign_jobs` (it runs the binary cargo
+//! built for the bench; the outputs go to a temporary folder and are removed;
+//! HIVC_BENCH_SMOKE=1: one trial of smoke.toml).
 
 use std::process::Command;
 use std::time::Instant;
 
-fn campaign_s(bin: &str, jobs: usize, out: &std::path::Path) -> f64 {
+fn campaign_s(bin: &str, tables: &[&str], jobs: usize, out: &std::path::Path) -> f64 {
     let _ = std::fs::remove_dir_all(out);
     let start = Instant::now();
-    for table in ["paper-table2", "paper-table3"] {
+    for table in tables {
         let st = Command::new(bin)
             .current_dir(env!("CARGO_MANIFEST_DIR"))
             .args(["run", &format!("bench-profiles/{table}.toml"), "--out"])
             .arg(out.join(table))
-            .args(["--jobs", &jobs.to_string()])
+            .args(["--lockstep", "--jobs", &jobs.to_string()])
             .output()
             .expect("run hivc-bench");
         assert!(
@@ -42,11 +43,17 @@ fn main() {
         .and_then(|v| v.parse().ok())
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let out = std::env::temp_dir().join(format!("hivc-bench-jobs-{}", std::process::id()));
-    let trials = 5;
+    let smoke = std::env::var_os("HIVC_BENCH_SMOKE").is_some();
+    let tables: &[&str] = if smoke {
+        &["smoke"]
+    } else {
+        &["paper-table2", "paper-table3"]
+    };
+    let trials = if smoke { 1 } else { 5 };
     let (mut one, mut all, mut ratios) = (vec![], vec![], vec![]);
     for t in 0..trials {
-        let a = campaign_s(bin, 1, &out);
-        let b = campaign_s(bin, cores, &out);
+        let a = campaign_s(bin, tables, 1, &out);
+        let b = campaign_s(bin, tables, cores, &out);
         println!(
             "trial {t}: 1 job {a:.2} s, {cores} jobs {b:.2} s, ratio {:.2}",
             b / a
@@ -59,7 +66,8 @@ fn main() {
         .iter()
         .fold((f64::MAX, f64::MIN), |(l, h), &r| (l.min(r), h.max(r)));
     println!(
-        "Table 2 + 3: 1 job median {:.2} s, {cores} jobs median {:.2} s; ratio median {:.2} (spread {lo:.2}..{hi:.2})",
+        "{}: 1 job median {:.2} s, {cores} jobs median {:.2} s; ratio median {:.2} (spread {lo:.2}..{hi:.2})",
+        tables.join(" + "),
         median(one),
         median(all),
         median(ratios)

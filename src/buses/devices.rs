@@ -257,7 +257,7 @@ pub fn description(
         }
         None => {
             let (name, text) = vcan_sim::od::eds_text(d);
-            let desc = drivers::eds::DeviceDescription::parse(text, name, node)?;
+            let desc = drivers::eds::DeviceDescription::parse_static(text, name, node)?;
             Ok((format!("(built-in {name})"), desc))
         }
     }

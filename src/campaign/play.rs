@@ -19,7 +19,6 @@ use crate::output::summary::{self, Finished, SummaryEntry};
 use crate::plan::profile::{RunPlan, RunSpec};
 use crate::rt::cycle::{self, Flags, Outcome, Panicked, RunContext, RunResult, Sinks};
 use crate::rt::record::{CycleRecord, StatusSnapshot};
-use crate::rt::sequencer::Ending;
 use crate::rt::thread::RtSetup;
 use crate::rt::transport::Transport;
 
@@ -675,36 +674,6 @@ fn failed_result(message: String) -> RunResult {
 
 /// A run that did nothing (aborted, zero cycles).
 fn empty_result() -> RunResult {
-    RunResult {
-        outcome: Outcome::Aborted,
-        ending: Ending {
-            trip: None,
-            escalation: None,
-            holds: Default::default(),
-        },
-        indications: Vec::new(),
-        panicked: None,
-        cycles: 0,
-        lateness: Default::default(),
-        compute: Default::default(),
-        overruns: 0,
-        missed_periods: 0,
-        missing_frames: drivers::nodes::PerDevice::splat(0),
-        late_frames: drivers::nodes::PerDevice::splat(0),
-        rejected: Default::default(),
-        send_errors: [0; 2],
-        bus: Vec::new(),
-        cycles_detection_to_safe_command: None,
-        cycles_detection_to_nmt_stop: None,
-        window_cycles: 0,
-        window_cycles_expected: 0,
-    }
+    RunResult::nothing()
 }
 
-#[cfg(test)]
-pub(crate) mod tests_support {
-    /// A run that did nothing, for scoring tests to fill in.
-    pub fn empty_result() -> super::RunResult {
-        super::empty_result()
-    }
-}

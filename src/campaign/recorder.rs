@@ -85,46 +85,35 @@ impl Sink {
     }
 }
 
-/// Rows serialized in memory since the last write; the header goes with the first chunk.
+/// Rows formatted in memory since the last write; the header goes with the first chunk.
 #[derive(Default)]
 struct Rows {
-    writer: Option<csv::Writer<Vec<u8>>>,
-    spare: Vec<u8>,
+    buf: Vec<u8>,
     header_written: bool,
 }
 
 impl Rows {
     /// Appends `r`'s row, the header first in a log's first chunk.
-    fn write(&mut self, r: &CycleRecord) -> csv::Result<()> {
-        let first = self.writer.is_none() && !self.header_written;
-        let spare = std::mem::take(&mut self.spare);
-        let w = self.writer.get_or_insert_with(|| {
-            csv::WriterBuilder::new()
-                .has_headers(false)
-                .from_writer(spare)
-        });
-        if first {
-            csvrow::write_header(w)?;
+    fn write(&mut self, r: &CycleRecord) {
+        if !self.header_written {
+            csvrow::append_header(&mut self.buf);
+            self.header_written = true;
         }
-        csvrow::write_row(w, r)
+        csvrow::append_row(&mut self.buf, r);
     }
 
     fn len(&self) -> usize {
-        self.writer.as_ref().map_or(0, |w| w.get_ref().len())
+        self.buf.len()
     }
 
     /// The rows so far, every one complete with its line end.
-    fn take(&mut self) -> Result<Vec<u8>, String> {
-        let Some(w) = self.writer.take() else {
-            return Ok(std::mem::take(&mut self.spare));
-        };
-        self.header_written = true;
-        w.into_inner().map_err(|e| e.to_string())
+    fn take(&mut self) -> Vec<u8> {
+        std::mem::take(&mut self.buf)
     }
 
     fn give_back(&mut self, mut buf: Vec<u8>) {
         buf.clear();
-        self.spare = buf;
+        self.buf = buf;
     }
 }
 
@@ -186,10 +175,8 @@ impl Recorder {
             let kept = self.sink.is_some() && filter.keeps(&self.csv, &r);
             if kept {
                 report.rows += 1;
-                if report.error.is_none()
-                    && let Err(e) = rows.write(&r)
-                {
-                    self.fail(&mut report, e.to_string());
+                if report.error.is_none() {
+                    rows.write(&r);
                 }
             }
             self.forward(&r, &acc);
@@ -221,26 +208,25 @@ impl Recorder {
 
     /// Moves the serialized rows (whole lines) to the file in one write.
     fn flush(&mut self, rows: &mut Rows, report: &mut RecorderReport) {
-        match rows.take() {
-            Ok(buf) if report.error.is_none() && !buf.is_empty() => {
-                let Some(sink) = self.sink.as_mut() else {
-                    rows.give_back(buf);
-                    return;
-                };
-                match sink.write_chunk(&buf) {
-                    Ok(()) => self.written += buf.len() as u64,
-                    Err(e) => {
-                        // a full disk took part of the chunk: cut the file back to its last
-                        // whole line, so that what is on disk stays a valid CSV
-                        sink.cut_back(self.written);
-                        self.fail(report, e.to_string());
-                    }
-                }
-                rows.give_back(buf);
-            }
-            Ok(buf) => rows.give_back(buf),
-            Err(e) => self.fail(report, e),
+        let buf = rows.take();
+        if report.error.is_some() || buf.is_empty() {
+            rows.give_back(buf);
+            return;
         }
+        let Some(sink) = self.sink.as_mut() else {
+            rows.give_back(buf);
+            return;
+        };
+        match sink.write_chunk(&buf) {
+            Ok(()) => self.written += buf.len() as u64,
+            Err(e) => {
+                // a full disk took part of the chunk: cut the file back to its last whole
+                // line, so that what is on disk stays a valid CSV
+                sink.cut_back(self.written);
+                self.fail(report, e.to_string());
+            }
+        }
+        rows.give_back(buf);
     }
 
     fn fail(&self, report: &mut RecorderReport, e: String) {

@@ -19,6 +19,6 @@ pub fn merge(out: &Path, dirs: &[PathBuf]) -> Result<(), CliError> {
         dirs.len(),
         out.display()
     ));
-    super::report::after(out);
+    super::report::after(out, None);
     Ok(())
 }

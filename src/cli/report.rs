@@ -20,10 +20,15 @@ pub fn report(dir: &Path, compare: Option<(&Path, &Path)>) -> Result<(), CliErro
     Ok(())
 }
 
-/// The report of a campaign that has ended; a report that cannot be made is a warning (the
-/// campaign's own files are complete without it, and `report DIR` can try again).
-pub fn after(dir: &Path) {
-    if let Err(e) = crate::report::make::write(dir) {
+/// The report of a campaign that has ended, drawn on `threads` threads (the campaign's jobs;
+/// every core when none); a report that cannot be made is a warning (the campaign's own
+/// files are complete without it, and `report DIR` can try again).
+pub fn after(dir: &Path, threads: Option<usize>) {
+    let made = match threads {
+        Some(n) => crate::report::make::write_with(dir, n),
+        None => crate::report::make::write(dir),
+    };
+    if let Err(e) = made {
         say_err(&format!(
             "warning: no report: {e} (try again with `hivc-bench report {}`)",
             dir.display()

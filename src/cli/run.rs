@@ -160,7 +160,7 @@ pub fn run(a: &RunArgs, json: bool) -> Result<(), CliError> {
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
-    super::report::after(dir.path());
+    super::report::after(dir.path(), Some(opts.jobs));
     if json {
         let text = serde_json::to_string_pretty(
             &serde_json::json!({ "profile": p.plan.name, "runs": o.entries }),

@@ -2,8 +2,9 @@
 //! finer than) the resolution of the signal it logs, written by an integer formatter instead
 //! of a general float formatter. The shortest round-trip form (`0.009000000000000001`,
 //! `-7.3635724522733635e-6`) was half the cost of a campaign's logs and carried digits no
-//! sensor has; a fixed column is cheaper, shorter and reads the same in every row. The
-//! header is `CycleRecord`'s serde field names (a test holds the two together).
+//! sensor has; a fixed column is cheaper, shorter and reads the same in every row. Rows are
+//! appended to a byte buffer (no field needs quoting; the `csv` crate reads them back in a
+//! test). The header is `CycleRecord`'s serde field names (a test holds the two together).
 
 use crate::rt::record::CycleRecord;
 
@@ -68,6 +69,13 @@ pub const WIDEST_NUMBER: usize = 23;
 /// every integer exactly).
 const EXACT_LIMIT: f64 = 9_007_199_254_740_992.0;
 
+/// "00", "01", … "99".
+const PAIRS: &[u8; 200] = b"0001020304050607080910111213141516171819\
+2021222324252627282930313233343536373839\
+4041424344454647484950515253545556575859\
+6061626364656667686970717273747576777879\
+8081828384858687888990919293949596979899";
+
 const POW10: [f64; 10] = [1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9];
 
 /// `v` with `decimals` digits after the point, rounded half away from zero, into `buf`; a
@@ -79,10 +87,19 @@ pub fn fixed(buf: &mut [u8; 32], v: f64, decimals: u32) -> &[u8] {
     if !scaled.is_finite() || scaled.abs() >= EXACT_LIMIT {
         return fallback(buf, v);
     }
-    let n = scaled.round() as i64;
+    // half away from zero without a libm call (`as` truncates toward zero)
+    let n = (scaled + 0.5f64.copysign(scaled)) as i64;
     let mut digits = n.unsigned_abs();
     let mut end = buf.len();
-    for _ in 0..d {
+    let mut left = d;
+    while left >= 2 {
+        end -= 2;
+        let pair = (digits % 100) as usize * 2;
+        buf[end..end + 2].copy_from_slice(&PAIRS[pair..pair + 2]);
+        digits /= 100;
+        left -= 2;
+    }
+    if left == 1 {
         end -= 1;
         buf[end] = b'0' + (digits % 10) as u8;
         digits /= 10;
@@ -169,37 +186,40 @@ fn numbers(r: &CycleRecord) -> [f64; 20] {
     ]
 }
 
-/// Writes the header record.
-pub fn write_header<W: std::io::Write>(w: &mut csv::Writer<W>) -> csv::Result<()> {
-    w.write_record(header())
+/// Appends the header line. Every field of a row is a number or a snake_case name: none
+/// needs CSV quoting (a test reads the rows back with the `csv` crate's reader).
+pub fn append_header(out: &mut Vec<u8>) {
+    out.extend_from_slice(header().join(",").as_bytes());
+    out.push(b'\n');
 }
 
-/// Writes one record as a row.
-pub fn write_row<W: std::io::Write>(w: &mut csv::Writer<W>, r: &CycleRecord) -> csv::Result<()> {
+/// Appends `r`'s row with its line end.
+pub fn append_row(out: &mut Vec<u8>, r: &CycleRecord) {
     let mut buf = [0u8; 32];
-    w.write_field(integer(&mut buf, r.cycle))?;
-    w.write_field(fixed(&mut buf, r.time_s, TIME_DECIMALS))?;
-    w.write_field(r.phase.name())?;
-    w.write_field(if r.window { "true" } else { "false" })?;
+    let field = |out: &mut Vec<u8>, bytes: &[u8], last: bool| {
+        out.extend_from_slice(bytes);
+        out.push(if last { b'\n' } else { b',' });
+    };
+    field(out, integer(&mut buf, r.cycle), false);
+    field(out, fixed(&mut buf, r.time_s, TIME_DECIMALS), false);
+    field(out, r.phase.name().as_bytes(), false);
+    field(out, if r.window { b"true" } else { b"false" }, false);
     for (c, v) in NUMERIC.iter().zip(numbers(r)) {
-        w.write_field(fixed(&mut buf, v, c.decimals))?;
+        field(out, fixed(&mut buf, v, c.decimals), false);
     }
-    w.write_field(r.limit_tripped.map_or("", |l| l.name()))?;
-    w.write_field(integer(&mut buf, u64::from(r.missing_frames)))?;
-    w.write_field(integer(&mut buf, u64::from(r.missed_periods)))?;
-    w.write_record(None::<&[u8]>)
+    field(out, r.limit_tripped.map_or("", |l| l.name()).as_bytes(), false);
+    field(out, integer(&mut buf, u64::from(r.missing_frames)), false);
+    field(out, integer(&mut buf, u64::from(r.missed_periods)), true);
 }
 
 /// The bytes of `r`'s row (with the header line when `with_header`).
 pub fn row_bytes(r: &CycleRecord, with_header: bool) -> u64 {
-    let mut w = csv::WriterBuilder::new()
-        .has_headers(false)
-        .from_writer(Vec::new());
+    let mut out = Vec::new();
     if with_header {
-        let _ = write_header(&mut w);
+        append_header(&mut out);
     }
-    let _ = write_row(&mut w, r);
-    w.into_inner().map_or(0, |v| v.len() as u64)
+    append_row(&mut out, r);
+    out.len() as u64
 }
 
 #[cfg(test)]
@@ -244,6 +264,30 @@ mod tests {
         let serde = String::from_utf8(w.into_inner().unwrap()).unwrap();
         let serde_header = serde.lines().next().unwrap();
         assert_eq!(serde_header, header().join(","));
+    }
+
+    #[test]
+    fn the_csv_crate_reads_the_rows_back() {
+        let mut out = Vec::new();
+        append_header(&mut out);
+        let mut r = CycleRecord::filled(-12.3456789);
+        r.limit_tripped = Some(bench_config::LimitId::ALL[0]);
+        r.window = true;
+        append_row(&mut out, &r);
+        append_row(&mut out, &CycleRecord::filled(f64::NAN));
+        let mut rd = csv::Reader::from_reader(&out[..]);
+        let names: Vec<String> = rd.headers().unwrap().iter().map(String::from).collect();
+        assert_eq!(names, header());
+        let rows: Vec<csv::StringRecord> = rd.records().map(Result::unwrap).collect();
+        assert_eq!(rows.len(), 2);
+        let at = |name: &str| names.iter().position(|n| n == name).unwrap();
+        assert_eq!(&rows[0][at("force_n")], "-12.346");
+        assert_eq!(&rows[0][at("x_t_m")], "-12.34567890");
+        assert_eq!(&rows[0][at("p_s_pa")], "-12");
+        assert_eq!(&rows[0][at("window")], "true");
+        assert_eq!(&rows[0][at("limit_tripped")], bench_config::LimitId::ALL[0].name());
+        assert_eq!(&rows[1][at("u_t_v")], "NaN");
+        assert!(rows.iter().all(|r| r.len() == names.len()));
     }
 
     proptest! {

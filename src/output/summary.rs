@@ -534,28 +534,15 @@ pub fn validity(e: &SummaryEntry) -> String {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn computed_values_are_written_without_last_bit_noise() {
-        assert_eq!(super::tidy(7.6299999999999955), 7.63);
-        assert_eq!(super::tidy(5.209999999999999), 5.21);
-        assert_eq!(super::tidy(1.5070000000000001), 1.507);
-        assert_eq!(super::tidy(99.57248745289593), 99.57248745);
-        assert_eq!(super::tidy(-0.47000000000000003), -0.47);
-        assert!(super::tidy(f64::NAN).is_nan());
-        assert_eq!(super::tidy(0.0), 0.0);
-        assert_eq!(
-            serde_json::to_string(&super::tidy(1e-7 + 2e-7)).unwrap(),
-            "3e-7"
-        );
-    }
-
+/// Runs made up for scoring tests and the bookkeeping benchmark (not a campaign's).
+#[doc(hidden)]
+pub mod fixtures {
     use super::*;
     use crate::analysis::metrics::RunMetrics;
     use std::sync::Arc;
 
-    fn finished(index: usize, mode: Mode, outcome: Outcome, mean: f64, samples: u64) -> Finished {
+    /// A finished 1 mm step run of condition 0 with mean error `mean`.
+    pub fn finished(index: usize, mode: Mode, outcome: Outcome, mean: f64, samples: u64) -> Finished {
         let disturbance = crate::plan::disturbance::Disturbance::Step {
             amplitude_mm: 1.0,
             at_s: 0.5,
@@ -586,7 +573,7 @@ mod tests {
             faults: vec![],
             injection: None,
         };
-        let mut result = crate::campaign::play::tests_support::empty_result();
+        let mut result = RunResult::nothing();
         result.outcome = outcome;
         result.window_cycles_expected = 1000;
         let report = RecorderReport {
@@ -619,6 +606,32 @@ mod tests {
             report,
             csv: None,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn computed_values_are_written_without_last_bit_noise() {
+        assert_eq!(super::tidy(7.6299999999999955), 7.63);
+        assert_eq!(super::tidy(5.209999999999999), 5.21);
+        assert_eq!(super::tidy(1.5070000000000001), 1.507);
+        assert_eq!(super::tidy(99.57248745289593), 99.57248745);
+        assert_eq!(super::tidy(-0.47000000000000003), -0.47);
+        assert!(super::tidy(f64::NAN).is_nan());
+        assert_eq!(super::tidy(0.0), 0.0);
+        assert_eq!(
+            serde_json::to_string(&super::tidy(1e-7 + 2e-7)).unwrap(),
+            "3e-7"
+        );
+    }
+
+    use super::*;
+    use crate::analysis::metrics::RunMetrics;
+    use std::sync::Arc;
+
+    fn finished(index: usize, mode: Mode, outcome: Outcome, mean: f64, samples: u64) -> Finished {
+        fixtures::finished(index, mode, outcome, mean, samples)
     }
 
     #[test]

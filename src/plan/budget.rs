@@ -7,9 +7,9 @@ use serde::Serialize;
 
 use crate::rt::sequencer::Timing;
 
-/// Bytes of one CSV row, on average (measured on the shipped profiles: 290–330). The
-/// free-disk check adds a quarter to it.
-pub const CSV_ROW_BYTES: u64 = 330;
+/// Bytes of one CSV row, on average (fixed decimals per column, `output::csvrow`; measured:
+/// 216 on Table 2, 2026-12-21). The free-disk check adds a quarter to it.
+pub const CSV_ROW_BYTES: u64 = 230;
 
 /// The planned cost of a campaign.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]

@@ -89,7 +89,8 @@ pub fn load(dir: &Path) -> Result<Campaign, ReportError> {
 }
 
 /// Most samples of one series in a figure (longer logs are decimated).
-const MAX_POINTS: usize = 4000;
+/// Two per pixel column of a 1000-pixel figure: more cannot be seen and cost drawing time.
+const MAX_POINTS: usize = 2000;
 
 /// Most conditions drawn as time series (the others are listed).
 pub const MAX_TIME_SERIES: usize = 12;
@@ -108,8 +109,8 @@ pub fn series(dir: &Path, run: &Value) -> Result<Option<Series>, ReportError> {
         });
     }
     let (text, cut) = read_log(&path, name.ends_with(".gz"))?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let (head, body) = text.split_once('\n').unwrap_or((&text, ""));
+    let header: Vec<&str> = head.trim_end_matches('\r').split(',').collect();
     let col = |n: &str| header.iter().position(|h| *h == n);
     let (Some(t), Some(fr), Some(f), Some(er), Some(xd)) = (
         col("time_s"),
@@ -124,14 +125,9 @@ pub fn series(dir: &Path, run: &Value) -> Result<Option<Series>, ReportError> {
             detail: "missing columns".into(),
         });
     };
-    // count the rows first and split only those drawn (splitting every row was most of the
-    // report's time)
-    let rows = text
-        .as_bytes()
-        .iter()
-        .filter(|&&b| b == b'\n')
-        .count()
-        .saturating_sub(1);
+    // count the rows (SIMD newline search) and split only those drawn: splitting every row
+    // was most of the report's time
+    let rows = memchr::memchr_iter(b'\n', body.as_bytes()).count();
     let step = rows.div_ceil(MAX_POINTS).max(1);
     let mut s = Series {
         mode: run["mode"].as_str().unwrap_or("?").into(),
@@ -139,14 +135,27 @@ pub fn series(dir: &Path, run: &Value) -> Result<Option<Series>, ReportError> {
         ..Default::default()
     };
     let mut fields = Vec::with_capacity(header.len());
-    for line in lines.step_by(step) {
+    let mut line_start = 0;
+    for (k, end) in memchr::memchr_iter(b'\n', body.as_bytes()).enumerate() {
+        let line = &body[line_start..end];
+        line_start = end + 1;
+        if k % step != 0 {
+            continue;
+        }
+        // the commas by byte: `str::split` with a char pattern cost more than the rest
+        let bytes = line.trim_end_matches('\r').as_bytes();
         fields.clear();
-        fields.extend(line.split(','));
+        fields.extend(bytes.split(|&b| b == b','));
         if fields.len() != header.len() {
             continue;
         }
         let r = &fields;
-        let v = |i: usize| r[i].parse::<f64>().unwrap_or(f64::NAN);
+        let v = |i: usize| {
+            std::str::from_utf8(r[i])
+                .ok()
+                .and_then(|x| x.parse::<f64>().ok())
+                .unwrap_or(f64::NAN)
+        };
         s.t_s.push(v(t));
         s.force_ref_n.push(v(fr));
         s.force_n.push(v(f));

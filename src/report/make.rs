@@ -38,7 +38,10 @@ fn figure(
 /// A drawn time-series figure: its caption, its path and the values it could not place.
 type TimeFigure = (String, String, usize);
 
-fn time_series_figures(c: &Campaign) -> Result<(Vec<TimeFigure>, usize), ReportError> {
+fn time_series_figures(
+    c: &Campaign,
+    threads: usize,
+) -> Result<(Vec<TimeFigure>, usize), ReportError> {
     let mut by_condition: Vec<(String, Vec<&Value>)> = Vec::new();
     for r in &c.runs {
         let k = condition(r);
@@ -47,29 +50,78 @@ fn time_series_figures(c: &Campaign) -> Result<(Vec<TimeFigure>, usize), ReportE
             None => by_condition.push((k, vec![r])),
         }
     }
+    let drawn = &by_condition[..by_condition.len().min(MAX_TIME_SERIES)];
+    // each condition's logs read and its figure drawn and encoded on its own core
+    let figures = parallel_map(drawn, threads, |i, (cond, runs)| {
+        time_series_figure(c, i, cond, runs)
+    });
     let mut out = Vec::new();
-    for (i, (cond, runs)) in by_condition.iter().take(MAX_TIME_SERIES).enumerate() {
-        let mut logs = Vec::new();
-        for r in runs {
-            logs.extend(series(&c.dir, r)?);
-        }
-        if logs.is_empty() {
-            continue;
-        }
-        let title = format!("{cond}: force, error and disturbance per mode");
-        let name = format!("time-{i:03}");
-        let path = figure(c, &name, &|a| plots::time_series(a, &title, &logs), &|a| {
-            plots::time_series(a, &title, &logs)
-        })?;
-        let caption = if logs.iter().any(|l| l.cut) {
-            format!("{cond} (a log was cut; drawn to its last whole line)")
-        } else {
-            cond.clone()
-        };
-        let absurd = logs.iter().map(plots::Series::out_of_range).sum();
-        out.push((caption, path, absurd));
+    for f in figures {
+        out.extend(f?);
     }
     Ok((out, by_condition.len().saturating_sub(MAX_TIME_SERIES)))
+}
+
+/// Condition `i`'s figure of force, error and disturbance per mode (none without a log).
+fn time_series_figure(
+    c: &Campaign,
+    i: usize,
+    cond: &str,
+    runs: &[&Value],
+) -> Result<Option<TimeFigure>, ReportError> {
+    let mut logs = Vec::new();
+    for r in runs {
+        logs.extend(series(&c.dir, r)?);
+    }
+    if logs.is_empty() {
+        return Ok(None);
+    }
+    let title = format!("{cond}: force, error and disturbance per mode");
+    let name = format!("time-{i:03}");
+    let path = figure(c, &name, &|a| plots::time_series(a, &title, &logs), &|a| {
+        plots::time_series(a, &title, &logs)
+    })?;
+    let caption = if logs.iter().any(|l| l.cut) {
+        format!("{cond} (a log was cut; drawn to its last whole line)")
+    } else {
+        cond.to_string()
+    };
+    let absurd = logs.iter().map(plots::Series::out_of_range).sum();
+    Ok(Some((caption, path, absurd)))
+}
+
+/// `f` over `items` on up to `threads` threads, results in the items' order.
+fn parallel_map<T: Sync, R: Send>(
+    items: &[T],
+    threads: usize,
+    f: impl Fn(usize, &T) -> R + Sync,
+) -> Vec<R> {
+    let threads = threads.min(items.len());
+    if threads <= 1 {
+        return items.iter().enumerate().map(|(i, t)| f(i, t)).collect();
+    }
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut results: Vec<(usize, R)> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..threads)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut done = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(t) = items.get(i) else { break };
+                        done.push((i, f(i, t)));
+                    }
+                    done
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|w| w.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+            .collect()
+    });
+    results.sort_by_key(|(i, _)| *i);
+    results.into_iter().map(|(_, r)| r).collect()
 }
 
 /// Bars of the mean and peak enhancement per cell, the paper's beside them.
@@ -164,6 +216,12 @@ fn say_out_of_range(d: &mut Doc, n: usize) {
 
 /// Makes the figures and writes `report.md` and `report.html` into the campaign's folder.
 pub fn write(dir: &Path) -> Result<Written, ReportError> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    write_with(dir, cores)
+}
+
+/// `write` drawing the time series on at most `threads` threads (`run --jobs N` gives N).
+pub fn write_with(dir: &Path, threads: usize) -> Result<Written, ReportError> {
     let c = load(dir)?;
     let mut d = doc::campaign_head(&c);
     let mut figures = Vec::new();
@@ -222,7 +280,7 @@ pub fn write(dir: &Path) -> Result<Written, ReportError> {
         say_out_of_range(&mut d, plots::out_of_range(values));
         figures.push(p);
     }
-    let (ts, left) = time_series_figures(&c)?;
+    let (ts, left) = time_series_figures(&c, threads)?;
     if !ts.is_empty() {
         d.push(Block::Heading(2, "Time series".into()));
         for (cond, p, absurd) in &ts {

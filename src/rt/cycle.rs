@@ -112,6 +112,36 @@ pub struct RunResult {
     pub window_cycles_expected: u64,
 }
 
+impl RunResult {
+    /// A run that did nothing: one that could not start (scoring fixtures fill it in).
+    pub fn nothing() -> Self {
+        RunResult {
+            outcome: Outcome::Aborted,
+            ending: Ending {
+                trip: None,
+                escalation: None,
+                holds: Default::default(),
+            },
+            indications: Vec::new(),
+            panicked: None,
+            cycles: 0,
+            lateness: Default::default(),
+            compute: Default::default(),
+            overruns: 0,
+            missed_periods: 0,
+            missing_frames: PerDevice::splat(0),
+            late_frames: PerDevice::splat(0),
+            rejected: Default::default(),
+            send_errors: [0; 2],
+            bus: Vec::new(),
+            cycles_detection_to_safe_command: None,
+            cycles_detection_to_nmt_stop: None,
+            window_cycles: 0,
+            window_cycles_expected: 0,
+        }
+    }
+}
+
 /// The run's inputs that do not change during it: its spec and the shell's flags.
 pub struct RunContext<'a> {
     pub spec: &'a LoopSpec,

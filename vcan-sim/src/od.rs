@@ -41,7 +41,7 @@ impl ObjectDictionary {
     /// The dictionary of device `d` at `node`, from its shipped EDS.
     pub fn for_device(d: Device, node: u8) -> Self {
         let (file, text) = eds_text(d);
-        let desc = DeviceDescription::parse(text, file, node)
+        let desc = DeviceDescription::parse_static(text, file, node)
             .unwrap_or_else(|e| panic!("the shipped {file} is broken: {e}"));
         Self::from_description(&desc)
     }

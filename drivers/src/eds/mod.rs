@@ -65,6 +65,24 @@ impl DeviceDescription {
         Self::read(text, file, Some(node))
     }
 
+    /// `parse` of a description built into the program, each (text, node) parsed once per
+    /// process: a campaign boots its devices and builds its emulator for every run, and
+    /// parsing the shipped EDS files again each time was a tenth of a short campaign.
+    pub fn parse_static(text: &'static str, file: &str, node: u8) -> Result<Self, EdsError> {
+        type Cache = std::sync::Mutex<std::collections::HashMap<(usize, u8), DeviceDescription>>;
+        static CACHE: std::sync::OnceLock<Cache> = std::sync::OnceLock::new();
+        let cache = CACHE.get_or_init(Default::default);
+        let key = (text.as_ptr() as usize, node);
+        if let Some(d) = cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
+            return Ok(d);
+        }
+        let d = Self::parse(text, file, node)?;
+        if let Ok(mut c) = cache.lock() {
+            c.insert(key, d.clone());
+        }
+        Ok(d)
+    }
+
     /// Parses a text; `$NODEID` is `node`, else the file's `[DeviceComissioning] NodeID`
     /// (a value that uses it with neither is refused).
     pub fn read(text: &str, file: &str, node: Option<u8>) -> Result<Self, EdsError> {
