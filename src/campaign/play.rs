@@ -676,4 +676,3 @@ fn failed_result(message: String) -> RunResult {
 fn empty_result() -> RunResult {
     RunResult::nothing()
 }
-

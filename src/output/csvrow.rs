@@ -207,7 +207,11 @@ pub fn append_row(out: &mut Vec<u8>, r: &CycleRecord) {
     for (c, v) in NUMERIC.iter().zip(numbers(r)) {
         field(out, fixed(&mut buf, v, c.decimals), false);
     }
-    field(out, r.limit_tripped.map_or("", |l| l.name()).as_bytes(), false);
+    field(
+        out,
+        r.limit_tripped.map_or("", |l| l.name()).as_bytes(),
+        false,
+    );
     field(out, integer(&mut buf, u64::from(r.missing_frames)), false);
     field(out, integer(&mut buf, u64::from(r.missed_periods)), true);
 }
@@ -285,7 +289,10 @@ mod tests {
         assert_eq!(&rows[0][at("x_t_m")], "-12.34567890");
         assert_eq!(&rows[0][at("p_s_pa")], "-12");
         assert_eq!(&rows[0][at("window")], "true");
-        assert_eq!(&rows[0][at("limit_tripped")], bench_config::LimitId::ALL[0].name());
+        assert_eq!(
+            &rows[0][at("limit_tripped")],
+            bench_config::LimitId::ALL[0].name()
+        );
         assert_eq!(&rows[1][at("u_t_v")], "NaN");
         assert!(rows.iter().all(|r| r.len() == names.len()));
     }

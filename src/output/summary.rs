@@ -542,7 +542,13 @@ pub mod fixtures {
     use std::sync::Arc;
 
     /// A finished 1 mm step run of condition 0 with mean error `mean`.
-    pub fn finished(index: usize, mode: Mode, outcome: Outcome, mean: f64, samples: u64) -> Finished {
+    pub fn finished(
+        index: usize,
+        mode: Mode,
+        outcome: Outcome,
+        mean: f64,
+        samples: u64,
+    ) -> Finished {
         let disturbance = crate::plan::disturbance::Disturbance::Step {
             amplitude_mm: 1.0,
             at_s: 0.5,
@@ -627,8 +633,6 @@ mod tests {
     }
 
     use super::*;
-    use crate::analysis::metrics::RunMetrics;
-    use std::sync::Arc;
 
     fn finished(index: usize, mode: Mode, outcome: Outcome, mean: f64, samples: u64) -> Finished {
         fixtures::finished(index, mode, outcome, mean, samples)
