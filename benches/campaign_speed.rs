@@ -41,6 +41,38 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// One trial of every table with full CSVs and with none (`--jobs 1`), and `report` on each
+/// folder: [full s, none s, report full s, report none s] and the bench seconds played.
+fn one_job_trial(bin: &str, tables: &[&str], out: &Path) -> ([f64; 4], f64) {
+    let mut sums = [0.0f64; 4];
+    let mut bench_total_s = 0.0;
+    for table in tables {
+        let profile = format!("bench-profiles/{table}.toml");
+        for (k, csv) in ["full", "none"].iter().enumerate() {
+            let dir = out.join(format!("{table}-{csv}"));
+            let _ = std::fs::remove_dir_all(&dir);
+            let d = dir.to_str().unwrap_or_default();
+            let args = [
+                "run",
+                &profile,
+                "--lockstep",
+                "--jobs",
+                "1",
+                "--csv",
+                csv,
+                "--out",
+                d,
+            ];
+            sums[k] += run(bin, &args);
+            if k == 0 {
+                bench_total_s += bench_s(&dir);
+            }
+            sums[2 + k] += run(bin, &["report", d]);
+        }
+    }
+    (sums, bench_total_s)
+}
+
 fn main() {
     let bin = env!("CARGO_BIN_EXE_hivc-bench");
     let smoke = std::env::var_os("HIVC_BENCH_SMOKE").is_some();
@@ -55,34 +87,7 @@ fn main() {
         (vec![], vec![], vec![], vec![], vec![]);
     let mut with_figures = vec![];
     for t in 0..trials {
-        let mut sums = [0.0f64; 4];
-        let mut bench_total_s = 0.0;
-        for table in tables {
-            let profile = format!("bench-profiles/{table}.toml");
-            for (k, csv) in ["full", "none"].iter().enumerate() {
-                let dir = out.join(format!("{table}-{csv}"));
-                let _ = std::fs::remove_dir_all(&dir);
-                let d = dir.to_str().unwrap_or_default();
-                sums[k] += run(
-                    bin,
-                    &[
-                        "run",
-                        &profile,
-                        "--lockstep",
-                        "--jobs",
-                        "1",
-                        "--csv",
-                        csv,
-                        "--out",
-                        d,
-                    ],
-                );
-                if k == 0 {
-                    bench_total_s += bench_s(&dir);
-                }
-                sums[2 + k] += run(bin, &["report", d]);
-            }
-        }
+        let (sums, bench_total_s) = one_job_trial(bin, tables, &out);
         let main_dir = out.join("main");
         let _ = std::fs::remove_dir_all(&main_dir);
         let main_s = run(

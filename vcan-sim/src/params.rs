@@ -513,6 +513,29 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_step_follows_the_stiffest_motion() {
+        // friction slope at rest (60 N / 2 mm/s + 200 + 2 x 1000) over 1 kg: 3.22e4 1/s, so
+        // 2.5 / 3.22e4 = 77.6 us, 13 steps per 1 ms; four times the mass: the 100 us cap
+        let mut p = PlantParams::default();
+        assert!((p.stable_step_s() - 2.5 / 32_200.0).abs() < 1e-9);
+        assert_eq!(p.substeps(1e-3), 13);
+        for side in [&mut p.tested, &mut p.disturbance] {
+            side.cylinder.mass_kg = 4.0;
+        }
+        assert_eq!(p.substeps(1e-3), 10);
+        // a friction sign smoothed over 0.1 um/s would need 2.6e5 steps: refused with why
+        for side in [&mut p.tested, &mut p.disturbance] {
+            side.friction.smoothing_m_s = 1e-7;
+        }
+        let e = p.validate_for_period(1e-3).unwrap_err();
+        assert!(
+            e[0].message.contains("stiffest motion"),
+            "{:?}",
+            e[0].message
+        );
+    }
+
+    #[test]
     fn shipped_plant_toml_has_table_1_values_on_both_sides() {
         let p = PlantParams::default();
         p.validate().unwrap();
