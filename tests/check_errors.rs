@@ -2,7 +2,7 @@
 //! engineer can rely on what the tool says: the line and column point at the offending
 //! value, for profiles, CSV trajectories, bench.toml and plant.toml alike. Bad input exits 2.
 
-use crate::common::{self, hivc, tmp};
+use crate::common::{self, hivc, repo, tmp};
 
 const STEP: &str =
     r#"disturbance = { type = "step", amplitude_mm = 1.0, at_s = 0.5, hold_s = 1.0 }"#;
@@ -447,4 +447,50 @@ fn every_shipped_bench_config_checks() {
             String::from_utf8_lossy(&o.stderr)
         );
     }
+}
+
+/// A run's plant factors are checked on the configured plant as the plant file is: a plant
+/// near the integrator's limit (a friction sign smoothed over 35 µm/s: 686 RK4 steps per
+/// 1 ms) is accepted, the same plant with half the piston mass (1372 steps) refused by
+/// `check` and `run` before anything moves, naming the run and why.
+#[test]
+fn a_plant_factor_that_makes_the_plant_too_stiff_is_refused() {
+    let plant = std::fs::read_to_string(repo("bench-profiles/plant.toml")).unwrap();
+    let stiff = plant.replace("smoothing_m_s = 0.002 ", "smoothing_m_s = 0.000035 ");
+    assert_ne!(stiff, plant);
+    let plant_file = tmp("stiff-plant.toml");
+    std::fs::write(&plant_file, stiff).unwrap();
+    let profile = tmp("stiff-factor.toml");
+    std::fs::write(
+        &profile,
+        "name = \"stiff\"\n[[runs]]\ndisturbance = { type = \"step\", amplitude_mm = 1.0, at_s = 0.5, hold_s = 0.5 }\nmode = \"none\"\n[[runs]]\ndisturbance = { type = \"step\", amplitude_mm = 1.0, at_s = 0.5, hold_s = 0.5 }\nmode = \"none\"\nplant = { \"cylinder.mass_kg\" = 0.5 }\n",
+    )
+    .unwrap();
+    let (p, pf) = (profile.to_str().unwrap(), plant_file.to_str().unwrap());
+    let out = tmp("stiff-out");
+    let _ = std::fs::remove_dir_all(&out);
+    for args in [
+        vec!["check", p, "--plant", pf],
+        vec!["run", p, "--plant", pf, "--out", out.to_str().unwrap()],
+    ] {
+        let o = hivc(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains("its plant factors on")
+                && err.contains("stiffest motion")
+                && err.contains("at most 1000 are allowed"),
+            "{args:?}: {err}"
+        );
+    }
+    assert!(!out.exists(), "nothing was written");
+    // the plant itself, without the factor, checks
+    let alone = tmp("stiff-alone.toml");
+    std::fs::write(
+        &alone,
+        "name = \"stiff\"\n[[runs]]\ndisturbance = { type = \"step\", amplitude_mm = 1.0, at_s = 0.5, hold_s = 0.5 }\nmode = \"none\"\n",
+    )
+    .unwrap();
+    let o = hivc(&["check", alone.to_str().unwrap(), "--plant", pf]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }

@@ -65,9 +65,9 @@ pub const TIME_DECIMALS: u32 = 6;
 /// The widest number the formatter writes (`-1.7976931348623157e308`).
 pub const WIDEST_NUMBER: usize = 23;
 
-/// |v|·10^decimals at or above this is written in exponent form (an i64 below 2^53 holds
-/// every integer exactly).
-const EXACT_LIMIT: f64 = 9_007_199_254_740_992.0;
+/// |v|·10^decimals at or above this is written in exponent form: below 2^52 every f64 has a
+/// fractional part to round by (above it, adding 0.5 would itself round to even).
+const EXACT_LIMIT: f64 = 4_503_599_627_370_496.0;
 
 /// "00", "01", … "99".
 const PAIRS: &[u8; 200] = b"0001020304050607080910111213141516171819\
@@ -78,7 +78,9 @@ const PAIRS: &[u8; 200] = b"0001020304050607080910111213141516171819\
 
 const POW10: [f64; 10] = [1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9];
 
-/// `v` with `decimals` digits after the point, rounded half away from zero, into `buf`; a
+/// `v` with `decimals` digits after the point, into `buf`: v·10^decimals rounded half away
+/// from zero (so a value within an ulp of a decimal tie, 1.0005 stored as 1.000499…, may go
+/// either way, one step at most); a
 /// value that rounds to zero is `0.000` (never `-0.000`); NaN and ±inf as `NaN`, `inf`,
 /// `-inf`; a magnitude too large for the fixed form in exponent form. Returns the bytes.
 pub fn fixed(buf: &mut [u8; 32], v: f64, decimals: u32) -> &[u8] {
@@ -87,8 +89,14 @@ pub fn fixed(buf: &mut [u8; 32], v: f64, decimals: u32) -> &[u8] {
     if !scaled.is_finite() || scaled.abs() >= EXACT_LIMIT {
         return fallback(buf, v);
     }
-    // half away from zero without a libm call (`as` truncates toward zero)
-    let n = (scaled + 0.5f64.copysign(scaled)) as i64;
+    // half away from zero without a libm call: `as` truncates toward zero, and below 2^52
+    // the fractional part is exact (0.49999999999999994 stays below a half)
+    let whole = scaled as i64;
+    let n = if (scaled - whole as f64).abs() >= 0.5 {
+        whole + if scaled < 0.0 { -1 } else { 1 }
+    } else {
+        whole
+    };
     let mut digits = n.unsigned_abs();
     let mut end = buf.len();
     let mut left = d;
@@ -259,6 +267,11 @@ mod tests {
         assert_eq!(text(1e300, 3), "1e300");
         assert_eq!(text(-f64::MAX, 3).len(), WIDEST_NUMBER);
         assert_eq!(text(2.2250738585072014e-308, 8), "0.00000000");
+        // just below a half stays below; the last integers of the fixed form are exact
+        assert_eq!(text(0.49999999999999994, 0), "0");
+        assert_eq!(text(-0.49999999999999994, 0), "0");
+        assert_eq!(text(4_503_599_627_370_495.0, 0), "4503599627370495");
+        assert_eq!(text(4_503_599_627_370_497.0, 0), "4.503599627370497e15");
     }
 
     #[test]

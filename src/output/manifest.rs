@@ -1,5 +1,6 @@
 //! `manifest.json`: what a campaign ran and how it ended, as typed data. Written atomically
-//! at the start (`running`, with pid and host), after every run and at the end.
+//! at the start (`running`, with pid and host), after a run at most every second (and ten
+//! times the last rewrite's cost), and at the end and on signals.
 
 use std::collections::BTreeMap;
 use std::fmt;

@@ -26,6 +26,15 @@ pub enum InputError {
     },
     #[error(transparent)]
     EmptyShard(#[from] crate::plan::profile::EmptyShard),
+    /// A run's plant factors make the configured plant one the emulator cannot integrate
+    /// (e.g. stiffer than 1000 RK4 steps per period allow).
+    #[error("{profile}: run {run}: its plant factors on {plant}: {errors}")]
+    PlantFactors {
+        profile: PathBuf,
+        run: String,
+        plant: String,
+        errors: String,
+    },
 }
 
 /// Where a configuration comes from: a file, or the shipped one built into the binary.
@@ -137,6 +146,46 @@ pub struct Prepared {
     pub texts: Texts,
 }
 
+/// Every run's plant (the configured one times the run's factors) validated for the loop
+/// period, as the plant file itself is: a factor must not make it one the emulator cannot
+/// integrate (the step count depends on the mass, friction and coupling).
+fn check_plant_factors(
+    plan: &RunPlan,
+    plant: &vcan_sim::PlantParams,
+    plant_file: &Path,
+    profile: &Path,
+    period_s: f64,
+) -> Result<(), InputError> {
+    for spec in plan
+        .runs
+        .iter()
+        .filter(|s| s.plant_factors().next().is_some())
+    {
+        let mut scaled = *plant;
+        let applied = spec
+            .plant_factors()
+            .try_for_each(|(k, f)| scaled.scale(k, f));
+        let errors = match applied.map(|()| scaled) {
+            Err(e) => e.to_string(),
+            Ok(p) => match p.validate_for_period(period_s) {
+                Ok(()) => continue,
+                Err(e) => e
+                    .iter()
+                    .map(|f| format!("{}: {}", f.path, f.message))
+                    .collect::<Vec<_>>()
+                    .join("; "),
+            },
+        };
+        return Err(InputError::PlantFactors {
+            profile: profile.into(),
+            run: spec.name.clone(),
+            plant: plant_file.display().to_string(),
+            errors,
+        });
+    }
+    Ok(())
+}
+
 /// Reads, validates and hashes a campaign's inputs; builds every mode's controller once.
 pub fn prepare(r: &Request) -> Result<Prepared, InputError> {
     let texts = Texts {
@@ -155,6 +204,7 @@ pub fn prepare(r: &Request) -> Result<Prepared, InputError> {
         Some(s) => plan.shard(s, &cfg)?,
         None => plan,
     };
+    check_plant_factors(&plan, &plant, &texts.plant.1, &r.profile, cfg.period_s())?;
     let mut modes: Vec<Mode> = plan.runs.iter().map(|r| r.mode).collect();
     modes.dedup();
     for m in modes {

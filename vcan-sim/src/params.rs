@@ -163,7 +163,8 @@ pub struct SensorParams {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct IntegratorParams {
-    /// Largest RK4 step; each control period is cut into ceil(period / max_step) equal steps.
+    /// Largest RK4 step (accuracy); each control period is cut into equal steps no longer than
+    /// this nor than the plant's own stability limit (docs/model.md §4).
     pub max_step_s: f64,
 }
 
@@ -321,9 +322,10 @@ impl SideParams {
         );
         c.range(p("friction.coulomb_n"), f.coulomb_n, 0.0, 1e5);
         c.range(p("friction.static_n"), f.static_n, 0.0, 1e5);
-        c.positive(p("friction.stribeck_m_s"), f.stribeck_m_s, 10.0);
+        // at least 1 µm/s: the integrator multiplies by their reciprocals
+        c.range(p("friction.stribeck_m_s"), f.stribeck_m_s, 1e-6, 10.0);
         c.range(p("friction.viscous_n_s_m"), f.viscous_n_s_m, 0.0, 1e7);
-        c.positive(p("friction.smoothing_m_s"), f.smoothing_m_s, 10.0);
+        c.range(p("friction.smoothing_m_s"), f.smoothing_m_s, 1e-6, 10.0);
     }
 }
 
@@ -345,9 +347,11 @@ impl PlantParams {
     /// for real eigenvalues down to −2.785/h and imaginary ones up to 2.83/h; the bounds used
     /// are 2.5 and 2.0. The stiffest real eigenvalue is the friction's slope at rest (the tanh
     /// smoothing: max(F_s, F_c)/v_ε + viscous, plus the Stribeck bump's slope when F_s < F_c)
-    /// with both rods' share of the coupling damping, over the piston mass (−3.2e4 1/s on the
-    /// shipped plant); the fastest oscillation is the coupling mode √((k_h + 2K)/m) at mid
-    /// stroke (docs/model.md §4). End-stop contact is not in the bound.
+    /// with both rods' share of the coupling damping, over the piston mass (3.2e4 1/s on the
+    /// shipped plant, a bound on the −3.0e4 1/s eigenvalue); the fastest oscillations are the
+    /// coupling mode √((k_h + 2K)/m) at mid stroke and the spool's ω (docs/model.md §4).
+    /// End-stop contact (its damping adds to the friction's slope) is not in the bound: the
+    /// position limits stop a run before a rod reaches its stop.
     pub fn stable_step_s(&self) -> f64 {
         let side = |s: &SideParams| {
             let f = &s.friction;
@@ -357,7 +361,9 @@ impl PlantParams {
                 + 2.0 * self.coupling.b_n_s_m;
             let real_step_s = RK4_REAL_BOUND * s.cylinder.mass_kg / rest_n_s_m;
             let omega = (self.mid_stroke_stiffness_n_m(s) / s.cylinder.mass_kg).sqrt();
-            real_step_s.min(RK4_IMAG_BOUND / omega)
+            // the spool: a damped second-order lag whose eigenvalues have modulus ω
+            let fastest = omega.max(s.valve.omega_rad_s);
+            real_step_s.min(RK4_IMAG_BOUND / fastest)
         };
         let tested = side(&self.tested);
         if self.paper_mode {
@@ -523,9 +529,9 @@ mod tests {
             side.cylinder.mass_kg = 4.0;
         }
         assert_eq!(p.substeps(1e-3), 10);
-        // a friction sign smoothed over 0.1 um/s would need 2.6e5 steps: refused with why
+        // a friction sign smoothed over 1 um/s would need 24 000 steps: refused with why
         for side in [&mut p.tested, &mut p.disturbance] {
-            side.friction.smoothing_m_s = 1e-7;
+            side.friction.smoothing_m_s = 1e-6;
         }
         let e = p.validate_for_period(1e-3).unwrap_err();
         assert!(

@@ -69,10 +69,11 @@ impl DeviceDescription {
     /// process: a campaign boots its devices and builds its emulator for every run, and
     /// parsing the shipped EDS files again each time was a tenth of a short campaign.
     pub fn parse_static(text: &'static str, file: &str, node: u8) -> Result<Self, EdsError> {
-        type Cache = std::sync::Mutex<std::collections::HashMap<(usize, u8), DeviceDescription>>;
+        type Key = (usize, usize, u8);
+        type Cache = std::sync::Mutex<std::collections::HashMap<Key, DeviceDescription>>;
         static CACHE: std::sync::OnceLock<Cache> = std::sync::OnceLock::new();
         let cache = CACHE.get_or_init(Default::default);
-        let key = (text.as_ptr() as usize, node);
+        let key = (text.as_ptr() as usize, text.len(), node);
         if let Some(d) = cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
             return Ok(d);
         }
