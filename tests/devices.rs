@@ -208,9 +208,41 @@ fn the_dbc_follows_the_configured_node_ids_and_cantools_reads_it() {
     ] {
         assert!(text.contains(&format!("{name} {id}\n")), "{name}: {text}");
     }
-    // an existing file is not overwritten
+    // the first write says what it wrote; an existing file is not overwritten, and the
+    // refusal says how to replace it; --replace does, atomically
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        said.starts_with("wrote ") && said.contains("messages"),
+        "{said}"
+    );
+    let before = std::fs::read(&out).unwrap();
     let again = dbc_to(&bench, &out);
     assert_eq!(again.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(
+        err.contains("already exists") && err.contains("--replace"),
+        "{err}"
+    );
+    std::fs::write(&out, "stale").unwrap();
+    let replaced = hivc(&[
+        "dbc",
+        "--bench",
+        bench.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--replace",
+    ]);
+    assert!(
+        replaced.status.success(),
+        "{}",
+        String::from_utf8_lossy(&replaced.stderr)
+    );
+    assert!(String::from_utf8_lossy(&replaced.stdout).starts_with("replaced "));
+    assert_eq!(
+        std::fs::read(&out).unwrap(),
+        before,
+        "the map again, not the stale text"
+    );
 }
 
 /// With the CiA layout the DBC carries the mapped TPDOs (no SYNC echo, 16-bit status word),

@@ -56,10 +56,57 @@ fn the_stepped_gain_test_finds_the_margin_that_bounds_gcf3() {
         shipped <= bound && shipped > bound - 0.05,
         "shipped {shipped}, derived {bound}"
     );
-    // a reused output folder is refused, the first test's files stay
+    // a reused output folder is refused with what to do, the first test's files stay; with
+    // --new-subfolder the study goes into a new subfolder of it
     let again = hivc(&["margin", "--out", out.to_str().unwrap()]);
     assert_eq!(again.status.code(), Some(2), "a used folder is bad input");
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(
+        err.contains("already holds a margin study") && err.contains("--new-subfolder"),
+        "{err}"
+    );
     assert!(out.join("gain-1.00").join("manifest.json").exists());
+    let sub = hivc(&["margin", "--out", out.to_str().unwrap(), "--new-subfolder"]);
+    assert!(
+        sub.status.success(),
+        "{}",
+        String::from_utf8_lossy(&sub.stderr)
+    );
+    let studies: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().join("gain-1.00").join("manifest.json").exists())
+        .collect();
+    assert_eq!(studies.len(), 1, "one new subfolder with its own study");
+    assert!(out.join("gain-1.00").join("manifest.json").exists());
+}
+
+/// Without --out, each study gets its own `runs/margin-<UTC time>` folder: twice in a row
+/// just works.
+#[test]
+fn margin_twice_without_out_writes_two_folders() {
+    let cwd = tmp("margin-cwd");
+    let _ = std::fs::remove_dir_all(&cwd);
+    std::fs::create_dir_all(&cwd).unwrap();
+    for _ in 0..2 {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_hivc-bench"))
+            .current_dir(&cwd)
+            .args(["margin"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let studies: Vec<String> = std::fs::read_dir(cwd.join("runs"))
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(studies.len(), 2, "{studies:?}");
+    assert!(
+        studies.iter().all(|s| s.starts_with("margin-")),
+        "{studies:?}"
+    );
+    let _ = std::fs::remove_dir_all(&cwd);
 }
 
 #[test]
@@ -72,4 +119,31 @@ fn bad_margin_arguments_are_refused_before_anything_runs() {
         assert_eq!(o.status.code(), Some(2), "{args:?}");
         assert!(!out.exists(), "{args:?} created {}", out.display());
     }
+}
+
+/// `loopbench` measures the real-time loop and says whether each goal is met, in words.
+#[test]
+fn loopbench_gives_a_verdict() {
+    let out = tmp("loopbench");
+    let _ = std::fs::remove_dir_all(&out);
+    let o = hivc(&[
+        "loopbench",
+        "--seconds",
+        "0.5",
+        "--trials",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("compute p99 over 1 trials"))
+        .unwrap_or_else(|| panic!("{text}"));
+    assert!(
+        line.ends_with("goal <= 5 us: met") || line.ends_with("goal <= 5 us: NOT met"),
+        "{line}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
 }

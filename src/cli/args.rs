@@ -151,8 +151,12 @@ pub enum Cmd {
     Margin {
         #[command(flatten)]
         rig: RigArgs,
-        #[arg(long, default_value = "runs/margin")]
-        out: PathBuf,
+        /// The output folder, one subfolder per trial (default `runs/margin-<UTC time>`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// When --out already holds a margin study, write into a new subfolder of it.
+        #[arg(long)]
+        new_subfolder: bool,
         /// The factor's increment.
         #[arg(long, default_value_t = 0.05)]
         step: f64,
@@ -224,6 +228,9 @@ pub enum Cmd {
         /// Write it to this new file instead of stdout.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Replace --out if it exists (atomically: temp file + rename).
+        #[arg(long)]
+        replace: bool,
     },
     /// Bus load of the configured CAN map.
     Busload {

@@ -26,15 +26,23 @@ pub fn dispatch(cmd: Cmd) -> Result<(), CliError> {
         Cmd::Margin {
             rig,
             out,
+            new_subfolder,
             step,
             max,
             json,
-        } => super::margin::margin(&rig, &out, (step, max), json),
+        } => {
+            let out = super::margin::out_folder(out, new_subfolder)?;
+            super::margin::margin(&rig, &out, (step, max), json)
+        }
         Cmd::Merge { out, dirs } => super::merge::merge(&out, &dirs),
         Cmd::Schema => super::schema::schema(),
         Cmd::Report { dir } => super::report::report(&dir, None),
         Cmd::Compare { a, b, out } => super::report::report(&out, Some((&a, &b))),
-        Cmd::Dbc { bench, out } => super::dbc::dbc(&Source::rig_bench(&bench), out.as_deref()),
+        Cmd::Dbc {
+            bench,
+            out,
+            replace,
+        } => super::dbc::dbc(&Source::rig_bench(&bench), out.as_deref(), replace),
         Cmd::Tare {
             rig,
             samples,

@@ -1,7 +1,7 @@
 //! `margin`: the force loop's gain and phase margin on this bench, and the Gcf3 bound they
 //! allow.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use super::args::RigArgs;
 use super::error::CliError;
@@ -9,6 +9,30 @@ use crate::campaign::play::{Files, Options};
 use crate::output::terminal::say;
 use crate::plan::inputs::Source;
 use crate::rig::margin::{self, MarginError};
+
+/// Where a margin study goes: `--out` (refused when it already holds one, unless
+/// `--new-subfolder`: then a new subfolder of it), else `runs/margin-<UTC time>` (with
+/// `-2`, `-3`, … when that exists), so that running it again just works.
+pub fn out_folder(out: Option<PathBuf>, new_subfolder: bool) -> Result<PathBuf, CliError> {
+    let Some(out) = out else {
+        return Ok(crate::output::outdir::fresh_folder(
+            Path::new("runs"),
+            "margin-",
+        ));
+    };
+    let holds_study = std::fs::symlink_metadata(out.join(FIRST_TRIAL)).is_ok();
+    match (holds_study, new_subfolder) {
+        (false, _) => Ok(out),
+        (true, true) => Ok(crate::output::outdir::fresh_folder(&out, "")),
+        (true, false) => Err(CliError::Input(format!(
+            "--out {} already holds a margin study ({FIRST_TRIAL}/ is there); choose another folder, or pass --new-subfolder to write into a new subfolder of it",
+            out.display()
+        ))),
+    }
+}
+
+/// The first trial's subfolder: a folder that has it holds a margin study.
+const FIRST_TRIAL: &str = "gain-1.00";
 
 pub fn margin(
     rig: &RigArgs,

@@ -193,17 +193,25 @@ fn lock(path: &Path) -> Result<File, OutError> {
 
 /// A new subfolder `<UTC time>` (or `-2`, `-3`, … if taken) of `path`.
 fn fresh_subfolder(path: &Path) -> PathBuf {
-    let base = crate::output::stamp::utc_now().replace(':', "");
+    fresh_folder(path, "")
+}
+
+/// `parent/<prefix><UTC time>` that does not exist yet (`-2`, `-3`, … appended as needed).
+pub fn fresh_folder(parent: &Path, prefix: &str) -> PathBuf {
+    let base = format!(
+        "{prefix}{}",
+        crate::output::stamp::utc_now().replace(':', "")
+    );
     (1..)
         .map(|n| {
             if n == 1 {
-                path.join(&base)
+                parent.join(&base)
             } else {
-                path.join(format!("{base}-{n}"))
+                parent.join(format!("{base}-{n}"))
             }
         })
         .find(|p| fs::symlink_metadata(p).is_err())
-        .unwrap_or_else(|| path.join(base))
+        .unwrap_or_else(|| parent.join(base))
 }
 
 /// What the manifest at `p` says of its campaign, and whether a `running` one is stale.

@@ -221,16 +221,22 @@ pub fn run(
     if let Some((med, lo, hi)) = median_and_range(&mut computes) {
         let _ = writeln!(
             report,
-            "compute p99 over {trials} trials: median {med:.1} us ({lo:.1}..{hi:.1}; goal <= 5 us)"
+            "compute p99 over {trials} trials: median {med:.1} us ({lo:.1}..{hi:.1}); goal <= 5 us: {}",
+            verdict(med <= 5.0)
         );
     }
     if let Some((med, lo, hi)) = median_and_range(&mut ratios) {
         let _ = writeln!(
             report,
-            "lateness p99 ratio hivc-bench / cyclictest over {trials} alternating trials: median {med:.2} ({lo:.2}..{hi:.2}; goal: median <= 1.2)"
+            "lateness p99 ratio hivc-bench / cyclictest over {trials} alternating trials: median {med:.2} ({lo:.2}..{hi:.2}); goal median <= 1.2: {}",
+            verdict(med <= 1.2)
         );
     }
     Ok(report)
+}
+
+fn verdict(met: bool) -> &'static str {
+    if met { "met" } else { "NOT met" }
 }
 
 #[cfg(test)]
