@@ -46,6 +46,8 @@ pub struct RigArgs {
 /// What `run`, `tui` and `check` share.
 #[derive(clap::Args, Clone)]
 pub struct RunArgs {
+    /// The profile (TOML): the runs, their disturbances, modes and timing
+    /// (bench-profiles/paper-table2.toml is the paper's Table 2).
     pub profile: PathBuf,
     /// The bench configuration (default: bench.toml next to the profile, else the shipped
     /// one built in).
@@ -60,6 +62,8 @@ pub struct RunArgs {
     /// When --out already holds a campaign, write into a new subfolder of it.
     #[arg(long)]
     pub new_subfolder: bool,
+    /// The sensor-noise seed, in place of the profile's `seed` (a repetition r plays seed + r;
+    /// the same seed gives bit-identical logs).
     #[arg(long)]
     pub seed: Option<u64>,
     /// Lock-step runs played at once on the in-process emulator (default: the number of
@@ -139,8 +143,11 @@ pub enum Cmd {
         /// Default: bench-profiles/bench.toml if there, else the shipped one built in.
         #[arg(long)]
         bench: Option<PathBuf>,
+        /// Also run cyclictest (rt-tests) at the loop's priority, alternating with the loop,
+        /// and report the ratio of the p99 latenesses.
         #[arg(long)]
         cyclictest: bool,
+        /// The folder of the trials' campaigns.
         #[arg(long, default_value = "runs/loopbench")]
         out: PathBuf,
     },
@@ -190,7 +197,9 @@ pub enum Cmd {
     /// Compares two campaign folders cell by cell (same condition and mode) into a new
     /// folder: compare.md, compare.html and a figure.
     Compare {
+        /// The first campaign folder (the reference).
         a: PathBuf,
+        /// The second campaign folder (compared with the first).
         b: PathBuf,
         /// The comparison's folder (new or empty).
         #[arg(long)]
@@ -237,6 +246,8 @@ pub enum Cmd {
         /// Default: bench-profiles/bench.toml if there, else the shipped one built in.
         #[arg(long)]
         bench: Option<PathBuf>,
+        /// SocketCAN interfaces `IFACE[,IFACE2]` to count the map on (overrides [bus]
+        /// interfaces).
         #[arg(long)]
         bus: Option<String>,
     },
@@ -316,4 +327,24 @@ impl RunArgs {
 /// One job per core.
 fn default_jobs() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    /// Every option and argument of every command says what it is in `--help`.
+    #[test]
+    fn every_argument_has_help_text() {
+        let mut missing = Vec::new();
+        for cmd in super::Cli::command().get_subcommands() {
+            for arg in cmd.get_arguments() {
+                let id = arg.get_id().as_str();
+                if id != "help" && id != "version" && arg.get_help().is_none() {
+                    missing.push(format!("{} {id}", cmd.get_name()));
+                }
+            }
+        }
+        assert!(missing.is_empty(), "no help text: {missing:?}");
+    }
 }
