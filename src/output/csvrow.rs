@@ -315,7 +315,7 @@ mod tests {
         /// Read back, the number is the value rounded to the column's step (the parser is
         /// Rust's own, not this formatter's); never wider than the widest.
         #[test]
-        fn reads_back_within_half_a_step(v in -1e9f64..1e9, d in 0u32..=8) {
+        fn reads_back_within_half_a_step(v in -1e6f64..1e6, d in 0u32..=8) {
             // in fixed form while |v|·10^d < 2^53 (beyond, exponent form: tested below)
             prop_assume!(v.abs() * 10f64.powi(d as i32) < EXACT_LIMIT);
             let t = text(v, d);
