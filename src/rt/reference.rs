@@ -53,8 +53,10 @@ pub enum Trajectory {
     Table { t_s: Vec<f64>, x_m: Vec<f64> },
 }
 
-/// The force set-point: constant, or a sine about an offset.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+/// The force set-point: constant, or a sine about an offset. Read by hand (not serde's
+/// untagged enum, whose error was "data did not match any variant"): a wrong type is said in
+/// plain words with what was given.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, schemars::JsonSchema)]
 #[serde(untagged)]
 pub enum ForceSetpoint {
     Constant(f64),
@@ -63,6 +65,58 @@ pub enum ForceSetpoint {
         amplitude_n: f64,
         frequency_hz: f64,
     },
+}
+
+impl<'de> Deserialize<'de> for ForceSetpoint {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        d.deserialize_any(SetpointVisitor)
+    }
+}
+
+struct SetpointVisitor;
+
+const SINE_FIELDS: &[&str] = &["offset_n", "amplitude_n", "frequency_hz"];
+
+impl<'de> serde::de::Visitor<'de> for SetpointVisitor {
+    type Value = ForceSetpoint;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str(
+            "a force in N (a number such as 1000.0) or a sine table { offset_n, amplitude_n, frequency_hz }",
+        )
+    }
+
+    fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<Self::Value, E> {
+        Ok(ForceSetpoint::Constant(v))
+    }
+
+    fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<Self::Value, E> {
+        Ok(ForceSetpoint::Constant(v as f64))
+    }
+
+    fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<Self::Value, E> {
+        Ok(ForceSetpoint::Constant(v as f64))
+    }
+
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<Self::Value, A::Error> {
+        use serde::de::Error;
+        let mut fields: [Option<f64>; 3] = [None; 3];
+        while let Some(key) = map.next_key::<String>()? {
+            let Some(i) = SINE_FIELDS.iter().position(|f| *f == key) else {
+                return Err(A::Error::unknown_field(&key, SINE_FIELDS));
+            };
+            if fields[i].is_some() {
+                return Err(A::Error::duplicate_field(SINE_FIELDS[i]));
+            }
+            fields[i] = Some(map.next_value()?);
+        }
+        let get = |i: usize| fields[i].ok_or_else(|| A::Error::missing_field(SINE_FIELDS[i]));
+        Ok(ForceSetpoint::Sine {
+            offset_n: get(0)?,
+            amplitude_n: get(1)?,
+            frequency_hz: get(2)?,
+        })
+    }
 }
 
 impl ForceSetpoint {
