@@ -29,6 +29,8 @@ fn every_profile_error_has_its_exact_message() {
         ("syntax", "name = \"x\"\n[[runs]\n".into(), "2:8: unclosed array table, expected `]`"),
         ("no-name", format!("[[runs]]\n{STEP}\nmode = \"none\"\n"), "1:1: missing field `name`"),
         ("unknown-key", format!("name = \"x\"\ncolour = 1\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "2:1: unknown field `colour`, expected one of `name`, `description`, `seed`, `defaults`, `runs`, `matrix`, `paper`, `limits`"),
+        ("misspelt-key", format!("name = \"x\"\ndescripton = \"d\"\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "2:1: unknown field `descripton`, expected one of `name`, `description`, `seed`, `defaults`, `runs`, `matrix`, `paper`, `limits`; did you mean `description`?"),
+        ("misspelt-type", run(r#"{ type = "sinus", amplitude_mm = 1.0 }"#), "3:24: unknown variant `sinus`, expected one of `sine`, `step`, `ramp`, `chirp`, `multisine`, `csv`; did you mean `sine`?"),
         ("no-runs", "name = \"x\"\n".into(), "1:1: the profile has no runs ([[runs]] or [[matrix]])"),
         ("unsafe-name", format!("name = \"../../x\"\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "1:8: name: `../../x` is not a safe profile name (1-100 of A-Z a-z 0-9 . _ -, not starting with . or -)"),
         ("unsafe-run-name", format!("name = \"x\"\n[[runs]]\nname = \"a/b\"\n{STEP}\nmode = \"none\"\n"), "3:8: runs[0].name: `a/b` is not a safe run name (1-100 of A-Z a-z 0-9 . _ -, not starting with . or -)"),
@@ -55,7 +57,7 @@ fn every_profile_error_has_its_exact_message() {
         ("csv-dev-zero", run(r#"{ type = "csv", file = "/dev/zero" }"#), "3:38: runs[0].disturbance.file: /dev/zero: a device, not a regular file; a configuration or trajectory file must be one"),
         ("settle-inf", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nsettle_s = inf\n"), "5:12: runs[0].settle_s: inf is outside [0, 86400] (a finite number is needed)"),
         ("setpoint-text", format!("name = \"x\"\n[defaults]\nforce_setpoint_n = \"1 kN\"\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:20: invalid type: string \"1 kN\", expected a force in N (a number such as 1000.0) or a sine table { offset_n, amplitude_n, frequency_hz }"),
-        ("setpoint-sine-field", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nforce_setpoint_n = {{ offset_n = 0.0, amplitude = 1.0, frequency_hz = 1.0 }}\n"), "5:20: unknown field `amplitude`, expected one of `offset_n`, `amplitude_n`, `frequency_hz`"),
+        ("setpoint-sine-field", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nforce_setpoint_n = {{ offset_n = 0.0, amplitude = 1.0, frequency_hz = 1.0 }}\n"), "5:20: unknown field `amplitude`, expected one of `offset_n`, `amplitude_n`, `frequency_hz`; did you mean `amplitude_n`?"),
         ("setpoint-integer", format!("name = \"x\"\n[defaults]\nforce_setpoint_n = 9500\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:20: defaults.force_setpoint_n: the set-point reaches 9500 N, beyond the force limit force_abs_n = 8000 N"),
         ("setpoint-nan", format!("name = \"x\"\n[defaults]\nforce_setpoint_n = nan\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:20: defaults.force_setpoint_n: NaN is not a finite force"),
         ("setpoint-sine-nan", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nforce_setpoint_n = {{ offset_n = 0.0, amplitude_n = nan, frequency_hz = 1.0 }}\n"), "5:52: runs[0].force_setpoint_n.amplitude_n: NaN is not a finite force"),
@@ -271,7 +273,7 @@ fn bench_and_plant_errors_name_the_file_line_and_column() {
             "[force_loop]",
             "[force_loops]",
             format!(
-                "{}:2: unknown field `force_loops`, expected one of `bus`, `nodes`, `loop`, `timeouts`, `force_loop`, `disturbance_loop`, `plant_constants`, `gcf1`, `gcf2`, `gcf3`, `cross_ff`, `own_ff`, `sequence`, `limits`, `caps`, `devices`, `pdo`, `tare`",
+                "{}:2: unknown field `force_loops`, expected one of `bus`, `nodes`, `loop`, `timeouts`, `force_loop`, `disturbance_loop`, `plant_constants`, `gcf1`, `gcf2`, `gcf3`, `cross_ff`, `own_ff`, `sequence`, `limits`, `caps`, `devices`, `pdo`, `tare`; did you mean `force_loop`?",
                 line_of(&bench, "[force_loop]")
             ),
         ),

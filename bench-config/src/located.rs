@@ -203,9 +203,54 @@ pub fn place_toml(file: &Path, text: &str, e: &toml::de::Error) -> ConfigErrors 
         file: file.to_path_buf(),
         line,
         col,
-        message: e.message().trim().to_string(),
+        message: with_suggestion(e.message().trim()),
     }
     .into()
+}
+
+/// serde's "unknown field `x`, expected one of `a`, `b`" (or "unknown variant …") with
+/// "; did you mean `b`?" when one expected name is within two edits of the given one (and
+/// closer than any other).
+fn with_suggestion(message: &str) -> String {
+    let given = ["unknown field `", "unknown variant `"]
+        .iter()
+        .find_map(|p| message.strip_prefix(p))
+        .and_then(|rest| rest.split('`').next());
+    let Some(given) = given else {
+        return message.to_string();
+    };
+    let Some((_, expected)) = message.split_once("expected ") else {
+        return message.to_string();
+    };
+    let best = expected
+        .split('`')
+        .skip(1)
+        .step_by(2)
+        .map(|name| (edit_distance(given, name), name))
+        .filter(|(d, _)| *d <= 2)
+        .min_by_key(|(d, _)| *d);
+    match best {
+        Some((_, name)) => format!("{message}; did you mean `{name}`?"),
+        None => message.to_string(),
+    }
+}
+
+/// Levenshtein distance (insertions, deletions, substitutions) between two short names.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut diagonal = row[0];
+        row[0] = i + 1;
+        for (j, cb) in b.iter().enumerate() {
+            let above = row[j + 1];
+            row[j + 1] = (above + 1)
+                .min(row[j] + 1)
+                .min(diagonal + usize::from(ca != *cb));
+            diagonal = above;
+        }
+    }
+    row[b.len()]
 }
 
 /// Largest configuration or trajectory file read.
@@ -347,6 +392,33 @@ impl Checker {
         } else {
             Err(self.errors)
         }
+    }
+}
+
+#[cfg(test)]
+mod suggestion_tests {
+    use super::*;
+
+    #[test]
+    fn a_misspelt_name_gets_the_nearest_expected_one() {
+        assert_eq!(edit_distance("naem", "name"), 2);
+        assert_eq!(edit_distance("", "abc"), 3);
+        assert_eq!(edit_distance("kitten", "sitting"), 3);
+        assert_eq!(
+            with_suggestion("unknown field `naem`, expected one of `name`, `seed`"),
+            "unknown field `naem`, expected one of `name`, `seed`; did you mean `name`?"
+        );
+        assert_eq!(
+            with_suggestion("unknown variant `sinus`, expected one of `sine`, `step`"),
+            "unknown variant `sinus`, expected one of `sine`, `step`; did you mean `sine`?"
+        );
+        // nothing near: the message as it was
+        let far = "unknown field `colour`, expected one of `name`, `seed`";
+        assert_eq!(with_suggestion(far), far);
+        assert_eq!(
+            with_suggestion("missing field `name`"),
+            "missing field `name`"
+        );
     }
 }
 
