@@ -4,7 +4,8 @@
 //! summary.json, the rewrite done at the end, on signals and at most every second during a
 //! campaign. The reference, measured in the same run, is the old scheme at 1 000 runs: every
 //! run re-scored the whole campaign and rewrote summary.json, so its cost grew with the square
-//! of the runs. Run: `cargo bench --bench bookkeeping` (HIVC_BENCH_SMOKE=1: 1 000 runs only).
+//! of the runs (the reference re-scores with today's one-pass `score`; the old scoring was itself
+//! quadratic, so the old scheme was slower still). Run: `cargo bench --bench bookkeeping` (HIVC_BENCH_SMOKE=1: 1 000 runs only).
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -13,19 +14,16 @@ use hivc_bench::output::summary::{Finished, Scorer, fixtures, score};
 use hivc_bench::rt::control::Mode;
 use hivc_bench::rt::cycle::Outcome;
 
-const MODES: [Mode; 6] = [
-    Mode::None,
-    Mode::Gcf1,
-    Mode::Gcf2Gcf3,
-    Mode::Compound,
-    Mode::CrossFf,
-    Mode::OwnMotionFf,
-];
-
 fn campaign(n: usize) -> Vec<Finished> {
     (0..n)
         .map(|i| {
-            let mut f = fixtures::finished(i, MODES[i % 6], Outcome::Completed, 10.0, 1000);
+            let mut f = fixtures::finished(
+                i,
+                Mode::ALL[i % Mode::ALL.len()],
+                Outcome::Completed,
+                10.0,
+                1000,
+            );
             f.spec.condition = i / 6;
             f
         })
