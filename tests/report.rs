@@ -103,6 +103,16 @@ fn a_campaign_writes_its_report_and_report_makes_it_again() {
         !html.contains("src=\"plots/"),
         "self-contained: no linked image"
     );
+    // drawn on one thread or on four (each figure its own task, the largest first), the
+    // report is the same bytes, its figures in the same order
+    let drawn_in_campaign = std::fs::read(out.join("report.html")).unwrap();
+    for threads in [1, 4] {
+        hivc_bench::report::make::write_with(&out, threads).unwrap();
+        assert!(
+            std::fs::read(out.join("report.html")).unwrap() == drawn_in_campaign,
+            "{threads} threads"
+        );
+    }
     // `report DIR` makes the same report from the folder's files, and removes a figure of
     // its own naming that the report no longer draws (a stale one), nothing else
     std::fs::copy(out.join("plots/bode.png"), out.join("plots/time-099.png")).unwrap();

@@ -116,13 +116,20 @@ pub fn fixed(buf: &mut [u8; 32], v: f64, decimals: u32) -> &[u8] {
         end -= 1;
         buf[end] = b'.';
     }
-    loop {
+    // the whole part by pairs too (a digit at a time was most of the recorder's time)
+    while digits >= 100 {
+        end -= 2;
+        let pair = (digits % 100) as usize * 2;
+        buf[end..end + 2].copy_from_slice(&PAIRS[pair..pair + 2]);
+        digits /= 100;
+    }
+    if digits >= 10 {
+        end -= 2;
+        let pair = digits as usize * 2;
+        buf[end..end + 2].copy_from_slice(&PAIRS[pair..pair + 2]);
+    } else {
         end -= 1;
-        buf[end] = b'0' + (digits % 10) as u8;
-        digits /= 10;
-        if digits == 0 {
-            break;
-        }
+        buf[end] = b'0' + digits as u8;
     }
     if n < 0 {
         end -= 1;

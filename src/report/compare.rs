@@ -136,5 +136,6 @@ pub fn write(a: &Path, b: &Path, out: &Path) -> Result<Written, ReportError> {
         });
         figures.push("plots/compare-mean.png".to_string());
     }
-    super::doc::write_both(out, "compare", &d, figures)
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    super::doc::write_both(out, "compare", &d, figures, cores)
 }

@@ -214,7 +214,21 @@ fn esc(s: &str) -> String {
 }
 
 /// A self-contained HTML page: every image read from `dir` and embedded.
-pub fn html(d: &Doc, dir: &Path) -> Result<String, ReportError> {
+pub fn html(d: &Doc, dir: &Path, threads: usize) -> Result<String, ReportError> {
+    // the figures read and encoded on `threads` threads (a campaign's are megabytes)
+    let images: Vec<&String> = d
+        .blocks
+        .iter()
+        .filter_map(|b| match b {
+            Block::Image { path, .. } => Some(path),
+            _ => None,
+        })
+        .collect();
+    let encoded = parallel_map(&images, threads, |_, path| {
+        let bytes = bench_config::fsio::read(&dir.join(path), bench_config::fsio::Kind::Summary)?;
+        Ok::<_, ReportError>(base64::engine::general_purpose::STANDARD.encode(bytes))
+    });
+    let mut embedded = encoded.into_iter();
     let mut out = format!(
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{}</title>\n<style>body{{font-family:sans-serif;margin:2em;max-width:1100px}}table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #bbb;padding:2px 8px;font-size:90%}}th{{background:#eee}}img{{max-width:100%;border:1px solid #ddd;margin:0.5em 0}}</style></head><body>\n<h1>{}</h1>\n",
         esc(&d.title),
@@ -244,15 +258,14 @@ pub fn html(d: &Doc, dir: &Path) -> Result<String, ReportError> {
                 }
                 out += "</table>\n";
             }
-            Block::Image { path, alt } => {
-                let p = dir.join(path);
-                let bytes = bench_config::fsio::read(&p, bench_config::fsio::Kind::Summary)?;
-                let b64 = base64::engine::general_purpose::STANDARD.encode(bytes);
+            Block::Image { alt, .. } => {
+                let b64 = embedded.next().transpose()?.unwrap_or_default();
                 out += &format!(
-                    "<figure><img alt=\"{}\" src=\"data:image/png;base64,{b64}\"><figcaption>{}</figcaption></figure>\n",
-                    esc(alt),
+                    "<figure><img alt=\"{}\" src=\"data:image/png;base64,",
                     esc(alt)
                 );
+                out += &b64;
+                out += &format!("\"><figcaption>{}</figcaption></figure>\n", esc(alt));
             }
         }
     }
@@ -267,11 +280,12 @@ pub fn write_both(
     stem: &str,
     d: &Doc,
     figures: Vec<String>,
+    threads: usize,
 ) -> Result<Written, ReportError> {
     let md = dir.join(format!("{stem}.md"));
     let page = dir.join(format!("{stem}.html"));
     atomic(&md, markdown(d).as_bytes())?;
-    atomic(&page, html(d, dir)?.as_bytes())?;
+    atomic(&page, html(d, dir, threads)?.as_bytes())?;
     Ok(Written {
         markdown: md,
         html: page,
@@ -281,4 +295,38 @@ pub fn write_both(
 
 fn atomic(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
     Ok(bench_config::fsio::write_atomic(path, bytes)?)
+}
+
+/// `f` over `items` on up to `threads` threads, results in the items' order.
+pub fn parallel_map<T: Sync, R: Send>(
+    items: &[T],
+    threads: usize,
+    f: impl Fn(usize, &T) -> R + Sync,
+) -> Vec<R> {
+    let threads = threads.min(items.len());
+    if threads <= 1 {
+        return items.iter().enumerate().map(|(i, t)| f(i, t)).collect();
+    }
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut results: Vec<(usize, R)> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..threads)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut done = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(t) = items.get(i) else { break };
+                        done.push((i, f(i, t)));
+                    }
+                    done
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|w| w.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+            .collect()
+    });
+    results.sort_by_key(|(i, _)| *i);
+    results.into_iter().map(|(_, r)| r).collect()
 }

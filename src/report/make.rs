@@ -7,7 +7,7 @@ use std::path::Path;
 use serde_json::Value;
 
 use super::campaign::{Campaign, MAX_TIME_SERIES, ReportError, condition, load, series};
-use super::doc::{self, Block, Doc, Written};
+use super::doc::{self, Block, Doc, Written, parallel_map};
 use super::plots::{self, Bar, Curve};
 
 fn plot_err(name: &str) -> impl Fn(String) -> ReportError + '_ {
@@ -34,14 +34,39 @@ fn figure(
     Ok(format!("plots/{name}.png"))
 }
 
-/// The time-series figures, one per condition (the first `MAX_TIME_SERIES`).
-/// A drawn time-series figure: its caption, its path and the values it could not place.
-type TimeFigure = (String, String, usize);
+/// A drawn figure: its path (relative to the folder), its caption and the values it could
+/// not place.
+struct Drawn {
+    path: String,
+    alt: String,
+    absurd: usize,
+}
 
-fn time_series_figures(
-    c: &Campaign,
-    threads: usize,
-) -> Result<(Vec<TimeFigure>, usize), ReportError> {
+/// One figure of the report, to be drawn on any thread.
+enum Job<'a> {
+    Bars(&'static str, Vec<Bar>),
+    Bode(Vec<Curve>),
+    Spread(Vec<plots::Group>),
+    /// Condition `i`'s time series over its runs.
+    Time(usize, String, Vec<&'a Value>),
+}
+
+/// Every figure the campaign has, in the report's order, and how many conditions are
+/// left without a time series.
+fn jobs(c: &Campaign) -> (Vec<Job<'_>>, usize) {
+    let mut out = Vec::new();
+    for which in ["mean", "peak"] {
+        let b = bars(c, which);
+        if !b.is_empty() {
+            out.push(Job::Bars(which, b));
+        }
+    }
+    if let Some(r) = &c.response {
+        out.push(Job::Bode(curves(r)));
+    }
+    if let Some(s) = spread_of(c) {
+        out.push(Job::Spread(s));
+    }
     let mut by_condition: Vec<(String, Vec<&Value>)> = Vec::new();
     for r in &c.runs {
         let k = condition(r);
@@ -50,17 +75,55 @@ fn time_series_figures(
             None => by_condition.push((k, vec![r])),
         }
     }
-    let drawn = &by_condition[..by_condition.len().min(MAX_TIME_SERIES)];
-    // each condition's logs read and its figure drawn and encoded on its own core
-    let figures = parallel_map(drawn, threads, |i, (cond, runs)| {
-        time_series_figure(c, i, cond, runs)
-    });
-    let mut out = Vec::new();
-    for f in figures {
-        out.extend(f?);
+    let left = by_condition.len().saturating_sub(MAX_TIME_SERIES);
+    by_condition.truncate(MAX_TIME_SERIES);
+    for (i, (cond, runs)) in by_condition.into_iter().enumerate() {
+        out.push(Job::Time(i, cond, runs));
     }
-    Ok((out, by_condition.len().saturating_sub(MAX_TIME_SERIES)))
+    (out, left)
 }
+/// Draws one job's figure into `plots/`; none for a time series without any log.
+fn draw(c: &Campaign, job: &Job) -> Result<Option<Drawn>, ReportError> {
+    let (path, alt, absurd) = match job {
+        Job::Bars(which, b) => {
+            let title =
+                format!("{which} |force error| enhancement per cell (black ticks: the paper)");
+            let p = figure(
+                c,
+                &format!("enhancement-{which}"),
+                &|a| plots::enhancement_bars(a, &title, b),
+                &|a| plots::enhancement_bars(a, &title, b),
+            )?;
+            let values = b
+                .iter()
+                .flat_map(|b| [b.measured_pct, b.paper_pct])
+                .flatten();
+            (p, title, plots::out_of_range(values))
+        }
+        Job::Bode(cv) => {
+            let title = BODE_TITLE;
+            let p = figure(c, "bode", &|a| plots::bode(a, title, cv), &|a| {
+                plots::bode(a, title, cv)
+            })?;
+            let values = cv
+                .iter()
+                .flat_map(|c| c.points.iter().flat_map(|p| [p.0, p.1, p.2]));
+            (p, title.to_string(), plots::out_of_range(values))
+        }
+        Job::Spread(s) => {
+            let title = "spread of the mean enhancement over repeated or perturbed runs";
+            let p = figure(c, "spread", &|a| plots::spread(a, title, s), &|a| {
+                plots::spread(a, title, s)
+            })?;
+            let values = s.iter().flat_map(|g| g.values.iter().copied());
+            (p, title.to_string(), plots::out_of_range(values))
+        }
+        Job::Time(i, cond, runs) => return time_series_figure(c, *i, cond, runs),
+    };
+    Ok(Some(Drawn { path, alt, absurd }))
+}
+
+const BODE_TITLE: &str = "Z_sf = e / X_L: measured (marks) and the linearised model (dashed)";
 
 /// Condition `i`'s figure of force, error and disturbance per mode (none without a log).
 fn time_series_figure(
@@ -68,7 +131,7 @@ fn time_series_figure(
     i: usize,
     cond: &str,
     runs: &[&Value],
-) -> Result<Option<TimeFigure>, ReportError> {
+) -> Result<Option<Drawn>, ReportError> {
     let mut logs = Vec::new();
     for r in runs {
         logs.extend(series(&c.dir, r)?);
@@ -81,47 +144,13 @@ fn time_series_figure(
     let path = figure(c, &name, &|a| plots::time_series(a, &title, &logs), &|a| {
         plots::time_series(a, &title, &logs)
     })?;
-    let caption = if logs.iter().any(|l| l.cut) {
+    let alt = if logs.iter().any(|l| l.cut) {
         format!("{cond} (a log was cut; drawn to its last whole line)")
     } else {
         cond.to_string()
     };
     let absurd = logs.iter().map(plots::Series::out_of_range).sum();
-    Ok(Some((caption, path, absurd)))
-}
-
-/// `f` over `items` on up to `threads` threads, results in the items' order.
-fn parallel_map<T: Sync, R: Send>(
-    items: &[T],
-    threads: usize,
-    f: impl Fn(usize, &T) -> R + Sync,
-) -> Vec<R> {
-    let threads = threads.min(items.len());
-    if threads <= 1 {
-        return items.iter().enumerate().map(|(i, t)| f(i, t)).collect();
-    }
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let mut results: Vec<(usize, R)> = std::thread::scope(|scope| {
-        let workers: Vec<_> = (0..threads)
-            .map(|_| {
-                scope.spawn(|| {
-                    let mut done = Vec::new();
-                    loop {
-                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                        let Some(t) = items.get(i) else { break };
-                        done.push((i, f(i, t)));
-                    }
-                    done
-                })
-            })
-            .collect();
-        workers
-            .into_iter()
-            .flat_map(|w| w.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
-            .collect()
-    });
-    results.sort_by_key(|(i, _)| *i);
-    results.into_iter().map(|(_, r)| r).collect()
+    Ok(Some(Drawn { path, alt, absurd }))
 }
 
 /// Bars of the mean and peak enhancement per cell, the paper's beside them.
@@ -220,85 +249,48 @@ pub fn write(dir: &Path) -> Result<Written, ReportError> {
     write_with(dir, cores)
 }
 
-/// `write` drawing the time series on at most `threads` threads (`run --jobs N` gives N).
+/// `write` drawing the figures on at most `threads` threads (`run --jobs N` gives N): every
+/// figure is its own task, so that no core waits on the serial ones at a campaign's end.
 pub fn write_with(dir: &Path, threads: usize) -> Result<Written, ReportError> {
     let c = load(dir)?;
     let mut d = doc::campaign_head(&c);
+    let (jobs, left) = jobs(&c);
+    // the largest figures (time series) are the report's last: drawn first, so that the
+    // small ones fill the cores at the end
+    let last_first: Vec<&Job> = jobs.iter().rev().collect();
+    let mut drawn = parallel_map(&last_first, threads, |_, job| draw(&c, job));
+    drawn.reverse();
     let mut figures = Vec::new();
-    for which in ["mean", "peak"] {
-        let b = bars(&c, which);
-        if b.is_empty() {
-            continue;
+    let mut time_heading = false;
+    for (job, drawn) in jobs.iter().zip(drawn) {
+        let Some(f) = drawn? else { continue };
+        match job {
+            Job::Bars(..) => {}
+            Job::Bode(_) => {
+                d.push(Block::Heading(2, "Dynamic compliance".into()));
+                d.push(Block::Para("Every valid run's Z_sf per frequency (frequency_response.csv); the model is linearised at rest (README, docs/model.md).".into()));
+            }
+            Job::Spread(_) => d.push(Block::Heading(2, "Robustness".into())),
+            Job::Time(..) if !time_heading => {
+                time_heading = true;
+                d.push(Block::Heading(2, "Time series".into()));
+            }
+            Job::Time(..) => {}
         }
-        let title = format!("{which} |force error| enhancement per cell (black ticks: the paper)");
-        let p = figure(
-            &c,
-            &format!("enhancement-{which}"),
-            &|a| plots::enhancement_bars(a, &title, &b),
-            &|a| plots::enhancement_bars(a, &title, &b),
-        )?;
         d.push(Block::Image {
-            path: p.clone(),
-            alt: title.clone(),
+            path: f.path.clone(),
+            alt: f.alt,
         });
-        let values = b
-            .iter()
-            .flat_map(|b| [b.measured_pct, b.paper_pct])
-            .flatten();
-        say_out_of_range(&mut d, plots::out_of_range(values));
-        figures.push(p);
+        say_out_of_range(&mut d, f.absurd);
+        figures.push(f.path);
     }
-    if let Some(r) = &c.response {
-        let cv = curves(r);
-        let title = "Z_sf = e / X_L: measured (marks) and the linearised model (dashed)";
-        let p = figure(&c, "bode", &|a| plots::bode(a, title, &cv), &|a| {
-            plots::bode(a, title, &cv)
-        })?;
-        d.push(Block::Heading(2, "Dynamic compliance".into()));
-        d.push(Block::Para("Every valid run's Z_sf per frequency (frequency_response.csv); the model is linearised at rest (README, docs/model.md).".into()));
-        d.push(Block::Image {
-            path: p.clone(),
-            alt: title.into(),
-        });
-        let values = cv
-            .iter()
-            .flat_map(|c| c.points.iter().flat_map(|p| [p.0, p.1, p.2]));
-        say_out_of_range(&mut d, plots::out_of_range(values));
-        figures.push(p);
-    }
-    if let Some(s) = spread_of(&c) {
-        let title = "spread of the mean enhancement over repeated or perturbed runs";
-        let p = figure(&c, "spread", &|a| plots::spread(a, title, &s), &|a| {
-            plots::spread(a, title, &s)
-        })?;
-        d.push(Block::Heading(2, "Robustness".into()));
-        d.push(Block::Image {
-            path: p.clone(),
-            alt: title.into(),
-        });
-        let values = s.iter().flat_map(|g| g.values.iter().copied());
-        say_out_of_range(&mut d, plots::out_of_range(values));
-        figures.push(p);
-    }
-    let (ts, left) = time_series_figures(&c, threads)?;
-    if !ts.is_empty() {
-        d.push(Block::Heading(2, "Time series".into()));
-        for (cond, p, absurd) in &ts {
-            d.push(Block::Image {
-                path: p.clone(),
-                alt: cond.clone(),
-            });
-            say_out_of_range(&mut d, *absurd);
-            figures.push(p.clone());
-        }
-        if left > 0 {
-            d.push(Block::Para(format!(
-                "{left} more conditions are not drawn (at most {MAX_TIME_SERIES})."
-            )));
-        }
+    if time_heading && left > 0 {
+        d.push(Block::Para(format!(
+            "{left} more conditions are not drawn (at most {MAX_TIME_SERIES})."
+        )));
     }
     remove_stale_figures(&c.dir.join("plots"), &figures);
-    doc::write_both(&c.dir, "report", &d, figures)
+    doc::write_both(&c.dir, "report", &d, figures, threads)
 }
 
 /// Removes figures an earlier report of this folder drew and this one did not (a
