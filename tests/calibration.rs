@@ -30,7 +30,11 @@ fn step(amplitude_mm: f64) -> (f64, f64) {
     let csv = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().path())
-        .find(|p| p.extension().is_some_and(|e| e == "csv"))
+        .find(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with("run-"))
+                && p.extension().is_some_and(|e| e == "csv")
+        })
         .unwrap();
     let text = std::fs::read_to_string(csv).unwrap();
     let rows: Vec<(f64, f64)> = text

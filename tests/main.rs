@@ -25,6 +25,7 @@ mod paths;
 mod preflight;
 mod reference;
 mod report;
+mod results;
 mod safety;
 mod shards;
 mod tare;

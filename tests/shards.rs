@@ -69,6 +69,30 @@ fn three_shards_merged_equal_the_whole_campaign() {
         response,
         std::fs::read_to_string(merged.join("frequency_response.csv")).unwrap()
     );
+    // results.csv of the merge is the whole campaign's, but for the host's clock
+    let untimed = |dir: &std::path::Path| -> Vec<Vec<String>> {
+        let mut r = csv::Reader::from_path(dir.join("results.csv")).unwrap();
+        let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+        r.records()
+            .map(|row| {
+                let row = row.unwrap();
+                header
+                    .iter()
+                    .zip(row.iter())
+                    .filter(|(h, _)| !h.ends_with("_us"))
+                    .map(|(_, v)| v.to_string())
+                    .collect()
+            })
+            .collect()
+    };
+    assert_eq!(untimed(&whole), untimed(&merged));
+    assert_eq!(
+        untimed(&whole).len(),
+        json(&whole.join("summary.json"))["runs"]
+            .as_array()
+            .unwrap()
+            .len()
+    );
     // the merged folder keeps the inputs its manifest lists
     for f in [
         "inputs/profile.toml",

@@ -132,7 +132,7 @@ struct Campaign<'a> {
     warned: Vec<String>,
 }
 
-/// When summary.json, frequency_response.csv and manifest.json were last rewritten and what
+/// When summary.json, results.csv, frequency_response.csv and manifest.json were last rewritten and what
 /// it cost. They are rewritten whole after a run only when at least `BOOKS_MIN_INTERVAL` and
 /// ten times the last rewrite's cost have passed (and always at the end, on INT/TERM/HUP and
 /// after an abort), so that bookkeeping stays under a tenth of a campaign however many runs
@@ -293,7 +293,8 @@ impl Campaign<'_> {
     }
 
     /// Scores the whole campaign again (a run whose `none` run came later gets its baseline)
-    /// and rewrites summary.json, frequency_response.csv and manifest.json; the reason to stop
+    /// and rewrites summary.json, results.csv, frequency_response.csv and manifest.json; the
+    /// reason to stop
     /// if the summary could not be written.
     fn write_books(&mut self, out: &mut OutDir) -> Option<CampaignReason> {
         let start = Instant::now();
@@ -311,6 +312,15 @@ impl Campaign<'_> {
         if let Err(e) = write_json(out, "summary.json", &summary) {
             return Some(CampaignReason::SummaryFailed {
                 error: e.to_string(),
+            });
+        }
+        let runs = summary["runs"].as_array().map_or(&[][..], Vec::as_slice);
+        let results = crate::output::results::results_csv(runs)
+            .map_err(std::io::Error::other)
+            .and_then(|bytes| out.write_atomic("results.csv", &bytes));
+        if let Err(e) = results {
+            return Some(CampaignReason::SummaryFailed {
+                error: format!("results.csv: {e}"),
             });
         }
         let rows: Vec<summary::ResponseRow> = self.entries.iter().map(Into::into).collect();

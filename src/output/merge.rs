@@ -450,7 +450,12 @@ fn copy_file(from: &Path, out: &OutDir, name: &str) -> Result<(), MergeError> {
 }
 
 /// The files the merge writes besides the copies.
-const WRITTEN: [&str; 3] = ["summary.json", "frequency_response.csv", "manifest.json"];
+const WRITTEN: [&str; 4] = [
+    "summary.json",
+    "results.csv",
+    "frequency_response.csv",
+    "manifest.json",
+];
 
 /// Merges `dirs` into `out`; the merged summary's runs. Everything is checked before `out` is
 /// made; when a write fails after that (a full disk), what was written is taken away again.
@@ -508,6 +513,12 @@ fn write_merged(
     let summary = json!({ "profile": profile, "runs": runs });
     created.push("summary.json".into());
     write(dir, "summary.json", pretty(&summary).as_bytes())?;
+    let results = crate::output::results::results_csv(&runs).map_err(|e| MergeError::Write {
+        path: out.join("results.csv"),
+        source: std::io::Error::other(e),
+    })?;
+    created.push("results.csv".into());
+    write(dir, "results.csv", &results)?;
     let response: Vec<crate::output::summary::ResponseRow> =
         serde_json::from_value(Value::Array(runs.clone())).unwrap_or_default();
     if response

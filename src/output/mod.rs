@@ -9,6 +9,7 @@ pub mod inputs;
 pub mod manifest;
 pub mod merge;
 pub mod outdir;
+pub mod results;
 pub mod runlog;
 pub mod stamp;
 pub mod summary;

@@ -392,6 +392,7 @@ fn campaign_files(
 ) -> impl Iterator<Item = String> + '_ {
     let fixed = [
         "summary.json",
+        "results.csv",
         "frequency_response.csv",
         "report.md",
         "report.html",

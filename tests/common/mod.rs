@@ -165,12 +165,17 @@ impl Csv {
 }
 
 /// The file names in a campaign folder ending in `suffix` (`""`: all), sorted; temp and lock
-/// files (starting with `.`) left out.
+/// files (starting with `.`) and the two tables (results, frequency response) left out.
 pub fn file_names(dir: &Path, suffix: &str) -> Vec<String> {
     let mut v: Vec<String> = std::fs::read_dir(dir)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .filter(|n| !n.starts_with('.') && n.ends_with(suffix) && n != "frequency_response.csv")
+        .filter(|n| {
+            !n.starts_with('.')
+                && n.ends_with(suffix)
+                && n != "frequency_response.csv"
+                && n != "results.csv"
+        })
         .collect();
     v.sort();
     v
