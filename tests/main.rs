@@ -16,6 +16,7 @@ mod frequency_response;
 mod hostile;
 mod layout;
 mod limits;
+mod manual;
 mod margin;
 mod oscillation;
 mod own_motion;

@@ -251,6 +251,19 @@ pub enum Cmd {
         #[arg(long)]
         bus: Option<String>,
     },
+    /// A shell's completion script on stdout: `hivc-bench completions bash >
+    /// /etc/bash_completion.d/hivc-bench` (or ~/.local/share/bash-completion/completions/).
+    Completions {
+        /// bash, zsh, fish, elvish or powershell.
+        shell: clap_complete::Shell,
+    },
+    /// The manual pages (roff): hivc-bench.1 on stdout, or with --out every page
+    /// (hivc-bench.1 and hivc-bench-<command>.1) into a folder: `man -l hivc-bench.1`.
+    Man {
+        /// A folder for the pages (made if absent; pages there are replaced).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// An EDS or DCF file's object dictionary as read (CiA 306): index, sub-index, name,
     /// object type, data type, access, PDO-mappable, default and (DCF) value.
     Eds {

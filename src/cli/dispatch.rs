@@ -57,5 +57,7 @@ pub fn dispatch(cmd: Cmd) -> Result<(), CliError> {
             super::busload::busload(&Source::rig_bench(&bench), bus.as_deref())
         }
         Cmd::Eds { file, node, json } => super::eds::eds(&file, node, json),
+        Cmd::Completions { shell } => super::manual::completions(shell),
+        Cmd::Man { out } => super::manual::man(out.as_deref()),
     }
 }

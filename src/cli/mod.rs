@@ -11,6 +11,7 @@ pub mod dispatch;
 pub mod eds;
 pub mod error;
 pub mod loopbench;
+pub mod manual;
 pub mod margin;
 pub mod merge;
 pub mod report;
