@@ -4,6 +4,7 @@
 mod common;
 
 mod boot;
+mod browse;
 mod calibration;
 mod check_errors;
 mod csv_options;

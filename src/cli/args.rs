@@ -194,6 +194,18 @@ pub enum Cmd {
         /// The campaign's folder (a `run` or `merge` out folder).
         dir: PathBuf,
     },
+    /// Lists the campaign folders in a folder (default runs/), oldest first: when, profile,
+    /// runs, valid runs, outcome and note.
+    Ls {
+        /// The folder that holds campaign folders (default: runs).
+        dir: Option<PathBuf>,
+    },
+    /// A past campaign at a glance: outcome, inputs and their digest, the results table,
+    /// where its report is.
+    Show {
+        /// The campaign's folder.
+        dir: PathBuf,
+    },
     /// Compares two campaign folders cell by cell (same condition and mode) into a new
     /// folder: compare.md, compare.html and a figure.
     Compare {

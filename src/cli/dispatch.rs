@@ -36,6 +36,8 @@ pub fn dispatch(cmd: Cmd) -> Result<(), CliError> {
         }
         Cmd::Merge { out, dirs } => super::merge::merge(&out, &dirs),
         Cmd::Schema => super::schema::schema(),
+        Cmd::Ls { dir } => super::browse::ls(dir.as_deref()),
+        Cmd::Show { dir } => super::browse::show(&dir),
         Cmd::Report { dir } => super::report::report(&dir, None),
         Cmd::Compare { a, b, out } => super::report::report(&out, Some((&a, &b))),
         Cmd::Dbc {

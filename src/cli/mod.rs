@@ -4,6 +4,7 @@
 //! May use: rt, plan, buses, campaign, output, analysis, report, tui, rig.
 
 pub mod args;
+pub mod browse;
 pub mod busload;
 pub mod dbc;
 pub mod devices;
