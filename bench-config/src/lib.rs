@@ -94,7 +94,8 @@ pub struct Timeouts {
     pub stuck_cycles: u32,
     /// A `hold` limit releases the profile this long after its value is back inside.
     pub hold_release_s: f64,
-    /// A hold (limit or operator) that lasts longer than this stops the run.
+    /// Holds longer than this in all stop the run: a limit's ends the campaign, the
+    /// operator's only the run (invalid; the screen's campaign waits for the operator).
     #[serde(default = "default_max_hold_s")]
     pub max_hold_s: f64,
 }

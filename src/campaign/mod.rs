@@ -10,3 +10,6 @@ pub mod recorder;
 pub mod safety;
 pub mod signals;
 pub mod telemetry;
+
+#[cfg(test)]
+mod hold_tests;

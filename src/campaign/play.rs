@@ -103,6 +103,7 @@ pub fn run_campaign(
         books: Books::default(),
         manifest_error: None,
         warned: Vec::new(),
+        waiting: None,
     };
     write_json(out, "manifest.json", &c.manifest)?;
     let parallel = opts.jobs > 1 && opts.lockstep && cfg.is_sim() && opts.screen.is_none();
@@ -112,6 +113,13 @@ pub fn run_campaign(
         plan.runs.iter().find_map(|spec| c.run(spec, out, on_run))
     };
     Ok(c.finish(reason, out))
+}
+
+/// What the operator's word after a held run means for the next run.
+enum Waited {
+    Go,
+    Skip,
+    Stop(CampaignReason),
 }
 
 /// What one run produced, or why it could not start.
@@ -130,6 +138,9 @@ struct Campaign<'a> {
     books: Books,
     manifest_error: Option<String>,
     warned: Vec<String>,
+    /// A run the operator held past `timeouts.max_hold_s` has ended: the screen's campaign
+    /// waits for the operator's word before the next run (its index, name, seconds held).
+    waiting: Option<(usize, String, f64)>,
 }
 
 /// When summary.json, results.csv, frequency_response.csv and manifest.json were last rewritten and what
@@ -173,6 +184,11 @@ impl Campaign<'_> {
         if let Some(r) = self.stopped_before(spec) {
             return Some(r);
         }
+        match self.wait_after_hold(spec) {
+            Waited::Go => {}
+            Waited::Skip => return self.skip_unstarted(spec, out, on_run),
+            Waited::Stop(reason) => return Some(reason),
+        }
         let (opts, cfg) = (self.opts, self.cfg);
         let expected_s = crate::campaign::progress::planned_s(spec);
         let started = TuiMsg::RunStarted {
@@ -182,6 +198,85 @@ impl Campaign<'_> {
         telemetry::lifecycle(&opts.screen, started);
         let output = run_one(self.plan, cfg, opts, out.path(), spec);
         self.record(spec, output, out, on_run)
+    }
+
+    /// After a run the operator held past `timeouts.max_hold_s`: waits for their word on
+    /// the screen (a stop, e-stop or signal meanwhile ends the campaign before `spec`).
+    fn wait_after_hold(&mut self, spec: &RunSpec) -> Waited {
+        let Some((index, name, held_s)) = self.waiting.clone() else {
+            return Waited::Go;
+        };
+        let flags = &self.opts.flags;
+        if self.opts.screen.is_none() {
+            // nobody to ask (no screen holds a run; kept for completeness)
+            self.waiting = None;
+            return Waited::Go;
+        }
+        let msg = TuiMsg::WaitingAfterHold {
+            held_index: index,
+            held_name: name,
+            held_s,
+            next_index: spec.index,
+            next_name: spec.name.clone(),
+        };
+        telemetry::lifecycle(&self.opts.screen, msg);
+        let by_operator = |next: &RunSpec| CampaignReason::StoppedBetweenRuns {
+            next_index: next.index,
+            next_name: next.name.clone(),
+            by: crate::rt::trip::Requester::Operator,
+        };
+        loop {
+            if let Some(r) = self.stopped_before(spec) {
+                return Waited::Stop(r);
+            }
+            if flags.stop.load(Ordering::Relaxed) || flags.estop.load(Ordering::Relaxed) {
+                return Waited::Stop(by_operator(spec));
+            }
+            match crate::rt::cycle::AfterHold::take(flags) {
+                Some(crate::rt::cycle::AfterHold::Continue) => {
+                    self.waiting = None;
+                    // an `n` pressed while the screen still showed the question is not
+                    // taken for the next run
+                    flags.skip.store(false, Ordering::Relaxed);
+                    return Waited::Go;
+                }
+                Some(crate::rt::cycle::AfterHold::SkipNext) => return Waited::Skip,
+                Some(crate::rt::cycle::AfterHold::Quit) => return Waited::Stop(by_operator(spec)),
+                None => std::thread::sleep(Duration::from_millis(20)),
+            }
+        }
+    }
+
+    /// `spec` left out by the operator after a held run: recorded as skipped, never started.
+    fn skip_unstarted(
+        &mut self,
+        spec: &RunSpec,
+        out: &mut OutDir,
+        on_run: &mut dyn FnMut(usize, &SummaryEntry),
+    ) -> Option<CampaignReason> {
+        let mut result = crate::rt::cycle::RunResult::nothing();
+        result.outcome = Outcome::Skipped;
+        result.ending.trip = Some(crate::rt::trip::Trip::new(
+            crate::rt::trip::Cause::Skipped,
+            bench_config::Action::Stop,
+            0,
+        ));
+        let f = Finished {
+            spec: spec.clone(),
+            result,
+            report: Default::default(),
+            csv: None,
+        };
+        let waiting = self.waiting.take();
+        let reason = self.record(
+            spec,
+            Ok((f, RtSetup::default(), String::new())),
+            out,
+            on_run,
+        );
+        // still waiting: the operator is asked again before the run after it
+        self.waiting = waiting;
+        reason
     }
 
     /// Lock-step runs on `opts.jobs` workers; each result is recorded in profile order as
@@ -274,6 +369,11 @@ impl Campaign<'_> {
             }
         };
         opts.flags.skip.store(false, Ordering::Relaxed);
+        opts.flags.hold.store(false, Ordering::Relaxed);
+        if f.result.outcome == Outcome::Held {
+            let held_s = f.result.ending.holds.cycles as f64 * f.spec.timing.ts;
+            self.waiting = Some((spec.index, spec.name.clone(), held_s));
+        }
         self.warn_once(&setup.warnings);
         let run_reason = end_reason(&f);
         let entry = self.scorer.add(&f);

@@ -23,6 +23,15 @@ pub enum TuiMsg {
     },
     Status(StatusSnapshot),
     RunFinished(Box<SummaryEntry>),
+    /// A run the operator held ended at `timeouts.max_hold_s`; the campaign waits for the
+    /// operator's word before the next one.
+    WaitingAfterHold {
+        held_index: usize,
+        held_name: String,
+        held_s: f64,
+        next_index: usize,
+        next_name: String,
+    },
     CampaignDone {
         completed: bool,
         reason: Option<CampaignReason>,

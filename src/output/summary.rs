@@ -37,6 +37,10 @@ pub enum Invalid {
     Held {
         cycles: u64,
     },
+    /// Held by the operator until `timeouts.max_hold_s`: the run was ended there.
+    HeldByOperator {
+        held_s: f64,
+    },
     /// The recorder saw fewer window cycles than a whole run has.
     WindowIncomplete {
         recorded: u64,
@@ -59,6 +63,10 @@ impl std::fmt::Display for Invalid {
             Invalid::Panicked => write!(f, "the loop panicked"),
             Invalid::WriterFailed { error } => write!(f, "the log writer failed: {error}"),
             Invalid::Held { cycles } => write!(f, "held for {cycles} cycles"),
+            Invalid::HeldByOperator { held_s } => write!(
+                f,
+                "held {held_s:.1} s by the operator (timeouts.max_hold_s): ended there"
+            ),
             Invalid::WindowIncomplete { recorded, expected } => {
                 write!(
                     f,
@@ -178,6 +186,11 @@ pub fn invalid(f: &Finished) -> Option<Invalid> {
     match r.outcome {
         Outcome::Aborted => return Some(Invalid::Aborted),
         Outcome::Skipped => return Some(Invalid::Skipped),
+        Outcome::Held => {
+            return Some(Invalid::HeldByOperator {
+                held_s: r.ending.holds.cycles as f64 * f.spec.timing.ts,
+            });
+        }
         Outcome::Completed => {}
     }
     if r.ending.holds.cycles > 0 {

@@ -13,7 +13,7 @@
 //! through the loop's own bus (with a SYNC so that they act on it), and the run ends.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU8, AtomicUsize, Ordering};
 
 use bench_config::Action;
 use drivers::devices::ValveState;
@@ -46,6 +46,38 @@ pub struct Flags {
     pub skip: AtomicBool,
     /// The number of the last terminating signal (0: none), set by signal-hook.
     pub signal: Arc<AtomicUsize>,
+    /// The operator's word after a run they held past `timeouts.max_hold_s` (an
+    /// `AfterHold` as u8; 0: none yet). The campaign waits for it before the next run.
+    pub after_hold: AtomicU8,
+}
+
+/// What the operator says when a run they held has ended at `timeouts.max_hold_s`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum AfterHold {
+    /// Go on with the next run.
+    Continue = 1,
+    /// Leave the next run out (recorded as skipped, never started); ask again after it.
+    SkipNext = 2,
+    /// End the campaign here (the next run does not start).
+    Quit = 3,
+}
+
+impl AfterHold {
+    /// Takes the operator's word, if there is one.
+    pub fn take(flags: &Flags) -> Option<Self> {
+        match flags.after_hold.swap(0, Ordering::Relaxed) {
+            1 => Some(AfterHold::Continue),
+            2 => Some(AfterHold::SkipNext),
+            3 => Some(AfterHold::Quit),
+            _ => None,
+        }
+    }
+
+    /// Gives the operator's word.
+    pub fn say(self, flags: &Flags) {
+        flags.after_hold.store(self as u8, Ordering::Relaxed);
+    }
 }
 
 impl Flags {
@@ -70,6 +102,9 @@ pub enum Outcome {
     Aborted,
     /// The operator skipped it (`n`): not a campaign abort.
     Skipped,
+    /// The operator held it longer than `timeouts.max_hold_s`: it ended safely, invalid;
+    /// not a campaign abort (the screen's campaign waits for the operator's word).
+    Held,
 }
 
 /// A panic in the loop, and what the valves did about it.
@@ -560,6 +595,7 @@ impl<'a> Loop<'a> {
             (_, Some(_)) => Outcome::Aborted,
             (None, None) => Outcome::Completed,
             (Some(super::trip::Cause::Skipped), None) => Outcome::Skipped,
+            (Some(super::trip::Cause::OperatorHeld), None) => Outcome::Held,
             _ => Outcome::Aborted,
         };
         RunResult {

@@ -477,10 +477,14 @@ impl Sequencer {
             if self.ending.holds.cycles >= self.c.timing.max_hold_cycles {
                 let held_s = self.ending.holds.cycles as f64 * self.c.timing.ts;
                 let max_s = self.c.timing.max_hold_cycles as f64 * self.c.timing.ts;
-                self.trip(
-                    Trip::measured(Cause::HoldTimeout, Action::Stop, held_s, max_s, k),
-                    k,
-                );
+                // whose hold it is now: a limit's is the bench's problem (the campaign ends),
+                // the operator's is the operator's (the run ends, the campaign waits)
+                let cause = if by_limit {
+                    Cause::HoldTimeout
+                } else {
+                    Cause::OperatorHeld
+                };
+                self.trip(Trip::measured(cause, Action::Stop, held_s, max_s, k), k);
             }
         }
     }
@@ -761,6 +765,11 @@ mod tests {
             g.iter().filter(|g| g.phase == Phase::Disturbance).count() as u64,
             seq.timing().dist_cycles
         );
+        // the operator's hold past max_hold_s ends the run as the operator's (not a limit's)
+        let mut seq = Sequencer::new(&sine());
+        let g = play(&mut seq, |k| (None, k > 1500, None));
+        assert_eq!(seq.ending().trip.unwrap().cause, Cause::OperatorHeld);
+        assert_eq!(g.last().unwrap().phase, Phase::Done);
         // a hold limit that never clears stops the run after max_hold_s
         let mut seq = Sequencer::new(&sine());
         let g = play(&mut seq, |k| {

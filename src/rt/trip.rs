@@ -142,8 +142,12 @@ pub enum Cause {
     Skipped,
     WriterFailed,
     RecorderOverflow,
-    /// Held longer than `max_hold_s` in all.
+    /// Held by a limit (one that has not cleared) longer than `max_hold_s` in all: a stop
+    /// and the campaign's end.
     HoldTimeout,
+    /// Held by the operator longer than `max_hold_s` in all: the run ends safely (invalid),
+    /// the campaign waits for the operator's word; not an abort.
+    OperatorHeld,
     StartupTimeout {
         not_operational: DeviceSet,
         no_tpdo: DeviceSet,
@@ -213,6 +217,9 @@ impl Trip {
             }
             Cause::HoldTimeout => {
                 Some("find why the held limit does not clear, or raise timeouts.max_hold_s")
+            }
+            Cause::OperatorHeld => {
+                Some("the campaign waits for the operator: continue, skip the next run or quit")
             }
             Cause::Rebooted { .. } => Some(
                 "check the device's power supply and wiring; the next run boots and configures it again",
@@ -299,7 +306,14 @@ impl fmt::Display for Cause {
             Cause::Skipped => write!(f, "skipped by the operator"),
             Cause::WriterFailed => write!(f, "the log writer failed"),
             Cause::RecorderOverflow => write!(f, "log writer cannot keep up (ring full)"),
-            Cause::HoldTimeout => write!(f, "held longer than timeouts.max_hold_s"),
+            Cause::HoldTimeout => write!(
+                f,
+                "held by a limit that did not clear for longer than timeouts.max_hold_s (s)"
+            ),
+            Cause::OperatorHeld => write!(
+                f,
+                "held by the operator for longer than timeouts.max_hold_s (s); the run ended safely"
+            ),
             Cause::StartupTimeout {
                 not_operational,
                 no_tpdo,

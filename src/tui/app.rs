@@ -14,7 +14,7 @@ use crate::campaign::play::{self as campaign, Options};
 use crate::campaign::telemetry::Screen;
 use crate::output::outdir::OutDir;
 use crate::plan::profile::RunPlan;
-use crate::rt::cycle::Flags;
+use crate::rt::cycle::{AfterHold, Flags};
 
 /// What a key does to the screen and the bench.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -38,6 +38,20 @@ pub fn on_key(s: &mut TuiState, code: KeyCode, req: &Flags) -> KeyAction {
                 KeyAction::None
             }
         };
+    }
+    if s.waiting.is_some() {
+        // the campaign waits after a held run: nothing moves, so no confirmation
+        let word = match code {
+            KeyCode::Char(' ') => Some(AfterHold::Continue),
+            KeyCode::Char('n') => Some(AfterHold::SkipNext),
+            KeyCode::Char('q') => Some(AfterHold::Quit),
+            _ => None,
+        };
+        if let Some(w) = word {
+            w.say(req);
+            s.waiting = None;
+            return KeyAction::None;
+        }
     }
     match code {
         KeyCode::Char(' ') if !s.started => {

@@ -47,6 +47,17 @@ pub struct Current {
     pub last: Option<CycleRecord>,
 }
 
+/// A run the operator held ended at `timeouts.max_hold_s`; the campaign waits for their
+/// word (Space: continue, n: skip the next run, q: quit).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Waiting {
+    pub held_index: usize,
+    pub held_name: String,
+    pub held_s: f64,
+    pub next_index: usize,
+    pub next_name: String,
+}
+
 /// Everything the screen shows.
 #[derive(Debug, Clone)]
 pub struct TuiState {
@@ -73,6 +84,12 @@ pub struct TuiState {
     pub wall_s: f64,
     /// The campaign's limit detectors (for the limits panel).
     pub limits: bench_config::Limits,
+    /// Seconds the run in progress has been held (all its holds), from the loop's status.
+    pub held_s: f64,
+    /// `timeouts.max_hold_s`: where the operator's hold ends the run.
+    pub max_hold_s: f64,
+    /// The campaign waits for the operator after a held run.
+    pub waiting: Option<Waiting>,
 }
 
 const HISTORY_MAX: usize = 4000;
@@ -133,6 +150,9 @@ impl TuiState {
             charts_on_small: false,
             wall_s: 0.0,
             limits: plan.limits,
+            held_s: 0.0,
+            max_hold_s: cfg.timeouts().max_hold_s,
+            waiting: None,
         }
     }
 
@@ -176,6 +196,8 @@ impl TuiState {
                 });
                 self.history.clear();
                 self.prev_status = None;
+                self.held_s = 0.0;
+                self.waiting = None;
             }
             TuiMsg::Sample { rec, running } => {
                 if let Some(c) = &mut self.current {
@@ -192,6 +214,9 @@ impl TuiState {
                     && st.cycle > p.cycle
                 {
                     let dt = (st.cycle - p.cycle) as f64 / st.rate_hz;
+                    if st.holding && p.holding {
+                        self.held_s += dt;
+                    }
                     for b in 0..2 {
                         let n = st.bus[b].rx_frames + st.bus[b].tx_frames
                             - p.bus[b].rx_frames
@@ -206,6 +231,21 @@ impl TuiState {
                 self.status = Some(st);
             }
             TuiMsg::RunFinished(e) => self.finish(&e),
+            TuiMsg::WaitingAfterHold {
+                held_index,
+                held_name,
+                held_s,
+                next_index,
+                next_name,
+            } => {
+                self.waiting = Some(Waiting {
+                    held_index,
+                    held_name,
+                    held_s,
+                    next_index,
+                    next_name,
+                });
+            }
             TuiMsg::CampaignDone {
                 completed,
                 reason,
@@ -218,6 +258,7 @@ impl TuiState {
                 }
                 self.done = Some((completed, reason, out));
                 self.current = None;
+                self.waiting = None;
             }
         }
     }

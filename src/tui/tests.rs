@@ -441,3 +441,92 @@ fn the_operator_screen_reads_whole_at_80_by_24() {
     assert!(after.contains("force  stopped"), "{after}");
     assert!(!after.contains("force  oper"), "{after}");
 }
+
+/// A hold shows how long it has lasted and what happens at timeouts.max_hold_s; after a held
+/// run the screen asks (wrapped, not cut at 80 columns) and its keys answer the campaign.
+#[test]
+fn a_hold_counts_up_and_the_question_after_it_is_answered_by_keys() {
+    use crate::rt::cycle::AfterHold;
+    use ratatui::crossterm::event::KeyCode;
+    let req = Flags::default();
+    let mut s = state();
+    s.started = true;
+    s.apply(TuiMsg::RunStarted {
+        index: 0,
+        expected_s: 5.0,
+    });
+    let snap = |cycle: u64, holding: bool| crate::rt::record::StatusSnapshot {
+        cycle,
+        phase: crate::rt::record::Phase::Hold,
+        holding,
+        lockstep: false,
+        rate_hz: 1000.0,
+        lateness: Default::default(),
+        compute: Default::default(),
+        overruns: 0,
+        buses: 2,
+        bus: [drivers::BusCounters::default(); 2],
+        bus_state: [drivers::BusState::ErrorActive; 2],
+        rejected: Default::default(),
+        valve_state: [None; 2],
+        nmt: drivers::nodes::PerDevice::splat(None),
+        heartbeat_age_cycles: drivers::nodes::PerDevice::splat(0),
+        limit_tripped: None,
+        trip: None,
+    };
+    s.apply(TuiMsg::Status(snap(1000, true)));
+    s.apply(TuiMsg::Status(snap(4250, true)));
+    let scr = screen(&s, 120, 40);
+    assert!(
+        scr.contains("HOLD 3.2 of 10 s: then the run ends (invalid) and the campaign waits"),
+        "{scr}"
+    );
+    s.apply(TuiMsg::WaitingAfterHold {
+        held_index: 0,
+        held_name: "sine-1mm-0.5hz-none".into(),
+        held_s: 10.0,
+        next_index: 1,
+        next_name: "sine-1mm-0.5hz-compound".into(),
+    });
+    let scr = screen(&s, 80, 24);
+    let joined: String = scr.lines().map(str::trim_end).collect::<Vec<_>>().join(" ");
+    for part in [
+        "HELD: run 1 (sine-1mm-0.5hz-none) ended after 10.0 s of hold by the operator",
+        "space: continue with run 2 (sine-1mm-0.5hz-compound)",
+        "n: skip it",
+        "q: quit",
+    ] {
+        assert!(joined.contains(part), "{part}: {scr}");
+    }
+    // space while the campaign waits continues (no hold, no start)
+    super::app::on_key(&mut s, KeyCode::Char(' '), &req);
+    assert_eq!(AfterHold::take(&req), Some(AfterHold::Continue));
+    assert!(!req.hold.load(std::sync::atomic::Ordering::Relaxed));
+    assert!(s.waiting.is_none());
+    for (key, word) in [('n', AfterHold::SkipNext), ('q', AfterHold::Quit)] {
+        s.apply(TuiMsg::WaitingAfterHold {
+            held_index: 0,
+            held_name: "a".into(),
+            held_s: 10.0,
+            next_index: 1,
+            next_name: "b".into(),
+        });
+        super::app::on_key(&mut s, KeyCode::Char(key), &req);
+        assert_eq!(AfterHold::take(&req), Some(word), "{key}");
+        assert!(
+            !s.confirm_quit,
+            "nothing moves while it waits: no confirmation"
+        );
+        assert!(!req.skip.load(std::sync::atomic::Ordering::Relaxed));
+    }
+    // `?` says it too, whole (the box grows with its wrapped lines)
+    super::app::on_key(&mut s, KeyCode::Char('?'), &req);
+    let help = screen(&s, 80, 24);
+    for part in [
+        "A hold past timeouts.max_hold_s ends the run (invalid, never the",
+        "campaign); the campaign then waits: space continues, n skips the next run,",
+        "q quits.",
+    ] {
+        assert!(help.contains(part), "{part}: {help}");
+    }
+}

@@ -15,6 +15,9 @@ use crate::rt::cycle::Outcome;
 use crate::rt::record::Phase;
 
 /// The key list: key, footer word, meaning (the footer and `?`).
+/// What a hold leads to, under the keys in the help box.
+const HOLD_NOTE: &str = "A hold past timeouts.max_hold_s ends the run (invalid, never the campaign); the campaign then waits: space continues, n skips the next run, q quits.";
+
 pub const KEYS: &[(&str, &str, &str)] = &[
     (
         "space",
@@ -44,18 +47,27 @@ pub const KEYS: &[(&str, &str, &str)] = &[
 /// Draws the whole screen.
 pub fn draw(f: &mut Frame, s: &TuiState) {
     let area = f.area();
+    let banner = banner(s);
+    // a long message (an abort's reason, the question after a held run) wraps onto up to
+    // three lines instead of being cut at the screen's edge
+    let banner_rows = (banner.width() as u16)
+        .div_ceil(area.width.max(1))
+        .clamp(1, 3);
     let rows = Layout::default()
         .direction(Direction::Vertical)
         .constraints([
             Constraint::Length(1),
-            Constraint::Length(1),
+            Constraint::Length(banner_rows),
             Constraint::Min(6),
             Constraint::Length(10),
             Constraint::Length(1),
         ])
         .split(area);
     f.render_widget(Paragraph::new(header(s)), rows[0]);
-    f.render_widget(Paragraph::new(banner(s)), rows[1]);
+    f.render_widget(
+        Paragraph::new(banner).wrap(ratatui::widgets::Wrap { trim: true }),
+        rows[1],
+    );
     let body = rows[2];
     if area.width >= 120 {
         let cols = Layout::default()
@@ -182,6 +194,19 @@ fn banner(s: &TuiState) -> Line<'static> {
                 .bg(if *ok { Color::Green } else { Color::Yellow }),
         ));
     }
+    if let Some(w) = &s.waiting {
+        return Line::from(Span::styled(
+            format!(
+                " HELD: run {} ({}) ended after {:.1} s of hold by the operator (timeouts.max_hold_s), invalid. space: continue with run {} ({}) · n: skip it · q: quit ",
+                w.held_index + 1,
+                w.held_name,
+                w.held_s,
+                w.next_index + 1,
+                w.next_name
+            ),
+            Style::new().fg(Color::Black).bg(Color::Yellow),
+        ));
+    }
     if !s.started {
         return Line::from(Span::styled(
             " Press space to start the campaign. ",
@@ -196,7 +221,10 @@ fn banner(s: &TuiState) -> Line<'static> {
     )];
     if held {
         spans.push(Span::styled(
-            " HOLD ",
+            format!(
+                " HOLD {:.1} of {:.0} s: then the run ends (invalid) and the campaign waits ",
+                s.held_s, s.max_hold_s
+            ),
             Style::new().fg(Color::Black).bg(Color::Yellow),
         ));
     }
@@ -682,17 +710,22 @@ fn short(d: drivers::nodes::Device) -> &'static str {
 
 fn help_overlay(f: &mut Frame, area: Rect) {
     let w = 76.min(area.width);
-    let h = (KEYS.len() as u16 + 2).min(area.height);
+    let mut text: Vec<Line> = KEYS
+        .iter()
+        .map(|(k, _, v)| Line::from(format!("{k:>6}  {v}")))
+        .collect();
+    text.push(Line::from(HOLD_NOTE));
+    // the box is as tall as its wrapped lines (word wrapping leaves up to a word's width
+    // of each row empty: counted with a shorter row, a spare row at worst)
+    let inner = (w.saturating_sub(2) as usize).saturating_sub(12).max(1);
+    let rows: usize = text.iter().map(|l| l.width().div_ceil(inner).max(1)).sum();
+    let h = (rows as u16 + 2).min(area.height);
     let r = Rect {
         x: area.x + (area.width - w) / 2,
         y: area.y + (area.height - h) / 2,
         width: w,
         height: h,
     };
-    let text: Vec<Line> = KEYS
-        .iter()
-        .map(|(k, _, v)| Line::from(format!("{k:>6}  {v}")))
-        .collect();
     f.render_widget(Clear, r);
     f.render_widget(
         Paragraph::new(text)
