@@ -99,7 +99,40 @@ fn operator_starts_sees_a_ratio_and_e_stops() {
         30,
     );
     println!("{stopped}");
+    // the end state as what it is, and only the keys that still act
+    let ended_screen = wait_for(
+        &session,
+        "the e-stopped header",
+        |s| s.contains("campaign e-stopped"),
+        30,
+    );
+    let footer = ended_screen
+        .lines()
+        .rev()
+        .find(|l| !l.trim().is_empty())
+        .unwrap();
+    assert!(
+        footer.contains("quit") && !footer.contains("skip") && !footer.contains("start"),
+        "{ended_screen}"
+    );
+    assert!(!ended_screen.contains("ETA"), "{ended_screen}");
     tmux(&["send-keys", "-t", &session, "q"]);
+    // the terminal then gets what `run` prints: the table, the folder, the reason
+    let last_words = wait_for(
+        &session,
+        "the terminal's last words",
+        |s| s.contains("outputs: ") && s.contains("aborted: "),
+        30,
+    );
+    assert!(last_words.contains("condition"), "{last_words}");
+    assert!(
+        last_words.contains("e-stop by the operator"),
+        "{last_words}"
+    );
+    // and the folder what `run` writes, report included
+    for f in ["report.md", "report.html", "results.csv", "summary.json"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
     let manifest = out.join("manifest.json");
     let end = Instant::now() + Duration::from_secs(20);
     // the manifest is written at the start (`running`) and again at the end
@@ -196,9 +229,27 @@ fn the_real_time_campaign_completes_every_run() {
     let screen = wait_for(
         &session,
         "the campaign's end",
-        |s| s.contains("campaign finished"),
+        |s| s.contains("campaign completed"),
         90,
     );
+    assert!(!screen.contains("ETA"), "no ETA once it is over: {screen}");
+    tmux(&["send-keys", "-t", &session, "q"]);
+    let last_words = wait_for(
+        &session,
+        "the terminal's last words",
+        |s| s.contains("completed: every run (4)"),
+        30,
+    );
+    assert!(last_words.contains("outputs: "), "{last_words}");
+    for f in [
+        "report.md",
+        "report.html",
+        "results.csv",
+        "frequency_response.csv",
+        "plots/bode.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
     let manifest = out.join("manifest.json");
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&manifest).unwrap()).unwrap();

@@ -187,9 +187,30 @@ pub fn run(a: &RunArgs, json: bool) -> Result<(), CliError> {
 pub fn tui(mut a: RunArgs) -> Result<(), CliError> {
     a.realtime = !a.lockstep;
     let (p, dir, opts) = start(&a)?;
-    match crate::tui::app::run_tui(p.plan, p.cfg, opts, dir).map_err(CliError::Aborted)? {
-        Some(false) => Err(CliError::Aborted("aborted (see manifest.json)".into())),
-        _ => Ok(()),
+    let out = dir.path().to_path_buf();
+    let Some(o) = crate::tui::app::run_tui(p.plan, p.cfg, opts, dir).map_err(CliError::Aborted)?
+    else {
+        say(&format!(
+            "quit before the start: nothing ran ({} holds the inputs only)\n",
+            out.display()
+        ));
+        return Ok(());
+    };
+    // the same outputs and the same last words as `run`
+    super::report::after(&out, None);
+    let rows = table::rows(&o.entries);
+    say(&table::results_table(&rows));
+    say(&table::variation_table(&rows));
+    say(&format!("outputs: {}\n", out.display()));
+    if let Some(e) = &o.manifest_error {
+        say_err(&format!("error: the manifest could not be written: {e}"));
+    }
+    match &o.reason {
+        None => {
+            say(&format!("completed: every run ({})\n", o.entries.len()));
+            Ok(())
+        }
+        Some(r) => Err(CliError::Aborted(format!("aborted: {r}"))),
     }
 }
 

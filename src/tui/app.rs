@@ -182,13 +182,13 @@ fn hung_up(flags: &Flags) {
 type CampaignThread = std::thread::JoinHandle<std::io::Result<campaign::CampaignOutcome>>;
 
 /// Runs the screen until the operator quits (or a signal asks for a stop: a closed
-/// terminal sends SIGHUP). Returns the campaign's outcome.
+/// terminal sends SIGHUP). Returns the campaign's outcome (none: quit before the start).
 pub fn run_tui(
     plan: RunPlan,
     cfg: BenchConfig,
     mut opts: Options,
     dir: OutDir,
-) -> Result<Option<bool>, String> {
+) -> Result<Option<campaign::CampaignOutcome>, String> {
     let (samples, rx) = mpsc::sync_channel(4096);
     let (lifecycle, lrx) = mpsc::channel();
     opts.screen = Some(Screen { samples, lifecycle });
@@ -207,7 +207,7 @@ pub fn run_tui(
             break Err(format!("terminal: {e}"));
         }
         if quitting && (campaign.is_none() || state.done.is_some()) {
-            break Ok(state.done.as_ref().map(|d| d.0));
+            break Ok(());
         }
         let wait = next.saturating_duration_since(Instant::now());
         let input = match terminal_input(wait) {
@@ -239,12 +239,11 @@ pub fn run_tui(
     };
     // a terminal that is gone cannot be restored; saying so on it would panic
     let _ = ratatui::try_restore();
-    if let Some(h) = campaign {
-        match h.join() {
-            Ok(Ok(_)) => {}
-            Ok(Err(e)) => return Err(e.to_string()),
-            Err(_) => return Err("the campaign thread panicked".into()),
-        }
-    }
-    result
+    let outcome = match campaign.map(|h| h.join()) {
+        None => None,
+        Some(Ok(Ok(o))) => Some(o),
+        Some(Ok(Err(e))) => return Err(e.to_string()),
+        Some(Err(_)) => return Err("the campaign thread panicked".into()),
+    };
+    result.map(|()| outcome)
 }

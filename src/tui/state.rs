@@ -58,6 +58,28 @@ pub struct Waiting {
     pub next_name: String,
 }
 
+/// How a campaign on the screen ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EndState {
+    Completed,
+    EStopped,
+    /// The operator quit (a safe stop of the live run, or before the next one).
+    Quit,
+    /// A trip, a fault, a signal or a failed write ended it.
+    Aborted,
+}
+
+impl EndState {
+    pub fn words(self) -> &'static str {
+        match self {
+            EndState::Completed => "campaign completed",
+            EndState::EStopped => "campaign e-stopped",
+            EndState::Quit => "campaign quit by the operator",
+            EndState::Aborted => "campaign aborted",
+        }
+    }
+}
+
 /// Everything the screen shows.
 #[derive(Debug, Clone)]
 pub struct TuiState {
@@ -307,6 +329,30 @@ impl TuiState {
             enhancement_pct(bm, c.running.mean_abs_error_n)?,
             enhancement_pct(bp, c.running.peak_abs_error_n)?,
         ))
+    }
+
+    /// How the campaign ended, once it has.
+    pub fn end_state(&self) -> Option<EndState> {
+        use crate::rt::trip::Requester;
+        let (completed, reason, _) = self.done.as_ref()?;
+        if *completed {
+            return Some(EndState::Completed);
+        }
+        if self.estop {
+            return Some(EndState::EStopped);
+        }
+        let by_operator = match reason {
+            Some(CampaignReason::RunAborted { trip: Some(t), .. }) => {
+                matches!(t.cause, Cause::StopRequested(Requester::Operator))
+            }
+            Some(CampaignReason::StoppedBetweenRuns { by, .. }) => *by == Requester::Operator,
+            _ => false,
+        };
+        Some(if by_operator {
+            EndState::Quit
+        } else {
+            EndState::Aborted
+        })
     }
 
     /// Whether a run is live (the loop is moving the bench).

@@ -530,3 +530,74 @@ fn a_hold_counts_up_and_the_question_after_it_is_answered_by_keys() {
         assert!(help.contains(part), "{part}: {help}");
     }
 }
+
+/// The end of a campaign is shown as what it was, and the footer offers only the keys that
+/// still act (before the start, live, waiting, over).
+#[test]
+fn end_states_and_the_keys_that_still_act() {
+    use super::state::EndState;
+    use crate::output::manifest::CampaignReason;
+    use crate::rt::trip::{Cause, Requester, Trip};
+    let words = |s: &TuiState| -> Vec<&str> { view::keys_now(s).iter().map(|k| k.1).collect() };
+    let mut s = state();
+    assert_eq!(words(&s), ["start", "quit", "help"]);
+    s.started = true;
+    assert!(words(&s).contains(&"hold") && words(&s).contains(&"e-stop"));
+    assert!(!words(&s).contains(&"start/hold"));
+    let run_aborted = |cause| CampaignReason::RunAborted {
+        index: 1,
+        name: "b".into(),
+        trip: Some(Trip::new(cause, bench_config::Action::Stop, 5)),
+    };
+    for (completed, reason, want) in [
+        (true, None, EndState::Completed),
+        (
+            false,
+            Some(run_aborted(Cause::StopRequested(Requester::Operator))),
+            EndState::Quit,
+        ),
+        (
+            false,
+            Some(CampaignReason::StoppedBetweenRuns {
+                next_index: 2,
+                next_name: "c".into(),
+                by: Requester::Operator,
+            }),
+            EndState::Quit,
+        ),
+        (
+            false,
+            Some(run_aborted(Cause::StopRequested(Requester::Signal {
+                signal: 15,
+            }))),
+            EndState::Aborted,
+        ),
+        (
+            false,
+            Some(run_aborted(Cause::HoldTimeout)),
+            EndState::Aborted,
+        ),
+    ] {
+        let mut s = state();
+        s.started = true;
+        s.apply(TuiMsg::CampaignDone {
+            completed,
+            reason,
+            out: "/tmp/x".into(),
+        });
+        assert_eq!(s.end_state(), Some(want));
+        assert_eq!(words(&s), ["quit", "window", "charts", "help"]);
+        let scr = screen(&s, 100, 30);
+        assert!(scr.contains(want.words()), "{scr}");
+        assert!(!scr.contains("ETA"), "{scr}");
+    }
+    let mut s = state();
+    s.started = true;
+    s.estop = true;
+    s.apply(TuiMsg::CampaignDone {
+        completed: false,
+        reason: Some(run_aborted(Cause::Estop(Requester::Operator))),
+        out: "/tmp/x".into(),
+    });
+    assert_eq!(s.end_state(), Some(EndState::EStopped));
+}

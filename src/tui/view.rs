@@ -89,9 +89,9 @@ pub fn draw(f: &mut Frame, s: &TuiState) {
         ratios(f, s, body);
     }
     panels(f, s, rows[3]);
-    let help: Vec<Span> = KEYS
+    let help: Vec<Span> = keys_now(s)
         .iter()
-        .flat_map(|(k, word, _)| {
+        .flat_map(|(k, word)| {
             [
                 Span::styled(
                     format!(" {k} "),
@@ -105,6 +105,35 @@ pub fn draw(f: &mut Frame, s: &TuiState) {
     if s.show_help {
         help_overlay(f, area);
     }
+}
+
+/// The keys that act now, with their word for the footer: before the start, while a run
+/// is live, while the campaign waits after a held run, and after its end.
+pub fn keys_now(s: &TuiState) -> Vec<(&'static str, &'static str)> {
+    if s.waiting.is_some() {
+        return vec![
+            ("space", "continue"),
+            ("n", "skip next"),
+            ("q", "quit"),
+            ("e", "e-stop"),
+            ("?", "help"),
+        ];
+    }
+    if !s.started {
+        return vec![("space", "start"), ("q", "quit"), ("?", "help")];
+    }
+    if s.done.is_some() {
+        return vec![
+            ("q", "quit"),
+            ("+/-", "window"),
+            ("c", "charts"),
+            ("?", "help"),
+        ];
+    }
+    // live: space holds (it started the campaign already)
+    KEYS.iter()
+        .map(|(k, w, _)| (*k, if *k == "space" { "hold" } else { *w }))
+        .collect()
 }
 
 fn header(s: &TuiState) -> Line<'static> {
@@ -129,7 +158,7 @@ fn header(s: &TuiState) -> Line<'static> {
                 c.expected_s + 0.1
             )
         }
-        None if s.done.is_some() => "campaign finished".into(),
+        None if s.done.is_some() => s.end_state().map_or("", |e| e.words()).into(),
         None if s.started => "starting".into(),
         None => format!("{} runs ready", s.queue.len()),
     };
@@ -152,6 +181,10 @@ fn progress_text(s: &TuiState) -> String {
         return String::new();
     }
     let p = s.progress();
+    if s.done.is_some() {
+        // no ETA once nothing is left to run
+        return format!("  bench {:.0}/{:.0} s", p.bench_done_s, p.bench_total_s);
+    }
     let eta = p.eta_s.map_or("-".into(), |e| {
         let e = e.round() as u64;
         format!("{}:{:02}", e / 60, e % 60)
@@ -179,13 +212,15 @@ fn banner(s: &TuiState) -> Line<'static> {
         ));
     }
     if let Some((ok, reason, out)) = &s.done {
-        let text = if *ok {
-            format!(" DONE: every run completed. Outputs: {out} ")
-        } else {
-            format!(
-                " ABORTED: {} Outputs: {out} ",
-                reason.as_ref().map(|r| r.to_string()).unwrap_or_default()
-            )
+        let why = reason.as_ref().map(|r| r.to_string()).unwrap_or_default();
+        let text = match s.end_state() {
+            Some(crate::tui::state::EndState::Completed) | None if *ok => {
+                format!(" DONE: every run completed. Outputs: {out} ")
+            }
+            Some(crate::tui::state::EndState::Quit) => {
+                format!(" QUIT by the operator: {why}. Outputs: {out} ")
+            }
+            _ => format!(" ABORTED: {why} Outputs: {out} "),
         };
         return Line::from(Span::styled(
             text,
