@@ -6,6 +6,7 @@ mod common;
 mod boot;
 mod browse;
 mod calibration;
+mod candump;
 mod check_errors;
 mod csv_options;
 mod devices;

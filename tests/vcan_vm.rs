@@ -161,6 +161,24 @@ fn two_process_bench_on_vcan_matches_in_process() {
         );
     }
     assert!(rt_m["runs"][0]["rt"].is_object());
+    // with --candump each run's frames on real SocketCAN, named by interface, wall-clock
+    // times (candump -L's form)
+    for r in rt_m["runs"].as_array().unwrap() {
+        let c = &r["candump"];
+        assert!(c["error"].is_null(), "{c}");
+        let text = read(&results.join("realtime").join(c["file"].as_str().unwrap()));
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len() as u64, c["frames"].as_u64().unwrap(), "{c}");
+        assert!(lines.len() > 1000, "{c}");
+        assert!(
+            text.contains(" vcan0 080#") && text.contains(" vcan1 "),
+            "{}",
+            &text[..300]
+        );
+        let t: f64 = lines[0][1..lines[0].find(')').unwrap()].parse().unwrap();
+        assert!(t > 1.7e9, "wall clock: {t}");
+        println!("real-time run {}: candump {c}", r["name"]);
+    }
 
     // 5b. on a hardware bus, a burst of overruns stops the run, saying what was measured
     assert_eq!(

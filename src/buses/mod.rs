@@ -9,3 +9,4 @@ pub mod boot;
 pub mod devices;
 pub mod open;
 pub mod sim;
+pub mod tap;

@@ -4,6 +4,7 @@
 //!
 //! May use: rt, plan, buses, output, analysis.
 
+pub mod candump;
 pub mod play;
 pub mod progress;
 pub mod recorder;

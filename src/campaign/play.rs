@@ -50,6 +50,8 @@ pub struct Options {
     pub jobs: usize,
     /// What the CSVs hold and how they are written.
     pub csv: crate::output::runlog::CsvOptions,
+    /// Write each run's frames in candump's log format beside its CSV (`run --candump`).
+    pub candump: bool,
 }
 
 impl Options {
@@ -64,6 +66,7 @@ impl Options {
             flags: Arc::default(),
             jobs: 1,
             csv: Default::default(),
+            candump: false,
         }
     }
 }
@@ -567,6 +570,7 @@ fn manifest_run(f: &Finished, e: &SummaryEntry, setup: &RtSetup, bus: String) ->
         panicked: r.panicked.clone(),
         bus,
         rt: setup.clone(),
+        candump: f.report.candump.clone(),
     }
 }
 
@@ -615,10 +619,11 @@ pub enum SetupError {
 
 /// A run past the campaign's end (started in parallel before a stop): its CSV goes.
 fn discard(dir: &std::path::Path, output: Option<RunOutput>) {
-    if let Some(Ok((f, _, _))) = output
-        && let Some(csv) = &f.csv
-    {
-        let _ = std::fs::remove_file(dir.join(csv));
+    if let Some(Ok((f, _, _))) = output {
+        let logs = f.csv.iter().chain(f.report.candump.iter().map(|c| &c.file));
+        for name in logs {
+            let _ = std::fs::remove_file(dir.join(name));
+        }
     }
 }
 
@@ -631,7 +636,8 @@ fn run_one(
     dir: &std::path::Path,
     spec: &RunSpec,
 ) -> RunOutput {
-    let mut tr = make_transport(cfg, spec, opts.plant, spec.played_seed())?;
+    let tr = make_transport(cfg, spec, opts.plant, spec.played_seed())?;
+    let (mut tr, candump) = tap(cfg, opts, dir, spec, tr)?;
     let quiet = opts.screen.is_some();
     let mut progress = |line: &str| {
         if !quiet {
@@ -640,6 +646,69 @@ fn run_one(
     };
     let stop = || opts.flags.signal();
     let booted = crate::buses::boot::boot(cfg, tr.as_mut(), &mut progress, &stop)?;
+    let (csv, recorder, records, status, failed) = spawn_recorder(cfg, opts, dir, spec)?;
+    let with_status = opts.screen.is_some().then_some(status);
+    let rt = spawn_loop(
+        plan,
+        cfg,
+        opts,
+        spec,
+        &booted,
+        tr,
+        records,
+        with_status,
+        failed,
+    )?;
+    let (result, setup, bus) = rt.join().unwrap_or_else(|p| {
+        let message = p
+            .downcast_ref::<String>()
+            .cloned()
+            .unwrap_or_else(|| "the loop thread died".into());
+        (failed_result(message), RtSetup::default(), String::new())
+    });
+    let mut report = recorder.join().unwrap_or_else(|_| RecorderReport {
+        error: Some("the log writer panicked".into()),
+        ..Default::default()
+    });
+    report.candump = candump.map(|(name, h)| {
+        h.join()
+            .unwrap_or_else(|_| crate::output::runlog::CandumpLog {
+                file: name,
+                error: Some("the CAN log writer panicked".into()),
+                ..Default::default()
+            })
+    });
+    attach_model(cfg, opts, spec, &mut report);
+    Ok((
+        Finished {
+            spec: spec.clone(),
+            result,
+            report,
+            csv,
+        },
+        setup,
+        bus,
+    ))
+}
+
+/// A run's recorder thread (CSV, metrics, telemetry) with the rings and the failure flag the
+/// loop fills; its CSV's name.
+#[allow(clippy::type_complexity)]
+fn spawn_recorder(
+    cfg: &BenchConfig,
+    opts: &Options,
+    dir: &std::path::Path,
+    spec: &RunSpec,
+) -> Result<
+    (
+        Option<String>,
+        std::thread::JoinHandle<RecorderReport>,
+        rtrb::Producer<CycleRecord>,
+        rtrb::Producer<StatusSnapshot>,
+        Arc<AtomicBool>,
+    ),
+    SetupError,
+> {
     let (csv, sink) = csv_sink(opts, dir, spec)?;
     let (records, records_rx) = rtrb::RingBuffer::<CycleRecord>::new(1 << 16);
     let (status, status_rx) = rtrb::RingBuffer::<StatusSnapshot>::new(256);
@@ -666,40 +735,55 @@ fn run_one(
         what: "recorder",
         source,
     })?;
-    let with_status = opts.screen.is_some().then_some(status);
-    let rt = spawn_loop(
-        plan,
-        cfg,
-        opts,
-        spec,
-        &booted,
-        tr,
-        records,
-        with_status,
-        failed,
-    )?;
-    let (result, setup, bus) = rt.join().unwrap_or_else(|p| {
-        let message = p
-            .downcast_ref::<String>()
-            .cloned()
-            .unwrap_or_else(|| "the loop thread died".into());
-        (failed_result(message), RtSetup::default(), String::new())
-    });
-    let mut report = recorder.join().unwrap_or_else(|_| RecorderReport {
-        error: Some("the log writer panicked".into()),
-        ..Default::default()
-    });
-    attach_model(cfg, opts, spec, &mut report);
-    Ok((
-        Finished {
-            spec: spec.clone(),
-            result,
-            report,
-            csv,
-        },
-        setup,
-        bus,
-    ))
+    Ok((csv, recorder, records, status, failed))
+}
+
+type CandumpThread = (
+    String,
+    std::thread::JoinHandle<crate::output::runlog::CandumpLog>,
+);
+
+/// With `--candump`: the transport with a tap on it and the writer of the run's CAN log
+/// (`<csv stem>.candump.log`, created new); without, the transport as it is.
+fn tap(
+    cfg: &BenchConfig,
+    opts: &Options,
+    dir: &std::path::Path,
+    spec: &RunSpec,
+    tr: Box<dyn Transport>,
+) -> Result<(Box<dyn Transport>, Option<CandumpThread>), SetupError> {
+    if !opts.candump {
+        return Ok((tr, None));
+    }
+    use crate::buses::tap::{Tap, TapClock, TappedFrame};
+    let name = format!("{}.candump.log", crate::output::runlog::stem(spec));
+    let path = dir.join(&name);
+    let file = crate::output::outdir::create_new(&path).map_err(|source| SetupError::Csv {
+        path: path.clone(),
+        source,
+    })?;
+    let (tx, rx) = rtrb::RingBuffer::<TappedFrame>::new(1 << 16);
+    let clock = if opts.lockstep {
+        TapClock::BenchTime {
+            period_ns: (cfg.period_s() * 1e9).round() as u64,
+        }
+    } else {
+        TapClock::Wall
+    };
+    let tap = Tap::new(tr, tx, clock);
+    let ifaces = if cfg.is_sim() {
+        (0..drivers::bus::Bus::bus_count(&tap))
+            .map(|b| format!("sim{b}"))
+            .collect()
+    } else {
+        cfg.bus().interfaces.clone()
+    };
+    let h = crate::campaign::candump::spawn(rx, file, name.clone(), ifaces, tap.dropped.clone())
+        .map_err(|source| SetupError::Thread {
+            what: "CAN log writer",
+            source,
+        })?;
+    Ok((Box::new(tap), Some((name, h))))
 }
 
 /// A run's CSV name and its new file (none with `--csv none`).

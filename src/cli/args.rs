@@ -78,6 +78,11 @@ pub struct RunArgs {
     /// Write the CSVs gzip-compressed (`.csv.gz`).
     #[arg(long)]
     pub gzip: bool,
+    /// Also write every CAN frame of each run (sent and received, boot included) in
+    /// candump's log format, `run-NNN-<name>.candump.log` beside its CSV (lock-step: bench
+    /// time from 0; real time: the wall clock). `hivc-bench dbc` + cantools decode it.
+    #[arg(long)]
+    pub candump: bool,
     /// Run only shard I of N of the campaign (every N-th condition, with all its modes);
     /// `hivc-bench merge` joins the shards' folders.
     #[arg(long)]
@@ -344,6 +349,7 @@ impl RunArgs {
             flags,
             jobs: self.jobs.map_or_else(default_jobs, |j| j as usize),
             csv: self.csv_options(),
+            candump: self.candump,
             ..Options::new(p.plant, p.lockstep)
         }
     }

@@ -128,6 +128,9 @@ pub struct ManifestRun {
     pub panicked: Option<Panicked>,
     pub bus: String,
     pub rt: RtSetup,
+    /// The run's CAN log (`run --candump`): its file, frames and any loss.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub candump: Option<crate::output::runlog::CandumpLog>,
 }
 
 /// One input file kept with the campaign.

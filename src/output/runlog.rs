@@ -201,6 +201,22 @@ pub struct RecorderReport {
     pub rows: u64,
     /// Why it stopped writing, if it did.
     pub error: Option<String>,
+    /// The run's CAN log (`run --candump`), if one was asked for.
+    pub candump: Option<CandumpLog>,
+}
+
+/// A run's CAN log in candump's log format (`candump -L`), beside its CSV.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct CandumpLog {
+    /// The file in the campaign's folder.
+    pub file: String,
+    /// Frames written (sent and received, boot included).
+    pub frames: u64,
+    /// Frames the ring had no room for (real time only: the loop never waits; the log then
+    /// has gaps, said here and on the terminal).
+    pub dropped: u64,
+    /// Why the log could not be written whole, if it could not (the run's results stand).
+    pub error: Option<String>,
 }
 
 #[cfg(test)]

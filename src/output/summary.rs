@@ -618,6 +618,7 @@ pub mod fixtures {
             }),
             rows: 2000,
             error: None,
+            candump: None,
         };
         Finished {
             spec,

@@ -29,7 +29,7 @@ step "real-time smoke over vcan0/vcan1"
 vcan-sim --can vcan0 --can2 vcan1 --realtime --sync-timeout-ms 1000 --seed 7 --bench bench-profiles/bench-vm-realtime.toml --plant bench-profiles/plant-vm-realtime.toml > /out/vcan-sim-realtime.txt 2>&1 &
 sim=$!
 sleep 1
-hivc-bench run bench-profiles/smoke.toml --bench bench-profiles/bench-vm-realtime.toml --bus vcan0,vcan1 --realtime --out /out/realtime > /out/hivc-realtime.txt 2>&1
+hivc-bench run bench-profiles/smoke.toml --bench bench-profiles/bench-vm-realtime.toml --bus vcan0,vcan1 --realtime --candump --out /out/realtime > /out/hivc-realtime.txt 2>&1
 echo $? > /out/realtime.exit
 kill_bg $sim
 
