@@ -140,6 +140,14 @@ fn each_injected_fault_ends_in_its_safe_state_with_its_reason() {
         let (run, summary, csv) = aborted(name, &fault_profile(fault));
         let r = run["reason"].as_str().unwrap();
         assert!(r.contains(reason), "{name}: reason {r}");
+        // the profile asked for it: said as the injection, not as a wiring fault
+        assert!(!r.contains("check the bus wiring"), "{name}: reason {r}");
+        if run["trip"]["cause"]["kind"] != "limit" {
+            assert!(
+                r.contains("injected by the profile (faults[0] "),
+                "{name}: reason {r}"
+            );
+        }
         assert_eq!(run["trip"]["action"], *action, "{name}");
         let trip = run["trip"]["cycle"].as_u64().unwrap();
         assert!(trip >= 1500, "{name}: no trip before the fault ({trip})");
@@ -524,4 +532,32 @@ fn a_full_disk_is_found_before_the_start_or_stops_the_run() {
     assert!(reason.contains("the log writer failed"), "{reason}");
     assert!(reason.contains("No space left on device"), "{reason}");
     assert!(csv.is_some(), "the CSV so far is whole");
+}
+
+/// An injected failure is said as the injection everywhere (the terminal, the manifest's
+/// reason), never as a wiring fault to go and find; a real one keeps the remedy.
+#[test]
+fn an_injected_dropout_is_said_as_injected_not_as_wiring() {
+    let fault = r#"{ kind = "dropout", device = "force", at_s = 1.5 }"#;
+    let (o, out) = run_profile("injected-words", &fault_profile(fault), &[]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    let m = json(&out.join("manifest.json"));
+    let text = m["reason_text"].as_str().unwrap();
+    for said in [err.as_ref(), text] {
+        assert!(
+            said.contains(
+                "injected by the profile (faults[0] dropout of force at 1.5 s), as asked"
+            ),
+            "{said}"
+        );
+        assert!(!said.contains("check the bus wiring"), "{said}");
+    }
+    assert_eq!(
+        m["reason"]["injected"],
+        m["runs"][0]["reason"]
+            .as_str()
+            .map(|r| r.split("; ").last().unwrap())
+            .unwrap()
+    );
 }

@@ -489,10 +489,15 @@ fn end_reason(f: &Finished) -> Option<CampaignReason> {
             error: error.clone(),
         });
     }
-    (f.result.outcome == Outcome::Aborted).then_some(CampaignReason::RunAborted {
+    (f.result.outcome == Outcome::Aborted).then(|| CampaignReason::RunAborted {
         index,
         name,
         trip: f.result.ending.trip,
+        injected: f
+            .result
+            .ending
+            .trip
+            .and_then(|t| summary::injected_note(&t, &f.spec.faults)),
     })
 }
 

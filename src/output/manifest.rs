@@ -37,6 +37,10 @@ pub enum CampaignReason {
         index: usize,
         name: String,
         trip: Option<Trip>,
+        /// The run injected this failure on purpose (the profile's `faults`): said instead
+        /// of the trip's remedy.
+        #[serde(skip_serializing_if = "Option::is_none")]
+        injected: Option<String>,
     },
     /// The loop thread panicked; the valves were commanded safe.
     LoopPanicked {
@@ -69,9 +73,17 @@ pub enum CampaignReason {
 impl fmt::Display for CampaignReason {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            CampaignReason::RunAborted { index, name, trip } => match trip {
-                Some(t) => write!(f, "run {index} ({name}): {t}"),
-                None => write!(f, "run {index} ({name}): aborted"),
+            CampaignReason::RunAborted {
+                index,
+                name,
+                trip,
+                injected,
+            } => match (trip, injected) {
+                (Some(t), Some(why)) => {
+                    write!(f, "run {index} ({name}): {}", t.text_with(Some(why)))
+                }
+                (Some(t), None) => write!(f, "run {index} ({name}): {t}"),
+                (None, _) => write!(f, "run {index} ({name}): aborted"),
             },
             CampaignReason::LoopPanicked {
                 index,

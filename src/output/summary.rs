@@ -316,7 +316,7 @@ fn entry(
         valid: invalid.is_none(),
         invalid,
         validity_text: String::new(),
-        reason: res.ending.trip.map(|t| t.to_string()),
+        reason: res.ending.trip.map(|t| reason_text(&t, &f.spec.faults)),
         mean_abs_error_n: measured.then_some(m.mean_abs_error_n),
         peak_abs_error_n: measured.then_some(m.peak_abs_error_n),
         tail_pp_n: measured.then_some(m.tail_pp_n),
@@ -535,6 +535,40 @@ fn tidy_opt<S: serde::Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Err
 
 fn tidy_pair<S: serde::Serializer>(v: &[f64; 2], s: S) -> Result<S::Ok, S::Error> {
     serde::Serialize::serialize(&[tidy(v[0]), tidy(v[1])], s)
+}
+
+/// A trip in words. A device's or bus's failure in a run that injects faults is said to be
+/// the injection (the profile asked for it), not sent to check the wiring.
+pub fn reason_text(t: &crate::rt::trip::Trip, faults: &[bench_config::faults::Fault]) -> String {
+    match injected_note(t, faults) {
+        Some(note) => t.text_with(Some(&note)),
+        None => t.to_string(),
+    }
+}
+
+/// "injected by the profile (faults[0] dropout of force at 1.5 s), as asked" for a device's
+/// or bus's failure in a run that injects faults; none otherwise.
+pub fn injected_note(
+    t: &crate::rt::trip::Trip,
+    faults: &[bench_config::faults::Fault],
+) -> Option<String> {
+    if faults.is_empty() || !t.is_device_failure() {
+        return None;
+    }
+    let injected: Vec<String> = faults
+        .iter()
+        .enumerate()
+        .map(|(i, x)| {
+            let on = x
+                .device
+                .map_or(String::new(), |d| format!(" of {}", d.name()));
+            format!("faults[{i}] {}{on} at {} s", x.kind.name(), x.at_s)
+        })
+        .collect();
+    Some(format!(
+        "injected by the profile ({}), as asked",
+        injected.join(", ")
+    ))
 }
 
 /// What the table shows for a run whose ratios are absent (empty when they are there).

@@ -331,19 +331,47 @@ impl fmt::Display for Cause {
     }
 }
 
-impl fmt::Display for Trip {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}", self.cause)?;
+impl Trip {
+    /// Whether the cause is a device's or a bus's failure: what an injected fault (the
+    /// profile's `faults`) makes happen on purpose.
+    pub fn is_device_failure(&self) -> bool {
+        matches!(
+            self.cause,
+            Cause::NoFrames
+                | Cause::TpdoMissing { .. }
+                | Cause::HeartbeatTimeout { .. }
+                | Cause::Rebooted { .. }
+                | Cause::ValveFault { .. }
+                | Cause::SensorStatus { .. }
+                | Cause::Emcy { .. }
+                | Cause::ValveFlag { .. }
+                | Cause::BusOff { .. }
+                | Cause::SendFailed { .. }
+                | Cause::SensorStuck { .. }
+                | Cause::Implausible { .. }
+        )
+    }
+
+    /// The trip in words with `remedy` after it instead of its own.
+    pub fn text_with(&self, remedy: Option<&str>) -> String {
+        let mut s = self.cause.to_string();
         match (self.value.is_nan(), self.bound) {
-            (false, Some(b)) => write!(f, ": {} against {b}", self.value)?,
-            (false, None) => write!(f, ": {}", self.value)?,
+            (false, Some(b)) => s += &format!(": {} against {b}", self.value),
+            (false, None) => s += &format!(": {}", self.value),
             _ => {}
         }
-        write!(f, " ({}, cycle {})", self.action.name(), self.cycle)?;
-        if let Some(r) = self.remedy() {
-            write!(f, "; {r}")?;
+        s += &format!(" ({}, cycle {})", self.action.name(), self.cycle);
+        if let Some(r) = remedy {
+            s += "; ";
+            s += r;
         }
-        Ok(())
+        s
+    }
+}
+
+impl fmt::Display for Trip {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.text_with(self.remedy()))
     }
 }
 

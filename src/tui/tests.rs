@@ -247,6 +247,7 @@ fn the_e_stop_banner_appears() {
                 bench_config::Action::Estop,
                 9,
             )),
+            injected: None,
         }),
         out: "/tmp/o".into(),
     });
@@ -548,6 +549,7 @@ fn end_states_and_the_keys_that_still_act() {
         index: 1,
         name: "b".into(),
         trip: Some(Trip::new(cause, bench_config::Action::Stop, 5)),
+        injected: None,
     };
     for (completed, reason, want) in [
         (true, None, EndState::Completed),
