@@ -115,3 +115,32 @@ fn the_manual_has_a_page_per_command_with_every_option() {
     assert!(o.status.success());
     assert_eq!(String::from_utf8_lossy(&o.stdout), main);
 }
+
+/// The screen's help says what the screen does: real time by default, one run at a time
+/// (no --jobs offered, and refused when given, before anything is made).
+#[test]
+fn tui_help_says_the_screens_defaults() {
+    let help = String::from_utf8_lossy(&hivc(&["tui", "--help"]).stdout).to_string();
+    assert!(
+        help.contains("the screen's default is real-time pacing"),
+        "{help}"
+    );
+    assert!(!help.contains("--jobs"), "{help}");
+    assert!(
+        !help.contains("the default on the in-process emulator"),
+        "{help}"
+    );
+    let out = tmp("tui-jobs");
+    let _ = std::fs::remove_dir_all(&out);
+    let o = hivc(&[
+        "tui",
+        repo("bench-profiles/smoke.toml").to_str().unwrap(),
+        "--jobs",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--jobs is for `run`"));
+    assert!(!out.exists(), "nothing made");
+}

@@ -125,6 +125,11 @@ pub enum Cmd {
     },
     /// Play a profile with the operator's screen (same loop, logs and outputs as `run`;
     /// real-time pacing unless --lockstep).
+    #[command(
+        mut_arg("lockstep", |a| a.help("A fast replay in lock-step (the screen's default is real-time pacing)")),
+        mut_arg("realtime", |a| a.help("Real-time pacing (the screen's default)")),
+        mut_arg("jobs", |a| a.hide(true))
+    )]
     Tui {
         #[command(flatten)]
         common: RunArgs,

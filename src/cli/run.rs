@@ -185,6 +185,11 @@ pub fn run(a: &RunArgs, json: bool) -> Result<(), CliError> {
 /// `tui`: the same campaign on the operator's screen, paced in real time unless asked for
 /// a fast replay (`--lockstep`).
 pub fn tui(mut a: RunArgs) -> Result<(), CliError> {
+    if a.jobs.is_some() {
+        return Err(CliError::Input(
+            "the screen plays one run at a time: --jobs is for `run`".into(),
+        ));
+    }
     a.realtime = !a.lockstep;
     let (p, dir, opts) = start(&a)?;
     let out = dir.path().to_path_buf();
