@@ -198,3 +198,50 @@ fn a_folder_holding_a_file_the_campaign_writes_is_refused_up_front() {
         assert_eq!(std::fs::read_to_string(out.join(name)).unwrap(), "keep\n");
     }
 }
+
+/// `check` says which bench and plant it used and what each condition will report: the
+/// window, the compliance (a chirp's band: f0 + (f1 − f0)/9 to f1 − (f1 − f0)/9 for its
+/// 8 half-overlapping segments, docs/campaigns.md) and whether a none run scores it.
+#[test]
+fn check_states_its_inputs_and_what_each_condition_reports() {
+    let dir = tmp("check-reports");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let profile = dir.join("ch.toml");
+    std::fs::write(
+        &profile,
+        r#"name = "ch"
+[[runs]]
+disturbance = { type = "chirp", amplitude_mm = 1.0, f0_hz = 0.5, f1_hz = 5.0, duration_s = 20.0 }
+mode = "none"
+[[runs]]
+disturbance = { type = "chirp", amplitude_mm = 1.0, f0_hz = 0.5, f1_hz = 5.0, duration_s = 20.0 }
+mode = "gcf1"
+[[runs]]
+disturbance = { type = "sine", amplitude_mm = 1.0, frequency_hz = 2.0, cycles = 4 }
+mode = "gcf1"
+"#,
+    )
+    .unwrap();
+    let o = hivc(&["check", profile.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(
+        out.contains("inputs: bench (built-in bench.toml), plant (built-in plant.toml)"),
+        "{out}"
+    );
+    let chirp = out
+        .lines()
+        .find(|l| l.contains("chirp-1mm-0.5-5hz [none, gcf1]"))
+        .unwrap();
+    assert!(chirp.contains("Z_sf over 1.000–4.500 Hz"), "{chirp}");
+    assert!(chirp.contains("ratios against its none run"), "{chirp}");
+    let sine = out
+        .lines()
+        .find(|l| l.contains("sine-1mm-2hz [gcf1]"))
+        .unwrap();
+    assert!(
+        sine.contains("Z_sf at 2 Hz") && sine.contains("no none run: no ratios"),
+        "{sine}"
+    );
+}

@@ -213,12 +213,7 @@ impl BroadbandRecorder {
                     hop: segment_cycles / 2,
                     hann: true,
                 };
-                // the band the segments' centres sweep (a linear sweep over the window)
-                let edge = (f1_hz - f0_hz) / (CHIRP_SEGMENTS + 1) as f64;
-                let (lo, hi) = (
-                    (f0_hz + edge).min(f1_hz - edge),
-                    (f1_hz - edge).max(f0_hz + edge),
-                );
+                let (lo, hi) = chirp_band(f0_hz, f1_hz);
                 response::h1(
                     x,
                     y,
@@ -243,6 +238,17 @@ impl BroadbandRecorder {
             _ => None,
         }
     }
+}
+
+/// The band a chirp from `f0_hz` to `f1_hz` is reported in: the one its segments' centres
+/// sweep (a linear sweep over the window; the ends get too little excitation in a Hann
+/// segment).
+pub fn chirp_band(f0_hz: f64, f1_hz: f64) -> (f64, f64) {
+    let edge = (f1_hz - f0_hz) / (CHIRP_SEGMENTS + 1) as f64;
+    (
+        (f0_hz + edge).min(f1_hz - edge),
+        (f1_hz - edge).max(f0_hz + edge),
+    )
 }
 
 /// The tail of the window whose peak-to-peak is reported (100 ms at 1 kHz).

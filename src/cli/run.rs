@@ -19,6 +19,9 @@ fn warn(p: &Prepared) {
     for w in p.cfg.warnings() {
         say_err(&format!("warning: {w}"));
     }
+    for w in crate::plan::units::unit_warnings(&p.plan) {
+        say_err(&format!("warning: {}: {w}", p.plan.file.display()));
+    }
 }
 
 /// `--out` (or the default folder) and how it is reused.
@@ -77,7 +80,68 @@ pub fn check(a: &RunArgs) -> Result<(), CliError> {
         out.display(),
     ));
     warn_disk(&disk);
+    say(&format!(
+        "inputs: bench {}, plant {} (sha256 of bench, plant and profile {})\n",
+        a.bench_source().path().display(),
+        a.plant_source().path().display(),
+        p.hash.get(..16).unwrap_or(&p.hash)
+    ));
+    say(&what_runs_report(&p.plan));
     Ok(())
+}
+
+/// What each condition of `plan` will report, one line per disturbance label (in the
+/// profile's order, at most 40): its modes, the evaluation window and the compliance it
+/// gives, and whether a `none` run scores it.
+fn what_runs_report(plan: &crate::plan::profile::RunPlan) -> String {
+    use crate::rt::reference::Trajectory;
+    // by condition (what a none run pairs with: disturbance, set-point, preload, faults, …)
+    let mut labels: Vec<(usize, String, Vec<&crate::plan::profile::RunSpec>)> = Vec::new();
+    for r in &plan.runs {
+        match labels.iter_mut().find(|(c, _, _)| *c == r.condition) {
+            Some((_, _, v)) => v.push(r),
+            None => labels.push((r.condition, r.disturbance.label(), vec![r])),
+        }
+    }
+    let shared = |label: &str| labels.iter().filter(|(_, l, _)| l == label).count() > 1;
+    let mut out = String::from("what each condition reports:\n");
+    for (condition, label, runs) in labels.iter().take(40) {
+        let r = runs[0];
+        let label = if shared(label) {
+            format!("{label} (condition {condition})")
+        } else {
+            label.clone()
+        };
+        let (a, b) = crate::rt::sequencer::window_s(&r.trajectory, r.transient_s);
+        let z = match r.trajectory.as_ref() {
+            Trajectory::Sine { f_hz, .. } => format!("; Z_sf at {f_hz} Hz (lock-in)"),
+            Trajectory::Chirp { f0_hz, f1_hz, .. } => {
+                let (lo, hi) = crate::analysis::metrics::chirp_band(*f0_hz, *f1_hz);
+                format!("; Z_sf over {lo:.3}–{hi:.3} Hz (H1, 20 per decade)")
+            }
+            Trajectory::Multisine { lines, .. } => format!(
+                "; Z_sf at its {} lines, {}–{} Hz",
+                lines.len(),
+                lines.first().map_or(0.0, |l| l.0),
+                lines.last().map_or(0.0, |l| l.0)
+            ),
+            _ => String::new(),
+        };
+        let modes: Vec<&str> = runs.iter().map(|r| r.mode.name()).collect();
+        let scored = if modes.contains(&"none") {
+            "ratios against its none run"
+        } else {
+            "no none run: no ratios"
+        };
+        out += &format!(
+            "  {label} [{}]: mean and peak |e| over {a:.3}–{b:.3} s of the disturbance{z}; {scored}\n",
+            modes.join(", ")
+        );
+    }
+    if labels.len() > 40 {
+        out += &format!("  … and {} more conditions\n", labels.len() - 40);
+    }
+    out
 }
 
 /// The CSVs' upper bound beyond the free disk is said (not refused: it needs every run at its

@@ -11,3 +11,4 @@ pub mod inputs;
 pub mod profile;
 pub mod reference;
 pub mod spec;
+pub mod units;
