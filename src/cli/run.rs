@@ -298,7 +298,7 @@ fn progress_bar(
 }
 
 fn progress_line(i: usize, total: usize, e: &SummaryEntry) -> String {
-    let f = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.1}"));
+    let f = |v: Option<f64>| v.map_or("-".into(), crate::output::decimal::one);
     format!(
         "[{:>3}/{total}] {:<40} {:<10} mean |e| {:>8} N  peak {:>8} N{}",
         i + 1,

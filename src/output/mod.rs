@@ -5,6 +5,7 @@
 //! May use: rt, plan, analysis.
 
 pub mod csvrow;
+pub mod decimal;
 pub mod inputs;
 pub mod manifest;
 pub mod merge;

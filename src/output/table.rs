@@ -8,11 +8,11 @@ use crate::output::summary::SummaryEntry;
 use crate::rt::control::Mode;
 
 fn pct(v: Option<f64>) -> String {
-    v.map_or("-".into(), |v| format!("{v:.1}"))
+    v.map_or("-".into(), crate::output::decimal::one)
 }
 
 fn num(v: Option<f64>) -> String {
-    v.map_or("-".into(), |v| format!("{v:.1}"))
+    v.map_or("-".into(), crate::output::decimal::one)
 }
 
 /// What the tables need of a summary entry: made from one, or read back from a campaign's
@@ -198,9 +198,13 @@ pub fn variation_table(entries: &[Row]) -> String {
                     "-".to_string()
                 } else {
                     format!(
-                        "{:.1}..{:.1}",
-                        x.iter().cloned().fold(f64::INFINITY, f64::min),
-                        x.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+                        "{}..{}",
+                        crate::output::decimal::one(
+                            x.iter().cloned().fold(f64::INFINITY, f64::min)
+                        ),
+                        crate::output::decimal::one(
+                            x.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+                        )
                     )
                 }
             };

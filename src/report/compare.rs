@@ -15,7 +15,7 @@ fn num(v: &Value) -> Option<f64> {
 }
 
 fn fmt(v: Option<f64>) -> String {
-    v.map_or("-".into(), |x| format!("{x:.1}"))
+    v.map_or("-".into(), crate::output::decimal::one)
 }
 
 /// The runs of `a` and `b` with the same condition and mode, in `a`'s order.

@@ -41,16 +41,12 @@ fn text(v: &Value) -> String {
     match v {
         Value::Null => "-".into(),
         Value::String(s) => s.clone(),
-        Value::Number(n) => n
+        // integers (counts, indexes) as they are; every float with one decimal, rounded as
+        // the terminal rounds it (`output::decimal`): `78.0`, never `78` beside `78.5`
+        Value::Number(n) if n.is_f64() => n
             .as_f64()
-            .map(|x| {
-                if x.fract() == 0.0 && x.abs() < 1e15 {
-                    format!("{x}")
-                } else {
-                    format!("{x:.1}")
-                }
-            })
-            .unwrap_or_else(|| n.to_string()),
+            .map_or_else(|| n.to_string(), crate::output::decimal::one),
+        Value::Number(n) => n.to_string(),
         v => v.to_string(),
     }
 }

@@ -276,11 +276,7 @@ fn banner(s: &TuiState) -> Line<'static> {
 }
 
 fn pct(v: f64, wide: bool) -> String {
-    if wide {
-        format!("{v:.1}")
-    } else {
-        format!("{v:.0}")
-    }
+    crate::output::decimal::fixed(v, if wide { 1 } else { 0 })
 }
 
 fn ratios(f: &mut Frame, s: &TuiState, area: Rect) {
