@@ -90,7 +90,7 @@ mod tests {
         assert_eq!(fixed(0.125, 2), "0.13");
         assert_eq!(one(f64::NAN), "NaN");
         // a value a hair off the summary's digit rounds as the summary's number does
-        assert_eq!(one(13.949_999_999_999_999), one(13.95));
+        assert_eq!(one(13.95 - 1e-12), one(13.95));
     }
 
     proptest::proptest! {
