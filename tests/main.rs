@@ -30,6 +30,7 @@ mod reference;
 mod report;
 mod results;
 mod safety;
+mod sdo;
 mod shards;
 mod tare;
 mod tui_tmux;

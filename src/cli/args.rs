@@ -273,6 +273,22 @@ pub enum Cmd {
         #[arg(long)]
         bus: Option<String>,
     },
+    /// Reads or writes one object of one device over SDO (the boot's client, timeouts and
+    /// texts): `sdo read valve_t 0x1018 1`, `sdo write force 0x1017 0 100`.
+    Sdo {
+        #[command(subcommand)]
+        op: SdoOp,
+    },
+    /// Sends an NMT command to one node or to every node, then says the heartbeats and
+    /// boot-ups seen within a second.
+    Nmt {
+        /// start, stop, preop, reset or reset-comm.
+        command: super::sdo::NmtWord,
+        /// A configured device's name, a node number (1..=127) or `all` (the default).
+        node: Option<String>,
+        #[command(flatten)]
+        rig: RigArgs,
+    },
     /// A shell's completion script on stdout: `hivc-bench completions bash >
     /// /etc/bash_completion.d/hivc-bench` (or ~/.local/share/bash-completion/completions/).
     Completions {
@@ -298,6 +314,49 @@ pub enum Cmd {
         /// Print JSON (one entry per object and variable) instead of a table.
         #[arg(long)]
         json: bool,
+    },
+}
+
+/// `sdo`'s two operations.
+#[derive(Subcommand)]
+pub enum SdoOp {
+    /// Reads INDEX:SUB of NODE and prints it (named and typed from the device's EDS).
+    Read {
+        /// A configured device's name (`valve_t`, `force`, …) or a node number (1..=127).
+        node: String,
+        /// The object's index (0x1018 or 4120).
+        index: String,
+        /// The sub-index (0 for a plain variable).
+        sub: String,
+        #[command(flatten)]
+        rig: RigArgs,
+        /// How long each SDO answer may take (default: the device's `[devices]` timeout, else
+        /// 100 ms).
+        #[arg(long)]
+        sdo_timeout_ms: Option<u64>,
+    },
+    /// Writes VALUE to INDEX:SUB of NODE (typed from the device's EDS, or --type).
+    Write {
+        /// A configured device's name (`valve_t`, `force`, …) or a node number (1..=127).
+        node: String,
+        /// The object's index (0x1017 or 4119).
+        index: String,
+        /// The sub-index (0 for a plain variable).
+        sub: String,
+        /// The value, as an EDS writes one (decimal, 0x hex, text for a string, hex digits
+        /// for an octet string).
+        #[arg(allow_negative_numbers = true)]
+        value: String,
+        /// The value's type when the EDS does not have the object: u8 … u64, i8 … i64, f32,
+        /// f64, bool, str, hex or a CiA 301 name.
+        #[arg(long = "type")]
+        type_name: Option<String>,
+        #[command(flatten)]
+        rig: RigArgs,
+        /// How long each SDO answer may take (default: the device's `[devices]` timeout, else
+        /// 100 ms).
+        #[arg(long)]
+        sdo_timeout_ms: Option<u64>,
     },
 }
 

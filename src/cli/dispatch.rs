@@ -59,6 +59,8 @@ pub fn dispatch(cmd: Cmd) -> Result<(), CliError> {
             super::busload::busload(&Source::rig_bench(&bench), bus.as_deref())
         }
         Cmd::Eds { file, node, json } => super::eds::eds(&file, node, json),
+        Cmd::Sdo { op } => super::sdo::dispatch(op),
+        Cmd::Nmt { command, node, rig } => super::sdo::nmt(&rig, command, node.as_deref()),
         Cmd::Completions { shell } => super::manual::completions(shell),
         Cmd::Man { out } => super::manual::man(out.as_deref()),
     }

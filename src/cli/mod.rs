@@ -18,4 +18,5 @@ pub mod merge;
 pub mod report;
 pub mod run;
 pub mod schema;
+pub mod sdo;
 pub mod tare;

@@ -22,6 +22,7 @@ mod types;
 use std::collections::BTreeMap;
 use std::path::Path;
 
+pub use number::{ValueError, encode};
 pub use types::{Access, Container, DataType, EdsError, Kind, ObjectDesc, ObjectType, Value};
 
 /// A device description.

@@ -158,6 +158,15 @@ pub enum ValueError {
     NoNodeId,
 }
 
+impl std::fmt::Display for ValueError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ValueError::Syntax(m) | ValueError::Range(m) => f.write_str(m),
+            ValueError::NoNodeId => f.write_str("$NODEID needs a node ID"),
+        }
+    }
+}
+
 /// The bytes `text` stands for as type `t` (a text that is not empty).
 pub fn encode(t: DataType, text: &str, node: Option<u8>) -> Result<Vec<u8>, ValueError> {
     let text = text.trim();
