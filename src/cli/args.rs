@@ -283,7 +283,7 @@ pub enum Cmd {
     /// boot-ups seen within a second.
     Nmt {
         /// start, stop, preop, reset or reset-comm.
-        command: super::sdo::NmtWord,
+        command: NmtWord,
         /// A configured device's name, a node number (1..=127) or `all` (the default).
         node: Option<String>,
         #[command(flatten)]
@@ -315,6 +315,16 @@ pub enum Cmd {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// The NMT commands, as typed.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum NmtWord {
+    Start,
+    Stop,
+    Preop,
+    Reset,
+    ResetComm,
 }
 
 /// `sdo`'s two operations.

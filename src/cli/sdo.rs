@@ -7,7 +7,7 @@ use drivers::eds::{DataType, DeviceDescription};
 use drivers::nodes::Device;
 use drivers::sdo::{SdoClient, transfer};
 
-use super::args::RigArgs;
+use super::args::{NmtWord, RigArgs};
 use super::error::CliError;
 use crate::output::terminal::say;
 use crate::plan::inputs::Source;
@@ -285,16 +285,6 @@ pub fn write(
         hex(&bytes)
     ));
     Ok(())
-}
-
-/// The NMT commands, as typed.
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-pub enum NmtWord {
-    Start,
-    Stop,
-    Preop,
-    Reset,
-    ResetComm,
 }
 
 /// `nmt`: sends the command to one node (or every node, 0) on every bus, then listens for a

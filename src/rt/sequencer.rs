@@ -379,6 +379,10 @@ impl Sequencer {
             ),
             Phase::Disturbance => (self.c.setpoint.at(dist_t), true),
             Phase::Taper => (self.c.setpoint.at(dist_t), self.dist_k > 0),
+            // before the ramp no force is commanded (the valves are not yet enabled): the
+            // reference is 0 N, not the set-point the ramp will reach, so the log shows no
+            // error that was never asked for
+            Phase::Startup | Phase::Check | Phase::Enable => (0.0, false),
             _ => (target, false),
         };
         let advancing = self.phase == Phase::Disturbance;
