@@ -92,3 +92,55 @@ fn candump_logs_decode_with_cantools_to_what_the_csv_logged() {
         csv.rows.len()
     );
 }
+
+/// A file (or a link) where a run's CAN log would go is refused before anything is made,
+/// by `check` and `run` alike, as a CSV's place is.
+#[test]
+fn a_taken_candump_path_is_refused_up_front() {
+    let out = tmp("cd-taken");
+    let _ = std::fs::remove_dir_all(&out);
+    std::fs::create_dir_all(&out).unwrap();
+    let profile = out.with_extension("toml");
+    std::fs::write(&profile, PROFILE).unwrap();
+    let target = tmp("cd-taken-precious");
+    std::fs::write(&target, b"keep me").unwrap();
+    std::os::unix::fs::symlink(
+        &target,
+        out.join("run-001-sine-1mm-2hz-compound.candump.log"),
+    )
+    .unwrap();
+    for cmd in ["check", "run"] {
+        let o = hivc(&[
+            cmd,
+            profile.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--candump",
+        ]);
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{cmd}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains("run-001-sine-1mm-2hz-compound.candump.log"),
+            "{cmd}: {err}"
+        );
+    }
+    assert_eq!(std::fs::read(&target).unwrap(), b"keep me");
+    assert_eq!(
+        std::fs::read_dir(&out).unwrap().count(),
+        1,
+        "nothing made beside the link"
+    );
+    // without --candump the same folder is fine for a campaign
+    let o = hivc(&[
+        "check",
+        profile.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success());
+}

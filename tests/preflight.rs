@@ -227,7 +227,7 @@ mode = "gcf1"
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let out = String::from_utf8_lossy(&o.stdout).to_string();
     assert!(
-        out.contains("inputs: bench (built-in bench.toml), plant (built-in plant.toml)"),
+        out.contains("inputs: bench (built-in bench.toml), plant (built-in plant.toml) (sha256 of all the inputs "),
         "{out}"
     );
     let chirp = out
@@ -243,5 +243,52 @@ mode = "gcf1"
     assert!(
         sine.contains("Z_sf at 2 Hz") && sine.contains("no none run: no ratios"),
         "{sine}"
+    );
+}
+
+/// The campaign's digest covers its CSV trajectories: one value changed in the table
+/// changes `config_sha256` (two campaigns with different disturbances never look alike),
+/// and `check` names the table.
+#[test]
+fn the_digest_covers_csv_trajectories() {
+    let dir = tmp("digest-traj");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let profile = dir.join("w.toml");
+    std::fs::write(
+        &profile,
+        "name = \"w\"\n[[runs]]\ndisturbance = { type = \"csv\", file = \"tr.csv\" }\nmode = \"none\"\n",
+    )
+    .unwrap();
+    let digest = |table: &str, out: &str| {
+        std::fs::write(dir.join("tr.csv"), table).unwrap();
+        let o = hivc(&["check", profile.to_str().unwrap()]);
+        let text = String::from_utf8_lossy(&o.stdout).to_string();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(
+            text.contains(", trajectories tr.csv (sha256 of all the inputs "),
+            "{text}"
+        );
+        let o = hivc(&[
+            "run",
+            profile.to_str().unwrap(),
+            "--out",
+            dir.join(out).to_str().unwrap(),
+            "--csv",
+            "none",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        json(&dir.join(out).join("manifest.json"))["config_sha256"]
+            .as_str()
+            .unwrap()
+            .to_string()
+    };
+    let a = digest("t_s,x_mm\n0,0\n0.5,1\n1,0\n", "a");
+    let b = digest("t_s,x_mm\n0,0\n0.5,1.5\n1,0\n", "b");
+    assert_ne!(a, b);
+    assert_eq!(
+        a,
+        digest("t_s,x_mm\n0,0\n0.5,1\n1,0\n", "c"),
+        "the same inputs, the same digest"
     );
 }

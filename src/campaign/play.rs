@@ -761,7 +761,7 @@ fn tap(
         return Ok((tr, None));
     }
     use crate::buses::tap::{Tap, TapClock, TappedFrame};
-    let name = format!("{}.candump.log", crate::output::runlog::stem(spec));
+    let name = crate::output::runlog::candump_name(spec);
     let path = dir.join(&name);
     let file = crate::output::outdir::create_new(&path).map_err(|source| SetupError::Csv {
         path: path.clone(),

@@ -136,8 +136,22 @@ pub fn show(dir: &Path) -> Result<(), CliError> {
         text(&m["jobs"]),
         text(&m["bus"])
     );
+    let trajectories: Vec<String> = m["inputs"]
+        .as_array()
+        .map(|v| {
+            v.iter()
+                .filter(|i| i["role"] == "trajectory")
+                .map(|i| text(&i["source"]))
+                .collect()
+        })
+        .unwrap_or_default();
+    let tables = if trajectories.is_empty() {
+        String::new()
+    } else {
+        format!(", trajectories {}", trajectories.join(", "))
+    };
     out += &format!(
-        "inputs    profile {}, bench {}, plant {} (sha256 of all: {})\n",
+        "inputs    profile {}, bench {}, plant {}{tables} (sha256 of all: {})\n",
         text(&m["profile_file"]),
         text(&m["bench_file"]),
         text(&m["plant_file"]),

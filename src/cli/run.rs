@@ -45,7 +45,8 @@ fn preflight(a: &RunArgs, p: &Prepared) -> Result<outdir::DiskPlan, CliError> {
         .iter()
         .map(|t| t.len() as u64)
         .sum();
-    outdir::preflight(&out, reuse, &p.plan, a.csv_options(), copies).map_err(CliError::input)
+    outdir::preflight(&out, reuse, &p.plan, a.csv_options(), a.candump, copies)
+        .map_err(CliError::input)
 }
 
 /// `check`: everything `run` would use, without moving anything.
@@ -80,8 +81,21 @@ pub fn check(a: &RunArgs) -> Result<(), CliError> {
         out.display(),
     ));
     warn_disk(&disk);
+    let mut trajectories: Vec<&str> = Vec::new();
+    for r in &p.plan.runs {
+        if let crate::plan::disturbance::Disturbance::Csv { file } = &r.disturbance
+            && !trajectories.contains(&file.as_str())
+        {
+            trajectories.push(file);
+        }
+    }
+    let tables = if trajectories.is_empty() {
+        String::new()
+    } else {
+        format!(", trajectories {}", trajectories.join(", "))
+    };
     say(&format!(
-        "inputs: bench {}, plant {} (sha256 of bench, plant and profile {})\n",
+        "inputs: bench {}, plant {}{tables} (sha256 of all the inputs {})\n",
         a.bench_source().path().display(),
         a.plant_source().path().display(),
         p.hash.get(..16).unwrap_or(&p.hash)

@@ -333,6 +333,7 @@ pub fn preflight(
     reuse: Reuse,
     plan: &crate::plan::profile::RunPlan,
     csv: crate::output::runlog::CsvOptions,
+    candump: bool,
     copies_bytes: u64,
 ) -> Result<DiskPlan, PreflightError> {
     let existing = nearest_existing(out)?;
@@ -345,7 +346,7 @@ pub fn preflight(
             .into());
         }
         if let Some(name) =
-            campaign_files(plan, csv).find(|n| fs::symlink_metadata(out.join(n)).is_ok())
+            campaign_files(plan, csv, candump).find(|n| fs::symlink_metadata(out.join(n)).is_ok())
         {
             return Err(PreflightError::Taken {
                 out: out.into(),
@@ -389,6 +390,7 @@ pub fn preflight(
 fn campaign_files(
     plan: &crate::plan::profile::RunPlan,
     csv: crate::output::runlog::CsvOptions,
+    candump: bool,
 ) -> impl Iterator<Item = String> + '_ {
     let fixed = [
         "summary.json",
@@ -397,11 +399,20 @@ fn campaign_files(
         "report.md",
         "report.html",
     ];
-    fixed.into_iter().map(str::to_string).chain(
-        plan.runs
-            .iter()
-            .filter_map(move |r| csv.file_name(&crate::output::runlog::stem(r))),
-    )
+    let logs = plan
+        .runs
+        .iter()
+        .filter(move |_| candump)
+        .map(crate::output::runlog::candump_name);
+    fixed
+        .into_iter()
+        .map(str::to_string)
+        .chain(
+            plan.runs
+                .iter()
+                .filter_map(move |r| csv.file_name(&crate::output::runlog::stem(r))),
+        )
+        .chain(logs)
 }
 
 /// `out` itself if it is there (a folder, not a link), else the nearest folder above it that

@@ -71,6 +71,11 @@ impl Default for CsvOptions {
     }
 }
 
+/// The run's CAN log name (`run --candump`): its CSV's stem with `.candump.log`.
+pub fn candump_name(spec: &crate::plan::profile::RunSpec) -> String {
+    format!("{}.candump.log", stem(spec))
+}
+
 /// A run's log name without its extension: `run-<index>-<name>`.
 pub fn stem(r: &crate::plan::profile::RunSpec) -> String {
     format!("run-{:03}-{}", r.index, r.name)

@@ -10,6 +10,7 @@ use sha2::{Digest, Sha256};
 
 use super::profile::{self, RunPlan, Shard};
 use crate::rt::control::{ControlError, Controller, Mode};
+use crate::rt::reference::Trajectory;
 
 /// Inputs that cannot be used (nothing has moved).
 #[derive(Debug, thiserror::Error)]
@@ -217,6 +218,21 @@ pub fn prepare(r: &Request) -> Result<Prepared, InputError> {
     h.update(&texts.bench.0);
     h.update(&texts.profile);
     h.update(&texts.plant.0);
+    // a CSV trajectory is an input too: its values as validated, once per file (profiles
+    // without one hash as before)
+    let mut seen: Vec<&str> = Vec::new();
+    for r in &plan.runs {
+        if let (crate::plan::disturbance::Disturbance::Csv { file }, Trajectory::Table { t_s, x_m }) =
+            (&r.disturbance, r.trajectory.as_ref())
+            && !seen.contains(&file.as_str())
+        {
+            seen.push(file);
+            h.update(file.as_bytes());
+            for v in t_s.iter().chain(x_m) {
+                h.update(v.to_bits().to_le_bytes());
+            }
+        }
+    }
     let hash = h.finalize().iter().map(|b| format!("{b:02x}")).collect();
     let lockstep = r.lockstep.unwrap_or(cfg.is_sim());
     Ok(Prepared {
