@@ -52,7 +52,8 @@ fn ls_lists_campaigns_and_show_gives_one_at_a_glance() {
         "{out}"
     );
     assert!(!out.contains('\u{1b}'), "no escape reaches the terminal");
-    assert!(out.contains("(2 other entries"), "{out}");
+    assert!(out.contains("(1 other entries"), "{out}");
+    assert!(out.contains("(1 links in"), "{out}");
     // show: the outcome, inputs and the results table with summary.json's ratio
     let o = hivc(&["show", parent.join("first").to_str().unwrap()]);
     assert!(o.status.success());
@@ -89,6 +90,15 @@ fn ls_lists_campaigns_and_show_gives_one_at_a_glance() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("manifest.json: cannot read"));
     let o = hivc(&["ls", parent.join("nothing").to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
+    // a damaged campaign is listed as damaged, with why
+    std::fs::create_dir_all(parent.join("damaged")).unwrap();
+    std::fs::write(parent.join("damaged/manifest.json"), b"{ not json").unwrap();
+    let o = hivc(&["ls", parent.to_str().unwrap()]);
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(
+        out.contains("damaged: damaged: ") && out.contains("not a campaign's manifest"),
+        "{out}"
+    );
     let empty = parent.join("not-a-campaign");
     let o = hivc(&["ls", empty.to_str().unwrap()]);
     assert!(String::from_utf8_lossy(&o.stdout).contains("no campaign folders"));

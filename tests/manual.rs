@@ -96,6 +96,12 @@ fn the_manual_has_a_page_per_command_with_every_option() {
             );
         }
     }
+    // a command's commands have pages too, with their options
+    let read = std::fs::read_to_string(dir.join("hivc-bench-sdo-read.1")).unwrap();
+    assert!(
+        read.contains("\\-\\-sdo\\-timeout\\-ms") && read.contains("hivc\\-bench sdo read"),
+        "{read}"
+    );
     // man(1) renders a page, where it is installed
     if let Ok(o) = std::process::Command::new("man")
         .arg("-l")

@@ -235,7 +235,10 @@ mode = "gcf1"
         .find(|l| l.contains("chirp-1mm-0.5-5hz [none, gcf1]"))
         .unwrap();
     assert!(chirp.contains("Z_sf over 1.000–4.500 Hz"), "{chirp}");
-    assert!(chirp.contains("ratios against its none run"), "{chirp}");
+    assert!(
+        chirp.contains("the compensated modes scored against its none run"),
+        "{chirp}"
+    );
     let sine = out
         .lines()
         .find(|l| l.contains("sine-1mm-2hz [gcf1]"))

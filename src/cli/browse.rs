@@ -69,18 +69,37 @@ pub fn ls(dir: Option<&Path>) -> Result<(), CliError> {
     let entries = std::fs::read_dir(&dir)
         .map_err(|e| CliError::Input(format!("{}: cannot list: {e}", dir.display())))?;
     let mut found = Vec::new();
-    let mut others = 0;
+    let (mut others, mut links, mut broken) = (0, 0, Vec::new());
     for e in entries.flatten() {
-        let is_dir = std::fs::symlink_metadata(e.path()).is_ok_and(|m| m.is_dir());
+        let meta = std::fs::symlink_metadata(e.path());
         let name = printable(&e.file_name().to_string_lossy());
+        if meta.as_ref().is_ok_and(|m| m.file_type().is_symlink()) {
+            links += 1;
+            continue;
+        }
+        if !meta.is_ok_and(|m| m.is_dir()) {
+            others += 1;
+            continue;
+        }
         match load(&e.path()) {
-            Ok(c) if is_dir => found.push(listed(name, &c)),
-            _ => others += 1,
+            Ok(c) => found.push(listed(name, &c)),
+            // a folder with a manifest that cannot be read is a damaged campaign: said
+            Err(err) if std::fs::symlink_metadata(e.path().join("manifest.json")).is_ok() => {
+                broken.push(format!("{name}: {}", printable(&err.to_string())));
+            }
+            Err(_) => others += 1,
         }
     }
     found.sort_by(|a, b| (&a.started_utc, &a.folder).cmp(&(&b.started_utc, &b.folder)));
+    let mut tail = String::new();
+    for b in &broken {
+        tail += &format!("damaged: {}\n", clip(b, 160));
+    }
+    if links > 0 {
+        tail += &format!("({links} links in {} not followed)\n", dir.display());
+    }
     if found.is_empty() {
-        say(&format!("no campaign folders in {}\n", dir.display()));
+        say(&format!("no campaign folders in {}\n{tail}", dir.display()));
         return Ok(());
     }
     let mut out = format!(
@@ -101,6 +120,7 @@ pub fn ls(dir: Option<&Path>) -> Result<(), CliError> {
             out += &format!("{:<20}  note: {}\n", "", clip(&l.note, 100));
         }
     }
+    out += &tail;
     if others > 0 {
         out += &format!(
             "({others} other entries in {} are not campaign folders)\n",

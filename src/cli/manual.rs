@@ -40,15 +40,28 @@ pub fn pages() -> Result<Vec<(String, Vec<u8>)>, CliError> {
         Ok(page)
     };
     let mut out = vec![("hivc-bench.1".to_string(), render(cmd.clone())?)];
-    for sub in cmd.get_subcommands().filter(|s| s.get_name() != "help") {
-        let name = format!("hivc-bench-{}", sub.get_name());
+    // every command and every command of a command (`sdo read`) gets its page
+    let mut stack: Vec<(Vec<String>, clap::Command)> = cmd
+        .get_subcommands()
+        .map(|s| (vec![s.get_name().to_string()], s.clone()))
+        .collect();
+    while let Some((path, sub)) = stack.pop() {
+        if path.last().is_some_and(|n| n == "help") {
+            continue;
+        }
+        for inner in sub.get_subcommands() {
+            let mut p = path.clone();
+            p.push(inner.get_name().to_string());
+            stack.push((p, inner.clone()));
+        }
+        let name = format!("hivc-bench-{}", path.join("-"));
         // the page's title is the command as typed, its synopsis `hivc-bench <command> …`
         let page = sub
-            .clone()
             .display_name(name.clone())
-            .bin_name(format!("hivc-bench {}", sub.get_name()));
+            .bin_name(format!("hivc-bench {}", path.join(" ")));
         out.push((format!("{name}.1"), render(page)?));
     }
+    out[1..].sort_by(|a, b| a.0.cmp(&b.0));
     Ok(out)
 }
 

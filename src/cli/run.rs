@@ -114,7 +114,17 @@ fn what_runs_report(plan: &crate::plan::profile::RunPlan) -> String {
     for r in &plan.runs {
         match labels.iter_mut().find(|(c, _, _)| *c == r.condition) {
             Some((_, _, v)) => v.push(r),
-            None => labels.push((r.condition, r.disturbance.label(), vec![r])),
+            None => {
+                // named as the report names a condition: repetition and plant factors too
+                let mut label = r.disturbance.label();
+                if r.repetition > 0 {
+                    label += &format!(" rep {}", r.repetition);
+                }
+                for (k, v) in &r.plant_overrides {
+                    label += &format!(" {k}×{v}");
+                }
+                labels.push((r.condition, label, vec![r]))
+            }
         }
     }
     let shared = |label: &str| labels.iter().filter(|(_, l, _)| l == label).count() > 1;
@@ -134,18 +144,19 @@ fn what_runs_report(plan: &crate::plan::profile::RunPlan) -> String {
                 format!("; Z_sf over {lo:.3}–{hi:.3} Hz (H1, 20 per decade)")
             }
             Trajectory::Multisine { lines, .. } => format!(
-                "; Z_sf at its {} lines, {}–{} Hz",
+                "; Z_sf at its {} line{}, {}–{} Hz",
                 lines.len(),
+                if lines.len() == 1 { "" } else { "s" },
                 lines.first().map_or(0.0, |l| l.0),
                 lines.last().map_or(0.0, |l| l.0)
             ),
             _ => String::new(),
         };
         let modes: Vec<&str> = runs.iter().map(|r| r.mode.name()).collect();
-        let scored = if modes.contains(&"none") {
-            "ratios against its none run"
-        } else {
-            "no none run: no ratios"
+        let scored = match (modes.contains(&"none"), modes.len()) {
+            (true, 1) => "the baseline only (no compensated mode)",
+            (true, _) => "the compensated modes scored against its none run",
+            (false, _) => "no none run: no ratios",
         };
         out += &format!(
             "  {label} [{}]: mean and peak |e| over {a:.3}–{b:.3} s of the disturbance{z}; {scored}\n",

@@ -264,9 +264,10 @@ pub fn write(
         .map_err(|e| CliError::Input(format!("value `{value}` as {}: {e}", t.name())))?;
     let now = drivers::socketcan_bus::monotonic_ns;
     let mut client = SdoClient::new(n.id, timeout_ns);
+    // a value too long to carry is the user's, not the device's: nothing was sent
     let first = client
         .download(index, sub, &bytes, now())
-        .map_err(CliError::aborted)?;
+        .map_err(CliError::input)?;
     transfer(
         buses.as_mut(),
         n.bus,
@@ -298,7 +299,8 @@ pub fn nmt(rig: &RigArgs, word: NmtWord, who: Option<&str>) -> Result<(), CliErr
         NmtWord::Reset => NmtCommand::ResetNode,
         NmtWord::ResetComm => NmtCommand::ResetCommunication,
     };
-    let target = who.filter(|w| *w != "all");
+    // `all` or 0 (NMT's own broadcast address): every node
+    let target = who.filter(|w| *w != "all" && *w != "0");
     let (_, mut buses, n, _) = open(rig, target.unwrap_or("1"), None)?;
     let id = if target.is_some() { n.id } else { 0 };
     for b in 0..buses.bus_count() {
@@ -311,7 +313,14 @@ pub fn nmt(rig: &RigArgs, word: NmtWord, who: Option<&str>) -> Result<(), CliErr
     } else {
         format!("node {id}")
     };
-    let mut out = format!("sent NMT {word:?} to {to}\n").to_lowercase();
+    let name = match word {
+        NmtWord::Start => "start",
+        NmtWord::Stop => "stop",
+        NmtWord::Preop => "preop",
+        NmtWord::Reset => "reset",
+        NmtWord::ResetComm => "reset-comm",
+    };
+    let mut out = format!("sent nmt {name} to {to}\n");
     let mut seen = std::collections::BTreeMap::new();
     let until = drivers::socketcan_bus::monotonic_ns() + 1_000_000_000;
     while let Ok(Some((_, rx))) = buses.recv_until(until) {

@@ -34,12 +34,13 @@ pub fn unit_warnings(plan: &RunPlan) -> Vec<String> {
             ));
         }
         let hold = match r.disturbance {
-            Disturbance::Step { hold_s, .. } | Disturbance::Ramp { hold_s, .. } => Some(hold_s),
+            Disturbance::Step { hold_s, .. } => Some(("step", hold_s)),
+            Disturbance::Ramp { hold_s, .. } => Some(("ramp", hold_s)),
             _ => None,
         };
-        if let Some(h) = hold.filter(|h| *h >= MILLISECONDS_FROM_S) {
+        if let Some((what, h)) = hold.filter(|h| h.1 >= MILLISECONDS_FROM_S) {
             out.push(format!(
-                "{at}: hold_s = {h} holds the step for {:.1} min; if it was written in milliseconds, {} s is meant",
+                "{at}: hold_s = {h} holds the {what} for {:.1} min; if it was written in milliseconds, {} s is meant",
                 h / 60.0,
                 h / 1e3
             ));
