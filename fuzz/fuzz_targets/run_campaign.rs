@@ -219,6 +219,15 @@ fuzz_target!(|data: &[u8]| {
     assert_eq!(o.completed(), outcome == "completed");
     for e in std::fs::read_dir(&out).expect("out") {
         let p = e.expect("entry").path();
+        // results.csv quotes its texts (reasons hold commas): read as CSV, a row per run
+        if p.file_name().is_some_and(|f| f == "results.csv") {
+            let mut r = csv::Reader::from_path(&p).expect("results.csv");
+            let n = r.headers().expect("a header").len();
+            let rows: Vec<csv::StringRecord> = r.records().map(|x| x.expect("a whole row")).collect();
+            assert!(rows.iter().all(|x| x.len() == n), "rows as wide as the header");
+            assert_eq!(rows.len(), o.entries.len(), "a row per run");
+            continue;
+        }
         if p.extension().is_some_and(|x| x == "csv") {
             let t = std::fs::read_to_string(&p).expect("csv");
             let mut lines = t.lines();
