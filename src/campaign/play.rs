@@ -373,13 +373,14 @@ impl Campaign<'_> {
         };
         opts.flags.skip.store(false, Ordering::Relaxed);
         opts.flags.hold.store(false, Ordering::Relaxed);
-        if f.result.outcome == Outcome::Held {
-            let held_s = f.result.ending.holds.cycles as f64 * f.spec.timing.ts;
-            self.waiting = Some((spec.index, spec.name.clone(), held_s));
-        }
         self.warn_once(&setup.warnings);
         let run_reason = end_reason(&f);
         let entry = self.scorer.add(&f);
+        // held by the operator to the limit: the screen's campaign waits (the seconds as the
+        // summary says them)
+        if let Some(summary::Invalid::HeldByOperator { held_s }) = entry.invalid {
+            self.waiting = Some((spec.index, spec.name.clone(), held_s));
+        }
         self.manifest
             .runs
             .push(manifest_run(&f, &entry, &setup, bus));

@@ -27,10 +27,10 @@ pub fn unit_warnings(plan: &RunPlan) -> Vec<String> {
             && a != 0.0
             && a.abs() < METRES_BELOW_MM
         {
+            // in µm to the nanometre (0.007 mm is 7 µm, not 7.000000000000001)
+            let um = (a * 1e6).round() / 1e3;
             out.push(format!(
-                "{at}: amplitude_mm = {a} is {} µm; if it was written in metres, {} mm is meant",
-                a * 1e3,
-                a * 1e3
+                "{at}: amplitude_mm = {a} is {um} µm; if it was written in metres, {um} mm is meant"
             ));
         }
         let hold = match r.disturbance {
@@ -42,7 +42,7 @@ pub fn unit_warnings(plan: &RunPlan) -> Vec<String> {
             out.push(format!(
                 "{at}: hold_s = {h} holds the {what} for {:.1} min; if it was written in milliseconds, {} s is meant",
                 h / 60.0,
-                h / 1e3
+                (h * 1e3).round() / 1e6
             ));
         }
     }
@@ -82,6 +82,21 @@ mod tests {
             "{w:?}"
         );
         assert!(w[0].contains("0.5 s is meant"), "{w:?}");
+        // no float noise in what is said
+        let w = unit_warnings(&plan(
+            r#"{ type = "sine", amplitude_mm = 0.007, frequency_hz = 1.0, cycles = 2 }"#,
+        ));
+        assert!(
+            w[0].contains("is 7 µm; if it was written in metres, 7 mm is meant"),
+            "{w:?}"
+        );
+        let w = unit_warnings(&plan(
+            r#"{ type = "ramp", amplitude_mm = 1.0, duration_s = 0.2, hold_s = 300.3 }"#,
+        ));
+        assert!(
+            w[0].contains("holds the ramp for 5.0 min") && w[0].contains("0.3003 s is meant"),
+            "{w:?}"
+        );
         // ordinary numbers: nothing said
         assert!(
             unit_warnings(&plan(

@@ -94,6 +94,33 @@ fn screen(s: &TuiState, w: u16, h: u16) -> String {
         .collect()
 }
 
+/// A real-time status snapshot at `cycle` with nothing to report but the phase and hold.
+fn status(
+    cycle: u64,
+    phase: crate::rt::record::Phase,
+    holding: bool,
+) -> crate::rt::record::StatusSnapshot {
+    crate::rt::record::StatusSnapshot {
+        cycle,
+        phase,
+        holding,
+        lockstep: false,
+        rate_hz: 1000.0,
+        lateness: Default::default(),
+        compute: Default::default(),
+        overruns: 0,
+        buses: 2,
+        bus: [drivers::BusCounters::default(); 2],
+        bus_state: [drivers::BusState::ErrorActive; 2],
+        rejected: Default::default(),
+        valve_state: [None; 2],
+        nmt: drivers::nodes::PerDevice::splat(None),
+        heartbeat_age_cycles: drivers::nodes::PerDevice::splat(0),
+        limit_tripped: None,
+        trip: None,
+    }
+}
+
 fn sample(cycle: u64, err: f64) -> TuiMsg {
     let rec = crate::rt::record::CycleRecord {
         cycle,
@@ -330,27 +357,12 @@ fn the_bus_panel_shows_frames_per_second_and_the_measured_load() {
     let mut s = state();
     s.started = true;
     let snap = |cycle: u64, frames: u64, bits: u64| crate::rt::record::StatusSnapshot {
-        cycle,
-        phase: crate::rt::record::Phase::Disturbance,
-        holding: false,
-        lockstep: false,
-        rate_hz: 1000.0,
-        lateness: Default::default(),
-        compute: Default::default(),
-        overruns: 0,
-        buses: 2,
         bus: [drivers::BusCounters {
             rx_frames: frames,
             bits,
             ..Default::default()
         }; 2],
-        bus_state: [drivers::BusState::ErrorActive; 2],
-        rejected: Default::default(),
-        valve_state: [None; 2],
-        nmt: drivers::nodes::PerDevice::splat(None),
-        heartbeat_age_cycles: drivers::nodes::PerDevice::splat(0),
-        limit_tripped: None,
-        trip: None,
+        ..status(cycle, crate::rt::record::Phase::Disturbance, false)
     };
     s.apply(TuiMsg::Status(snap(1000, 0, 0)));
     // 1 s later: 5000 frames and 548 000 bits on a 1 Mbit/s bus
@@ -456,25 +468,7 @@ fn a_hold_counts_up_and_the_question_after_it_is_answered_by_keys() {
         index: 0,
         expected_s: 5.0,
     });
-    let snap = |cycle: u64, holding: bool| crate::rt::record::StatusSnapshot {
-        cycle,
-        phase: crate::rt::record::Phase::Hold,
-        holding,
-        lockstep: false,
-        rate_hz: 1000.0,
-        lateness: Default::default(),
-        compute: Default::default(),
-        overruns: 0,
-        buses: 2,
-        bus: [drivers::BusCounters::default(); 2],
-        bus_state: [drivers::BusState::ErrorActive; 2],
-        rejected: Default::default(),
-        valve_state: [None; 2],
-        nmt: drivers::nodes::PerDevice::splat(None),
-        heartbeat_age_cycles: drivers::nodes::PerDevice::splat(0),
-        limit_tripped: None,
-        trip: None,
-    };
+    let snap = |cycle: u64, holding: bool| status(cycle, crate::rt::record::Phase::Hold, holding);
     s.apply(TuiMsg::Status(snap(1000, true)));
     s.apply(TuiMsg::Status(snap(4250, true)));
     let scr = screen(&s, 120, 40);
