@@ -106,7 +106,7 @@ fn a_taken_candump_path_is_refused_up_front() {
     std::fs::write(&target, b"keep me").unwrap();
     std::os::unix::fs::symlink(
         &target,
-        out.join("run-001-sine-1mm-2hz-compound.candump.log"),
+        out.join("run-002-sine-1mm-2hz-compound.candump.log"),
     )
     .unwrap();
     for cmd in ["check", "run"] {
@@ -125,7 +125,7 @@ fn a_taken_candump_path_is_refused_up_front() {
         );
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(
-            err.contains("run-001-sine-1mm-2hz-compound.candump.log"),
+            err.contains("run-002-sine-1mm-2hz-compound.candump.log"),
             "{cmd}: {err}"
         );
     }

@@ -59,8 +59,8 @@ fn every_option_keeps_the_metrics_and_writes_what_it_says() {
     assert!(csvs(&none).is_empty());
     assert!(json(&none.join("summary.json"))["runs"][0]["csv"].is_null());
     for name in [
-        "run-000-step-1mm-none",
-        "run-001-sine-2mm-2hz-own_motion_ff",
+        "run-001-step-1mm-none",
+        "run-002-sine-2mm-2hz-own_motion_ff",
     ] {
         let plain = std::fs::read(full.join(format!("{name}.csv"))).unwrap();
         assert_eq!(gunzip(&gz.join(format!("{name}.csv.gz"))), plain, "{name}");
@@ -85,7 +85,7 @@ fn every_option_keeps_the_metrics_and_writes_what_it_says() {
     assert_eq!(m["csv"]["gzip"], true);
     assert_eq!(
         m["runs"][1]["csv"],
-        "run-001-sine-2mm-2hz-own_motion_ff.csv.gz"
+        "run-002-sine-2mm-2hz-own_motion_ff.csv.gz"
     );
 }
 
@@ -135,7 +135,7 @@ fn sigkill_leaves_a_readable_gzip_csv() {
     std::thread::sleep(std::time::Duration::from_millis(3500));
     child.kill().unwrap();
     child.wait().unwrap();
-    let gz = out.join("run-000-sine-2mm-1hz-none.csv.gz");
+    let gz = out.join("run-001-sine-2mm-1hz-none.csv.gz");
     let mut text = Vec::new();
     // the stream ends without its trailer: read what decodes
     let _ = flate2::read::GzDecoder::new(std::fs::File::open(&gz).unwrap()).read_to_end(&mut text);

@@ -45,7 +45,7 @@ fn smoke_runs_are_bit_identical_and_complete() {
     }
     assert_eq!(
         runs[1]["baseline"],
-        serde_json::json!({ "kind": "used", "index": 0 })
+        serde_json::json!({ "kind": "used", "index": 1 })
     );
     let e = runs[1]["mean_enhancement_pct"].as_f64().unwrap();
     assert!(e > 30.0, "compound on the smoke sine: {e} %");

@@ -118,7 +118,7 @@ fn planted_symlinks_are_never_followed() {
     std::fs::create_dir_all(&out).unwrap();
     let victim = tmp("victim.txt");
     std::fs::write(&victim, "precious").unwrap();
-    symlink(&victim, out.join("run-000-sine-2mm-1hz-none.csv")).unwrap();
+    symlink(&victim, out.join("run-001-sine-2mm-1hz-none.csv")).unwrap();
     let o = hivc(&[
         "run",
         "bench-profiles/smoke.toml",
@@ -130,7 +130,7 @@ fn planted_symlinks_are_never_followed() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(
-        err.contains("already has run-000-sine-2mm-1hz-none.csv, which the campaign would write"),
+        err.contains("already has run-001-sine-2mm-1hz-none.csv, which the campaign would write"),
         "{err}"
     );
     assert_eq!(std::fs::read_to_string(&victim).unwrap(), "precious");

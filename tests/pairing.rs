@@ -44,12 +44,12 @@ faults = [{{ kind = "noise_burst", device = "force", at_s = 0.9, duration_s = 0.
     let baseline = |i: usize| runs[i]["baseline"].clone();
     assert_eq!(
         baseline(2),
-        serde_json::json!({"kind": "used", "index": 1}),
+        serde_json::json!({"kind": "used", "index": 2}),
         "2 kN with 2 kN"
     );
     assert_eq!(
         baseline(3),
-        serde_json::json!({"kind": "used", "index": 0}),
+        serde_json::json!({"kind": "used", "index": 1}),
         "0 N with 0 N"
     );
     for i in [4, 5] {
@@ -83,5 +83,5 @@ faults = [{{ kind = "noise_burst", device = "force", at_s = 0.9, duration_s = 0.
         .iter()
         .map(|r| r["condition"].as_u64().unwrap())
         .collect();
-    assert_eq!(conditions, [0, 1, 1, 0, 2, 3]);
+    assert_eq!(conditions, [1, 2, 2, 1, 3, 4]);
 }

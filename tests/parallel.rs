@@ -75,7 +75,7 @@ fn parallel_csvs_are_bit_identical_and_in_profile_order() {
             .map(|r| r["index"].as_u64().unwrap())
             .collect()
     };
-    assert_eq!(idx(&m1), (0..22).collect::<Vec<_>>());
+    assert_eq!(idx(&m1), (1..=22).collect::<Vec<_>>());
     assert_eq!(idx(&m1), idx(&m3));
     assert_eq!(m3["outcome"], "completed");
 }

@@ -175,7 +175,7 @@ fn the_csv_size_check_promises_is_an_upper_bound() {
 fn a_folder_holding_a_file_the_campaign_writes_is_refused_up_front() {
     let prof = tmp("pf-taken.toml");
     std::fs::write(&prof, STEPS).unwrap();
-    for name in ["run-001-step-1mm-gcf1.csv", "report.md", "summary.json"] {
+    for name in ["run-002-step-1mm-gcf1.csv", "report.md", "summary.json"] {
         let out = tmp(&format!("pf-taken-{name}"));
         let _ = std::fs::remove_dir_all(&out);
         std::fs::create_dir_all(&out).unwrap();

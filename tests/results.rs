@@ -75,8 +75,11 @@ fn results_csv_is_the_summary_one_row_per_run() {
             _ => {
                 assert_eq!(&row[col("baseline")], "used");
                 let base: usize = row[col("baseline_index")].parse().unwrap();
-                assert_eq!(runs[base]["mode"], "none");
-                assert_eq!(runs[base]["disturbance_label"], run["disturbance_label"]);
+                assert_eq!(runs[base - 1]["mode"], "none");
+                assert_eq!(
+                    runs[base - 1]["disturbance_label"],
+                    run["disturbance_label"]
+                );
             }
         }
     }

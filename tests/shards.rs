@@ -254,14 +254,14 @@ fn merge_checks_everything_before_it_writes() {
         .iter()
         .map(|r| (r["index"].as_u64(), r["condition"].as_u64()))
         .collect();
-    assert_eq!(conds, [(Some(0), Some(0)), (Some(1), Some(0))]);
+    assert_eq!(conds, [(Some(1), Some(1)), (Some(2), Some(1))]);
 
     let relabelled = edited_copy(&s1, "sm-relabel", |m, _| m["shard"]["index"] = 2.into());
     let version = edited_copy(&s2, "sm-version", |m, _| m["version"] = "0.0.1".into());
     let commit = edited_copy(&s2, "sm-commit", |m, _| m["git_commit"] = "0000000".into());
     let twice = edited_copy(&s2, "sm-twice", |m, s| {
-        m["runs"][0]["index"] = 0.into();
-        s["runs"][0]["index"] = 0.into();
+        m["runs"][0]["index"] = 1.into();
+        s["runs"][0]["index"] = 1.into();
     });
     let summary = edited_copy(&s2, "sm-summary", |_, s| s["runs"][1]["index"] = 7.into());
     let missing = edited_copy(&s2, "sm-missing", |m, s| {
@@ -269,7 +269,7 @@ fn merge_checks_everything_before_it_writes() {
         s["runs"].as_array_mut().unwrap().pop();
     });
     let csv_twice = edited_copy(&s2, "sm-csv-twice", |m, _| {
-        m["runs"][0]["csv"] = "run-000-step-1mm-none.csv".into();
+        m["runs"][0]["csv"] = "run-001-step-1mm-none.csv".into();
     });
     let json_log = edited_copy(&s2, "sm-json-log", |m, s| {
         m["runs"][0]["csv"] = "manifest.json".into();
@@ -293,26 +293,26 @@ fn merge_checks_everything_before_it_writes() {
     for (second, want) in [
         (
             &relabelled,
-            "run 0 is of condition 0, which shard 2/2 does not hold",
+            "run 1 is of condition 1, which shard 2/2 does not hold",
         ),
         (&version, "is of another campaign: its version is \"0.0.1\""),
         (&commit, "its git_commit is \"0000000\""),
-        (&twice, "run 0 is also in"),
+        (&twice, "run 1 is also in"),
         (
             &summary,
-            "its summary.json lists runs 2 (\"run-002-step-2mm-none.csv\"), 7 (\"run-003-step-2mm-gcf1.csv\"), its manifest.json 2 (\"run-002-step-2mm-none.csv\"), 3 (\"run-003-step-2mm-gcf1.csv\")",
+            "its summary.json lists runs 3 (\"run-003-step-2mm-none.csv\"), 7 (\"run-004-step-2mm-gcf1.csv\"), its manifest.json 3 (\"run-003-step-2mm-none.csv\"), 4 (\"run-004-step-2mm-gcf1.csv\")",
         ),
-        (&missing, "runs missing from completed shards: [3] of 4"),
+        (&missing, "runs missing from completed shards: [4] of 4"),
         (&fifo, "not a regular file"),
         (
             &csv_twice,
-            "its summary.json lists runs 2 (\"run-002-step-2mm-none.csv\")",
+            "its summary.json lists runs 3 (\"run-003-step-2mm-none.csv\")",
         ),
         (
             &json_log,
-            "run 2's log `manifest.json` is not a run log's name",
+            "run 3's log `manifest.json` is not a run log's name",
         ),
-        (&sub_log, "run 2's log `sub/x.csv` is not a run log's name"),
+        (&sub_log, "run 3's log `sub/x.csv` is not a run log's name"),
     ] {
         let o = hivc(&[
             "merge",
@@ -328,7 +328,7 @@ fn merge_checks_everything_before_it_writes() {
     }
     // a folder that holds a file the merge would write: refused before anything, the file kept
     std::fs::create_dir_all(&bad_out).unwrap();
-    let mine = bad_out.join("run-002-step-2mm-none.csv");
+    let mine = bad_out.join("run-003-step-2mm-none.csv");
     std::fs::write(&mine, "mine\n").unwrap();
     let o = hivc(&[
         "merge",
@@ -339,7 +339,7 @@ fn merge_checks_everything_before_it_writes() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(
-        String::from_utf8_lossy(&o.stderr).contains("run-002-step-2mm-none.csv is there already")
+        String::from_utf8_lossy(&o.stderr).contains("run-003-step-2mm-none.csv is there already")
     );
     assert_eq!(std::fs::read_to_string(&mine).unwrap(), "mine\n");
     assert_eq!(

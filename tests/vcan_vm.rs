@@ -370,7 +370,7 @@ fn strict_devices(results: &Path, dev: &serde_json::Value) {
                 "{name}, campaign {}: the CiA 408 enable and disable, one state per step",
                 k + 1
             );
-            let csv = results.join(format!("canopen-{}/run-000-sine-1mm-2hz-none.csv", k + 1));
+            let csv = results.join(format!("canopen-{}/run-001-sine-1mm-2hz-none.csv", k + 1));
             rpdos_match_the_log(name, i, boot, &read(&csv));
         }
     }

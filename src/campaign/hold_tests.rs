@@ -88,10 +88,10 @@ fn held_campaign(
 fn an_operators_hold_ends_the_run_not_the_campaign_and_the_campaign_waits() {
     let (asked, o, dir) = held_campaign("continue", &[AfterHold::Continue]);
     assert!(o.completed(), "{:?}", o.reason);
-    // run 0 was held (the key was down from the start); the question came after it and
-    // run 1 started only once it was answered
+    // run 1 was held (the key was down from the start); the question came after it and
+    // run 2 started only once it was answered
     let m = usize::MAX;
-    assert_eq!(asked, [(0, m), (0, 1), (m, 1), (1, m), (2, m)]);
+    assert_eq!(asked, [(1, m), (1, 2), (m, 2), (2, m), (3, m)]);
     let e = &o.entries;
     assert_eq!(e[0].outcome, Outcome::Held);
     assert!(!e[0].valid && e[0].mean_enhancement_pct.is_none());
@@ -114,20 +114,20 @@ fn an_operators_hold_ends_the_run_not_the_campaign_and_the_campaign_waits() {
 fn after_a_held_run_the_operator_can_skip_the_next_one_or_quit() {
     let (asked, o, dir) = held_campaign("skip", &[AfterHold::SkipNext, AfterHold::Continue]);
     assert!(o.completed(), "{:?}", o.reason);
-    // asked before run 1, which was skipped unstarted, and again before run 2
+    // asked before run 2, which was skipped unstarted, and again before run 3
     let m = usize::MAX;
-    assert_eq!(asked, [(0, m), (0, 1), (m, 1), (0, 2), (m, 2), (2, m)]);
+    assert_eq!(asked, [(1, m), (1, 2), (m, 2), (1, 3), (m, 3), (3, m)]);
     assert_eq!(o.entries[1].outcome, Outcome::Skipped);
     assert!(o.entries[1].csv.is_none(), "never started: no log");
     assert_eq!(o.entries[2].outcome, Outcome::Completed);
     let _ = std::fs::remove_dir_all(dir);
 
     let (asked, o, dir) = held_campaign("quit", &[AfterHold::Quit]);
-    assert_eq!(asked, [(0, m), (0, 1), (m, 1)]);
+    assert_eq!(asked, [(1, m), (1, 2), (m, 2)]);
     assert_eq!(o.entries.len(), 1, "nothing after the quit");
     match &o.reason {
         Some(CampaignReason::StoppedBetweenRuns { next_index, by, .. }) => {
-            assert_eq!((*next_index, *by), (1, Requester::Operator));
+            assert_eq!((*next_index, *by), (2, Requester::Operator));
         }
         other => panic!("{other:?}"),
     }
@@ -136,7 +136,7 @@ fn after_a_held_run_the_operator_can_skip_the_next_one_or_quit() {
         m["reason_text"]
             .as_str()
             .unwrap()
-            .contains("stop requested by the operator before run 1"),
+            .contains("stop requested by the operator before run 2"),
         "{}",
         m["reason_text"]
     );

@@ -224,7 +224,7 @@ pub fn run(a: &RunArgs, json: bool) -> Result<(), CliError> {
     let mut progress = |_: usize, e: &SummaryEntry| {
         // the run's place in this plan (a shard's runs keep their campaign-wide index)
         let k = p.plan.runs.iter().position(|r| r.index == e.index);
-        let line = progress_line(k.unwrap_or(e.index), total, e);
+        let line = progress_line(k.map_or(e.index, |k| k + 1), total, e);
         if let Some(k) = k {
             clock.finished(k);
         }
@@ -322,11 +322,13 @@ fn progress_bar(
     b
 }
 
-fn progress_line(i: usize, total: usize, e: &SummaryEntry) -> String {
+/// One finished run's line: `place` of `total` counts from 1 (the run's number, but in a
+/// shard its place in the shard).
+fn progress_line(place: usize, total: usize, e: &SummaryEntry) -> String {
     let f = |v: Option<f64>| v.map_or("-".into(), crate::output::decimal::one);
     format!(
         "[{:>3}/{total}] {:<40} {:<10} mean |e| {:>8} N  peak {:>8} N{}",
-        i + 1,
+        place,
         e.name,
         format!("{:?}", e.outcome).to_lowercase(),
         f(e.mean_abs_error_n),

@@ -241,7 +241,7 @@ fn check_runs(shards: &[ShardDir]) -> Result<(), MergeError> {
     }
     let campaign_runs = shards[0].part.campaign_runs as u64;
     let completed = shards.iter().all(|s| s.manifest["outcome"] == "completed");
-    let absent: Vec<u64> = (0..campaign_runs)
+    let absent: Vec<u64> = (1..=campaign_runs)
         .filter(|i| !seen.contains_key(i))
         .collect();
     if completed && !absent.is_empty() {
@@ -280,19 +280,20 @@ fn run_number(r: &Value, part: &ShardPart) -> Result<u64, String> {
     let (Some(index), Some(condition)) = (r["index"].as_u64(), r["condition"].as_u64()) else {
         return Err("a run of its manifest has no index or condition".into());
     };
-    if index >= part.campaign_runs as u64 || condition >= part.conditions as u64 {
+    let in_range = |n: u64, of: usize| (1..=of as u64).contains(&n);
+    if !in_range(index, part.campaign_runs) || !in_range(condition, part.conditions) {
         return Err(format!(
             "run {index} (condition {condition}) is not one of the campaign's {} runs of {} conditions",
             part.campaign_runs, part.conditions
         ));
     }
-    if condition % part.count as u64 != part.index as u64 - 1 {
+    if (condition - 1) % part.count as u64 != part.index as u64 - 1 {
         return Err(format!(
             "run {index} is of condition {condition}, which shard {}/{} does not hold (its conditions are {}, {}, …)",
             part.index,
             part.count,
-            part.index - 1,
-            part.index - 1 + part.count
+            part.index,
+            part.index + part.count
         ));
     }
     Ok(index)

@@ -15,7 +15,8 @@ use crate::rt::reference::Trajectory;
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Disturbance {
     /// A sine faded in over `lead_in_s` (default one period), then `cycles` periods at full
-    /// amplitude (or `duration_s` of them, rounded up to whole periods).
+    /// amplitude (or `duration_s` of them, rounded up to whole periods), then faded out over
+    /// `lead_out_s` (default the lead-in) so that the run ends at rest.
     Sine {
         /// Amplitude of the disturbance rod's motion (X_L = −x_D).
         amplitude_mm: f64,
@@ -30,6 +31,10 @@ pub enum Disturbance {
         /// Fade-in from rest (default one period; not evaluated).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         lead_in_s: Option<f64>,
+        /// Fade-out to rest after the full-amplitude periods (default the lead-in; not
+        /// evaluated).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        lead_out_s: Option<f64>,
     },
     Step {
         /// Height of the step.
@@ -48,7 +53,8 @@ pub enum Disturbance {
         hold_s: f64,
     },
     /// A chirp faded in at `f0_hz` over `lead_in_s` (default one period of `f0_hz`), then a
-    /// linear sweep to `f1_hz` over `duration_s`.
+    /// linear sweep to `f1_hz` over `duration_s`, then faded out at `f1_hz` over `lead_out_s`
+    /// (default the lead-in).
     Chirp {
         /// Amplitude of the sweep.
         amplitude_mm: f64,
@@ -61,11 +67,15 @@ pub enum Disturbance {
         /// Fade-in at f0 (default one period of f0).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         lead_in_s: Option<f64>,
+        /// Fade-out at f1 after the sweep (default the lead-in; not evaluated).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        lead_out_s: Option<f64>,
     },
     /// A sum of sines at `frequencies_hz` (each a whole multiple of 1/`period_s`, Schroeder
     /// phases, the sum's peak `amplitude_mm`), faded in over `lead_in_s` (default one period
     /// of the lowest line), then `periods` whole periods: the first is left to the transient,
-    /// the others are the Welch segments of the H1 estimate and its coherence.
+    /// the others are the Welch segments of the H1 estimate and its coherence; then faded out
+    /// over `lead_out_s` (default the lead-in).
     Multisine {
         /// Peak of the sum of sines.
         amplitude_mm: f64,
@@ -80,6 +90,9 @@ pub enum Disturbance {
         /// Fade-in (default one period of the lowest line).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         lead_in_s: Option<f64>,
+        /// Fade-out after the last period (default the lead-in; not evaluated).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        lead_out_s: Option<f64>,
     },
     /// A table `t_s,x_mm` (or `t_s,x_m`), linearly interpolated; the path is relative to the
     /// profile's folder. Read and checked by `check`.
@@ -235,24 +248,26 @@ impl Disturbance {
                 cycles,
                 duration_s,
                 lead_in_s,
+                lead_out_s,
                 ..
             } => {
                 let f = c.positive(path.key("frequency_hz"), frequency_hz, quarter);
                 let n = sine_cycles(f, cycles, duration_s, path, c)?;
                 let lead = lead_in(lead_in_s, f, "frequency_hz", path, c);
+                let out = lead_out(lead_out_s, lead, path, c);
                 let d = n as f64 / f;
                 c.rule(
                     path.key("cycles"),
                     d.is_nan() || d <= MAX_DISTURBANCE_S,
                     || format!("{n} cycles at {f} Hz last {d:.0} s"),
                 );
-                self.trajectory(lead, lead + d)
+                self.trajectory(lead, lead + d, out)
             }
             Disturbance::Step { at_s, hold_s, .. } => {
                 c.range(path.key("at_s"), at_s, 0.0, MAX_DISTURBANCE_S);
                 c.positive(path.key("hold_s"), hold_s, MAX_DISTURBANCE_S);
                 at_least(path.key("hold_s"), hold_s, min_s, c);
-                self.trajectory(0.0, at_s + hold_s)
+                self.trajectory(0.0, at_s + hold_s, 0.0)
             }
             Disturbance::Ramp {
                 duration_s, hold_s, ..
@@ -264,13 +279,14 @@ impl Disturbance {
                 if hold_s != 0.0 {
                     at_least(path.key("hold_s"), hold_s, min_s, c);
                 }
-                self.trajectory(0.0, duration_s + hold_s)
+                self.trajectory(0.0, duration_s + hold_s, 0.0)
             }
             Disturbance::Chirp {
                 f0_hz,
                 f1_hz,
                 duration_s,
                 lead_in_s,
+                lead_out_s,
                 ..
             } => {
                 let f0 = c.positive(path.key("f0_hz"), f0_hz, quarter);
@@ -278,8 +294,9 @@ impl Disturbance {
                 c.positive(path.key("duration_s"), duration_s, MAX_DISTURBANCE_S);
                 at_least(path.key("duration_s"), duration_s, min_s, c);
                 let lead = lead_in(lead_in_s, f0, "f0_hz", path, c);
+                let out = lead_out(lead_out_s, lead, path, c);
                 broadband_cap(duration_s, bench, &path.key("duration_s"), c);
-                self.trajectory(lead, lead + duration_s)
+                self.trajectory(lead, lead + duration_s, out)
             }
             Disturbance::Multisine { .. } => self.multisine(bench, path, c),
             Disturbance::Csv { ref file } => {
@@ -302,6 +319,7 @@ impl Disturbance {
             period_s,
             periods,
             lead_in_s,
+            lead_out_s,
         } = *self
         else {
             return None;
@@ -330,6 +348,7 @@ impl Disturbance {
         });
         let lowest = lines.first().copied().unwrap_or(1.0);
         let lead = lead_in(lead_in_s, lowest, "frequencies_hz", path, c);
+        let out = lead_out(lead_out_s, lead, path, c);
         let d = f64::from(periods) * period_s;
         c.rule(
             path.key("periods"),
@@ -346,11 +365,13 @@ impl Disturbance {
             ts,
             lead,
             lead + d,
+            out,
         ))
     }
 
-    /// The trajectory of a parametric disturbance lasting `duration_s`.
-    fn trajectory(&self, lead_s: f64, duration_s: f64) -> Option<Trajectory> {
+    /// The trajectory of a parametric disturbance whose full part ends at `duration_s`
+    /// (then fades out over `lead_out_s`, a periodic one).
+    fn trajectory(&self, lead_s: f64, duration_s: f64, lead_out_s: f64) -> Option<Trajectory> {
         Some(match *self {
             Disturbance::Sine {
                 amplitude_mm,
@@ -361,6 +382,7 @@ impl Disturbance {
                 f_hz: frequency_hz,
                 lead_s,
                 duration_s,
+                lead_out_s,
             },
             Disturbance::Step {
                 amplitude_mm, at_s, ..
@@ -389,6 +411,7 @@ impl Disturbance {
                 f1_hz,
                 lead_s,
                 duration_s,
+                lead_out_s,
             },
             Disturbance::Multisine { .. } | Disturbance::Csv { .. } => return None,
         })
@@ -449,6 +472,14 @@ fn lead_in(lead_in_s: Option<f64>, f: f64, f_key: &str, path: &FieldPath, c: &mu
             });
             l
         }
+    }
+}
+
+/// The fade-out: `lead_out_s` if given (0 for none), else as long as the lead-in.
+fn lead_out(lead_out_s: Option<f64>, lead_in_s: f64, path: &FieldPath, c: &mut Checker) -> f64 {
+    match lead_out_s {
+        Some(l) => c.range(path.key("lead_out_s"), l, 0.0, MAX_DISTURBANCE_S),
+        None => lead_in_s,
     }
 }
 
@@ -710,6 +741,7 @@ mod tests {
             f1_hz: 4.9437999999999995,
             duration_s: 1.0,
             lead_in_s: None,
+            lead_out_s: None,
         };
         assert_eq!(c.label(), "chirp--0.968mm-1.320e-192-4.944hz");
         let s = Disturbance::Sine {
@@ -718,6 +750,7 @@ mod tests {
             cycles: Some(2),
             duration_s: None,
             lead_in_s: None,
+            lead_out_s: None,
         };
         assert_eq!(s.label(), "sine-1mm-0.5hz");
     }

@@ -145,6 +145,9 @@ struct RawMatrix {
     /// Sine fade-in (default one period).
     #[serde(default)]
     lead_in_s: Option<f64>,
+    /// Sine fade-out after the full-amplitude periods (default the lead-in).
+    #[serde(default)]
+    lead_out_s: Option<f64>,
     /// Step time into the disturbance.
     #[serde(default)]
     at_s: Option<f64>,
@@ -359,9 +362,9 @@ pub struct RunPlan {
 pub struct ShardPart {
     pub index: u32,
     pub count: u32,
-    /// Conditions of the whole campaign; this shard holds every `count`-th from `index - 1`.
+    /// Conditions of the whole campaign; this shard holds every `count`-th from condition `index`.
     pub conditions: usize,
-    /// Runs of the whole campaign (indexes 0..campaign_runs).
+    /// Runs of the whole campaign (numbered 1..=campaign_runs).
     pub campaign_runs: usize,
 }
 
@@ -418,10 +421,10 @@ impl RunPlan {
     /// against the `none` run of its condition. Runs keep their campaign-wide index (and so
     /// their CSV names); the budget is the shard's.
     pub fn shard(mut self, s: Shard, bench: &BenchConfig) -> Result<Self, EmptyShard> {
-        let conditions = self.runs.iter().map(|r| r.condition + 1).max().unwrap_or(0);
+        let conditions = self.runs.iter().map(|r| r.condition).max().unwrap_or(0);
         let campaign_runs = self.runs.len();
         self.runs
-            .retain(|r| r.condition % s.count as usize == s.index as usize - 1);
+            .retain(|r| (r.condition - 1) % s.count as usize == s.index as usize - 1);
         if self.runs.is_empty() {
             return Err(EmptyShard {
                 index: s.index,
@@ -552,9 +555,11 @@ fn expand(
     }
     let mut keys: Vec<String> = Vec::new();
     for (i, r) in runs.iter_mut().enumerate() {
-        r.index = i;
+        // One numbering for people: runs and conditions count from 1 everywhere (screen,
+        // messages, manifest, summary, results and log names).
+        r.index = i + 1;
         let key = r.condition_key();
-        r.condition = keys.iter().position(|k| *k == key).unwrap_or_else(|| {
+        r.condition = 1 + keys.iter().position(|k| *k == key).unwrap_or_else(|| {
             keys.push(key);
             keys.len() - 1
         });
@@ -881,6 +886,7 @@ impl Expand<'_> {
                 cycles: m.cycles,
                 duration_s: m.duration_s.or(m.cycles.is_none().then_some(6.0)),
                 lead_in_s: m.lead_in_s,
+                lead_out_s: m.lead_out_s,
             },
             None => Disturbance::Step {
                 amplitude_mm: a,

@@ -9,9 +9,12 @@
 
 use serde::{Deserialize, Serialize};
 
-/// A disturbance ready to evaluate. Periodic ones (sine, chirp) fade in over `lead_s`:
-/// the amplitude rises as ½(1 − cos(π t / lead_s)), so that position and velocity both
-/// start from zero (no velocity jump, no start-up impact in the measurement).
+/// A disturbance ready to evaluate. Periodic ones (sine, chirp, multisine) fade in over
+/// `lead_s`: the amplitude rises as ½(1 − cos(π t / lead_s)), so that position and velocity
+/// both start from zero (no velocity jump, no start-up impact in the measurement). After
+/// `duration_s` (the end of full amplitude and of the evaluation window) they fade out the
+/// same way over `lead_out_s`, so that the run ends at rest instead of at full velocity (no
+/// force transient closing the log). The chirp plays its last frequency while it fades.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Trajectory {
     Sine {
@@ -19,6 +22,7 @@ pub enum Trajectory {
         f_hz: f64,
         lead_s: f64,
         duration_s: f64,
+        lead_out_s: f64,
     },
     Step {
         a_m: f64,
@@ -36,6 +40,7 @@ pub enum Trajectory {
         f1_hz: f64,
         lead_s: f64,
         duration_s: f64,
+        lead_out_s: f64,
     },
     /// A sum of sines on the grid of `period_s` (Schroeder phases), scaled so that its peak
     /// is `a_m`, faded in over `lead_s`; periodic with `period_s` after the lead-in.
@@ -48,6 +53,7 @@ pub enum Trajectory {
         period_s: f64,
         lead_s: f64,
         duration_s: f64,
+        lead_out_s: f64,
     },
     /// Linear interpolation of (time, position) rows; at least two, times increasing.
     Table { t_s: Vec<f64>, x_m: Vec<f64> },
@@ -177,14 +183,27 @@ pub struct RefPoint {
 }
 
 impl Trajectory {
-    /// Length of the disturbance window.
+    /// Length of the disturbance as played (a periodic one's lead-out included).
     pub fn duration_s(&self) -> f64 {
         match self {
-            Trajectory::Sine { duration_s, .. }
-            | Trajectory::Step { duration_s, .. }
-            | Trajectory::Ramp { duration_s, .. }
-            | Trajectory::Chirp { duration_s, .. }
-            | Trajectory::Multisine { duration_s, .. } => *duration_s,
+            Trajectory::Sine {
+                duration_s,
+                lead_out_s,
+                ..
+            }
+            | Trajectory::Chirp {
+                duration_s,
+                lead_out_s,
+                ..
+            }
+            | Trajectory::Multisine {
+                duration_s,
+                lead_out_s,
+                ..
+            } => duration_s + lead_out_s,
+            Trajectory::Step { duration_s, .. } | Trajectory::Ramp { duration_s, .. } => {
+                *duration_s
+            }
             Trajectory::Table { t_s, .. } => t_s.last().copied().unwrap_or(0.0),
         }
     }
@@ -209,9 +228,13 @@ impl Trajectory {
         let moving = t_s >= 0.0 && t_s <= end;
         let p = match *self {
             Trajectory::Sine {
-                a_m, f_hz, lead_s, ..
+                a_m,
+                f_hz,
+                lead_s,
+                duration_s,
+                lead_out_s,
             } => {
-                let (w, dw) = fade(t, lead_s);
+                let (w, dw) = fade(t, lead_s, duration_s, lead_out_s);
                 let (s, c) = (libm::sin(TAU * f_hz * t), libm::cos(TAU * f_hz * t));
                 RefPoint {
                     x_m: a_m * w * s,
@@ -236,26 +259,34 @@ impl Trajectory {
                 f1_hz,
                 lead_s,
                 duration_s,
+                lead_out_s,
             } => {
-                // the frequency sweeps after the lead-in (at f0 during it)
+                // the frequency sweeps after the lead-in (at f0 during it) and stays at f1
+                // during the lead-out
                 let sweep = (duration_s - lead_s).max(f64::MIN_POSITIVE);
                 let k = (f1_hz - f0_hz) / sweep;
                 let ts = (t - lead_s).max(0.0);
-                let phase = TAU * (f0_hz * t + 0.5 * k * ts * ts);
-                let (w, dw) = fade(t, lead_s);
+                let (swept, phase) = if ts <= sweep {
+                    (ts, TAU * (f0_hz * t + 0.5 * k * ts * ts))
+                } else {
+                    (sweep, TAU * (f0_hz * t + k * sweep * (ts - 0.5 * sweep)))
+                };
+                let (w, dw) = fade(t, lead_s, duration_s, lead_out_s);
                 let (s, c) = (libm::sin(phase), libm::cos(phase));
                 RefPoint {
                     x_m: a_m * w * s,
-                    v_m_s: a_m * (dw * s + w * TAU * (f0_hz + k * ts) * c),
+                    v_m_s: a_m * (dw * s + w * TAU * (f0_hz + k * swept) * c),
                 }
             }
             Trajectory::Multisine {
                 ref lines,
                 gain_m,
                 lead_s,
+                duration_s,
+                lead_out_s,
                 ..
             } => {
-                let (w, dw) = fade(t, lead_s);
+                let (w, dw) = fade(t, lead_s, duration_s, lead_out_s);
                 let (x, v) = unit_multisine(lines, t);
                 RefPoint {
                     x_m: gain_m * w * x,
@@ -294,6 +325,7 @@ pub fn multisine(
     ts: f64,
     lead_s: f64,
     duration_s: f64,
+    lead_out_s: f64,
 ) -> Trajectory {
     let m = lines_hz.len().max(1) as f64;
     let lines: Vec<(f64, f64)> = lines_hz
@@ -312,14 +344,21 @@ pub fn multisine(
         period_s,
         lead_s,
         duration_s,
+        lead_out_s,
     }
 }
 
-/// The fade-in weight and its time derivative at `t` for a lead-in of `lead_s`.
-fn fade(t: f64, lead_s: f64) -> (f64, f64) {
+/// The fade weight and its time derivative at `t`: up over `lead_s` from 0, full until
+/// `end_s`, down over `lead_out_s` after it (raised cosines: position and velocity are
+/// continuous, zero at both ends).
+fn fade(t: f64, lead_s: f64, end_s: f64, lead_out_s: f64) -> (f64, f64) {
     if lead_s > 0.0 && t < lead_s {
         let a = std::f64::consts::PI / lead_s;
         (0.5 * (1.0 - libm::cos(a * t)), 0.5 * a * libm::sin(a * t))
+    } else if lead_out_s > 0.0 && t > end_s {
+        let a = std::f64::consts::PI / lead_out_s;
+        let u = (t - end_s).min(lead_out_s);
+        (0.5 * (1.0 + libm::cos(a * u)), -0.5 * a * libm::sin(a * u))
     } else {
         (1.0, 0.0)
     }
@@ -351,8 +390,10 @@ mod tests {
             f_hz: 1.0,
             lead_s: 1.0,
             duration_s: 3.0,
+            lead_out_s: 1.0,
         };
-        for k in 1..200 {
+        // through the lead-in, the full amplitude and the lead-out
+        for k in 1..300 {
             let s = k as f64 * 0.0137;
             let h = 1e-6;
             let num = (t.at(s + h).x_m - t.at(s - h).x_m) / (2.0 * h);
@@ -370,6 +411,7 @@ mod tests {
             f_hz: 1.5,
             lead_s: 1.0 / 1.5,
             duration_s: 3.0,
+            lead_out_s: 0.0,
         };
         assert_eq!(t.at(0.0), RefPoint::default());
         assert!(t.at(1e-3).v_m_s.abs() < 1e-4, "{:?}", t.at(1e-3));
@@ -384,8 +426,63 @@ mod tests {
             f_hz: 1.5,
             lead_s: 0.0,
             duration_s: 3.0,
+            lead_out_s: 0.0,
         };
         assert!((jump.at(0.0).v_m_s - 3e-3 * std::f64::consts::TAU * 1.5).abs() < 1e-12);
+    }
+
+    /// A run ends at rest: after the full-amplitude window the amplitude fades out, so that
+    /// position and velocity are zero at the end (a sine used to stop at full velocity: at
+    /// 4 mm and 2 Hz, 50 mm/s), and the full-amplitude part is untouched.
+    #[test]
+    fn periodic_disturbances_fade_out_to_rest() {
+        let (a_m, f_hz) = (4e-3, 2.0);
+        let peak_v = a_m * std::f64::consts::TAU * f_hz;
+        let sine = Trajectory::Sine {
+            a_m,
+            f_hz,
+            lead_s: 0.5,
+            duration_s: 3.0,
+            lead_out_s: 0.5,
+        };
+        let chirp = Trajectory::Chirp {
+            a_m,
+            f0_hz: 0.5,
+            f1_hz: f_hz,
+            lead_s: 2.0,
+            duration_s: 6.0,
+            lead_out_s: 0.5,
+        };
+        let multi = multisine(a_m, &[0.5, 1.0, 1.5], 2.0, 1e-3, 1.0, 5.0, 2.0);
+        for t in [&sine, &chirp, &multi] {
+            let end = t.duration_s();
+            let last = t.at(end);
+            assert!(
+                last.x_m.abs() < 1e-15 && last.v_m_s.abs() < 1e-15,
+                "{t:?}: {last:?}"
+            );
+            let near = t.at(end - 1e-3);
+            assert!(
+                near.v_m_s.abs() < 1e-3 * peak_v,
+                "{t:?} at the end: {near:?}"
+            );
+            assert_eq!(t.at(end + 1.0), RefPoint::default());
+        }
+        assert_eq!(sine.duration_s(), 3.5);
+        // full amplitude up to the window's end (a crest at 2.625 s)
+        assert!((sine.at(2.625).x_m - a_m).abs() < 1e-12);
+        let no_lead_out = Trajectory::Sine {
+            a_m,
+            f_hz,
+            lead_s: 0.5,
+            duration_s: 3.0,
+            lead_out_s: 0.0,
+        };
+        for k in 0..3000 {
+            let t = k as f64 * 1e-3;
+            assert_eq!(sine.at(t), no_lead_out.at(t), "at {t} s");
+        }
+        assert!((no_lead_out.at(3.0).v_m_s - peak_v).abs() < 1e-9 * peak_v);
     }
 
     #[test]
@@ -408,9 +505,11 @@ mod tests {
             f1_hz: 2.0,
             lead_s: 2.0,
             duration_s: 6.0,
+            lead_out_s: 0.5,
         };
         assert!(c.at(1.3).x_m.abs() <= 1e-3);
-        for k in 1..500 {
+        // the phase and its rate stay continuous into the lead-out (played at f1)
+        for k in 1..560 {
             let s = k as f64 * 0.0117;
             let h = 1e-6;
             let num = (c.at(s + h).x_m - c.at(s - h).x_m) / (2.0 * h);
@@ -432,6 +531,7 @@ mod tests {
             f_hz: 1.0,
             lead_s: 0.0,
             duration_s: 2.0,
+            lead_out_s: 0.5,
         };
         for t in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -1.0, 1e300] {
             let _ = s.at(t);

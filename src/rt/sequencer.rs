@@ -651,6 +651,7 @@ mod tests {
             f_hz: 1.0,
             lead_s: 1.0,
             duration_s: 4.0,
+            lead_out_s: 0.5,
         })
     }
 
@@ -711,7 +712,9 @@ mod tests {
             phases.iter().filter(|p| **p == Phase::Disturbance).count() as u64,
             t.dist_cycles
         );
-        // 1 s of lead-in, then 1 s of transient left out, then the evaluated periods
+        // 1 s of lead-in, then 1 s of transient left out, then the evaluated periods, then
+        // the 0.5 s lead-out that the window leaves out
+        assert_eq!(t.dist_cycles, 4500);
         assert_eq!(t.window, (2000, 4000));
     }
 

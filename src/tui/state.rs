@@ -16,6 +16,8 @@ use crate::rt::trip::Cause;
 /// One run of the queue.
 #[derive(Debug, Clone)]
 pub struct QueuedRun {
+    /// The run's number in the campaign (from 1, as everywhere).
+    pub index: usize,
     pub name: String,
     pub mode: Mode,
     pub condition: String,
@@ -139,6 +141,7 @@ impl TuiState {
                     conditions.push((cond.clone(), label.clone()));
                 }
                 QueuedRun {
+                    index: r.index,
                     name: r.name.clone(),
                     mode: r.mode,
                     condition: cond,
@@ -187,14 +190,13 @@ impl TuiState {
             .filter(|q| q.outcome.is_some())
             .map(|q| q.planned_s)
             .sum();
-        let live = self.current.as_ref().map_or(0.0, |c| {
-            let q = &self.queue[c.index];
-            if q.outcome.is_some() {
-                0.0
-            } else {
-                c.last.map_or(0.0, |r| r.time_s).min(q.planned_s)
-            }
-        });
+        let live = self
+            .current
+            .as_ref()
+            .map_or(0.0, |c| match self.queued(c.index) {
+                Some(q) if q.outcome.is_none() => c.last.map_or(0.0, |r| r.time_s).min(q.planned_s),
+                _ => 0.0,
+            });
         let done = (finished + live).min(total);
         let eta_s = crate::campaign::progress::eta_s(done, total, self.wall_s);
         Progress {
@@ -286,13 +288,18 @@ impl TuiState {
     }
 
     fn finish(&mut self, e: &SummaryEntry) {
-        if let Some(q) = self.queue.get_mut(e.index) {
+        if let Some(q) = self.queue.iter_mut().find(|q| q.index == e.index) {
             q.outcome = Some(e.outcome);
             q.valid = e.valid;
             if let (true, Some(m), Some(p)) = (e.valid, e.mean_abs_error_n, e.peak_abs_error_n) {
                 q.result = Some((m, p));
             }
         }
+    }
+
+    /// The queued run numbered `index` (from 1).
+    pub fn queued(&self, index: usize) -> Option<&QueuedRun> {
+        self.queue.iter().find(|q| q.index == index)
     }
 
     /// The enhancement (mean, peak %) of a finished run against its condition's `none` run.
@@ -320,7 +327,7 @@ impl TuiState {
     /// The running ratio of the run in progress against its `none` run, if that is done.
     pub fn running_ratio(&self) -> Option<(f64, f64)> {
         let c = self.current.as_ref()?;
-        let q = self.queue.get(c.index)?;
+        let q = self.queued(c.index)?;
         let (bm, bp) = self.result(&q.condition, Mode::None)?;
         if q.mode == Mode::None || c.running.samples == 0 {
             return None;

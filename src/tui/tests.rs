@@ -177,12 +177,12 @@ fn the_ratio_table_fills_in_as_runs_complete() {
     );
     assert!(!before.contains("75.0/75.0"));
     s.apply(TuiMsg::RunStarted {
-        index: 0,
+        index: 1,
         expected_s: 5.0,
     });
-    s.apply(entry(0, Mode::None, 100.0, 200.0));
+    s.apply(entry(1, Mode::None, 100.0, 200.0));
     s.apply(TuiMsg::RunStarted {
-        index: 1,
+        index: 2,
         expected_s: 5.0,
     });
     s.apply(sample(500, 40.0));
@@ -191,8 +191,8 @@ fn the_ratio_table_fills_in_as_runs_complete() {
         mid.contains("running |e| mean 40.0 N peak 80.0 N  vs none 60.0 % / 60.0 %"),
         "{mid}"
     );
-    s.apply(entry(1, Mode::Gcf1, 40.0, 80.0));
-    s.apply(entry(2, Mode::Compound, 25.0, 50.0));
+    s.apply(entry(2, Mode::Gcf1, 40.0, 80.0));
+    s.apply(entry(3, Mode::Compound, 25.0, 50.0));
     let after = screen(&s, 100, 30);
     assert!(after.contains("60.0/60.0"), "{after}");
     assert!(after.contains("75.0/75.0 (74.4/78.3)"), "{after}");
@@ -214,15 +214,15 @@ fn progress_counts_finished_runs_and_the_live_one() {
     assert!((total - 6.0 * per_run).abs() < 1e-9);
     s.started = true;
     s.apply(TuiMsg::RunStarted {
-        index: 0,
-        expected_s: per_run,
-    });
-    s.apply(entry(0, Mode::None, 100.0, 200.0));
-    s.apply(TuiMsg::RunStarted {
         index: 1,
         expected_s: per_run,
     });
-    s.apply(sample(500, 40.0)); // t = 0.5 s into run 1
+    s.apply(entry(1, Mode::None, 100.0, 200.0));
+    s.apply(TuiMsg::RunStarted {
+        index: 2,
+        expected_s: per_run,
+    });
+    s.apply(sample(500, 40.0)); // t = 0.5 s into run 2
     s.wall_s = 2.0 * (per_run + 0.5);
     let p = s.progress();
     assert!((p.bench_done_s - (per_run + 0.5)).abs() < 1e-9);
@@ -267,7 +267,7 @@ fn the_e_stop_banner_appears() {
     s.apply(TuiMsg::CampaignDone {
         completed: false,
         reason: Some(crate::output::manifest::CampaignReason::RunAborted {
-            index: 1,
+            index: 2,
             name: "x".into(),
             trip: Some(crate::rt::trip::Trip::new(
                 crate::rt::trip::Cause::Estop(crate::rt::trip::Requester::Operator),
@@ -291,8 +291,8 @@ fn the_e_stop_banner_appears() {
 fn a_small_terminal_still_shows_the_ratios_and_the_panels() {
     let mut s = state();
     s.started = true;
-    s.apply(entry(0, Mode::None, 100.0, 200.0));
-    s.apply(entry(2, Mode::Compound, 25.0, 50.0));
+    s.apply(entry(1, Mode::None, 100.0, 200.0));
+    s.apply(entry(3, Mode::Compound, 25.0, 50.0));
     let scr = screen(&s, 80, 24);
     assert!(scr.contains("compound"), "{scr}");
     assert!(
@@ -381,7 +381,7 @@ fn the_operator_screen_reads_whole_at_80_by_24() {
     let req = Flags::default();
     s.started = true;
     s.apply(TuiMsg::RunStarted {
-        index: 0,
+        index: 1,
         expected_s: 4.0,
     });
     let mut snap = crate::rt::record::StatusSnapshot {
@@ -465,7 +465,7 @@ fn a_hold_counts_up_and_the_question_after_it_is_answered_by_keys() {
     let mut s = state();
     s.started = true;
     s.apply(TuiMsg::RunStarted {
-        index: 0,
+        index: 1,
         expected_s: 5.0,
     });
     let snap = |cycle: u64, holding: bool| status(cycle, crate::rt::record::Phase::Hold, holding);
@@ -477,10 +477,10 @@ fn a_hold_counts_up_and_the_question_after_it_is_answered_by_keys() {
         "{scr}"
     );
     s.apply(TuiMsg::WaitingAfterHold {
-        held_index: 0,
+        held_index: 1,
         held_name: "sine-1mm-0.5hz-none".into(),
         held_s: 10.0,
-        next_index: 1,
+        next_index: 2,
         next_name: "sine-1mm-0.5hz-compound".into(),
     });
     let scr = screen(&s, 80, 24);
@@ -500,10 +500,10 @@ fn a_hold_counts_up_and_the_question_after_it_is_answered_by_keys() {
     assert!(s.waiting.is_none());
     for (key, word) in [('n', AfterHold::SkipNext), ('q', AfterHold::Quit)] {
         s.apply(TuiMsg::WaitingAfterHold {
-            held_index: 0,
+            held_index: 1,
             held_name: "a".into(),
             held_s: 10.0,
-            next_index: 1,
+            next_index: 2,
             next_name: "b".into(),
         });
         super::app::on_key(&mut s, KeyCode::Char(key), &req);
@@ -540,7 +540,7 @@ fn end_states_and_the_keys_that_still_act() {
     assert!(words(&s).contains(&"hold") && words(&s).contains(&"e-stop"));
     assert!(!words(&s).contains(&"start/hold"));
     let run_aborted = |cause| CampaignReason::RunAborted {
-        index: 1,
+        index: 2,
         name: "b".into(),
         trip: Some(Trip::new(cause, bench_config::Action::Stop, 5)),
         injected: None,
@@ -555,7 +555,7 @@ fn end_states_and_the_keys_that_still_act() {
         (
             false,
             Some(CampaignReason::StoppedBetweenRuns {
-                next_index: 2,
+                next_index: 3,
                 next_name: "c".into(),
                 by: Requester::Operator,
             }),

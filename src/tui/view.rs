@@ -144,13 +144,16 @@ fn header(s: &TuiState) -> Line<'static> {
             "real-time"
         }
     });
-    let run = match &s.current {
-        Some(c) => {
-            let q = &s.queue[c.index];
+    let current = s
+        .current
+        .as_ref()
+        .and_then(|c| Some((c, s.queued(c.index)?)));
+    let run = match current {
+        Some((c, q)) => {
             let t = c.last.map_or(0.0, |r| r.time_s);
             format!(
                 "run {}/{} {} [{}] {:.1}/{:.1} s",
-                c.index + 1,
+                c.index,
                 s.queue.len(),
                 q.label,
                 q.mode.name(),
@@ -233,11 +236,7 @@ fn banner(s: &TuiState) -> Line<'static> {
         return Line::from(Span::styled(
             format!(
                 " HELD: run {} ({}) ended after {:.1} s of hold by the operator (timeouts.max_hold_s), invalid. space: continue with run {} ({}) · n: skip it · q: quit ",
-                w.held_index + 1,
-                w.held_name,
-                w.held_s,
-                w.next_index + 1,
-                w.next_name
+                w.held_index, w.held_name, w.held_s, w.next_index, w.next_name
             ),
             Style::new().fg(Color::Black).bg(Color::Yellow),
         ));
@@ -668,7 +667,10 @@ fn limit_lines(s: &TuiState) -> Option<Vec<String>> {
 /// The run queue around the run in progress: ▶ live, ✓ valid, ~ completed but not valid
 /// (held), » skipped, ✗ aborted.
 fn queue_lines(s: &TuiState, width: usize) -> Vec<Line<'static>> {
-    let cur = s.current.as_ref().map(|c| c.index);
+    let cur = s
+        .current
+        .as_ref()
+        .and_then(|c| s.queue.iter().position(|q| q.index == c.index));
     let first = cur
         .unwrap_or(
             s.queue
@@ -693,7 +695,7 @@ fn queue_lines(s: &TuiState, width: usize) -> Vec<Line<'static>> {
             };
             Line::from(format!(
                 "{mark}{:>3} {}",
-                i + 1,
+                q.index,
                 fit_name(&q.name, width.saturating_sub(5))
             ))
         })
