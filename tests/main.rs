@@ -29,6 +29,7 @@ mod preflight;
 mod reference;
 mod report;
 mod results;
+mod run_ends;
 mod safety;
 mod sdo;
 mod shards;
