@@ -58,7 +58,7 @@ fn planted_links_in_a_campaign_folder_are_replaced_not_written_through() {
         "report.md",
         "report.tmp",
         ".report.md.tmp",
-        "plots/time-000.svg",
+        "plots/time-sine-1mm-2hz.svg",
     ] {
         let p = dir.join(planted);
         let _ = std::fs::remove_file(&p);
@@ -67,7 +67,7 @@ fn planted_links_in_a_campaign_folder_are_replaced_not_written_through() {
     let o = hivc(&["report", dir.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(std::fs::read_to_string(&v).unwrap(), "precious");
-    for written in ["report.md", "plots/time-000.svg"] {
+    for written in ["report.md", "plots/time-sine-1mm-2hz.svg"] {
         let m = std::fs::symlink_metadata(dir.join(written)).unwrap();
         assert!(m.is_file(), "{written} is a file of its own now");
     }

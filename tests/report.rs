@@ -86,8 +86,9 @@ fn a_campaign_writes_its_report_and_report_makes_it_again() {
     for name in [
         "plots/enhancement-mean.png",
         "plots/bode.png",
-        "plots/time-000.png",
-        "plots/time-001.png",
+        // named by condition
+        "plots/time-sine-1mm-0.5hz.png",
+        "plots/time-sine-1mm-2hz.png",
     ] {
         assert!(figures.contains(&name), "{name}: {figures:?}");
     }
@@ -177,6 +178,24 @@ fn compare_reports_two_campaigns_cell_by_cell() {
     let change: f64 = none.split('|').nth(5).unwrap().trim().parse().unwrap();
     assert!(change > 1.0, "{none}");
     assert_figure(&out.join("plots/compare-mean.png"));
+    // the inputs that differ are listed: the bench's digest and its one changed key
+    assert!(md.contains("| bench sha256 (**differ**) |"), "{md}");
+    assert!(md.contains("| plant sha256 (the same) |"), "{md}");
+    assert!(
+        md.contains("| `bench.force_loop.kp` | 0.25 | 0.2 |"),
+        "{md}"
+    );
+    assert_eq!(md.matches("| `").count(), 1, "only the changed key: {md}");
+    // cells that moved are marked, in the table and counted above it
+    let marked = rows.iter().filter(|r| r.contains("**changed**")).count();
+    assert!(md.contains(&format!("{marked} of 6 cells changed")), "{md}");
+    // the figure groups by condition: its two conditions are its only category labels
+    let svg = std::fs::read_to_string(out.join("plots/compare-mean.svg")).unwrap();
+    assert_eq!(svg.matches(">\nsine-1mm-0.5hz\n<").count(), 1, "{svg}");
+    assert!(
+        !svg.contains(">\nA\n<"),
+        "the legend names the campaigns, not A/B alone"
+    );
     // an existing comparison is not overwritten
     let before = std::fs::read(out.join("compare.md")).unwrap();
     let o = compare();

@@ -120,7 +120,7 @@ pub const MAX_MULTISINE_LINES: usize = 64;
 /// A number for a label: as written when short (`0.5`, `1`), else 4 significant digits in
 /// plain form (`4.944`) or scientific beyond 1e-3..1e6 (`1.320e-192`), so that a run's file
 /// name stays short.
-fn short(v: f64) -> String {
+pub fn short(v: f64) -> String {
     let plain = format!("{v}");
     if plain.len() <= 10 {
         plain

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::Value;
 
-use super::plots::Series;
+use super::timeplot::{Samples, Series};
 
 /// What can stop a report.
 #[derive(Debug, thiserror::Error)]
@@ -95,7 +95,85 @@ const MAX_POINTS: usize = 2000;
 /// Most conditions drawn as time series (the others are listed).
 pub const MAX_TIME_SERIES: usize = 12;
 
-/// A run's log as plot series (a `.csv.gz` is read through gzip); none without a log.
+/// Periods of a sine the zoom shows (the window's last).
+pub const ZOOM_PERIODS: f64 = 2.0;
+
+/// A run without a frequency (a step, a ramp, a table): the zoom's span from the window's
+/// start (the step's answer), and the time before it.
+pub const ZOOM_STEP_S: (f64, f64) = (0.1, 0.5);
+
+/// What the zoom of a condition shows, in words for the panel.
+pub fn zoom_caption(run: &Value) -> String {
+    match run["frequency_hz"].as_f64().filter(|f| *f > 0.0) {
+        Some(_) => format!("zoom: the window's last {ZOOM_PERIODS} periods"),
+        None => format!("zoom: the window's first {} s", ZOOM_STEP_S.1),
+    }
+}
+
+/// The columns a plot reads, by their place in the log's header.
+struct Columns {
+    t: usize,
+    force_ref: usize,
+    force: usize,
+    error: usize,
+    x_d: usize,
+    window: Option<usize>,
+}
+
+impl Columns {
+    fn of(header: &[&str]) -> Option<Self> {
+        let col = |n: &str| header.iter().position(|h| *h == n);
+        Some(Self {
+            t: col("time_s")?,
+            force_ref: col("force_ref_n")?,
+            force: col("force_n")?,
+            error: col("force_error_n")?,
+            x_d: col("x_d_m")?,
+            window: col("window"),
+        })
+    }
+
+    /// One row's values into `s` (a row of another width is left out).
+    fn push(&self, fields: &[&[u8]], width: usize, s: &mut Samples) {
+        if fields.len() != width {
+            return;
+        }
+        let v = |i: usize| {
+            std::str::from_utf8(fields[i])
+                .ok()
+                .and_then(|x| x.parse::<f64>().ok())
+                .unwrap_or(f64::NAN)
+        };
+        s.push(
+            v(self.t),
+            v(self.force_ref),
+            v(self.force),
+            v(self.error),
+            v(self.x_d) * 1e3,
+        );
+    }
+}
+
+/// The lines of a log's body: (number, text without its end).
+fn lines(body: &str) -> impl Iterator<Item = (usize, &str)> {
+    let mut start = 0;
+    memchr::memchr_iter(b'\n', body.as_bytes())
+        .enumerate()
+        .map(move |(k, end)| {
+            let line = &body[start..end];
+            start = end + 1;
+            (k, line.trim_end_matches('\r'))
+        })
+}
+
+/// Field `i` of a CSV line (by byte: no quoting in a run log).
+fn field(line: &str, i: usize) -> Option<&str> {
+    line.split(',').nth(i)
+}
+
+/// A run's log as plot series (a `.csv.gz` is read through gzip): the whole log decimated to
+/// `MAX_POINTS`, the evaluation window's times and the zoom's rows at full resolution; none
+/// without a log.
 pub fn series(dir: &Path, run: &Value) -> Result<Option<Series>, ReportError> {
     let Some(name) = run["csv"].as_str() else {
         return Ok(None);
@@ -111,14 +189,7 @@ pub fn series(dir: &Path, run: &Value) -> Result<Option<Series>, ReportError> {
     let (text, cut) = read_log(&path, name.ends_with(".gz"))?;
     let (head, body) = text.split_once('\n').unwrap_or((&text, ""));
     let header: Vec<&str> = head.trim_end_matches('\r').split(',').collect();
-    let col = |n: &str| header.iter().position(|h| *h == n);
-    let (Some(t), Some(fr), Some(f), Some(er), Some(xd)) = (
-        col("time_s"),
-        col("force_ref_n"),
-        col("force_n"),
-        col("force_error_n"),
-        col("x_d_m"),
-    ) else {
+    let Some(cols) = Columns::of(&header) else {
         return Err(ReportError::Parse {
             path,
             what: "run log",
@@ -135,34 +206,66 @@ pub fn series(dir: &Path, run: &Value) -> Result<Option<Series>, ReportError> {
         ..Default::default()
     };
     let mut fields = Vec::with_capacity(header.len());
-    let mut line_start = 0;
-    for (k, end) in memchr::memchr_iter(b'\n', body.as_bytes()).enumerate() {
-        let line = &body[line_start..end];
-        line_start = end + 1;
+    let mut window: Option<(usize, usize)> = None;
+    for (k, line) in lines(body) {
+        if let Some(w) = cols.window
+            && field(line, w) == Some("true")
+        {
+            window = Some(window.map_or((k, k), |(a, _)| (a, k)));
+        }
         if k % step != 0 {
             continue;
         }
         // the commas by byte: `str::split` with a char pattern cost more than the rest
-        let bytes = line.trim_end_matches('\r').as_bytes();
         fields.clear();
-        fields.extend(bytes.split(|&b| b == b','));
-        if fields.len() != header.len() {
-            continue;
-        }
-        let r = &fields;
-        let v = |i: usize| {
-            std::str::from_utf8(r[i])
-                .ok()
-                .and_then(|x| x.parse::<f64>().ok())
-                .unwrap_or(f64::NAN)
-        };
-        s.t_s.push(v(t));
-        s.force_ref_n.push(v(fr));
-        s.force_n.push(v(f));
-        s.error_n.push(v(er));
-        s.x_d_mm.push(v(xd) * 1e3);
+        fields.extend(line.as_bytes().split(|&b| b == b','));
+        cols.push(&fields, header.len(), &mut s.all);
+    }
+    if let Some(w) = window {
+        zoom(body, &cols, header.len(), step, w, run, &mut s);
     }
     Ok(Some(s))
+}
+
+/// The window's times and the zoom's rows (lines `w.0..=w.1` are the window; every
+/// `step`-th line was drawn): a sine's last periods, else the window's start.
+fn zoom(
+    body: &str,
+    cols: &Columns,
+    width: usize,
+    step: usize,
+    w: (usize, usize),
+    run: &Value,
+    s: &mut Series,
+) {
+    let t = &s.all.t_s;
+    // the time between lines, from the drawn rows (every `step`-th line)
+    let per_line = match (t.first(), t.last()) {
+        (Some(a), Some(b)) if t.len() > 1 && b > a => (b - a) / ((t.len() - 1) * step) as f64,
+        _ => return,
+    };
+    let line_time = |k: usize| t[0] + k as f64 * per_line;
+    s.window_s = Some((line_time(w.0), line_time(w.1)));
+    let (from, to) = match run["frequency_hz"].as_f64().filter(|f| *f > 0.0) {
+        Some(f) => {
+            let n = (ZOOM_PERIODS / f / per_line).round() as usize;
+            (w.1.saturating_sub(n).max(w.0), w.1)
+        }
+        None => {
+            let before = (ZOOM_STEP_S.0 / per_line).round() as usize;
+            let after = (ZOOM_STEP_S.1 / per_line).round() as usize;
+            (w.0.saturating_sub(before), (w.0 + after).min(w.1))
+        }
+    };
+    let every = (to - from + 1).div_ceil(MAX_POINTS).max(1);
+    let mut fields = Vec::with_capacity(width);
+    for (k, line) in lines(body).skip(from).take(to + 1 - from) {
+        if (k - from) % every == 0 {
+            fields.clear();
+            fields.extend(line.as_bytes().split(|&b| b == b','));
+            cols.push(&fields, width, &mut s.zoom);
+        }
+    }
 }
 
 /// A run log's whole lines, and whether it was cut: a gzip stream that ends before its end

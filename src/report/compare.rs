@@ -8,7 +8,7 @@ use serde_json::Value;
 use super::campaign::{Campaign, ReportError, condition, load};
 use super::doc::Written;
 use super::doc::{Block, Doc};
-use super::plots::{self, Bar};
+use super::plots::{self, Bar, Entry, Side, Swatch};
 
 fn num(v: &Value) -> Option<f64> {
     v.as_f64()
@@ -44,6 +44,7 @@ fn table(p: &[(&Value, &Value)]) -> Block {
         "peak % A",
         "peak % B",
         "valid A/B",
+        "changed",
     ];
     let rows = p
         .iter()
@@ -65,10 +66,129 @@ fn table(p: &[(&Value, &Value)]) -> Block {
                 fmt(num(&a["peak_enhancement_pct"])),
                 fmt(num(&b["peak_enhancement_pct"])),
                 format!("{}/{}", v(a), v(b)),
+                if changed(a, b) { "**changed**" } else { "" }.into(),
             ]
         })
         .collect();
     Block::Table(head.iter().map(|s| s.to_string()).collect(), rows)
+}
+
+/// A cell changed when its mean enhancement moved by at least this many points, or its
+/// validity changed.
+pub const CHANGED_POINTS: f64 = 5.0;
+
+/// Whether the cell of `a` and `b` changed.
+fn changed(a: &Value, b: &Value) -> bool {
+    let (ea, eb) = (
+        num(&a["mean_enhancement_pct"]),
+        num(&b["mean_enhancement_pct"]),
+    );
+    let moved = match (ea, eb) {
+        (Some(x), Some(y)) => (y - x).abs() >= CHANGED_POINTS,
+        (None, None) => false,
+        _ => true,
+    };
+    moved || a["valid"] != b["valid"]
+}
+
+/// `v` flattened to dotted keys and their JSON text.
+fn flatten(prefix: &str, v: &Value, out: &mut Vec<(String, String)>) {
+    match v {
+        Value::Object(m) => {
+            for (k, x) in m {
+                let key = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                flatten(&key, x, out);
+            }
+        }
+        _ => out.push((prefix.to_string(), v.to_string())),
+    }
+}
+
+/// Most differing keys listed (the rest counted).
+const MAX_KEYS: usize = 40;
+
+/// The inputs side by side: the digests of profile, bench and plant, then every bench and
+/// plant key whose value differs (dotted), as rows of (what, A, B).
+fn input_differences(a: &Campaign, b: &Campaign) -> Vec<Vec<String>> {
+    let digest = |c: &Campaign, role: &str| -> String {
+        c.manifest["inputs"]
+            .as_array()
+            .and_then(|v| v.iter().find(|i| i["role"] == role))
+            .and_then(|i| i["sha256"].as_str())
+            .map_or("?".into(), |d| d.chars().take(12).collect())
+    };
+    let mut out = Vec::new();
+    for role in ["profile", "bench", "plant"] {
+        let (da, db) = (digest(a, role), digest(b, role));
+        let same = if da == db { "the same" } else { "**differ**" };
+        out.push(vec![
+            format!("{role} sha256 ({same})"),
+            format!("{da}…"),
+            format!("{db}…"),
+        ]);
+    }
+    for part in ["bench", "plant"] {
+        let (mut ka, mut kb) = (Vec::new(), Vec::new());
+        flatten(part, &a.manifest[part], &mut ka);
+        flatten(part, &b.manifest[part], &mut kb);
+        let mut keys: Vec<&String> = ka.iter().chain(&kb).map(|(k, _)| k).collect();
+        keys.sort();
+        keys.dedup();
+        let value = |v: &[(String, String)], k: &str| {
+            v.iter()
+                .find(|(x, _)| x == k)
+                .map_or("(absent)".to_string(), |(_, v)| v.clone())
+        };
+        let differing: Vec<Vec<String>> = keys
+            .iter()
+            .filter(|k| value(&ka, k) != value(&kb, k))
+            .map(|k| vec![format!("`{k}`"), value(&ka, k), value(&kb, k)])
+            .collect();
+        let more = differing.len().saturating_sub(MAX_KEYS);
+        out.extend(differing.into_iter().take(MAX_KEYS));
+        if more > 0 {
+            out.push(vec![
+                format!("… and {more} more {part} keys"),
+                String::new(),
+                String::new(),
+            ]);
+        }
+    }
+    out
+}
+
+/// The figure's bars: a group per condition, a mode per colour, A solid and B light beside
+/// it, a changed cell framed.
+fn compare_bars(p: &[(&Value, &Value)]) -> Vec<Bar> {
+    p.iter()
+        .filter(|(ra, _)| ra["mode"] != "none")
+        .flat_map(|(ra, rb)| {
+            let moved = changed(ra, rb);
+            [(Side::A, *ra), (Side::B, *rb)].map(|(side, r)| Bar {
+                cell: condition(ra),
+                mode: ra["mode"].as_str().unwrap_or("?").into(),
+                side,
+                measured_pct: num(&r["mean_enhancement_pct"]),
+                paper_pct: if side == Side::A {
+                    num(&r["paper_mean_pct"])
+                } else {
+                    None
+                },
+                changed: moved,
+            })
+        })
+        .collect()
+}
+
+/// A folder's last name, for the legend.
+fn short_name(p: &Path) -> String {
+    p.file_name().map_or(p.display().to_string(), |n| {
+        n.to_string_lossy().into_owned()
+    })
 }
 
 /// Compares campaign folders `a` and `b` into the new folder `out` (an existing non-empty
@@ -103,28 +223,35 @@ pub fn write(a: &Path, b: &Path, out: &Path) -> Result<Written, ReportError> {
             cb.runs.len()
         ))],
     };
+    d.blocks.push(Block::Heading(2, "Inputs".into()));
+    d.blocks.push(Block::Table(
+        ["input", "A", "B"].map(String::from).to_vec(),
+        input_differences(&ca, &cb),
+    ));
+    d.blocks.push(Block::Heading(2, "Cells".into()));
+    let moved = p.iter().filter(|(ra, rb)| changed(ra, rb)).count();
+    d.blocks.push(Block::Para(format!(
+        "{moved} of {} cells changed (mean enhancement by ≥ {CHANGED_POINTS} points, or validity).",
+        p.len()
+    )));
     d.blocks.push(table(&p));
-    let bars: Vec<Bar> = p
-        .iter()
-        .filter(|(ra, _)| ra["mode"] != "none")
-        .flat_map(|(ra, rb)| {
-            let cell = format!("{} {}", condition(ra), ra["mode"].as_str().unwrap_or("?"));
-            [("A", *ra), ("B", *rb)].map(|(who, r)| Bar {
-                cell: cell.clone(),
-                mode: who.into(),
-                measured_pct: num(&r["mean_enhancement_pct"]),
-                paper_pct: num(&r["paper_mean_pct"]),
-            })
-        })
-        .collect();
+    let bars = compare_bars(&p);
     let mut figures = Vec::new();
     if !bars.is_empty() {
-        let title = "mean enhancement, A and B (black ticks: the paper)";
+        let title = "mean enhancement per condition, A and B (black ticks: the paper)";
+        let extra = [
+            Entry::new(format!("solid: A, {}", short_name(a)), Swatch::Note),
+            Entry::new(format!("light: B, {}", short_name(b)), Swatch::Note),
+            Entry::new(
+                format!("changed by ≥ {CHANGED_POINTS} points or validity"),
+                Swatch::Line(plots::CHANGED_COLOUR),
+            ),
+        ];
         let dir = bench_config::fsio::subdir(out, "plots")?;
         plots::both(
             &dir.join("compare-mean"),
-            &|x| plots::enhancement_bars(x, title, &bars),
-            &|x| plots::enhancement_bars(x, title, &bars),
+            &|x| plots::enhancement_bars(x, title, &bars, &extra),
+            &|x| plots::enhancement_bars(x, title, &bars, &extra),
         )
         .map_err(|detail| ReportError::Plot {
             name: "compare-mean".into(),

@@ -6,9 +6,11 @@ use std::path::Path;
 
 use serde_json::Value;
 
+use super::bode::{self, Curve, Point};
 use super::campaign::{Campaign, MAX_TIME_SERIES, ReportError, condition, load, series};
 use super::doc::{self, Block, Doc, Written, parallel_map};
-use super::plots::{self, Bar, Curve};
+use super::plots::{self, Bar, Side};
+use super::timeplot;
 
 fn plot_err(name: &str) -> impl Fn(String) -> ReportError + '_ {
     move |detail| ReportError::Plot {
@@ -47,8 +49,8 @@ enum Job<'a> {
     Bars(&'static str, Vec<Bar>),
     Bode(Vec<Curve>),
     Spread(Vec<plots::Group>),
-    /// Condition `i`'s time series over its runs.
-    Time(usize, String, Vec<&'a Value>),
+    /// A condition's time series over its runs, and its figure's file name.
+    Time(String, String, Vec<&'a Value>),
 }
 
 /// Every figure the campaign has, in the report's order, and how many conditions are
@@ -77,10 +79,45 @@ fn jobs(c: &Campaign) -> (Vec<Job<'_>>, usize) {
     }
     let left = by_condition.len().saturating_sub(MAX_TIME_SERIES);
     by_condition.truncate(MAX_TIME_SERIES);
-    for (i, (cond, runs)) in by_condition.into_iter().enumerate() {
-        out.push(Job::Time(i, cond, runs));
+    let mut names: Vec<String> = Vec::new();
+    for (cond, runs) in by_condition {
+        let name = unique(&mut names, format!("time-{}", file_safe(&cond)));
+        out.push(Job::Time(name, cond, runs));
     }
     (out, left)
+}
+
+/// A condition's words as a file name's: letters, digits, `.` and `-` kept, the rest `-`
+/// (`sine-1mm-0.5hz rep 2` → `sine-1mm-0.5hz-rep-2`), at most 80 characters.
+pub fn file_safe(s: &str) -> String {
+    let mut out = String::new();
+    for ch in s.chars() {
+        let keep = ch.is_ascii_alphanumeric() || ch == '.' || ch == '-' || ch == '_';
+        if keep {
+            out.push(ch.to_ascii_lowercase());
+        } else if !out.ends_with('-') {
+            out.push('-');
+        }
+    }
+    let out = out.trim_matches(|c| c == '-' || c == '.').to_string();
+    let out: String = out.chars().take(80).collect();
+    if out.is_empty() {
+        "condition".into()
+    } else {
+        out
+    }
+}
+
+/// `name`, or `name-2`, `name-3`… if taken; recorded as taken.
+fn unique(taken: &mut Vec<String>, name: String) -> String {
+    let mut candidate = name.clone();
+    let mut k = 2;
+    while taken.contains(&candidate) {
+        candidate = format!("{name}-{k}");
+        k += 1;
+    }
+    taken.push(candidate.clone());
+    candidate
 }
 /// Draws one job's figure into `plots/`; none for a time series without any log.
 fn draw(c: &Campaign, job: &Job) -> Result<Option<Drawn>, ReportError> {
@@ -91,8 +128,8 @@ fn draw(c: &Campaign, job: &Job) -> Result<Option<Drawn>, ReportError> {
             let p = figure(
                 c,
                 &format!("enhancement-{which}"),
-                &|a| plots::enhancement_bars(a, &title, b),
-                &|a| plots::enhancement_bars(a, &title, b),
+                &|a| plots::enhancement_bars(a, &title, b, &[]),
+                &|a| plots::enhancement_bars(a, &title, b, &[]),
             )?;
             let values = b
                 .iter()
@@ -102,13 +139,15 @@ fn draw(c: &Campaign, job: &Job) -> Result<Option<Drawn>, ReportError> {
         }
         Job::Bode(cv) => {
             let title = BODE_TITLE;
-            let p = figure(c, "bode", &|a| plots::bode(a, title, cv), &|a| {
-                plots::bode(a, title, cv)
+            let p = figure(c, "bode", &|a| bode::bode(a, title, cv), &|a| {
+                bode::bode(a, title, cv)
             })?;
-            let values = cv
-                .iter()
-                .flat_map(|c| c.points.iter().flat_map(|p| [p.0, p.1, p.2]));
-            (p, title.to_string(), plots::out_of_range(values))
+            let values = cv.iter().flat_map(|c| {
+                c.points
+                    .iter()
+                    .flat_map(|p| [p.f_hz, p.z_n_per_mm, p.phase_deg])
+            });
+            (p, bode_caption(cv), plots::out_of_range(values))
         }
         Job::Spread(s) => {
             let title = "spread of the mean enhancement over repeated or perturbed runs";
@@ -118,17 +157,30 @@ fn draw(c: &Campaign, job: &Job) -> Result<Option<Drawn>, ReportError> {
             let values = s.iter().flat_map(|g| g.values.iter().copied());
             (p, title.to_string(), plots::out_of_range(values))
         }
-        Job::Time(i, cond, runs) => return time_series_figure(c, *i, cond, runs),
+        Job::Time(name, cond, runs) => return time_series_figure(c, name, cond, runs),
     };
     Ok(Some(Drawn { path, alt, absurd }))
 }
 
 const BODE_TITLE: &str = "Z_sf = e / X_L: measured (marks) and the linearised model (dashed)";
 
-/// Condition `i`'s figure of force, error and disturbance per mode (none without a log).
+/// The Bode figure's caption: what it shows, what hollow points are, which modes have no
+/// model line and why.
+fn bode_caption(curves: &[Curve]) -> String {
+    let mut t = format!("{BODE_TITLE}. A colour per mode, a marker per method and amplitude");
+    if curves.iter().any(|c| c.points.iter().any(|p| !p.trusted)) {
+        t += &format!("; {}", bode::HOLLOW_NOTE);
+    }
+    for m in bode::missing_models(curves) {
+        t += &format!("; {m}");
+    }
+    t + "."
+}
+
+/// A condition's figure of force, error and disturbance per mode (none without a log).
 fn time_series_figure(
     c: &Campaign,
-    i: usize,
+    name: &str,
     cond: &str,
     runs: &[&Value],
 ) -> Result<Option<Drawn>, ReportError> {
@@ -140,16 +192,21 @@ fn time_series_figure(
         return Ok(None);
     }
     let title = format!("{cond}: force, error and disturbance per mode");
-    let name = format!("time-{i:03}");
-    let path = figure(c, &name, &|a| plots::time_series(a, &title, &logs), &|a| {
-        plots::time_series(a, &title, &logs)
-    })?;
+    let zoom = runs
+        .first()
+        .map_or(String::new(), |r| super::campaign::zoom_caption(r));
+    let path = figure(
+        c,
+        name,
+        &|a| timeplot::time_series(a, &title, &zoom, &logs),
+        &|a| timeplot::time_series(a, &title, &zoom, &logs),
+    )?;
     let alt = if logs.iter().any(|l| l.cut) {
         format!("{cond} (a log was cut; drawn to its last whole line)")
     } else {
         cond.to_string()
     };
-    let absurd = logs.iter().map(plots::Series::out_of_range).sum();
+    let absurd = logs.iter().map(timeplot::Series::out_of_range).sum();
     Ok(Some(Drawn { path, alt, absurd }))
 }
 
@@ -161,15 +218,17 @@ fn bars(c: &Campaign, which: &str) -> Vec<Bar> {
         .map(|r| Bar {
             cell: condition(r),
             mode: r["mode"].as_str().unwrap_or("?").into(),
+            side: Side::Only,
             measured_pct: r[format!("{which}_enhancement_pct")].as_f64(),
             paper_pct: r[format!("paper_{which}_pct")].as_f64(),
+            changed: false,
         })
         .filter(|b| b.measured_pct.is_some() || b.paper_pct.is_some())
         .collect()
 }
 
-/// The Bode curves from `frequency_response.csv`: measured per mode and method, the model per
-/// mode.
+/// The Bode curves from `frequency_response.csv`: measured per mode, method and amplitude
+/// (each point trusted or not by its harmonic fraction or coherence), the model per mode.
 pub fn curves(response: &(Vec<String>, Vec<Vec<String>>)) -> Vec<Curve> {
     let (h, rows) = response;
     let col = |n: &str| h.iter().position(|x| x == n);
@@ -184,32 +243,48 @@ pub fn curves(response: &(Vec<String>, Vec<Vec<String>>)) -> Vec<Curve> {
     ) else {
         return Vec::new();
     };
-    type Points = Vec<(f64, f64, f64)>;
-    let mut map: BTreeMap<(String, String), Points> = BTreeMap::new();
+    let (amp, hf, coh) = (
+        col("amplitude_mm"),
+        col("harmonic_fraction"),
+        col("coherence"),
+    );
+    type Key = (String, String, Option<u64>);
+    let mut map: BTreeMap<Key, Vec<Point>> = BTreeMap::new();
     for r in rows.iter().filter(|r| r.len() == h.len()) {
         let num = |i: usize| r[i].parse::<f64>().ok();
+        let opt = |i: Option<usize>| i.and_then(num);
+        let a = opt(amp);
         if let (Some(fv), Some(zv), Some(pv)) = (num(f), num(z), num(ph)) {
-            map.entry((r[m].clone(), r[me].clone()))
-                .or_default()
-                .push((fv, zv, pv));
+            let trusted = bode::trusted(opt(hf), opt(coh));
+            let key = (r[m].clone(), r[me].clone(), a.map(f64::to_bits));
+            map.entry(key).or_default().push(point(fv, zv, pv, trusted));
         }
         if let (Some(fv), Some(zv), Some(pv)) = (num(f), num(mz), num(mp)) {
-            map.entry((r[m].clone(), "model".into()))
-                .or_default()
-                .push((fv, zv, pv));
+            let key = (r[m].clone(), "model".into(), None);
+            map.entry(key).or_default().push(point(fv, zv, pv, true));
         }
     }
     map.into_iter()
-        .map(|((mode, method), mut points)| {
-            points.sort_by(|a, b| a.0.total_cmp(&b.0));
-            points.dedup_by(|a, b| a.0 == b.0);
+        .map(|((mode, method, a), mut points)| {
+            points.sort_by(|a, b| a.f_hz.total_cmp(&b.f_hz));
+            points.dedup_by(|a, b| a.f_hz == b.f_hz);
             Curve {
                 mode,
                 method,
+                amplitude_mm: a.map(f64::from_bits),
                 points,
             }
         })
         .collect()
+}
+
+fn point(f_hz: f64, z_n_per_mm: f64, phase_deg: f64, trusted: bool) -> Point {
+    Point {
+        f_hz,
+        z_n_per_mm,
+        phase_deg,
+        trusted,
+    }
 }
 
 /// The mean enhancement of the runs of each disturbance and mode, when some group has at
@@ -269,6 +344,11 @@ pub fn write_with(dir: &Path, threads: usize) -> Result<Written, ReportError> {
             Job::Bode(_) => {
                 d.push(Block::Heading(2, "Dynamic compliance".into()));
                 d.push(Block::Para("Every valid run's Z_sf per frequency (frequency_response.csv); the model is linearised at rest (README, docs/model.md).".into()));
+                if let Job::Bode(cv) = job {
+                    for m in bode::missing_models(cv) {
+                        d.push(Block::Para(format!("{m}.")));
+                    }
+                }
             }
             Job::Spread(_) => d.push(Block::Heading(2, "Robustness".into())),
             Job::Time(..) if !time_heading => {

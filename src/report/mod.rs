@@ -5,8 +5,12 @@
 //!
 //! May use: rt, plan, output, analysis.
 
+pub mod bode;
 pub mod campaign;
 pub mod compare;
 pub mod doc;
+#[cfg(test)]
+mod figure_tests;
 pub mod make;
 pub mod plots;
+pub mod timeplot;

@@ -1,7 +1,8 @@
 //! The report's figures, each as SVG and PNG (plotters; text in the embedded DejaVu Sans, so a
-//! machine without fonts draws the same): a condition's time series with every mode
-//! overlaid (the paper's Figs. 6, 17, 18), the enhancement per cell beside the paper's, the
-//! Bode plot of Z_sf measured and modelled, and the spread of repeated or perturbed runs.
+//! machine without fonts draws the same), and what they share: colours, the legend column
+//! beside the data, markers, axis ranges. Here: the enhancement per cell beside the paper's
+//! and the spread of repeated or perturbed runs; the time series (`timeplot`) and the Bode
+//! plot (`bode`) have their own modules.
 
 use std::path::{Path, PathBuf};
 
@@ -14,7 +15,7 @@ pub const SIZE: (u32, u32) = (1000, 640);
 const FONT: &[u8] = include_bytes!("fonts/DejaVuSans.ttf");
 
 /// Registers the embedded font once (plotters keeps a process-wide table).
-fn font() {
+pub(super) fn font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
@@ -24,7 +25,7 @@ fn font() {
 /// A drawing error, in words.
 pub type PlotResult<T = ()> = Result<T, String>;
 
-fn e<E: std::fmt::Display>(x: E) -> String {
+pub(super) fn e<E: std::fmt::Display>(x: E) -> String {
     x.to_string()
 }
 
@@ -36,11 +37,174 @@ pub fn mode_colour(mode: &str) -> RGBColor {
         "gcf2_gcf3" => RGBColor(44, 160, 44),
         "compound" => RGBColor(214, 39, 40),
         "cross_ff" => RGBColor(148, 103, 189),
-        // the two campaigns of a comparison
-        "A" => RGBColor(120, 120, 120),
-        "B" => RGBColor(23, 190, 207),
-        _ => RGBColor(255, 127, 14),
+        "own_motion_ff" => RGBColor(140, 86, 75),
+        _ => RGBColor(188, 189, 34),
     }
+}
+
+/// The force set-point's colour: no mode's (it was once drawn in `none`'s near-black).
+pub const SETPOINT_COLOUR: RGBColor = RGBColor(255, 127, 14);
+
+/// Width of the legend column at a figure's right (pixels): legends never cover data.
+pub const LEGEND_PX: u32 = 170;
+
+/// A marker's shape: one per amplitude in the Bode plot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Shape {
+    Circle,
+    Triangle,
+    Square,
+    Diamond,
+}
+
+impl Shape {
+    /// The shape of the `i`-th of several (repeats after four).
+    pub fn nth(i: usize) -> Self {
+        [
+            Shape::Circle,
+            Shape::Triangle,
+            Shape::Square,
+            Shape::Diamond,
+        ][i % 4]
+    }
+}
+
+/// What a legend entry shows beside its words.
+#[derive(Debug, Clone, Copy)]
+pub enum Swatch {
+    Line(RGBColor),
+    Dashed(RGBColor),
+    Bar(RGBColor),
+    /// A marker, filled or hollow.
+    Marker(Shape, RGBColor, bool),
+    /// A shaded span (the evaluation window).
+    Shade(RGBColor),
+    /// Words only (a note).
+    Note,
+}
+
+/// One line of a legend.
+#[derive(Debug, Clone)]
+pub struct Entry {
+    pub label: String,
+    pub swatch: Swatch,
+}
+
+impl Entry {
+    pub fn new(label: impl Into<String>, swatch: Swatch) -> Self {
+        Self {
+            label: label.into(),
+            swatch,
+        }
+    }
+}
+
+/// Draws `shape` at `at` (in the area's coordinates).
+pub fn mark<DB: DrawingBackend, CT: plotters::coord::CoordTranslate>(
+    area: &DrawingArea<DB, CT>,
+    shape: Shape,
+    at: CT::From,
+    colour: RGBColor,
+    filled: bool,
+) -> PlotResult
+where
+    CT::From: Clone,
+{
+    let style = if filled {
+        colour.filled()
+    } else {
+        colour.stroke_width(2)
+    };
+    match shape {
+        Shape::Circle => area.draw(&Circle::new(at, 4, style)),
+        Shape::Triangle => area.draw(&TriangleMarker::new(at, 6, style)),
+        Shape::Square => {
+            area.draw(&(EmptyElement::at(at) + Rectangle::new([(-4, -4), (4, 4)], style)))
+        }
+        Shape::Diamond if filled => area.draw(
+            &(EmptyElement::at(at) + Polygon::new(vec![(0, -6), (6, 0), (0, 6), (-6, 0)], style)),
+        ),
+        Shape::Diamond => area.draw(
+            &(EmptyElement::at(at)
+                + PathElement::new(vec![(0, -6), (6, 0), (0, 6), (-6, 0), (0, -6)], style)),
+        ),
+    }
+    .map_err(e)
+}
+
+/// `text` in lines of at most `width` characters, broken between words (a longer word is
+/// a line of its own).
+pub fn wrap_words(text: &str, width: usize) -> Vec<String> {
+    let mut lines: Vec<String> = Vec::new();
+    for word in text.split_whitespace() {
+        match lines.last_mut() {
+            Some(l) if l.chars().count() + 1 + word.chars().count() <= width => {
+                l.push(' ');
+                l.push_str(word);
+            }
+            _ => lines.push(word.to_string()),
+        }
+    }
+    lines
+}
+
+/// Splits `area` into the data (left) and a legend column of `LEGEND_PX` (right).
+pub fn legend_split<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+) -> (DrawingArea<DB, Shift>, DrawingArea<DB, Shift>) {
+    let w = area.dim_in_pixel().0;
+    area.split_horizontally(w.saturating_sub(LEGEND_PX) as i32)
+}
+
+/// Draws `entries` top-down in `area`, a column beside the data; words that do not fit on
+/// one line wrap.
+pub fn legend_column<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    entries: &[Entry],
+) -> PlotResult {
+    let font = ("sans-serif", 13).into_font();
+    let chars = (LEGEND_PX as usize).saturating_sub(34) / 7;
+    let mut y = 14;
+    for en in entries {
+        let (x0, x1) = (6, 26);
+        let line = |pts: Vec<(i32, i32)>, c: RGBColor| {
+            area.draw(&PathElement::new(pts, c.stroke_width(2)))
+                .map_err(e)
+        };
+        match en.swatch {
+            Swatch::Line(c) => line(vec![(x0, y), (x1, y)], c)?,
+            Swatch::Dashed(c) => {
+                line(vec![(x0, y), (x0 + 6, y)], c)?;
+                line(vec![(x0 + 10, y), (x0 + 16, y)], c)?;
+            }
+            Swatch::Bar(c) => area
+                .draw(&Rectangle::new(
+                    [(x0 + 4, y - 5), (x1 - 4, y + 5)],
+                    c.filled(),
+                ))
+                .map_err(e)?,
+            Swatch::Marker(shape, c, filled) => mark(area, shape, ((x0 + x1) / 2, y), c, filled)?,
+            Swatch::Shade(c) => area
+                .draw(&Rectangle::new(
+                    [(x0, y - 6), (x1, y + 6)],
+                    c.mix(0.15).filled(),
+                ))
+                .map_err(e)?,
+            Swatch::Note => {}
+        }
+        let x = if matches!(en.swatch, Swatch::Note) {
+            x0
+        } else {
+            x1 + 6
+        };
+        for line in wrap_words(&en.label, chars.max(8)) {
+            area.draw(&Text::new(line, (x, y - 7), font.clone()))
+                .map_err(e)?;
+            y += 16;
+        }
+        y += 2;
+    }
+    Ok(())
 }
 
 /// A figure's drawing as SVG and as PNG.
@@ -51,8 +215,13 @@ pub type DrawPng<'a> = dyn for<'b> Fn(&DrawingArea<BitMapBackend<'b>, Shift>) ->
 /// memory and written atomically (never through a planted link, never half a figure).
 pub fn both(stem: &Path, draw: &DrawSvg, draw_png: &DrawPng) -> PlotResult<[PathBuf; 2]> {
     font();
-    let svg = stem.with_extension("svg");
-    let png = stem.with_extension("png");
+    // appended, not `with_extension`: a stem such as `time-sine-1mm-0.5hz` has a dot
+    let with = |ext: &str| {
+        let mut name = stem.as_os_str().to_owned();
+        name.push(format!(".{ext}"));
+        PathBuf::from(name)
+    };
+    let (svg, png) = (with("svg"), with("png"));
     let (svg_text, png_bytes) = draw_in_memory(draw, draw_png)?;
     let write = |p: &Path, b: &[u8]| bench_config::fsio::write_atomic(p, b).map_err(e);
     write(&svg, svg_text.as_bytes())?;
@@ -86,33 +255,6 @@ fn draw_in_memory(draw: &DrawSvg, draw_png: &DrawPng) -> PlotResult<(String, Vec
     Ok((text, png_bytes))
 }
 
-/// The series' legend in a white box.
-fn legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
-    c: &mut ChartContext<'a, DB, CT>,
-    position: SeriesLabelPosition,
-) -> PlotResult {
-    c.configure_series_labels()
-        .position(position)
-        .border_style(BLACK)
-        .background_style(WHITE.mix(0.8))
-        .draw()
-        .map_err(e)
-}
-
-/// One mode's samples of a run: time, set-point, force, error, disturbance position (mm).
-#[derive(Debug, Clone, Default)]
-pub struct Series {
-    pub mode: String,
-    pub t_s: Vec<f64>,
-    pub force_ref_n: Vec<f64>,
-    pub force_n: Vec<f64>,
-    pub error_n: Vec<f64>,
-    pub x_d_mm: Vec<f64>,
-    /// The log ended inside a line or a gzip stream (a full disk, a kill): read to its last
-    /// whole line.
-    pub cut: bool,
-}
-
 /// Beyond this magnitude a value is absurd for any axis of the report: it is left out of
 /// the axis range and drawn at the axis' edge (an edited summary with 1e308 once made the
 /// padding infinite and the plotting library loop for ever).
@@ -123,22 +265,6 @@ pub fn out_of_range(v: impl IntoIterator<Item = f64>) -> usize {
     v.into_iter()
         .filter(|x| !(x.is_finite() && x.abs() <= PLOT_LIMIT))
         .count()
-}
-
-impl Series {
-    /// Values of this log a figure cannot place.
-    pub fn out_of_range(&self) -> usize {
-        [
-            &self.t_s,
-            &self.force_ref_n,
-            &self.force_n,
-            &self.error_n,
-            &self.x_d_mm,
-        ]
-        .iter()
-        .map(|v| out_of_range(v.iter().copied()))
-        .sum()
-    }
 }
 
 /// What the report says under a figure with `n` values it could not place.
@@ -153,7 +279,7 @@ pub fn out_of_range_note(n: usize) -> Option<String> {
 /// An axis range that always has a finite, non-zero width: from the finite, not absurd
 /// values, padded by 5 % (and by a millionth of its magnitude, so that one value repeated
 /// still spans something).
-fn range(v: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
+pub(super) fn range(v: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
     let (lo, hi) = v
         .filter(|x| x.is_finite() && x.abs() <= PLOT_LIMIT)
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
@@ -169,7 +295,7 @@ fn range(v: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
 }
 
 /// `v` as drawn on an axis `r`: inside it (a value beyond is drawn at the edge), NaN as NaN.
-fn clip(v: f64, r: &std::ops::Range<f64>) -> f64 {
+pub(super) fn clip(v: f64, r: &std::ops::Range<f64>) -> f64 {
     if v.is_nan() {
         v
     } else {
@@ -177,93 +303,32 @@ fn clip(v: f64, r: &std::ops::Range<f64>) -> f64 {
     }
 }
 
-/// A condition's time series: force (set-point dashed), force error, disturbance position,
-/// one colour per mode.
-pub fn time_series<DB: DrawingBackend>(
-    root: &DrawingArea<DB, Shift>,
-    title: &str,
-    runs: &[Series],
-) -> PlotResult {
-    let root = root.titled(title, ("sans-serif", 22)).map_err(e)?;
-    let panels = root.split_evenly((3, 1));
-    let t = range(runs.iter().flat_map(|r| r.t_s.iter().copied()));
-    type Pick = fn(&Series) -> &Vec<f64>;
-    let rows: [(&str, Pick); 3] = [
-        ("force F (N)", |r| &r.force_n),
-        ("force error e (N)", |r| &r.error_n),
-        ("disturbance x_D (mm)", |r| &r.x_d_mm),
-    ];
-    for (i, (panel, (label, pick))) in panels.iter().zip(rows).enumerate() {
-        let y = range(runs.iter().flat_map(|r| {
-            let mut v = pick(r).clone();
-            if i == 0 {
-                v.extend(&r.force_ref_n);
-            }
-            v
-        }));
-        let mut c = ChartBuilder::on(panel)
-            .margin(6)
-            .x_label_area_size(if i == 2 { 34 } else { 16 })
-            .y_label_area_size(64)
-            .build_cartesian_2d(t.clone(), y.clone())
-            .map_err(e)?;
-        let mut mesh = c.configure_mesh();
-        mesh.y_desc(label).light_line_style(WHITE.mix(0.0));
-        if i == 2 {
-            mesh.x_desc("time (s)");
-        }
-        mesh.draw().map_err(e)?;
-        for r in runs {
-            let colour = mode_colour(&r.mode);
-            let pts = r
-                .t_s
-                .iter()
-                .zip(pick(r))
-                .map(|(&x, &v)| (clip(x, &t), clip(v, &y)));
-            let s = c
-                .draw_series(LineSeries::new(pts, colour.stroke_width(1)))
-                .map_err(e)?;
-            if i == 1 {
-                s.label(r.mode.clone()).legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
-                });
-            }
-        }
-        if i == 0
-            && let Some(r) = runs.first()
-        {
-            let pts: Vec<(f64, f64)> = r
-                .t_s
-                .iter()
-                .copied()
-                .zip(r.force_ref_n.iter().copied())
-                .map(|(x, v)| (clip(x, &t), clip(v, &y)))
-                .collect();
-            c.draw_series(DashedLineSeries::new(pts, 6, 4, BLACK.stroke_width(1)))
-                .map_err(e)?
-                .label("set-point")
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK));
-        }
-        if i < 2 {
-            legend(&mut c, SeriesLabelPosition::UpperRight)?;
-        }
-    }
-    Ok(())
+/// Which campaign a bar is of: the only one, or A or B of a comparison (B drawn lighter).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Side {
+    Only,
+    A,
+    B,
 }
 
-/// One bar of the enhancement chart: a cell, a mode, the measured and the paper's value.
+/// One bar of the enhancement chart: a cell, a mode, the measured and the paper's value;
+/// `changed` frames it in red (a comparison's cell that moved).
 #[derive(Debug, Clone)]
 pub struct Bar {
     pub cell: String,
     pub mode: String,
+    pub side: Side,
     pub measured_pct: Option<f64>,
     pub paper_pct: Option<f64>,
+    pub changed: bool,
 }
+
+/// The red of a changed cell's frame.
+pub const CHANGED_COLOUR: RGBColor = RGBColor(220, 0, 0);
 
 /// A chart whose x axis holds `n` categories centred on 0, 1, …, and `y` upwards.
 fn category_chart<'a, DB: DrawingBackend>(
     root: &'a DrawingArea<DB, Shift>,
-    title: &str,
     n: usize,
     y: std::ops::Range<f64>,
 ) -> PlotResult<
@@ -275,12 +340,64 @@ fn category_chart<'a, DB: DrawingBackend>(
 > {
     let n = n.max(1) as f64;
     ChartBuilder::on(root)
-        .caption(title, ("sans-serif", 22))
         .margin(10)
-        .x_label_area_size(36)
+        .x_label_area_size(if n > UPRIGHT_CATEGORIES as f64 {
+            110
+        } else {
+            36
+        })
         .y_label_area_size(56)
         .build_cartesian_2d(-0.5..n - 0.5, y)
         .map_err(e)
+}
+
+/// Most categories labelled upright; more are written turned, top to bottom.
+const UPRIGHT_CATEGORIES: usize = 10;
+
+/// Category names on the x axis: upright for a few, turned for many (so that 54 of them no
+/// longer smear into each other), drawn by hand below the axis (plotters' own turned labels
+/// start inside the plot).
+fn category_mesh<DB: DrawingBackend>(
+    c: &mut ChartContext<
+        '_,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    area: &DrawingArea<DB, Shift>,
+    names: &[String],
+    y_desc: &str,
+) -> PlotResult {
+    let n = names.len();
+    let upright = n <= UPRIGHT_CATEGORIES;
+    c.configure_mesh()
+        .y_desc(y_desc)
+        .x_labels(2 * n + 1)
+        .x_label_formatter(&|x| {
+            if upright {
+                centre_label(names, *x)
+            } else {
+                String::new()
+            }
+        })
+        .x_label_style(("sans-serif", 11))
+        .light_line_style(WHITE.mix(0.0))
+        .draw()
+        .map_err(e)?;
+    if upright {
+        return Ok(());
+    }
+    let base = area.get_base_pixel();
+    let y0 = c.y_range().start;
+    let font = ("sans-serif", 11)
+        .into_font()
+        .transform(FontTransform::Rotate90);
+    for (i, name) in names.iter().enumerate() {
+        let (px, py) = c.backend_coord(&(i as f64, y0));
+        let at = (px - base.0 + 6, py - base.1 + 6);
+        let short: String = name.chars().take(18).collect();
+        area.draw(&Text::new(short, at, font.clone())).map_err(e)?;
+    }
+    Ok(())
 }
 
 /// A category axis's label: the name at an integer position, nothing between.
@@ -293,8 +410,8 @@ fn centre_label(names: &[String], x: f64) -> String {
 }
 
 /// The distinct values in their first order.
-fn distinct<'a>(v: impl Iterator<Item = &'a str>) -> Vec<&'a str> {
-    let mut out: Vec<&str> = Vec::new();
+fn distinct<T: PartialEq + Clone>(v: impl Iterator<Item = T>) -> Vec<T> {
+    let mut out: Vec<T> = Vec::new();
     for x in v {
         if !out.contains(&x) {
             out.push(x);
@@ -303,139 +420,70 @@ fn distinct<'a>(v: impl Iterator<Item = &'a str>) -> Vec<&'a str> {
     out
 }
 
-/// Enhancement per cell and mode as bars, the paper's value as a black tick on each.
+/// Enhancement per cell (a group on the x axis) and mode (a bar in it, coloured), the
+/// paper's value as a black tick on a bar, a changed cell framed in red; the legend in the
+/// column at the right with `extra` entries after the modes.
 pub fn enhancement_bars<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     title: &str,
     bars: &[Bar],
+    extra: &[Entry],
 ) -> PlotResult {
-    let cells = distinct(bars.iter().map(|b| b.cell.as_str()));
-    let modes = distinct(bars.iter().map(|b| b.mode.as_str()));
+    let root = root.titled(title, ("sans-serif", 20)).map_err(e)?;
+    let (data, legend) = legend_split(&root);
+    let cells = distinct(bars.iter().map(|b| b.cell.clone()));
+    let slots = distinct(bars.iter().map(|b| (b.mode.clone(), b.side)));
     let values = bars
         .iter()
         .flat_map(|b| [b.measured_pct, b.paper_pct])
         .flatten();
     let y = range(values.chain([0.0, 100.0]));
-    let mut c = category_chart(root, title, cells.len(), y.clone())?;
-    let labels: Vec<String> = cells.iter().map(|c| c.to_string()).collect();
-    c.configure_mesh()
-        .y_desc("enhancement (%)")
-        .x_labels(2 * cells.len() + 1)
-        .x_label_formatter(&move |x| centre_label(&labels, *x))
-        .x_label_style(("sans-serif", 11))
-        .light_line_style(WHITE.mix(0.0))
-        .draw()
-        .map_err(e)?;
-    let w = 0.8 / modes.len().max(1) as f64;
-    for (mi, mode) in modes.iter().enumerate() {
-        let colour = mode_colour(mode);
-        let mine: Vec<(f64, &Bar)> = bars
-            .iter()
-            .filter(|b| b.mode == *mode)
-            .filter_map(|b| {
-                cells
-                    .iter()
-                    .position(|c| *c == b.cell)
-                    .map(|ci| (ci as f64 - 0.4 + w * mi as f64, b))
-            })
-            .collect();
-        c.draw_series(mine.iter().filter_map(|(x, b)| {
-            b.measured_pct
-                .map(|v| Rectangle::new([(*x, 0.0), (x + w * 0.9, clip(v, &y))], colour.filled()))
-        }))
-        .map_err(e)?
-        .label(mode.to_string())
-        .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], colour.filled()));
-        c.draw_series(mine.iter().filter_map(|(x, b)| {
-            b.paper_pct.map(|v| {
-                let v = clip(v, &y);
-                PathElement::new(vec![(*x, v), (x + w * 0.9, v)], BLACK.stroke_width(3))
-            })
-        }))
-        .map_err(e)?;
-    }
-    legend(&mut c, SeriesLabelPosition::UpperRight)
-}
-
-/// One curve of the Bode plot: a mode's measured points (one method) or its model line.
-#[derive(Debug, Clone)]
-pub struct Curve {
-    pub mode: String,
-    /// `stepped_sine`, `chirp`, `multisine` or `model`.
-    pub method: String,
-    pub points: Vec<(f64, f64, f64)>,
-}
-
-/// |Z_sf| (dB re 1 N/mm) and phase against log frequency; measurements as marks, the model
-/// as lines.
-pub fn bode<DB: DrawingBackend>(
-    root: &DrawingArea<DB, Shift>,
-    title: &str,
-    curves: &[Curve],
-) -> PlotResult {
-    let root = root.titled(title, ("sans-serif", 22)).map_err(e)?;
-    let (top, bottom) = root.split_vertically(SIZE.1 as i32 / 2);
-    let f = curves
-        .iter()
-        .flat_map(|c| c.points.iter().map(|p| p.0))
-        .filter(|f| *f > 0.0 && *f <= PLOT_LIMIT);
-    let (lo, hi) = f.fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
-    let (lo, hi) = if lo.is_finite() && hi > lo {
-        (lo / 1.2, hi * 1.2)
-    } else {
-        (0.1, 20.0)
-    };
-    for (i, panel) in [top, bottom].iter().enumerate() {
-        let pick = |p: &(f64, f64, f64)| if i == 0 { 20.0 * p.1.log10() } else { p.2 };
-        let y = range(curves.iter().flat_map(|c| c.points.iter().map(pick)));
-        let mut c = ChartBuilder::on(panel)
-            .margin(8)
-            .x_label_area_size(if i == 1 { 34 } else { 16 })
-            .y_label_area_size(64)
-            .build_cartesian_2d((lo..hi).log_scale(), y.clone())
-            .map_err(e)?;
-        let mut mesh = c.configure_mesh();
-        mesh.y_desc(if i == 0 {
-            "|Z_sf| (dB re 1 N/mm)"
+    let mut c = category_chart(&data, cells.len(), y.clone())?;
+    category_mesh(&mut c, &data, &cells, "enhancement (%)")?;
+    let w = 0.8 / slots.len().max(1) as f64;
+    let area = c.plotting_area();
+    for b in bars {
+        let (Some(ci), Some(si)) = (
+            cells.iter().position(|c| *c == b.cell),
+            slots.iter().position(|s| s.0 == b.mode && s.1 == b.side),
+        ) else {
+            continue;
+        };
+        let x = ci as f64 - 0.4 + w * si as f64;
+        let colour = mode_colour(&b.mode);
+        let fill = if b.side == Side::B {
+            colour.mix(0.45).filled()
         } else {
-            "phase (°)"
-        });
-        if i == 1 {
-            mesh.x_desc("frequency (Hz)");
-        }
-        mesh.draw().map_err(e)?;
-        for cv in curves {
-            let colour = mode_colour(&cv.mode);
-            let pts: Vec<(f64, f64)> = cv
-                .points
-                .iter()
-                .map(|p| (p.0.clamp(lo, hi), clip(pick(p), &y)))
-                .collect();
-            let name = format!("{} {}", cv.mode, cv.method);
-            if cv.method == "model" {
-                let s = c
-                    .draw_series(DashedLineSeries::new(pts, 8, 4, colour.stroke_width(2)))
+            colour.filled()
+        };
+        if let Some(v) = b.measured_pct {
+            let top = clip(v, &y);
+            area.draw(&Rectangle::new([(x, 0.0), (x + w * 0.9, top)], fill))
+                .map_err(e)?;
+            if b.changed {
+                let frame = CHANGED_COLOUR.stroke_width(2);
+                area.draw(&Rectangle::new([(x, 0.0), (x + w * 0.9, top)], frame))
                     .map_err(e)?;
-                if i == 0 {
-                    s.label(name).legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
-                    });
-                }
-            } else {
-                let s = c
-                    .draw_series(pts.iter().map(|p| Circle::new(*p, 4, colour.filled())))
-                    .map_err(e)?;
-                if i == 0 {
-                    s.label(name)
-                        .legend(move |(x, y)| Circle::new((x + 9, y), 4, colour.filled()));
-                }
             }
         }
-        if i == 0 {
-            legend(&mut c, SeriesLabelPosition::UpperLeft)?;
+        if let Some(v) = b.paper_pct {
+            let v = clip(v, &y);
+            let tick = PathElement::new(vec![(x, v), (x + w * 0.9, v)], BLACK.stroke_width(3));
+            area.draw(&tick).map_err(e)?;
         }
     }
-    Ok(())
+    let mut entries: Vec<Entry> = distinct(bars.iter().map(|b| b.mode.clone()))
+        .into_iter()
+        .map(|m| {
+            let colour = mode_colour(&m);
+            Entry::new(m, Swatch::Bar(colour))
+        })
+        .collect();
+    if bars.iter().any(|b| b.paper_pct.is_some()) {
+        entries.push(Entry::new("the paper (black tick)", Swatch::Line(BLACK)));
+    }
+    entries.extend_from_slice(extra);
+    legend_column(&legend, &entries)
 }
 
 /// One group of the spread figure: a disturbance and a mode, the mean enhancement of each of
@@ -447,54 +495,62 @@ pub struct Group {
     pub values: Vec<f64>,
 }
 
-/// The spread of the mean enhancement over repeated or perturbed runs: each run a mark, the
-/// range a line, per disturbance and mode.
+/// The spread of the mean enhancement over repeated or perturbed runs: a disturbance per
+/// x group, a mode per colour in it, each run a mark and the range a line.
 pub fn spread<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     title: &str,
     groups: &[Group],
 ) -> PlotResult {
+    let root = root.titled(title, ("sans-serif", 20)).map_err(e)?;
+    let (data, legend) = legend_split(&root);
     let y = range(
         groups
             .iter()
             .flat_map(|g| g.values.iter().copied())
             .chain([0.0]),
     );
-    let mut c = category_chart(root, title, groups.len(), y.clone())?;
-    let names: Vec<String> = groups
-        .iter()
-        .map(|g| format!("{} {}", g.label, g.mode))
-        .collect();
-    c.configure_mesh()
-        .y_desc("mean enhancement (%)")
-        .x_labels(2 * groups.len() + 1)
-        .x_label_formatter(&move |x| centre_label(&names, *x))
-        .x_label_style(("sans-serif", 11))
-        .draw()
-        .map_err(e)?;
-    for (i, g) in groups.iter().enumerate() {
-        let (colour, x, v) = (mode_colour(&g.mode), i as f64, &g.values);
+    let labels = distinct(groups.iter().map(|g| g.label.clone()));
+    let modes = distinct(groups.iter().map(|g| g.mode.clone()));
+    let mut c = category_chart(&data, labels.len(), y.clone())?;
+    category_mesh(&mut c, &data, &labels, "mean enhancement (%)")?;
+    let w = 0.8 / modes.len().max(1) as f64;
+    let area = c.plotting_area();
+    for g in groups {
+        let (Some(li), Some(mi)) = (
+            labels.iter().position(|l| *l == g.label),
+            modes.iter().position(|m| *m == g.mode),
+        ) else {
+            continue;
+        };
+        let (colour, v) = (mode_colour(&g.mode), &g.values);
+        let x = li as f64 - 0.4 + w * (mi as f64 + 0.5);
         let k = v.len().max(1) as f64;
-        c.draw_series(v.iter().enumerate().map(|(j, v)| {
-            Circle::new(
-                (x - 0.2 + 0.4 * j as f64 / k, clip(*v, &y)),
-                3,
-                colour.filled(),
-            )
-        }))
-        .map_err(e)?;
+        for (j, v) in v.iter().enumerate() {
+            let at = (x - 0.3 * w + 0.6 * w * j as f64 / k, clip(*v, &y));
+            area.draw(&Circle::new(at, 3, colour.filled())).map_err(e)?;
+        }
         let (lo, hi) = v
             .iter()
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| {
                 (a.min(*y), b.max(*y))
             });
         if lo.is_finite() {
-            c.draw_series([PathElement::new(
+            let line = PathElement::new(
                 vec![(x, clip(lo, &y)), (x, clip(hi, &y))],
                 colour.stroke_width(2),
-            )])
-            .map_err(e)?;
+            );
+            area.draw(&line).map_err(e)?;
         }
     }
-    Ok(())
+    let entries: Vec<Entry> = modes
+        .iter()
+        .map(|m| {
+            Entry::new(
+                m.clone(),
+                Swatch::Marker(Shape::Circle, mode_colour(m), true),
+            )
+        })
+        .collect();
+    legend_column(&legend, &entries)
 }

@@ -253,31 +253,7 @@ impl Trajectory {
                 x_m: a_m,
                 v_m_s: 0.0,
             },
-            Trajectory::Chirp {
-                a_m,
-                f0_hz,
-                f1_hz,
-                lead_s,
-                duration_s,
-                lead_out_s,
-            } => {
-                // the frequency sweeps after the lead-in (at f0 during it) and stays at f1
-                // during the lead-out
-                let sweep = (duration_s - lead_s).max(f64::MIN_POSITIVE);
-                let k = (f1_hz - f0_hz) / sweep;
-                let ts = (t - lead_s).max(0.0);
-                let (swept, phase) = if ts <= sweep {
-                    (ts, TAU * (f0_hz * t + 0.5 * k * ts * ts))
-                } else {
-                    (sweep, TAU * (f0_hz * t + k * sweep * (ts - 0.5 * sweep)))
-                };
-                let (w, dw) = fade(t, lead_s, duration_s, lead_out_s);
-                let (s, c) = (libm::sin(phase), libm::cos(phase));
-                RefPoint {
-                    x_m: a_m * w * s,
-                    v_m_s: a_m * (dw * s + w * TAU * (f0_hz + k * swept) * c),
-                }
-            }
+            Trajectory::Chirp { .. } => chirp_at(self, t),
             Trajectory::Multisine {
                 ref lines,
                 gain_m,
@@ -303,6 +279,37 @@ impl Trajectory {
                 v_m_s: 0.0,
             }
         }
+    }
+}
+
+/// A chirp at `t` into its window: the frequency sweeps after the lead-in (at f0 during it)
+/// and stays at f1 during the lead-out.
+fn chirp_at(chirp: &Trajectory, t: f64) -> RefPoint {
+    use std::f64::consts::TAU;
+    let Trajectory::Chirp {
+        a_m,
+        f0_hz,
+        f1_hz,
+        lead_s,
+        duration_s,
+        lead_out_s,
+    } = *chirp
+    else {
+        return RefPoint::default();
+    };
+    let sweep = (duration_s - lead_s).max(f64::MIN_POSITIVE);
+    let k = (f1_hz - f0_hz) / sweep;
+    let ts = (t - lead_s).max(0.0);
+    let (swept, phase) = if ts <= sweep {
+        (ts, TAU * (f0_hz * t + 0.5 * k * ts * ts))
+    } else {
+        (sweep, TAU * (f0_hz * t + k * sweep * (ts - 0.5 * sweep)))
+    };
+    let (w, dw) = fade(t, lead_s, duration_s, lead_out_s);
+    let (s, c) = (libm::sin(phase), libm::cos(phase));
+    RefPoint {
+        x_m: a_m * w * s,
+        v_m_s: a_m * (dw * s + w * TAU * (f0_hz + k * swept) * c),
     }
 }
 
