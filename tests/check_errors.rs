@@ -56,8 +56,8 @@ fn every_profile_error_has_its_exact_message() {
         ("csv-missing", run(r#"{ type = "csv", file = "/nonexistent/x.csv" }"#), "3:38: runs[0].disturbance.file: /nonexistent/x.csv: cannot read: No such file or directory (os error 2)"),
         ("csv-dev-zero", run(r#"{ type = "csv", file = "/dev/zero" }"#), "3:38: runs[0].disturbance.file: /dev/zero: a device, not a regular file; a configuration or trajectory file must be one"),
         ("settle-inf", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nsettle_s = inf\n"), "5:12: runs[0].settle_s: inf is outside [0, 86400] (a finite number is needed)"),
-        ("setpoint-text", format!("name = \"x\"\n[defaults]\nforce_setpoint_n = \"1 kN\"\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:20: invalid type: string \"1 kN\", expected a force in N (a number such as 1000.0) or a sine table { offset_n, amplitude_n, frequency_hz }"),
-        ("setpoint-sine-field", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nforce_setpoint_n = {{ offset_n = 0.0, amplitude = 1.0, frequency_hz = 1.0 }}\n"), "5:20: unknown field `amplitude`, expected one of `offset_n`, `amplitude_n`, `frequency_hz`; did you mean `amplitude_n`?"),
+        ("setpoint-text", format!("name = \"x\"\n[defaults]\nforce_setpoint_n = \"1 kN\"\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:20: force_setpoint_n: invalid type: string \"1 kN\", expected a force in N (a number such as 1000.0) or a sine table { offset_n, amplitude_n, frequency_hz }"),
+        ("setpoint-sine-field", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nforce_setpoint_n = {{ offset_n = 0.0, amplitude = 1.0, frequency_hz = 1.0 }}\n"), "5:38: unknown field `amplitude`, expected one of `offset_n`, `amplitude_n`, `frequency_hz`; did you mean `amplitude_n`?"),
         ("setpoint-integer", format!("name = \"x\"\n[defaults]\nforce_setpoint_n = 9500\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:20: defaults.force_setpoint_n: the set-point reaches 9500 N, beyond the force limit force_abs_n = 8000 N"),
         ("setpoint-nan", format!("name = \"x\"\n[defaults]\nforce_setpoint_n = nan\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:20: defaults.force_setpoint_n: NaN is not a finite force"),
         ("setpoint-sine-nan", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nforce_setpoint_n = {{ offset_n = 0.0, amplitude_n = nan, frequency_hz = 1.0 }}\n"), "5:52: runs[0].force_setpoint_n.amplitude_n: NaN is not a finite force"),
@@ -104,6 +104,45 @@ fn every_profile_error_has_its_exact_message() {
     }
     assert!(failed.is_empty(), "{}", failed.join("\n"));
     println!("{} profile error paths checked", cases.len());
+}
+
+/// A person fixes a file in one go: every error of it at once, in the file's order, each at
+/// its own line — type errors (serde alone stops at the first), a misspelt field, a wrong
+/// type in another run, an error in `[defaults]` (which once hid the matrix's), an amplitude
+/// beyond the stroke at its element of `amplitude_mm` (it once pointed at the frequency's
+/// line) and a frequency beyond a quarter of the loop rate at its element.
+#[test]
+fn every_error_of_a_profile_is_said_at_once_each_at_its_line() {
+    let text = r#"name = "bad"
+[defaults]
+settle_s = -1.0
+transient_s = "x"
+[[matrix]]
+disturbance = "sine"
+amplitude_mm = [1.0, 400.0]
+frequency_hz = [0.5,
+  9000.0]
+cycles = 2
+mode = ["none", "gcf1"]
+[[runs]]
+disturbance = { type = "sine", amplitude_mm = 1.0, frequncy_hz = 2.0, cycles = 2 }
+mode = "none"
+force_setpoint_n = "1 kN"
+"#;
+    let err = check("all-at-once", text);
+    let lines: Vec<&str> = err.lines().collect();
+    let want = [
+        "3:12: defaults.settle_s: -1 is outside [0, 86400] (a finite number is needed)",
+        "4:15: transient_s: invalid type: string \"x\", expected a number",
+        "7:22: matrix[0].amplitude_mm[1]: amplitude 400 mm is outside the ±25 mm stroke half",
+        "9:3: matrix[0].frequency_hz[1]: 9000 must be positive and at most 250",
+        "13:52: unknown field `frequncy_hz`",
+        "15:20: force_setpoint_n: invalid type: string \"1 kN\", expected a force in N",
+    ];
+    assert_eq!(lines.len(), want.len(), "{err}");
+    for (got, want) in lines.iter().zip(want) {
+        assert!(got.starts_with(want), "got  {got}\nwant {want}");
+    }
 }
 
 #[test]
@@ -303,7 +342,7 @@ fn bench_and_plant_errors_name_the_file_line_and_column() {
             "beta_e_pa = 8.0e8",
             "beta_e_pa = \"stiff\"",
             format!(
-                "{}:13: invalid type: string \"stiff\", expected f64",
+                "{}:13: beta_e_pa: invalid type: string \"stiff\", expected a number",
                 line_of(&plant, "beta_e_pa")
             ),
         ),

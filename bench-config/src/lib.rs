@@ -1087,8 +1087,7 @@ impl BenchConfig {
         file: &Path,
         edit: impl FnOnce(&mut RawBench),
     ) -> Result<Self, ConfigErrors> {
-        let mut raw: RawBench =
-            toml::from_str(text).map_err(|e| located::place_toml(file, text, &e))?;
+        let mut raw: RawBench = located::from_toml_all(file, text)?;
         edit(&mut raw);
         let mut cfg = raw
             .validate()

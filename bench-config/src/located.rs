@@ -196,16 +196,93 @@ pub fn place(file: &Path, text: &str, errors: Vec<FieldError>) -> ConfigErrors {
     )
 }
 
-/// A serde/TOML error of `text` placed at its line and column.
+/// A serde/TOML error of `text` placed at its line and column, named by the key it is the
+/// value of and said in plain words (`transient_s: invalid type: string "x", expected a
+/// number`).
 pub fn place_toml(file: &Path, text: &str, e: &toml::de::Error) -> ConfigErrors {
-    let (line, col) = line_col(text, e.span().map_or(0, |s| s.start));
+    let at = e.span().map_or(0, |s| unknown_key_at(text, s, e.message()));
+    let (line, col) = line_col(text, at);
+    let message = plain_types(&with_suggestion(e.message().trim()));
+    let message = match key_before(text, at) {
+        Some(k) if message.starts_with("invalid ") => format!("{k}: {message}"),
+        _ => message,
+    };
     ConfigError::At {
         file: file.to_path_buf(),
         line,
         col,
-        message: with_suggestion(e.message().trim()),
+        message,
     }
     .into()
+}
+
+/// Where an unknown field's key is inside `span` (toml points at the whole inline table:
+/// `{ type = "sine", …, frequncy_hz = 2.0 }` is one span), else the span's start.
+fn unknown_key_at(text: &str, span: Range<usize>, message: &str) -> usize {
+    let key = message
+        .strip_prefix("unknown field `")
+        .and_then(|r| r.split('`').next());
+    let (Some(key), Some(inner)) = (key, text.get(span.clone())) else {
+        return span.start;
+    };
+    let mut from = 0;
+    while let Some(i) = inner[from..].find(key) {
+        let k = from + i;
+        let before = inner[..k].chars().next_back();
+        let after = inner[k + key.len()..].trim_start();
+        let starts = before.is_none_or(|c| c == '{' || c == ',' || c.is_whitespace());
+        if starts && after.starts_with('=') {
+            return span.start + k;
+        }
+        from = k + key.len();
+    }
+    span.start
+}
+
+/// serde's Rust type names in a person's words.
+fn plain_types(message: &str) -> String {
+    [
+        ("expected f64", "expected a number"),
+        ("expected u32", "expected a whole number ≥ 0"),
+        ("expected u64", "expected a whole number ≥ 0"),
+        ("expected u8", "expected a whole number ≥ 0"),
+        ("expected u16", "expected a whole number ≥ 0"),
+        ("expected i64", "expected a whole number"),
+        ("expected usize", "expected a whole number ≥ 0"),
+    ]
+    .iter()
+    .fold(message.to_string(), |m, (from, to)| m.replace(from, to))
+}
+
+/// The key whose value starts at `offset` (`transient_s` in `transient_s = "x"`, `b` in
+/// `{ a = 1, b = "x" }`), when the line says it.
+fn key_before(text: &str, offset: usize) -> Option<String> {
+    let mut end = offset.min(text.len());
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    let line = text[..end].rsplit('\n').next()?;
+    let (left, value) = line.rsplit_once('=')?;
+    if !value.trim().is_empty() {
+        return None;
+    }
+    let key = left
+        .rsplit(['{', ',', ' '])
+        .find(|k| !k.trim().is_empty())?
+        .trim();
+    let ok = !key.is_empty()
+        && key
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "_-.\"".contains(c));
+    ok.then(|| key.to_string())
+}
+
+/// `errors` in the order of the file (line, then column; errors without a place first).
+pub fn sort_by_place(errors: &mut [ConfigError]) {
+    errors.sort_by_key(|e| match e {
+        ConfigError::At { line, col, .. } => (*line, *col),
+        _ => (0, 0),
+    });
 }
 
 /// serde's "unknown field `x`, expected one of `a`, `b`" (or "unknown variant …") with
@@ -477,6 +554,182 @@ mod tests {
             e.to_string()
                 .starts_with("/nonexistent/x.toml: cannot read: "),
             "{e}"
+        );
+    }
+}
+
+/// `text` deserialized as `T`, or every error of it, not only serde's first (see
+/// `from_toml_lenient`).
+pub fn from_toml_all<T: serde::de::DeserializeOwned>(
+    file: &Path,
+    text: &str,
+) -> Result<T, ConfigErrors> {
+    match from_toml_lenient(file, text) {
+        (Some(v), errors) if errors.is_empty() => Ok(v),
+        (_, errors) => Err(ConfigErrors(errors)),
+    }
+}
+
+/// `text` deserialized as `T` with every error of it, not only serde's first: after each
+/// error the smallest value it points at (a key of a table, an element of an array) is taken
+/// out and the rest deserialized again, so that a misspelt field in one run no longer hides
+/// a wrong type in the next (at most `MAX_ERRORS`). A "missing field" that only the taking
+/// out caused is not said. The value is what deserialized once the bad parts were out (so
+/// that the caller can check the rest too), none if nothing did.
+pub fn from_toml_lenient<T: serde::de::DeserializeOwned>(
+    file: &Path,
+    text: &str,
+) -> (Option<T>, Vec<ConfigError>) {
+    let first = match toml::from_str::<T>(text) {
+        Ok(v) => return (Some(v), Vec::new()),
+        Err(e) => e,
+    };
+    let Ok(root) = toml::de::DeTable::parse(text) else {
+        return (None, place_toml(file, text, &first).0);
+    };
+    let mut doc = Spanned::new(root.span(), DeValue::Table(root.into_inner()));
+    let mut removed: Vec<String> = Vec::new();
+    let mut found: Vec<toml::de::Error> = Vec::new();
+    let mut value = None;
+    for _ in 0..MAX_ERRORS {
+        let e = match T::deserialize(toml::de::ValueDeserializer::from(doc.clone())) {
+            Ok(v) => {
+                value = Some(v);
+                break;
+            }
+            Err(e) => e,
+        };
+        let ours = missing_field(e.message()).is_some_and(|k| removed.iter().any(|r| *r == k));
+        if !ours {
+            found.push(e.clone());
+        }
+        let Some(span) = e.span() else { break };
+        match take_out(&mut doc, &span) {
+            Some(key) => removed.push(key),
+            None => break,
+        }
+    }
+    if found.is_empty() {
+        found.push(first);
+    }
+    found.sort_by_key(|e| e.span().map_or(0, |s| s.start));
+    found.dedup_by(|a, b| a.span() == b.span() && a.message() == b.message());
+    let errors = found
+        .iter()
+        .flat_map(|e| place_toml(file, text, e).0)
+        .collect();
+    (value, errors)
+}
+
+/// Most errors `from_toml_all` collects from one file.
+pub const MAX_ERRORS: usize = 64;
+
+use toml::Spanned;
+
+/// The field serde says is missing (`missing field `k``), if that is the error.
+fn missing_field(message: &str) -> Option<&str> {
+    message.strip_prefix("missing field `")?.split('`').next()
+}
+
+/// Takes the smallest value containing `span` out of `v`: returns its key (an array element
+/// is named by its place), none when nothing in `v` holds `span`. Searched depth first: a
+/// `[table]`'s own span is its header only, so every child is looked into.
+fn take_out(v: &mut Spanned<DeValue>, span: &std::ops::Range<usize>) -> Option<String> {
+    let inside = |s: std::ops::Range<usize>| s.start <= span.start && span.end <= s.end;
+    let container = |x: &DeValue| matches!(x, DeValue::Table(_) | DeValue::Array(_));
+    match v.get_mut() {
+        DeValue::Table(t) => {
+            let keys: Vec<_> = t.iter().map(|(k, _)| k.clone()).collect();
+            for key in keys {
+                let name = key.get_ref().to_string();
+                let Some(val) = t.get_mut(&key) else { continue };
+                let here = inside(val.span());
+                let whole = inside(key.span())
+                    || val.span() == *span
+                    || (here && !container(val.get_ref()));
+                if !whole {
+                    if let Some(found) = take_out(val, span) {
+                        return Some(found);
+                    }
+                    if !here {
+                        continue;
+                    }
+                }
+                t.remove(&key);
+                return Some(name);
+            }
+            None
+        }
+        DeValue::Array(a) => {
+            use std::ops::DerefMut;
+            for i in 0..a.len() {
+                let x = &mut a.deref_mut()[i];
+                let here = inside(x.span());
+                let whole = x.span() == *span || (here && !container(x.get_ref()));
+                if !whole {
+                    if let Some(found) = take_out(x, span) {
+                        return Some(found);
+                    }
+                    if !here {
+                        continue;
+                    }
+                }
+                let mut rest = toml::de::DeArray::new();
+                for (k, x) in a.iter().enumerate() {
+                    if k != i {
+                        rest.push(x.clone());
+                    }
+                }
+                *a = rest;
+                return Some(format!("[{i}]"));
+            }
+            None
+        }
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod every_error {
+    #[derive(serde::Deserialize, Debug)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Part {
+        a: f64,
+        b: Vec<f64>,
+        c: Option<u32>,
+    }
+
+    #[derive(serde::Deserialize, Debug)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Doc {
+        top: Part,
+        parts: Vec<Part>,
+    }
+
+    /// Every type error of a file, not serde's first: in a table, in an array, in each
+    /// element of an array of tables, a misspelt key; a field only the taking out left
+    /// missing is not said.
+    #[test]
+    fn every_error_of_a_file_is_found_each_at_its_place() {
+        let text = "[top]\na = \"x\"\nb = [1.0, \"y\"]\nd = 3\n[[parts]]\na = 1.0\nb = []\nc = -1\n[[parts]]\na = true\nb = [2.0]\n";
+        let e = super::from_toml_all::<Doc>(std::path::Path::new("x.toml"), text).unwrap_err();
+        let got = e.to_string();
+        let want = [
+            "x.toml:2:5: a: invalid type: string \"x\", expected a number",
+            "x.toml:3:11: invalid type: string \"y\", expected a number",
+            "x.toml:4:1: unknown field `d`, expected one of `a`, `b`, `c`; did you mean `a`?",
+            "x.toml:8:5: c: invalid value: integer `-1`, expected a whole number ≥ 0",
+            "x.toml:10:5: a: invalid type: boolean `true`, expected a number",
+        ];
+        assert_eq!(got.lines().collect::<Vec<_>>(), want, "{got}");
+        assert!(
+            super::from_toml_all::<Doc>(
+                std::path::Path::new("x.toml"),
+                "parts = []\n[top]\na = 1.0\nb = []\n"
+            )
+            .is_ok()
         );
     }
 }

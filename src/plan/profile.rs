@@ -498,9 +498,60 @@ pub fn load(path: &Path, bench: &BenchConfig) -> Result<RunPlan, ConfigErrors> {
 
 /// `load` on text already read from `path`.
 pub fn parse(text: &str, path: &Path, bench: &BenchConfig) -> Result<RunPlan, ConfigErrors> {
-    let raw: RawProfile = toml::from_str(text).map_err(|e| located::place_toml(path, text, &e))?;
+    // every error at once: the type errors, then what the rest of the file says when checked
+    let (raw, mut errors) = located::from_toml_lenient::<RawProfile>(path, text);
+    let Some(raw) = raw else {
+        return Err(ConfigErrors(errors));
+    };
     let dir = path.parent().unwrap_or(Path::new("."));
-    expand(&raw, path, dir, bench).map_err(|e| located::place(path, text, e))
+    match expand(&raw, path, dir, bench) {
+        Ok(plan) if errors.is_empty() => Ok(plan),
+        Ok(_) => Err(ConfigErrors(errors)),
+        Err(mut e) => {
+            // a run taken out for its type error would leave "no runs": a whole-profile
+            // error says nothing once a part of the file was not read
+            if !errors.is_empty() {
+                e.retain(|e| !e.path.0.is_empty());
+            }
+            errors.extend(located::place(path, text, e).0);
+            located::sort_by_place(&mut errors);
+            Err(ConfigErrors(errors))
+        }
+    }
+}
+
+/// A matrix cell's errors (named at the cell's own fields: `amplitude_mm`, `frequency_hz`,
+/// `cycles`…) placed on the matrix's lines: an amplitude at its element of `amplitude_mm`,
+/// a frequency at its element of `frequency_hz`, anything else at the matrix's key; each
+/// said once however many cells share it. Warnings pass through once too.
+fn place_cell_errors(
+    cell: Checker,
+    matrix: &FieldPath,
+    fi: Option<usize>,
+    ai: usize,
+    c: &mut Checker,
+) {
+    use bench_config::located::Seg;
+    for e in cell.errors {
+        let mut segs = e.path.0.into_iter();
+        let path = match segs.next() {
+            Some(Seg::Key(k)) if k == "amplitude_mm" => matrix.key(&k).index(ai),
+            Some(Seg::Key(k)) if k == "frequency_hz" && fi.is_some() => {
+                matrix.key(&k).index(fi.unwrap_or(0))
+            }
+            Some(Seg::Key(k)) => matrix.key(&k),
+            _ => matrix.clone(),
+        };
+        let placed = located::FieldError::new(path, e.message);
+        if !c.errors.contains(&placed) {
+            c.errors.push(placed);
+        }
+    }
+    for w in cell.warnings {
+        if !c.warnings.contains(&w) {
+            c.warnings.push(w);
+        }
+    }
 }
 
 /// Paths of the profile document, for errors.
@@ -853,18 +904,15 @@ impl Expand<'_> {
         } else {
             vec![None]
         };
-        if !c.ok() {
-            return;
-        }
+        // every cell is checked even after another error (one in [defaults] once hid them)
         for plant in &variations {
             for f in &freqs {
                 for (ai, &a) in m.amplitude_mm.iter().enumerate() {
                     let dist = self.matrix_cell(m, a, f.map(|f| f.1));
-                    let p = match f {
-                        Some((fi, _)) => path.key("frequency_hz").index(*fi),
-                        None => path.key("amplitude_mm").index(ai),
-                    };
-                    let Some(traj) = dist.validate(self.bench, self.limits, self.dir, &p, c) else {
+                    let mut cell = Checker::default();
+                    let traj = dist.validate(self.bench, self.limits, self.dir, &root(), &mut cell);
+                    place_cell_errors(cell, path, f.map(|f| f.0), ai, c);
+                    let Some(traj) = traj else {
                         continue;
                     };
                     let traj = Arc::new(traj);

@@ -491,8 +491,7 @@ impl PlantParams {
 
     /// Parses and validates `text` (read from `file`) for a loop of `period_s`.
     pub fn parse(text: &str, file: &Path, period_s: f64) -> Result<Self, ConfigErrors> {
-        let p: PlantParams =
-            toml::from_str(text).map_err(|e| located::place_toml(file, text, &e))?;
+        let p: PlantParams = located::from_toml_all(file, text)?;
         p.validate_for_period(period_s)
             .map_err(|e| located::place(file, text, e))?;
         Ok(p)
