@@ -268,3 +268,113 @@ fn the_real_time_campaign_completes_every_run() {
         );
     }
 }
+
+/// `tui --replay DIR` plays a past campaign on the screen: every run in turn, the ratio table
+/// filled with the results summary.json recorded, the end said as the manifest says it;
+/// `q` quits with 0 and the folder is left as it was (nothing written). A profile beside
+/// `--replay` is refused.
+#[test]
+fn a_past_campaign_replays_on_the_screen_with_its_recorded_results() {
+    let out = std::env::temp_dir().join(format!("hivc-tui-replay-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let bin = env!("CARGO_BIN_EXE_hivc-bench");
+    let root = env!("CARGO_MANIFEST_DIR");
+    let o = Command::new(bin)
+        .current_dir(root)
+        .args([
+            "run",
+            "bench-profiles/smoke.toml",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let listing = |d: &PathBuf| -> Vec<(String, u64, std::time::SystemTime)> {
+        let mut v: Vec<_> = std::fs::read_dir(d)
+            .unwrap()
+            .flatten()
+            .map(|e| {
+                let m = e.metadata().unwrap();
+                (
+                    e.file_name().to_string_lossy().into_owned(),
+                    m.len(),
+                    m.modified().unwrap(),
+                )
+            })
+            .collect();
+        v.sort();
+        v
+    };
+    let before = listing(&out);
+    // the recorded ratio of the compound step run, as the screen rounds it
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let want = summary["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|r| r["mean_enhancement_pct"].as_f64())
+        .map(|v| (format!("{v:.1}/"), format!(" {}/", v.round() as i64)))
+        .collect::<Vec<_>>();
+    assert!(!want.is_empty());
+    let session = format!("hivc-tui-replay-{}", std::process::id());
+    let cmd = format!(
+        "{bin} tui --replay {} --speed 50; echo EXIT $?; sleep 30",
+        out.display()
+    );
+    let st = Command::new("tmux")
+        .args([
+            "new-session",
+            "-d",
+            "-s",
+            &session,
+            "-x",
+            "140",
+            "-y",
+            "40",
+            &cmd,
+        ])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let playing = wait_for(&session, "a replayed run", |s| s.contains("replay ×50"), 20);
+    assert!(playing.contains("run "), "{playing}");
+    let end = wait_for(
+        &session,
+        "the replay's end",
+        |s| s.contains("REPLAY ended"),
+        60,
+    );
+    assert!(end.contains("the campaign completed"), "{end}");
+    // the cells as the screen writes them (one decimal, or whole numbers when narrow)
+    for (wide, narrow) in &want {
+        assert!(
+            end.contains(wide.as_str()) || end.contains(narrow.as_str()),
+            "{wide} missing from:\n{end}"
+        );
+    }
+    tmux(&["send-keys", "-t", &session, "q"]);
+    let exit = wait_for(&session, "the exit", |s| s.contains("EXIT "), 10);
+    assert!(exit.contains("EXIT 0"), "{exit}");
+    let _ = Command::new("tmux")
+        .args(["kill-session", "-t", &session])
+        .status();
+    assert_eq!(listing(&out), before, "a replay writes nothing");
+    let o = Command::new(bin)
+        .current_dir(root)
+        .args([
+            "tui",
+            "bench-profiles/smoke.toml",
+            "--replay",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not both"));
+    let o = Command::new(bin).args(["tui"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("a profile is needed"));
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -43,6 +43,9 @@ pub struct RigArgs {
     pub bus: Option<String>,
 }
 
+/// `tui`'s PROFILE when `--replay DIR` stands for it (clap's path values cannot be empty).
+pub const NO_PROFILE: &str = "-";
+
 /// What `run`, `tui` and `check` share.
 #[derive(clap::Args, Clone)]
 pub struct RunArgs {
@@ -128,11 +131,19 @@ pub enum Cmd {
     #[command(
         mut_arg("lockstep", |a| a.help("A fast replay in lock-step (the screen's default is real-time pacing)")),
         mut_arg("realtime", |a| a.help("Real-time pacing (the screen's default)")),
-        mut_arg("jobs", |a| a.hide(true))
+        mut_arg("jobs", |a| a.hide(true)),
+        mut_arg("profile", |a| a.required(false).default_value(NO_PROFILE).hide_default_value(true))
     )]
     Tui {
         #[command(flatten)]
         common: RunArgs,
+        /// Look at a past campaign on the screen instead: its folder (its logs played back,
+        /// its results as recorded; nothing moves, nothing is written). No PROFILE then.
+        #[arg(long, value_name = "DIR")]
+        replay: Option<PathBuf>,
+        /// The replay's pace in bench seconds per wall second.
+        #[arg(long, default_value_t = 20.0, requires = "replay")]
+        speed: f64,
     },
     /// Validate everything `run` would use, without moving anything: file:line:col errors,
     /// the planned bench time, cycles and CSV size against the free disk.

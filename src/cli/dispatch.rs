@@ -9,7 +9,12 @@ pub fn dispatch(cmd: Cmd) -> Result<(), CliError> {
     match cmd {
         Cmd::Check { common } => super::run::check(&common),
         Cmd::Run { common, json } => super::run::run(&common, json),
-        Cmd::Tui { common } => super::run::tui(common),
+        Cmd::Tui {
+            common,
+            replay: Some(dir),
+            speed,
+        } => super::run::replay(&common, &dir, speed),
+        Cmd::Tui { common, .. } => super::run::tui(common),
         Cmd::Loopbench {
             seconds,
             trials,

@@ -273,7 +273,27 @@ pub fn run(a: &RunArgs, json: bool) -> Result<(), CliError> {
 
 /// `tui`: the same campaign on the operator's screen, paced in real time unless asked for
 /// a fast replay (`--lockstep`).
+/// `tui --replay DIR`: a past campaign on the screen; a profile beside it is refused.
+pub fn replay(a: &RunArgs, dir: &std::path::Path, speed: f64) -> Result<(), CliError> {
+    if a.profile.as_os_str() != super::args::NO_PROFILE {
+        return Err(CliError::Input(
+            "give a profile to play or --replay DIR to look at a past campaign, not both".into(),
+        ));
+    }
+    if !(speed.is_finite() && (0.1..=10_000.0).contains(&speed)) {
+        return Err(CliError::Input(format!(
+            "--speed {speed}: need 0.1 to 10000 bench seconds per second"
+        )));
+    }
+    crate::tui::app::run_replay(dir, speed).map_err(CliError::Input)
+}
+
 pub fn tui(mut a: RunArgs) -> Result<(), CliError> {
+    if a.profile.as_os_str() == super::args::NO_PROFILE {
+        return Err(CliError::Input(
+            "a profile is needed (or --replay DIR for a past campaign)".into(),
+        ));
+    }
     if a.jobs.is_some() {
         return Err(CliError::Input(
             "the screen plays one run at a time: --jobs is for `run`".into(),

@@ -7,7 +7,7 @@ use serde::Serialize;
 use super::trip::Trip;
 
 /// Phases of a run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Phase {
     Startup,

@@ -247,3 +247,70 @@ pub fn run_tui(
     };
     result.map(|()| outcome)
 }
+
+/// What a key does during a replay: space pauses, `n` shows the next run, `q` (or Ctrl-C)
+/// quits; the view's keys act as live; nothing reaches a bench (there is none).
+fn on_replay_key(
+    s: &mut TuiState,
+    replay: &mut super::replay::Replay,
+    k: ratatui::crossterm::event::KeyEvent,
+) -> bool {
+    use ratatui::crossterm::event::KeyModifiers;
+    let ctrl_c = k.code == KeyCode::Char('c') && k.modifiers.contains(KeyModifiers::CONTROL);
+    match k.code {
+        KeyCode::Char('q') => return true,
+        _ if ctrl_c => return true,
+        KeyCode::Char(' ') => {
+            if let Some(r) = &mut s.replay {
+                r.paused = !r.paused;
+            }
+        }
+        KeyCode::Char('n') => replay.skip(s),
+        KeyCode::Char('e') => {}
+        code => {
+            on_key(s, code, &Flags::default());
+        }
+    }
+    false
+}
+
+/// `tui --replay DIR`: a past campaign played back on the screen at `speed` × bench time
+/// until the operator quits.
+pub fn run_replay(dir: &std::path::Path, speed: f64) -> Result<(), String> {
+    let (plan, cfg, mut replay, info) = super::replay::open(dir, speed)?;
+    let mut state = TuiState::new(&plan, &cfg);
+    state.replay = Some(info);
+    let mut term = open_terminal().map_err(|e| format!("cannot open the terminal: {e}"))?;
+    let frame = Duration::from_millis(40);
+    let mut last = Instant::now();
+    let result = loop {
+        let now = Instant::now();
+        let dt = now.duration_since(last).as_secs_f64();
+        last = now;
+        if !state.replay.as_ref().is_some_and(|r| r.paused) {
+            replay.advance(dt * speed, &mut state);
+            // the ETA is the replay's: the wall time it has played
+            if state.done.is_none() {
+                state.wall_s += dt;
+            }
+        }
+        if let Err(e) = term.draw(|f| super::view::draw(f, &state)) {
+            break Err(format!("terminal: {e}"));
+        }
+        let wait = (now + frame).saturating_duration_since(Instant::now());
+        let ready = match terminal_input(wait) {
+            Input::Gone => break Ok(()),
+            Input::None => continue,
+            Input::Ready => event::poll(Duration::ZERO).unwrap_or(false),
+        };
+        if ready
+            && let Ok(Event::Key(k)) = event::read()
+            && k.kind == KeyEventKind::Press
+            && on_replay_key(&mut state, &mut replay, k)
+        {
+            break Ok(());
+        }
+    };
+    let _ = ratatui::try_restore();
+    result
+}

@@ -5,6 +5,7 @@
 //! May use: rt, plan, campaign, output, analysis.
 
 pub mod app;
+pub mod replay;
 pub mod state;
 pub mod view;
 

@@ -40,6 +40,17 @@ pub struct Progress {
     pub eta_s: Option<f64>,
 }
 
+/// What the replay shows and where it is.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayInfo {
+    pub dir: String,
+    pub speed: f64,
+    pub paused: bool,
+    /// The manifest's outcome and reason, in its words.
+    pub outcome: String,
+    pub reason_text: Option<String>,
+}
+
 /// The run in progress.
 #[derive(Debug, Clone)]
 pub struct Current {
@@ -114,6 +125,8 @@ pub struct TuiState {
     pub max_hold_s: f64,
     /// The campaign waits for the operator after a held run.
     pub waiting: Option<Waiting>,
+    /// A past campaign played back (`tui --replay`), not a bench.
+    pub replay: Option<ReplayInfo>,
 }
 
 const HISTORY_MAX: usize = 4000;
@@ -178,6 +191,7 @@ impl TuiState {
             held_s: 0.0,
             max_hold_s: cfg.timeouts().max_hold_s,
             waiting: None,
+            replay: None,
         }
     }
 
@@ -288,11 +302,23 @@ impl TuiState {
     }
 
     fn finish(&mut self, e: &SummaryEntry) {
-        if let Some(q) = self.queue.iter_mut().find(|q| q.index == e.index) {
-            q.outcome = Some(e.outcome);
-            q.valid = e.valid;
-            if let (true, Some(m), Some(p)) = (e.valid, e.mean_abs_error_n, e.peak_abs_error_n) {
-                q.result = Some((m, p));
+        let result = e.mean_abs_error_n.zip(e.peak_abs_error_n);
+        self.finish_run(e.index, e.outcome, e.valid, result);
+    }
+
+    /// Run `index` ended with `outcome`; a valid run's (mean, peak |e|) scores it.
+    pub fn finish_run(
+        &mut self,
+        index: usize,
+        outcome: Outcome,
+        valid: bool,
+        result: Option<(f64, f64)>,
+    ) {
+        if let Some(q) = self.queue.iter_mut().find(|q| q.index == index) {
+            q.outcome = Some(outcome);
+            q.valid = valid;
+            if valid {
+                q.result = result;
             }
         }
     }

@@ -295,6 +295,8 @@ fn a_small_terminal_still_shows_the_ratios_and_the_panels() {
     s.apply(entry(3, Mode::Compound, 25.0, 50.0));
     let scr = screen(&s, 80, 24);
     assert!(scr.contains("compound"), "{scr}");
+    // the header keeps the ETA and the run, dropping the badge first
+    assert!(scr.lines().next().unwrap().contains("ETA"), "{scr}");
     assert!(
         scr.contains("75/75 (74/78)"),
         "compact cells on 80 columns:\n{scr}"
@@ -436,6 +438,28 @@ fn the_operator_screen_reads_whole_at_80_by_24() {
         "{charts}"
     );
     assert!(charts.contains(" s"), "{charts}");
+    // at 80×24 the charts take the screen: the force and its error, tall enough to read
+    let small = screen(&s, 80, 24);
+    let head = small.lines().next().unwrap();
+    assert!(head.contains("ETA") && head.contains("run 1/6"), "{head}");
+    assert!(
+        small.contains("force N") && small.contains("force error N"),
+        "{small}"
+    );
+    assert!(!small.contains("valve commands"), "{small}");
+    let rows_of = |title: &str| {
+        let lines: Vec<&str> = small.lines().collect();
+        let top = lines.iter().position(|l| l.contains(title)).unwrap();
+        lines[top + 1..]
+            .iter()
+            .take_while(|l| !l.starts_with('└'))
+            .count()
+    };
+    assert!(
+        rows_of("force N") >= 6 && rows_of("force error N") >= 6,
+        "{small}"
+    );
+    s.charts_on_small = false;
     // the help box: every line whole, Esc closes it
     super::app::on_key(&mut s, KeyCode::Char('?'), &req);
     let help = screen(&s, 80, 24);
@@ -596,4 +620,25 @@ fn end_states_and_the_keys_that_still_act() {
         out: "/tmp/x".into(),
     });
     assert_eq!(s.end_state(), Some(EndState::EStopped));
+}
+
+/// A mode's column title is whole or its short form, never a cut name (`own_motion_f` at 80
+/// columns once).
+#[test]
+fn narrow_columns_name_modes_whole_or_short() {
+    use super::view::mode_label;
+    assert_eq!(mode_label(Mode::OwnMotionFf, 13), "own_motion_ff");
+    assert_eq!(mode_label(Mode::OwnMotionFf, 12), "own_ff");
+    assert_eq!(mode_label(Mode::Gcf2Gcf3, 8), "gcf2+3");
+    assert_eq!(mode_label(Mode::Gcf1, 4), "gcf1");
+    for m in [
+        Mode::Gcf1,
+        Mode::Gcf2Gcf3,
+        Mode::Compound,
+        Mode::CrossFf,
+        Mode::OwnMotionFf,
+    ] {
+        let short = mode_label(m, 6);
+        assert!(short.len() <= 6 && !short.is_empty(), "{short}");
+    }
 }

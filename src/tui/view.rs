@@ -59,11 +59,11 @@ pub fn draw(f: &mut Frame, s: &TuiState) {
             Constraint::Length(1),
             Constraint::Length(banner_rows),
             Constraint::Min(6),
-            Constraint::Length(10),
+            Constraint::Length(panel_rows(s, area)),
             Constraint::Length(1),
         ])
         .split(area);
-    f.render_widget(Paragraph::new(header(s)), rows[0]);
+    f.render_widget(Paragraph::new(header(s, area.width)), rows[0]);
     f.render_widget(
         Paragraph::new(banner).wrap(ratatui::widgets::Wrap { trim: true }),
         rows[1],
@@ -107,9 +107,32 @@ pub fn draw(f: &mut Frame, s: &TuiState) {
     }
 }
 
+/// Rows of the bottom panels: 10, or none when a short screen shows the charts (`c`), so
+/// that the charts get the rows.
+fn panel_rows(s: &TuiState, area: Rect) -> u16 {
+    let small = area.width < 120 && area.height < 40;
+    if small && s.charts_on_small && area.height < 30 {
+        0
+    } else {
+        10
+    }
+}
+
 /// The keys that act now, with their word for the footer: before the start, while a run
 /// is live, while the campaign waits after a held run, and after its end.
 pub fn keys_now(s: &TuiState) -> Vec<(&'static str, &'static str)> {
+    if let Some(r) = &s.replay
+        && s.done.is_none()
+    {
+        let space = if r.paused { "play" } else { "pause" };
+        return vec![
+            ("space", space),
+            ("n", "next run"),
+            ("q", "quit"),
+            ("+/-", "window"),
+            ("?", "help"),
+        ];
+    }
     if s.waiting.is_some() {
         return vec![
             ("space", "continue"),
@@ -136,14 +159,17 @@ pub fn keys_now(s: &TuiState) -> Vec<(&'static str, &'static str)> {
         .collect()
 }
 
-fn header(s: &TuiState) -> Line<'static> {
-    let clock = s.status.map_or("", |st| {
-        if st.lockstep {
-            "lock-step"
-        } else {
-            "real-time"
-        }
-    });
+fn header(s: &TuiState, width: u16) -> Line<'static> {
+    let clock = match (&s.replay, s.status) {
+        (Some(r), _) => format!(
+            "replay ×{}{}",
+            r.speed,
+            if r.paused { " (paused)" } else { "" }
+        ),
+        (None, Some(st)) if st.lockstep => "lock-step".into(),
+        (None, Some(_)) => "real-time".into(),
+        (None, None) => String::new(),
+    };
     let current = s
         .current
         .as_ref()
@@ -165,17 +191,46 @@ fn header(s: &TuiState) -> Line<'static> {
         None if s.started => "starting".into(),
         None => format!("{} runs ready", s.queue.len()),
     };
-    Line::from(vec![
-        Span::styled(
-            " hivc-bench ",
+    fit_header(&s.profile, &run, &clock, &progress_text(s), width)
+}
+
+/// The header in `width` columns: what is least needed goes first (the badge, then the
+/// profile's name, then the clock), so that the run and the ETA always show (80×24 once lost
+/// the ETA).
+fn fit_header(profile: &str, run: &str, clock: &str, progress: &str, width: u16) -> Line<'static> {
+    const BADGE: &str = " hivc-bench ";
+    let (mut badge, mut profile, mut clock) = (true, profile, clock);
+    let text = |profile: &str, clock: &str| {
+        let mut t = String::new();
+        for part in [profile, run, clock] {
+            if !part.is_empty() {
+                t += &format!(" {part} ");
+            }
+        }
+        t + progress
+    };
+    let fits = |badge: bool, p: &str, c: &str| {
+        let w = if badge { BADGE.chars().count() } else { 0 } + text(p, c).chars().count();
+        w <= width as usize
+    };
+    if !fits(badge, profile, clock) {
+        badge = false;
+    }
+    if !fits(badge, profile, clock) {
+        profile = "";
+    }
+    if !fits(badge, profile, clock) {
+        clock = "";
+    }
+    let mut spans = Vec::new();
+    if badge {
+        spans.push(Span::styled(
+            BADGE,
             Style::new().fg(Color::Black).bg(Color::Cyan),
-        ),
-        Span::raw(format!(
-            " {}  {run}  {clock}{}",
-            s.profile,
-            progress_text(s)
-        )),
-    ])
+        ));
+    }
+    spans.push(Span::raw(text(profile, clock)));
+    Line::from(spans)
 }
 
 /// "  bench 12.0/60.0 s  ETA 0:48" once the campaign runs.
@@ -198,6 +253,36 @@ fn progress_text(s: &TuiState) -> String {
     )
 }
 
+/// The end's banner: how the campaign ended (a replay: as its manifest says), and where
+/// its outputs are.
+fn done_banner(s: &TuiState) -> Option<Line<'static>> {
+    let (ok, reason, out) = s.done.as_ref()?;
+    let why = reason.as_ref().map(|r| r.to_string()).unwrap_or_default();
+    let text = match (&s.replay, s.end_state()) {
+        (Some(r), _) => format!(
+            " REPLAY ended: the campaign {}{}. Folder: {} ",
+            r.outcome,
+            r.reason_text
+                .as_ref()
+                .map_or(String::new(), |t| format!(": {t}")),
+            r.dir
+        ),
+        (None, Some(crate::tui::state::EndState::Completed) | None) if *ok => {
+            format!(" DONE: every run completed. Outputs: {out} ")
+        }
+        (None, Some(crate::tui::state::EndState::Quit)) => {
+            format!(" QUIT by the operator: {why}. Outputs: {out} ")
+        }
+        _ => format!(" ABORTED: {why} Outputs: {out} "),
+    };
+    Some(Line::from(Span::styled(
+        text,
+        Style::new()
+            .fg(Color::Black)
+            .bg(if *ok { Color::Green } else { Color::Yellow }),
+    )))
+}
+
 fn banner(s: &TuiState) -> Line<'static> {
     if s.estop {
         return Line::from(Span::styled(
@@ -214,23 +299,8 @@ fn banner(s: &TuiState) -> Line<'static> {
             Style::new().fg(Color::Black).bg(Color::Yellow),
         ));
     }
-    if let Some((ok, reason, out)) = &s.done {
-        let why = reason.as_ref().map(|r| r.to_string()).unwrap_or_default();
-        let text = match s.end_state() {
-            Some(crate::tui::state::EndState::Completed) | None if *ok => {
-                format!(" DONE: every run completed. Outputs: {out} ")
-            }
-            Some(crate::tui::state::EndState::Quit) => {
-                format!(" QUIT by the operator: {why}. Outputs: {out} ")
-            }
-            _ => format!(" ABORTED: {why} Outputs: {out} "),
-        };
-        return Line::from(Span::styled(
-            text,
-            Style::new()
-                .fg(Color::Black)
-                .bg(if *ok { Color::Green } else { Color::Yellow }),
-        ));
+    if let Some(l) = done_banner(s) {
+        return l;
     }
     if let Some(w) = &s.waiting {
         return Line::from(Span::styled(
@@ -248,7 +318,13 @@ fn banner(s: &TuiState) -> Line<'static> {
         ));
     }
     let held = s.status.is_some_and(|st| st.holding);
-    let phase = s.status.map_or(Phase::Startup, |st| st.phase);
+    // a replay has no status: the phase is the record's
+    let recorded = s.current.as_ref().and_then(|c| c.last).map(|r| r.phase);
+    let phase = s
+        .status
+        .map(|st| st.phase)
+        .or(recorded)
+        .unwrap_or(Phase::Startup);
     let mut spans = vec![Span::styled(
         format!(" {phase:?} "),
         Style::new().add_modifier(Modifier::REVERSED),
@@ -274,6 +350,23 @@ fn banner(s: &TuiState) -> Line<'static> {
     Line::from(spans)
 }
 
+/// A mode's name for a column `width` wide: whole when it fits, else its short form
+/// (`own_motion_ff` → `own_ff`), never cut mid-word.
+pub(super) fn mode_label(m: Mode, width: usize) -> String {
+    let name = m.name();
+    if name.len() <= width {
+        return name.to_string();
+    }
+    match m {
+        Mode::Gcf2Gcf3 => "gcf2+3",
+        Mode::Compound => "compnd",
+        Mode::CrossFf => "cross",
+        Mode::OwnMotionFf => "own_ff",
+        _ => name,
+    }
+    .to_string()
+}
+
 fn pct(v: f64, wide: bool) -> String {
     crate::output::decimal::fixed(v, if wide { 1 } else { 0 })
 }
@@ -295,7 +388,12 @@ fn ratios(f: &mut Frame, s: &TuiState, area: Rect) {
         .clamp(9, 20);
     let tight = (area.width as usize).saturating_sub(cond_w0 + 3) / modes.len().max(1) < 14;
     let mut header = vec!["condition".to_string()];
-    header.extend(modes.iter().map(|m| m.name().to_string()));
+    let column = (area.width as usize).saturating_sub(cond_w0 + 3) / modes.len().max(1);
+    header.extend(
+        modes
+            .iter()
+            .map(|m| mode_label(*m, column.saturating_sub(1))),
+    );
     let rows: Vec<Row> = s
         .conditions
         .iter()
@@ -401,9 +499,12 @@ fn chart(f: &mut Frame, area: Rect, title: &str, sets: Vec<Series>, x: [f64; 2])
 fn charts(f: &mut Frame, s: &TuiState, area: Rect) {
     let end = s.history.back().map_or(0.0, |r| r.time_s);
     let x = [end - s.window_s, end.max(end - s.window_s + 1e-3)];
+    // a short area shows the force and its error only, each tall enough to read (four
+    // charts of three rows each were one row of dots at 80×24)
+    let n = if area.height >= 24 { 4 } else { 2 };
     let parts = Layout::default()
         .direction(Direction::Vertical)
-        .constraints([Constraint::Ratio(1, 4); 4])
+        .constraints(vec![Constraint::Ratio(1, n); n as usize])
         .split(area);
     chart(
         f,
@@ -422,6 +523,9 @@ fn charts(f: &mut Frame, s: &TuiState, area: Rect) {
         vec![("error", Color::Red, series(s, |r| r.force_error_n))],
         x,
     );
+    if n < 4 {
+        return;
+    }
     chart(
         f,
         parts[2],
