@@ -386,10 +386,36 @@ pub fn record_checks<T>(f: impl FnOnce() -> T) -> (T, Vec<(FieldPath, String)>) 
     (out, checked)
 }
 
+thread_local! {
+    /// The kind of a tagged value being checked (`disturbance{type = "step"}`): the length of
+    /// its path and its tag, so that a range is recorded for that kind's row.
+    static VARIANT: std::cell::RefCell<Option<(usize, String)>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// Runs `f`, the checks of a value at `at` of kind `tag`: the ranges it records belong to
+/// that kind's fields (a step's `hold_s` is > 0, a ramp's may be 0; one row each).
+pub fn in_variant<T>(at: &FieldPath, tag: &str, f: impl FnOnce() -> T) -> T {
+    let prev = VARIANT.with(|v| v.replace(Some((at.0.len(), tag.to_string()))));
+    let out = f();
+    VARIANT.with(|v| *v.borrow_mut() = prev);
+    out
+}
+
 fn note(path: &FieldPath, range: impl FnOnce() -> String) {
     CHECKED.with(|c| {
         if let Some(v) = c.borrow_mut().as_mut() {
-            v.push((path.clone(), range()));
+            let mut p = path.clone();
+            VARIANT.with(|t| {
+                if let Some((n, tag)) = t.borrow().as_ref()
+                    && *n > 0
+                    && p.0.len() > *n
+                    && let Some(Seg::Key(k)) = p.0.get_mut(*n - 1)
+                {
+                    *k = format!("{k}{{type = \"{tag}\"}}");
+                }
+            });
+            v.push((p, range()));
         }
     });
 }

@@ -234,6 +234,20 @@ impl Disturbance {
         path: &FieldPath,
         c: &mut Checker,
     ) -> Option<Trajectory> {
+        // the ranges checked belong to this kind's rows of the reference
+        bench_config::located::in_variant(path, self.kind(), || {
+            self.validate_kind(bench, limits, dir, path, c)
+        })
+    }
+
+    fn validate_kind(
+        &self,
+        bench: &BenchConfig,
+        limits: &Limits,
+        dir: &Path,
+        path: &FieldPath,
+        c: &mut Checker,
+    ) -> Option<Trajectory> {
         let before = c.errors.len();
         let quarter = 0.25 * bench.loop_().rate_hz;
         let limit_mm = limits.position_d_abs_m.bound * 1e3;
@@ -609,8 +623,11 @@ fn at_least(p: FieldPath, v: f64, min_s: f64, c: &mut Checker) {
 }
 
 fn check_amplitude(a: f64, limit_mm: f64, step_mm: f64, p: &FieldPath, c: &mut Checker) {
-    c.rule(p.clone(), a.is_finite() && a != 0.0, || {
-        format!("amplitude_mm must be a non-zero number, got {a}")
+    c.rule(p.clone(), a.is_finite(), || {
+        format!("amplitude_mm must be a finite number of mm, got {a}")
+    });
+    c.rule(p.clone(), a != 0.0, || {
+        "amplitude_mm must not be 0 (no motion: nothing to measure)".into()
     });
     c.rule(p.clone(), !a.is_finite() || a == 0.0 || a.abs() >= step_mm, || {
         format!(
@@ -619,12 +636,12 @@ fn check_amplitude(a: f64, limit_mm: f64, step_mm: f64, p: &FieldPath, c: &mut C
             num(step_mm)
         )
     });
-    c.rule(p.clone(), a.is_nan() || a.abs() <= 25.0, || {
+    c.rule(p.clone(), !a.is_finite() || a.abs() <= 25.0, || {
         format!("amplitude {a} mm is outside the ±25 mm stroke half")
     });
     c.rule(
         p.clone(),
-        a.is_nan() || a.abs() > 25.0 || a.abs() <= limit_mm,
+        !a.is_finite() || a.abs() > 25.0 || a.abs() <= limit_mm,
         || format!("amplitude {a} mm exceeds the position limit position_d_abs_m = {limit_mm} mm"),
     );
 }

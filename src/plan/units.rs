@@ -33,20 +33,68 @@ pub fn unit_warnings(plan: &RunPlan) -> Vec<String> {
                 "{at}: amplitude_mm = {a} is {um} µm; if it was written in metres, {um} mm is meant"
             ));
         }
-        let hold = match r.disturbance {
-            Disturbance::Step { hold_s, .. } => Some(("step", hold_s)),
-            Disturbance::Ramp { hold_s, .. } => Some(("ramp", hold_s)),
+        // a CSV table says its unit in its header; its values may still be metres in x_mm
+        let csv_peak_mm = match r.disturbance {
+            Disturbance::Csv { .. } => Some(r.trajectory.peak_abs_m() * 1e3),
             _ => None,
         };
-        if let Some((what, h)) = hold.filter(|h| h.1 >= MILLISECONDS_FROM_S) {
+        if let Some(p) = csv_peak_mm.filter(|p| *p > 0.0 && *p < METRES_BELOW_MM) {
+            let um = (p * 1e6).round() / 1e3;
             out.push(format!(
-                "{at}: hold_s = {h} holds the {what} for {:.1} min; if it was written in milliseconds, {} s is meant",
-                h / 60.0,
-                (h * 1e3).round() / 1e6
+                "{at}: the table's position peaks at {um} µm; if its x_mm column holds metres, write the header t_s,x_m"
             ));
+        }
+        for (key, what, s) in seconds(&r.disturbance) {
+            if s >= MILLISECONDS_FROM_S {
+                out.push(format!(
+                    "{at}: {key} = {s} is {:.1} min for the {what}; if it was written in milliseconds, {} s is meant",
+                    s / 60.0,
+                    (s * 1e3).round() / 1e6
+                ));
+            }
         }
     }
     out
+}
+
+/// A disturbance's durations as written (key, what it times, seconds).
+fn seconds(d: &Disturbance) -> Vec<(&'static str, &'static str, f64)> {
+    let leads = |i: Option<f64>, o: Option<f64>| {
+        [("lead_in_s", "fade-in", i), ("lead_out_s", "fade-out", o)]
+            .into_iter()
+            .filter_map(|(k, w, v)| Some((k, w, v?)))
+            .collect::<Vec<_>>()
+    };
+    match *d {
+        Disturbance::Step { at_s, hold_s, .. } => {
+            vec![
+                ("at_s", "wait before the step", at_s),
+                ("hold_s", "step's hold", hold_s),
+            ]
+        }
+        Disturbance::Ramp {
+            duration_s, hold_s, ..
+        } => vec![
+            ("duration_s", "ramp", duration_s),
+            ("hold_s", "ramp's hold", hold_s),
+        ],
+        Disturbance::Sine {
+            lead_in_s,
+            lead_out_s,
+            ..
+        }
+        | Disturbance::Chirp {
+            lead_in_s,
+            lead_out_s,
+            ..
+        }
+        | Disturbance::Multisine {
+            lead_in_s,
+            lead_out_s,
+            ..
+        } => leads(lead_in_s, lead_out_s),
+        Disturbance::Csv { .. } => Vec::new(),
+    }
 }
 
 #[cfg(test)]
@@ -78,7 +126,7 @@ mod tests {
         ));
         assert_eq!(w.len(), 1, "{w:?}");
         assert!(
-            w[0].contains("hold_s = 500 holds the step for 8.3 min"),
+            w[0].contains("hold_s = 500 is 8.3 min for the step's hold"),
             "{w:?}"
         );
         assert!(w[0].contains("0.5 s is meant"), "{w:?}");
@@ -94,9 +142,28 @@ mod tests {
             r#"{ type = "ramp", amplitude_mm = 1.0, duration_s = 0.2, hold_s = 300.3 }"#,
         ));
         assert!(
-            w[0].contains("holds the ramp for 5.0 min") && w[0].contains("0.3003 s is meant"),
+            w[0].contains("hold_s = 300.3 is 5.0 min for the ramp's hold")
+                && w[0].contains("0.3003 s is meant"),
             "{w:?}"
         );
+        // the other durations a person writes: a step's wait, a ramp's length, a fade
+        for (d, want) in [
+            (
+                r#"{ type = "step", amplitude_mm = 1.0, at_s = 500.0, hold_s = 1.0 }"#,
+                "at_s = 500 is 8.3 min for the wait before the step",
+            ),
+            (
+                r#"{ type = "ramp", amplitude_mm = 1.0, duration_s = 200.0, hold_s = 0.0 }"#,
+                "duration_s = 200 is 3.3 min for the ramp",
+            ),
+            (
+                r#"{ type = "sine", amplitude_mm = 1.0, frequency_hz = 1.0, cycles = 2, lead_in_s = 1000.0 }"#,
+                "lead_in_s = 1000 is 16.7 min for the fade-in; if it was written in milliseconds, 1 s is meant",
+            ),
+        ] {
+            let w = unit_warnings(&plan(d));
+            assert!(w.len() == 1 && w[0].contains(want), "{w:?}");
+        }
         // ordinary numbers: nothing said
         assert!(
             unit_warnings(&plan(
@@ -104,5 +171,22 @@ mod tests {
             ))
             .is_empty()
         );
+    }
+
+    /// A table in metres under an `x_mm` header peaks at a few micrometres: said.
+    #[test]
+    fn a_table_of_metres_under_x_mm_is_said() {
+        let dir = std::env::temp_dir().join(format!("hivc-units-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("t.csv"), "t_s,x_mm\n0,0\n1,0.002\n2,0\n").unwrap();
+        let cfg = bench_config::BenchConfig::shipped();
+        let text = "name = \"u\"\n[[runs]]\ndisturbance = { type = \"csv\", file = \"t.csv\" }\nmode = \"none\"\n";
+        let plan = crate::plan::profile::parse(text, &dir.join("u.toml"), &cfg).unwrap();
+        let w = unit_warnings(&plan);
+        assert!(
+            w.len() == 1 && w[0].contains("peaks at 2 µm") && w[0].contains("t_s,x_m"),
+            "{w:?}"
+        );
+        let _ = std::fs::remove_dir_all(dir);
     }
 }
