@@ -28,7 +28,7 @@ fn ls_lists_campaigns_and_show_gives_one_at_a_glance() {
     let manifest = second.join("manifest.json");
     let mut m = json(&manifest);
     m["outcome"] = "aborted".into();
-    m["reason_text"] = "tripped \u{1b}[2Jby hand".into();
+    m["reason_text"] = "tripped \u{1b}[2Jby \u{202e}hand".into();
     std::fs::write(&manifest, serde_json::to_string(&m).unwrap()).unwrap();
     std::fs::rename(&second, parent.join("second")).unwrap();
     std::fs::create_dir_all(parent.join("not-a-campaign")).unwrap();
@@ -48,10 +48,11 @@ fn ls_lists_campaigns_and_show_gives_one_at_a_glance() {
     assert!(counts.windows(2).any(|w| w == ["2", "2"]), "{out}");
     assert!(lines[first_line + 1].contains("note: first try"), "{out}");
     assert!(
-        lines[second_line].contains("aborted: tripped ?[2Jby hand"),
+        lines[second_line].contains("aborted: tripped ?[2Jby ?hand"),
         "{out}"
     );
     assert!(!out.contains('\u{1b}'), "no escape reaches the terminal");
+    assert!(!out.contains('\u{202e}'), "no right-to-left override either");
     assert!(out.contains("(1 other entries"), "{out}");
     assert!(out.contains("(1 links in"), "{out}");
     // show: the outcome, inputs and the results table with summary.json's ratio
@@ -80,7 +81,7 @@ fn ls_lists_campaigns_and_show_gives_one_at_a_glance() {
     let o = hivc(&["show", parent.join("second").to_str().unwrap()]);
     let text = String::from_utf8_lossy(&o.stdout).to_string();
     assert!(
-        text.contains("outcome   aborted: tripped ?[2Jby hand"),
+        text.contains("outcome   aborted: tripped ?[2Jby ?hand"),
         "{text}"
     );
     assert!(!text.contains('\u{1b}'), "no escape reaches the terminal");

@@ -120,6 +120,13 @@ fn the_manual_has_a_page_per_command_with_every_option() {
     let o = hivc(&["man"]);
     assert!(o.status.success());
     assert_eq!(String::from_utf8_lossy(&o.stdout), main);
+    // --out on a file: said as such, the file kept
+    let file = dir.join("hivc-bench.1");
+    let o = hivc(&["man", "--out", file.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("is a file, not a folder"), "{err}");
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), main);
 }
 
 /// The screen's help says what the screen does: real time by default, one run at a time

@@ -104,6 +104,14 @@ fn a_profile_runs_from_any_folder_with_the_files_next_to_it() {
     // a note with control characters is refused before anything moves
     let o = hivc_in(&elsewhere, &["run", "study/p.toml", "--note", "a\u{7}b"]);
     assert_eq!(o.status.code(), Some(2));
+    // and the refusal names the character without printing it (nor an escape, nor a
+    // right-to-left override that would turn the line around)
+    for (note, code) in [("a\u{1b}[2Jb", "U+001B"), ("ab\u{202e}cd", "U+202E")] {
+        let o = hivc_in(&elsewhere, &["run", "study/p.toml", "--note", note]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains(code) && !err.contains('\u{1b}') && !err.contains('\u{202e}'), "{err}");
+    }
 
     // nothing next to it: the shipped configuration, built in
     let bare = elsewhere.join("bare");

@@ -101,19 +101,27 @@ pub struct RunArgs {
     #[arg(long)]
     pub realtime: bool,
     /// A note for the manifest (what this campaign is for, the rig's state).
-    #[arg(long, value_parser = parse_note)]
+    #[arg(long)]
     pub note: Option<String>,
 }
 
-/// A note is one paragraph of printable text, at most 2000 characters.
-fn parse_note(s: &str) -> Result<String, String> {
+/// What is wrong with a note: it is one paragraph of printable text, at most 2000
+/// characters. Checked here, not by clap, whose error would print the note back with the
+/// terminal escapes it holds.
+pub fn note_error(note: Option<&str>) -> Option<String> {
+    let s = note?;
     if s.chars().count() > 2000 {
-        return Err("at most 2000 characters".into());
+        return Some(format!("--note: at most 2000 characters, got {}", s.chars().count()));
     }
-    if s.chars().any(|c| c.is_control() && c != '\n' && c != '\t') {
-        return Err("no control characters".into());
-    }
-    Ok(s.to_string())
+    let (at, c) = s
+        .chars()
+        .enumerate()
+        .find(|(_, c)| crate::output::terminal::hides_text(*c) && *c != '\n' && *c != '\t')?;
+    Some(format!(
+        "--note: no control or bidi characters (U+{:04X} at character {})",
+        c as u32,
+        at + 1
+    ))
 }
 
 #[derive(Subcommand)]

@@ -47,7 +47,7 @@ fn printable(s: &str) -> String {
     s.chars()
         .map(|c| match c {
             '\n' | '\t' => ' ',
-            c if c.is_control() => '?',
+            c if crate::output::terminal::hides_text(c) => '?',
             c => c,
         })
         .collect()

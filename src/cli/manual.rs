@@ -72,6 +72,12 @@ pub fn man(out: Option<&Path>) -> Result<(), CliError> {
         crate::output::terminal::say(&String::from_utf8_lossy(&pages[0].1));
         return Ok(());
     };
+    if std::fs::symlink_metadata(dir).is_ok_and(|m| !m.is_dir()) {
+        return Err(CliError::Input(format!(
+            "--out {}: is a file, not a folder; give a folder for the pages",
+            dir.display()
+        )));
+    }
     bench_config::fsio::create_dirs(dir)
         .map_err(|e| CliError::Input(format!("cannot make {}: {e}", dir.display())))?;
     for (name, page) in &pages {

@@ -51,6 +51,9 @@ fn preflight(a: &RunArgs, p: &Prepared) -> Result<outdir::DiskPlan, CliError> {
 
 /// `check`: everything `run` would use, without moving anything.
 pub fn check(a: &RunArgs) -> Result<(), CliError> {
+    if let Some(e) = super::args::note_error(a.note.as_deref()) {
+        return Err(CliError::Input(e));
+    }
     let p = inputs::prepare(&a.request()).map_err(CliError::input)?;
     // the devices are not asked (nothing moves, no bus traffic), but their EDS files must read
     for d in drivers::nodes::Device::ALL {
@@ -186,6 +189,9 @@ fn warn_disk(disk: &outdir::DiskPlan) {
 /// `run` and `tui` alike: everything validated, the bus opened once, the folder created and
 /// locked, the inputs kept, the signal handlers and the panic hook installed.
 pub fn start(a: &RunArgs) -> Result<(Prepared, OutDir, Options), CliError> {
+    if let Some(e) = super::args::note_error(a.note.as_deref()) {
+        return Err(CliError::Input(e));
+    }
     let p = inputs::prepare(&a.request()).map_err(CliError::input)?;
     warn(&p);
     let disk = preflight(a, &p)?;
