@@ -52,7 +52,10 @@ fn ls_lists_campaigns_and_show_gives_one_at_a_glance() {
         "{out}"
     );
     assert!(!out.contains('\u{1b}'), "no escape reaches the terminal");
-    assert!(!out.contains('\u{202e}'), "no right-to-left override either");
+    assert!(
+        !out.contains('\u{202e}'),
+        "no right-to-left override either"
+    );
     assert!(out.contains("(1 other entries"), "{out}");
     assert!(out.contains("(1 links in"), "{out}");
     // show: the outcome, inputs and the results table with summary.json's ratio

@@ -146,6 +146,49 @@ force_setpoint_n = "1 kN"
     }
 }
 
+/// A run taken out for its type error does not shift the names and lines of the errors
+/// after it (run 3's errors were once said as run 2's, at run 2's lines), a matrix field of
+/// the other kind is refused, a [defaults] error is said once (not again at every run that
+/// inherits it), and a negative limit is refused where it is written.
+#[test]
+fn errors_after_a_bad_run_keep_their_runs_and_lines() {
+    let text = r#"name = "shift"
+[defaults]
+repetitions = 0
+[limits]
+force_abs_n = { max = -5.0 }
+[[runs]]
+disturbance = { type = "sine", amplitude_mm = "2.0", frequency_hz = 1.0, cycles = 2 }
+mode = 7
+[[runs]]
+disturbance = { type = "sine", amplitude_mm = 2.0, frequency_hz = 1.0, cycles = 2 }
+mode = "none"
+[[runs]]
+disturbance = { type = "sine", amplitude_mm = 2.0, frequency_hz = -1.0, cycles = 2 }
+mode = "gcf7"
+[[matrix]]
+disturbance = "step"
+amplitude_mm = [1.0]
+lead_out_s = 1.0
+mode = ["none"]
+"#;
+    let err = check("shift", text);
+    let want = [
+        "3:15: defaults.repetitions: 0 is outside",
+        "5:23: limits.force_abs_n.max: -5 must be positive",
+        "7:15: disturbance: invalid type: string \"2.0\", expected a number",
+        "8:8: mode: invalid type: integer `7`, expected a string",
+        "13:67: runs[2].disturbance.frequency_hz: -1 must be positive and at most 250",
+        "14:8: runs[2].mode: unknown compensation mode `gcf7`",
+        "18:14: matrix[0].lead_out_s: `lead_out_s` is a sine matrix's field; this matrix is a step one",
+    ];
+    let lines: Vec<&str> = err.lines().collect();
+    assert_eq!(lines.len(), want.len(), "{err}");
+    for (got, want) in lines.iter().zip(want) {
+        assert!(got.starts_with(want), "got  {got}\nwant {want}");
+    }
+}
+
 #[test]
 fn csv_trajectory_errors_name_the_csv_line() {
     let dir = tmp("csvs");

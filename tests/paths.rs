@@ -110,7 +110,10 @@ fn a_profile_runs_from_any_folder_with_the_files_next_to_it() {
         let o = hivc_in(&elsewhere, &["run", "study/p.toml", "--note", note]);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{err}");
-        assert!(err.contains(code) && !err.contains('\u{1b}') && !err.contains('\u{202e}'), "{err}");
+        assert!(
+            err.contains(code) && !err.contains('\u{1b}') && !err.contains('\u{202e}'),
+            "{err}"
+        );
     }
 
     // nothing next to it: the shipped configuration, built in

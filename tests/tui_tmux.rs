@@ -361,6 +361,45 @@ fn a_past_campaign_replays_on_the_screen_with_its_recorded_results() {
         .args(["kill-session", "-t", &session])
         .status();
     assert_eq!(listing(&out), before, "a replay writes nothing");
+    // the ratios shown are the recorded ones: a summary edited to say 12.34 / 43.21 for a
+    // run shows that, not a ratio computed again from its |e|
+    let mut edited = summary.clone();
+    let k = edited["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .position(|r| r["mean_enhancement_pct"].is_f64())
+        .unwrap();
+    edited["runs"][k]["mean_enhancement_pct"] = 12.34.into();
+    edited["runs"][k]["peak_enhancement_pct"] = 43.21.into();
+    std::fs::write(out.join("summary.json"), edited.to_string()).unwrap();
+    let session2 = format!("{session}-edited");
+    let cmd = format!("{bin} tui --replay {} --speed 50; sleep 30", out.display());
+    let st = Command::new("tmux")
+        .args([
+            "new-session",
+            "-d",
+            "-s",
+            &session2,
+            "-x",
+            "140",
+            "-y",
+            "40",
+            &cmd,
+        ])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let end = wait_for(
+        &session2,
+        "the edited replay's end",
+        |s| s.contains("REPLAY ended"),
+        60,
+    );
+    assert!(end.contains("12.3/43.2") || end.contains(" 12/43"), "{end}");
+    let _ = Command::new("tmux")
+        .args(["kill-session", "-t", &session2])
+        .status();
     let o = Command::new(bin)
         .current_dir(root)
         .args([
@@ -373,6 +412,18 @@ fn a_past_campaign_replays_on_the_screen_with_its_recorded_results() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("not both"));
+    let o = Command::new(bin)
+        .args([
+            "tui",
+            "--replay",
+            out.to_str().unwrap(),
+            "--out",
+            "elsewhere",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("takes only --speed, not --out"));
     let o = Command::new(bin).args(["tui"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("a profile is needed"));

@@ -200,7 +200,11 @@ fn raw_bound(id: LimitId, raw: &RawLimit, path: &FieldPath, c: &mut Checker) -> 
     c.rule(path.key(id.bound_key()), b.is_finite(), || {
         format!("{b} is not a finite bound")
     });
-    b.is_finite().then_some(b)
+    // every detector bounds a magnitude or a pressure: a bound ≤ 0 trips at rest
+    c.rule(path.key(id.bound_key()), b > 0.0 || b.is_nan(), || {
+        format!("{b} must be positive (the detector bounds a magnitude or a pressure)")
+    });
+    (b.is_finite() && b > 0.0).then_some(b)
 }
 
 /// The bench's limits: every detector with its bound and its action.

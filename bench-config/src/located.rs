@@ -595,31 +595,64 @@ pub fn from_toml_all<T: serde::de::DeserializeOwned>(
     file: &Path,
     text: &str,
 ) -> Result<T, ConfigErrors> {
-    match from_toml_lenient(file, text) {
-        (Some(v), errors) if errors.is_empty() => Ok(v),
-        (_, errors) => Err(ConfigErrors(errors)),
+    let read = from_toml_lenient(file, text);
+    match read.value {
+        Some(v) if read.errors.is_empty() => Ok(v),
+        _ => Err(ConfigErrors(read.errors)),
     }
+}
+
+/// What `from_toml_lenient` read: the value once the bad parts were out, every error, and
+/// the array elements it took out (array path, place at the time), in order, so that the
+/// caller's later errors can be named at the elements' places in the file (`remap`).
+pub struct Lenient<T> {
+    pub value: Option<T>,
+    pub errors: Vec<ConfigError>,
+    pub taken_out: Vec<(FieldPath, usize)>,
+}
+
+/// `path` (of the value read after elements were taken out) as the file numbers it: an
+/// index at or after a taken-out element moves up by one, undone in reverse order.
+pub fn remap(path: &FieldPath, taken_out: &[(FieldPath, usize)]) -> FieldPath {
+    let mut p = path.clone();
+    for (array, i) in taken_out.iter().rev() {
+        let n = array.0.len();
+        if p.0.len() > n
+            && p.0[..n] == array.0[..]
+            && let Seg::Index(j) = &mut p.0[n]
+            && *j >= *i
+        {
+            *j += 1;
+        }
+    }
+    p
 }
 
 /// `text` deserialized as `T` with every error of it, not only serde's first: after each
 /// error the smallest value it points at (a key of a table, an element of an array) is taken
 /// out and the rest deserialized again, so that a misspelt field in one run no longer hides
 /// a wrong type in the next (at most `MAX_ERRORS`). A "missing field" that only the taking
-/// out caused is not said. The value is what deserialized once the bad parts were out (so
-/// that the caller can check the rest too), none if nothing did.
-pub fn from_toml_lenient<T: serde::de::DeserializeOwned>(
-    file: &Path,
-    text: &str,
-) -> (Option<T>, Vec<ConfigError>) {
+/// out caused is not said; the value that lost it is taken out whole.
+pub fn from_toml_lenient<T: serde::de::DeserializeOwned>(file: &Path, text: &str) -> Lenient<T> {
     let first = match toml::from_str::<T>(text) {
-        Ok(v) => return (Some(v), Vec::new()),
+        Ok(v) => {
+            return Lenient {
+                value: Some(v),
+                errors: Vec::new(),
+                taken_out: Vec::new(),
+            };
+        }
         Err(e) => e,
     };
     let Ok(root) = toml::de::DeTable::parse(text) else {
-        return (None, place_toml(file, text, &first).0);
+        return Lenient {
+            value: None,
+            errors: place_toml(file, text, &first).0,
+            taken_out: Vec::new(),
+        };
     };
     let mut doc = Spanned::new(root.span(), DeValue::Table(root.into_inner()));
-    let mut removed: Vec<String> = Vec::new();
+    let mut removed: Vec<FieldPath> = Vec::new();
     let mut found: Vec<toml::de::Error> = Vec::new();
     let mut value = None;
     for _ in 0..MAX_ERRORS {
@@ -630,14 +663,26 @@ pub fn from_toml_lenient<T: serde::de::DeserializeOwned>(
             }
             Err(e) => e,
         };
-        let ours = missing_field(e.message()).is_some_and(|k| removed.iter().any(|r| *r == k));
+        let ours = missing_field(e.message()).is_some_and(|k| {
+            removed
+                .iter()
+                .any(|r| r.0.last() == Some(&Seg::Key(k.to_string())))
+        });
         if !ours {
             found.push(e.clone());
         }
-        let Some(span) = e.span() else { break };
-        match take_out(&mut doc, &span) {
-            Some(key) => removed.push(key),
-            None => break,
+        let taken = match (ours, e.span()) {
+            // the value that lost a required field: its parent goes whole
+            (true, _) => removed.last().and_then(|last| {
+                let parent = FieldPath(last.0[..last.0.len().saturating_sub(1)].to_vec());
+                remove_at(&mut doc, &parent.0).then_some(parent)
+            }),
+            (false, Some(span)) => take_out(&mut doc, &span, FieldPath::root()),
+            (false, None) => None,
+        };
+        match taken {
+            Some(p) if !p.0.is_empty() => removed.push(p),
+            _ => break,
         }
     }
     if found.is_empty() {
@@ -649,7 +694,18 @@ pub fn from_toml_lenient<T: serde::de::DeserializeOwned>(
         .iter()
         .flat_map(|e| place_toml(file, text, e).0)
         .collect();
-    (value, errors)
+    let taken_out = removed
+        .iter()
+        .filter_map(|p| match p.0.last() {
+            Some(Seg::Index(i)) => Some((FieldPath(p.0[..p.0.len() - 1].to_vec()), *i)),
+            _ => None,
+        })
+        .collect();
+    Lenient {
+        value,
+        errors,
+        taken_out,
+    }
 }
 
 /// Most errors `from_toml_all` collects from one file.
@@ -662,10 +718,52 @@ fn missing_field(message: &str) -> Option<&str> {
     message.strip_prefix("missing field `")?.split('`').next()
 }
 
-/// Takes the smallest value containing `span` out of `v`: returns its key (an array element
-/// is named by its place), none when nothing in `v` holds `span`. Searched depth first: a
+/// Removes the value at `path` (keys and places) from `v`; whether there was one.
+fn remove_at(v: &mut Spanned<DeValue>, path: &[Seg]) -> bool {
+    use std::ops::DerefMut;
+    let Some((last, rest)) = path.split_last() else {
+        return false;
+    };
+    let mut at = v;
+    for seg in rest {
+        at = match (at.get_mut(), seg) {
+            (DeValue::Table(t), Seg::Key(k)) => match t.get_mut(k.as_str()) {
+                Some(x) => x,
+                None => return false,
+            },
+            (DeValue::Array(a), Seg::Index(i)) if *i < a.len() => &mut a.deref_mut()[*i],
+            _ => return false,
+        };
+    }
+    match (at.get_mut(), last) {
+        (DeValue::Table(t), Seg::Key(k)) => t.remove(k.as_str()).is_some(),
+        (DeValue::Array(a), Seg::Index(i)) if *i < a.len() => {
+            drop_element(a, *i);
+            true
+        }
+        _ => false,
+    }
+}
+
+/// `a` without its element `i`.
+fn drop_element(a: &mut toml::de::DeArray, i: usize) {
+    let mut rest = toml::de::DeArray::new();
+    for (k, x) in a.iter().enumerate() {
+        if k != i {
+            rest.push(x.clone());
+        }
+    }
+    *a = rest;
+}
+
+/// Takes the smallest value containing `span` out of `v` (found at `path`): returns the
+/// path of what it took, none when nothing in `v` holds `span`. Searched depth first: a
 /// `[table]`'s own span is its header only, so every child is looked into.
-fn take_out(v: &mut Spanned<DeValue>, span: &std::ops::Range<usize>) -> Option<String> {
+fn take_out(
+    v: &mut Spanned<DeValue>,
+    span: &std::ops::Range<usize>,
+    path: FieldPath,
+) -> Option<FieldPath> {
     let inside = |s: std::ops::Range<usize>| s.start <= span.start && span.end <= s.end;
     let container = |x: &DeValue| matches!(x, DeValue::Table(_) | DeValue::Array(_));
     match v.get_mut() {
@@ -679,7 +777,7 @@ fn take_out(v: &mut Spanned<DeValue>, span: &std::ops::Range<usize>) -> Option<S
                     || val.span() == *span
                     || (here && !container(val.get_ref()));
                 if !whole {
-                    if let Some(found) = take_out(val, span) {
+                    if let Some(found) = take_out(val, span, path.key(&name)) {
                         return Some(found);
                     }
                     if !here {
@@ -687,7 +785,7 @@ fn take_out(v: &mut Spanned<DeValue>, span: &std::ops::Range<usize>) -> Option<S
                     }
                 }
                 t.remove(&key);
-                return Some(name);
+                return Some(path.key(&name));
             }
             None
         }
@@ -698,21 +796,15 @@ fn take_out(v: &mut Spanned<DeValue>, span: &std::ops::Range<usize>) -> Option<S
                 let here = inside(x.span());
                 let whole = x.span() == *span || (here && !container(x.get_ref()));
                 if !whole {
-                    if let Some(found) = take_out(x, span) {
+                    if let Some(found) = take_out(x, span, path.index(i)) {
                         return Some(found);
                     }
                     if !here {
                         continue;
                     }
                 }
-                let mut rest = toml::de::DeArray::new();
-                for (k, x) in a.iter().enumerate() {
-                    if k != i {
-                        rest.push(x.clone());
-                    }
-                }
-                *a = rest;
-                return Some(format!("[{i}]"));
+                drop_element(a, i);
+                return Some(path.index(i));
             }
             None
         }

@@ -111,7 +111,10 @@ pub struct RunArgs {
 pub fn note_error(note: Option<&str>) -> Option<String> {
     let s = note?;
     if s.chars().count() > 2000 {
-        return Some(format!("--note: at most 2000 characters, got {}", s.chars().count()));
+        return Some(format!(
+            "--note: at most 2000 characters, got {}",
+            s.chars().count()
+        ));
     }
     let (at, c) = s
         .chars()

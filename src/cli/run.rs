@@ -286,6 +286,28 @@ pub fn replay(a: &RunArgs, dir: &std::path::Path, speed: f64) -> Result<(), CliE
             "give a profile to play or --replay DIR to look at a past campaign, not both".into(),
         ));
     }
+    let given = [
+        ("--bench", a.bench.is_some()),
+        ("--bus", a.bus.is_some()),
+        ("--out", a.out.is_some()),
+        ("--new-subfolder", a.new_subfolder),
+        ("--seed", a.seed.is_some()),
+        ("--jobs", a.jobs.is_some()),
+        ("--gzip", a.gzip),
+        ("--candump", a.candump),
+        ("--shard", a.shard.is_some()),
+        ("--plant", a.plant.is_some()),
+        ("--lockstep", a.lockstep),
+        ("--realtime", a.realtime),
+        ("--note", a.note.is_some()),
+    ];
+    let extra: Vec<&str> = given.iter().filter(|g| g.1).map(|g| g.0).collect();
+    if !extra.is_empty() {
+        return Err(CliError::Input(format!(
+            "--replay plays the folder as it was recorded; it takes only --speed, not {}",
+            extra.join(", ")
+        )));
+    }
     if !(speed.is_finite() && (0.1..=10_000.0).contains(&speed)) {
         return Err(CliError::Input(format!(
             "--speed {speed}: need 0.1 to 10000 bench seconds per second"
@@ -352,10 +374,16 @@ fn progress_bar(
 /// shard its place in the shard).
 fn progress_line(place: usize, total: usize, e: &SummaryEntry) -> String {
     let f = |v: Option<f64>| v.map_or("-".into(), crate::output::decimal::one);
+    // a shard's place differs from the run's number: both are said
+    let name = if place == e.index {
+        e.name.clone()
+    } else {
+        format!("run {} {}", e.index, e.name)
+    };
     format!(
         "[{:>3}/{total}] {:<40} {:<10} mean |e| {:>8} N  peak {:>8} N{}",
         place,
-        e.name,
+        name,
         format!("{:?}", e.outcome).to_lowercase(),
         f(e.mean_abs_error_n),
         f(e.peak_abs_error_n),

@@ -499,8 +499,9 @@ pub fn load(path: &Path, bench: &BenchConfig) -> Result<RunPlan, ConfigErrors> {
 /// `load` on text already read from `path`.
 pub fn parse(text: &str, path: &Path, bench: &BenchConfig) -> Result<RunPlan, ConfigErrors> {
     // every error at once: the type errors, then what the rest of the file says when checked
-    let (raw, mut errors) = located::from_toml_lenient::<RawProfile>(path, text);
-    let Some(raw) = raw else {
+    let read = located::from_toml_lenient::<RawProfile>(path, text);
+    let mut errors = read.errors;
+    let Some(raw) = read.value else {
         return Err(ConfigErrors(errors));
     };
     let dir = path.parent().unwrap_or(Path::new("."));
@@ -513,11 +514,41 @@ pub fn parse(text: &str, path: &Path, bench: &BenchConfig) -> Result<RunPlan, Co
             if !errors.is_empty() {
                 e.retain(|e| !e.path.0.is_empty());
             }
+            // named at their places in the file, not in what was read without the bad runs
+            for x in &mut e {
+                x.path = located::remap(&x.path, &read.taken_out);
+            }
+            drop_inherited(&mut e, text);
             errors.extend(located::place(path, text, e).0);
             located::sort_by_place(&mut errors);
             Err(ConfigErrors(errors))
         }
     }
+}
+
+/// An error of `[defaults]` is said once, at its line: the same error of a run or matrix
+/// that only inherits the value (a key the run does not write) goes.
+fn drop_inherited(errors: &mut Vec<located::FieldError>, text: &str) {
+    use bench_config::located::Seg;
+    let defaults: Vec<(Seg, String)> = errors
+        .iter()
+        .filter(|e| e.path.0.first() == Some(&Seg::Key("defaults".into())) && e.path.0.len() == 2)
+        .map(|e| (e.path.0[1].clone(), e.message.clone()))
+        .collect();
+    errors.retain(|e| {
+        let same = matches!(e.path.0.as_slice(), [Seg::Key(top), Seg::Index(_), key]
+            if (top == "runs" || top == "matrix")
+                && defaults.iter().any(|(k, m)| k == key && similar(m, &e.message)));
+        // the run does not write the key: the text has only its table there
+        let parent = located::FieldPath(e.path.0[..e.path.0.len().saturating_sub(1)].to_vec());
+        let unwritten = located::locate(text, &e.path) == located::locate(text, &parent);
+        !(same && unwritten)
+    });
+}
+
+/// Two messages about the same value: the same after the value's own path prefix.
+fn similar(a: &str, b: &str) -> bool {
+    a == b || a.split_once(": ").map(|x| x.1) == b.split_once(": ").map(|x| x.1)
 }
 
 /// A matrix cell's errors (named at the cell's own fields: `amplitude_mm`, `frequency_hz`,
@@ -681,6 +712,25 @@ fn check_matrix_shapes(raw: &RawProfile, c: &mut Checker) {
         c.rule(p, kind != "sine" || !m.frequency_hz.is_empty(), || {
             "a sine matrix needs frequency_hz".into()
         });
+        // a field of the other kind is a mistake, not a value to ignore (as [[runs]] says)
+        let sine_only = [
+            ("frequency_hz", !m.frequency_hz.is_empty()),
+            ("cycles", m.cycles.is_some()),
+            ("duration_s", m.duration_s.is_some()),
+            ("lead_in_s", m.lead_in_s.is_some()),
+            ("lead_out_s", m.lead_out_s.is_some()),
+        ];
+        let step_only = [("at_s", m.at_s.is_some()), ("hold_s", m.hold_s.is_some())];
+        let (foreign, of) = match kind {
+            "sine" => (&step_only[..], "step"),
+            "step" => (&sine_only[..], "sine"),
+            _ => (&[][..], ""),
+        };
+        for (key, given) in foreign {
+            c.rule(root().key("matrix").index(i).key(key), !given, || {
+                format!("`{key}` is a {of} matrix's field; this matrix is a {kind} one")
+            });
+        }
     }
 }
 

@@ -83,23 +83,51 @@ pub fn missing_models(curves: &[Curve]) -> Vec<String> {
 /// The caption's sentence on hollow points.
 pub const HOLLOW_NOTE: &str = "hollow: mostly noise (harmonic fraction < 0.1 or coherence < 0.5), left out of the axes' range";
 
-/// A frequency as an axis label: `0.5`, `1`, `2`, `12.5`, `100`.
+/// A frequency as an axis label in at most three significant digits: `0.5`, `1`, `2`,
+/// `12.5`, `100`, `6.41`.
 pub fn hz_label(f: f64) -> String {
-    crate::plan::disturbance::short(f)
+    if !(f.is_finite() && f > 0.0) {
+        return crate::plan::disturbance::short(f);
+    }
+    let decimals = (2 - f.log10().floor() as i32).clamp(0, 6) as usize;
+    let t = format!("{f:.decimals$}");
+    if t.contains('.') {
+        t.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        t
+    }
 }
 
-/// The labelled frequencies: every measured one and the decades in `lo..hi`.
+/// Most stepped-sine frequencies labelled one by one; with more, the decades and their 2×
+/// and 5× are.
+const MAX_LABELLED: usize = 12;
+
+/// The labelled frequencies: every stepped sine's (a chirp's or multisine's many points would
+/// print over each other) and the decades in `lo..hi`, with their 2× and 5× when no single
+/// frequency is labelled.
 fn key_frequencies(curves: &[Curve], lo: f64, hi: f64) -> Vec<f64> {
     let mut v: Vec<f64> = curves
         .iter()
-        .filter(|c| !c.is_model())
+        .filter(|c| c.method == "stepped_sine")
         .flat_map(|c| c.points.iter().map(|p| p.f_hz))
         .filter(|f| *f >= lo && *f <= hi)
         .collect();
+    v.sort_by(f64::total_cmp);
+    v.dedup();
+    if v.len() > MAX_LABELLED {
+        v.clear();
+    }
+    let steps: &[f64] = if v.is_empty() {
+        &[1.0, 2.0, 5.0]
+    } else {
+        &[1.0]
+    };
     let mut d = 10f64.powf(lo.log10().floor());
     while d <= hi && v.len() < 64 {
-        if d >= lo {
-            v.push(d);
+        for k in steps {
+            if d * k >= lo && d * k <= hi {
+                v.push(d * k);
+            }
         }
         d *= 10.0;
     }

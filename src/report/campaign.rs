@@ -104,9 +104,22 @@ pub const ZOOM_STEP_S: (f64, f64) = (0.1, 0.5);
 
 /// What the zoom of a condition shows, in words for the panel.
 pub fn zoom_caption(run: &Value) -> String {
+    let window_s = run["window_s"][1].as_f64().zip(run["window_s"][0].as_f64());
     match run["frequency_hz"].as_f64().filter(|f| *f > 0.0) {
-        Some(_) => format!("zoom: the window's last {ZOOM_PERIODS} periods"),
-        None => format!("zoom: the window's first {} s", ZOOM_STEP_S.1),
+        Some(f) => {
+            // a window of one period shows that one
+            let periods = window_s.map_or(ZOOM_PERIODS, |(b, a)| ((b - a) * f).round());
+            let n = periods.clamp(1.0, ZOOM_PERIODS);
+            if n < 1.5 {
+                "zoom: the window's last period".into()
+            } else {
+                format!("zoom: the window's last {n} periods")
+            }
+        }
+        None => format!(
+            "zoom: from {} s before the window to {} s into it",
+            ZOOM_STEP_S.0, ZOOM_STEP_S.1
+        ),
     }
 }
 

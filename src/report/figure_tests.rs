@@ -170,6 +170,47 @@ fn the_bode_plot_gives_each_amplitude_a_marker_draws_noise_hollow_and_says_a_mis
     assert!(words.contains("cross_ff: no model (not a mode"), "{words}");
     assert!(!words.contains("none: no model"), "{words}");
     assert!(bode::trusted(Some(0.5), None) && !bode::trusted(Some(4e-5), None));
+    // a hollow triangle is hollow too (plotters fills its own whatever the style)
+    let mut cv = response();
+    cv.push(curve(
+        "cross_ff",
+        "stepped_sine",
+        Some(4.0),
+        &[(1.0, 1e-4, 90.0, false)],
+    ));
+    let svg = draw(|a| bode::bode(a, "Z_sf", &cv));
+    let cross = "#9467BD";
+    let outlines = svg
+        .split("<polyline ")
+        .skip(1)
+        .filter(|t| {
+            t.split("/>")
+                .next()
+                .unwrap_or("")
+                .contains(&format!("stroke=\"{cross}\""))
+        })
+        .count();
+    assert!(
+        outlines >= 2,
+        "the 4 mm noise point as an outline in both panels"
+    );
+    // a chirp's many frequencies are not each labelled (they would print over each other)
+    let mut broadband = response();
+    let f: Vec<(f64, f64, f64, bool)> = (0..60)
+        .map(|k| (0.5 * 1.05f64.powi(k), 30.0, 100.0, true))
+        .collect();
+    broadband.push(curve("none", "chirp", Some(1.0), &f));
+    let svg = draw(|a| bode::bode(a, "Z_sf", &broadband));
+    let labels = texts(&svg)
+        .into_iter()
+        .filter(|x| x.y > f64::from(SIZE.1) * 0.8 && x.x < legend_x())
+        .filter(|x| x.text.parse::<f64>().is_ok())
+        .count();
+    assert!(labels <= 14, "{labels} frequency labels");
+    assert_eq!(bode::hz_label(6.40656604), "6.41");
+    assert_eq!(bode::hz_label(12.5), "12.5");
+    assert_eq!(bode::hz_label(0.5), "0.5");
+    assert_eq!(bode::hz_label(100.0), "100");
     assert!(!bode::trusted(None, Some(0.2)) && bode::trusted(None, None));
 }
 
@@ -272,14 +313,22 @@ fn bars_keep_their_legend_beside_the_last_group_and_turn_many_names() {
 }
 
 #[test]
-fn a_comparison_frames_its_changed_cells_in_red() {
+fn a_comparison_frames_its_changed_cells() {
     let mut b = bars(2);
     b[0].changed = true;
     let extra = [Entry::new("changed", Swatch::Line(plots::CHANGED_COLOUR))];
     let svg = draw(|a| plots::enhancement_bars(a, "cmp", &b, &extra));
-    let red = svg.matches("stroke=\"#DC0000\"").count();
-    // the framed bar and the legend's line
-    assert!(red >= 2, "{red}");
+    // the framed bar: a black outline, which no mode's bar has
+    let frames = |svg: &str| {
+        svg.split("<rect ")
+            .skip(1)
+            .filter(|t| {
+                let tag = t.split("/>").next().unwrap_or("");
+                tag.contains("stroke=\"#000000\"") && tag.contains("fill=\"none\"")
+            })
+            .count()
+    };
+    assert_eq!(frames(&svg), 1, "one changed cell");
     let plain = draw(|a| plots::enhancement_bars(a, "cmp", &bars(2), &[]));
-    assert_eq!(plain.matches("stroke=\"#DC0000\"").count(), 0);
+    assert_eq!(frames(&plain), 0);
 }

@@ -117,7 +117,12 @@ where
     };
     match shape {
         Shape::Circle => area.draw(&Circle::new(at, 4, style)),
-        Shape::Triangle => area.draw(&TriangleMarker::new(at, 6, style)),
+        Shape::Triangle if filled => area.draw(&TriangleMarker::new(at, 6, style)),
+        // plotters fills its triangle whatever the style: a hollow one is drawn as a path
+        Shape::Triangle => area.draw(
+            &(EmptyElement::at(at)
+                + PathElement::new(vec![(0, -6), (6, 4), (-6, 4), (0, -6)], style)),
+        ),
         Shape::Square => {
             area.draw(&(EmptyElement::at(at) + Rectangle::new([(-4, -4), (4, 4)], style)))
         }
@@ -312,7 +317,7 @@ pub enum Side {
 }
 
 /// One bar of the enhancement chart: a cell, a mode, the measured and the paper's value;
-/// `changed` frames it in red (a comparison's cell that moved).
+/// `changed` frames it in black (a comparison's cell that moved).
 #[derive(Debug, Clone)]
 pub struct Bar {
     pub cell: String,
@@ -323,8 +328,8 @@ pub struct Bar {
     pub changed: bool,
 }
 
-/// The red of a changed cell's frame.
-pub const CHANGED_COLOUR: RGBColor = RGBColor(220, 0, 0);
+/// The frame of a changed cell: black, thick (no mode's colour: compound's red once hid it).
+pub const CHANGED_COLOUR: RGBColor = RGBColor(0, 0, 0);
 
 /// A chart whose x axis holds `n` categories centred on 0, 1, …, and `y` upwards.
 fn category_chart<'a, DB: DrawingBackend>(
@@ -421,7 +426,7 @@ fn distinct<T: PartialEq + Clone>(v: impl Iterator<Item = T>) -> Vec<T> {
 }
 
 /// Enhancement per cell (a group on the x axis) and mode (a bar in it, coloured), the
-/// paper's value as a black tick on a bar, a changed cell framed in red; the legend in the
+/// paper's value as a black tick on a bar, a changed cell framed in black; the legend in the
 /// column at the right with `extra` entries after the modes.
 pub fn enhancement_bars<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
@@ -461,7 +466,7 @@ pub fn enhancement_bars<DB: DrawingBackend>(
             area.draw(&Rectangle::new([(x, 0.0), (x + w * 0.9, top)], fill))
                 .map_err(e)?;
             if b.changed {
-                let frame = CHANGED_COLOUR.stroke_width(2);
+                let frame = CHANGED_COLOUR.stroke_width(3);
                 area.draw(&Rectangle::new([(x, 0.0), (x + w * 0.9, top)], frame))
                     .map_err(e)?;
             }

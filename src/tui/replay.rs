@@ -21,6 +21,8 @@ struct Recorded {
     valid: bool,
     mean_abs_error_n: Option<f64>,
     peak_abs_error_n: Option<f64>,
+    /// The recorded enhancement (mean, peak %).
+    pct: Option<(f64, f64)>,
     csv: Option<String>,
 }
 
@@ -100,6 +102,9 @@ pub fn open(
                 valid: r["valid"] == true,
                 mean_abs_error_n: r["mean_abs_error_n"].as_f64(),
                 peak_abs_error_n: r["peak_abs_error_n"].as_f64(),
+                pct: r["mean_enhancement_pct"]
+                    .as_f64()
+                    .zip(r["peak_enhancement_pct"].as_f64()),
                 csv: r["csv"].as_str().map(str::to_string),
             })
         })
@@ -208,6 +213,7 @@ impl Replay {
                 r.valid,
                 r.mean_abs_error_n.zip(r.peak_abs_error_n),
             );
+            s.record_pct(r.index, r.pct);
         }
     }
 }

@@ -27,6 +27,9 @@ pub struct QueuedRun {
     /// The run's metrics count (completed, never held, whole window).
     pub valid: bool,
     pub result: Option<(f64, f64)>,
+    /// The enhancement (mean, peak %) a replayed campaign recorded: shown as it is, not
+    /// computed again from the |e| values.
+    pub recorded_pct: Option<(f64, f64)>,
     /// Its nominal bench time (no timeouts, no holds).
     pub planned_s: f64,
 }
@@ -163,6 +166,7 @@ impl TuiState {
                     outcome: None,
                     valid: false,
                     result: None,
+                    recorded_pct: None,
                     planned_s: crate::campaign::progress::planned_s(r),
                 }
             })
@@ -328,8 +332,23 @@ impl TuiState {
         self.queue.iter().find(|q| q.index == index)
     }
 
-    /// The enhancement (mean, peak %) of a finished run against its condition's `none` run.
+    /// A replayed run's recorded enhancement (summary.json's, none when it has none).
+    pub fn record_pct(&mut self, index: usize, pct: Option<(f64, f64)>) {
+        if let Some(q) = self.queue.iter_mut().find(|q| q.index == index) {
+            q.recorded_pct = pct;
+        }
+    }
+
+    /// The enhancement (mean, peak %) of a finished run against its condition's `none` run
+    /// (a replay's: as recorded).
     pub fn ratio(&self, condition: &str, mode: Mode) -> Option<(f64, f64)> {
+        if self.replay.is_some() {
+            return self
+                .queue
+                .iter()
+                .find(|q| q.condition == condition && q.mode == mode)
+                .and_then(|q| q.recorded_pct);
+        }
         let (m, p) = self.result(condition, mode)?;
         let (bm, bp) = self.result(condition, Mode::None)?;
         Some((enhancement_pct(bm, m)?, enhancement_pct(bp, p)?))

@@ -259,6 +259,10 @@ fn done_banner(s: &TuiState) -> Option<Line<'static>> {
     let (ok, reason, out) = s.done.as_ref()?;
     let why = reason.as_ref().map(|r| r.to_string()).unwrap_or_default();
     let text = match (&s.replay, s.end_state()) {
+        (Some(r), _) if r.outcome == "running" => format!(
+            " REPLAY ended: the campaign did not end (its manifest still says running: killed, or still running). Folder: {} ",
+            r.dir
+        ),
         (Some(r), _) => format!(
             " REPLAY ended: the campaign {}{}. Folder: {} ",
             r.outcome,
