@@ -85,3 +85,55 @@ faults = [{{ kind = "noise_burst", device = "force", at_s = 0.9, duration_s = 0.
         .collect();
     assert_eq!(conditions, [1, 2, 2, 1, 3, 4]);
 }
+
+/// Repetitions count from 1 like every number people read: summary and results say 1, 2, 3,
+/// the report names the 2nd and 3rd `rep 2` / `rep 3`, and the first plays the campaign's
+/// seed itself (its log is the one-repetition campaign's, bit for bit).
+#[test]
+fn repetitions_count_from_one_and_the_first_plays_the_seed() {
+    let profile = |reps: u32| {
+        format!(
+            "name = \"reps\"\n[defaults]\nsettle_s = 0.3\nrepetitions = {reps}\n[[runs]]\n{STEP}\nmode = \"none\"\n"
+        )
+    };
+    let (o, three) = run_profile("reps-3", &profile(3), &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = json(&three.join("summary.json"));
+    let reps: Vec<u64> = s["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["repetition"].as_u64().unwrap())
+        .collect();
+    assert_eq!(reps, [1, 2, 3]);
+    let results = std::fs::read_to_string(three.join("results.csv")).unwrap();
+    let col = results
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|c| c == "repetition")
+        .unwrap();
+    let from_csv: Vec<&str> = results
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(col).unwrap())
+        .collect();
+    assert_eq!(from_csv, ["1", "2", "3"]);
+    let md = std::fs::read_to_string(three.join("report.md")).unwrap();
+    assert!(
+        md.contains(" rep 2") && md.contains(" rep 3") && !md.contains(" rep 1"),
+        "{md}"
+    );
+    let (o, one) = run_profile("reps-1", &profile(1), &[]);
+    assert!(o.status.success());
+    let first = |d: &std::path::Path| std::fs::read(&csvs(d)[0]).unwrap();
+    assert!(
+        first(&three) == first(&one),
+        "the first repetition plays the seed itself"
+    );
+    assert!(
+        std::fs::read(&csvs(&three)[1]).unwrap() != first(&one),
+        "the second another"
+    );
+}

@@ -120,7 +120,7 @@ fn what_runs_report(plan: &crate::plan::profile::RunPlan) -> String {
             None => {
                 // named as the report names a condition: repetition and plant factors too
                 let mut label = r.disturbance.label();
-                if r.repetition > 0 {
+                if r.repetition > 1 {
                     label += &format!(" rep {}", r.repetition);
                 }
                 for (k, v) in &r.plant_overrides {

@@ -237,6 +237,7 @@ pub struct RunSpec {
     pub settle_s: f64,
     /// The start of a sine's full amplitude that the window leaves out.
     pub transient_s: f64,
+    /// Which repetition of its run this is, from 1 (as every number people read).
     pub repetition: u32,
     /// The number of this run's condition in the campaign (runs of one condition are scored
     /// together and never split across shards).
@@ -258,9 +259,11 @@ pub struct RunSpec {
 pub const MODEL_PREFIX: &str = "model.";
 
 impl RunSpec {
-    /// The emulator's noise seed as played: the campaign's seed plus the repetition.
+    /// The emulator's noise seed as played: the campaign's seed plus the repetitions before
+    /// this one (the first plays the seed itself).
     pub fn played_seed(&self) -> u64 {
-        self.seed.wrapping_add(self.repetition as u64)
+        self.seed
+            .wrapping_add(self.repetition.saturating_sub(1) as u64)
     }
 
     /// The emulated plant's factors (every key but `model.*`).
@@ -916,7 +919,7 @@ impl Expand<'_> {
                 preload_s,
                 settle_s,
                 transient_s: self.def.transient_s,
-                repetition: rep,
+                repetition: rep + 1,
                 condition: 0,
                 seed: self.seed,
                 paper: r.paper,
@@ -1029,7 +1032,7 @@ impl Expand<'_> {
                 preload_s: self.def.preload_s,
                 settle_s: self.def.settle_s,
                 transient_s: self.def.transient_s,
-                repetition: rep,
+                repetition: rep + 1,
                 condition: 0,
                 seed: self.seed,
                 paper,

@@ -319,7 +319,8 @@ fn read_log(path: &Path, gz: bool) -> Result<(String, bool), ReportError> {
 /// The condition a run belongs to: its disturbance, repetition and plant factors.
 pub fn condition(run: &Value) -> String {
     let mut c = run["disturbance_label"].as_str().unwrap_or("?").to_string();
-    if let Some(r) = run["repetition"].as_u64().filter(|r| *r > 0) {
+    // repetitions count from 1; the first is the run itself, the others say which they are
+    if let Some(r) = run["repetition"].as_u64().filter(|r| *r > 1) {
         c += &format!(" rep {r}");
     }
     if let Some(o) = run["plant_overrides"].as_object().filter(|o| !o.is_empty()) {

@@ -152,7 +152,11 @@ impl TuiState {
                     .name
                     .trim_end_matches(&format!("-{}", r.mode.name()))
                     .to_string();
-                let label = label.replace(&format!("-{}-", r.mode.name()), "-");
+                let mut label = label.replace(&format!("-{}-", r.mode.name()), "-");
+                // a repetition's row says which it is (they were identical rows)
+                if r.repetition > 1 {
+                    label += &format!(" rep {}", r.repetition);
+                }
                 if !conditions.iter().any(|c| c.0 == cond) {
                     conditions.push((cond.clone(), label.clone()));
                 }
