@@ -189,6 +189,42 @@ mode = ["none"]
     }
 }
 
+/// The paper's values are checked like the rest: a mode this build has, a sine or step
+/// cell, finite percentages of at most 100 (NaN once reached the terminal's table).
+#[test]
+fn paper_values_are_checked() {
+    let text = r#"name = "paper"
+[[runs]]
+disturbance = { type = "sine", amplitude_mm = 1.0, frequency_hz = 1.0, cycles = 2 }
+mode = "none"
+[[paper]]
+disturbance = "sinus"
+amplitude_mm = 1.0
+mode = "gcf11"
+mean_pct = nan
+peak_pct = inf
+[[paper]]
+disturbance = "step"
+amplitude_mm = 1.0
+mode = "gcf1"
+mean_pct = 120.0
+peak_pct = -30.0
+"#;
+    let err = check("paper", text);
+    let want = [
+        "6:15: paper[0].disturbance: `sinus`: a paper value belongs to a sine or step matrix cell",
+        "8:8: paper[0].mode: unknown compensation mode `gcf11`",
+        "9:12: paper[0].mean_pct: NaN is not an enhancement in %",
+        "10:12: paper[0].peak_pct: inf is not an enhancement in %",
+        "15:12: paper[1].mean_pct: 120 is not an enhancement in %",
+    ];
+    let lines: Vec<&str> = err.lines().collect();
+    assert_eq!(lines.len(), want.len(), "{err}");
+    for (got, want) in lines.iter().zip(want) {
+        assert!(got.starts_with(want), "got  {got}\nwant {want}");
+    }
+}
+
 #[test]
 fn csv_trajectory_errors_name_the_csv_line() {
     let dir = tmp("csvs");

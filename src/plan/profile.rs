@@ -610,6 +610,7 @@ fn expand(
     let caps = bench.caps();
     let def = run_defaults(&raw.defaults, bench, &limits, &mut c);
     check_matrix_shapes(raw, &mut c);
+    check_paper(raw, &mut c);
     let count = count_runs(raw, def.repetitions);
     c.rule(root(), count > 0 || !c.ok(), || {
         "the profile has no runs ([[runs]] or [[matrix]])".into()
@@ -732,6 +733,48 @@ fn check_matrix_shapes(raw: &RawProfile, c: &mut Checker) {
         for (key, given) in foreign {
             c.rule(root().key("matrix").index(i).key(key), !given, || {
                 format!("`{key}` is a {of} matrix's field; this matrix is a {kind} one")
+            });
+        }
+    }
+}
+
+/// The paper's values: a sine or step cell, a mode this build has, enhancements that are
+/// finite percentages (at most 100: no error is less than none). NaN once reached the
+/// terminal's table.
+fn check_paper(raw: &RawProfile, c: &mut Checker) {
+    for (i, p) in raw.paper.iter().enumerate() {
+        let path = root().key("paper").index(i);
+        let kind = p.disturbance.as_str();
+        c.rule(
+            path.key("disturbance"),
+            kind == "sine" || kind == "step",
+            || format!("`{kind}`: a paper value belongs to a sine or step matrix cell"),
+        );
+        if let Err(e) = Mode::parse(&p.mode) {
+            c.rule(path.key("mode"), false, || e.to_string());
+        }
+        c.rule(path.key("amplitude_mm"), p.amplitude_mm.is_finite(), || {
+            format!("{} is not an amplitude in mm", located::num(p.amplitude_mm))
+        });
+        percentages(p.mean_pct, p.peak_pct, &path, c);
+    }
+    for (i, r) in raw.runs.iter().enumerate() {
+        if let Some(p) = r.paper {
+            let path = root().key("runs").index(i).key("paper");
+            percentages(p.mean_pct, p.peak_pct, &path, c);
+        }
+    }
+}
+
+/// A paper value's mean and peak enhancement: finite, at most 100 %.
+fn percentages(mean: Option<f64>, peak: Option<f64>, path: &FieldPath, c: &mut Checker) {
+    for (key, v) in [("mean_pct", mean), ("peak_pct", peak)] {
+        if let Some(v) = v {
+            c.rule(path.key(key), v.is_finite() && v <= 100.0, || {
+                format!(
+                    "{} is not an enhancement in % (a finite number, at most 100)",
+                    located::num(v)
+                )
             });
         }
     }

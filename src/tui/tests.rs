@@ -642,3 +642,32 @@ fn narrow_columns_name_modes_whole_or_short() {
         assert!(short.len() <= 6 && !short.is_empty(), "{short}");
     }
 }
+
+/// A replay's footer and `?` box offer the replay's keys, not the bench's (no e-stop, no
+/// hold: there is no bench).
+#[test]
+fn a_replay_offers_its_own_keys() {
+    let mut s = state();
+    s.replay = Some(super::state::ReplayInfo {
+        dir: "/tmp/x".into(),
+        speed: 20.0,
+        paused: false,
+        outcome: "completed".into(),
+        reason_text: None,
+    });
+    s.started = true;
+    let scr = screen(&s, 100, 30);
+    let footer = scr.lines().last().unwrap();
+    assert!(
+        footer.contains("pause") && footer.contains("next run"),
+        "{footer}"
+    );
+    assert!(
+        !footer.contains("e-stop") && scr.contains("replay ×20"),
+        "{scr}"
+    );
+    s.show_help = true;
+    let help = screen(&s, 100, 30);
+    assert!(help.contains("pause / play the replay"), "{help}");
+    assert!(!help.contains("E-STOP"), "{help}");
+}

@@ -103,7 +103,7 @@ pub fn draw(f: &mut Frame, s: &TuiState) {
         .collect();
     f.render_widget(Paragraph::new(Line::from(help)), rows[4]);
     if s.show_help {
-        help_overlay(f, area);
+        help_overlay(f, area, s.replay.is_some());
     }
 }
 
@@ -130,6 +130,7 @@ pub fn keys_now(s: &TuiState) -> Vec<(&'static str, &'static str)> {
             ("n", "next run"),
             ("q", "quit"),
             ("+/-", "window"),
+            ("c", "charts"),
             ("?", "help"),
         ];
     }
@@ -849,13 +850,31 @@ fn short(d: drivers::nodes::Device) -> &'static str {
     }
 }
 
-fn help_overlay(f: &mut Frame, area: Rect) {
+/// The keys of a replay (nothing reaches a bench: there is none).
+const REPLAY_KEYS: &[(&str, &str)] = &[
+    ("space", "pause / play the replay"),
+    ("n", "the next run (the rest of this one is left out)"),
+    ("+ / -", "widen / narrow the chart window"),
+    ("c", "charts instead of the table (small screens)"),
+    ("q", "quit the replay (nothing was written)"),
+    ("?", "this help (Esc or ? closes it)"),
+];
+
+fn help_overlay(f: &mut Frame, area: Rect, replay: bool) {
     let w = 76.min(area.width);
-    let mut text: Vec<Line> = KEYS
-        .iter()
-        .map(|(k, _, v)| Line::from(format!("{k:>6}  {v}")))
-        .collect();
-    text.push(Line::from(HOLD_NOTE));
+    let mut text: Vec<Line> = if replay {
+        REPLAY_KEYS
+            .iter()
+            .map(|(k, v)| Line::from(format!("{k:>6}  {v}")))
+            .collect()
+    } else {
+        KEYS.iter()
+            .map(|(k, _, v)| Line::from(format!("{k:>6}  {v}")))
+            .collect()
+    };
+    if !replay {
+        text.push(Line::from(HOLD_NOTE));
+    }
     // the box is as tall as its wrapped lines (word wrapping leaves up to a word's width
     // of each row empty: counted with a shorter row, a spare row at worst)
     let inner = (w.saturating_sub(2) as usize).saturating_sub(12).max(1);
