@@ -33,68 +33,68 @@ fn every_profile_error_has_its_exact_message() {
         ("misspelt-type", run(r#"{ type = "sinus", amplitude_mm = 1.0 }"#), "3:24: unknown variant `sinus`, expected one of `sine`, `step`, `ramp`, `chirp`, `multisine`, `csv`; did you mean `sine`?"),
         ("no-runs", "name = \"x\"\n".into(), "1:1: the profile has no runs ([[runs]] or [[matrix]])"),
         ("unsafe-name", format!("name = \"../../x\"\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "1:8: name: `../../x` is not a safe profile name (1-100 of A-Z a-z 0-9 . _ -, not starting with . or -)"),
-        ("unsafe-run-name", format!("name = \"x\"\n[[runs]]\nname = \"a/b\"\n{STEP}\nmode = \"none\"\n"), "3:8: runs[0].name: `a/b` is not a safe run name (1-100 of A-Z a-z 0-9 . _ -, not starting with . or -)"),
-        ("mode", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"dob\"\n"), "4:8: runs[0].mode: unknown compensation mode `dob` (this build has: none, gcf1, gcf2_gcf3, compound, cross_ff, own_motion_ff)"),
+        ("unsafe-run-name", format!("name = \"x\"\n[[runs]]\nname = \"a/b\"\n{STEP}\nmode = \"none\"\n"), "3:8: runs[#1].name: `a/b` is not a safe run name (1-100 of A-Z a-z 0-9 . _ -, not starting with . or -)"),
+        ("mode", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"dob\"\n"), "4:8: runs[#1].mode: unknown compensation mode `dob` (this build has: none, gcf1, gcf2_gcf3, compound, cross_ff, own_motion_ff)"),
         ("type", run(r#"{ type = "square", amplitude_mm = 1.0 }"#), "3:24: unknown variant `square`, expected one of `sine`, `step`, `ramp`, `chirp`, `multisine`, `csv`"),
         ("missing-field", run(r#"{ type = "sine", amplitude_mm = 1.0 }"#), "3:15: missing field `frequency_hz`"),
-        ("stroke", run(r#"{ type = "sine", amplitude_mm = 30.0, frequency_hz = 1.0, cycles = 2 }"#), "3:47: runs[0].disturbance.amplitude_mm: amplitude 30 mm is outside the ±25 mm stroke half"),
-        ("limit", run(r#"{ type = "sine", amplitude_mm = 21.0, frequency_hz = 1.0, cycles = 2 }"#), "3:47: runs[0].disturbance.amplitude_mm: amplitude 21 mm exceeds the position limit position_d_abs_m = 20 mm"),
-        ("zero", run(r#"{ type = "step", amplitude_mm = 0.0, at_s = 0.5, hold_s = 1.0 }"#), "3:47: runs[0].disturbance.amplitude_mm: amplitude_mm must not be 0 (no motion: nothing to measure)"),
-        ("nan-amplitude", run(r#"{ type = "step", amplitude_mm = nan, at_s = 0.5, hold_s = 1.0 }"#), "3:47: runs[0].disturbance.amplitude_mm: amplitude_mm must be a finite number of mm, got NaN"),
-        ("inf-amplitude", run(r#"{ type = "step", amplitude_mm = inf, at_s = 0.5, hold_s = 1.0 }"#), "3:47: runs[0].disturbance.amplitude_mm: amplitude_mm must be a finite number of mm, got inf"),
-        ("freq", run(r#"{ type = "sine", amplitude_mm = 1.0, frequency_hz = -1.0, cycles = 2 }"#), "3:67: runs[0].disturbance.frequency_hz: -1 must be positive and at most 250"),
-        ("freq-high", run(r#"{ type = "sine", amplitude_mm = 1.0, frequency_hz = 300.0, cycles = 2 }"#), "3:67: runs[0].disturbance.frequency_hz: 300 must be positive and at most 250"),
-        ("cycles", run(r#"{ type = "sine", amplitude_mm = 1.0, frequency_hz = 1.0, cycles = 0 }"#), "3:81: runs[0].disturbance.cycles: cycles must be at least 1"),
-        ("cycles-huge", run(r#"{ type = "sine", amplitude_mm = 1.0, frequency_hz = 1.0, cycles = 1000000000 }"#), "3:81: runs[0].disturbance.cycles: 1000000000 cycles at 1 Hz last 1000000000 s"),
-        ("at", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = -1.0, hold_s = 1.0 }"#), "3:59: runs[0].disturbance.at_s: -1 is outside [0, 1e7] (a finite number is needed)"),
-        ("at-nan", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = nan, hold_s = 1.0 }"#), "3:59: runs[0].disturbance.at_s: NaN is outside [0, 1e7] (a finite number is needed)"),
-        ("at-inf", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = inf, hold_s = 1.0 }"#), "3:59: runs[0].disturbance.at_s: inf is outside [0, 1e7] (a finite number is needed)"),
-        ("hold", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = 0.5, hold_s = 0.0 }"#), "3:73: runs[0].disturbance.hold_s: 0 must be positive and at most 1e7"),
-        ("hold-nan", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = 0.5, hold_s = nan }"#), "3:73: runs[0].disturbance.hold_s: NaN must be positive and at most 1e7"),
-        ("ramp", run(r#"{ type = "ramp", amplitude_mm = 1.0, duration_s = 1.0, hold_s = -1.0 }"#), "3:79: runs[0].disturbance.hold_s: -1 is outside [0, 1e7] (a finite number is needed)"),
-        ("chirp", run(r#"{ type = "chirp", amplitude_mm = 1.0, f0_hz = 0.0, f1_hz = 2.0, duration_s = 4.0 }"#), "3:61: runs[0].disturbance.f0_hz: 0 must be positive and at most 250"),
-        ("chirp-tiny-f0", run(r#"{ type = "chirp", amplitude_mm = 1.0, f0_hz = 1e-192, f1_hz = 2.0, duration_s = 4.0 }"#), "3:61: runs[0].disturbance.f0_hz: f0_hz = 1.000e-192 makes the default lead-in (one period) 1.000e192 s; set lead_in_s or raise f0_hz"),
-        ("csv-missing", run(r#"{ type = "csv", file = "/nonexistent/x.csv" }"#), "3:38: runs[0].disturbance.file: /nonexistent/x.csv: cannot read: No such file or directory (os error 2)"),
-        ("csv-dev-zero", run(r#"{ type = "csv", file = "/dev/zero" }"#), "3:38: runs[0].disturbance.file: /dev/zero: a device, not a regular file; a configuration or trajectory file must be one"),
-        ("settle-inf", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nsettle_s = inf\n"), "5:12: runs[0].settle_s: inf is outside [0, 86400] (a finite number is needed)"),
+        ("stroke", run(r#"{ type = "sine", amplitude_mm = 30.0, frequency_hz = 1.0, cycles = 2 }"#), "3:47: runs[#1].disturbance.amplitude_mm: amplitude 30 mm is outside the ±25 mm stroke half"),
+        ("limit", run(r#"{ type = "sine", amplitude_mm = 21.0, frequency_hz = 1.0, cycles = 2 }"#), "3:47: runs[#1].disturbance.amplitude_mm: amplitude 21 mm exceeds the position limit position_d_abs_m = 20 mm"),
+        ("zero", run(r#"{ type = "step", amplitude_mm = 0.0, at_s = 0.5, hold_s = 1.0 }"#), "3:47: runs[#1].disturbance.amplitude_mm: amplitude_mm must not be 0 (no motion: nothing to measure)"),
+        ("nan-amplitude", run(r#"{ type = "step", amplitude_mm = nan, at_s = 0.5, hold_s = 1.0 }"#), "3:47: runs[#1].disturbance.amplitude_mm: amplitude_mm must be a finite number of mm, got NaN"),
+        ("inf-amplitude", run(r#"{ type = "step", amplitude_mm = inf, at_s = 0.5, hold_s = 1.0 }"#), "3:47: runs[#1].disturbance.amplitude_mm: amplitude_mm must be a finite number of mm, got inf"),
+        ("freq", run(r#"{ type = "sine", amplitude_mm = 1.0, frequency_hz = -1.0, cycles = 2 }"#), "3:67: runs[#1].disturbance.frequency_hz: -1 must be positive and at most 250"),
+        ("freq-high", run(r#"{ type = "sine", amplitude_mm = 1.0, frequency_hz = 300.0, cycles = 2 }"#), "3:67: runs[#1].disturbance.frequency_hz: 300 must be positive and at most 250"),
+        ("cycles", run(r#"{ type = "sine", amplitude_mm = 1.0, frequency_hz = 1.0, cycles = 0 }"#), "3:81: runs[#1].disturbance.cycles: cycles must be at least 1"),
+        ("cycles-huge", run(r#"{ type = "sine", amplitude_mm = 1.0, frequency_hz = 1.0, cycles = 1000000000 }"#), "3:81: runs[#1].disturbance.cycles: 1000000000 cycles at 1 Hz last 1000000000 s"),
+        ("at", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = -1.0, hold_s = 1.0 }"#), "3:59: runs[#1].disturbance.at_s: -1 is outside [0, 1e7] (a finite number is needed)"),
+        ("at-nan", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = nan, hold_s = 1.0 }"#), "3:59: runs[#1].disturbance.at_s: NaN is outside [0, 1e7] (a finite number is needed)"),
+        ("at-inf", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = inf, hold_s = 1.0 }"#), "3:59: runs[#1].disturbance.at_s: inf is outside [0, 1e7] (a finite number is needed)"),
+        ("hold", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = 0.5, hold_s = 0.0 }"#), "3:73: runs[#1].disturbance.hold_s: 0 must be positive and at most 1e7"),
+        ("hold-nan", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = 0.5, hold_s = nan }"#), "3:73: runs[#1].disturbance.hold_s: NaN must be positive and at most 1e7"),
+        ("ramp", run(r#"{ type = "ramp", amplitude_mm = 1.0, duration_s = 1.0, hold_s = -1.0 }"#), "3:79: runs[#1].disturbance.hold_s: -1 is outside [0, 1e7] (a finite number is needed)"),
+        ("chirp", run(r#"{ type = "chirp", amplitude_mm = 1.0, f0_hz = 0.0, f1_hz = 2.0, duration_s = 4.0 }"#), "3:61: runs[#1].disturbance.f0_hz: 0 must be positive and at most 250"),
+        ("chirp-tiny-f0", run(r#"{ type = "chirp", amplitude_mm = 1.0, f0_hz = 1e-192, f1_hz = 2.0, duration_s = 4.0 }"#), "3:61: runs[#1].disturbance.f0_hz: f0_hz = 1.000e-192 makes the default lead-in (one period) 1.000e192 s; set lead_in_s or raise f0_hz"),
+        ("csv-missing", run(r#"{ type = "csv", file = "/nonexistent/x.csv" }"#), "3:38: runs[#1].disturbance.file: /nonexistent/x.csv: cannot read: No such file or directory (os error 2)"),
+        ("csv-dev-zero", run(r#"{ type = "csv", file = "/dev/zero" }"#), "3:38: runs[#1].disturbance.file: /dev/zero: a device, not a regular file; a configuration or trajectory file must be one"),
+        ("settle-inf", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nsettle_s = inf\n"), "5:12: runs[#1].settle_s: inf is outside [0, 86400] (a finite number is needed)"),
         ("setpoint-text", format!("name = \"x\"\n[defaults]\nforce_setpoint_n = \"1 kN\"\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:20: force_setpoint_n: invalid type: string \"1 kN\", expected a force in N (a number such as 1000.0) or a sine table { offset_n, amplitude_n, frequency_hz }"),
         ("setpoint-sine-field", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nforce_setpoint_n = {{ offset_n = 0.0, amplitude = 1.0, frequency_hz = 1.0 }}\n"), "5:38: unknown field `amplitude`, expected one of `offset_n`, `amplitude_n`, `frequency_hz`; did you mean `amplitude_n`?"),
         ("setpoint-integer", format!("name = \"x\"\n[defaults]\nforce_setpoint_n = 9500\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:20: defaults.force_setpoint_n: the set-point reaches 9500 N, beyond the force limit force_abs_n = 8000 N"),
         ("setpoint-nan", format!("name = \"x\"\n[defaults]\nforce_setpoint_n = nan\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:20: defaults.force_setpoint_n: NaN is not a finite force"),
-        ("setpoint-sine-nan", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nforce_setpoint_n = {{ offset_n = 0.0, amplitude_n = nan, frequency_hz = 1.0 }}\n"), "5:52: runs[0].force_setpoint_n.amplitude_n: NaN is not a finite force"),
+        ("setpoint-sine-nan", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nforce_setpoint_n = {{ offset_n = 0.0, amplitude_n = nan, frequency_hz = 1.0 }}\n"), "5:52: runs[#1].force_setpoint_n.amplitude_n: NaN is not a finite force"),
         ("setpoint-over-limit", format!("name = \"x\"\n[defaults]\nforce_setpoint_n = 9500.0\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:20: defaults.force_setpoint_n: the set-point reaches 9500 N, beyond the force limit force_abs_n = 8000 N"),
-        ("setpoint-over-narrowed", format!("name = \"x\"\n[limits]\nforce_abs_n = {{ max = 1000.0 }}\n[[runs]]\n{STEP}\nmode = \"none\"\nforce_setpoint_n = {{ offset_n = 800.0, amplitude_n = 300.0, frequency_hz = 1.0 }}\n"), "7:20: runs[0].force_setpoint_n: the set-point reaches 1100 N, beyond the force limit force_abs_n = 1000 N"),
+        ("setpoint-over-narrowed", format!("name = \"x\"\n[limits]\nforce_abs_n = {{ max = 1000.0 }}\n[[runs]]\n{STEP}\nmode = \"none\"\nforce_setpoint_n = {{ offset_n = 800.0, amplitude_n = 300.0, frequency_hz = 1.0 }}\n"), "7:20: runs[#1].force_setpoint_n: the set-point reaches 1100 N, beyond the force limit force_abs_n = 1000 N"),
         ("limit-unknown", format!("name = \"x\"\n[limits]\nspeed = {{ max = 1.0, action = \"stop\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:1: unknown field `speed`, expected one of `force_abs_n`, `force_error_abs_n`, `position_t_abs_m`, `position_d_abs_m`, `chamber_pressure_max_pa`, `supply_pressure_min_pa`, `valve_command_abs_v`, `force_rate_abs_n_s`"),
         ("limit-wider", format!("name = \"x\"\n[limits]\nforce_abs_n = {{ max = 9000.0, action = \"stop\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:23: limits.force_abs_n.max: 9000 is wider than the bench's 8000; a profile may only narrow limits"),
         ("limit-nan", format!("name = \"x\"\n[limits]\nforce_abs_n = {{ max = nan, action = \"stop\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:23: limits.force_abs_n.max: NaN is not a finite bound"),
         ("limit-min-on-upper", format!("name = \"x\"\n[limits]\nforce_abs_n = {{ min = 10.0, action = \"stop\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:23: limits.force_abs_n.min: `force_abs_n` is an upper limit: it takes `max`, not `min`"),
         ("limit-min-wider", format!("name = \"x\"\n[limits]\nsupply_pressure_min_pa = {{ min = 5e6, action = \"stop\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:34: limits.supply_pressure_min_pa.min: 5000000 is wider than the bench's 7000000; a profile may only narrow limits"),
         ("limit-weaker", format!("name = \"x\"\n[limits]\nforce_abs_n = {{ max = 5000.0, action = \"indicate\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:40: limits.force_abs_n.action: `indicate` is weaker than the bench's `stop`; a profile may only strengthen actions"),
-        ("plant-unknown", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nplant = {{ \"fluid.viscosity\" = 1.1 }}\n"), "5:31: runs[0].plant.\"fluid.viscosity\": unknown plant parameter `fluid.viscosity` (allowed: fluid.beta_e_pa, fluid.p_s_pa, coupling.k_n_m, coupling.b_n_s_m; and per side cylinder.a_p_m2, cylinder.v_g1_m3, cylinder.v_g2_m3, cylinder.c_ip_m3_s_pa, cylinder.mass_kg, valve.k_sv_m_per_v, valve.k_d, valve.omega_rad_s, valve.zeta, valve.u_sat_v, friction.coulomb_n, each also as `tested.<name>` or `disturbance.<name>`)"),
-        ("plant-range", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nplant = {{ \"fluid.beta_e_pa\" = 3.0 }}\n"), "5:31: runs[0].plant.\"fluid.beta_e_pa\": plant factor fluid.beta_e_pa = 3 is outside 0.5..1.5"),
-        ("matrix-freq", "name = \"x\"\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [1.0]\nmode = [\"none\"]\n".into(), "3:15: matrix[0].disturbance: a sine matrix needs frequency_hz"),
-        ("matrix-kind", "name = \"x\"\n[[matrix]]\ndisturbance = \"ramp\"\namplitude_mm = [1.0]\nmode = [\"none\"]\n".into(), "3:15: matrix[0].disturbance: matrix disturbance `ramp`: only sine and step matrices exist; use [[runs]] for ramp, chirp and csv"),
+        ("plant-unknown", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nplant = {{ \"fluid.viscosity\" = 1.1 }}\n"), "5:31: runs[#1].plant.\"fluid.viscosity\": unknown plant parameter `fluid.viscosity` (allowed: fluid.beta_e_pa, fluid.p_s_pa, coupling.k_n_m, coupling.b_n_s_m; and per side cylinder.a_p_m2, cylinder.v_g1_m3, cylinder.v_g2_m3, cylinder.c_ip_m3_s_pa, cylinder.mass_kg, valve.k_sv_m_per_v, valve.k_d, valve.omega_rad_s, valve.zeta, valve.u_sat_v, friction.coulomb_n, each also as `tested.<name>` or `disturbance.<name>`)"),
+        ("plant-range", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nplant = {{ \"fluid.beta_e_pa\" = 3.0 }}\n"), "5:31: runs[#1].plant.\"fluid.beta_e_pa\": plant factor fluid.beta_e_pa = 3 is outside 0.5..1.5"),
+        ("matrix-freq", "name = \"x\"\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [1.0]\nmode = [\"none\"]\n".into(), "3:15: matrix[#1].disturbance: a sine matrix needs frequency_hz"),
+        ("matrix-kind", "name = \"x\"\n[[matrix]]\ndisturbance = \"ramp\"\namplitude_mm = [1.0]\nmode = [\"none\"]\n".into(), "3:15: matrix[#1].disturbance: matrix disturbance `ramp`: only sine and step matrices exist; use [[runs]] for ramp, chirp and csv"),
         ("matrix-huge", format!("name = \"x\"\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [{}]\nfrequency_hz = [{}]\nmode = [\"none\", \"gcf1\", \"compound\", \"gcf2_gcf3\", \"cross_ff\"]\n", ["1.0"; 100].join(", "), ["1.0"; 400].join(", ")), "1:1: the profile expands to 200000 runs, more than caps.max_runs = 100000 of the bench"),
         ("repetitions", format!("name = \"x\"\n[defaults]\nrepetitions = 4294967295\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "1:1: the profile expands to 4294967295 runs, more than caps.max_runs = 100000 of the bench"),
-        ("fault-sensor-invalid", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"sensor_invalid\", device = \"position_t\", at_s = 1.0 }}]\n"), "5:47: runs[0].faults[0].device: sensor_invalid needs a CiA 404 input: force or supply"),
-        ("fault-no-boot-up-late", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"no_boot_up\", at_s = 0.5 }}]\n"), "5:41: runs[0].faults[0].at_s: 0.5: no_boot_up acts only at the bench's power-on, so at_s = 0"),
+        ("fault-sensor-invalid", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"sensor_invalid\", device = \"position_t\", at_s = 1.0 }}]\n"), "5:47: runs[#1].faults[#1].device: sensor_invalid needs a CiA 404 input: force or supply"),
+        ("fault-no-boot-up-late", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"no_boot_up\", at_s = 0.5 }}]\n"), "5:41: runs[#1].faults[#1].at_s: 0.5: no_boot_up acts only at the bench's power-on, so at_s = 0"),
         ("fault", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"melt\", at_s = 1.0 }}]\n"), "5:20: unknown variant `melt`, expected one of `dropout`, `stuck`, `noise_burst`, `late_tpdo`, `wrong_dlc`, `unknown_flood`, `valve_fault`, `supply_loss`, `supply_sag`, `heartbeat_loss`, `sensor_invalid`, `bus_off`, `reboot`, `no_boot_up`, `controller_panic`, `controller_stall`"),
-        ("fault-at-nan", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"dropout\", at_s = nan }}]\n"), "5:38: runs[0].faults[0].at_s: NaN is outside [0, 86400] (a finite number is needed)"),
-        ("fault-noise-huge", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"noise_burst\", at_s = 0.5, value = 1e300 }}]\n"), "5:55: runs[0].faults[0].value: 1e300 is outside [0, 1000] (noise sigma factor of `noise_burst`)"),
-        ("fault-stall-huge", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"controller_stall\", at_s = 0.5, value = 1e12 }}]\n"), "5:60: runs[0].faults[0].value: 1e12 is outside [1, 100000] (extra microseconds per cycle of `controller_stall`)"),
-        ("fault-flood-huge", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"unknown_flood\", at_s = 0.5, value = 1e9 }}]\n"), "5:57: runs[0].faults[0].value: 1e9 is outside [1, 400] (frames per cycle of `unknown_flood`)"),
+        ("fault-at-nan", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"dropout\", at_s = nan }}]\n"), "5:38: runs[#1].faults[#1].at_s: NaN is outside [0, 86400] (a finite number is needed)"),
+        ("fault-noise-huge", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"noise_burst\", at_s = 0.5, value = 1e300 }}]\n"), "5:55: runs[#1].faults[#1].value: 1e300 is outside [0, 1000] (noise sigma factor of `noise_burst`)"),
+        ("fault-stall-huge", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"controller_stall\", at_s = 0.5, value = 1e12 }}]\n"), "5:60: runs[#1].faults[#1].value: 1e12 is outside [1, 100000] (extra microseconds per cycle of `controller_stall`)"),
+        ("fault-flood-huge", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"unknown_flood\", at_s = 0.5, value = 1e9 }}]\n"), "5:57: runs[#1].faults[#1].value: 1e9 is outside [1, 400] (frames per cycle of `unknown_flood`)"),
         // no silent zero (issue #21): below one position step, a period of too few cycles, a
         // hold shorter than the loop can play, a fault after its run's end
-        ("amp-tiny", run(r#"{ type = "sine", amplitude_mm = 5e-324, frequency_hz = 1.0, cycles = 2 }"#), "3:47: runs[0].disturbance.amplitude_mm: amplitude 5e-324 mm is less than one step of the disturbance rod's position sensor; the smallest is 0.0001 mm"),
-        ("amp-below-step", run(r#"{ type = "step", amplitude_mm = -0.00005, at_s = 0.5, hold_s = 1.0 }"#), "3:47: runs[0].disturbance.amplitude_mm: amplitude -5e-5 mm is less than one step of the disturbance rod's position sensor; the smallest is 0.0001 mm"),
-        ("multisine-period-tiny", run(r#"{ type = "multisine", amplitude_mm = 1.0, frequencies_hz = [1.0], period_s = 5e-324, periods = 2 }"#), "3:92: runs[0].disturbance.period_s: period_s = 5e-324 s is fewer than 4 loop cycles; the smallest is 0.004 s"),
-        ("multisine-below-grid", run(r#"{ type = "multisine", amplitude_mm = 1.0, frequencies_hz = [1e-9, 1.0], period_s = 1.0, periods = 2, lead_in_s = 1.0 }"#), "3:75: runs[0].disturbance.frequencies_hz[0]: 1e-9 Hz is below the period's grid (1/period_s = 1 Hz); the lowest line is 1/period_s"),
-        ("hold-tiny", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = 0.5, hold_s = 5e-324 }"#), "3:73: runs[0].disturbance.hold_s: 5e-324 s is fewer than 10 loop cycles; the smallest is 0.01 s"),
-        ("ramp-hold-short", run(r#"{ type = "ramp", amplitude_mm = 1.0, duration_s = 0.1, hold_s = 0.0099999 }"#), "3:79: runs[0].disturbance.hold_s: 0.0099999 s is fewer than 10 loop cycles; the smallest is 0.01 s"),
-        ("ramp-short", run(r#"{ type = "ramp", amplitude_mm = 1.0, duration_s = 0.009, hold_s = 0.5 }"#), "3:65: runs[0].disturbance.duration_s: 0.009 s is fewer than 10 loop cycles; the smallest is 0.01 s"),
-        ("chirp-short", run(r#"{ type = "chirp", amplitude_mm = 1.0, f0_hz = 1.0, f1_hz = 5.0, duration_s = 0.001 }"#), "3:92: runs[0].disturbance.duration_s: 0.001 s is fewer than 10 loop cycles; the smallest is 0.01 s"),
-        ("fault-after-end", format!("name = \"x\"\n[defaults]\nsettle_s = 0.1\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"dropout\", device = \"force\", at_s = 100.0 }}]\n"), "7:56: runs[0].faults[0].at_s: the fault at 100 s starts after its run ends (2.117 s planned, without holds); it would never act"),
-        ("fault-bus", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"bus_off\", at_s = 0.5, value = 2 }}]\n"), "5:51: runs[0].faults[0].value: 2 is outside [0, 1] (bus index of `bus_off`)"),
+        ("amp-tiny", run(r#"{ type = "sine", amplitude_mm = 5e-324, frequency_hz = 1.0, cycles = 2 }"#), "3:47: runs[#1].disturbance.amplitude_mm: amplitude 5e-324 mm is less than one step of the disturbance rod's position sensor; the smallest is 0.0001 mm"),
+        ("amp-below-step", run(r#"{ type = "step", amplitude_mm = -0.00005, at_s = 0.5, hold_s = 1.0 }"#), "3:47: runs[#1].disturbance.amplitude_mm: amplitude -5e-5 mm is less than one step of the disturbance rod's position sensor; the smallest is 0.0001 mm"),
+        ("multisine-period-tiny", run(r#"{ type = "multisine", amplitude_mm = 1.0, frequencies_hz = [1.0], period_s = 5e-324, periods = 2 }"#), "3:92: runs[#1].disturbance.period_s: period_s = 5e-324 s is fewer than 4 loop cycles; the smallest is 0.004 s"),
+        ("multisine-below-grid", run(r#"{ type = "multisine", amplitude_mm = 1.0, frequencies_hz = [1e-9, 1.0], period_s = 1.0, periods = 2, lead_in_s = 1.0 }"#), "3:75: runs[#1].disturbance.frequencies_hz[#1]: 1e-9 Hz is below the period's grid (1/period_s = 1 Hz); the lowest line is 1/period_s"),
+        ("hold-tiny", run(r#"{ type = "step", amplitude_mm = 1.0, at_s = 0.5, hold_s = 5e-324 }"#), "3:73: runs[#1].disturbance.hold_s: 5e-324 s is fewer than 10 loop cycles; the smallest is 0.01 s"),
+        ("ramp-hold-short", run(r#"{ type = "ramp", amplitude_mm = 1.0, duration_s = 0.1, hold_s = 0.0099999 }"#), "3:79: runs[#1].disturbance.hold_s: 0.0099999 s is fewer than 10 loop cycles; the smallest is 0.01 s"),
+        ("ramp-short", run(r#"{ type = "ramp", amplitude_mm = 1.0, duration_s = 0.009, hold_s = 0.5 }"#), "3:65: runs[#1].disturbance.duration_s: 0.009 s is fewer than 10 loop cycles; the smallest is 0.01 s"),
+        ("chirp-short", run(r#"{ type = "chirp", amplitude_mm = 1.0, f0_hz = 1.0, f1_hz = 5.0, duration_s = 0.001 }"#), "3:92: runs[#1].disturbance.duration_s: 0.001 s is fewer than 10 loop cycles; the smallest is 0.01 s"),
+        ("fault-after-end", format!("name = \"x\"\n[defaults]\nsettle_s = 0.1\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"dropout\", device = \"force\", at_s = 100.0 }}]\n"), "7:56: runs[#1].faults[#1].at_s: the fault at 100 s starts after its run ends (2.117 s planned, without holds); it would never act"),
+        ("fault-bus", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nfaults = [{{ kind = \"bus_off\", at_s = 0.5, value = 2 }}]\n"), "5:51: runs[#1].faults[#1].value: 2 is outside [0, 1] (bus index of `bus_off`)"),
     ];
     let mut failed = Vec::new();
     for (name, text, want) in &cases {
@@ -135,8 +135,8 @@ force_setpoint_n = "1 kN"
     let want = [
         "3:12: defaults.settle_s: -1 is outside [0, 86400] (a finite number is needed)",
         "4:15: transient_s: invalid type: string \"x\", expected a number",
-        "7:22: matrix[0].amplitude_mm[1]: amplitude 400 mm is outside the ±25 mm stroke half",
-        "9:3: matrix[0].frequency_hz[1]: 9000 must be positive and at most 250",
+        "7:22: matrix[#1].amplitude_mm[#2]: amplitude 400 mm is outside the ±25 mm stroke half",
+        "9:3: matrix[#1].frequency_hz[#2]: 9000 must be positive and at most 250",
         "13:52: unknown field `frequncy_hz`",
         "15:20: force_setpoint_n: invalid type: string \"1 kN\", expected a force in N",
     ];
@@ -176,11 +176,11 @@ mode = ["none"]
     let want = [
         "3:15: defaults.repetitions: 0 is outside",
         "5:23: limits.force_abs_n.max: -5 must be positive",
-        "7:15: disturbance: invalid type: string \"2.0\", expected a number",
+        "7:47: amplitude_mm: invalid type: string \"2.0\", expected a number",
         "8:8: mode: invalid type: integer `7`, expected a string",
-        "13:67: runs[2].disturbance.frequency_hz: -1 must be positive and at most 250",
-        "14:8: runs[2].mode: unknown compensation mode `gcf7`",
-        "18:14: matrix[0].lead_out_s: `lead_out_s` is a sine matrix's field; this matrix is a step one",
+        "13:67: runs[#3].disturbance.frequency_hz: -1 must be positive and at most 250",
+        "14:8: runs[#3].mode: unknown compensation mode `gcf7`",
+        "18:14: matrix[#1].lead_out_s: `lead_out_s` is a sine matrix's field; this matrix is a step one",
     ];
     let lines: Vec<&str> = err.lines().collect();
     assert_eq!(lines.len(), want.len(), "{err}");
@@ -212,11 +212,11 @@ peak_pct = -30.0
 "#;
     let err = check("paper", text);
     let want = [
-        "6:15: paper[0].disturbance: `sinus`: a paper value belongs to a sine or step matrix cell",
-        "8:8: paper[0].mode: unknown compensation mode `gcf11`",
-        "9:12: paper[0].mean_pct: NaN is not an enhancement in %",
-        "10:12: paper[0].peak_pct: inf is not an enhancement in %",
-        "15:12: paper[1].mean_pct: 120 is not an enhancement in %",
+        "6:15: paper[#1].disturbance: `sinus`: a paper value belongs to a sine or step matrix cell",
+        "8:8: paper[#1].mode: unknown compensation mode `gcf11`",
+        "9:12: paper[#1].mean_pct: NaN is not an enhancement in %",
+        "10:12: paper[#1].peak_pct: inf is not an enhancement in %",
+        "15:12: paper[#2].mean_pct: 120 is not an enhancement in %",
     ];
     let lines: Vec<&str> = err.lines().collect();
     assert_eq!(lines.len(), want.len(), "{err}");
@@ -283,7 +283,7 @@ fn csv_trajectory_errors_name_the_csv_line() {
         assert_eq!(o.status.code(), Some(2), "{name}");
         let got = String::from_utf8_lossy(&o.stderr).trim_end().to_string();
         assert!(
-            got.contains(":3:38: runs[0].disturbance.file: ") && got.ends_with(want),
+            got.contains(":3:38: runs[#1].disturbance.file: ") && got.ends_with(want),
             "{name}: {got}"
         );
     }
@@ -617,4 +617,78 @@ fn a_plant_factor_that_makes_the_plant_too_stiff_is_refused() {
     .unwrap();
     let o = hivc(&["check", alone.to_str().unwrap(), "--plant", pf]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Every file's errors at once: the bench's type and range errors together (a required
+/// field of the wrong type no longer hides the rest of its file), the profile's type errors
+/// beside a bad bench, the plant's and the profile's errors together; a type error inside an
+/// internally tagged disturbance is said at its field.
+#[test]
+fn the_bench_plant_and_profile_errors_are_said_together() {
+    let bench = std::fs::read_to_string(repo("bench-profiles/bench.toml")).unwrap();
+    let plant = std::fs::read_to_string(repo("bench-profiles/plant.toml")).unwrap();
+    let swap = |text: &str, from: &str, to: &str| {
+        assert!(text.contains(from), "{from}");
+        text.replacen(from, to, 1)
+    };
+    let bad_bench = swap(&bench, "bitrate_bps = 1000000", "bitrate_bps = \"fast\"");
+    let bad_bench = swap(&bad_bench, "max_hold_s = 10.0", "max_hold_s = -1.0");
+    let bad_plant = swap(&plant, "zeta = 0.77", "zeta = -0.77");
+    let bad_plant = swap(&bad_plant, "omega_rad_s = 628.0", "omega_rad_s = \"fast\"");
+    let profile = run(r#"{ type = "sine", amplitude_mm = "x", frequency_hz = 1.0, cycles = 2 }"#);
+    let files = [
+        ("bench", bad_bench),
+        ("plant", bad_plant),
+        ("profile", profile),
+    ];
+    let paths: Vec<_> = files
+        .iter()
+        .map(|(name, text)| {
+            let p = tmp(&format!("together-{name}.toml"));
+            std::fs::write(&p, text).unwrap();
+            p
+        })
+        .collect();
+    // what `check` says, each file named by its part (bench, plant, profile)
+    let said = |args: &[&str]| {
+        let o = hivc(args);
+        assert_eq!(o.status.code(), Some(2));
+        let e = String::from_utf8_lossy(&o.stderr).to_string();
+        paths.iter().zip(&files).fold(e, |e, (p, (name, _))| {
+            e.replace(&p.display().to_string(), name)
+        })
+    };
+    let [bench_p, plant_p, profile_p] = [0, 1, 2].map(|i| paths[i].to_str().unwrap().to_string());
+    let with_bench = said(&["check", &profile_p, "--bench", &bench_p]);
+    let lines: Vec<&str> = with_bench.lines().collect();
+    assert!(
+        lines.iter().any(|l| l.contains("bench:")
+            && l.contains("bitrate_bps: invalid type: string \"fast\", expected a number")),
+        "{with_bench}"
+    );
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.contains("bench:") && l.contains("timeouts.max_hold_s: -1 is outside")),
+        "{with_bench}"
+    );
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.contains("profile:3:47: amplitude_mm: invalid type: string \"x\"")),
+        "{with_bench}"
+    );
+    let with_plant = said(&["check", &profile_p, "--plant", &plant_p]);
+    assert!(
+        with_plant.contains("omega_rad_s: invalid type: string \"fast\""),
+        "{with_plant}"
+    );
+    assert!(
+        with_plant.contains("tested.valve.zeta: -0.77 must be positive"),
+        "{with_plant}"
+    );
+    assert!(
+        with_plant.contains("profile:3:47: amplitude_mm"),
+        "{with_plant}"
+    );
 }

@@ -197,7 +197,7 @@ fn broadband_profiles_are_checked() {
     let cases = [
         (
             r#"{ type = "multisine", amplitude_mm = 1.0, frequencies_hz = [0.5, 0.55], periods = 3 }"#,
-            "frequencies_hz[1]: 0.55 Hz is not a whole multiple of 1/period_s = 0.1 Hz",
+            "frequencies_hz[#2]: 0.55 Hz is not a whole multiple of 1/period_s = 0.1 Hz",
         ),
         (
             r#"{ type = "multisine", amplitude_mm = 1.0, frequencies_hz = [1.0], periods = 1 }"#,

@@ -144,7 +144,7 @@ fn each_injected_fault_ends_in_its_safe_state_with_its_reason() {
         assert!(!r.contains("check the bus wiring"), "{name}: reason {r}");
         if run["trip"]["cause"]["kind"] != "limit" {
             assert!(
-                r.contains("injected by the profile (faults[0] "),
+                r.contains("injected by the profile (faults[#1] "),
                 "{name}: reason {r}"
             );
         }
@@ -547,7 +547,7 @@ fn an_injected_dropout_is_said_as_injected_not_as_wiring() {
     for said in [err.as_ref(), text] {
         assert!(
             said.contains(
-                "injected by the profile (faults[0] dropout of force at 1.5 s), as asked"
+                "injected by the profile (faults[#1] dropout of force at 1.5 s), as asked"
             ),
             "{said}"
         );

@@ -1087,11 +1087,15 @@ impl BenchConfig {
         file: &Path,
         edit: impl FnOnce(&mut RawBench),
     ) -> Result<Self, ConfigErrors> {
-        let mut raw: RawBench = located::from_toml_all(file, text)?;
-        edit(&mut raw);
-        let mut cfg = raw
-            .validate()
-            .map_err(|errors| located::place(file, text, errors))?;
+        let mut cfg = located::from_toml_checked(
+            file,
+            text,
+            Some(DEFAULT_BENCH_TOML),
+            |mut raw: RawBench| {
+                edit(&mut raw);
+                raw.validate()
+            },
+        )?;
         cfg.dir = file.parent().map(Path::to_path_buf).unwrap_or_default();
         Ok(cfg)
     }

@@ -1,5 +1,5 @@
-//! Where a configuration error is: a path into the TOML document (`runs[2].disturbance.
-//! amplitude_mm`), found again in the text to give `file:line:col`. Validation works on typed
+//! Where a configuration error is: a path into the TOML document (`runs[#3].disturbance.
+//! amplitude_mm`, the third `[[runs]]`), found again in the text to give `file:line:col`. Validation works on typed
 //! values and names fields by path; only the edge that read the file turns paths into places.
 
 use std::fmt;
@@ -66,7 +66,9 @@ impl fmt::Display for FieldPath {
                     write!(f, "{}\"{k}\"", if i > 0 { "." } else { "" })?
                 }
                 Seg::Key(k) => write!(f, "{}{k}", if i > 0 { "." } else { "" })?,
-                Seg::Index(n) => write!(f, "[{n}]")?,
+                // Entries count from 1, as runs, conditions and faults do everywhere else; the
+                // `#` says it is a number, not a 0-based index.
+                Seg::Index(n) => write!(f, "[#{}]", n + 1)?,
             }
         }
         Ok(())
@@ -200,7 +202,10 @@ pub fn place(file: &Path, text: &str, errors: Vec<FieldError>) -> ConfigErrors {
 /// value of and said in plain words (`transient_s: invalid type: string "x", expected a
 /// number`).
 pub fn place_toml(file: &Path, text: &str, e: &toml::de::Error) -> ConfigErrors {
-    let at = e.span().map_or(0, |s| unknown_key_at(text, s, e.message()));
+    let at = e.span().map_or(0, |s| {
+        mismatched_value_at(text, s.clone(), e.message())
+            .unwrap_or_else(|| unknown_key_at(text, s, e.message()))
+    });
     let (line, col) = line_col(text, at);
     let message = plain_types(&with_suggestion(e.message().trim()));
     let message = match key_before(text, at) {
@@ -244,6 +249,57 @@ fn unknown_key_at(text: &str, span: Range<usize>, message: &str) -> usize {
         from = k + key.len();
     }
     span.start
+}
+
+/// Where the value a type error is about is, when serde points at the whole inline table
+/// around it (an internally tagged `disturbance = { type = "sine", amplitude_mm = "x" }` is
+/// buffered and loses its fields' places): the one field of that table whose value is what
+/// the message says was found (`string "x"`, `integer `5``, `boolean `true``).
+fn mismatched_value_at(text: &str, span: Range<usize>, message: &str) -> Option<usize> {
+    let found = ["invalid type: ", "invalid value: "]
+        .iter()
+        .find_map(|p| message.strip_prefix(p))?
+        .split(", expected")
+        .next()?;
+    let inner = text.get(span.clone())?;
+    if !inner.starts_with(OPEN_BRACE) {
+        return None;
+    }
+    let table = DeValue::parse(inner).ok()?;
+    let DeValue::Table(t) = table.get_ref() else {
+        return None;
+    };
+    let matching: Vec<usize> = t
+        .iter()
+        .filter(|(_, v)| serde_unexpected(v.get_ref()).is_some_and(|d| d == found))
+        .map(|(_, v)| span.start + v.span().start)
+        .collect();
+    match matching.as_slice() {
+        [one] => Some(*one),
+        _ => None,
+    }
+}
+
+/// A TOML value as serde's `Unexpected` says it (`string "x"`, `integer `5``).
+fn serde_unexpected(v: &DeValue) -> Option<String> {
+    let tick = |kind: &str, raw: &str| format!("{kind} `{raw}`");
+    Some(match v {
+        DeValue::String(s) => format!("string {:?}", s.as_ref()),
+        DeValue::Integer(i) => tick("integer", &i.as_str().replace('_', "")),
+        DeValue::Float(x) => {
+            let v: f64 = x.as_str().replace('_', "").parse().ok()?;
+            let shown = v.to_string();
+            let point = !v.is_finite() || shown.contains('.');
+            tick(
+                "floating point",
+                &format!("{shown}{}", if point { "" } else { ".0" }),
+            )
+        }
+        DeValue::Boolean(b) => tick("boolean", &b.to_string()),
+        DeValue::Array(_) => "sequence".into(),
+        DeValue::Table(_) => "map".into(),
+        DeValue::Datetime(_) => return None,
+    })
 }
 
 /// serde's Rust type names in a person's words.
@@ -553,7 +609,7 @@ mod tests {
                 .key("plant")
                 .key("fluid.p_s_pa")
                 .to_string(),
-            "runs[2].plant.\"fluid.p_s_pa\""
+            "runs[#3].plant.\"fluid.p_s_pa\""
         );
     }
 
@@ -609,6 +665,8 @@ pub struct Lenient<T> {
     pub value: Option<T>,
     pub errors: Vec<ConfigError>,
     pub taken_out: Vec<(FieldPath, usize)>,
+    /// Every value taken out, in the order taken (each path as the document was then).
+    pub removed: Vec<FieldPath>,
 }
 
 /// `path` (of the value read after elements were taken out) as the file numbers it: an
@@ -634,12 +692,25 @@ pub fn remap(path: &FieldPath, taken_out: &[(FieldPath, usize)]) -> FieldPath {
 /// a wrong type in the next (at most `MAX_ERRORS`). A "missing field" that only the taking
 /// out caused is not said; the value that lost it is taken out whole.
 pub fn from_toml_lenient<T: serde::de::DeserializeOwned>(file: &Path, text: &str) -> Lenient<T> {
+    from_toml_lenient_with(file, text, None)
+}
+
+/// `from_toml_lenient` where a key taken out for its type gets `fallback`'s value at the
+/// same place (the shipped file's): a required field no longer takes its whole table with
+/// it, so the rest of the file is still read and checked.
+pub fn from_toml_lenient_with<T: serde::de::DeserializeOwned>(
+    file: &Path,
+    text: &str,
+    fallback: Option<&str>,
+) -> Lenient<T> {
+    let fallback = fallback.and_then(|f| DeTable::parse(f).ok());
     let first = match toml::from_str::<T>(text) {
         Ok(v) => {
             return Lenient {
                 value: Some(v),
                 errors: Vec::new(),
                 taken_out: Vec::new(),
+                removed: Vec::new(),
             };
         }
         Err(e) => e,
@@ -649,6 +720,7 @@ pub fn from_toml_lenient<T: serde::de::DeserializeOwned>(file: &Path, text: &str
             value: None,
             errors: place_toml(file, text, &first).0,
             taken_out: Vec::new(),
+            removed: Vec::new(),
         };
     };
     let mut doc = Spanned::new(root.span(), DeValue::Table(root.into_inner()));
@@ -680,6 +752,9 @@ pub fn from_toml_lenient<T: serde::de::DeserializeOwned>(file: &Path, text: &str
             (false, Some(span)) => take_out(&mut doc, &span, FieldPath::root()),
             (false, None) => None,
         };
+        if let (Some(p), Some(f)) = (&taken, &fallback) {
+            put_back(&mut doc, f, &p.0);
+        }
         match taken {
             Some(p) if !p.0.is_empty() => removed.push(p),
             _ => break,
@@ -705,6 +780,46 @@ pub fn from_toml_lenient<T: serde::de::DeserializeOwned>(file: &Path, text: &str
         value,
         errors,
         taken_out,
+        removed,
+    }
+}
+
+/// `text` read as `T` with every type error and, when the rest could be read, `check`ed:
+/// range and cross-check errors are said with the type errors, not once those are fixed.
+/// A key taken out for its type has its default (or `fallback`'s value) standing in; an
+/// error there is not said.
+pub fn from_toml_checked<T: serde::de::DeserializeOwned, U>(
+    file: &Path,
+    text: &str,
+    fallback: Option<&str>,
+    check: impl FnOnce(T) -> Result<U, Vec<FieldError>>,
+) -> Result<U, ConfigErrors> {
+    let read = from_toml_lenient_with::<T>(file, text, fallback);
+    let mut errors = read.errors;
+    let Some(value) = read.value else {
+        return Err(ConfigErrors(errors));
+    };
+    match check(value) {
+        Ok(u) if errors.is_empty() => Ok(u),
+        Ok(_) => Err(ConfigErrors(errors)),
+        Err(found) => {
+            let defaulted = |e: &FieldError| {
+                read.removed
+                    .iter()
+                    .any(|r| matches!(r.0.last(), Some(Seg::Key(_))) && e.path.0.starts_with(&r.0))
+            };
+            let found = found
+                .into_iter()
+                .filter(|e| !defaulted(e))
+                .map(|mut e| {
+                    e.path = remap(&e.path, &read.taken_out);
+                    e
+                })
+                .collect();
+            errors.extend(place(file, text, found).0);
+            sort_by_place(&mut errors);
+            Err(ConfigErrors(errors))
+        }
     }
 }
 
@@ -742,6 +857,44 @@ fn remove_at(v: &mut Spanned<DeValue>, path: &[Seg]) -> bool {
             true
         }
         _ => false,
+    }
+}
+
+/// `fallback`'s value at `path` (a key's) put at `path` in `doc`, when both have the table.
+fn put_back<'i>(doc: &mut Spanned<DeValue<'i>>, fallback: &Spanned<DeTable<'i>>, path: &[Seg]) {
+    let Some((Seg::Key(key), parent)) = path.split_last() else {
+        return;
+    };
+    let Some(value) = value_at(fallback.get_ref(), path) else {
+        return;
+    };
+    let value = Spanned::new(0..0, value);
+    let mut at = doc;
+    for seg in parent {
+        let Seg::Key(k) = seg else { return };
+        at = match at.get_mut() {
+            DeValue::Table(t) => match t.get_mut(k.as_str()) {
+                Some(x) => x,
+                None => return,
+            },
+            _ => return,
+        };
+    }
+    if let DeValue::Table(t) = at.get_mut() {
+        t.insert(Spanned::new(0..0, key.clone().into()), value);
+    }
+}
+
+/// A copy of the value at `path` (keys only) in `t`.
+fn value_at<'i>(t: &DeTable<'i>, path: &[Seg]) -> Option<DeValue<'i>> {
+    let (Seg::Key(k), rest) = path.split_first()? else {
+        return None;
+    };
+    let v = t.get(k.as_str())?;
+    match (rest.is_empty(), v.get_ref()) {
+        (true, x) => Some(x.clone()),
+        (false, DeValue::Table(inner)) => value_at(inner, rest),
+        _ => None,
     }
 }
 
@@ -854,5 +1007,55 @@ mod every_error {
             )
             .is_ok()
         );
+    }
+
+    #[derive(serde::Deserialize, Debug)]
+    #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+    #[allow(dead_code)]
+    enum Tagged {
+        Sine {
+            amplitude_mm: f64,
+            cycles: u32,
+            on: bool,
+        },
+    }
+
+    #[derive(serde::Deserialize, Debug)]
+    #[allow(dead_code)]
+    struct Holder {
+        d: Tagged,
+    }
+
+    /// serde points at the whole inline table of an internally tagged value; the error is
+    /// said at the field whose value is wrong, by its name, whatever the wrong kind.
+    #[test]
+    fn a_type_error_inside_a_tagged_table_names_its_field() {
+        let cases = [
+            (
+                r#"d = { type = "sine", amplitude_mm = "x", cycles = 2, on = true }"#,
+                "1:37: amplitude_mm: invalid type: string \"x\", expected a number",
+            ),
+            (
+                r#"d = { type = "sine", amplitude_mm = 1.0, cycles = 2.0, on = true }"#,
+                "1:51: cycles: invalid type: floating point `2.0`, expected a whole number ≥ 0",
+            ),
+            (
+                r#"d = { type = "sine", amplitude_mm = 1.0, cycles = -3, on = true }"#,
+                "1:51: cycles: invalid value: integer `-3`, expected a whole number ≥ 0",
+            ),
+            (
+                r#"d = { type = "sine", amplitude_mm = 1.0, cycles = 3, on = 1 }"#,
+                "1:59: on: invalid type: integer `1`, expected a boolean",
+            ),
+            (
+                r#"d = { type = "sine", amplitude_mm = [1], cycles = 3, on = true }"#,
+                "1:37: amplitude_mm: invalid type: sequence, expected a number",
+            ),
+        ];
+        for (text, want) in cases {
+            let e =
+                super::from_toml_all::<Holder>(std::path::Path::new("x.toml"), text).unwrap_err();
+            assert_eq!(e.to_string(), format!("x.toml:{want}"), "{text}");
+        }
     }
 }

@@ -546,7 +546,7 @@ pub fn reason_text(t: &crate::rt::trip::Trip, faults: &[bench_config::faults::Fa
     }
 }
 
-/// "injected by the profile (faults[0] dropout of force at 1.5 s), as asked" for a device's
+/// "injected by the profile (faults[#1] dropout of force at 1.5 s), as asked" for a device's
 /// or bus's failure in a run that injects faults; none otherwise.
 pub fn injected_note(
     t: &crate::rt::trip::Trip,
@@ -562,7 +562,7 @@ pub fn injected_note(
             let on = x
                 .device
                 .map_or(String::new(), |d| format!(" of {}", d.name()));
-            format!("faults[{i}] {}{on} at {} s", x.kind.name(), x.at_s)
+            format!("faults[#{}] {}{on} at {} s", i + 1, x.kind.name(), x.at_s)
         })
         .collect();
     Some(format!(

@@ -187,6 +187,33 @@ fn check_plant_factors(
     Ok(())
 }
 
+/// The bench, plant and profile validated, every file's errors said at once: the plant and
+/// the profile are checked against the bench, so a bench that is wrong leaves the plant
+/// unchecked and the profile checked for its types only (its ranges depend on the bench).
+fn validate_all(
+    texts: &Texts,
+    r: &Request,
+) -> Result<(BenchConfig, vcan_sim::PlantParams, RunPlan), InputError> {
+    let cfg = match parse_bench(&texts.bench.0, &texts.bench.1, r.bus.as_deref()) {
+        Ok(cfg) => cfg,
+        Err(InputError::Invalid(mut e)) => {
+            e.0.extend(profile::type_errors(&texts.profile, &r.profile));
+            return Err(InputError::Invalid(e));
+        }
+        Err(other) => return Err(other),
+    };
+    let plant = vcan_sim::PlantParams::parse(&texts.plant.0, &texts.plant.1, cfg.period_s());
+    let plan = profile::parse(&texts.profile, &r.profile, &cfg);
+    match (plant, plan) {
+        (Ok(plant), Ok(plan)) => Ok((cfg, plant, plan)),
+        (plant, plan) => {
+            let mut all = plant.err().map(|e| e.0).unwrap_or_default();
+            all.extend(plan.err().map(|e| e.0).unwrap_or_default());
+            Err(InputError::Invalid(ConfigErrors(all)))
+        }
+    }
+}
+
 /// Reads, validates and hashes a campaign's inputs; builds every mode's controller once.
 pub fn prepare(r: &Request) -> Result<Prepared, InputError> {
     let texts = Texts {
@@ -194,9 +221,7 @@ pub fn prepare(r: &Request) -> Result<Prepared, InputError> {
         plant: r.plant.text()?,
         profile: bench_config::located::read_text(&r.profile)?,
     };
-    let cfg = parse_bench(&texts.bench.0, &texts.bench.1, r.bus.as_deref())?;
-    let plant = vcan_sim::PlantParams::parse(&texts.plant.0, &texts.plant.1, cfg.period_s())?;
-    let plan = profile::parse(&texts.profile, &r.profile, &cfg)?;
+    let (cfg, plant, plan) = validate_all(&texts, r)?;
     let plan = match r.seed {
         Some(seed) => plan.with_seed(seed),
         None => plan,

@@ -529,6 +529,12 @@ pub fn parse(text: &str, path: &Path, bench: &BenchConfig) -> Result<RunPlan, Co
     }
 }
 
+/// The profile's type errors only (misspelt keys, wrong types): what can be said of it while
+/// the bench it is checked against is itself invalid.
+pub fn type_errors(text: &str, path: &Path) -> Vec<located::ConfigError> {
+    located::from_toml_lenient::<RawProfile>(path, text).errors
+}
+
 /// An error of `[defaults]` is said once, at its line: the same error of a run or matrix
 /// that only inherits the value (a key the run does not write) goes.
 fn drop_inherited(errors: &mut Vec<located::FieldError>, text: &str) {

@@ -32,6 +32,9 @@ pub struct QueuedRun {
     pub recorded_pct: Option<(f64, f64)>,
     /// Its nominal bench time (no timeouts, no holds).
     pub planned_s: f64,
+    /// Bench time it played once it ended (less than planned when skipped or ended early,
+    /// 0 when left out): the ETA's pace counts only what was played.
+    pub played_s: f64,
 }
 
 /// How far the campaign is: bench time done and planned, and the wall time still to go at
@@ -172,6 +175,7 @@ impl TuiState {
                     result: None,
                     recorded_pct: None,
                     planned_s: crate::campaign::progress::planned_s(r),
+                    played_s: 0.0,
                 }
             })
             .collect();
@@ -206,21 +210,16 @@ impl TuiState {
     /// Bench time done and planned, and the wall time still to go at the pace so far.
     pub fn progress(&self) -> Progress {
         let total: f64 = self.queue.iter().map(|q| q.planned_s).sum();
-        let finished: f64 = self
-            .queue
-            .iter()
-            .filter(|q| q.outcome.is_some())
-            .map(|q| q.planned_s)
-            .sum();
-        let live = self
-            .current
-            .as_ref()
-            .map_or(0.0, |c| match self.queued(c.index) {
-                Some(q) if q.outcome.is_none() => c.last.map_or(0.0, |r| r.time_s).min(q.planned_s),
-                _ => 0.0,
-            });
+        let ended = self.queue.iter().filter(|q| q.outcome.is_some());
+        let finished: f64 = ended.clone().map(|q| q.planned_s).sum();
+        let played: f64 = ended.map(|q| q.played_s).sum();
+        let live = self.live_s();
         let done = (finished + live).min(total);
-        let eta_s = crate::campaign::progress::eta_s(done, total, self.wall_s);
+        // the pace is bench time played per wall second: a skipped run's unplayed time is
+        // off the total left, not counted as played
+        let played = played + live;
+        let eta_s = (played > 0.0 && self.wall_s > 0.0)
+            .then(|| (total - done).max(0.0) * self.wall_s / played);
         Progress {
             bench_done_s: done,
             bench_total_s: total,
@@ -309,6 +308,16 @@ impl TuiState {
         }
     }
 
+    /// Bench time the running run has played (none once it ended).
+    fn live_s(&self) -> f64 {
+        self.current
+            .as_ref()
+            .map_or(0.0, |c| match self.queued(c.index) {
+                Some(q) if q.outcome.is_none() => c.last.map_or(0.0, |r| r.time_s).min(q.planned_s),
+                _ => 0.0,
+            })
+    }
+
     fn finish(&mut self, e: &SummaryEntry) {
         let result = e.mean_abs_error_n.zip(e.peak_abs_error_n);
         self.finish_run(e.index, e.outcome, e.valid, result);
@@ -322,7 +331,12 @@ impl TuiState {
         valid: bool,
         result: Option<(f64, f64)>,
     ) {
+        let played_s = match &self.current {
+            Some(c) if c.index == index => c.last.map_or(0.0, |r| r.time_s),
+            _ => 0.0,
+        };
         if let Some(q) = self.queue.iter_mut().find(|q| q.index == index) {
+            q.played_s = played_s.min(q.planned_s);
             q.outcome = Some(outcome);
             q.valid = valid;
             if valid {

@@ -185,6 +185,11 @@ fn the_ratio_table_fills_in_as_runs_complete() {
         index: 2,
         expected_s: 5.0,
     });
+    let before_window = screen(&s, 100, 30);
+    assert!(
+        before_window.contains("|e| from the window on") && !before_window.contains("running |e|"),
+        "no |e| 0.0 before anything was measured:\n{before_window}"
+    );
     s.apply(sample(500, 40.0));
     let mid = screen(&s, 100, 30);
     assert!(
@@ -217,6 +222,7 @@ fn progress_counts_finished_runs_and_the_live_one() {
         index: 1,
         expected_s: per_run,
     });
+    s.apply(sample((per_run * 1e3).round() as u64, 10.0)); // run 1's last cycle
     s.apply(entry(1, Mode::None, 100.0, 200.0));
     s.apply(TuiMsg::RunStarted {
         index: 2,
@@ -225,15 +231,36 @@ fn progress_counts_finished_runs_and_the_live_one() {
     s.apply(sample(500, 40.0)); // t = 0.5 s into run 2
     s.wall_s = 2.0 * (per_run + 0.5);
     let p = s.progress();
-    assert!((p.bench_done_s - (per_run + 0.5)).abs() < 1e-9);
+    assert!((p.bench_done_s - (per_run + 0.5)).abs() < 1e-6);
     let eta = p.eta_s.unwrap();
-    assert!((eta - 2.0 * (total - per_run - 0.5)).abs() < 1e-6, "{eta}");
+    assert!((eta - 2.0 * (total - per_run - 0.5)).abs() < 1e-3, "{eta}");
     let head = screen(&s, 140, 30);
     assert!(
         head.contains(&format!("bench {:.0}/{:.0} s", per_run + 0.5, total)),
         "{head}"
     );
     assert!(head.contains("ETA "), "{head}");
+}
+
+/// A run skipped 0.5 s in played 0.5 s: the rest of its planned time is off what is left,
+/// not bench time played in no wall time (the ETA once fell as if the campaign had sped up).
+#[test]
+fn a_skipped_run_counts_only_what_it_played_for_the_pace() {
+    let mut s = state();
+    let per_run = s.queue[0].planned_s;
+    let total = s.progress().bench_total_s;
+    s.started = true;
+    s.apply(TuiMsg::RunStarted {
+        index: 1,
+        expected_s: per_run,
+    });
+    s.apply(sample(500, 40.0));
+    s.finish_run(1, Outcome::Skipped, false, None);
+    s.wall_s = 1.0; // 0.5 bench s in 1 wall s: half real time
+    let p = s.progress();
+    assert!((p.bench_done_s - per_run).abs() < 1e-9, "{p:?}");
+    let eta = p.eta_s.unwrap();
+    assert!((eta - 2.0 * (total - per_run)).abs() < 1e-6, "{eta}");
 }
 
 #[test]
@@ -670,4 +697,52 @@ fn a_replay_offers_its_own_keys() {
     let help = screen(&s, 100, 30);
     assert!(help.contains("pause / play the replay"), "{help}");
     assert!(!help.contains("E-STOP"), "{help}");
+}
+
+/// Table 2 at 80×24: nine conditions, eight rows of room. The table says which rows it
+/// shows and follows the running run's condition (its ninth row was once simply gone);
+/// labels that differ only at their end (plant factors) still read apart when cut.
+#[test]
+fn a_table_longer_than_the_screen_follows_the_running_condition() {
+    let cfg = bench_config::BenchConfig::shipped();
+    let text = include_str!("../../bench-profiles/paper-table2.toml");
+    let plan = crate::plan::profile::parse(text, std::path::Path::new("t2.toml"), &cfg).unwrap();
+    let mut s = TuiState::new(&plan, &cfg);
+    s.started = true;
+    let start = screen(&s, 80, 24);
+    assert!(start.contains("conditions 1–8 of 9"), "{start}");
+    assert!(
+        start.contains("sine-1mm-0.5hz") && !start.contains("sine-4mm-2hz"),
+        "{start}"
+    );
+    let last = s.queue.last().unwrap().index;
+    s.apply(TuiMsg::RunStarted {
+        index: last,
+        expected_s: 5.0,
+    });
+    let end = screen(&s, 80, 24);
+    assert!(end.contains("conditions 2–9 of 9"), "{end}");
+    assert!(
+        end.contains("sine-4mm-2hz"),
+        "the running condition shows:\n{end}"
+    );
+    assert!(start.lines().count() == 24 && end.lines().count() == 24);
+    // a tall screen shows them all, with the plain title
+    let tall = screen(&s, 80, 40);
+    assert!(
+        tall.contains("enhancement % mean/peak (paper) ") && !tall.contains(" of 9 "),
+        "{tall}"
+    );
+    let cut = |l: &str| view::fit_label(l, 20);
+    let (a, b) = (
+        cut("sine-1mm-0.5hz-tested.coupling.k_n_per_mx2"),
+        cut("sine-1mm-0.5hz-tested.coupling.k_n_per_mx0.5"),
+    );
+    assert_ne!(a, b);
+    assert_eq!(a.chars().count(), 20, "{a}");
+    assert!(
+        a.starts_with("sine-1m") && a.ends_with("k_n_per_mx2"),
+        "{a}"
+    );
+    assert_eq!(cut("sine-1mm-0.5hz"), "sine-1mm-0.5hz");
 }

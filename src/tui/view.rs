@@ -344,10 +344,15 @@ fn banner(s: &TuiState) -> Line<'static> {
         ));
     }
     if let Some(c) = &s.current {
-        spans.push(Span::raw(format!(
-            " running |e| mean {:.1} N peak {:.1} N",
-            c.running.mean_abs_error_n, c.running.peak_abs_error_n
-        )));
+        // nothing measured before the window: "|e| 0.0" read as a perfect run
+        spans.push(Span::raw(if c.running.samples == 0 {
+            " |e| from the window on".to_string()
+        } else {
+            format!(
+                " running |e| mean {:.1} N peak {:.1} N",
+                c.running.mean_abs_error_n, c.running.peak_abs_error_n
+            )
+        }));
         if let Some((m, p)) = s.running_ratio() {
             spans.push(Span::raw(format!("  vs none {m:.1} % / {p:.1} %")));
         }
@@ -399,11 +404,11 @@ fn ratios(f: &mut Frame, s: &TuiState, area: Rect) {
             .iter()
             .map(|m| mode_label(*m, column.saturating_sub(1))),
     );
-    let rows: Vec<Row> = s
-        .conditions
+    let (first, shown) = ratio_rows(s, area.height.saturating_sub(3) as usize);
+    let rows: Vec<Row> = s.conditions[first..first + shown]
         .iter()
         .map(|(cond, label)| {
-            let mut cells = vec![label.clone()];
+            let mut cells = vec![fit_label(label, cond_w0)];
             for &m in &modes {
                 let ours = s
                     .ratio(cond, m)
@@ -440,9 +445,52 @@ fn ratios(f: &mut Frame, s: &TuiState, area: Rect) {
         .block(
             Block::default()
                 .borders(Borders::ALL)
-                .title(" enhancement % mean/peak (paper) "),
+                .title(if shown < s.conditions.len() {
+                    format!(
+                        " enhancement % mean/peak (paper), conditions {}–{} of {} ",
+                        first + 1,
+                        first + shown,
+                        s.conditions.len()
+                    )
+                } else {
+                    " enhancement % mean/peak (paper) ".to_string()
+                }),
         );
     f.render_widget(t, area);
+}
+
+/// Which conditions the ratio table shows in `room` rows: all when they fit, else a run of
+/// them around the running (or next) run's condition, so that what is measured now is on
+/// the screen (the title says which rows).
+fn ratio_rows(s: &TuiState, room: usize) -> (usize, usize) {
+    let n = s.conditions.len();
+    if n <= room {
+        return (0, n);
+    }
+    let now = s
+        .current
+        .as_ref()
+        .and_then(|c| s.queued(c.index))
+        .or_else(|| s.queue.iter().find(|q| q.outcome.is_none()))
+        .and_then(|q| s.conditions.iter().position(|c| c.0 == q.condition))
+        .unwrap_or(n - 1);
+    let first = now.saturating_sub(room / 2).min(n - room);
+    (first, room)
+}
+
+/// A condition's label in `w` characters: when longer, its start and its end with `…`
+/// between, so that labels that differ only at the end (plant factors: `…k_n_per_mx2`,
+/// `…k_n_per_mx0.5`) still read apart.
+pub(super) fn fit_label(label: &str, w: usize) -> String {
+    let n = label.chars().count();
+    if n <= w || w < 5 {
+        return label.to_string();
+    }
+    let head = (w - 1) * 2 / 5;
+    let tail = w - 1 - head;
+    let start: String = label.chars().take(head).collect();
+    let end: String = label.chars().skip(n - tail).collect();
+    format!("{start}…{end}")
 }
 
 fn series(s: &TuiState, pick: impl Fn(&crate::rt::record::CycleRecord) -> f64) -> Vec<(f64, f64)> {

@@ -491,10 +491,9 @@ impl PlantParams {
 
     /// Parses and validates `text` (read from `file`) for a loop of `period_s`.
     pub fn parse(text: &str, file: &Path, period_s: f64) -> Result<Self, ConfigErrors> {
-        let p: PlantParams = located::from_toml_all(file, text)?;
-        p.validate_for_period(period_s)
-            .map_err(|e| located::place(file, text, e))?;
-        Ok(p)
+        located::from_toml_checked(file, text, Some(DEFAULT_PLANT_TOML), |p: PlantParams| {
+            p.validate_for_period(period_s).map(|()| p)
+        })
     }
 
     /// Reads, parses and validates `file` for a loop of `period_s`.
