@@ -285,14 +285,31 @@ fn zoom(
 /// (what a full disk or a kill leaves after the last flush) or a last line without its end
 /// keeps every line before the cut, as a plain CSV does.
 fn read_log(path: &Path, gz: bool) -> Result<(String, bool), ReportError> {
+    read_log_capped(path, gz, bench_config::fsio::Kind::RunLog.cap_bytes())
+}
+
+/// `read_log` with the text capped at `cap` bytes, plain or decompressed (a gzip stream can
+/// hold far more than its size); one byte more is read, so that a larger log is refused
+/// rather than cut.
+fn read_log_capped(path: &Path, gz: bool, cap: u64) -> Result<(String, bool), ReportError> {
     use bench_config::fsio::{Kind, open_inside};
-    let file = open_inside(path, Kind::RunLog)?;
+    let mut file = open_inside(path, Kind::RunLog)?;
     let mut bytes = Vec::new();
+    file.set_limit(cap + 1);
     let res = if gz {
-        flate2::read::MultiGzDecoder::new(file).read_to_end(&mut bytes)
+        flate2::read::MultiGzDecoder::new(file)
+            .take(cap + 1)
+            .read_to_end(&mut bytes)
     } else {
         std::io::BufReader::new(file).read_to_end(&mut bytes)
     };
+    if bytes.len() as u64 > cap {
+        return Err(ReportError::Parse {
+            path: path.into(),
+            what: "run log",
+            detail: format!("its text is larger than the {cap} bytes a run log may have"),
+        });
+    }
     let mut cut = match res {
         Ok(_) => false,
         Err(_) if gz => true,
@@ -329,4 +346,35 @@ pub fn condition(run: &Value) -> String {
         }
     }
     c
+}
+
+#[cfg(test)]
+mod log_cap {
+    /// A gzip log whose text is beyond the cap is refused, not read into memory whole; one
+    /// within it reads.
+    #[test]
+    fn a_log_beyond_the_cap_is_refused_plain_or_gzip() {
+        use std::io::Write;
+        let dir = std::env::temp_dir().join(format!("hivc-logcap-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let text = "cycle,time_s\n".to_string() + &"1,0.001\n".repeat(100_000);
+        let gz = dir.join("run.csv.gz");
+        let mut enc = flate2::write::GzEncoder::new(
+            std::fs::File::create(&gz).unwrap(),
+            flate2::Compression::best(),
+        );
+        enc.write_all(text.as_bytes()).unwrap();
+        enc.finish().unwrap();
+        assert!(std::fs::metadata(&gz).unwrap().len() < 10_000, "a small file");
+        let plain = dir.join("run.csv");
+        std::fs::write(&plain, &text).unwrap();
+        for (path, is_gz) in [(&gz, true), (&plain, false)] {
+            let e = super::read_log_capped(path, is_gz, 100_000).unwrap_err();
+            assert!(e.to_string().contains("larger than the 100000 bytes"), "{e}");
+            let (read, cut) = super::read_log_capped(path, is_gz, text.len() as u64).unwrap();
+            assert!(read == text && !cut);
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

@@ -18,17 +18,56 @@ fn fmt(v: Option<f64>) -> String {
     v.map_or("-".into(), crate::output::decimal::one)
 }
 
+/// Whether `ra` and `rb` are the same cell: condition (with repetition and plant factors)
+/// and mode.
+fn same_cell(ra: &Value, rb: &Value) -> bool {
+    condition(rb) == condition(ra) && rb["mode"] == ra["mode"]
+}
+
 /// The runs of `a` and `b` with the same condition and mode, in `a`'s order.
 fn pairs<'a>(a: &'a Campaign, b: &'a Campaign) -> Vec<(&'a Value, &'a Value)> {
     a.runs
         .iter()
-        .filter_map(|ra| {
-            b.runs
-                .iter()
-                .find(|rb| condition(rb) == condition(ra) && rb["mode"] == ra["mode"])
-                .map(|rb| (ra, rb))
-        })
+        .filter_map(|ra| b.runs.iter().find(|rb| same_cell(ra, rb)).map(|rb| (ra, rb)))
         .collect()
+}
+
+/// "condition mode" of every run of `from` that `other` has no partner for.
+fn unpaired(from: &Campaign, other: &Campaign) -> Vec<String> {
+    from.runs
+        .iter()
+        .filter(|r| !other.runs.iter().any(|o| same_cell(r, o)))
+        .map(|r| format!("{} {}", condition(r), r["mode"].as_str().unwrap_or("?")))
+        .collect()
+}
+
+/// A run's evaluation window (start, end s into the disturbance), when it has one.
+fn window(r: &Value) -> Option<(f64, f64)> {
+    let w = r["window_s"].as_array()?;
+    Some((w.first()?.as_f64()?, w.get(1)?.as_f64()?))
+}
+
+/// A pair whose windows differ (another duration or lead-in under the same label) compares
+/// unlike things: said in the table instead of a change.
+fn windows_differ(a: &Value, b: &Value) -> Option<String> {
+    let (wa, wb) = (window(a), window(b));
+    let close = |x: f64, y: f64| (x - y).abs() <= 1e-9 * x.abs().max(y.abs()).max(1.0);
+    match (wa, wb) {
+        (Some(x), Some(y)) if close(x.0, y.0) && close(x.1, y.1) => None,
+        (None, None) => None,
+        _ => {
+            let say = |w: Option<(f64, f64)>| {
+                w.map_or("none".into(), |(s, e)| {
+                    format!(
+                        "{}–{} s",
+                        crate::output::decimal::fixed(s, 3),
+                        crate::output::decimal::fixed(e, 3)
+                    )
+                })
+            };
+            Some(format!("**window differs** (A {}, B {})", say(wa), say(wb)))
+        }
+    }
 }
 
 /// The comparison table: mean |e| of both and its change, the enhancement of both.
@@ -66,7 +105,11 @@ fn table(p: &[(&Value, &Value)]) -> Block {
                 fmt(num(&a["peak_enhancement_pct"])),
                 fmt(num(&b["peak_enhancement_pct"])),
                 format!("{}/{}", v(a), v(b)),
-                if changed(a, b) { "**changed**" } else { "" }.into(),
+                match windows_differ(a, b) {
+                    Some(w) => w,
+                    None if changed(a, b) => "**changed**".into(),
+                    None => String::new(),
+                },
             ]
         })
         .collect();
@@ -167,7 +210,7 @@ fn compare_bars(p: &[(&Value, &Value)]) -> Vec<Bar> {
     p.iter()
         .filter(|(ra, _)| ra["mode"] != "none")
         .flat_map(|(ra, rb)| {
-            let moved = changed(ra, rb);
+            let moved = windows_differ(ra, rb).is_none() && changed(ra, rb);
             [(Side::A, *ra), (Side::B, *rb)].map(|(side, r)| Bar {
                 cell: condition(ra),
                 mode: ra["mode"].as_str().unwrap_or("?").into(),
@@ -229,12 +272,30 @@ pub fn write(a: &Path, b: &Path, out: &Path) -> Result<Written, ReportError> {
         input_differences(&ca, &cb),
     ));
     d.blocks.push(Block::Heading(2, "Cells".into()));
-    let moved = p.iter().filter(|(ra, rb)| changed(ra, rb)).count();
+    let unlike = p.iter().filter(|(ra, rb)| windows_differ(ra, rb).is_some()).count();
+    let moved = p
+        .iter()
+        .filter(|(ra, rb)| windows_differ(ra, rb).is_none() && changed(ra, rb))
+        .count();
     d.blocks.push(Block::Para(format!(
-        "{moved} of {} cells changed (mean enhancement by ≥ {CHANGED_POINTS} points, or validity).",
-        p.len()
+        "{moved} of {} cells changed (mean enhancement by ≥ {CHANGED_POINTS} points, or validity){}.",
+        p.len(),
+        if unlike > 0 {
+            format!("; {unlike} evaluated over different windows (not compared: their numbers are shown, not marked)")
+        } else {
+            String::new()
+        }
     )));
     d.blocks.push(table(&p));
+    for (side, only) in [("A", unpaired(&ca, &cb)), ("B", unpaired(&cb, &ca))] {
+        if !only.is_empty() {
+            d.blocks.push(Block::Para(format!(
+                "Only in {side} ({} run(s), no partner: not compared): {}.",
+                only.len(),
+                only.join(", ")
+            )));
+        }
+    }
     let bars = compare_bars(&p);
     let mut figures = Vec::new();
     if !bars.is_empty() {

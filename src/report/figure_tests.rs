@@ -332,3 +332,32 @@ fn a_comparison_frames_its_changed_cells() {
     let plain = draw(|a| plots::enhancement_bars(a, "cmp", &bars(2), &[]));
     assert_eq!(frames(&plain), 0);
 }
+
+/// Ten amplitudes: seven shapes, then the markers' numbers; no two keys share a marker (the
+/// fifth once repeated the first).
+#[test]
+fn many_amplitudes_never_share_a_marker() {
+    let distinct: Vec<plots::Shape> = (0..20).map(plots::Shape::nth).collect();
+    for (i, a) in distinct.iter().enumerate() {
+        assert!(!distinct[..i].contains(a), "{i}: {a:?} repeats");
+    }
+    let curves: Vec<Curve> = (1..=10)
+        .map(|a| {
+            let z = 40.0 + f64::from(a);
+            curve("none", "stepped_sine", Some(f64::from(a)), &[(1.0, z, 95.0, true), (2.0, z, 100.0, a != 9)])
+        })
+        .collect();
+    let svg = draw(|a| bode::bode(a, "Z_sf", &curves));
+    let t = texts(&svg);
+    let in_data = |s: &str| t.iter().filter(|x| x.text == s && x.x < legend_x()).count();
+    let in_legend = |s: &str| t.iter().filter(|x| x.text == s && x.x >= legend_x()).count();
+    // 8, 9 and 10 mm are numbered markers: in the legend and at their points in both panels
+    for n in ["8", "10"] {
+        assert_eq!(in_legend(n), 1, "{n} in the legend");
+        assert_eq!(in_data(n), 4, "{n}: two points in two panels");
+    }
+    // the 9 mm curve's weak point is its number in parentheses
+    assert_eq!(in_data("9"), 2, "{svg}");
+    assert_eq!(in_data("(9)"), 2);
+    assert!(in_legend("stepped sine 10 mm") == 1);
+}

@@ -55,17 +55,29 @@ pub enum Shape {
     Triangle,
     Square,
     Diamond,
+    TriangleDown,
+    Cross,
+    Plus,
+    /// Past the seven shapes, the marker's number (`8`, `9`, …): never a repeated shape.
+    Number(usize),
 }
 
+/// The distinct shapes before markers become numbers.
+pub const SHAPES: usize = 7;
+
 impl Shape {
-    /// The shape of the `i`-th of several (repeats after four).
+    /// The shape of the `i`-th of several: seven shapes, then numbers from 8.
     pub fn nth(i: usize) -> Self {
-        [
-            Shape::Circle,
-            Shape::Triangle,
-            Shape::Square,
-            Shape::Diamond,
-        ][i % 4]
+        match i {
+            0 => Shape::Circle,
+            1 => Shape::Triangle,
+            2 => Shape::Square,
+            3 => Shape::Diamond,
+            4 => Shape::TriangleDown,
+            5 => Shape::Cross,
+            6 => Shape::Plus,
+            n => Shape::Number(n + 1),
+        }
     }
 }
 
@@ -133,6 +145,35 @@ where
             &(EmptyElement::at(at)
                 + PathElement::new(vec![(0, -6), (6, 0), (0, 6), (-6, 0), (0, -6)], style)),
         ),
+        Shape::TriangleDown if filled => area.draw(
+            &(EmptyElement::at(at) + Polygon::new(vec![(0, 6), (6, -4), (-6, -4)], style)),
+        ),
+        Shape::TriangleDown => area.draw(
+            &(EmptyElement::at(at)
+                + PathElement::new(vec![(0, 6), (6, -4), (-6, -4), (0, 6)], style)),
+        ),
+        // strokes have no inside: a weak point's cross or plus is drawn thin
+        Shape::Cross | Shape::Plus => {
+            let width = if filled { 3 } else { 1 };
+            let arms = if shape == Shape::Cross {
+                [[(-5, -5), (5, 5)], [(-5, 5), (5, -5)]]
+            } else {
+                [[(-6, 0), (6, 0)], [(0, -6), (0, 6)]]
+            };
+            arms.iter().try_for_each(|arm| {
+                area.draw(
+                    &(EmptyElement::at(at.clone())
+                        + PathElement::new(arm.to_vec(), colour.stroke_width(width))),
+                )
+            })
+        }
+        // a weak point's number is in parentheses
+        Shape::Number(n) => {
+            let label = if filled { n.to_string() } else { format!("({n})") };
+            let font = ("sans-serif", 13).into_font().color(&colour);
+            let half = 4 * label.len() as i32;
+            area.draw(&(EmptyElement::at(at) + Text::new(label, (-half, -7), font)))
+        }
     }
     .map_err(e)
 }

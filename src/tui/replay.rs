@@ -221,25 +221,30 @@ impl Replay {
 /// A run log's records as the screen got them (every `SAMPLE_EVERY`-th); a value that does
 /// not read is 0, a row of another width is left out.
 fn records(dir: &Path, name: &str) -> Result<Vec<CycleRecord>, String> {
-    use std::io::Read;
+    use std::io::{BufRead, Read};
     if !crate::output::outdir::stays_inside(name) {
         return Err(format!("{name}: not a log of the folder"));
     }
-    let file = bench_config::fsio::open_inside(&dir.join(name), bench_config::fsio::Kind::RunLog)
+    use bench_config::fsio::Kind;
+    let file = bench_config::fsio::open_inside(&dir.join(name), Kind::RunLog)
         .map_err(|e| e.to_string())?;
-    let mut bytes = Vec::new();
-    // a log cut by a kill or a full disk plays up to its cut
-    let _ = if name.ends_with(".gz") {
-        flate2::read::MultiGzDecoder::new(file).read_to_end(&mut bytes)
+    // streamed line by line, the decompressed text capped as the file is (a gzip stream can
+    // hold far more than its size): only every SAMPLE_EVERY-th row is kept
+    let stream: Box<dyn std::io::Read> = if name.ends_with(".gz") {
+        Box::new(flate2::read::MultiGzDecoder::new(file).take(Kind::RunLog.cap_bytes()))
     } else {
-        std::io::BufReader::new(file).read_to_end(&mut bytes)
+        Box::new(file)
     };
-    let text = String::from_utf8_lossy(&bytes);
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    // a log cut by a kill or a full disk plays up to its cut
+    let mut lines = std::io::BufReader::new(stream)
+        .split(b'\n')
+        .map_while(Result::ok)
+        .map(|l| String::from_utf8_lossy(&l).trim_end_matches('\r').to_string());
+    let header_line = lines.next().unwrap_or_default();
+    let header: Vec<&str> = header_line.split(',').collect();
     Ok(lines
         .step_by(SAMPLE_EVERY as usize)
-        .filter_map(|l| record(&header, l))
+        .filter_map(|l| record(&header, &l))
         .collect())
 }
 
