@@ -218,19 +218,35 @@ fn compare_says_what_it_could_not_pair() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let out = tmp("cmp2-out");
     let _ = std::fs::remove_dir_all(&out);
-    let o = hivc(&["compare", a.to_str().unwrap(), b.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let o = hivc(&[
+        "compare",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let md = std::fs::read_to_string(out.join("compare.md")).unwrap();
     assert!(
         md.contains("Only in A (3 run(s), no partner: not compared): sine-1mm-2hz none, sine-1mm-2hz gcf1, sine-1mm-2hz compound."),
         "{md}"
     );
-    assert!(md.contains("Only in B (1 run(s), no partner: not compared): sine-1mm-0.5hz cross_ff."), "{md}");
+    assert!(
+        md.contains("Only in B (1 run(s), no partner: not compared): sine-1mm-0.5hz cross_ff."),
+        "{md}"
+    );
     let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| sine-")).collect();
     assert_eq!(rows.len(), 3, "{md}");
     // two periods at 0.5 Hz against three: the same label, windows of 4 and 6 s
-    assert!(rows.iter().all(|r| r.contains("**window differs** (A ") && !r.contains("**changed**")), "{md}");
-    assert!(md.contains("0 of 3 cells changed") && md.contains("3 evaluated over different windows"), "{md}");
+    assert!(
+        rows.iter()
+            .all(|r| r.contains("**window differs** (A ") && !r.contains("**changed**")),
+        "{md}"
+    );
+    assert!(
+        md.contains("0 of 3 cells changed") && md.contains("3 evaluated over different windows"),
+        "{md}"
+    );
 }
 
 /// Headless Chromium renders the self-contained report: a screenshot of the size asked for

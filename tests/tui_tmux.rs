@@ -31,6 +31,16 @@ fn wait_for(session: &str, what: &str, pred: impl Fn(&str) -> bool, secs: u64) -
     }
 }
 
+/// A detached tmux session `session` of `width`×`height` running the shell command `cmd`.
+fn new_session(session: &str, width: u16, height: u16, cmd: &str) {
+    let (w, h) = (width.to_string(), height.to_string());
+    let st = Command::new("tmux")
+        .args(["new-session", "-d", "-s", session, "-x", &w, "-y", &h, cmd])
+        .status()
+        .expect("tmux");
+    assert!(st.success(), "tmux new-session failed");
+}
+
 /// Starts `hivc-bench tui bench-profiles/smoke.toml` in a detached tmux session of
 /// `width`×`height` (session and out folder named after `tag` and this process) and waits
 /// for the start prompt; the session and the out folder.
@@ -44,22 +54,7 @@ fn start_tui(tag: &str, width: u16, height: u16) -> (String, PathBuf) {
         env!("CARGO_BIN_EXE_hivc-bench"),
         out.display()
     );
-    let (w, h) = (width.to_string(), height.to_string());
-    let st = Command::new("tmux")
-        .args([
-            "new-session",
-            "-d",
-            "-s",
-            &session,
-            "-x",
-            &w,
-            "-y",
-            &h,
-            &cmd,
-        ])
-        .status()
-        .expect("tmux");
-    assert!(st.success(), "tmux new-session failed");
+    new_session(&session, width, height, &cmd);
     wait_for(
         &session,
         "the start prompt",
@@ -323,21 +318,7 @@ fn a_past_campaign_replays_on_the_screen_with_its_recorded_results() {
         "{bin} tui --replay {} --speed 50; echo EXIT $?; sleep 30",
         out.display()
     );
-    let st = Command::new("tmux")
-        .args([
-            "new-session",
-            "-d",
-            "-s",
-            &session,
-            "-x",
-            "140",
-            "-y",
-            "40",
-            &cmd,
-        ])
-        .status()
-        .unwrap();
-    assert!(st.success());
+    new_session(&session, 140, 40, &cmd);
     let playing = wait_for(&session, "a replayed run", |s| s.contains("replay ×50"), 20);
     assert!(playing.contains("run "), "{playing}");
     let end = wait_for(
@@ -375,21 +356,7 @@ fn a_past_campaign_replays_on_the_screen_with_its_recorded_results() {
     std::fs::write(out.join("summary.json"), edited.to_string()).unwrap();
     let session2 = format!("{session}-edited");
     let cmd = format!("{bin} tui --replay {} --speed 50; sleep 30", out.display());
-    let st = Command::new("tmux")
-        .args([
-            "new-session",
-            "-d",
-            "-s",
-            &session2,
-            "-x",
-            "140",
-            "-y",
-            "40",
-            &cmd,
-        ])
-        .status()
-        .unwrap();
-    assert!(st.success());
+    new_session(&session2, 140, 40, &cmd);
     let end = wait_for(
         &session2,
         "the edited replay's end",

@@ -521,7 +521,6 @@ pub fn parse(text: &str, path: &Path, bench: &BenchConfig) -> Result<RunPlan, Co
             for x in &mut e {
                 x.path = located::remap(&x.path, &read.taken_out);
             }
-            drop_inherited(&mut e, text);
             errors.extend(located::place(path, text, e).0);
             located::sort_by_place(&mut errors);
             Err(ConfigErrors(errors))
@@ -533,31 +532,6 @@ pub fn parse(text: &str, path: &Path, bench: &BenchConfig) -> Result<RunPlan, Co
 /// the bench it is checked against is itself invalid.
 pub fn type_errors(text: &str, path: &Path) -> Vec<located::ConfigError> {
     located::from_toml_lenient::<RawProfile>(path, text).errors
-}
-
-/// An error of `[defaults]` is said once, at its line: the same error of a run or matrix
-/// that only inherits the value (a key the run does not write) goes.
-fn drop_inherited(errors: &mut Vec<located::FieldError>, text: &str) {
-    use bench_config::located::Seg;
-    let defaults: Vec<(Seg, String)> = errors
-        .iter()
-        .filter(|e| e.path.0.first() == Some(&Seg::Key("defaults".into())) && e.path.0.len() == 2)
-        .map(|e| (e.path.0[1].clone(), e.message.clone()))
-        .collect();
-    errors.retain(|e| {
-        let same = matches!(e.path.0.as_slice(), [Seg::Key(top), Seg::Index(_), key]
-            if (top == "runs" || top == "matrix")
-                && defaults.iter().any(|(k, m)| k == key && similar(m, &e.message)));
-        // the run does not write the key: the text has only its table there
-        let parent = located::FieldPath(e.path.0[..e.path.0.len().saturating_sub(1)].to_vec());
-        let unwritten = located::locate(text, &e.path) == located::locate(text, &parent);
-        !(same && unwritten)
-    });
-}
-
-/// Two messages about the same value: the same after the value's own path prefix.
-fn similar(a: &str, b: &str) -> bool {
-    a == b || a.split_once(": ").map(|x| x.1) == b.split_once(": ").map(|x| x.1)
 }
 
 /// A matrix cell's errors (named at the cell's own fields: `amplitude_mm`, `frequency_hz`,
@@ -925,24 +899,22 @@ impl Expand<'_> {
             );
         }
         let max_s = self.bench.caps().max_run_s;
-        let preload_s = c.range(
-            path.key("preload_s"),
-            r.preload_s.unwrap_or(self.def.preload_s),
-            0.0,
-            max_s,
-        );
-        let settle_s = c.range(
-            path.key("settle_s"),
-            r.settle_s.unwrap_or(self.def.settle_s),
-            0.0,
-            max_s,
-        );
-        let reps = c.int(
-            path.key("repetitions"),
-            r.repetitions.unwrap_or(self.def.repetitions),
-            1,
-            u32::MAX,
-        );
+        // what the run writes is checked here; what it inherits was checked once, in
+        // [defaults], and is not said again at every run
+        // [defaults], and is not said again at every run (a throw-away checker still records
+        // the field's range for the reference)
+        let mut own_s = |key: &str, v: Option<f64>, inherited: f64| match v {
+            Some(v) => c.range(path.key(key), v, 0.0, max_s),
+            None => Checker::default().range(path.key(key), inherited, 0.0, max_s),
+        };
+        let preload_s = own_s("preload_s", r.preload_s, self.def.preload_s);
+        let settle_s = own_s("settle_s", r.settle_s, self.def.settle_s);
+        let reps = match r.repetitions {
+            Some(n) => c.int(path.key("repetitions"), n, 1, u32::MAX),
+            None => {
+                Checker::default().int(path.key("repetitions"), self.def.repetitions, 1, u32::MAX)
+            }
+        };
         self.run_extras(r, path, max_s, c);
         let (Some(mode), Some(traj)) = (mode, traj) else {
             return;

@@ -366,12 +366,18 @@ mod log_cap {
         );
         enc.write_all(text.as_bytes()).unwrap();
         enc.finish().unwrap();
-        assert!(std::fs::metadata(&gz).unwrap().len() < 10_000, "a small file");
+        assert!(
+            std::fs::metadata(&gz).unwrap().len() < 10_000,
+            "a small file"
+        );
         let plain = dir.join("run.csv");
         std::fs::write(&plain, &text).unwrap();
         for (path, is_gz) in [(&gz, true), (&plain, false)] {
             let e = super::read_log_capped(path, is_gz, 100_000).unwrap_err();
-            assert!(e.to_string().contains("larger than the 100000 bytes"), "{e}");
+            assert!(
+                e.to_string().contains("larger than the 100000 bytes"),
+                "{e}"
+            );
             let (read, cut) = super::read_log_capped(path, is_gz, text.len() as u64).unwrap();
             assert!(read == text && !cut);
         }

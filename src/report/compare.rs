@@ -28,7 +28,12 @@ fn same_cell(ra: &Value, rb: &Value) -> bool {
 fn pairs<'a>(a: &'a Campaign, b: &'a Campaign) -> Vec<(&'a Value, &'a Value)> {
     a.runs
         .iter()
-        .filter_map(|ra| b.runs.iter().find(|rb| same_cell(ra, rb)).map(|rb| (ra, rb)))
+        .filter_map(|ra| {
+            b.runs
+                .iter()
+                .find(|rb| same_cell(ra, rb))
+                .map(|rb| (ra, rb))
+        })
         .collect()
 }
 
@@ -272,7 +277,10 @@ pub fn write(a: &Path, b: &Path, out: &Path) -> Result<Written, ReportError> {
         input_differences(&ca, &cb),
     ));
     d.blocks.push(Block::Heading(2, "Cells".into()));
-    let unlike = p.iter().filter(|(ra, rb)| windows_differ(ra, rb).is_some()).count();
+    let unlike = p
+        .iter()
+        .filter(|(ra, rb)| windows_differ(ra, rb).is_some())
+        .count();
     let moved = p
         .iter()
         .filter(|(ra, rb)| windows_differ(ra, rb).is_none() && changed(ra, rb))

@@ -344,13 +344,22 @@ fn many_amplitudes_never_share_a_marker() {
     let curves: Vec<Curve> = (1..=10)
         .map(|a| {
             let z = 40.0 + f64::from(a);
-            curve("none", "stepped_sine", Some(f64::from(a)), &[(1.0, z, 95.0, true), (2.0, z, 100.0, a != 9)])
+            curve(
+                "none",
+                "stepped_sine",
+                Some(f64::from(a)),
+                &[(1.0, z, 95.0, true), (2.0, z, 100.0, a != 9)],
+            )
         })
         .collect();
     let svg = draw(|a| bode::bode(a, "Z_sf", &curves));
     let t = texts(&svg);
     let in_data = |s: &str| t.iter().filter(|x| x.text == s && x.x < legend_x()).count();
-    let in_legend = |s: &str| t.iter().filter(|x| x.text == s && x.x >= legend_x()).count();
+    let in_legend = |s: &str| {
+        t.iter()
+            .filter(|x| x.text == s && x.x >= legend_x())
+            .count()
+    };
     // 8, 9 and 10 mm are numbered markers: in the legend and at their points in both panels
     for n in ["8", "10"] {
         assert_eq!(in_legend(n), 1, "{n} in the legend");

@@ -145,9 +145,8 @@ where
             &(EmptyElement::at(at)
                 + PathElement::new(vec![(0, -6), (6, 0), (0, 6), (-6, 0), (0, -6)], style)),
         ),
-        Shape::TriangleDown if filled => area.draw(
-            &(EmptyElement::at(at) + Polygon::new(vec![(0, 6), (6, -4), (-6, -4)], style)),
-        ),
+        Shape::TriangleDown if filled => area
+            .draw(&(EmptyElement::at(at) + Polygon::new(vec![(0, 6), (6, -4), (-6, -4)], style))),
         Shape::TriangleDown => area.draw(
             &(EmptyElement::at(at)
                 + PathElement::new(vec![(0, 6), (6, -4), (-6, -4), (0, 6)], style)),
@@ -169,7 +168,11 @@ where
         }
         // a weak point's number is in parentheses
         Shape::Number(n) => {
-            let label = if filled { n.to_string() } else { format!("({n})") };
+            let label = if filled {
+                n.to_string()
+            } else {
+                format!("({n})")
+            };
             let font = ("sans-serif", 13).into_font().color(&colour);
             let half = 4 * label.len() as i32;
             area.draw(&(EmptyElement::at(at) + Text::new(label, (-half, -7), font)))

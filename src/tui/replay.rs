@@ -239,7 +239,11 @@ fn records(dir: &Path, name: &str) -> Result<Vec<CycleRecord>, String> {
     let mut lines = std::io::BufReader::new(stream)
         .split(b'\n')
         .map_while(Result::ok)
-        .map(|l| String::from_utf8_lossy(&l).trim_end_matches('\r').to_string());
+        .map(|l| {
+            String::from_utf8_lossy(&l)
+                .trim_end_matches('\r')
+                .to_string()
+        });
     let header_line = lines.next().unwrap_or_default();
     let header: Vec<&str> = header_line.split(',').collect();
     Ok(lines
