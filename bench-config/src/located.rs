@@ -763,6 +763,17 @@ pub fn from_toml_lenient_with<T: serde::de::DeserializeOwned>(
     if found.is_empty() {
         found.push(first);
     }
+    lenient_result(file, text, value, found, removed)
+}
+
+/// What `from_toml_lenient_with` found, placed in the file, in its order, each said once.
+fn lenient_result<T>(
+    file: &Path,
+    text: &str,
+    value: Option<T>,
+    mut found: Vec<toml::de::Error>,
+    removed: Vec<FieldPath>,
+) -> Lenient<T> {
     found.sort_by_key(|e| e.span().map_or(0, |s| s.start));
     found.dedup_by(|a, b| a.span() == b.span() && a.message() == b.message());
     let errors = found

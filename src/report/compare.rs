@@ -239,6 +239,39 @@ fn short_name(p: &Path) -> String {
     })
 }
 
+/// The cells section: how many changed, the table, and the runs either side could not pair.
+fn cell_blocks(ca: &Campaign, cb: &Campaign, p: &[(&Value, &Value)]) -> Vec<Block> {
+    let mut blocks = vec![Block::Heading(2, "Cells".into())];
+    let unlike = p
+        .iter()
+        .filter(|(ra, rb)| windows_differ(ra, rb).is_some())
+        .count();
+    let moved = p
+        .iter()
+        .filter(|(ra, rb)| windows_differ(ra, rb).is_none() && changed(ra, rb))
+        .count();
+    blocks.push(Block::Para(format!(
+        "{moved} of {} cells changed (mean enhancement by ≥ {CHANGED_POINTS} points, or validity){}.",
+        p.len(),
+        if unlike > 0 {
+            format!("; {unlike} evaluated over different windows (not compared: their numbers are shown, not marked)")
+        } else {
+            String::new()
+        }
+    )));
+    blocks.push(table(p));
+    for (side, only) in [("A", unpaired(ca, cb)), ("B", unpaired(cb, ca))] {
+        if !only.is_empty() {
+            blocks.push(Block::Para(format!(
+                "Only in {side} ({} run(s), no partner: not compared): {}.",
+                only.len(),
+                only.join(", ")
+            )));
+        }
+    }
+    blocks
+}
+
 /// Compares campaign folders `a` and `b` into the new folder `out` (an existing non-empty
 /// folder is refused: nothing in it is overwritten).
 pub fn write(a: &Path, b: &Path, out: &Path) -> Result<Written, ReportError> {
@@ -276,34 +309,7 @@ pub fn write(a: &Path, b: &Path, out: &Path) -> Result<Written, ReportError> {
         ["input", "A", "B"].map(String::from).to_vec(),
         input_differences(&ca, &cb),
     ));
-    d.blocks.push(Block::Heading(2, "Cells".into()));
-    let unlike = p
-        .iter()
-        .filter(|(ra, rb)| windows_differ(ra, rb).is_some())
-        .count();
-    let moved = p
-        .iter()
-        .filter(|(ra, rb)| windows_differ(ra, rb).is_none() && changed(ra, rb))
-        .count();
-    d.blocks.push(Block::Para(format!(
-        "{moved} of {} cells changed (mean enhancement by ≥ {CHANGED_POINTS} points, or validity){}.",
-        p.len(),
-        if unlike > 0 {
-            format!("; {unlike} evaluated over different windows (not compared: their numbers are shown, not marked)")
-        } else {
-            String::new()
-        }
-    )));
-    d.blocks.push(table(&p));
-    for (side, only) in [("A", unpaired(&ca, &cb)), ("B", unpaired(&cb, &ca))] {
-        if !only.is_empty() {
-            d.blocks.push(Block::Para(format!(
-                "Only in {side} ({} run(s), no partner: not compared): {}.",
-                only.len(),
-                only.join(", ")
-            )));
-        }
-    }
+    d.blocks.extend(cell_blocks(&ca, &cb, &p));
     let bars = compare_bars(&p);
     let mut figures = Vec::new();
     if !bars.is_empty() {
