@@ -204,19 +204,95 @@ fn compare_reports_two_campaigns_cell_by_cell() {
     assert_eq!(std::fs::read(out.join("compare.md")).unwrap(), before);
 }
 
-/// Cells without a partner are listed, not dropped in silence; a cell whose window differs
-/// (the same label, another duration) is said as such, not marked as a change.
+/// Cells without a partner are listed, not dropped in silence; a pair of campaigns written
+/// before condition digests (paired by label) whose windows differ (the same label, another
+/// duration) is said as such, not marked as a change.
 #[test]
 fn compare_says_what_it_could_not_pair() {
     let (o, a) = run_profile("cmp2-a", PROFILE, &[]);
     assert!(o.status.success());
-    let longer = PROFILE
-        .replace("cycles = 2", "cycles = 3")
+    let fewer = PROFILE
         .replace("frequency_hz = [0.5, 2.0]", "frequency_hz = [0.5]")
         .replace("\"compound\"]", "\"compound\", \"cross_ff\"]");
-    let (o, b) = run_profile("cmp2-b", &longer, &[]);
+    let (o, b) = run_profile("cmp2-b", &fewer, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let out = tmp("cmp2-out");
+    let compare = |b: &std::path::Path, name: &str| {
+        let out = tmp(name);
+        let _ = std::fs::remove_dir_all(&out);
+        let o = hivc(&[
+            "compare",
+            a.to_str().unwrap(),
+            b.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        std::fs::read_to_string(out.join("compare.md")).unwrap()
+    };
+    let md = compare(&b, "cmp2-out");
+    assert!(
+        md.contains("Only in A (3 run(s), no partner: not compared): sine-1mm-2hz none, sine-1mm-2hz gcf1, sine-1mm-2hz compound."),
+        "{md}"
+    );
+    assert!(
+        md.contains("Only in B (1 run(s), no partner: not compared): sine-1mm-0.5hz cross_ff."),
+        "{md}"
+    );
+    assert_eq!(
+        md.lines().filter(|l| l.starts_with("| sine-")).count(),
+        3,
+        "{md}"
+    );
+    // three periods instead of two: another condition, not paired at all
+    let (o, longer) = run_profile("cmp2-c", &fewer.replace("cycles = 2", "cycles = 3"), &[]);
+    assert!(o.status.success());
+    let md = compare(&longer, "cmp2-out2");
+    assert!(md.contains("0 cells in both"), "{md}");
+    // a folder from before the digests pairs by label: the windows of 4 and 6 s are said
+    let summary = longer.join("summary.json");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    for r in v["runs"].as_array_mut().unwrap() {
+        r.as_object_mut().unwrap().remove("condition_sha256");
+    }
+    std::fs::write(&summary, v.to_string()).unwrap();
+    let md = compare(&longer, "cmp2-out3");
+    let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| sine-")).collect();
+    assert_eq!(rows.len(), 3, "{md}");
+    assert!(
+        rows.iter()
+            .all(|r| r.contains("**window differs** (A ") && !r.contains("**changed**")),
+        "{md}"
+    );
+    assert!(
+        md.contains("0 of 3 cells changed") && md.contains("3 evaluated over different windows"),
+        "{md}"
+    );
+}
+
+/// Runs are paired by everything that defines their condition, one to one: two runs of one
+/// label at 0 and 500 N, in the other order in B, pair with their own set-points (the label
+/// once paired both with B's first and left B's second out unsaid).
+#[test]
+fn compare_pairs_by_the_whole_condition_one_to_one() {
+    let run = |sp: f64| {
+        format!(
+            "[[runs]]\ndisturbance = {{ type = \"sine\", amplitude_mm = 2.0, frequency_hz = 1.0, cycles = 2 }}\nmode = \"none\"\nforce_setpoint_n = {sp}\n"
+        )
+    };
+    let (o, a) = run_profile(
+        "cmp3-a",
+        &format!("name = \"sp\"\n{}{}", run(0.0), run(500.0)),
+        &[],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (o, b) = run_profile(
+        "cmp3-b",
+        &format!("name = \"sp\"\n{}{}", run(500.0), run(0.0)),
+        &[],
+    );
+    assert!(o.status.success());
+    let out = tmp("cmp3-out");
     let _ = std::fs::remove_dir_all(&out);
     let o = hivc(&[
         "compare",
@@ -227,26 +303,15 @@ fn compare_says_what_it_could_not_pair() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let md = std::fs::read_to_string(out.join("compare.md")).unwrap();
-    assert!(
-        md.contains("Only in A (3 run(s), no partner: not compared): sine-1mm-2hz none, sine-1mm-2hz gcf1, sine-1mm-2hz compound."),
-        "{md}"
-    );
-    assert!(
-        md.contains("Only in B (1 run(s), no partner: not compared): sine-1mm-0.5hz cross_ff."),
-        "{md}"
-    );
     let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| sine-")).collect();
-    assert_eq!(rows.len(), 3, "{md}");
-    // two periods at 0.5 Hz against three: the same label, windows of 4 and 6 s
-    assert!(
-        rows.iter()
-            .all(|r| r.contains("**window differs** (A ") && !r.contains("**changed**")),
-        "{md}"
-    );
-    assert!(
-        md.contains("0 of 3 cells changed") && md.contains("3 evaluated over different windows"),
-        "{md}"
-    );
+    assert_eq!(rows.len(), 2, "{md}");
+    // the same inputs: each pair's mean |e| is the same number on both sides
+    for r in &rows {
+        let cells: Vec<&str> = r.split('|').map(str::trim).collect();
+        assert_eq!(cells[3], cells[4], "{r}");
+    }
+    assert_ne!(rows[0].split('|').nth(3), rows[1].split('|').nth(3), "{md}");
+    assert!(!md.contains("Only in"), "{md}");
 }
 
 /// Headless Chromium renders the self-contained report: a screenshot of the size asked for

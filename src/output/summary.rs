@@ -129,6 +129,10 @@ pub struct SummaryEntry {
     /// The disturbance's label (`chirp-1mm-0.5-3hz`): runs with the same one are compared.
     #[serde(default)]
     pub disturbance_label: String,
+    /// SHA-256 of everything that defines the run's condition (the disturbance with all its
+    /// fields, the trajectory as played, set-point, settle times, faults, plant factors,
+    /// repetition): `compare` pairs two campaigns' runs by it, not by the label.
+    pub condition_sha256: String,
     pub amplitude_mm: Option<f64>,
     pub frequency_hz: Option<f64>,
     pub mode: Mode,
@@ -307,6 +311,11 @@ fn entry(
         name: spec.name.clone(),
         disturbance: spec.disturbance.kind().to_string(),
         disturbance_label: spec.disturbance.label(),
+        condition_sha256: {
+            use sha2::Digest;
+            let d = sha2::Sha256::digest(spec.condition_key().as_bytes());
+            d.iter().map(|b| format!("{b:02x}")).collect()
+        },
         amplitude_mm: spec.disturbance.amplitude_mm(),
         frequency_hz: spec.disturbance.frequency_hz(),
         mode: spec.mode,

@@ -18,32 +18,56 @@ fn fmt(v: Option<f64>) -> String {
     v.map_or("-".into(), crate::output::decimal::one)
 }
 
-/// Whether `ra` and `rb` are the same cell: condition (with repetition and plant factors)
-/// and mode.
+/// Whether `ra` and `rb` are the same cell: the same mode and the same condition, by the
+/// digest of everything that defines it where both campaigns have one (the label alone
+/// once paired a 0 N run with a 500 N one), else by the label, repetition and plant factors.
 fn same_cell(ra: &Value, rb: &Value) -> bool {
-    condition(rb) == condition(ra) && rb["mode"] == ra["mode"]
+    fn digest(r: &Value) -> Option<&str> {
+        r["condition_sha256"].as_str().filter(|d| !d.is_empty())
+    }
+    let same_condition = match (digest(ra), digest(rb)) {
+        (Some(a), Some(b)) => a == b,
+        _ => condition(rb) == condition(ra),
+    };
+    same_condition && rb["mode"] == ra["mode"]
 }
 
-/// The runs of `a` and `b` with the same condition and mode, in `a`'s order.
-fn pairs<'a>(a: &'a Campaign, b: &'a Campaign) -> Vec<(&'a Value, &'a Value)> {
-    a.runs
+/// The runs of `a` and `b` of the same cell, in `a`'s order, each run in one pair at most
+/// (two runs of one label once both took B's first); and "condition mode" of every run of
+/// A and of B left without a partner.
+fn pairs<'a>(a: &'a Campaign, b: &'a Campaign) -> Pairing<'a> {
+    let mut used_b = vec![false; b.runs.len()];
+    let mut pairs = Vec::new();
+    let name = |r: &Value| format!("{} {}", condition(r), r["mode"].as_str().unwrap_or("?"));
+    let mut only_a = Vec::new();
+    for ra in &a.runs {
+        match (0..b.runs.len()).find(|&j| !used_b[j] && same_cell(ra, &b.runs[j])) {
+            Some(j) => {
+                used_b[j] = true;
+                pairs.push((ra, &b.runs[j]));
+            }
+            None => only_a.push(name(ra)),
+        }
+    }
+    let only_b = b
+        .runs
         .iter()
-        .filter_map(|ra| {
-            b.runs
-                .iter()
-                .find(|rb| same_cell(ra, rb))
-                .map(|rb| (ra, rb))
-        })
-        .collect()
+        .zip(used_b)
+        .filter(|(_, used)| !used)
+        .map(|(r, _)| name(r))
+        .collect();
+    Pairing {
+        pairs,
+        only_a,
+        only_b,
+    }
 }
 
-/// "condition mode" of every run of `from` that `other` has no partner for.
-fn unpaired(from: &Campaign, other: &Campaign) -> Vec<String> {
-    from.runs
-        .iter()
-        .filter(|r| !other.runs.iter().any(|o| same_cell(r, o)))
-        .map(|r| format!("{} {}", condition(r), r["mode"].as_str().unwrap_or("?")))
-        .collect()
+/// How two campaigns' runs pair up.
+struct Pairing<'a> {
+    pairs: Vec<(&'a Value, &'a Value)>,
+    only_a: Vec<String>,
+    only_b: Vec<String>,
 }
 
 /// A run's evaluation window (start, end s into the disturbance), when it has one.
@@ -113,7 +137,7 @@ fn table(p: &[(&Value, &Value)]) -> Block {
                 match windows_differ(a, b) {
                     Some(w) => w,
                     None if changed(a, b) => "**changed**".into(),
-                    None => String::new(),
+                    None => one_sided(a, b),
                 },
             ]
         })
@@ -125,16 +149,28 @@ fn table(p: &[(&Value, &Value)]) -> Block {
 /// validity changed.
 pub const CHANGED_POINTS: f64 = 5.0;
 
+/// "no ratio in B" when only one side of a valid pair has an enhancement (no baseline).
+fn one_sided(a: &Value, b: &Value) -> String {
+    let has = |r: &Value| num(&r["mean_enhancement_pct"]).is_some();
+    let both_valid = a["valid"] == true && b["valid"] == true;
+    match (has(a), has(b)) {
+        (true, false) if both_valid => "no ratio in B (no baseline)".into(),
+        (false, true) if both_valid && a["mode"] != "none" => "no ratio in A (no baseline)".into(),
+        _ => String::new(),
+    }
+}
+
 /// Whether the cell of `a` and `b` changed.
 fn changed(a: &Value, b: &Value) -> bool {
     let (ea, eb) = (
         num(&a["mean_enhancement_pct"]),
         num(&b["mean_enhancement_pct"]),
     );
+    // a ratio on one side only (its campaign has no `none` run of the cell) is not a change
+    // of the cell: the table says which side lacks it
     let moved = match (ea, eb) {
         (Some(x), Some(y)) => (y - x).abs() >= CHANGED_POINTS,
-        (None, None) => false,
-        _ => true,
+        _ => false,
     };
     moved || a["valid"] != b["valid"]
 }
@@ -240,7 +276,8 @@ fn short_name(p: &Path) -> String {
 }
 
 /// The cells section: how many changed, the table, and the runs either side could not pair.
-fn cell_blocks(ca: &Campaign, cb: &Campaign, p: &[(&Value, &Value)]) -> Vec<Block> {
+fn cell_blocks(pairing: &Pairing) -> Vec<Block> {
+    let p = &pairing.pairs;
     let mut blocks = vec![Block::Heading(2, "Cells".into())];
     let unlike = p
         .iter()
@@ -260,7 +297,7 @@ fn cell_blocks(ca: &Campaign, cb: &Campaign, p: &[(&Value, &Value)]) -> Vec<Bloc
         }
     )));
     blocks.push(table(p));
-    for (side, only) in [("A", unpaired(ca, cb)), ("B", unpaired(cb, ca))] {
+    for (side, only) in [("A", &pairing.only_a), ("B", &pairing.only_b)] {
         if !only.is_empty() {
             blocks.push(Block::Para(format!(
                 "Only in {side} ({} run(s), no partner: not compared): {}.",
@@ -290,7 +327,8 @@ pub fn write(a: &Path, b: &Path, out: &Path) -> Result<Written, ReportError> {
         });
     }
     bench_config::fsio::create_dirs(out)?;
-    let p = pairs(&ca, &cb);
+    let pairing = pairs(&ca, &cb);
+    let p = &pairing.pairs;
     let mut d = Doc {
         title: format!("comparison: {} (A) and {} (B)", a.display(), b.display()),
         blocks: vec![Block::Para(format!(
@@ -309,7 +347,7 @@ pub fn write(a: &Path, b: &Path, out: &Path) -> Result<Written, ReportError> {
         ["input", "A", "B"].map(String::from).to_vec(),
         input_differences(&ca, &cb),
     ));
-    d.blocks.extend(cell_blocks(&ca, &cb, &p));
+    d.blocks.extend(cell_blocks(&pairing));
     let bars = compare_bars(&p);
     let mut figures = Vec::new();
     if !bars.is_empty() {

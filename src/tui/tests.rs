@@ -40,6 +40,7 @@ fn entry(index: usize, mode: Mode, mean: f64, peak: f64) -> TuiMsg {
         name: format!("run{index}"),
         disturbance: "sine".into(),
         disturbance_label: "sine-1mm-0.5hz".into(),
+        condition_sha256: String::new(),
         amplitude_mm: Some(1.0),
         frequency_hz: Some(0.5),
         mode,
