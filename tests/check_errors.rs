@@ -635,6 +635,9 @@ fn the_bench_plant_and_profile_errors_are_said_together() {
     let bad_bench = swap(&bad_bench, "max_hold_s = 10.0", "max_hold_s = -1.0");
     let bad_plant = swap(&plant, "zeta = 0.77", "zeta = -0.77");
     let bad_plant = swap(&bad_plant, "omega_rad_s = 628.0", "omega_rad_s = \"fast\"");
+    // the same bad value on both sides: said at both (the second once went unsaid)
+    assert_eq!(bad_plant.matches("coulomb_n = 40.0").count(), 2);
+    let bad_plant = bad_plant.replace("coulomb_n = 40.0", "coulomb_n = -40.0");
     let profile = run(r#"{ type = "sine", amplitude_mm = "x", frequency_hz = 1.0, cycles = 2 }"#);
     let files = [
         ("bench", bad_bench),
@@ -678,6 +681,11 @@ fn the_bench_plant_and_profile_errors_are_said_together() {
             .any(|l| l.contains("profile:3:47: amplitude_mm: invalid type: string \"x\"")),
         "{with_bench}"
     );
+    // a bad bench: the plant's type errors are said too (its ranges need the bench's period)
+    let all = said(&["check", &profile_p, "--bench", &bench_p, "--plant", &plant_p]);
+    assert!(all.contains("bench:7:15: bitrate_bps"), "{all}");
+    assert!(all.contains("plant:12:15: omega_rad_s: invalid type"), "{all}");
+    assert!(all.contains("profile:3:47: amplitude_mm"), "{all}");
     let with_plant = said(&["check", &profile_p, "--plant", &plant_p]);
     assert!(
         with_plant.contains("omega_rad_s: invalid type: string \"fast\""),
@@ -691,4 +699,8 @@ fn the_bench_plant_and_profile_errors_are_said_together() {
         with_plant.contains("profile:3:47: amplitude_mm"),
         "{with_plant}"
     );
+    for side in ["tested", "disturbance"] {
+        let want = format!("{side}.friction.coulomb_n: -40 is outside");
+        assert!(with_plant.contains(&want), "{with_plant}");
+    }
 }

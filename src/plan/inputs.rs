@@ -189,7 +189,7 @@ fn check_plant_factors(
 
 /// The bench, plant and profile validated, every file's errors said at once: the plant and
 /// the profile are checked against the bench, so a bench that is wrong leaves the plant
-/// unchecked and the profile checked for its types only (its ranges depend on the bench).
+/// and the profile checked for their types only (their ranges depend on the bench).
 fn validate_all(
     texts: &Texts,
     r: &Request,
@@ -197,6 +197,12 @@ fn validate_all(
     let cfg = match parse_bench(&texts.bench.0, &texts.bench.1, r.bus.as_deref()) {
         Ok(cfg) => cfg,
         Err(InputError::Invalid(mut e)) => {
+            // the plant's range check needs the bench's period: its types only
+            let (plant_text, plant_path) = &texts.plant;
+            let plant = bench_config::located::from_toml_lenient::<vcan_sim::PlantParams>(
+                plant_path, plant_text,
+            );
+            e.0.extend(plant.errors);
             e.0.extend(profile::type_errors(&texts.profile, &r.profile));
             return Err(InputError::Invalid(e));
         }

@@ -424,9 +424,16 @@ impl PlantParams {
     /// Validates every value: finite and inside a physically plausible range, cross-field
     /// rules (return below supply, mid-stroke inside the stroke). Errors name their field.
     pub fn validate(&self) -> Result<(), Vec<FieldError>> {
+        self.validate_sides(self.disturbance != self.tested)
+    }
+
+    /// `validate`, the disturbance side checked when `disturbance_side` (a side the file
+    /// left out is the tested one's copy: its errors would only repeat the tested side's; a
+    /// side the file writes is checked even when it equals the tested one).
+    fn validate_sides(&self, disturbance_side: bool) -> Result<(), Vec<FieldError>> {
         let mut c = Checker::default();
         self.tested.check(&"tested".into(), &mut c);
-        if self.disturbance != self.tested {
+        if disturbance_side {
             self.disturbance.check(&"disturbance".into(), &mut c);
         }
         let fl = &self.fluid;
@@ -468,7 +475,15 @@ impl PlantParams {
     /// `validate`, and the integrator against the loop period: at most `MAX_SUBSTEPS` RK4
     /// steps per period, so that one cycle's plant step is bounded.
     pub fn validate_for_period(&self, period_s: f64) -> Result<(), Vec<FieldError>> {
-        self.validate()?;
+        self.validate_for_period_sides(period_s, self.disturbance != self.tested)
+    }
+
+    fn validate_for_period_sides(
+        &self,
+        period_s: f64,
+        disturbance_side: bool,
+    ) -> Result<(), Vec<FieldError>> {
+        self.validate_sides(disturbance_side)?;
         let n = self.substeps_unclamped(period_s);
         if n > f64::from(MAX_SUBSTEPS) {
             let stable_s = self.stable_step_s();
@@ -491,8 +506,11 @@ impl PlantParams {
 
     /// Parses and validates `text` (read from `file`) for a loop of `period_s`.
     pub fn parse(text: &str, file: &Path, period_s: f64) -> Result<Self, ConfigErrors> {
+        let written = toml::de::DeTable::parse(text)
+            .is_ok_and(|t| t.get_ref().contains_key("disturbance"));
         located::from_toml_checked(file, text, Some(DEFAULT_PLANT_TOML), |p: PlantParams| {
-            p.validate_for_period(period_s).map(|()| p)
+            let both = written || p.disturbance != p.tested;
+            p.validate_for_period_sides(period_s, both).map(|()| p)
         })
     }
 
