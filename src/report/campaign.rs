@@ -312,7 +312,16 @@ fn read_log_capped(path: &Path, gz: bool, cap: u64) -> Result<(String, bool), Re
     }
     let mut cut = match res {
         Ok(_) => false,
-        Err(_) if gz => true,
+        // a stream that stops early is a cut log (a kill or a full disk); one whose data or
+        // checksum is wrong is damaged, not cut: its rows cannot be trusted
+        Err(e) if gz && e.kind() == std::io::ErrorKind::UnexpectedEof => true,
+        Err(e) if gz => {
+            return Err(ReportError::Parse {
+                path: path.into(),
+                what: "run log",
+                detail: format!("a damaged gzip stream ({e}); its rows cannot be trusted"),
+            });
+        }
         Err(source) => {
             return Err(ReportError::Read {
                 path: path.into(),
@@ -381,6 +390,20 @@ mod log_cap {
             let (read, cut) = super::read_log_capped(path, is_gz, text.len() as u64).unwrap();
             assert!(read == text && !cut);
         }
+        // cut short: read up to the cut and said; a flipped byte inside: refused as damaged
+        let whole = std::fs::read(&gz).unwrap();
+        std::fs::write(&gz, &whole[..whole.len() / 2]).unwrap();
+        let (read, cut) = super::read_log_capped(&gz, true, 1 << 30).unwrap();
+        assert!(cut && text.starts_with(&read) && read.len() < text.len());
+        let mut flipped = whole.clone();
+        let at = flipped.len() / 2;
+        flipped[at] ^= 0x55;
+        std::fs::write(&gz, &flipped).unwrap();
+        let e = super::read_log_capped(&gz, true, 1 << 30).unwrap_err();
+        assert!(e.to_string().contains("damaged gzip stream"), "{e}");
+        std::fs::write(&gz, b"not gzip at all\n").unwrap();
+        let e = super::read_log_capped(&gz, true, 1 << 30).unwrap_err();
+        assert!(e.to_string().contains("damaged gzip stream"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -115,6 +115,7 @@ pub fn open(
         paused: false,
         outcome: manifest["outcome"].as_str().unwrap_or("?").to_string(),
         reason_text: manifest["reason_text"].as_str().map(str::to_string),
+        unplayable: Vec::new(),
     };
     let replay = Replay {
         dir: dir.to_path_buf(),
@@ -175,11 +176,17 @@ impl Replay {
         let Some(run) = self.runs.get(self.at) else {
             return;
         };
-        self.records = run
-            .csv
-            .as_deref()
-            .and_then(|c| records(&self.dir, c).ok())
-            .unwrap_or_default();
+        let read = run.csv.as_deref().map(|c| records(&self.dir, c));
+        let (records, unplayable) = match read {
+            None => (Vec::new(), None),
+            Some(Ok(r)) if r.is_empty() => (r, Some("its log has no rows".to_string())),
+            Some(Ok(r)) => (r, None),
+            Some(Err(e)) => (Vec::new(), Some(e)),
+        };
+        self.records = records;
+        if let (Some(why), Some(info)) = (unplayable, s.replay.as_mut()) {
+            info.unplayable.push(format!("run {}: {why}", run.index));
+        }
         self.next = 0;
         self.bench_s = 0.0;
         self.running = RunMetrics::default();

@@ -55,6 +55,9 @@ pub struct ReplayInfo {
     /// The manifest's outcome and reason, in its words.
     pub outcome: String,
     pub reason_text: Option<String>,
+    /// Runs whose log could not be played (missing, unreadable, damaged, no rows), said at
+    /// the end instead of being skipped in silence.
+    pub unplayable: Vec<String>,
 }
 
 /// The run in progress.
@@ -218,8 +221,12 @@ impl TuiState {
         // the pace is bench time played per wall second: a skipped run's unplayed time is
         // off the total left, not counted as played
         let played = played + live;
-        let eta_s = (played > 0.0 && self.wall_s > 0.0)
-            .then(|| (total - done).max(0.0) * self.wall_s / played);
+        let eta_s = match &self.replay {
+            // a replay plays bench time at its fixed speed (a skip jumps it, it is no pace)
+            Some(r) if r.speed > 0.0 => Some((total - done).max(0.0) / r.speed),
+            _ => (played > 0.0 && self.wall_s > 0.0)
+                .then(|| (total - done).max(0.0) * self.wall_s / played),
+        };
         Progress {
             bench_done_s: done,
             bench_total_s: total,

@@ -682,6 +682,7 @@ fn a_replay_offers_its_own_keys() {
         paused: false,
         outcome: "completed".into(),
         reason_text: None,
+        unplayable: Vec::new(),
     });
     s.started = true;
     let scr = screen(&s, 100, 30);
@@ -746,4 +747,54 @@ fn a_table_longer_than_the_screen_follows_the_running_condition() {
         "{a}"
     );
     assert_eq!(cut("sine-1mm-0.5hz"), "sine-1mm-0.5hz");
+}
+
+/// A replay's ETA is what is left at its speed (a skip once made it fall as if the pace had
+/// risen); logs it could not play are said at its end; a screen campaign with a skipped run
+/// does not say "every run completed".
+#[test]
+fn a_replay_says_its_eta_and_its_unplayable_logs_and_skips_are_counted() {
+    let mut s = state();
+    s.replay = Some(super::state::ReplayInfo {
+        dir: "/tmp/x".into(),
+        speed: 20.0,
+        paused: false,
+        outcome: "completed".into(),
+        reason_text: None,
+        unplayable: vec!["run 2: its log has no rows".into()],
+    });
+    s.started = true;
+    let total = s.progress().bench_total_s;
+    let per_run = s.queue[0].planned_s;
+    s.apply(TuiMsg::RunStarted {
+        index: 1,
+        expected_s: per_run,
+    });
+    s.apply(sample(500, 10.0));
+    s.finish_run(1, Outcome::Skipped, false, None);
+    s.wall_s = 0.1;
+    let eta = s.progress().eta_s.unwrap();
+    assert!((eta - (total - per_run) / 20.0).abs() < 1e-9, "{eta}");
+    s.apply(TuiMsg::CampaignDone {
+        completed: true,
+        reason: None,
+        out: "/tmp/x".into(),
+    });
+    let end = screen(&s, 200, 30);
+    assert!(end.contains("Not played (1): run 2: its log has no rows."), "{end}");
+    // the bench's own campaign: a skipped run is counted, not "every run completed"
+    let mut live = state();
+    live.started = true;
+    live.finish_run(1, Outcome::Skipped, false, None);
+    for q in 2..=live.queue.len() {
+        live.finish_run(q, Outcome::Completed, true, Some((1.0, 2.0)));
+    }
+    live.apply(TuiMsg::CampaignDone {
+        completed: true,
+        reason: None,
+        out: "/tmp/o".into(),
+    });
+    let done = screen(&live, 200, 30);
+    assert!(done.contains("DONE: 5 of 6 runs completed, 1 skipped by the operator"), "{done}");
+    assert!(!done.contains("every run completed"), "{done}");
 }

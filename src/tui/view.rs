@@ -265,15 +265,37 @@ fn done_banner(s: &TuiState) -> Option<Line<'static>> {
             r.dir
         ),
         (Some(r), _) => format!(
-            " REPLAY ended: the campaign {}{}. Folder: {} ",
+            " REPLAY ended: the campaign {}{}.{} Folder: {} ",
             r.outcome,
             r.reason_text
                 .as_ref()
                 .map_or(String::new(), |t| format!(": {t}")),
+            if r.unplayable.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    " Not played ({}): {}.",
+                    r.unplayable.len(),
+                    r.unplayable.join("; ")
+                )
+            },
             r.dir
         ),
         (None, Some(crate::tui::state::EndState::Completed) | None) if *ok => {
-            format!(" DONE: every run completed. Outputs: {out} ")
+            let skipped = s
+                .queue
+                .iter()
+                .filter(|q| q.outcome == Some(Outcome::Skipped))
+                .count();
+            if skipped == 0 {
+                format!(" DONE: every run completed. Outputs: {out} ")
+            } else {
+                format!(
+                    " DONE: {} of {} runs completed, {skipped} skipped by the operator (invalid). Outputs: {out} ",
+                    s.queue.len() - skipped,
+                    s.queue.len()
+                )
+            }
         }
         (None, Some(crate::tui::state::EndState::Quit)) => {
             format!(" QUIT by the operator: {why}. Outputs: {out} ")
