@@ -57,7 +57,7 @@ fn every_profile_error_has_its_exact_message() {
         ("csv-missing", run(r#"{ type = "csv", file = "/nonexistent/x.csv" }"#), "3:38: runs[#1].disturbance.file: /nonexistent/x.csv: cannot read: No such file or directory (os error 2)"),
         ("csv-dev-zero", run(r#"{ type = "csv", file = "/dev/zero" }"#), "3:38: runs[#1].disturbance.file: /dev/zero: a device, not a regular file; a configuration or trajectory file must be one"),
         ("settle-inf", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nsettle_s = inf\n"), "5:12: runs[#1].settle_s: inf is outside [0, 86400] (a finite number is needed)"),
-        ("setpoint-text", format!("name = \"x\"\n[defaults]\nforce_setpoint_n = \"1 kN\"\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:20: force_setpoint_n: invalid type: string \"1 kN\", expected a force in N (a number such as 1000.0) or a sine table { offset_n, amplitude_n, frequency_hz }"),
+        ("setpoint-text", format!("name = \"x\"\n[defaults]\nforce_setpoint_n = \"1 kN\"\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:20: defaults.force_setpoint_n: invalid type: string \"1 kN\", expected a force in N (a number such as 1000.0) or a sine table { offset_n, amplitude_n, frequency_hz }"),
         ("setpoint-sine-field", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nforce_setpoint_n = {{ offset_n = 0.0, amplitude = 1.0, frequency_hz = 1.0 }}\n"), "5:38: unknown field `amplitude`, expected one of `offset_n`, `amplitude_n`, `frequency_hz`; did you mean `amplitude_n`?"),
         ("setpoint-integer", format!("name = \"x\"\n[defaults]\nforce_setpoint_n = 9500\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:20: defaults.force_setpoint_n: the set-point reaches 9500 N, beyond the force limit force_abs_n = 8000 N"),
         ("setpoint-nan", format!("name = \"x\"\n[defaults]\nforce_setpoint_n = nan\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:20: defaults.force_setpoint_n: NaN is not a finite force"),
@@ -134,11 +134,11 @@ force_setpoint_n = "1 kN"
     let lines: Vec<&str> = err.lines().collect();
     let want = [
         "3:12: defaults.settle_s: -1 is outside [0, 86400] (a finite number is needed)",
-        "4:15: transient_s: invalid type: string \"x\", expected a number",
+        "4:15: defaults.transient_s: invalid type: string \"x\", expected a number",
         "7:22: matrix[#1].amplitude_mm[#2]: amplitude 400 mm is outside the ±25 mm stroke half",
         "9:3: matrix[#1].frequency_hz[#2]: 9000 must be positive and at most 250",
         "13:52: unknown field `frequncy_hz`",
-        "15:20: force_setpoint_n: invalid type: string \"1 kN\", expected a force in N",
+        "15:20: runs[#1].force_setpoint_n: invalid type: string \"1 kN\", expected a force in N",
     ];
     assert_eq!(lines.len(), want.len(), "{err}");
     for (got, want) in lines.iter().zip(want) {
@@ -176,8 +176,8 @@ mode = ["none"]
     let want = [
         "3:15: defaults.repetitions: 0 is outside",
         "5:23: limits.force_abs_n.max: -5 must be positive",
-        "7:47: amplitude_mm: invalid type: string \"2.0\", expected a number",
-        "8:8: mode: invalid type: integer `7`, expected a string",
+        "7:47: runs[#1].disturbance.amplitude_mm: invalid type: string \"2.0\", expected a number",
+        "8:8: runs[#1].mode: invalid type: integer `7`, expected a string",
         "13:67: runs[#3].disturbance.frequency_hz: -1 must be positive and at most 250",
         "14:8: runs[#3].mode: unknown compensation mode `gcf7`",
         "18:14: matrix[#1].lead_out_s: `lead_out_s` is a sine matrix's field; this matrix is a step one",
@@ -422,7 +422,7 @@ fn bench_and_plant_errors_name_the_file_line_and_column() {
             "beta_e_pa = 8.0e8",
             "beta_e_pa = \"stiff\"",
             format!(
-                "{}:13: beta_e_pa: invalid type: string \"stiff\", expected a number",
+                "{}:13: fluid.beta_e_pa: invalid type: string \"stiff\", expected a number",
                 line_of(&plant, "beta_e_pa")
             ),
         ),
@@ -666,7 +666,7 @@ fn the_bench_plant_and_profile_errors_are_said_together() {
     let lines: Vec<&str> = with_bench.lines().collect();
     assert!(
         lines.iter().any(|l| l.contains("bench:")
-            && l.contains("bitrate_bps: invalid type: string \"fast\", expected a number")),
+            && l.contains("bus.bitrate_bps: invalid type: string \"fast\", expected a number")),
         "{with_bench}"
     );
     assert!(
@@ -676,19 +676,27 @@ fn the_bench_plant_and_profile_errors_are_said_together() {
         "{with_bench}"
     );
     assert!(
-        lines
-            .iter()
-            .any(|l| l.contains("profile:3:47: amplitude_mm: invalid type: string \"x\"")),
+        lines.iter().any(|l| l.contains(
+            "profile:3:47: runs[#1].disturbance.amplitude_mm: invalid type: string \"x\""
+        )),
         "{with_bench}"
     );
     // a bad bench: the plant's type errors are said too (its ranges need the bench's period)
-    let all = said(&["check", &profile_p, "--bench", &bench_p, "--plant", &plant_p]);
-    assert!(all.contains("bench:7:15: bitrate_bps"), "{all}");
-    assert!(all.contains("plant:12:15: omega_rad_s: invalid type"), "{all}");
-    assert!(all.contains("profile:3:47: amplitude_mm"), "{all}");
+    let all = said(&[
+        "check", &profile_p, "--bench", &bench_p, "--plant", &plant_p,
+    ]);
+    assert!(all.contains("bench:7:15: bus.bitrate_bps"), "{all}");
+    assert!(
+        all.contains("plant:12:15: tested.valve.omega_rad_s: invalid type"),
+        "{all}"
+    );
+    assert!(
+        all.contains("profile:3:47: runs[#1].disturbance.amplitude_mm"),
+        "{all}"
+    );
     let with_plant = said(&["check", &profile_p, "--plant", &plant_p]);
     assert!(
-        with_plant.contains("omega_rad_s: invalid type: string \"fast\""),
+        with_plant.contains("tested.valve.omega_rad_s: invalid type: string \"fast\""),
         "{with_plant}"
     );
     assert!(
@@ -696,7 +704,7 @@ fn the_bench_plant_and_profile_errors_are_said_together() {
         "{with_plant}"
     );
     assert!(
-        with_plant.contains("profile:3:47: amplitude_mm"),
+        with_plant.contains("profile:3:47: runs[#1].disturbance.amplitude_mm"),
         "{with_plant}"
     );
     for side in ["tested", "disturbance"] {

@@ -208,7 +208,12 @@ pub fn place_toml(file: &Path, text: &str, e: &toml::de::Error) -> ConfigErrors 
     });
     let (line, col) = line_col(text, at);
     let message = plain_types(&with_suggestion(e.message().trim()));
-    let message = match key_before(text, at) {
+    // named by its whole path, as range errors are (`runs[#2].mode`, `matrix[#1].
+    // amplitude_mm[#2]`), else by the key the line says
+    let named = path_at(text, at)
+        .map(|p| p.to_string())
+        .or_else(|| key_before(text, at));
+    let message = match named {
         Some(k) if message.starts_with("invalid ") => format!("{k}: {message}"),
         _ => message,
     };
@@ -219,6 +224,35 @@ pub fn place_toml(file: &Path, text: &str, e: &toml::de::Error) -> ConfigErrors 
         message,
     }
     .into()
+}
+
+/// The path of the value that starts at `offset` in `text`, if one does.
+fn path_at(text: &str, offset: usize) -> Option<FieldPath> {
+    let doc = DeTable::parse(text).ok()?;
+    let root = DeValue::Table(doc.into_inner());
+    value_path_at(&root, offset, FieldPath::root()).filter(|p| !p.0.is_empty())
+}
+
+/// Depth first, as `take_out`: a `[table]`'s own span is its header only.
+fn value_path_at(v: &DeValue, offset: usize, path: FieldPath) -> Option<FieldPath> {
+    let children: Vec<(FieldPath, &Spanned<DeValue>)> = match v {
+        DeValue::Table(t) => t.iter().map(|(k, x)| (path.key(k.get_ref()), x)).collect(),
+        DeValue::Array(a) => a
+            .iter()
+            .enumerate()
+            .map(|(i, x)| (path.index(i), x))
+            .collect(),
+        _ => return None,
+    };
+    for (p, x) in children {
+        if x.span().start == offset && !matches!(x.get_ref(), DeValue::Table(_)) {
+            return Some(p);
+        }
+        if let Some(found) = value_path_at(x.get_ref(), offset, p) {
+            return Some(found);
+        }
+    }
+    None
 }
 
 /// An inline table's opening brace (a constant: brace literals confuse the function-length
@@ -1004,11 +1038,11 @@ mod every_error {
         let e = super::from_toml_all::<Doc>(std::path::Path::new("x.toml"), text).unwrap_err();
         let got = e.to_string();
         let want = [
-            "x.toml:2:5: a: invalid type: string \"x\", expected a number",
-            "x.toml:3:11: invalid type: string \"y\", expected a number",
+            "x.toml:2:5: top.a: invalid type: string \"x\", expected a number",
+            "x.toml:3:11: top.b[#2]: invalid type: string \"y\", expected a number",
             "x.toml:4:1: unknown field `d`, expected one of `a`, `b`, `c`; did you mean `a`?",
-            "x.toml:8:5: c: invalid value: integer `-1`, expected a whole number ≥ 0",
-            "x.toml:10:5: a: invalid type: boolean `true`, expected a number",
+            "x.toml:8:5: parts[#1].c: invalid value: integer `-1`, expected a whole number ≥ 0",
+            "x.toml:10:5: parts[#2].a: invalid type: boolean `true`, expected a number",
         ];
         assert_eq!(got.lines().collect::<Vec<_>>(), want, "{got}");
         assert!(
@@ -1044,23 +1078,23 @@ mod every_error {
         let cases = [
             (
                 r#"d = { type = "sine", amplitude_mm = "x", cycles = 2, on = true }"#,
-                "1:37: amplitude_mm: invalid type: string \"x\", expected a number",
+                "1:37: d.amplitude_mm: invalid type: string \"x\", expected a number",
             ),
             (
                 r#"d = { type = "sine", amplitude_mm = 1.0, cycles = 2.0, on = true }"#,
-                "1:51: cycles: invalid type: floating point `2.0`, expected a whole number ≥ 0",
+                "1:51: d.cycles: invalid type: floating point `2.0`, expected a whole number ≥ 0",
             ),
             (
                 r#"d = { type = "sine", amplitude_mm = 1.0, cycles = -3, on = true }"#,
-                "1:51: cycles: invalid value: integer `-3`, expected a whole number ≥ 0",
+                "1:51: d.cycles: invalid value: integer `-3`, expected a whole number ≥ 0",
             ),
             (
                 r#"d = { type = "sine", amplitude_mm = 1.0, cycles = 3, on = 1 }"#,
-                "1:59: on: invalid type: integer `1`, expected a boolean",
+                "1:59: d.on: invalid type: integer `1`, expected a boolean",
             ),
             (
                 r#"d = { type = "sine", amplitude_mm = [1], cycles = 3, on = true }"#,
-                "1:37: amplitude_mm: invalid type: sequence, expected a number",
+                "1:37: d.amplitude_mm: invalid type: sequence, expected a number",
             ),
         ];
         for (text, want) in cases {

@@ -199,8 +199,10 @@ fn validate_all(
         Err(InputError::Invalid(mut e)) => {
             // the plant's range check needs the bench's period: its types only
             let (plant_text, plant_path) = &texts.plant;
-            let plant = bench_config::located::from_toml_lenient::<vcan_sim::PlantParams>(
-                plant_path, plant_text,
+            let plant = bench_config::located::from_toml_lenient_with::<vcan_sim::PlantParams>(
+                plant_path,
+                plant_text,
+                Some(vcan_sim::params::DEFAULT_PLANT_TOML),
             );
             e.0.extend(plant.errors);
             e.0.extend(profile::type_errors(&texts.profile, &r.profile));

@@ -781,7 +781,10 @@ fn a_replay_says_its_eta_and_its_unplayable_logs_and_skips_are_counted() {
         out: "/tmp/x".into(),
     });
     let end = screen(&s, 200, 30);
-    assert!(end.contains("Not played (1): run 2: its log has no rows."), "{end}");
+    assert!(
+        end.contains("Not played (1): run 2: its log has no rows."),
+        "{end}"
+    );
     // the bench's own campaign: a skipped run is counted, not "every run completed"
     let mut live = state();
     live.started = true;
@@ -795,6 +798,9 @@ fn a_replay_says_its_eta_and_its_unplayable_logs_and_skips_are_counted() {
         out: "/tmp/o".into(),
     });
     let done = screen(&live, 200, 30);
-    assert!(done.contains("DONE: 5 of 6 runs completed, 1 skipped by the operator"), "{done}");
+    assert!(
+        done.contains("DONE: 5 of 6 runs completed, 1 skipped by the operator"),
+        "{done}"
+    );
     assert!(!done.contains("every run completed"), "{done}");
 }

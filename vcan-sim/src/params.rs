@@ -506,8 +506,8 @@ impl PlantParams {
 
     /// Parses and validates `text` (read from `file`) for a loop of `period_s`.
     pub fn parse(text: &str, file: &Path, period_s: f64) -> Result<Self, ConfigErrors> {
-        let written = toml::de::DeTable::parse(text)
-            .is_ok_and(|t| t.get_ref().contains_key("disturbance"));
+        let written =
+            toml::de::DeTable::parse(text).is_ok_and(|t| t.get_ref().contains_key("disturbance"));
         located::from_toml_checked(file, text, Some(DEFAULT_PLANT_TOML), |p: PlantParams| {
             let both = written || p.disturbance != p.tested;
             p.validate_for_period_sides(period_s, both).map(|()| p)
