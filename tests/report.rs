@@ -202,6 +202,19 @@ fn compare_reports_two_campaigns_cell_by_cell() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("not empty"));
     assert_eq!(std::fs::read(out.join("compare.md")).unwrap(), before);
+    // --out naming a file: said as such, the file untouched
+    let file = tmp("cmp-out-file");
+    std::fs::write(&file, b"mine").unwrap();
+    let o = hivc(&[
+        "compare",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--out",
+        file.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("a file, not a folder"));
+    assert_eq!(std::fs::read(&file).unwrap(), b"mine");
 }
 
 /// Cells without a partner are listed, not dropped in silence; a pair of campaigns written

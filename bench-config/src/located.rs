@@ -342,8 +342,8 @@ fn plain_types(message: &str) -> String {
         ("expected f64", "expected a number"),
         ("expected u32", "expected a whole number ≥ 0"),
         ("expected u64", "expected a whole number ≥ 0"),
-        ("expected u8", "expected a whole number ≥ 0"),
-        ("expected u16", "expected a whole number ≥ 0"),
+        ("expected u8", "expected a whole number from 0 to 255"),
+        ("expected u16", "expected a whole number from 0 to 65535"),
         ("expected i64", "expected a whole number"),
         ("expected usize", "expected a whole number ≥ 0"),
     ]

@@ -672,6 +672,7 @@ fn run_defaults(
             0.0,
             caps.max_run_s,
         ),
+        transient_written: d.transient_s.is_some(),
         repetitions: d.repetitions.unwrap_or(1),
     };
     validate_setpoint(
@@ -792,6 +793,9 @@ struct RunDefaults {
     preload_s: f64,
     settle_s: f64,
     transient_s: f64,
+    /// Whether `[defaults]` writes `transient_s` (a default one that leaves a short sine no
+    /// whole period after it lets the window take every period; a written one is refused).
+    transient_written: bool,
     repetitions: u32,
 }
 
@@ -878,6 +882,30 @@ impl Expand<'_> {
         }
     }
 
+    /// A written `transient_s` that leaves a sine no whole period after it is refused: the
+    /// window would silently take the transient in (it takes every period then).
+    fn check_transient(&self, traj: &Trajectory, label: &str, c: &mut Checker) {
+        let Trajectory::Sine {
+            f_hz,
+            lead_s,
+            duration_s,
+            ..
+        } = *traj
+        else {
+            return;
+        };
+        let t = self.def.transient_s;
+        let (start, _) = crate::rt::sequencer::window_s(traj, t);
+        let skipped = start > lead_s || t <= 0.0;
+        c.rule("defaults.transient_s", !self.def.transient_written || skipped, || {
+            format!(
+                "transient_s = {t} s leaves no whole period after it in {label} ({} s at full amplitude, periods of {} s); lower it or play more cycles",
+                crate::output::decimal::one(duration_s - lead_s),
+                crate::output::decimal::fixed(1.0 / f_hz, 3)
+            )
+        });
+    }
+
     fn run(&self, r: &RawRun, path: &FieldPath, runs: &mut Vec<RunSpec>, c: &mut Checker) {
         let mode = self.mode(&r.mode, path.key("mode"), c);
         let traj = r.disturbance.validate(
@@ -926,6 +954,7 @@ impl Expand<'_> {
             .name
             .clone()
             .unwrap_or_else(|| named(&r.disturbance.label(), mode, &plant));
+        self.check_transient(&traj, &r.disturbance.label(), c);
         let timing = timing(self.bench, &traj, settle_s, preload_s, self.def.transient_s);
         faults_within(&r.faults, &timing, self.bench.period_s(), path, c);
         let traj = Arc::new(traj);
@@ -989,6 +1018,7 @@ impl Expand<'_> {
                     let Some(traj) = traj else {
                         continue;
                     };
+                    self.check_transient(&traj, &dist.label(), c);
                     let traj = Arc::new(traj);
                     for mode in modes.iter().flatten() {
                         self.push_cell(runs, &dist, &traj, *mode, plant, f.map(|f| f.1));

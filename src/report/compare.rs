@@ -313,6 +313,15 @@ fn cell_blocks(pairing: &Pairing) -> Vec<Block> {
 /// folder is refused: nothing in it is overwritten).
 pub fn write(a: &Path, b: &Path, out: &Path) -> Result<Written, ReportError> {
     let (ca, cb) = (load(a)?, load(b)?);
+    if out.exists() && !out.is_dir() {
+        return Err(ReportError::Write {
+            path: out.into(),
+            source: std::io::Error::new(
+                std::io::ErrorKind::AlreadyExists,
+                "a file, not a folder; choose a new folder",
+            ),
+        });
+    }
     if out.exists()
         && std::fs::read_dir(out)
             .map(|mut d| d.next().is_some())
@@ -348,7 +357,7 @@ pub fn write(a: &Path, b: &Path, out: &Path) -> Result<Written, ReportError> {
         input_differences(&ca, &cb),
     ));
     d.blocks.extend(cell_blocks(&pairing));
-    let bars = compare_bars(&p);
+    let bars = compare_bars(p);
     let mut figures = Vec::new();
     if !bars.is_empty() {
         let title = "mean enhancement per condition, A and B (black ticks: the paper)";
