@@ -167,18 +167,6 @@ impl Columns {
     }
 }
 
-/// The lines of a log's body: (number, text without its end).
-fn lines(body: &str) -> impl Iterator<Item = (usize, &str)> {
-    let mut start = 0;
-    memchr::memchr_iter(b'\n', body.as_bytes())
-        .enumerate()
-        .map(move |(k, end)| {
-            let line = &body[start..end];
-            start = end + 1;
-            (k, line.trim_end_matches('\r'))
-        })
-}
-
 /// Field `i` of a CSV line (by byte: no quoting in a run log).
 fn field(line: &str, i: usize) -> Option<&str> {
     line.split(',').nth(i)
@@ -186,7 +174,8 @@ fn field(line: &str, i: usize) -> Option<&str> {
 
 /// A run's log as plot series (a `.csv.gz` is read through gzip): the whole log decimated to
 /// `MAX_POINTS`, the evaluation window's times and the zoom's rows at full resolution; none
-/// without a log.
+/// without a log. The log is streamed twice (rows and window, then the drawn rows), never
+/// held whole: a day-long run's log is gigabytes.
 pub fn series(dir: &Path, run: &Value) -> Result<Option<Series>, ReportError> {
     let Some(name) = run["csv"].as_str() else {
         return Ok(None);
@@ -199,9 +188,10 @@ pub fn series(dir: &Path, run: &Value) -> Result<Option<Series>, ReportError> {
             detail: "the file name leaves the campaign's folder".into(),
         });
     }
-    let (text, cut) = read_log(&path, name.ends_with(".gz"))?;
-    let (head, body) = text.split_once('\n').unwrap_or((&text, ""));
-    let header: Vec<&str> = head.trim_end_matches('\r').split(',').collect();
+    let gz = name.ends_with(".gz");
+    let mut log = LogReader::open(&path, gz, bench_config::fsio::Kind::RunLog.cap_bytes())?;
+    let head = log.next_line()?.unwrap_or_default().to_string();
+    let header: Vec<&str> = head.split(',').collect();
     let Some(cols) = Columns::of(&header) else {
         return Err(ReportError::Parse {
             path,
@@ -209,137 +199,204 @@ pub fn series(dir: &Path, run: &Value) -> Result<Option<Series>, ReportError> {
             detail: "missing columns".into(),
         });
     };
-    // count the rows (SIMD newline search) and split only those drawn: splitting every row
-    // was most of the report's time
-    let rows = memchr::memchr_iter(b'\n', body.as_bytes()).count();
-    let step = rows.div_ceil(MAX_POINTS).max(1);
+    let scan = scan(&mut log, &cols)?;
     let mut s = Series {
         mode: run["mode"].as_str().unwrap_or("?").into(),
-        cut,
+        cut: log.cut,
         ..Default::default()
     };
-    let mut fields = Vec::with_capacity(header.len());
-    let mut window: Option<(usize, usize)> = None;
-    for (k, line) in lines(body) {
-        if let Some(w) = cols.window
-            && field(line, w) == Some("true")
-        {
-            window = Some(window.map_or((k, k), |(a, _)| (a, k)));
+    let step = scan.rows.div_ceil(MAX_POINTS).max(1);
+    let zoom = scan.window.map(|w| {
+        s.window_s = Some((w.t0, w.t1));
+        zoom_rows(&scan, w, run)
+    });
+    // the drawn rows: every `step`-th, and the zoom's at full resolution
+    let mut log = LogReader::open(&path, gz, bench_config::fsio::Kind::RunLog.cap_bytes())?;
+    log.next_line()?;
+    let mut k = 0;
+    while let Some(line) = log.next_line()? {
+        let in_zoom = zoom
+            .is_some_and(|(from, to, every)| (from..=to).contains(&k) && (k - from) % every == 0);
+        if k % step == 0 || in_zoom {
+            // the commas by byte: `str::split` with a char pattern cost more than the rest
+            let fields: Vec<&[u8]> = line.as_bytes().split(|&b| b == b',').collect();
+            if k % step == 0 {
+                cols.push(&fields, header.len(), &mut s.all);
+            }
+            if in_zoom {
+                cols.push(&fields, header.len(), &mut s.zoom);
+            }
         }
-        if k % step != 0 {
-            continue;
-        }
-        // the commas by byte: `str::split` with a char pattern cost more than the rest
-        fields.clear();
-        fields.extend(line.as_bytes().split(|&b| b == b','));
-        cols.push(&fields, header.len(), &mut s.all);
-    }
-    if let Some(w) = window {
-        zoom(body, &cols, header.len(), step, w, run, &mut s);
+        k += 1;
     }
     Ok(Some(s))
 }
 
-/// The window's times and the zoom's rows (lines `w.0..=w.1` are the window; every
-/// `step`-th line was drawn): a sine's last periods, else the window's start.
-fn zoom(
-    body: &str,
-    cols: &Columns,
-    width: usize,
-    step: usize,
-    w: (usize, usize),
-    run: &Value,
-    s: &mut Series,
-) {
-    let t = &s.all.t_s;
-    // the time between lines, from the drawn rows (every `step`-th line)
-    let per_line = match (t.first(), t.last()) {
-        (Some(a), Some(b)) if t.len() > 1 && b > a => (b - a) / ((t.len() - 1) * step) as f64,
-        _ => return,
+/// What the first pass over a log found: its rows, its first and last times, its window.
+struct Scan {
+    rows: usize,
+    t_first: f64,
+    t_last: f64,
+    window: Option<Window>,
+}
+
+/// The evaluation window's first and last lines and their times.
+#[derive(Clone, Copy)]
+struct Window {
+    first: usize,
+    last: usize,
+    t0: f64,
+    t1: f64,
+}
+
+fn scan(log: &mut LogReader, cols: &Columns) -> Result<Scan, ReportError> {
+    let time = |line: &str| field(line, cols.t).and_then(|x| x.parse::<f64>().ok());
+    let mut sc = Scan {
+        rows: 0,
+        t_first: f64::NAN,
+        t_last: f64::NAN,
+        window: None,
     };
-    let line_time = |k: usize| t[0] + k as f64 * per_line;
-    s.window_s = Some((line_time(w.0), line_time(w.1)));
+    while let Some(line) = log.next_line()? {
+        let t = time(line).unwrap_or(f64::NAN);
+        if sc.rows == 0 {
+            sc.t_first = t;
+        }
+        sc.t_last = t;
+        if let Some(w) = cols.window
+            && field(line, w) == Some("true")
+        {
+            let k = sc.rows;
+            sc.window = Some(match sc.window {
+                None => Window {
+                    first: k,
+                    last: k,
+                    t0: t,
+                    t1: t,
+                },
+                Some(x) => Window {
+                    last: k,
+                    t1: t,
+                    ..x
+                },
+            });
+        }
+        sc.rows += 1;
+    }
+    Ok(sc)
+}
+
+/// The zoom's lines (first, last, every how many): a sine's last periods of the window,
+/// else around its start.
+fn zoom_rows(sc: &Scan, w: Window, run: &Value) -> (usize, usize, usize) {
+    let per_line = if sc.rows > 1 && sc.t_last > sc.t_first {
+        (sc.t_last - sc.t_first) / (sc.rows - 1) as f64
+    } else {
+        return (w.first, w.last, 1);
+    };
     let (from, to) = match run["frequency_hz"].as_f64().filter(|f| *f > 0.0) {
         Some(f) => {
             let n = (ZOOM_PERIODS / f / per_line).round() as usize;
-            (w.1.saturating_sub(n).max(w.0), w.1)
+            (w.last.saturating_sub(n).max(w.first), w.last)
         }
         None => {
             let before = (ZOOM_STEP_S.0 / per_line).round() as usize;
             let after = (ZOOM_STEP_S.1 / per_line).round() as usize;
-            (w.0.saturating_sub(before), (w.0 + after).min(w.1))
+            (
+                w.first.saturating_sub(before),
+                (w.first + after).min(w.last),
+            )
         }
     };
-    let every = (to - from + 1).div_ceil(MAX_POINTS).max(1);
-    let mut fields = Vec::with_capacity(width);
-    for (k, line) in lines(body).skip(from).take(to + 1 - from) {
-        if (k - from) % every == 0 {
-            fields.clear();
-            fields.extend(line.as_bytes().split(|&b| b == b','));
-            cols.push(&fields, width, &mut s.zoom);
-        }
-    }
+    (from, to, (to - from + 1).div_ceil(MAX_POINTS).max(1))
 }
 
-/// A run log's whole lines, and whether it was cut: a gzip stream that ends before its end
-/// (what a full disk or a kill leaves after the last flush) or a last line without its end
-/// keeps every line before the cut, as a plain CSV does.
-fn read_log(path: &Path, gz: bool) -> Result<(String, bool), ReportError> {
-    read_log_capped(path, gz, bench_config::fsio::Kind::RunLog.cap_bytes())
+/// A run log read line by line, plain or through gzip, its text capped at `cap` bytes (a
+/// gzip stream can hold far more than its size; a larger log is refused, not cut). A last
+/// line without its end, or a gzip stream that stops early, is a cut (what a kill or a full
+/// disk leaves): the lines before it are read and `cut` says so; a damaged stream is refused.
+struct LogReader {
+    path: PathBuf,
+    reader: std::io::BufReader<Box<dyn Read>>,
+    buf: Vec<u8>,
+    read: u64,
+    cap: u64,
+    gz: bool,
+    cut: bool,
 }
 
-/// `read_log` with the text capped at `cap` bytes, plain or decompressed (a gzip stream can
-/// hold far more than its size); one byte more is read, so that a larger log is refused
-/// rather than cut.
-fn read_log_capped(path: &Path, gz: bool, cap: u64) -> Result<(String, bool), ReportError> {
-    use bench_config::fsio::{Kind, open_inside};
-    let mut file = open_inside(path, Kind::RunLog)?;
-    let mut bytes = Vec::new();
-    file.set_limit(cap + 1);
-    let res = if gz {
-        flate2::read::MultiGzDecoder::new(file)
-            .take(cap + 1)
-            .read_to_end(&mut bytes)
-    } else {
-        std::io::BufReader::new(file).read_to_end(&mut bytes)
-    };
-    if bytes.len() as u64 > cap {
-        return Err(ReportError::Parse {
+impl LogReader {
+    fn open(path: &Path, gz: bool, cap: u64) -> Result<Self, ReportError> {
+        let mut file = bench_config::fsio::open_inside(path, bench_config::fsio::Kind::RunLog)?;
+        file.set_limit(cap.saturating_add(1));
+        let raw: Box<dyn Read> = if gz {
+            Box::new(flate2::read::MultiGzDecoder::new(file).take(cap.saturating_add(1)))
+        } else {
+            Box::new(file)
+        };
+        Ok(Self {
             path: path.into(),
+            reader: std::io::BufReader::with_capacity(1 << 16, raw),
+            buf: Vec::with_capacity(512),
+            read: 0,
+            cap,
+            gz,
+            cut: false,
+        })
+    }
+
+    fn parse_error(&self, detail: String) -> ReportError {
+        ReportError::Parse {
+            path: self.path.clone(),
             what: "run log",
-            detail: format!("its text is larger than the {cap} bytes a run log may have"),
-        });
-    }
-    let mut cut = match res {
-        Ok(_) => false,
-        // a stream that stops early is a cut log (a kill or a full disk); one whose data or
-        // checksum is wrong is damaged, not cut: its rows cannot be trusted
-        Err(e) if gz && e.kind() == std::io::ErrorKind::UnexpectedEof => true,
-        Err(e) if gz => {
-            return Err(ReportError::Parse {
-                path: path.into(),
-                what: "run log",
-                detail: format!("a damaged gzip stream ({e}); its rows cannot be trusted"),
-            });
+            detail,
         }
-        Err(source) => {
-            return Err(ReportError::Read {
-                path: path.into(),
-                source,
-            });
-        }
-    };
-    if bytes.last().is_some_and(|&b| b != b'\n') {
-        let end = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
-        bytes.truncate(end);
-        cut = true;
     }
-    let text = String::from_utf8(bytes).map_err(|e| ReportError::Parse {
-        path: path.into(),
-        what: "run log",
-        detail: format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
-    })?;
-    Ok((text, cut))
+
+    /// The next whole line without its end; none at the end or at a cut.
+    fn next_line(&mut self) -> Result<Option<&str>, ReportError> {
+        use std::io::BufRead;
+        if self.cut {
+            return Ok(None);
+        }
+        self.buf.clear();
+        match self.reader.read_until(b'\n', &mut self.buf) {
+            Ok(0) => return Ok(None),
+            Ok(n) => self.read += n as u64,
+            Err(e) if self.gz && e.kind() == std::io::ErrorKind::UnexpectedEof => {
+                self.cut = true;
+                return Ok(None);
+            }
+            // data or a checksum that is wrong: damaged, not cut; its rows cannot be trusted
+            Err(e) if self.gz => {
+                return Err(self.parse_error(format!(
+                    "a damaged gzip stream ({e}); its rows cannot be trusted"
+                )));
+            }
+            Err(source) => {
+                return Err(ReportError::Read {
+                    path: self.path.clone(),
+                    source,
+                });
+            }
+        }
+        if self.read > self.cap {
+            let cap = self.cap;
+            return Err(self.parse_error(format!(
+                "its text is larger than the {cap} bytes a run log may have"
+            )));
+        }
+        if self.buf.last() != Some(&b'\n') {
+            self.cut = true;
+            return Ok(None);
+        }
+        let line = std::str::from_utf8(&self.buf).map_err(|e| ReportError::Parse {
+            path: self.path.clone(),
+            what: "run log",
+            detail: format!("not UTF-8 text ({e})"),
+        })?;
+        Ok(Some(line.trim_end_matches(['\n', '\r'])))
+    }
 }
 
 /// The condition a run belongs to: its disturbance, repetition and plant factors.
@@ -359,8 +416,20 @@ pub fn condition(run: &Value) -> String {
 
 #[cfg(test)]
 mod log_cap {
-    /// A gzip log whose text is beyond the cap is refused, not read into memory whole; one
-    /// within it reads.
+    /// Every line of a log through `LogReader`, and whether it was cut.
+    fn read_all(path: &std::path::Path, gz: bool, cap: u64) -> Result<(String, bool), String> {
+        let mut log = super::LogReader::open(path, gz, cap).map_err(|e| e.to_string())?;
+        let mut text = String::new();
+        while let Some(line) = log.next_line().map_err(|e| e.to_string())? {
+            text += line;
+            text.push('\n');
+        }
+        Ok((text, log.cut))
+    }
+
+    /// A gzip log whose text is beyond the cap is refused after reading at most the cap (a
+    /// line at a time, never held whole); a cut one reads up to its cut; a damaged one is
+    /// refused.
     #[test]
     fn a_log_beyond_the_cap_is_refused_plain_or_gzip() {
         use std::io::Write;
@@ -382,28 +451,31 @@ mod log_cap {
         let plain = dir.join("run.csv");
         std::fs::write(&plain, &text).unwrap();
         for (path, is_gz) in [(&gz, true), (&plain, false)] {
-            let e = super::read_log_capped(path, is_gz, 100_000).unwrap_err();
-            assert!(
-                e.to_string().contains("larger than the 100000 bytes"),
-                "{e}"
-            );
-            let (read, cut) = super::read_log_capped(path, is_gz, text.len() as u64).unwrap();
+            let e = read_all(path, is_gz, 100_000).unwrap_err();
+            assert!(e.contains("larger than the 100000 bytes"), "{e}");
+            let (read, cut) = read_all(path, is_gz, text.len() as u64).unwrap();
             assert!(read == text && !cut);
         }
         // cut short: read up to the cut and said; a flipped byte inside: refused as damaged
         let whole = std::fs::read(&gz).unwrap();
         std::fs::write(&gz, &whole[..whole.len() / 2]).unwrap();
-        let (read, cut) = super::read_log_capped(&gz, true, 1 << 30).unwrap();
+        let (read, cut) = read_all(&gz, true, 1 << 30).unwrap();
         assert!(cut && text.starts_with(&read) && read.len() < text.len());
         let mut flipped = whole.clone();
         let at = flipped.len() / 2;
         flipped[at] ^= 0x55;
         std::fs::write(&gz, &flipped).unwrap();
-        let e = super::read_log_capped(&gz, true, 1 << 30).unwrap_err();
-        assert!(e.to_string().contains("damaged gzip stream"), "{e}");
+        let e = read_all(&gz, true, 1 << 30).unwrap_err();
+        assert!(e.contains("damaged gzip stream"), "{e}");
         std::fs::write(&gz, b"not gzip at all\n").unwrap();
-        let e = super::read_log_capped(&gz, true, 1 << 30).unwrap_err();
-        assert!(e.to_string().contains("damaged gzip stream"), "{e}");
+        let e = read_all(&gz, true, 1 << 30).unwrap_err();
+        assert!(e.contains("damaged gzip stream"), "{e}");
+        // a plain log whose last line has no end is cut there
+        std::fs::write(&plain, "cycle,time_s\n1,0.001\n2,0.0").unwrap();
+        assert_eq!(
+            read_all(&plain, false, 1 << 30).unwrap(),
+            ("cycle,time_s\n1,0.001\n".into(), true)
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
