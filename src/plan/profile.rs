@@ -900,8 +900,8 @@ impl Expand<'_> {
         c.rule("defaults.transient_s", !self.def.transient_written || skipped, || {
             format!(
                 "transient_s = {t} s leaves no whole period after it in {label} ({} s at full amplitude, periods of {} s); lower it or play more cycles",
-                crate::output::decimal::one(duration_s - lead_s),
-                crate::output::decimal::fixed(1.0 / f_hz, 3)
+                located::num(duration_s - lead_s),
+                located::num(1.0 / f_hz)
             )
         });
     }
