@@ -311,11 +311,7 @@ fn entry(
         name: spec.name.clone(),
         disturbance: spec.disturbance.kind().to_string(),
         disturbance_label: spec.disturbance.label(),
-        condition_sha256: {
-            use sha2::Digest;
-            let d = sha2::Sha256::digest(spec.condition_key().as_bytes());
-            d.iter().map(|b| format!("{b:02x}")).collect()
-        },
+        condition_sha256: spec.condition_sha256.clone(),
         amplitude_mm: spec.disturbance.amplitude_mm(),
         frequency_hz: spec.disturbance.frequency_hz(),
         mode: spec.mode,
@@ -629,6 +625,7 @@ pub mod fixtures {
             transient_s: 1.0,
             repetition: 0,
             condition: 0,
+            condition_sha256: String::new(),
             seed: 1,
             paper: None,
             plant_overrides: Default::default(),

@@ -242,6 +242,9 @@ pub struct RunSpec {
     /// The number of this run's condition in the campaign (runs of one condition are scored
     /// together and never split across shards).
     pub condition: usize,
+    /// SHA-256 of `condition_key` (summary.json's `condition_sha256`, by which `compare`
+    /// pairs two campaigns' runs), computed once at expansion.
+    pub condition_sha256: String,
     pub seed: u64,
     pub paper: Option<PaperRef>,
     /// Plant parameter factors (robustness campaigns), recorded in the manifest.
@@ -625,6 +628,11 @@ fn expand(
         // messages, manifest, summary, results and log names).
         r.index = i + 1;
         let key = r.condition_key();
+        r.condition_sha256 = {
+            use sha2::Digest;
+            let d = sha2::Sha256::digest(key.as_bytes());
+            d.iter().map(|b| format!("{b:02x}")).collect()
+        };
         r.condition = 1 + keys.iter().position(|k| *k == key).unwrap_or_else(|| {
             keys.push(key);
             keys.len() - 1
@@ -971,6 +979,7 @@ impl Expand<'_> {
                 transient_s: self.def.transient_s,
                 repetition: rep + 1,
                 condition: 0,
+                condition_sha256: String::new(),
                 seed: self.seed,
                 paper: r.paper,
                 plant_overrides: plant.clone(),
@@ -1085,6 +1094,7 @@ impl Expand<'_> {
                 transient_s: self.def.transient_s,
                 repetition: rep + 1,
                 condition: 0,
+                condition_sha256: String::new(),
                 seed: self.seed,
                 paper,
                 plant_overrides: plant.clone(),
