@@ -325,6 +325,8 @@ fn compare_pairs_by_the_whole_condition_one_to_one() {
     }
     assert_ne!(rows[0].split('|').nth(3), rows[1].split('|').nth(3), "{md}");
     assert!(!md.contains("Only in"), "{md}");
+    // how each campaign ended is said (an aborted one's unplayed cells are among "Only in")
+    assert_eq!(md.matches(", completed").count(), 2, "{md}");
 }
 
 /// Headless Chromium renders the self-contained report: a screenshot of the size asked for

@@ -309,6 +309,16 @@ fn cell_blocks(pairing: &Pairing) -> Vec<Block> {
     blocks
 }
 
+/// How a campaign ended, in its manifest's words (an aborted one has fewer runs: the cells
+/// it never played are among "Only in").
+fn outcome(c: &Campaign) -> String {
+    let word = c.manifest["outcome"].as_str().unwrap_or("?");
+    match c.manifest["reason_text"].as_str() {
+        Some(why) if word != "completed" => format!("{word} ({why})"),
+        _ => word.to_string(),
+    }
+}
+
 /// Compares campaign folders `a` and `b` into the new folder `out` (an existing non-empty
 /// folder is refused: nothing in it is overwritten).
 pub fn write(a: &Path, b: &Path, out: &Path) -> Result<Written, ReportError> {
@@ -341,11 +351,13 @@ pub fn write(a: &Path, b: &Path, out: &Path) -> Result<Written, ReportError> {
     let mut d = Doc {
         title: format!("comparison: {} (A) and {} (B)", a.display(), b.display()),
         blocks: vec![Block::Para(format!(
-            "A: profile `{}`, git {}; B: profile `{}`, git {}. {} cells in both; A has {} runs, B {}.",
+            "A: profile `{}`, git {}, {}; B: profile `{}`, git {}, {}. {} cells in both; A has {} runs, B {}.",
             ca.manifest["profile"].as_str().unwrap_or("?"),
             ca.manifest["git_commit"].as_str().unwrap_or("?"),
+            outcome(&ca),
             cb.manifest["profile"].as_str().unwrap_or("?"),
             cb.manifest["git_commit"].as_str().unwrap_or("?"),
+            outcome(&cb),
             p.len(),
             ca.runs.len(),
             cb.runs.len()

@@ -185,7 +185,7 @@ impl Replay {
         };
         self.records = records;
         if let (Some(why), Some(info)) = (unplayable, s.replay.as_mut()) {
-            info.unplayable.push(format!("run {}: {why}", run.index));
+            info.unplayable.push((run.index, why));
         }
         self.next = 0;
         self.bench_s = 0.0;

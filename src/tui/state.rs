@@ -57,7 +57,7 @@ pub struct ReplayInfo {
     pub reason_text: Option<String>,
     /// Runs whose log could not be played (missing, unreadable, damaged, no rows), said at
     /// the end instead of being skipped in silence.
-    pub unplayable: Vec<String>,
+    pub unplayable: Vec<(usize, String)>,
 }
 
 /// The run in progress.

@@ -761,7 +761,7 @@ fn a_replay_says_its_eta_and_its_unplayable_logs_and_skips_are_counted() {
         paused: false,
         outcome: "completed".into(),
         reason_text: None,
-        unplayable: vec!["run 2: its log has no rows".into()],
+        unplayable: vec![(2, "its log has no rows".into())],
     });
     s.started = true;
     let total = s.progress().bench_total_s;
@@ -784,6 +784,12 @@ fn a_replay_says_its_eta_and_its_unplayable_logs_and_skips_are_counted() {
     assert!(
         end.contains("Not played (1): run 2: its log has no rows."),
         "{end}"
+    );
+    s.finish_run(2, Outcome::Completed, true, Some((1.0, 2.0)));
+    let marks = screen(&s, 200, 40);
+    assert!(
+        marks.contains("?  2 ") && !marks.contains("✓  2 "),
+        "not shown as done:\n{marks}"
     );
     // the bench's own campaign: a skipped run is counted, not "every run completed"
     let mut live = state();

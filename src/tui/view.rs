@@ -276,7 +276,11 @@ fn done_banner(s: &TuiState) -> Option<Line<'static>> {
                 format!(
                     " Not played ({}): {}.",
                     r.unplayable.len(),
-                    r.unplayable.join("; ")
+                    r.unplayable
+                        .iter()
+                        .map(|(i, why)| format!("run {i}: {why}"))
+                        .collect::<Vec<_>>()
+                        .join("; ")
                 )
             },
             r.dir
@@ -864,8 +868,14 @@ fn queue_lines(s: &TuiState, width: usize) -> Vec<Line<'static>> {
         .skip(first)
         .take(6)
         .map(|(i, q)| {
+            let unplayed = s
+                .replay
+                .as_ref()
+                .is_some_and(|r| r.unplayable.iter().any(|(k, _)| *k == q.index));
             let mark = match (q.outcome, cur == Some(i)) {
                 (_, true) => "▶",
+                // a replayed run whose log could not be played is not shown as done
+                (Some(_), _) if unplayed => "?",
                 (Some(Outcome::Completed), _) if q.valid => "✓",
                 (Some(Outcome::Completed), _) => "~",
                 (Some(Outcome::Skipped), _) => "»",
