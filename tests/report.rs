@@ -217,6 +217,27 @@ fn compare_reports_two_campaigns_cell_by_cell() {
     assert_eq!(std::fs::read(&file).unwrap(), b"mine");
 }
 
+/// A campaign that lost a log, or has an empty or damaged one, still gets its report: that
+/// run's curve is left out and the figure's caption says why (the whole report once failed).
+#[test]
+fn a_lost_or_damaged_log_costs_its_curve_not_the_report() {
+    let (o, out) = run_profile("rep-lost", PROFILE, &[]);
+    assert!(o.status.success());
+    let summary = json(&out.join("summary.json"));
+    let log = |i: usize| out.join(summary["runs"][i]["csv"].as_str().unwrap());
+    std::fs::remove_file(log(1)).unwrap();
+    std::fs::write(log(5), b"").unwrap();
+    std::fs::remove_file(out.join("report.md")).unwrap();
+    let o = hivc(&["report", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        md.contains("run 2's log not drawn") && md.contains("run 6's log not drawn"),
+        "{md}"
+    );
+    assert!(md.contains("No such file"), "{md}");
+}
+
 /// Cells without a partner are listed, not dropped in silence; a pair of campaigns written
 /// before condition digests (paired by label) whose windows differ (the same label, another
 /// duration) is said as such, not marked as a change.

@@ -1,6 +1,7 @@
 //! Where a configuration error is: a path into the TOML document (`runs[#3].disturbance.
-//! amplitude_mm`, the third `[[runs]]`), found again in the text to give `file:line:col`. Validation works on typed
-//! values and names fields by path; only the edge that read the file turns paths into places.
+//! amplitude_mm`, the third `[[runs]]`: entries count from 1), found again in the text to
+//! give `file:line:col`. Validation works on typed values and names fields by path; only the
+//! edge that read the file turns paths into places.
 
 use std::fmt;
 use std::ops::Range;

@@ -185,8 +185,23 @@ fn time_series_figure(
     runs: &[&Value],
 ) -> Result<Option<Drawn>, ReportError> {
     let mut logs = Vec::new();
+    // a log that is missing, empty or damaged costs its own curve, said in the caption, not
+    // the whole report; a log named outside the folder is still refused
+    let mut not_drawn = Vec::new();
     for r in runs {
-        logs.extend(series(&c.dir, r)?);
+        match series(&c.dir, r) {
+            Ok(s) => logs.extend(s),
+            Err(
+                e @ ReportError::Parse {
+                    what: "summary's run log",
+                    ..
+                },
+            ) => return Err(e),
+            Err(e) => not_drawn.push(format!(
+                "run {}'s log not drawn: {e}",
+                r["index"].as_u64().unwrap_or(0)
+            )),
+        }
     }
     if logs.is_empty() {
         return Ok(None);
@@ -201,11 +216,14 @@ fn time_series_figure(
         &|a| timeplot::time_series(a, &title, &zoom, &logs),
         &|a| timeplot::time_series(a, &title, &zoom, &logs),
     )?;
-    let alt = if logs.iter().any(|l| l.cut) {
+    let mut alt = if logs.iter().any(|l| l.cut) {
         format!("{cond} (a log was cut; drawn to its last whole line)")
     } else {
         cond.to_string()
     };
+    for n in &not_drawn {
+        alt += &format!(" ({n})");
+    }
     let absurd = logs.iter().map(timeplot::Series::out_of_range).sum();
     Ok(Some(Drawn { path, alt, absurd }))
 }
