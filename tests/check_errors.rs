@@ -713,3 +713,23 @@ fn the_bench_plant_and_profile_errors_are_said_together() {
         assert!(with_plant.contains(&want), "{with_plant}");
     }
 }
+
+/// A `[defaults]` value is checked once, where it is written: runs that inherit it do not
+/// say its error again; a run that writes its own bad value is said at the run.
+#[test]
+fn an_inherited_default_is_said_once_at_its_line() {
+    let text = format!(
+        "name = \"x\"\n[defaults]\nsettle_s = -1.0\npreload_s = -2.0\n[[runs]]\n{STEP}\nmode = \"none\"\n[[runs]]\n{STEP}\nmode = \"gcf1\"\nsettle_s = -3.0\n"
+    );
+    let err = check("inherited", &text);
+    let lines: Vec<&str> = err.lines().collect();
+    let want = [
+        "3:12: defaults.settle_s: -1 is outside",
+        "4:13: defaults.preload_s: -2 is outside",
+        "11:12: runs[#2].settle_s: -3 is outside",
+    ];
+    assert_eq!(lines.len(), want.len(), "{err}");
+    for (got, want) in lines.iter().zip(want) {
+        assert!(got.starts_with(want), "got  {got}\nwant {want}");
+    }
+}
