@@ -145,8 +145,9 @@ fn sigkill_leaves_a_readable_gzip_csv() {
     let rows: Vec<&str> = lines.collect();
     assert!(rows.len() >= 1000, "{} rows", rows.len());
     // everything up to the last sync flush is whole; a partly written block after it may
-    // decode into a torn last row, which is not promised
-    let flushed = rows.len() / 1000 * 1000;
+    // decode into a torn last row, which is not promised. The last row read is not counted:
+    // torn at a multiple of 1000 rows, it once made the whole-rows bound include it.
+    let flushed = (rows.len() - 1) / 1000 * 1000;
     assert!(
         rows[..flushed]
             .iter()
