@@ -217,6 +217,21 @@ fn compare_reports_two_campaigns_cell_by_cell() {
     assert_eq!(std::fs::read(&file).unwrap(), b"mine");
 }
 
+/// `compare A B` into a new folder named after `name`; its compare.md.
+fn compare_md(a: &std::path::Path, b: &std::path::Path, name: &str) -> String {
+    let out = tmp(name);
+    let _ = std::fs::remove_dir_all(&out);
+    let o = hivc(&[
+        "compare",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::read_to_string(out.join("compare.md")).unwrap()
+}
+
 /// A campaign that lost a log, or has an empty or damaged one, still gets its report: that
 /// run's curve is left out and the figure's caption says why (the whole report once failed).
 #[test]
@@ -250,19 +265,7 @@ fn compare_says_what_it_could_not_pair() {
         .replace("\"compound\"]", "\"compound\", \"cross_ff\"]");
     let (o, b) = run_profile("cmp2-b", &fewer, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let compare = |b: &std::path::Path, name: &str| {
-        let out = tmp(name);
-        let _ = std::fs::remove_dir_all(&out);
-        let o = hivc(&[
-            "compare",
-            a.to_str().unwrap(),
-            b.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        std::fs::read_to_string(out.join("compare.md")).unwrap()
-    };
+    let compare = |b: &std::path::Path, name: &str| compare_md(&a, b, name);
     let md = compare(&b, "cmp2-out");
     assert!(
         md.contains("Only in A (3 run(s), no partner: not compared): sine-1mm-2hz none, sine-1mm-2hz gcf1, sine-1mm-2hz compound."),
@@ -326,17 +329,7 @@ fn compare_pairs_by_the_whole_condition_one_to_one() {
         &[],
     );
     assert!(o.status.success());
-    let out = tmp("cmp3-out");
-    let _ = std::fs::remove_dir_all(&out);
-    let o = hivc(&[
-        "compare",
-        a.to_str().unwrap(),
-        b.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let md = std::fs::read_to_string(out.join("compare.md")).unwrap();
+    let md = compare_md(&a, &b, "cmp3-out");
     let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| sine-")).collect();
     assert_eq!(rows.len(), 2, "{md}");
     // the same inputs: each pair's mean |e| is the same number on both sides

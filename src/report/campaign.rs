@@ -416,6 +416,11 @@ pub fn condition(run: &Value) -> String {
 
 #[cfg(test)]
 mod log_cap {
+    /// A fixture written through the one file module.
+    fn put(path: &std::path::Path, bytes: &[u8]) {
+        bench_config::fsio::write_atomic(path, bytes).unwrap();
+    }
+
     /// Every line of a log through `LogReader`, and whether it was cut.
     fn read_all(path: &std::path::Path, gz: bool, cap: u64) -> Result<(String, bool), String> {
         let mut log = super::LogReader::open(path, gz, cap).map_err(|e| e.to_string())?;
@@ -435,21 +440,16 @@ mod log_cap {
         use std::io::Write;
         let dir = std::env::temp_dir().join(format!("hivc-logcap-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
+        bench_config::fsio::create_dirs(&dir).unwrap();
         let text = "cycle,time_s\n".to_string() + &"1,0.001\n".repeat(100_000);
         let gz = dir.join("run.csv.gz");
-        let mut enc = flate2::write::GzEncoder::new(
-            std::fs::File::create(&gz).unwrap(),
-            flate2::Compression::best(),
-        );
+        let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
         enc.write_all(text.as_bytes()).unwrap();
-        enc.finish().unwrap();
-        assert!(
-            std::fs::metadata(&gz).unwrap().len() < 10_000,
-            "a small file"
-        );
+        let whole = enc.finish().unwrap();
+        put(&gz, &whole);
+        assert!(whole.len() < 10_000, "a small file");
         let plain = dir.join("run.csv");
-        std::fs::write(&plain, &text).unwrap();
+        put(&plain, text.as_bytes());
         for (path, is_gz) in [(&gz, true), (&plain, false)] {
             let e = read_all(path, is_gz, 100_000).unwrap_err();
             assert!(e.contains("larger than the 100000 bytes"), "{e}");
@@ -457,21 +457,20 @@ mod log_cap {
             assert!(read == text && !cut);
         }
         // cut short: read up to the cut and said; a flipped byte inside: refused as damaged
-        let whole = std::fs::read(&gz).unwrap();
-        std::fs::write(&gz, &whole[..whole.len() / 2]).unwrap();
+        put(&gz, &whole[..whole.len() / 2]);
         let (read, cut) = read_all(&gz, true, 1 << 30).unwrap();
         assert!(cut && text.starts_with(&read) && read.len() < text.len());
         let mut flipped = whole.clone();
         let at = flipped.len() / 2;
         flipped[at] ^= 0x55;
-        std::fs::write(&gz, &flipped).unwrap();
+        put(&gz, &flipped);
         let e = read_all(&gz, true, 1 << 30).unwrap_err();
         assert!(e.contains("damaged gzip stream"), "{e}");
-        std::fs::write(&gz, b"not gzip at all\n").unwrap();
+        put(&gz, b"not gzip at all\n");
         let e = read_all(&gz, true, 1 << 30).unwrap_err();
         assert!(e.contains("damaged gzip stream"), "{e}");
         // a plain log whose last line has no end is cut there
-        std::fs::write(&plain, "cycle,time_s\n1,0.001\n2,0.0").unwrap();
+        put(&plain, b"cycle,time_s\n1,0.001\n2,0.0");
         assert_eq!(
             read_all(&plain, false, 1 << 30).unwrap(),
             ("cycle,time_s\n1,0.001\n".into(), true)

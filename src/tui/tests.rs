@@ -676,14 +676,7 @@ fn narrow_columns_name_modes_whole_or_short() {
 #[test]
 fn a_replay_offers_its_own_keys() {
     let mut s = state();
-    s.replay = Some(super::state::ReplayInfo {
-        dir: "/tmp/x".into(),
-        speed: 20.0,
-        paused: false,
-        outcome: "completed".into(),
-        reason_text: None,
-        unplayable: Vec::new(),
-    });
+    s.replay = Some(replay_info(Vec::new()));
     s.started = true;
     let scr = screen(&s, 100, 30);
     let footer = scr.lines().last().unwrap();
@@ -755,14 +748,7 @@ fn a_table_longer_than_the_screen_follows_the_running_condition() {
 #[test]
 fn a_replay_says_its_eta_and_its_unplayable_logs_and_skips_are_counted() {
     let mut s = state();
-    s.replay = Some(super::state::ReplayInfo {
-        dir: "/tmp/x".into(),
-        speed: 20.0,
-        paused: false,
-        outcome: "completed".into(),
-        reason_text: None,
-        unplayable: vec![(2, "its log has no rows".into())],
-    });
+    s.replay = Some(replay_info(vec![(2, "its log has no rows".into())]));
     s.started = true;
     let total = s.progress().bench_total_s;
     let per_run = s.queue[0].planned_s;
@@ -809,4 +795,16 @@ fn a_replay_says_its_eta_and_its_unplayable_logs_and_skips_are_counted() {
         "{done}"
     );
     assert!(!done.contains("every run completed"), "{done}");
+}
+
+/// A completed campaign replayed at 20× from /tmp/x, with these logs it could not play.
+fn replay_info(unplayable: Vec<(usize, String)>) -> super::state::ReplayInfo {
+    super::state::ReplayInfo {
+        dir: "/tmp/x".into(),
+        speed: 20.0,
+        paused: false,
+        outcome: "completed".into(),
+        reason_text: None,
+        unplayable,
+    }
 }
