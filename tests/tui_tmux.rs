@@ -6,8 +6,17 @@ use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-fn tmux(args: &[&str]) -> String {
-    let o = Command::new("tmux")
+/// `tmux` on the server of `session` alone: each session has its own server (`-L`), so a
+/// test that kills its last session does not take down the server another test is
+/// starting a session on ("server exited unexpectedly" in CI once).
+fn tmux_on(session: &str) -> Command {
+    let mut c = Command::new("tmux");
+    c.args(["-L", session]);
+    c
+}
+
+fn tmux(session: &str, args: &[&str]) -> String {
+    let o = tmux_on(session)
         .args(args)
         .output()
         .expect("tmux must be installed (apt-get install tmux)");
@@ -17,12 +26,12 @@ fn tmux(args: &[&str]) -> String {
 fn wait_for(session: &str, what: &str, pred: impl Fn(&str) -> bool, secs: u64) -> String {
     let end = Instant::now() + Duration::from_secs(secs);
     loop {
-        let screen = tmux(&["capture-pane", "-p", "-t", session]);
+        let screen = tmux(session, &["capture-pane", "-p", "-t", session]);
         if pred(&screen) {
             return screen;
         }
         if Instant::now() > end {
-            let _ = Command::new("tmux")
+            let _ = tmux_on(session)
                 .args(["kill-session", "-t", session])
                 .status();
             panic!("timed out waiting for {what}; the screen was:\n{screen}");
@@ -34,7 +43,7 @@ fn wait_for(session: &str, what: &str, pred: impl Fn(&str) -> bool, secs: u64) -
 /// A detached tmux session `session` of `width`×`height` running the shell command `cmd`.
 fn new_session(session: &str, width: u16, height: u16, cmd: &str) {
     let (w, h) = (width.to_string(), height.to_string());
-    let st = Command::new("tmux")
+    let st = tmux_on(session)
         .args(["new-session", "-d", "-s", session, "-x", &w, "-y", &h, cmd])
         .status()
         .expect("tmux");
@@ -74,7 +83,7 @@ fn has_ratio(line: &str) -> bool {
 #[test]
 fn operator_starts_sees_a_ratio_and_e_stops() {
     let (session, out) = start_tui("main", 100, 30);
-    tmux(&["send-keys", "-t", &session, "Space"]);
+    tmux(&session, &["send-keys", "-t", &session, "Space"]);
     // the first ratio appears when the sine's compound run (run 2) has finished
     let first = wait_for(
         &session,
@@ -86,7 +95,7 @@ fn operator_starts_sees_a_ratio_and_e_stops() {
         60,
     );
     println!("{first}");
-    tmux(&["send-keys", "-t", &session, "e"]);
+    tmux(&session, &["send-keys", "-t", &session, "e"]);
     let stopped = wait_for(
         &session,
         "the e-stop banner and the end of the campaign",
@@ -111,7 +120,7 @@ fn operator_starts_sees_a_ratio_and_e_stops() {
         "{ended_screen}"
     );
     assert!(!ended_screen.contains("ETA"), "{ended_screen}");
-    tmux(&["send-keys", "-t", &session, "q"]);
+    tmux(&session, &["send-keys", "-t", &session, "q"]);
     // the terminal then gets what `run` prints: the table, the folder, the reason
     let last_words = wait_for(
         &session,
@@ -140,7 +149,7 @@ fn operator_starts_sees_a_ratio_and_e_stops() {
     while !ended() && Instant::now() < end {
         std::thread::sleep(Duration::from_millis(100));
     }
-    let _ = Command::new("tmux")
+    let _ = tmux_on(&session)
         .args(["kill-session", "-t", &session])
         .status();
     let m: serde_json::Value =
@@ -173,14 +182,14 @@ fn operator_starts_sees_a_ratio_and_e_stops() {
 #[test]
 fn closing_the_window_stops_the_campaign_and_ends_the_process() {
     let (session, out) = start_tui("hup", 100, 30);
-    tmux(&["send-keys", "-t", &session, "Space"]);
+    tmux(&session, &["send-keys", "-t", &session, "Space"]);
     wait_for(
         &session,
         "the disturbance",
         |s| s.contains("Disturbance"),
         30,
     );
-    let _ = Command::new("tmux")
+    let _ = tmux_on(&session)
         .args(["kill-session", "-t", &session])
         .status();
     let manifest = out.join("manifest.json");
@@ -218,7 +227,7 @@ fn closing_the_window_stops_the_campaign_and_ends_the_process() {
 #[test]
 fn the_real_time_campaign_completes_every_run() {
     let (session, out) = start_tui("all", 140, 40);
-    tmux(&["send-keys", "-t", &session, "Space"]);
+    tmux(&session, &["send-keys", "-t", &session, "Space"]);
     wait_for(&session, "the ETA", |s| s.contains("ETA "), 30);
     // smoke.toml: four runs, 11.9 s of bench time in real time
     let screen = wait_for(
@@ -228,7 +237,7 @@ fn the_real_time_campaign_completes_every_run() {
         90,
     );
     assert!(!screen.contains("ETA"), "no ETA once it is over: {screen}");
-    tmux(&["send-keys", "-t", &session, "q"]);
+    tmux(&session, &["send-keys", "-t", &session, "q"]);
     let last_words = wait_for(
         &session,
         "the terminal's last words",
@@ -248,7 +257,7 @@ fn the_real_time_campaign_completes_every_run() {
     let manifest = out.join("manifest.json");
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&manifest).unwrap()).unwrap();
-    let _ = Command::new("tmux")
+    let _ = tmux_on(&session)
         .args(["kill-session", "-t", &session])
         .status();
     assert_eq!(m["outcome"], "completed", "{screen}");
@@ -335,10 +344,10 @@ fn a_past_campaign_replays_on_the_screen_with_its_recorded_results() {
             "{wide} missing from:\n{end}"
         );
     }
-    tmux(&["send-keys", "-t", &session, "q"]);
+    tmux(&session, &["send-keys", "-t", &session, "q"]);
     let exit = wait_for(&session, "the exit", |s| s.contains("EXIT "), 10);
     assert!(exit.contains("EXIT 0"), "{exit}");
-    let _ = Command::new("tmux")
+    let _ = tmux_on(&session)
         .args(["kill-session", "-t", &session])
         .status();
     assert_eq!(listing(&out), before, "a replay writes nothing");
@@ -364,7 +373,7 @@ fn a_past_campaign_replays_on_the_screen_with_its_recorded_results() {
         60,
     );
     assert!(end.contains("12.3/43.2") || end.contains(" 12/43"), "{end}");
-    let _ = Command::new("tmux")
+    let _ = tmux_on(&session2)
         .args(["kill-session", "-t", &session2])
         .status();
     let o = Command::new(bin)
