@@ -14,6 +14,7 @@ mod digests;
 mod e2e_smoke;
 mod eds;
 mod files;
+mod force_loop;
 mod frequency_response;
 mod hostile;
 mod layout;

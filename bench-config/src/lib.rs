@@ -117,6 +117,12 @@ pub struct ForceLoopConfig {
     pub derivative_filter_s: f64,
     /// Tested valve command limit (the amplifier's input range).
     pub output_limit_v: f64,
+    /// Fraction of the leakage feed-forward: the valve opening that replaces the oil leaking
+    /// across the piston at the load pressure the set-point asks for
+    /// (`plant_constants.c_ip_m3_s_pa`), so that a preload costs no static error without an
+    /// integrator (docs/model.md §5). 0 = off (a file without it, as before it existed).
+    #[serde(default)]
+    pub leakage_ff: f64,
 }
 
 /// Disturbance position loop.
@@ -153,6 +159,15 @@ pub struct PlantConstants {
     pub omega_rad_s: f64,
     /// Valve damping ratio the compensators assume.
     pub zeta: f64,
+    /// Internal (cross-piston) leakage coefficient the leakage feed-forward assumes
+    /// (Table 1's C_ip; a file without it has Table 1's value).
+    #[serde(default = "default_c_ip_m3_s_pa")]
+    pub c_ip_m3_s_pa: f64,
+}
+
+/// Table 1's internal leakage coefficient C_ip.
+fn default_c_ip_m3_s_pa() -> f64 {
+    2.38e-13
 }
 
 /// A compensator model constant that does not exist (a `model.*` factor in a profile).
@@ -165,7 +180,7 @@ pub struct UnknownModelConstant {
 impl PlantConstants {
     /// The names a profile's `model.<name>` factor may scale; `flow_gain` is K_sv·K_d
     /// (it scales K_d, so every flow gain the compensators compute scales by the factor).
-    pub const FIELDS: [&'static str; 8] = [
+    pub const FIELDS: [&'static str; 9] = [
         "a_p_m2",
         "k_sv_m_per_v",
         "k_d",
@@ -174,6 +189,7 @@ impl PlantConstants {
         "p_0_pa",
         "omega_rad_s",
         "zeta",
+        "c_ip_m3_s_pa",
     ];
 
     /// These constants with `name` multiplied by `factor`: the compensators' model of the
@@ -188,6 +204,7 @@ impl PlantConstants {
             "p_0_pa" => &mut k.p_0_pa,
             "omega_rad_s" => &mut k.omega_rad_s,
             "zeta" => &mut k.zeta,
+            "c_ip_m3_s_pa" => &mut k.c_ip_m3_s_pa,
             _ => {
                 return Err(UnknownModelConstant {
                     name: name.to_string(),
@@ -851,6 +868,7 @@ impl RawBench {
             1.0,
         );
         c.positive("force_loop.output_limit_v", f.output_limit_v, 10.0);
+        c.range("force_loop.leakage_ff", f.leakage_ff, 0.0, 2.0);
         let d = &self.disturbance_loop;
         c.positive("disturbance_loop.kp_v_per_m", d.kp_v_per_m, 1e5);
         c.range("disturbance_loop.ki_v_per_m_s", d.ki_v_per_m_s, 0.0, 1e6);
@@ -867,6 +885,7 @@ impl RawBench {
         });
         c.positive("plant_constants.omega_rad_s", k.omega_rad_s, 1e6);
         c.positive("plant_constants.zeta", k.zeta, 10.0);
+        c.range("plant_constants.c_ip_m3_s_pa", k.c_ip_m3_s_pa, 0.0, 1e-9);
         let g1 = &self.gcf1;
         c.int("gcf1.filter_order", g1.filter_order, 1, 8);
         c.positive("gcf1.cutoff_hz", g1.cutoff_hz, 0.25 * self.loop_.rate_hz);

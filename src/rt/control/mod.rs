@@ -5,6 +5,7 @@ pub mod cross_ff;
 pub mod gcf1;
 pub mod gcf2;
 pub mod gcf3;
+pub mod leak_ff;
 pub mod own_ff;
 pub mod pid;
 
@@ -159,6 +160,9 @@ pub struct Controller {
     ts: f64,
     k_f: f64,
     limit_t_v: f64,
+    /// The leakage feed-forward's fraction and the model it computes with.
+    leakage_ff: f64,
+    model: PlantConstants,
     force: pid::ForcePid,
     position: pid::PositionLoop,
     gcf1: gcf1::Gcf1,
@@ -189,6 +193,8 @@ impl Controller {
             ts,
             k_f: fl.k_f_v_per_n,
             limit_t_v: fl.output_limit_v,
+            leakage_ff: fl.leakage_ff,
+            model: *k,
             force: pid::ForcePid::new(fl.derivative_filter_s, ts),
             position: pid::PositionLoop::new(&cfg.disturbance_loop, &cfg.plant),
             gcf1: gcf1::Gcf1::new(&cfg.gcf1, k, ts)?,
@@ -250,6 +256,11 @@ impl Controller {
         }
         if matches!(self.mode, Mode::CrossFf | Mode::OwnMotionFf) {
             out.u_ff_v = u_ff;
+        }
+        // in every mode: the force loop's own feed-forward, logged with the others (0 at 0 N)
+        let u_leak = leak_ff::leakage_ff_v(&self.model, self.leakage_ff, i.force_ref_n, i.p_s_pa);
+        if u_leak != 0.0 {
+            out.u_ff_v += u_leak;
         }
         let u = if i.closed {
             u_pid + out.u_cf1_v + out.u_cf2_v + out.u_ff_v
