@@ -2,7 +2,7 @@
 //! oil across its piston (Q = C_ip·p_L), and with P control only a force error can open the
 //! valve to replace it (about 93 N at 2 kN on the emulator). This term opens it from the
 //! set-point instead: no integrator that charges during an impact, and exactly 0 at a 0 N
-//! set-point (the paper's cells are unchanged by it).
+//! set-point (on the paper's cells it acts only in the start-up ramp from the rest force).
 
 use super::flow_gain;
 use bench_config::PlantConstants;
