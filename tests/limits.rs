@@ -1,4 +1,4 @@
-//! Every limit detector tripped with every action on the emulator (lock-step, 32 runs): the
+//! Every limit detector tripped with every action on the emulator (lock-step, 36 runs): the
 //! CSV names the detector, `indicate` is logged and the run completes, `hold` freezes the
 //! disturbance as a `hold` phase and unscores the run, `stop` tapers, `estop` disables in the
 //! cycle of the detection. Then the regressions: a profile can never remove a bench limit.
@@ -73,6 +73,14 @@ fn detectors() -> Vec<(
             "force_rate_abs_n_s",
             "force_rate_abs_n_s = { max = 2.0e6, action = \"indicate\" }",
             "max = 5000.0",
+            SINE,
+            "",
+        ),
+        // 1 N rms: the load cell's noise above 20 Hz (about 2 N) exceeds it for 0.25 s
+        (
+            "oscillation_rms_n",
+            "oscillation_rms_n = { max = 20.0, action = \"indicate\" }",
+            "max = 1.0",
             SINE,
             "",
         ),

@@ -14,6 +14,23 @@ fn plant_with(name: &str, from: &str, to: &str) -> std::path::PathBuf {
     p
 }
 
+/// Each run's limits that indicated (detector names).
+fn indicated(dir: &std::path::Path) -> Vec<Vec<String>> {
+    json(&dir.join("manifest.json"))["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            r["indications"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter_map(|i| i["cause"]["detector"].as_str().map(str::to_string))
+                .collect()
+        })
+        .collect()
+}
+
 fn kinds(dir: &std::path::Path) -> Vec<(String, Option<String>, bool)> {
     json(&dir.join("summary.json"))["runs"]
         .as_array()
@@ -54,6 +71,43 @@ fn a_limit_cycling_run_is_invalid() {
     );
     let rms = s["runs"][2]["invalid"]["rms_n"].as_f64().unwrap();
     assert!((150.0..600.0).contains(&rms), "{rms} N rms");
+    // the supervisor saw it while it happened: the shipped limit indicates
+    let osc = vec!["oscillation_rms_n".to_string()];
+    assert_eq!(indicated(&dir), vec![vec![], vec![], osc.clone(), osc]);
+}
+
+/// With the limit's action strengthened to `stop` (a real rig's setting), the first run that
+/// limit-cycles is stopped within the second its ring began (the test of the run before
+/// goes on as it was), and the campaign ends there, saying why.
+#[test]
+fn the_oscillation_limit_stops_a_ringing_run() {
+    let stiff = plant_with("osc-stop", "k_n_m = 5.0e6 ", "k_n_m = 1.0e7 ");
+    let profile = "name = \"osc\"\n[limits]\noscillation_rms_n = { action = \"stop\" }\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [1.0]\nfrequency_hz = [0.5]\nduration_s = 6.0\nmode = [\"none\", \"gcf1\", \"gcf2_gcf3\", \"cross_ff\"]\n";
+    let (o, dir) = run_profile("osc-stop", profile, &["--plant", stiff.to_str().unwrap()]);
+    assert!(!o.status.success(), "an aborted campaign exits non-zero");
+    let m = json(&dir.join("manifest.json"));
+    assert_eq!(m["outcome"], "aborted");
+    let runs = m["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 3, "cross_ff never started");
+    assert_eq!(runs[1]["outcome"], "completed");
+    let trip = &runs[2]["trip"];
+    assert_eq!(trip["cause"]["detector"], "oscillation_rms_n");
+    assert_eq!(trip["action"], "stop");
+    assert!(trip["value"].as_f64().unwrap() > 20.0);
+    // the ring starts in the settle (0.5 s); five 50 ms blocks later it is stopped
+    let at = trip["cycle"].as_u64().unwrap();
+    assert!((750..2000).contains(&at), "stopped at cycle {at}");
+    let text = m["reason_text"].as_str().unwrap();
+    assert!(
+        text.contains("limit oscillation_rms_n: ") && text.contains(" against 20 (stop"),
+        "{text}"
+    );
+    let csv = Csv::read(&dir.join(runs[2]["csv"].as_str().unwrap()));
+    let tripped = csv.column("limit_tripped");
+    assert!(tripped.contains(&"oscillation_rms_n"));
+    assert_eq!(csv.column("phase").last(), Some(&"done"));
+    let s = json(&dir.join("summary.json"));
+    assert_eq!(s["runs"][2]["valid"], false);
 }
 
 #[test]
@@ -81,6 +135,12 @@ fn no_run_of_the_paper_tables_is_flagged_at_one_and_two_times_the_noise() {
             assert!(
                 flagged.is_empty(),
                 "{table} {}: {flagged:?}",
+                plant.display()
+            );
+            let limits: Vec<_> = indicated(&out).into_iter().flatten().collect();
+            assert!(
+                !limits.contains(&"oscillation_rms_n".to_string()),
+                "{table} {}: {limits:?}",
                 plant.display()
             );
         }

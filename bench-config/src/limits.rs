@@ -100,6 +100,8 @@ macro_rules! limits {
         impl LimitId {
             /// Every detector, in a fixed order.
             pub const ALL: &'static [LimitId] = &[ $( LimitId::$variant ),* ];
+            /// How many there are.
+            pub const COUNT: usize = Self::ALL.len();
 
             /// The name in `[limits]` (and in the CSV's `limit_tripped`).
             pub fn name(self) -> &'static str {
@@ -157,6 +159,7 @@ limits! {
     SupplyPressureMinPa supply_pressure_min_pa Lower "measured supply pressure (Pa)",
     ValveCommandAbsV valve_command_abs_v Upper "|either valve command| (V)",
     ForceRateAbsNS force_rate_abs_n_s Upper "|rate of change of the measured force| (N/s)",
+    OscillationRmsN oscillation_rms_n Upper "force-error rms above the disturbance's frequencies, sustained 0.25 s (N): a limit cycle",
 }
 
 impl LimitId {
@@ -222,6 +225,7 @@ pub fn bench_limits(raw: &RawLimits, path: &FieldPath, c: &mut Checker) -> Limit
         supply_pressure_min_pa: fallback,
         valve_command_abs_v: fallback,
         force_rate_abs_n_s: fallback,
+        oscillation_rms_n: fallback,
     };
     for &id in LimitId::ALL {
         let p = path.key(id.name());
@@ -321,6 +325,7 @@ mod tests {
             supply_pressure_min_pa = { min = 7.0e6, action = "stop" }
             valve_command_abs_v = { max = 9.5, action = "indicate" }
             force_rate_abs_n_s = { max = 2.0e6, action = "indicate" }
+            oscillation_rms_n = { max = 20.0, action = "indicate" }
             "#,
         )
         .unwrap();
@@ -420,7 +425,7 @@ mod tests {
         /// bench's limits stop, and never weaken an action.
         #[test]
         fn narrowing_never_allows_what_the_bench_forbids(
-            raws in prop::collection::vec(arb_limit(), 8),
+            raws in prop::collection::vec(arb_limit(), LimitId::COUNT),
             values in prop::collection::vec(any::<f64>(), 16),
         ) {
             let mut profile = RawLimits::default();
@@ -434,6 +439,7 @@ mod tests {
                     LimitId::SupplyPressureMinPa => &mut profile.supply_pressure_min_pa,
                     LimitId::ValveCommandAbsV => &mut profile.valve_command_abs_v,
                     LimitId::ForceRateAbsNS => &mut profile.force_rate_abs_n_s,
+                    LimitId::OscillationRmsN => &mut profile.oscillation_rms_n,
                 };
                 *slot = *r;
             }

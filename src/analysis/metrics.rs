@@ -19,6 +19,10 @@ pub struct RunMetrics {
     pub compliance: Option<Compliance>,
     /// A limit cycle in the window (`analysis::oscillation`): the run is not valid.
     pub oscillation: Option<crate::analysis::oscillation::Oscillation>,
+    /// The `oscillation_rms_n` limit's value now, as the supervisor sees it (the screen's
+    /// limits panel; none where the watch is off or not known, as in a replay).
+    #[serde(skip)]
+    pub oscillation_rms_n: Option<f64>,
 }
 
 /// Z_sf = ΔF / X_L at one frequency, by lock-in (a one-bin DFT over the window): the force
@@ -333,6 +337,7 @@ impl Accumulator {
             tail_pp_n: self.tail_pp_n(),
             compliance: self.lock_in.and_then(|l| l.finish()),
             oscillation: None,
+            oscillation_rms_n: None,
         }
     }
 }

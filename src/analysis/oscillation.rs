@@ -11,66 +11,16 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Length of one block of the window, seconds.
-pub const BLOCK_S: f64 = 0.05;
-/// Blocks in a row above the threshold that make an oscillation (0.25 s).
-pub const PERSIST_BLOCKS: u32 = 5;
+pub use crate::rt::oscillation::{
+    BLOCK_S, HighPass, MIN_CORNER_HZ, PERSIST_BLOCKS, corner_hz, highest_hz,
+};
+
 /// A block is loud when its high-passed rms exceeds this many times the settle floor...
 pub const FLOOR_FACTOR: f64 = 5.0;
 /// ... and this many newtons (the shipped load cell's noise is 2 N rms).
 pub const MIN_RMS_N: f64 = 20.0;
 /// The settle floor counted at most (a floor above it is the loop ringing at rest, not noise).
 pub const MAX_FLOOR_N: f64 = 20.0;
-/// The lowest corner of the high-pass, Hz.
-pub const MIN_CORNER_HZ: f64 = 20.0;
-
-/// The highest frequency a trajectory moves at, Hz (0 for a step or a ramp); none for a
-/// table, whose content is not known (the detector is off for it).
-pub fn highest_hz(t: &crate::rt::reference::Trajectory) -> Option<f64> {
-    use crate::rt::reference::Trajectory;
-    match t {
-        Trajectory::Sine { f_hz, .. } => Some(*f_hz),
-        Trajectory::Step { .. } | Trajectory::Ramp { .. } => Some(0.0),
-        Trajectory::Chirp { f0_hz, f1_hz, .. } => Some(f0_hz.max(*f1_hz)),
-        Trajectory::Multisine { lines, .. } => lines.iter().map(|l| l.0).reduce(f64::max),
-        Trajectory::Table { .. } => None,
-    }
-}
-
-/// A second-order Butterworth high-pass (bilinear transform, RBJ's cookbook form).
-#[derive(Debug, Clone, Copy)]
-pub struct HighPass {
-    b: [f64; 3],
-    a: [f64; 2],
-    x: [f64; 2],
-    y: [f64; 2],
-}
-
-impl HighPass {
-    /// Corner `corner_hz` at sample rate `rate_hz` (corner below rate / 2).
-    pub fn new(corner_hz: f64, rate_hz: f64) -> Self {
-        let w0 = 2.0 * std::f64::consts::PI * corner_hz / rate_hz;
-        let (cos, alpha) = (w0.cos(), w0.sin() / (2.0 * std::f64::consts::FRAC_1_SQRT_2));
-        let a0 = 1.0 + alpha;
-        let b0 = (1.0 + cos) / 2.0 / a0;
-        Self {
-            b: [b0, -2.0 * b0, b0],
-            a: [-2.0 * cos / a0, (1.0 - alpha) / a0],
-            x: [0.0; 2],
-            y: [0.0; 2],
-        }
-    }
-
-    /// The next output.
-    pub fn step(&mut self, x: f64) -> f64 {
-        let y = self.b[0] * x + self.b[1] * self.x[0] + self.b[2] * self.x[1]
-            - self.a[0] * self.y[0]
-            - self.a[1] * self.y[1];
-        self.x = [x, self.x[0]];
-        self.y = [y, self.y[0]];
-        y
-    }
-}
 
 /// What the detector found in a run that oscillated.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -107,10 +57,7 @@ impl Detector {
     /// at loop rate `rate_hz`; none when the corner would not sit well below the Nyquist
     /// frequency (a sweep that high leaves no band above it to watch).
     pub fn new(highest_hz: f64, rate_hz: f64) -> Option<Self> {
-        let corner_hz = (5.0 * highest_hz).max(MIN_CORNER_HZ);
-        if !(corner_hz.is_finite() && rate_hz.is_finite() && corner_hz < 0.3 * rate_hz) {
-            return None;
-        }
+        let corner_hz = corner_hz(highest_hz, rate_hz)?;
         Some(Self {
             hp: HighPass::new(corner_hz, rate_hz),
             corner_hz,

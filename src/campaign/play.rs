@@ -735,6 +735,9 @@ fn spawn_recorder(
         ),
         oscillation: crate::analysis::oscillation::highest_hz(&spec.trajectory)
             .and_then(|f| crate::analysis::oscillation::Detector::new(f, cfg.loop_().rate_hz)),
+        watch: crate::rt::oscillation::highest_hz(&spec.trajectory)
+            .and_then(|f| crate::rt::oscillation::corner_hz(f, cfg.loop_().rate_hz))
+            .map(|c| crate::rt::oscillation::OscillationWatch::new(c, cfg.loop_().rate_hz)),
     }
     .spawn()
     .map_err(|source| SetupError::Thread {

@@ -16,7 +16,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use crate::analysis::metrics::{Accumulator, BroadbandRecorder, Excitation};
+use crate::analysis::metrics::{Accumulator, BroadbandRecorder, Excitation, RunMetrics};
 use crate::campaign::telemetry::{self, Screen, TuiMsg};
 use crate::output::csvrow;
 use crate::output::runlog::{CsvOptions, RecorderReport};
@@ -135,6 +135,8 @@ pub struct Recorder {
     /// The limit-cycle detector of the run (none where it cannot watch: a table, a sweep
     /// close to the Nyquist frequency).
     pub oscillation: Option<crate::analysis::oscillation::Detector>,
+    /// The supervisor's `oscillation_rms_n` watch, replayed here for the screen.
+    pub watch: Option<crate::rt::oscillation::OscillationWatch>,
 }
 
 impl Recorder {
@@ -179,7 +181,11 @@ impl Recorder {
                     rows.write(&r);
                 }
             }
-            self.forward(&r, &acc);
+            let osc = self
+                .watch
+                .as_mut()
+                .map(|w| w.sample(r.force_error_n, r.phase.closed()));
+            self.forward(&r, &acc, osc);
             let due = if timed {
                 last_flush.elapsed() >= FLUSH_EVERY || rows.len() >= BUFFER_BYTES
             } else {
@@ -237,7 +243,7 @@ impl Recorder {
     }
 
     /// The screen's decimated samples and every status snapshot.
-    fn forward(&mut self, r: &CycleRecord, acc: &Accumulator) {
+    fn forward(&mut self, r: &CycleRecord, acc: &Accumulator, oscillation_rms_n: Option<f64>) {
         let Some(screen) = &self.screen else { return };
         while let Ok(st) = self.status.pop() {
             telemetry::sample(screen, TuiMsg::Status(st));
@@ -247,7 +253,10 @@ impl Recorder {
                 screen,
                 TuiMsg::Sample {
                     rec: *r,
-                    running: acc.finish(),
+                    running: RunMetrics {
+                        oscillation_rms_n,
+                        ..acc.finish()
+                    },
                 },
             );
         }

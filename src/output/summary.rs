@@ -650,6 +650,7 @@ pub mod fixtures {
                     model: None,
                 }),
                 oscillation: None,
+                oscillation_rms_n: None,
             },
             broadband: Some(crate::analysis::response::Broadband {
                 method: crate::analysis::response::Method::Chirp,

@@ -19,7 +19,11 @@ pub fn loop_spec(bench: &BenchConfig, run: &RunSpec, limits: &Limits, lockstep: 
         rate_hz: bench.loop_().rate_hz,
         lockstep,
         io: io_config(bench, lockstep),
-        supervisor: supervisor_config(bench, limits, lockstep),
+        supervisor: SupervisorConfig {
+            oscillation_corner_hz: crate::rt::oscillation::highest_hz(&run.trajectory)
+                .and_then(|f| crate::rt::oscillation::corner_hz(f, bench.loop_().rate_hz)),
+            ..supervisor_config(bench, limits, lockstep)
+        },
         sequencer: SequencerConfig {
             timing: run.timing,
             setpoint: run.force_setpoint,
@@ -79,5 +83,6 @@ fn supervisor_config(bench: &BenchConfig, limits: &Limits, lockstep: bool) -> Su
         stuck_cycles: to.stuck_cycles,
         limits: *limits,
         emcy: drivers::nodes::PerDevice::from_fn(|d| (&bench.devices().emcy_for(d)).into()),
+        oscillation_corner_hz: None,
     }
 }

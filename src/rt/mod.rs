@@ -9,6 +9,7 @@
 pub mod control;
 pub mod cycle;
 pub mod io;
+pub mod oscillation;
 pub mod record;
 pub mod reference;
 pub mod sample;

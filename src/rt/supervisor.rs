@@ -9,6 +9,7 @@ use drivers::canopen::NmtState;
 use drivers::devices::{SUPPLY_SYNC_DIVIDER, ValveState};
 use drivers::nodes::{Device, PerDevice};
 
+use super::oscillation::OscillationWatch;
 use super::record::Phase;
 use super::sample::{Inbox, Sample, dev_index};
 use super::trip::{Cause, Reading, Requester, Trip};
@@ -32,6 +33,9 @@ pub struct SupervisorConfig {
     pub limits: Limits,
     /// What each device's EMCY does (`devices.emcy`).
     pub emcy: PerDevice<bench_config::boot::EmcyRule>,
+    /// The `oscillation_rms_n` watch's high-pass corner for this run's disturbance (none:
+    /// a table trajectory or a sweep too high to leave a band above it; the limit is off).
+    pub oscillation_corner_hz: Option<f64>,
 }
 
 /// What the shell asks for this cycle (read from its flags before the supervisors run).
@@ -94,7 +98,8 @@ pub struct Supervisor {
     stuck_pos_d: StuckWatch,
     overruns: OverrunWatch,
     prev_force: Option<f64>,
-    indicated: [bool; 8],
+    oscillation: Option<OscillationWatch>,
+    indicated: [bool; LimitId::COUNT],
     overrun_indicated: bool,
     /// Each valve's status flags already indicated this run.
     flagged: [bool; 2],
@@ -114,7 +119,10 @@ impl Supervisor {
             stuck_pos_d: StuckWatch::new(cfg.stuck_cycles),
             overruns: OverrunWatch::new(cfg.overrun_burst, OVERRUN_WINDOW),
             prev_force: None,
-            indicated: [false; 8],
+            oscillation: cfg
+                .oscillation_corner_hz
+                .map(|c| OscillationWatch::new(c, 1.0 / cfg.ts)),
+            indicated: [false; LimitId::COUNT],
             overrun_indicated: false,
             flagged: [false; 2],
         }
@@ -372,14 +380,19 @@ impl Supervisor {
             .prev_force
             .map_or(0.0, |p| (s.force_n - p) / self.cfg.ts);
         self.prev_force = Some(s.force_n);
+        let closed = o.phase.closed();
+        let oscillation_n = self
+            .oscillation
+            .as_mut()
+            .map_or(0.0, |w| w.sample(o.force_ref_n - s.force_n, closed));
         let mut v = Verdict::default();
-        if !o.phase.closed() {
+        if !closed {
             return v;
         }
         let mut strongest: Option<Action> = None;
         for (i, &id) in LimitId::ALL.iter().enumerate() {
             let d = self.cfg.limits.get(id);
-            let value = limit_value(id, o, rate);
+            let value = limit_value(id, o, rate, oscillation_n);
             if !d.violated(id.direction(), value) {
                 continue;
             }
@@ -412,7 +425,7 @@ impl Supervisor {
 }
 
 /// The value detector `id` watches (absolute where it is an `_abs_` limit).
-fn limit_value(id: LimitId, o: &Observation, force_rate_n_s: f64) -> f64 {
+fn limit_value(id: LimitId, o: &Observation, force_rate_n_s: f64, oscillation_n: f64) -> f64 {
     let s = o.sample;
     match id {
         LimitId::ForceAbsN => s.force_n.abs(),
@@ -423,6 +436,7 @@ fn limit_value(id: LimitId, o: &Observation, force_rate_n_s: f64) -> f64 {
         LimitId::SupplyPressureMinPa => s.p_s_pa,
         LimitId::ValveCommandAbsV => max_nan(&[o.command_v[0].abs(), o.command_v[1].abs()]),
         LimitId::ForceRateAbsNS => force_rate_n_s.abs(),
+        LimitId::OscillationRmsN => oscillation_n,
     }
 }
 
@@ -523,6 +537,7 @@ mod tests {
             stuck_cycles: 50,
             limits: *b.limits(),
             emcy: PerDevice::splat((&bench_config::boot::EmcyPolicy::default()).into()),
+            oscillation_corner_hz: Some(20.0),
         })
     }
 
@@ -574,6 +589,56 @@ mod tests {
                 Verdict::default()
             );
         }
+    }
+
+    /// A 72 Hz ring of 100 N on the force (a limit cycle) indicates once after five whole
+    /// blocks (0.25 s) with the shipped `indicate`; with `stop` it is the cycle's trip. A 2 Hz
+    /// swing of 500 N (a disturbance's error) and the open loop do not arm it.
+    #[test]
+    fn a_sustained_ring_trips_the_oscillation_limit() {
+        let (mut smp, i) = healthy();
+        let two_pi = 2.0 * std::f64::consts::PI;
+        let play = |s: &mut Supervisor, smp: &mut Sample, phase: Phase, f_hz: f64, amp: f64| {
+            let mut seen = Vec::new();
+            for k in 0..1000u64 {
+                smp.force_n = amp * (two_pi * f_hz * k as f64 * 1e-3).sin();
+                let v = s.supervise(&obs(k, phase, smp, &i));
+                if v.first_indication.is_some() || v.trip.is_some() {
+                    seen.push((k, v));
+                }
+            }
+            seen
+        };
+        let mut s = sup();
+        let slow = play(&mut s, &mut smp, Phase::Disturbance, 2.0, 500.0);
+        assert!(slow.is_empty(), "{slow:?}");
+        let mut s = sup();
+        let open = play(&mut s, &mut smp, Phase::Enable, 72.0, 100.0);
+        assert!(open.is_empty(), "{open:?}");
+        let mut s = sup();
+        let ring = play(&mut s, &mut smp, Phase::Disturbance, 72.0, 100.0);
+        assert_eq!(ring.len(), 1, "{ring:?}");
+        let (k, v) = ring[0];
+        assert_eq!(k, 249);
+        let t = v.first_indication.unwrap();
+        assert_eq!(
+            t.cause,
+            Cause::Limit {
+                detector: LimitId::OscillationRmsN
+            }
+        );
+        assert!((t.value - 100.0 / 2f64.sqrt()).abs() < 5.0, "{t:?}");
+        assert_eq!(v.limit_tripped, Some(LimitId::OscillationRmsN));
+        let mut cfg = s.cfg;
+        cfg.limits.oscillation_rms_n.action = Action::Stop;
+        let mut s = Supervisor::new(cfg);
+        let ring = play(&mut s, &mut smp, Phase::Disturbance, 72.0, 100.0);
+        assert_eq!(ring[0].0, 249);
+        assert_eq!(ring[0].1.trip.map(|t| t.action), Some(Action::Stop));
+        // no watch for this run (a table trajectory): never
+        cfg.oscillation_corner_hz = None;
+        let mut s = Supervisor::new(cfg);
+        assert!(play(&mut s, &mut smp, Phase::Disturbance, 72.0, 100.0).is_empty());
     }
 
     #[test]

@@ -162,6 +162,31 @@ pub enum Cause {
     },
 }
 
+/// `v` to six significant digits, trailing zeros dropped (a measured 30.457866758596722 N
+/// reads 30.4579; the manifest keeps the whole value).
+fn sig6(v: f64) -> String {
+    let a = v.abs();
+    if !v.is_finite() || a == 0.0 || !(1e-4..1e7).contains(&a) {
+        if !(v.is_finite() && a != 0.0) {
+            return format!("{v}");
+        }
+        let t = format!("{v:.5e}");
+        let (mantissa, exponent) = t.split_once('e').unwrap_or((&t, "0"));
+        return format!("{}e{exponent}", trim_zeros(mantissa));
+    }
+    let decimals = (5 - a.log10().floor() as i32).max(0) as usize;
+    trim_zeros(&format!("{v:.decimals$}")).to_string()
+}
+
+/// `1.500` → `1.5`, `2.000` → `2`; a number without a point as it is.
+fn trim_zeros(t: &str) -> &str {
+    if t.contains('.') {
+        t.trim_end_matches('0').trim_end_matches('.')
+    } else {
+        t
+    }
+}
+
 /// A trip: the cause, the action, what was measured against what bound, and when.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Trip {
@@ -356,8 +381,8 @@ impl Trip {
     pub fn text_with(&self, remedy: Option<&str>) -> String {
         let mut s = self.cause.to_string();
         match (self.value.is_nan(), self.bound) {
-            (false, Some(b)) => s += &format!(": {} against {b}", self.value),
-            (false, None) => s += &format!(": {}", self.value),
+            (false, Some(b)) => s += &format!(": {} against {}", sig6(self.value), sig6(b)),
+            (false, None) => s += &format!(": {}", sig6(self.value)),
             _ => {}
         }
         s += &format!(" ({}, cycle {})", self.action.name(), self.cycle);
@@ -446,6 +471,30 @@ mod tests {
             l.to_string(),
             "limit force_abs_n: 9123.5 against 8000 (stop, cycle 7)"
         );
+        let o = Trip::measured(
+            Cause::Limit {
+                detector: LimitId::OscillationRmsN,
+            },
+            Action::Stop,
+            30.457866758596722,
+            20.0,
+            1314,
+        );
+        assert_eq!(
+            o.to_string(),
+            "limit oscillation_rms_n: 30.4579 against 20 (stop, cycle 1314)"
+        );
+        for (v, want) in [
+            (2.0e6, "2000000"),
+            (1.0e7, "1e7"),
+            (1.23456789e8, "1.23457e8"),
+            (0.00012345678, "0.000123457"),
+            (-5.5e-6, "-5.5e-6"),
+            (0.0, "0"),
+            (f64::INFINITY, "inf"),
+        ] {
+            assert_eq!(sig6(v), want);
+        }
         let mut set = DeviceSet::default();
         set.insert(Device::Force);
         set.insert(Device::Supply);

@@ -161,6 +161,7 @@ fn sample(cycle: u64, err: f64) -> TuiMsg {
             tail_pp_n: 0.0,
             compliance: None,
             oscillation: None,
+            oscillation_rms_n: None,
         },
     }
 }

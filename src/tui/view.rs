@@ -803,7 +803,7 @@ fn limit_lines(s: &TuiState) -> Option<Vec<String>> {
             0.0
         }
     });
-    let value = |id: LimitId| match id {
+    let plain = |id: LimitId| match id {
         LimitId::ForceAbsN => r.force_n.abs(),
         LimitId::ForceErrorAbsN => r.force_error_n.abs(),
         LimitId::PositionTAbsM => r.x_t_m.abs() * 1e3,
@@ -814,6 +814,12 @@ fn limit_lines(s: &TuiState) -> Option<Vec<String>> {
         LimitId::SupplyPressureMinPa => r.p_s_pa,
         LimitId::ValveCommandAbsV => r.u_t_v.abs().max(r.u_d_v.abs()),
         LimitId::ForceRateAbsNS => rate.abs(),
+        LimitId::OscillationRmsN => 0.0,
+    };
+    let running = s.current.as_ref().map(|c| c.running);
+    let value = |id: LimitId| match id {
+        LimitId::OscillationRmsN => running.and_then(|m| m.oscillation_rms_n),
+        _ => Some(plain(id)),
     };
     let label = |id: LimitId| match id {
         LimitId::ForceAbsN => "F",
@@ -824,6 +830,7 @@ fn limit_lines(s: &TuiState) -> Option<Vec<String>> {
         LimitId::SupplyPressureMinPa => "pS",
         LimitId::ValveCommandAbsV => "u V",
         LimitId::ForceRateAbsNS => "Fdot",
+        LimitId::OscillationRmsN => "osc",
     };
     Some(
         LimitId::ALL
@@ -833,12 +840,12 @@ fn limit_lines(s: &TuiState) -> Option<Vec<String>> {
                 let scale = if label(id).ends_with("mm") { 1e3 } else { 1.0 };
                 let v = value(id);
                 let lower = id.direction() == Bound::Lower;
-                let out = d.violated(id.direction(), v / scale);
+                let out = v.is_some_and(|v| d.violated(id.direction(), v / scale));
                 format!(
                     "{:<5}{}{}/{}{}",
                     label(id),
                     if out { "!" } else { "" },
-                    si(v),
+                    v.map_or("-".to_string(), si),
                     if lower { "<" } else { "" },
                     si(d.bound * scale)
                 )
