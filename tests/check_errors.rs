@@ -330,7 +330,7 @@ fn bench_and_plant_errors_name_the_file_line_and_column() {
         (
             "gain-ratio",
             true,
-            "max_gain_ratio = 1.3 ",
+            "max_gain_ratio = 1.1 ",
             "max_gain_ratio = nan ",
             format!(
                 "{}:18: gcf3.max_gain_ratio: NaN is outside [1, 10] (a finite number is needed)",

@@ -1,5 +1,7 @@
 //! `hivc-bench margin`: the stepped-gain test finds the force loop's gain margin on the
-//! emulator, and the Gcf3 bound shipped in bench.toml is the one it derives (issue #12).
+//! emulator (issue #12); over the plant set the sweep and the linearised bench give each
+//! plant's margin, and the Gcf3 bound shipped in bench.toml is the one the worst allows
+//! with Gcf2's factor (issue #20).
 
 use crate::common::*;
 
@@ -42,20 +44,37 @@ fn the_stepped_gain_test_finds_the_margin_that_bounds_gcf3() {
     // the oscillation at the critical gain is far above the nominal noise
     let nominal = trials[0]["tail_std_n"].as_f64().unwrap();
     assert!(last["tail_std_n"].as_f64().unwrap() > 4.0 * nominal);
-    // bench.toml's bound is the derived one, rounded down to 0.05
-    let bound = m["suggested_gcf3_max_gain_ratio"].as_f64().unwrap();
+    // the plant set: every plant measured by the sweep and by the model, side by side; the
+    // two agree within 20 % (the emulator's nonlinear plant against the linearised one)
+    let set = m["plant_set"].as_array().unwrap();
+    assert_eq!(set.len(), 9);
+    for v in set {
+        let (sweep, model) = (
+            v["sweep_gain_margin"].as_f64().unwrap(),
+            v["model"]["gain_margin"].as_f64().unwrap(),
+        );
+        assert!((model / sweep - 1.0).abs() < 0.2, "{v}");
+    }
+    let b = &m["bound"];
+    assert_eq!(b["worst"], "coupling.k_n_m x2", "{b}");
+    // bench.toml's Gcf3 bound is the set's, with Gcf2's factor, rounded down to 0.05
     let bench = std::fs::read_to_string(repo("bench-profiles/bench.toml")).unwrap();
-    let shipped: f64 = bench
-        .lines()
-        .find_map(|l| l.strip_prefix("max_gain_ratio = "))
-        .and_then(|v| v.split_whitespace().next())
-        .unwrap()
-        .parse()
-        .unwrap();
+    let value = |key: &str| -> f64 {
+        bench
+            .lines()
+            .find_map(|l| l.strip_prefix(key))
+            .and_then(|v| v.split_whitespace().next())
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let (shipped, k_max) = (value("max_gain_ratio = "), value("k_adapt_max_pa = "));
+    let bound = b["allowed_factor"].as_f64().unwrap() / (1.0 + k_max / (2.0 * (1e7 - 5e5)));
     assert!(
         shipped <= bound && shipped > bound - 0.05,
         "shipped {shipped}, derived {bound}"
     );
+
     // a reused output folder is refused with what to do, the first test's files stay; with
     // --new-subfolder the study goes into a new subfolder of it
     let again = hivc(&["margin", "--out", out.to_str().unwrap()]);
@@ -78,6 +97,11 @@ fn the_stepped_gain_test_finds_the_margin_that_bounds_gcf3() {
         .filter(|e| e.path().join("gain-1.00").join("manifest.json").exists())
         .collect();
     assert_eq!(studies.len(), 1, "one new subfolder with its own study");
+    let text = String::from_utf8_lossy(&sub.stdout);
+    assert!(
+        text.contains("coupling.k_n_m x2") && text.contains(": within"),
+        "{text}"
+    );
     assert!(out.join("gain-1.00").join("manifest.json").exists());
 }
 

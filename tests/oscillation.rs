@@ -1,5 +1,7 @@
-//! An unstable run is not scored (issue #20): with the coupling twice as stiff, Gcf2 + Gcf3
-//! and cross_ff limit-cycle (about 300–400 N rms at 72 Hz) and their runs are invalid,
+//! An unstable run is not scored (issue #20): with the coupling twice as stiff and the Gcf3
+//! bound of 1.3 the project once shipped (refused by `check` now, played with
+//! `--beyond-margin`), Gcf2 + Gcf3 and cross_ff limit-cycle (about 300–400 N rms at 72 Hz)
+//! and their runs are invalid,
 //! `oscillating`, with no ratio; on the nominal plant and at twice the load cell's noise no
 //! run of the paper's tables is flagged.
 
@@ -31,6 +33,29 @@ fn indicated(dir: &std::path::Path) -> Vec<Vec<String>> {
         .collect()
 }
 
+/// The bench with the Gcf3 bound the project shipped before it was taken from the plant
+/// set (1.3): on the K x 2 plant it limit-cycles, which `check` refuses without
+/// `--beyond-margin` (that refusal is tested here too).
+fn beyond(name: &str) -> std::path::PathBuf {
+    let bench = bench_with(name, &[("max_gain_ratio = 1.1 ", "max_gain_ratio = 1.3 ")]);
+    let stiff = plant_with(&format!("{name}-check"), "k_n_m = 5.0e6 ", "k_n_m = 1.0e7 ");
+    let o = hivc(&[
+        "check",
+        "bench-profiles/smoke.toml",
+        "--bench",
+        bench.to_str().unwrap(),
+        "--plant",
+        stiff.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("the plant set allows") && err.contains("--beyond-margin"),
+        "{err}"
+    );
+    bench
+}
+
 fn kinds(dir: &std::path::Path) -> Vec<(String, Option<String>, bool)> {
     json(&dir.join("summary.json"))["runs"]
         .as_array()
@@ -50,10 +75,19 @@ fn kinds(dir: &std::path::Path) -> Vec<(String, Option<String>, bool)> {
 fn a_limit_cycling_run_is_invalid() {
     let stiff = plant_with("osc-k2", "k_n_m = 5.0e6 ", "k_n_m = 1.0e7 ");
     let profile = "name = \"osc\"\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [1.0]\nfrequency_hz = [0.5]\nduration_s = 6.0\nmode = [\"none\", \"gcf1\", \"gcf2_gcf3\", \"cross_ff\"]\n";
+    let bench = beyond("osc-k2");
     let (o, dir) = run_profile(
         "osc-k2",
         profile,
-        &["--plant", stiff.to_str().unwrap(), "--csv", "none"],
+        &[
+            "--plant",
+            stiff.to_str().unwrap(),
+            "--csv",
+            "none",
+            "--bench",
+            bench.to_str().unwrap(),
+            "--beyond-margin",
+        ],
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let k = kinds(&dir);
@@ -83,7 +117,18 @@ fn a_limit_cycling_run_is_invalid() {
 fn the_oscillation_limit_stops_a_ringing_run() {
     let stiff = plant_with("osc-stop", "k_n_m = 5.0e6 ", "k_n_m = 1.0e7 ");
     let profile = "name = \"osc\"\n[limits]\noscillation_rms_n = { action = \"stop\" }\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [1.0]\nfrequency_hz = [0.5]\nduration_s = 6.0\nmode = [\"none\", \"gcf1\", \"gcf2_gcf3\", \"cross_ff\"]\n";
-    let (o, dir) = run_profile("osc-stop", profile, &["--plant", stiff.to_str().unwrap()]);
+    let bench = beyond("osc-stop");
+    let (o, dir) = run_profile(
+        "osc-stop",
+        profile,
+        &[
+            "--plant",
+            stiff.to_str().unwrap(),
+            "--bench",
+            bench.to_str().unwrap(),
+            "--beyond-margin",
+        ],
+    );
     assert!(!o.status.success(), "an aborted campaign exits non-zero");
     let m = json(&dir.join("manifest.json"));
     assert_eq!(m["outcome"], "aborted");
@@ -144,5 +189,51 @@ fn no_run_of_the_paper_tables_is_flagged_at_one_and_two_times_the_noise() {
                 plant.display()
             );
         }
+    }
+}
+
+/// The shipped Gcf2/Gcf3 bounds hold over the whole plant set they were taken from
+/// (`analysis::stability::PLANT_SET`, each factor alone): no run of any adapting mode
+/// limit-cycles, none is flagged or indicated, on the fastest sine cell and a step.
+#[test]
+fn no_limit_cycle_anywhere_in_the_plant_set() {
+    // the set's lower supply (x 0.7 = 7 MPa) is that plant, not a failing pump
+    let bench = bench_with(
+        "osc-set",
+        &[(
+            "supply_pressure_min_pa = { min = 7.0e6,",
+            "supply_pressure_min_pa = { min = 6.0e6,",
+        )],
+    );
+    let modes = r#"mode = ["none", "gcf2_gcf3", "compound", "cross_ff", "own_motion_ff"]"#;
+    let variations = r#"plant_variations = [{}, { "coupling.k_n_m" = 0.5 }, { "fluid.beta_e_pa" = 0.6 }, { "fluid.beta_e_pa" = 1.2 }, { "fluid.p_s_pa" = 0.7 }, { "fluid.p_s_pa" = 1.2 }, { "tested.valve.k_sv_m_per_v" = 0.8 }, { "tested.valve.k_sv_m_per_v" = 1.2 }]"#;
+    let profile = format!(
+        "name = \"osc-set\"\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [1.0]\nfrequency_hz = [2.0]\nduration_s = 4.0\n{modes}\n{variations}\n[[matrix]]\ndisturbance = \"step\"\namplitude_mm = [2.0]\nat_s = 0.3\nhold_s = 1.0\n{modes}\n{variations}\n"
+    );
+    // K x 2 is outside a profile's factors (0.5..1.5): its own plant file, which `check`
+    // holds to a set of its own (up to K x 4, where the bounds do not hold): --beyond-margin
+    let stiff = plant_with("osc-set-k2", "k_n_m = 5.0e6 ", "k_n_m = 1.0e7 ");
+    let k2 = profile.replace(variations, "");
+    for (tag, text, plant) in [
+        ("osc-set", profile.as_str(), None),
+        ("osc-set-k2", k2.as_str(), Some(stiff.to_str().unwrap())),
+    ] {
+        let mut args = vec!["--csv", "none", "--bench", bench.to_str().unwrap()];
+        if let Some(p) = plant {
+            args.extend(["--plant", p, "--beyond-margin"]);
+        }
+        let (o, dir) = run_profile(tag, text, &args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let k = kinds(&dir);
+        assert!(k.len() >= 10, "{k:?}");
+        let flagged: Vec<_> = k.iter().filter(|k| k.1.is_some()).collect();
+        assert!(flagged.is_empty(), "{tag}: {flagged:?}");
+        let osc: Vec<_> = indicated(&dir)
+            .into_iter()
+            .enumerate()
+            .filter(|(_, l)| l.contains(&"oscillation_rms_n".to_string()))
+            .collect();
+        assert!(osc.is_empty(), "{tag}: {osc:?}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -1340,7 +1340,7 @@ mod tests {
 
     #[test]
     fn semantic_errors_name_their_line() {
-        let text = DEFAULT_BENCH_TOML.replacen("max_gain_ratio = 1.3 ", "max_gain_ratio = 0.5 ", 1);
+        let text = DEFAULT_BENCH_TOML.replacen("max_gain_ratio = 1.1 ", "max_gain_ratio = 0.5 ", 1);
         let e = BenchConfig::parse(&text, Path::new("b.toml"))
             .unwrap_err()
             .to_string();

@@ -8,3 +8,4 @@ pub mod metrics;
 pub mod model;
 pub mod oscillation;
 pub mod response;
+pub mod stability;

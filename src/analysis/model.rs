@@ -97,6 +97,76 @@ impl Linear {
     }
 }
 
+/// The whole bench linearised at rest for the loop's stability (both cylinders, the
+/// disturbance rod held by its own position loop, not imposed): ds/dt = A s + B_t u_T +
+/// B_d u_D over both sides' 12 states, the force F = k(x_T + x_D) + b(v_T + v_D).
+#[derive(Debug, Clone)]
+pub struct BenchLinear {
+    a: SMatrix<f64, 12, 12>,
+    b_t: SVector<f64, 12>,
+    b_d: SVector<f64, 12>,
+    k_n_m: f64,
+    b_n_s_m: f64,
+}
+
+/// Linearises both sides of `p` at rest (friction without its Coulomb and static parts, as
+/// `linearise`).
+pub fn linearise_bench(p: &PlantParams) -> BenchLinear {
+    let mut p = *p;
+    p.paper_mode = false;
+    for side in [&mut p.tested, &mut p.disturbance] {
+        side.friction.coulomb_n = 0.0;
+        side.friction.static_n = 0.0;
+    }
+    let s0 = plant::initial_state(&p);
+    let i0 = Inputs {
+        u_t_v: 0.0,
+        u_d_v: 0.0,
+        p_s_pa: p.fluid.p_s_pa,
+        x_d_imposed_m: 0.0,
+        v_d_imposed_m_s: 0.0,
+    };
+    let f = |s: &State, i: &Inputs| -> SVector<f64, 12> { plant::rhs(s, i, &p) };
+    let mut a = SMatrix::<f64, 12, 12>::zeros();
+    for j in 0..12 {
+        let h = STEPS[j % 6];
+        let (mut up, mut dn) = (s0, s0);
+        up[j] += h;
+        dn[j] -= h;
+        a.set_column(j, &((f(&up, &i0) - f(&dn, &i0)) / (2.0 * h)));
+    }
+    let input = |g: &dyn Fn(&mut Inputs, f64), h: f64| {
+        let (mut up, mut dn) = (i0, i0);
+        g(&mut up, h);
+        g(&mut dn, -h);
+        (f(&s0, &up) - f(&s0, &dn)) / (2.0 * h)
+    };
+    BenchLinear {
+        a,
+        b_t: input(&|i, h| i.u_t_v += h, 1e-4),
+        b_d: input(&|i, h| i.u_d_v += h, 1e-4),
+        k_n_m: p.coupling.k_n_m,
+        b_n_s_m: p.coupling.b_n_s_m,
+    }
+}
+
+impl BenchLinear {
+    /// (F/u_T, F/u_D, x_D/u_T, x_D/u_D) at s = jω.
+    fn paths(&self, omega_rad_s: f64) -> Option<[Cx; 4]> {
+        let jw = Cx::new(0.0, omega_rad_s);
+        let m = SMatrix::<Cx, 12, 12>::identity() * jw - self.a.map(Cx::from);
+        let lu = m.lu();
+        let st = lu.solve(&self.b_t.map(Cx::from))?;
+        let sd = lu.solve(&self.b_d.map(Cx::from))?;
+        let force = |s: &SVector<Cx, 12>| {
+            (s[plant::T + plant::X] + s[plant::D + plant::X]) * self.k_n_m
+                + (s[plant::T + plant::V] + s[plant::D + plant::V]) * self.b_n_s_m
+        };
+        let x_d = |s: &SVector<Cx, 12>| s[plant::D + plant::X];
+        Some([force(&st), force(&sd), x_d(&st), x_d(&sd)])
+    }
+}
+
 /// e^{jφ} with libm's cos and sin (the same bits on every CPU, as the rest of the core).
 fn unit(phi: f64) -> Cx {
     Cx::new(libm::cos(phi), libm::sin(phi))
@@ -232,6 +302,64 @@ pub fn compliance(lin: &Linear, ctl: &Controller, f_hz: f64) -> Option<ModelPoin
     point.magnitude_n_per_mm.is_finite().then_some(point)
 }
 
+/// The loop gain L(jω) of the force loop opened at the tested valve's command, at `f_hz`:
+/// the whole bench `lin` with the disturbance rod held by its P position loop of
+/// `kp_d_v_per_m` (both commands applied one cycle after their sample and held), times the
+/// force PID `ctl` on −F.
+pub fn loop_gain(lin: &BenchLinear, ctl: &Controller, kp_d_v_per_m: f64, f_hz: f64) -> Option<Cx> {
+    let w = std::f64::consts::TAU * f_hz;
+    let [f_t, f_d, x_t, x_d] = lin.paths(w)?;
+    let (pid, _) = ctl.at(w);
+    let wt = w * ctl.ts;
+    let delay = unit(-wt);
+    let hold = delay * (Cx::new(1.0, 0.0) - delay) / Cx::new(0.0, wt);
+    // u_D = −kp_d·x_D (held): x_D = x_t·H·u_T / (1 + x_d·H·kp_d)
+    let c_d = hold * kp_d_v_per_m;
+    let f_per_u = hold * (f_t - f_d * c_d * x_t / (Cx::new(1.0, 0.0) + x_d * c_d));
+    Some(f_per_u * pid)
+}
+
+/// The model's gain margin: where the phase of L, unwrapped from 1 Hz up, first crosses
+/// −180°, the factor 1/|L| there and that frequency.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct ModelMargin {
+    pub gain_margin: f64,
+    pub phase_crossover_hz: f64,
+}
+
+/// Frequencies the model's margin is searched over: 1 Hz up to 0.45 of the loop rate, in
+/// 0.5 % steps.
+pub fn model_margin(lin: &BenchLinear, ctl: &Controller, kp_d_v_per_m: f64) -> Option<ModelMargin> {
+    let top = 0.45 / ctl.ts;
+    let mut f = 1.0;
+    let mut prev: Option<(f64, f64, f64)> = None;
+    while f < top {
+        let l = loop_gain(lin, ctl, kp_d_v_per_m, f)?;
+        let (mag, mut ph) = polar(l);
+        ph = ph.to_degrees();
+        if let Some((pf, pmag, pph)) = prev {
+            while ph - pph > 180.0 {
+                ph -= 360.0;
+            }
+            while ph - pph < -180.0 {
+                ph += 360.0;
+            }
+            if pph > -180.0 && ph <= -180.0 {
+                let t = (pph + 180.0) / (pph - ph);
+                let lm = pmag.ln() + (mag.ln() - pmag.ln()) * t;
+                let lf = pf.ln() + (f.ln() - pf.ln()) * t;
+                return Some(ModelMargin {
+                    gain_margin: (-lm).exp(),
+                    phase_crossover_hz: lf.exp(),
+                });
+            }
+        }
+        prev = Some((f, mag, ph));
+        f *= 1.005;
+    }
+    None
+}
+
 /// Attaches the model to a finished run's estimates: its plant (with the run's factors),
 /// the bench, its compensators' constants and mode. Only a run about zero load (a constant
 /// set-point of 0 N) has one: the linearisation is at rest.
@@ -302,6 +430,50 @@ mod tests {
 
     /// The closed loop turns the stiffness into a velocity compliance at low frequency
     /// (P control of an integrating valve): |Z| ∝ f, phase +90°; Gcf1 lowers it.
+    fn margin_of(name: &str, factor: f64) -> ModelMargin {
+        let bench = BenchConfig::shipped();
+        let ctl = Controller::new(&bench, bench.plant_constants(), Mode::None).unwrap();
+        let mut p = PlantParams::default();
+        p.scale(name, factor).unwrap();
+        model_margin(
+            &linearise_bench(&p),
+            &ctl,
+            bench.disturbance_loop().kp_v_per_m,
+        )
+        .unwrap()
+    }
+
+    /// The loop gain is linear in the valve's spool gain: the margin scales by exactly its
+    /// inverse; it grows with the supply's drop as √(p_s − p_0) (the orifice law) shrinks
+    /// it; a stiffer coupling lowers it. The crossover sits near 72 Hz, where the
+    /// emulator's limit cycles ring.
+    #[test]
+    fn the_models_margin_follows_the_valve_gain_supply_and_stiffness() {
+        let nominal = margin_of("coupling.k_n_m", 1.0);
+        assert!(
+            (70.0..75.0).contains(&nominal.phase_crossover_hz),
+            "{nominal:?}"
+        );
+        for f in [0.8, 1.2] {
+            let m = margin_of("tested.valve.k_sv_m_per_v", f);
+            assert!(
+                (m.gain_margin * f / nominal.gain_margin - 1.0).abs() < 1e-3,
+                "{m:?}"
+            );
+        }
+        let m = margin_of("fluid.p_s_pa", 1.2);
+        let orifice = ((1.2e7f64 - 5e5) / (1e7 - 5e5)).sqrt();
+        assert!(
+            (m.gain_margin * orifice / nominal.gain_margin - 1.0).abs() < 0.01,
+            "{m:?}"
+        );
+        let (soft, stiff) = (
+            margin_of("coupling.k_n_m", 0.5),
+            margin_of("coupling.k_n_m", 2.0),
+        );
+        assert!(soft.gain_margin > nominal.gain_margin && nominal.gain_margin > stiff.gain_margin);
+    }
+
     #[test]
     fn the_closed_loop_compliance_grows_with_frequency_and_gcf1_lowers_it() {
         let (lin, bench, _) = setup();

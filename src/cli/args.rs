@@ -103,6 +103,11 @@ pub struct RunArgs {
     /// A note for the manifest (what this campaign is for, the rig's state).
     #[arg(long)]
     pub note: Option<String>,
+    /// Play a bench whose Gcf2/Gcf3 bounds exceed what the force loop's stability margin
+    /// allows over the plant set (`hivc-bench margin`), or whose loop cannot be shown
+    /// stable: for stability studies only; said on stderr.
+    #[arg(long)]
+    pub beyond_margin: bool,
 }
 
 /// What is wrong with a note: it is one paragraph of printable text, at most 2000

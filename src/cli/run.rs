@@ -38,8 +38,47 @@ fn out_folder(a: &RunArgs, p: &Prepared) -> (std::path::PathBuf, Reuse) {
     (out, reuse)
 }
 
+/// Whether the force loop with Gcf2's and Gcf3's bounds is stable over the plant set around
+/// the plant (the linearised whole bench, `analysis::stability`): the bounds matter only
+/// where a run adapts; a loop that cannot be shown stable at its own gains is refused for
+/// every profile. `--beyond-margin` turns the refusal into a warning.
+fn margin_check(a: &RunArgs, p: &Prepared) -> Result<(), CliError> {
+    use crate::analysis::stability;
+    let adapts = p.plan.runs.iter().any(|r| r.mode.uses_gcf2_gcf3());
+    let problem = match stability::bound(&stability::model_set(&p.cfg, &p.plant), &p.cfg) {
+        Err(e) => Some(e.to_string()),
+        Ok(b) if adapts && !b.within() => Some(format!(
+            "Gcf2 and Gcf3 may raise the force loop's gain by {:.3} (gcf3.max_gain_ratio {} x Gcf2's {:.4}), but the plant set allows {:.3} (the worst plant, {}, has a gain margin of {:.2}; / {} in reserve): {} (`hivc-bench margin` measures it), or pass --beyond-margin for a stability study",
+            b.bench_factor,
+            p.cfg.gcf3().max_gain_ratio,
+            stability::gcf2_factor(&p.cfg),
+            b.allowed_factor,
+            b.worst,
+            b.worst_margin,
+            stability::SET_RESERVE,
+            match b.max_gain_ratio(&p.cfg) {
+                r if r >= 1.0 => format!("lower gcf3.max_gain_ratio to {r:.3} or below"),
+                _ => "with Gcf2's bound alone above it there is no room for Gcf3: lower gcf2.k_adapt_max_pa, or play modes without Gcf2 + Gcf3 (none, gcf1)".into(),
+            },
+        )),
+        Ok(_) => None,
+    };
+    match problem {
+        None => Ok(()),
+        Some(why) if a.beyond_margin => {
+            say_err(&format!("warning: --beyond-margin: {why}"));
+            Ok(())
+        }
+        Some(why) => Err(CliError::Input(format!(
+            "{}: {why}",
+            p.texts.bench.1.display()
+        ))),
+    }
+}
+
 /// The preflight `check` and `run` share (the same folder rules and disk arithmetic).
 fn preflight(a: &RunArgs, p: &Prepared) -> Result<outdir::DiskPlan, CliError> {
+    margin_check(a, p)?;
     let (out, reuse) = out_folder(a, p);
     let copies = [&p.texts.bench.0, &p.texts.plant.0, &p.texts.profile]
         .iter()

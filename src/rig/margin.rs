@@ -11,6 +11,8 @@
 
 use std::path::Path;
 
+use crate::analysis::stability::{self, AdaptiveBound, Variation};
+
 /// The excitation: a 1 mm step of the disturbance, uncompensated loop, 1 s hold.
 pub const MARGIN_PROFILE: &str = r#"name = "margin"
 description = "stepped-gain test of the force loop"
@@ -60,6 +62,13 @@ pub struct Margin {
     pub sweep_phase_crossover_hz: Option<f64>,
     /// gain margin / `GCF3_RESERVE`, at least 1.
     pub suggested_gcf3_max_gain_ratio: Option<f64>,
+    /// The plant set (`analysis::stability`): each plant's sweep margin (on the emulator)
+    /// and the model's, the first the plant given.
+    pub plant_set: Vec<Variation>,
+    /// What the set allows Gcf2 and Gcf3 together, against the bench's bounds; or why no
+    /// bound can be given.
+    pub bound: Option<AdaptiveBound>,
+    pub bound_error: Option<String>,
 }
 
 /// Standard deviation of `x` (0 when empty).
@@ -216,6 +225,9 @@ pub fn analyse(trials: Vec<GainTrial>, loop_gain: Vec<LoopGainPoint>) -> Margin 
         suggested_gcf3_max_gain_ratio: gm.map(|g| (g / GCF3_RESERVE).max(1.0)),
         trials,
         loop_gain,
+        plant_set: Vec::new(),
+        bound: None,
+        bound_error: None,
     }
 }
 
@@ -279,6 +291,16 @@ pub struct Rig<'a> {
 impl Rig<'_> {
     /// The bench configuration with the PID scaled by `factor`.
     fn config(&self, factor: f64) -> Result<bench_config::BenchConfig, MarginError> {
+        self.config_for(factor, 1.0)
+    }
+
+    /// As `config`, with the supply's lower limit scaled by `supply_factor` (a plant of the
+    /// set with a lower supply is that plant, not a failing pump).
+    fn config_for(
+        &self,
+        factor: f64,
+        supply_factor: f64,
+    ) -> Result<bench_config::BenchConfig, MarginError> {
         let bus = self.bus;
         Ok(bench_config::BenchConfig::parse_edited(
             self.bench_text,
@@ -287,6 +309,11 @@ impl Rig<'_> {
                 if let Some(b) = bus {
                     raw.bus.interfaces = b.split(',').map(str::to_string).collect();
                 }
+                if let Some(l) = &mut raw.limits.supply_pressure_min_pa
+                    && let Some(min) = &mut l.min
+                {
+                    *min *= supply_factor.min(1.0);
+                }
                 raw.force_loop.kp *= factor;
                 raw.force_loop.ki *= factor;
                 raw.force_loop.kd *= factor;
@@ -294,9 +321,11 @@ impl Rig<'_> {
         )?)
     }
 
-    /// Plays `profile` (one run) into `out/sub` and returns the window's `columns`.
+    /// Plays `profile` (one run) on `opts`' plant into `out/sub` and returns the window's
+    /// `columns`.
     fn play(
         &self,
+        opts: &crate::campaign::play::Options,
         cfg: &bench_config::BenchConfig,
         profile: &str,
         sub: &str,
@@ -306,8 +335,7 @@ impl Rig<'_> {
         let dir_path = self.out.join(sub);
         let mut dir =
             crate::output::outdir::OutDir::open(&dir_path, crate::output::outdir::Reuse::Refuse)?;
-        let o =
-            crate::campaign::play::run_campaign(&plan, cfg, self.opts, &mut dir, &mut |_, _| {})?;
+        let o = crate::campaign::play::run_campaign(&plan, cfg, opts, &mut dir, &mut |_, _| {})?;
         let csv = o
             .entries
             .first()
@@ -336,7 +364,7 @@ impl Rig<'_> {
             let factor = 1.0 + k as f64 * step;
             let cfg = self.config(factor)?;
             let sub = format!("gain-{factor:.2}");
-            let e = self.play(&cfg, MARGIN_PROFILE, &sub, &["force_error_n"])?;
+            let e = self.play(self.opts, &cfg, MARGIN_PROFILE, &sub, &["force_error_n"])?;
             let (tail_std_n, tail_hz) = tail_of(&e[0], cfg.period_s());
             let osc = trials
                 .first()
@@ -354,13 +382,23 @@ impl Rig<'_> {
         Ok(trials)
     }
 
-    /// The loop-gain sweep at the nominal gains.
-    fn sweep(&self) -> Result<Vec<LoopGainPoint>, MarginError> {
-        let cfg = self.config(1.0)?;
+    /// The loop-gain sweep at the nominal gains on `plant`, its runs in folders named
+    /// `prefix` + `inject-<f>hz`.
+    fn sweep(
+        &self,
+        plant: &vcan_sim::PlantParams,
+        prefix: &str,
+    ) -> Result<Vec<LoopGainPoint>, MarginError> {
+        let cfg = self.config_for(1.0, plant.fluid.p_s_pa / self.opts.plant.fluid.p_s_pa)?;
+        let opts = crate::campaign::play::Options {
+            plant: *plant,
+            ..self.opts.clone()
+        };
         let cols = ["u_pid_v", "u_cf1_v", "u_cf2_v", "u_ff_v", "u_t_v"];
         let mut raw = Vec::new();
         for f in SWEEP_HZ {
-            let v = self.play(&cfg, &injection_profile(f), &format!("inject-{f}hz"), &cols)?;
+            let sub = format!("{prefix}inject-{f}hz");
+            let v = self.play(&opts, &cfg, &injection_profile(f), &sub, &cols)?;
             let c: Vec<f64> = (0..v[0].len())
                 .map(|k| v[0][k] + v[1][k] + v[2][k] + v[3][k])
                 .collect();
@@ -375,8 +413,30 @@ impl Rig<'_> {
 /// under `rig.out`.
 pub fn run(rig: &Rig, (step, max): (f64, f64)) -> Result<Margin, MarginError> {
     let trials = rig.stepped(step, max)?;
-    let sweep = rig.sweep()?;
-    Ok(analyse(trials, sweep))
+    let sweep = rig.sweep(&rig.opts.plant, "")?;
+    let mut m = analyse(trials, sweep);
+    let cfg = rig.config(1.0)?;
+    for (k, (name, plant)) in stability::plants(&rig.opts.plant).into_iter().enumerate() {
+        let measured = if k == 0 {
+            crossovers(&m.loop_gain).1
+        } else if cfg.is_sim() {
+            crossovers(&rig.sweep(&plant, &format!("set-{k}-"))?).1
+        } else {
+            // a rig is the plant it is: only the model can vary it
+            None
+        };
+        m.plant_set.push(Variation {
+            name,
+            sweep_gain_margin: measured.map(|x| x.1),
+            sweep_phase_crossover_hz: measured.map(|x| x.0),
+            model: stability::model_margin(&cfg, &plant),
+        });
+    }
+    match stability::bound(&m.plant_set, &cfg) {
+        Ok(b) => m.bound = Some(b),
+        Err(e) => m.bound_error = Some(e.to_string()),
+    }
+    Ok(m)
 }
 
 /// The operator's report.
@@ -411,8 +471,46 @@ pub fn describe(m: &Margin) -> String {
         s += &format!("sweep cross-check: gain margin {g:.2} at the phase crossover {hz:.0} Hz\n");
     }
     if let Some(r) = m.suggested_gcf3_max_gain_ratio {
-        s +=
-            &format!("suggested gcf3.max_gain_ratio = {r:.2} (the gain margin / {GCF3_RESERVE})\n");
+        s += &format!(
+            "this plant alone: gcf3.max_gain_ratio up to {r:.2} (the gain margin / {GCF3_RESERVE})\n"
+        );
+    }
+    s + &describe_set(m)
+}
+
+/// The plant set's margins side by side and the bound they allow.
+fn describe_set(m: &Margin) -> String {
+    let mut s = String::from(
+        "gain margin over the plant set (loop-gain sweep | linearised whole bench)\nplant                              sweep     Hz   model     Hz\n",
+    );
+    let cell = |v: Option<f64>, d: usize| v.map_or("-".to_string(), |v| format!("{v:.d$}"));
+    for v in &m.plant_set {
+        s += &format!(
+            "{:<32} {:>7} {:>6} {:>7} {:>6}\n",
+            v.name,
+            cell(v.sweep_gain_margin, 2),
+            cell(v.sweep_phase_crossover_hz, 0),
+            cell(v.model.map(|x| x.gain_margin), 2),
+            cell(v.model.map(|x| x.phase_crossover_hz), 0),
+        );
+    }
+    if let Some(b) = &m.bound {
+        s += &format!(
+            "worst: {} at {:.2}; Gcf2 x Gcf3 may raise the loop gain by at most {:.3} (/ {}); this bench: {:.3} = gcf3.max_gain_ratio x (1 + gcf2.k_adapt_max_pa / (2 (p_s - p_0))): {}\n",
+            b.worst,
+            b.worst_margin,
+            b.allowed_factor,
+            stability::SET_RESERVE,
+            b.bench_factor,
+            if b.within() {
+                "within"
+            } else {
+                "TOO HIGH: `check` refuses this bench"
+            }
+        );
+    }
+    if let Some(e) = &m.bound_error {
+        s += &format!("no Gcf2/Gcf3 bound: {e}\n");
     }
     s
 }

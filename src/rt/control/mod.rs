@@ -65,7 +65,8 @@ impl Mode {
         matches!(self, Mode::Gcf1 | Mode::Compound)
     }
 
-    fn uses_gcf2_gcf3(self) -> bool {
+    /// Gcf2 and Gcf3 adapt in this mode (they raise the loop gain up to their bounds).
+    pub fn uses_gcf2_gcf3(self) -> bool {
         matches!(
             self,
             Mode::Gcf2Gcf3 | Mode::Compound | Mode::CrossFf | Mode::OwnMotionFf
