@@ -19,6 +19,8 @@ for t in frame_decode profile_parse sdo run_campaign campaign_folder; do
     echo "--- fuzz $t for $secs s"
     log=$(mktemp)
     if ! cargo fuzz run -s none --release "$t" "fuzz/corpus/$t" "fuzz/seeds/$t" -- -max_total_time="$secs" -timeout=30 -print_final_stats=1 >"$log" 2>&1; then
+        # the panic's own words come before libFuzzer's tail
+        grep -n -A12 "panicked at" "$log" | head -n 40 || true
         tail -n 40 "$log"
         echo "fuzz $t FAILED (crash input under fuzz/artifacts/$t)"
         exit 1

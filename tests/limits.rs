@@ -1,4 +1,5 @@
-//! Every limit detector tripped with every action on the emulator (lock-step, 36 runs): the
+//! Every limit detector tripped with every action on the emulator (lock-step, 35 runs, and
+//! `hold` on `oscillation_rms_n` refused): the
 //! CSV names the detector, `indicate` is logged and the run completes, `hold` freezes the
 //! disturbance as a `hold` phase and unscores the run, `stop` tapers, `estop` disables in the
 //! cycle of the detection. Then the regressions: a profile can never remove a bench limit.
@@ -103,6 +104,17 @@ fn every_detector_trips_with_every_action() {
             let profile = format!("name = \"lim\"\n[[runs]]\n{dist}\nmode = \"none\"\n{extra}\n");
             let (o, out) = run_profile(&case, &profile, &["--bench", bench.to_str().unwrap()]);
             let stderr = String::from_utf8_lossy(&o.stderr);
+            let ring = name == "oscillation_rms_n";
+            if ring && action == "hold" {
+                // a hold cannot end the loop's own ring: refused before anything moves
+                assert_eq!(o.status.code(), Some(2), "{case}: {stderr}");
+                assert!(
+                    stderr.contains("`hold` cannot end a limit cycle"),
+                    "{stderr}"
+                );
+                assert!(!out.join("manifest.json").exists());
+                continue;
+            }
             let m = json(&out.join("manifest.json"));
             let s = json(&out.join("summary.json"));
             let (run, entry) = (&m["runs"][0], &s["runs"][0]);
@@ -128,10 +140,11 @@ fn every_detector_trips_with_every_action() {
                         "{case}"
                     );
                     assert_eq!(ind["cycle"].as_u64(), marked.first().copied(), "{case}");
-                    assert_eq!(
-                        entry["valid"], true,
-                        "{case}: indicating does not unscore a run"
-                    );
+                    // indicating does not unscore a run, but a ring does
+                    assert_eq!(entry["valid"], !ring, "{case}");
+                    if ring {
+                        assert_eq!(entry["invalid"]["kind"], "oscillation_limit", "{case}");
+                    }
                 }
                 "hold" => {
                     let phases = csv.column("phase");

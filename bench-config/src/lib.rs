@@ -868,7 +868,7 @@ impl RawBench {
             1.0,
         );
         c.positive("force_loop.output_limit_v", f.output_limit_v, 10.0);
-        c.range("force_loop.leakage_ff", f.leakage_ff, 0.0, 2.0);
+        c.range("force_loop.leakage_ff", f.leakage_ff, 0.0, 1.5);
         let d = &self.disturbance_loop;
         c.positive("disturbance_loop.kp_v_per_m", d.kp_v_per_m, 1e5);
         c.range("disturbance_loop.ki_v_per_m_s", d.ki_v_per_m_s, 0.0, 1e6);
@@ -885,7 +885,7 @@ impl RawBench {
         });
         c.positive("plant_constants.omega_rad_s", k.omega_rad_s, 1e6);
         c.positive("plant_constants.zeta", k.zeta, 10.0);
-        c.range("plant_constants.c_ip_m3_s_pa", k.c_ip_m3_s_pa, 0.0, 1e-9);
+        c.range("plant_constants.c_ip_m3_s_pa", k.c_ip_m3_s_pa, 0.0, 1e-11);
         let g1 = &self.gcf1;
         c.int("gcf1.filter_order", g1.filter_order, 1, 8);
         c.positive("gcf1.cutoff_hz", g1.cutoff_hz, 0.25 * self.loop_.rate_hz);

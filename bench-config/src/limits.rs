@@ -251,12 +251,27 @@ pub fn bench_limits(raw: &RawLimits, path: &FieldPath, c: &mut Checker) -> Limit
                 format!("{b} must not be negative")
             });
         }
+        if let Some(a) = r.action {
+            no_hold_for_a_ring(id, a, &p, c);
+        }
         *out.get_mut(id) = Detector {
             bound: bound.unwrap_or(0.0),
             action: r.action.unwrap_or(Action::Estop),
         };
     }
     out
+}
+
+/// `hold` freezes the disturbance until the value is back inside; a limit cycle is the
+/// force loop's own and goes on shaking the rig through a hold (until `max_hold_s`).
+fn no_hold_for_a_ring(id: LimitId, action: Action, path: &FieldPath, c: &mut Checker) {
+    c.rule(
+        path.key("action"),
+        !(id == LimitId::OscillationRmsN && action == Action::Hold),
+        || {
+            "`hold` cannot end a limit cycle (it is the force loop's own, not the disturbance's): indicate, stop or estop".into()
+        },
+    );
 }
 
 /// The bench's limits narrowed by a profile's: each bound the tighter of the two, each action
@@ -296,6 +311,7 @@ pub fn narrow(bench: &Limits, profile: &RawLimits, path: &FieldPath, c: &mut Che
             }
         }
         if let Some(a) = r.action {
+            no_hold_for_a_ring(id, a, &p, c);
             c.rule(p.key("action"), a >= base.action, || {
                 format!(
                     "`{}` is weaker than the bench's `{}`; a profile may only strengthen actions",

@@ -302,17 +302,29 @@ pub fn compliance(lin: &Linear, ctl: &Controller, f_hz: f64) -> Option<ModelPoin
     point.magnitude_n_per_mm.is_finite().then_some(point)
 }
 
+/// When a command acts, in loop periods after the sample it was computed from: 1 is CANopen's
+/// synchronous semantics (the RPDO computed from SYNC k's samples acts from SYNC k+1); less
+/// is a command sent in the same cycle right after the computation to a valve that applies it
+/// at once (event-driven RPDOs), 0 the limit of no transport at all.
+pub const SYNC_DELAY_PERIODS: f64 = 1.0;
+
 /// The loop gain L(jω) of the force loop opened at the tested valve's command, at `f_hz`:
 /// the whole bench `lin` with the disturbance rod held by its P position loop of
-/// `kp_d_v_per_m` (both commands applied one cycle after their sample and held), times the
-/// force PID `ctl` on −F.
-pub fn loop_gain(lin: &BenchLinear, ctl: &Controller, kp_d_v_per_m: f64, f_hz: f64) -> Option<Cx> {
+/// `kp_d_v_per_m` (both commands applied `delay_periods` after their sample and held for a
+/// period), times the force PID `ctl` on −F.
+pub fn loop_gain(
+    lin: &BenchLinear,
+    ctl: &Controller,
+    kp_d_v_per_m: f64,
+    delay_periods: f64,
+    f_hz: f64,
+) -> Option<Cx> {
     let w = std::f64::consts::TAU * f_hz;
     let [f_t, f_d, x_t, x_d] = lin.paths(w)?;
     let (pid, _) = ctl.at(w);
     let wt = w * ctl.ts;
-    let delay = unit(-wt);
-    let hold = delay * (Cx::new(1.0, 0.0) - delay) / Cx::new(0.0, wt);
+    let period = unit(-wt);
+    let hold = unit(-wt * delay_periods) * (Cx::new(1.0, 0.0) - period) / Cx::new(0.0, wt);
     // u_D = −kp_d·x_D (held): x_D = x_t·H·u_T / (1 + x_d·H·kp_d)
     let c_d = hold * kp_d_v_per_m;
     let f_per_u = hold * (f_t - f_d * c_d * x_t / (Cx::new(1.0, 0.0) + x_d * c_d));
@@ -329,12 +341,17 @@ pub struct ModelMargin {
 
 /// Frequencies the model's margin is searched over: 1 Hz up to 0.45 of the loop rate, in
 /// 0.5 % steps.
-pub fn model_margin(lin: &BenchLinear, ctl: &Controller, kp_d_v_per_m: f64) -> Option<ModelMargin> {
+pub fn model_margin(
+    lin: &BenchLinear,
+    ctl: &Controller,
+    kp_d_v_per_m: f64,
+    delay_periods: f64,
+) -> Option<ModelMargin> {
     let top = 0.45 / ctl.ts;
     let mut f = 1.0;
     let mut prev: Option<(f64, f64, f64)> = None;
     while f < top {
-        let l = loop_gain(lin, ctl, kp_d_v_per_m, f)?;
+        let l = loop_gain(lin, ctl, kp_d_v_per_m, delay_periods, f)?;
         let (mag, mut ph) = polar(l);
         ph = ph.to_degrees();
         if let Some((pf, pmag, pph)) = prev {
@@ -428,19 +445,13 @@ mod tests {
         );
     }
 
-    /// The closed loop turns the stiffness into a velocity compliance at low frequency
-    /// (P control of an integrating valve): |Z| ∝ f, phase +90°; Gcf1 lowers it.
     fn margin_of(name: &str, factor: f64) -> ModelMargin {
         let bench = BenchConfig::shipped();
         let ctl = Controller::new(&bench, bench.plant_constants(), Mode::None).unwrap();
         let mut p = PlantParams::default();
         p.scale(name, factor).unwrap();
-        model_margin(
-            &linearise_bench(&p),
-            &ctl,
-            bench.disturbance_loop().kp_v_per_m,
-        )
-        .unwrap()
+        let kp_d = bench.disturbance_loop().kp_v_per_m;
+        model_margin(&linearise_bench(&p), &ctl, kp_d, SYNC_DELAY_PERIODS).unwrap()
     }
 
     /// The loop gain is linear in the valve's spool gain: the margin scales by exactly its
@@ -474,6 +485,8 @@ mod tests {
         assert!(soft.gain_margin > nominal.gain_margin && nominal.gain_margin > stiff.gain_margin);
     }
 
+    /// The closed loop turns the stiffness into a velocity compliance at low frequency
+    /// (P control of an integrating valve): |Z| ∝ f, phase +90°; Gcf1 lowers it.
     #[test]
     fn the_closed_loop_compliance_grows_with_frequency_and_gcf1_lowers_it() {
         let (lin, bench, _) = setup();

@@ -63,13 +63,11 @@ pub struct AdaptiveBound {
     pub allowed_factor: f64,
     /// The bench's: max_gain_ratio · (1 + k_adapt_max_pa / (2(p_s − p_0))).
     pub bench_factor: f64,
+    /// bench_factor ≤ allowed_factor.
+    pub within: bool,
 }
 
 impl AdaptiveBound {
-    pub fn within(&self) -> bool {
-        self.bench_factor <= self.allowed_factor
-    }
-
     /// The largest `gcf3.max_gain_ratio` the set allows with the bench's Gcf2 bound.
     pub fn max_gain_ratio(&self, bench: &BenchConfig) -> f64 {
         self.allowed_factor / gcf2_factor(bench)
@@ -113,11 +111,13 @@ pub fn bound(set: &[Variation], bench: &BenchConfig) -> Result<AdaptiveBound, Bo
             margin,
         });
     }
+    let (allowed_factor, bench_factor) = (margin / SET_RESERVE, adaptive_factor(bench));
     Ok(AdaptiveBound {
         worst,
         worst_margin: margin,
-        allowed_factor: margin / SET_RESERVE,
-        bench_factor: adaptive_factor(bench),
+        allowed_factor,
+        bench_factor,
+        within: bench_factor <= allowed_factor,
     })
 }
 
@@ -134,11 +134,57 @@ pub fn plants(plant: &PlantParams) -> Vec<(String, PlantParams)> {
     v
 }
 
-/// The model's margin of the uncompensated loop (the bench's own gains) on `plant`.
+/// The model's margin of the uncompensated loop (the bench's own gains) on `plant`, with
+/// the commands acting one period after their samples (CANopen's SYNC semantics).
 pub fn model_margin(bench: &BenchConfig, plant: &PlantParams) -> Option<ModelMargin> {
+    model_margin_at(bench, plant, model::SYNC_DELAY_PERIODS)
+}
+
+/// As `model_margin` with the commands acting `delay_periods` after their samples.
+pub fn model_margin_at(
+    bench: &BenchConfig,
+    plant: &PlantParams,
+    delay_periods: f64,
+) -> Option<ModelMargin> {
     let ctl = model::Controller::new(bench, bench.plant_constants(), Mode::None)?;
     let kp_d = bench.disturbance_loop().kp_v_per_m;
-    model::model_margin(&model::linearise_bench(plant), &ctl, kp_d)
+    model::model_margin(&model::linearise_bench(plant), &ctl, kp_d, delay_periods)
+}
+
+/// The transport delay as a design choice (the model only): for a command delay (periods),
+/// the margin on the plant given, the worst over the set and the Gcf2 × Gcf3 factor it allows.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct DelayStudy {
+    pub delay_periods: f64,
+    pub nominal_margin: Option<f64>,
+    pub worst_margin: Option<f64>,
+    pub allowed_factor: Option<f64>,
+}
+
+/// The delays compared: SYNC semantics (1), a command sent 0.6 of a period after its
+/// samples (the receive deadline, then the computation) to valves that apply it at once, and
+/// none.
+pub const STUDY_DELAYS: [f64; 3] = [1.0, 0.6, 0.0];
+
+/// The model's margins for each of `STUDY_DELAYS` over the set around `plant`.
+pub fn delay_study(bench: &BenchConfig, plant: &PlantParams) -> Vec<DelayStudy> {
+    let set = plants(plant);
+    STUDY_DELAYS
+        .iter()
+        .map(|&d| {
+            let margins: Vec<Option<f64>> = set
+                .iter()
+                .map(|(_, p)| model_margin_at(bench, p, d).map(|m| m.gain_margin))
+                .collect();
+            let worst = margins.iter().flatten().copied().reduce(f64::min);
+            DelayStudy {
+                delay_periods: d,
+                nominal_margin: margins[0],
+                worst_margin: worst,
+                allowed_factor: worst.map(|w| w / SET_RESERVE),
+            }
+        })
+        .collect()
 }
 
 /// The set around `plant` with the model's margins only (what `check` can know without
@@ -186,5 +232,28 @@ mod tests {
             "{e}"
         );
         assert_eq!(bound(&[], &bench), Err(BoundError::NoMargin));
+    }
+
+    /// A shorter transport delay buys margin: each plant's margin grows as the delay falls
+    /// (the linear model: 1.94 at one period, 2.24 at 0.6, 3.02 without, nominal).
+    #[test]
+    fn a_shorter_command_delay_raises_every_margin() {
+        let bench = BenchConfig::shipped();
+        let s = delay_study(&bench, &PlantParams::default());
+        assert_eq!(s.len(), 3);
+        let nominal: Vec<f64> = s.iter().map(|d| d.nominal_margin.unwrap()).collect();
+        for (got, want) in nominal.iter().zip([1.94, 2.24, 3.02]) {
+            assert!((got / want - 1.0).abs() < 0.03, "{nominal:?}");
+        }
+        assert!(
+            s.windows(2).all(|w| w[1].worst_margin > w[0].worst_margin),
+            "{s:?}"
+        );
+        assert_eq!(
+            s[0].worst_margin,
+            bound(&model_set(&bench, &PlantParams::default()), &bench)
+                .ok()
+                .map(|b| b.worst_margin)
+        );
     }
 }

@@ -47,8 +47,8 @@ fn margin_check(a: &RunArgs, p: &Prepared) -> Result<(), CliError> {
     let adapts = p.plan.runs.iter().any(|r| r.mode.uses_gcf2_gcf3());
     let problem = match stability::bound(&stability::model_set(&p.cfg, &p.plant), &p.cfg) {
         Err(e) => Some(e.to_string()),
-        Ok(b) if adapts && !b.within() => Some(format!(
-            "Gcf2 and Gcf3 may raise the force loop's gain by {:.3} (gcf3.max_gain_ratio {} x Gcf2's {:.4}), but the plant set allows {:.3} (the worst plant, {}, has a gain margin of {:.2}; / {} in reserve): {} (`hivc-bench margin` measures it), or pass --beyond-margin for a stability study",
+        Ok(b) if adapts && !b.within => Some(format!(
+            "Gcf2 and Gcf3 may raise the force loop's gain by {:.3} (gcf3.max_gain_ratio {} x Gcf2's {:.4}), but the plant set allows {:.3} (the worst plant, {}, has a gain margin of {:.2}; / {} in reserve): {} (`hivc-bench margin` measures it)",
             b.bench_factor,
             p.cfg.gcf3().max_gain_ratio,
             stability::gcf2_factor(&p.cfg),
@@ -57,11 +57,12 @@ fn margin_check(a: &RunArgs, p: &Prepared) -> Result<(), CliError> {
             b.worst_margin,
             stability::SET_RESERVE,
             match b.max_gain_ratio(&p.cfg) {
+                _ if b.allowed_factor < 1.0 => "the set leaves Gcf2 and Gcf3 no room at all: play modes without them (none, gcf1), or lower force_loop.kp and kd".into(),
                 r if r >= 1.0 => format!("lower gcf3.max_gain_ratio to {r:.3} or below"),
-                _ => "with Gcf2's bound alone above it there is no room for Gcf3: lower gcf2.k_adapt_max_pa, or play modes without Gcf2 + Gcf3 (none, gcf1)".into(),
+                _ => "Gcf2's bound alone exceeds it: lower gcf2.k_adapt_max_pa, or play modes without Gcf2 + Gcf3 (none, gcf1)".into(),
             },
         )),
-        Ok(_) => None,
+        Ok(_) => run_plants_problem(p),
     };
     match problem {
         None => Ok(()),
@@ -70,10 +71,53 @@ fn margin_check(a: &RunArgs, p: &Prepared) -> Result<(), CliError> {
             Ok(())
         }
         Some(why) => Err(CliError::Input(format!(
-            "{}: {why}",
+            "{}: {why}; or pass --beyond-margin for a stability study",
             p.texts.bench.1.display()
         ))),
     }
+}
+
+/// A run whose own plant factors (a profile's `plant` / `plant_variations`) leave the loop
+/// less margin than its mode needs (Gcf2 × Gcf3's factor where it adapts, 1 elsewhere, each
+/// times the reserve): the model on that plant alone (the set is the plant file's).
+fn run_plants_problem(p: &Prepared) -> Option<String> {
+    use crate::analysis::stability;
+    let mut seen: Vec<(Vec<(&str, f64)>, bool)> = Vec::new();
+    for r in &p.plan.runs {
+        let factors: Vec<(&str, f64)> = r.plant_factors().collect();
+        let adapts = r.mode.uses_gcf2_gcf3();
+        if factors.is_empty() || seen.iter().any(|(f, a)| *f == factors && *a == adapts) {
+            continue;
+        }
+        seen.push((factors.clone(), adapts));
+        let mut plant = p.plant;
+        if factors.iter().any(|(k, f)| plant.scale(k, *f).is_err()) {
+            continue; // refused by the plant's own check already
+        }
+        let need = if adapts {
+            stability::adaptive_factor(&p.cfg)
+        } else {
+            1.0
+        };
+        let margin = stability::model_margin(&p.cfg, &plant).map(|m| m.gain_margin);
+        if margin.is_none_or(|m| m < need * stability::SET_RESERVE) {
+            return Some(format!(
+                "run {} ({}): on its plant ({}) the force loop's gain margin is {} (the linearised bench), below the {:.3} its mode needs ({:.3} x {} in reserve); narrow the run's plant factors",
+                r.index,
+                r.name,
+                factors
+                    .iter()
+                    .map(|(k, f)| format!("{k} x{f}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                margin.map_or("not found".to_string(), |m| format!("{m:.2}")),
+                need * stability::SET_RESERVE,
+                need,
+                stability::SET_RESERVE,
+            ));
+        }
+    }
+    None
 }
 
 /// The preflight `check` and `run` share (the same folder rules and disk arithmetic).

@@ -53,6 +53,12 @@ pub enum Invalid {
         corner_hz: f64,
         from_s: f64,
     },
+    /// The `oscillation_rms_n` limit tripped during the run (it may have rung before the
+    /// window, or stopped ringing in it): indicated, so the run went on, but not scored.
+    OscillationLimit {
+        rms_n: f64,
+        at_s: f64,
+    },
 }
 
 impl std::fmt::Display for Invalid {
@@ -81,6 +87,10 @@ impl std::fmt::Display for Invalid {
             } => write!(
                 f,
                 "oscillating: the force error above {corner_hz:.0} Hz reached {rms_n:.1} N rms from {from_s:.2} s into the window ({floor_n:.1} N at rest)"
+            ),
+            Invalid::OscillationLimit { rms_n, at_s } => write!(
+                f,
+                "oscillating: the oscillation_rms_n limit tripped at {at_s:.3} s ({rms_n:.1} N rms)"
             ),
         }
     }
@@ -214,7 +224,14 @@ pub fn invalid(f: &Finished) -> Option<Invalid> {
             from_s: o.from_s,
         });
     }
-    None
+    let ringing = bench_config::LimitId::OscillationRmsN;
+    r.indications
+        .iter()
+        .find(|t| t.cause == crate::rt::trip::Cause::Limit { detector: ringing })
+        .map(|t| Invalid::OscillationLimit {
+            rms_n: t.value,
+            at_s: t.cycle as f64 * f.spec.timing.ts,
+        })
 }
 
 /// Scores every finished run: one pass for the baselines, one for the entries (the whole

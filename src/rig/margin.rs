@@ -29,6 +29,9 @@ mode = "none"
 /// A hold oscillates when the force error's spread in its last 400 ms is this many times
 /// the nominal loop's (the load cell's noise and nothing else).
 pub const OSCILLATION_FACTOR: f64 = 4.0;
+/// A hold whose force error spreads this much (N) at the bench's own gains rings already
+/// (the load cell's noise is 2 N rms): the loop has no margin to measure.
+pub const RINGING_AT_GAIN_ONE_N: f64 = 20.0;
 /// The bound on Gcf3's gain ratio keeps this factor of the measured gain margin in reserve
 /// (1.3: about 2.3 dB).
 pub const GCF3_RESERVE: f64 = 1.3;
@@ -60,7 +63,8 @@ pub struct Margin {
     /// 1/|L| where ∠L crosses −180° (the sweep's cross-check of `gain_margin`).
     pub sweep_gain_margin: Option<f64>,
     pub sweep_phase_crossover_hz: Option<f64>,
-    /// gain margin / `GCF3_RESERVE`, at least 1.
+    /// The largest `gcf3.max_gain_ratio` the plant set allows with Gcf2's bound (`run`);
+    /// `analyse` alone gives the single plant's gain margin / `GCF3_RESERVE`, at least 1.
     pub suggested_gcf3_max_gain_ratio: Option<f64>,
     /// The plant set (`analysis::stability`): each plant's sweep margin (on the emulator)
     /// and the model's, the first the plant given.
@@ -69,6 +73,8 @@ pub struct Margin {
     /// bound can be given.
     pub bound: Option<AdaptiveBound>,
     pub bound_error: Option<String>,
+    /// The model's margins with a shorter command delay (the transport as a design choice).
+    pub delay_study: Vec<stability::DelayStudy>,
 }
 
 /// Standard deviation of `x` (0 when empty).
@@ -228,6 +234,7 @@ pub fn analyse(trials: Vec<GainTrial>, loop_gain: Vec<LoopGainPoint>) -> Margin 
         plant_set: Vec::new(),
         bound: None,
         bound_error: None,
+        delay_study: Vec::new(),
     }
 }
 
@@ -366,9 +373,12 @@ impl Rig<'_> {
             let sub = format!("gain-{factor:.2}");
             let e = self.play(self.opts, &cfg, MARGIN_PROFILE, &sub, &["force_error_n"])?;
             let (tail_std_n, tail_hz) = tail_of(&e[0], cfg.period_s());
+            // the nominal gains themselves may ring (a stiff plant): then there is no margin
             let osc = trials
                 .first()
-                .is_some_and(|n| oscillates(tail_std_n, n.tail_std_n));
+                .map_or(tail_std_n > RINGING_AT_GAIN_ONE_N, |n| {
+                    oscillates(tail_std_n, n.tail_std_n)
+                });
             trials.push(GainTrial {
                 factor,
                 tail_std_n,
@@ -436,6 +446,9 @@ pub fn run(rig: &Rig, (step, max): (f64, f64)) -> Result<Margin, MarginError> {
         Ok(b) => m.bound = Some(b),
         Err(e) => m.bound_error = Some(e.to_string()),
     }
+    m.delay_study = stability::delay_study(&cfg, &rig.opts.plant);
+    // the suggestion is the set's, not the single plant's
+    m.suggested_gcf3_max_gain_ratio = m.bound.as_ref().map(|b| b.max_gain_ratio(&cfg));
     Ok(m)
 }
 
@@ -459,6 +472,11 @@ pub fn describe(m: &Margin) -> String {
         );
     }
     match (m.gain_margin, m.gain_margin_db, m.phase_crossover_hz) {
+        (Some(g), _, Some(hz)) if g <= 1.0 => {
+            s += &format!(
+                "no gain margin: the loop already oscillates at its own gains (~{hz:.0} Hz)\n"
+            );
+        }
         (Some(g), Some(db), Some(hz)) => {
             s += &format!("gain margin {g:.2} ({db:.1} dB), oscillating at ~{hz:.0} Hz\n");
         }
@@ -469,11 +487,6 @@ pub fn describe(m: &Margin) -> String {
     }
     if let (Some(g), Some(hz)) = (m.sweep_gain_margin, m.sweep_phase_crossover_hz) {
         s += &format!("sweep cross-check: gain margin {g:.2} at the phase crossover {hz:.0} Hz\n");
-    }
-    if let Some(r) = m.suggested_gcf3_max_gain_ratio {
-        s += &format!(
-            "this plant alone: gcf3.max_gain_ratio up to {r:.2} (the gain margin / {GCF3_RESERVE})\n"
-        );
     }
     s + &describe_set(m)
 }
@@ -495,22 +508,49 @@ fn describe_set(m: &Margin) -> String {
         );
     }
     if let Some(b) = &m.bound {
+        let room = match m.suggested_gcf3_max_gain_ratio {
+            _ if b.allowed_factor < 1.0 => "no room for Gcf2 and Gcf3 at all".to_string(),
+            Some(r) if r >= 1.0 => format!("gcf3.max_gain_ratio up to {r:.3}"),
+            _ => "Gcf2's bound alone is above it".to_string(),
+        };
         s += &format!(
-            "worst: {} at {:.2}; Gcf2 x Gcf3 may raise the loop gain by at most {:.3} (/ {}); this bench: {:.3} = gcf3.max_gain_ratio x (1 + gcf2.k_adapt_max_pa / (2 (p_s - p_0))): {}\n",
+            "worst: {} at {:.2}; Gcf2 x Gcf3 may raise the loop gain by at most {:.3} (/ {}): {room}; this bench: {:.3} = gcf3.max_gain_ratio x (1 + gcf2.k_adapt_max_pa / (2 (p_s - p_0))): {}\n",
             b.worst,
             b.worst_margin,
             b.allowed_factor,
             stability::SET_RESERVE,
             b.bench_factor,
-            if b.within() {
+            if b.within {
                 "within"
             } else {
-                "TOO HIGH: `check` refuses this bench"
+                "TOO HIGH for the measured set"
             }
         );
+        // `check` cannot run the bench: it holds the bench to the model's column alone
+        let model_worst = m
+            .plant_set
+            .iter()
+            .filter_map(|v| v.model.map(|x| x.gain_margin))
+            .reduce(f64::min);
+        if let Some(w) = model_worst {
+            s += &format!(
+                "`check` and `run` hold the bench to the model's column: at most {:.3}\n",
+                w / stability::SET_RESERVE
+            );
+        }
     }
     if let Some(e) = &m.bound_error {
         s += &format!("no Gcf2/Gcf3 bound: {e}\n");
+    }
+    s += "the command delay as a design choice (model): delay (periods)  margin  worst of the set  Gcf2 x Gcf3 allowed\n";
+    for d in &m.delay_study {
+        s += &format!(
+            "{:>43.1} {:>7} {:>17} {:>20}\n",
+            d.delay_periods,
+            cell(d.nominal_margin, 2),
+            cell(d.worst_margin, 2),
+            cell(d.allowed_factor, 3),
+        );
     }
     s
 }

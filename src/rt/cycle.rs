@@ -224,7 +224,8 @@ struct Loop<'a> {
     last_overrun: bool,
     ring_full: bool,
     missing: PerDevice<u64>,
-    indications: [Option<Trip>; 9],
+    /// Each limit's first, the overruns', the valves' first flags and EMCY warnings.
+    indications: [Option<Trip>; 16],
     to_safe: Option<u64>,
     to_stop: Option<u64>,
     window_cycles: u64,
@@ -260,7 +261,7 @@ impl<'a> Loop<'a> {
             last_overrun: false,
             ring_full: false,
             missing: PerDevice::splat(0),
-            indications: [None; 9],
+            indications: [None; 16],
             to_safe: None,
             to_stop: None,
             window_cycles: 0,

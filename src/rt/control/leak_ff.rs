@@ -10,6 +10,11 @@ use bench_config::PlantConstants;
 /// Both metering edges carry the flow: ps − p1 = p2 − p0 = (ps − p0 − p_L)/2 (c = 2).
 const FLOW_CONSTANT: f64 = 2.0;
 
+/// The term never asks for more than this (V): Table 1's leakage needs 0.053 V at the stall
+/// load; every volt the model gets wrong is 1/(kp·K_F) ≈ 5 kN of static error, so a leakage
+/// set far too high must not drive the rod across the bench.
+pub const MAX_LEAKAGE_FF_V: f64 = 0.1;
+
 /// The valve command (V) that supplies `gain` × the leakage C_ip·p_L at the load pressure
 /// p_L = F_r / A_p of the set-point `force_ref_n`, through the flow gain at that load and the
 /// measured supply `p_s_pa` (p_L clipped to ±0.9 of the pressure drop, as the flow gain).
@@ -20,7 +25,7 @@ pub fn leakage_ff_v(k: &PlantConstants, gain: f64, force_ref_n: f64, p_s_pa: f64
     let dp = (p_s_pa - k.p_0_pa).max(0.1 * (k.p_s_pa - k.p_0_pa));
     let p_l = (force_ref_n / k.a_p_m2).max(-0.9 * dp).min(0.9 * dp);
     let k_q = flow_gain(k, p_s_pa, p_l, p_l.signum(), FLOW_CONSTANT);
-    gain * k.c_ip_m3_s_pa * p_l / k_q
+    (gain * k.c_ip_m3_s_pa * p_l / k_q).clamp(-MAX_LEAKAGE_FF_V, MAX_LEAKAGE_FF_V)
 }
 
 #[cfg(test)]
@@ -47,9 +52,18 @@ mod tests {
             leakage_ff_v(&k, 0.0, 2000.0, 1e7).to_bits(),
             0.0f64.to_bits()
         );
-        // a set-point beyond the stall force or a pump that is off stays finite
+        // a set-point beyond the stall force or a pump that is off stays finite and bounded
         for (f, p_s) in [(1e7, 1e7), (-1e7, 1e7), (2000.0, 0.0), (2000.0, -1e6)] {
-            assert!(leakage_ff_v(&k, 1.0, f, p_s).is_finite(), "{f} {p_s}");
+            let u = leakage_ff_v(&k, 1.0, f, p_s);
+            assert!(
+                u.is_finite() && u.abs() <= MAX_LEAKAGE_FF_V,
+                "{f} {p_s}: {u}"
+            );
         }
+        let leaky = PlantConstants {
+            c_ip_m3_s_pa: 1e-11,
+            ..k
+        };
+        assert_eq!(leakage_ff_v(&leaky, 2.0, 3000.0, 1e7), MAX_LEAKAGE_FF_V);
     }
 }
