@@ -237,3 +237,76 @@ fn no_limit_cycle_anywhere_in_the_plant_set() {
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
+
+/// `check` holds each run's own plant factors to the model's margin on that plant (its
+/// mode's need), refuses a supply factor below the supply limit even with `--beyond-margin`
+/// (the run could only stop the campaign at rest), and holds a profile without an adapting
+/// mode to its own plant only.
+#[test]
+fn check_holds_each_runs_plant_to_the_margin() {
+    let sine =
+        r#"disturbance = { type = "sine", amplitude_mm = 2.0, frequency_hz = 1.0, cycles = 2 }"#;
+    let write = |name: &str, text: String| {
+        let p = tmp(&format!("{name}.toml"));
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    let ringing = write(
+        "margin-run-plant",
+        format!(
+            "name = \"m\"\n[[runs]]\n{sine}\nmode = \"gcf2_gcf3\"\nplant = {{ \"coupling.k_n_m\" = 1.5, \"tested.valve.k_sv_m_per_v\" = 1.5, \"fluid.beta_e_pa\" = 1.5 }}\n"
+        ),
+    );
+    let o = hivc(&["check", ringing.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("run 1 (")
+            && err.contains("gain margin is")
+            && err.contains("narrow the run's plant factors"),
+        "{err}"
+    );
+    let o = hivc(&["check", ringing.to_str().unwrap(), "--beyond-margin"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("warning: --beyond-margin"));
+    // a supply factor below the supply limit: refused, --beyond-margin or not
+    let low = write(
+        "margin-run-supply",
+        format!(
+            "name = \"m\"\n[[runs]]\n{sine}\nmode = \"none\"\nplant = {{ \"fluid.p_s_pa\" = 0.6 }}\n"
+        ),
+    );
+    for extra in [None, Some("--beyond-margin")] {
+        let mut args = vec!["check", low.to_str().unwrap()];
+        args.extend(extra);
+        let o = hivc(&args);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}");
+        assert!(String::from_utf8_lossy(&o.stderr).contains("below the supply limit"));
+    }
+    // a bench whose loop the stiff end of the set makes unstable still plays mode none on
+    // its own plant (the set bounds Gcf2 and Gcf3 only)
+    let bench = bench_with("margin-kp", &[("kp = 0.25 ", "kp = 0.36 ")]);
+    let none = write(
+        "margin-none",
+        format!("name = \"m\"\n[[runs]]\n{sine}\nmode = \"none\"\n"),
+    );
+    let o = hivc(&[
+        "check",
+        none.to_str().unwrap(),
+        "--bench",
+        bench.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let adapt = write(
+        "margin-adapt",
+        format!("name = \"m\"\n[[runs]]\n{sine}\nmode = \"compound\"\n"),
+    );
+    let o = hivc(&[
+        "check",
+        adapt.to_str().unwrap(),
+        "--bench",
+        bench.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unstable at its own gains"));
+}

@@ -65,12 +65,14 @@ pub struct AdaptiveBound {
     pub bench_factor: f64,
     /// bench_factor ≤ allowed_factor.
     pub within: bool,
+    /// Gcf2's share of the bench's factor, 1 + K_max / (2(p_s − p_0)).
+    pub gcf2_factor: f64,
 }
 
 impl AdaptiveBound {
     /// The largest `gcf3.max_gain_ratio` the set allows with the bench's Gcf2 bound.
-    pub fn max_gain_ratio(&self, bench: &BenchConfig) -> f64 {
-        self.allowed_factor / gcf2_factor(bench)
+    pub fn max_gain_ratio(&self) -> f64 {
+        self.allowed_factor / self.gcf2_factor
     }
 }
 
@@ -118,6 +120,7 @@ pub fn bound(set: &[Variation], bench: &BenchConfig) -> Result<AdaptiveBound, Bo
         allowed_factor,
         bench_factor,
         within: bench_factor <= allowed_factor,
+        gcf2_factor: gcf2_factor(bench),
     })
 }
 

@@ -38,32 +38,18 @@ fn out_folder(a: &RunArgs, p: &Prepared) -> (std::path::PathBuf, Reuse) {
     (out, reuse)
 }
 
-/// Whether the force loop with Gcf2's and Gcf3's bounds is stable over the plant set around
-/// the plant (the linearised whole bench, `analysis::stability`): the bounds matter only
-/// where a run adapts; a loop that cannot be shown stable at its own gains is refused for
-/// every profile. `--beyond-margin` turns the refusal into a warning.
+/// Whether the force loop can be shown stable (the linearised whole bench,
+/// `analysis::stability`): where a run adapts, Gcf2's and Gcf3's bounds over the plant set
+/// around the plant; a profile without an adapting mode, its own plant with the reserve;
+/// each run's own plant factors on that plant. `--beyond-margin` turns a refusal into a
+/// warning.
 fn margin_check(a: &RunArgs, p: &Prepared) -> Result<(), CliError> {
-    use crate::analysis::stability;
-    let adapts = p.plan.runs.iter().any(|r| r.mode.uses_gcf2_gcf3());
-    let problem = match stability::bound(&stability::model_set(&p.cfg, &p.plant), &p.cfg) {
-        Err(e) => Some(e.to_string()),
-        Ok(b) if adapts && !b.within => Some(format!(
-            "Gcf2 and Gcf3 may raise the force loop's gain by {:.3} (gcf3.max_gain_ratio {} x Gcf2's {:.4}), but the plant set allows {:.3} (the worst plant, {}, has a gain margin of {:.2}; / {} in reserve): {} (`hivc-bench margin` measures it)",
-            b.bench_factor,
-            p.cfg.gcf3().max_gain_ratio,
-            stability::gcf2_factor(&p.cfg),
-            b.allowed_factor,
-            b.worst,
-            b.worst_margin,
-            stability::SET_RESERVE,
-            match b.max_gain_ratio(&p.cfg) {
-                _ if b.allowed_factor < 1.0 => "the set leaves Gcf2 and Gcf3 no room at all: play modes without them (none, gcf1), or lower force_loop.kp and kd".into(),
-                r if r >= 1.0 => format!("lower gcf3.max_gain_ratio to {r:.3} or below"),
-                _ => "Gcf2's bound alone exceeds it: lower gcf2.k_adapt_max_pa, or play modes without Gcf2 + Gcf3 (none, gcf1)".into(),
-            },
-        )),
-        Ok(_) => run_plants_problem(p),
-    };
+    if let Some(why) = supply_problem(p) {
+        return Err(CliError::Input(format!("{}: {why}", p.plan.file.display())));
+    }
+    let problem = bench_problem(p)
+        .map(|why| format!("{}: {why}", p.texts.bench.1.display()))
+        .or_else(|| run_plants_problem(p).map(|why| format!("{}: {why}", p.plan.file.display())));
     match problem {
         None => Ok(()),
         Some(why) if a.beyond_margin => {
@@ -71,18 +57,74 @@ fn margin_check(a: &RunArgs, p: &Prepared) -> Result<(), CliError> {
             Ok(())
         }
         Some(why) => Err(CliError::Input(format!(
-            "{}: {why}; or pass --beyond-margin for a stability study",
-            p.texts.bench.1.display()
+            "{why}; or pass --beyond-margin for a stability study"
         ))),
     }
 }
 
-/// A run whose own plant factors (a profile's `plant` / `plant_variations`) leave the loop
+/// The bench against the plant file: the set's bound where a run adapts, else the plant's own
+/// margin.
+fn bench_problem(p: &Prepared) -> Option<String> {
+    use crate::analysis::stability;
+    if !p.plan.runs.iter().any(|r| r.mode.uses_gcf2_gcf3()) {
+        let m = stability::model_margin(&p.cfg, &p.plant).map(|m| m.gain_margin);
+        return m.is_none_or(|m| m < stability::SET_RESERVE).then(|| {
+            format!(
+                "the force loop's gain margin on this plant is {} (the linearised bench), below the reserve of {}: lower force_loop.kp and kd",
+                m.map_or("not found".to_string(), |m| format!("{m:.2}")),
+                stability::SET_RESERVE
+            )
+        });
+    }
+    let b = match stability::bound(&stability::model_set(&p.cfg, &p.plant), &p.cfg) {
+        Err(e) => return Some(e.to_string()),
+        Ok(b) if b.within => return None,
+        Ok(b) => b,
+    };
+    let advice = match b.max_gain_ratio() {
+        _ if b.allowed_factor < 1.0 => "the set leaves Gcf2 and Gcf3 no room at all: play modes without them (none, gcf1), or lower force_loop.kp and kd".to_string(),
+        r if r >= 1.0 => format!("lower gcf3.max_gain_ratio to {r:.3} or below"),
+        _ => "Gcf2's bound alone exceeds it: lower gcf2.k_adapt_max_pa, or play modes without Gcf2 + Gcf3 (none, gcf1)".to_string(),
+    };
+    Some(format!(
+        "Gcf2 and Gcf3 may raise the force loop's gain by {:.3} (gcf3.max_gain_ratio {} x Gcf2's {:.4}), but the plant set allows {:.3} (its worst plant, {} of the plant given, has a model gain margin of {:.2}; / {} in reserve): {advice} (`hivc-bench margin` also measures it)",
+        b.bench_factor,
+        p.cfg.gcf3().max_gain_ratio,
+        stability::gcf2_factor(&p.cfg),
+        b.allowed_factor,
+        b.worst,
+        b.worst_margin,
+        stability::SET_RESERVE,
+    ))
+}
+
+/// The first run whose plant factors put the supply below the supply limit: it could only
+/// stop the campaign at rest.
+fn supply_problem(p: &Prepared) -> Option<String> {
+    let supply_min_pa = p.plan.limits.supply_pressure_min_pa.bound;
+    p.plan.runs.iter().find_map(|r| {
+        let mut plant = p.plant;
+        let factors: Vec<(&str, f64)> = r.plant_factors().collect();
+        if factors.iter().any(|(k, f)| plant.scale(k, *f).is_err()) {
+            return None;
+        }
+        (plant.fluid.p_s_pa < supply_min_pa).then(|| {
+            format!(
+                "run {} ({}): its plant factors give a supply of {:.0} Pa, below the supply limit supply_pressure_min_pa = {:.0} Pa: it would stop the campaign at rest",
+                r.index, r.name, plant.fluid.p_s_pa, supply_min_pa
+            )
+        })
+    })
+}
+
+/// Runs whose own plant factors (a profile's `plant` / `plant_variations`) leave the loop
 /// less margin than its mode needs (Gcf2 × Gcf3's factor where it adapts, 1 elsewhere, each
-/// times the reserve): the model on that plant alone (the set is the plant file's).
+/// times the reserve; the model on that plant alone): the first, and how many more.
 fn run_plants_problem(p: &Prepared) -> Option<String> {
     use crate::analysis::stability;
     let mut seen: Vec<(Vec<(&str, f64)>, bool)> = Vec::new();
+    let mut first: Option<String> = None;
+    let mut more = 0usize;
     for r in &p.plan.runs {
         let factors: Vec<(&str, f64)> = r.plant_factors().collect();
         let adapts = r.mode.uses_gcf2_gcf3();
@@ -94,30 +136,40 @@ fn run_plants_problem(p: &Prepared) -> Option<String> {
         if factors.iter().any(|(k, f)| plant.scale(k, *f).is_err()) {
             continue; // refused by the plant's own check already
         }
+        let named = factors
+            .iter()
+            .map(|(k, f)| format!("{k} x{f}"))
+            .collect::<Vec<_>>()
+            .join(", ");
         let need = if adapts {
             stability::adaptive_factor(&p.cfg)
         } else {
             1.0
         };
         let margin = stability::model_margin(&p.cfg, &plant).map(|m| m.gain_margin);
-        if margin.is_none_or(|m| m < need * stability::SET_RESERVE) {
-            return Some(format!(
-                "run {} ({}): on its plant ({}) the force loop's gain margin is {} (the linearised bench), below the {:.3} its mode needs ({:.3} x {} in reserve); narrow the run's plant factors",
+        let why = if margin.is_none_or(|m| m < need * stability::SET_RESERVE) {
+            Some(format!(
+                "run {} ({}): on its plant ({named}) the force loop's gain margin is {} (the linearised bench), below the {:.3} its mode needs ({:.3} x {} in reserve); narrow the run's plant factors",
                 r.index,
                 r.name,
-                factors
-                    .iter()
-                    .map(|(k, f)| format!("{k} x{f}"))
-                    .collect::<Vec<_>>()
-                    .join(", "),
                 margin.map_or("not found".to_string(), |m| format!("{m:.2}")),
                 need * stability::SET_RESERVE,
                 need,
                 stability::SET_RESERVE,
-            ));
+            ))
+        } else {
+            None
+        };
+        match (&first, why) {
+            (None, Some(w)) => first = Some(w),
+            (Some(_), Some(_)) => more += 1,
+            _ => {}
         }
     }
-    None
+    first.map(|w| match more {
+        0 => w,
+        n => format!("{w} (and {n} more runs' plants)"),
+    })
 }
 
 /// The preflight `check` and `run` share (the same folder rules and disk arithmetic).

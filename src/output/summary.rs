@@ -90,7 +90,7 @@ impl std::fmt::Display for Invalid {
             ),
             Invalid::OscillationLimit { rms_n, at_s } => write!(
                 f,
-                "oscillating: the oscillation_rms_n limit tripped at {at_s:.3} s ({rms_n:.1} N rms)"
+                "oscillating: the oscillation_rms_n limit tripped {at_s:.3} s into the run ({rms_n:.1} N rms)"
             ),
         }
     }

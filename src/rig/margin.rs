@@ -51,8 +51,11 @@ pub struct GainTrial {
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Margin {
     pub trials: Vec<GainTrial>,
-    /// None: no factor up to the largest tried made the loop oscillate.
+    /// None: no factor up to the largest tried made the loop oscillate, or the bench's own
+    /// gains already do (`oscillates_at_own_gains`).
     pub gain_margin: Option<f64>,
+    /// The first trial, at the bench's own gains, rang: there is no margin.
+    pub oscillates_at_own_gains: bool,
     pub gain_margin_db: Option<f64>,
     pub phase_crossover_hz: Option<f64>,
     /// The loop gain measured at each injected frequency.
@@ -218,10 +221,12 @@ pub fn crossovers(pts: &[LoopGainPoint]) -> (Crossover, Crossover) {
 /// the loop-gain sweep.
 pub fn analyse(trials: Vec<GainTrial>, loop_gain: Vec<LoopGainPoint>) -> Margin {
     let first = trials.iter().find(|t| t.oscillates).copied();
-    let gm = first.map(|t| t.factor);
+    let at_own = trials.first().is_some_and(|t| t.oscillates);
+    let gm = first.map(|t| t.factor).filter(|_| !at_own);
     let (gx, px) = crossovers(&loop_gain);
     Margin {
         gain_margin: gm,
+        oscillates_at_own_gains: at_own,
         gain_margin_db: gm.map(|g| 20.0 * g.log10()),
         phase_crossover_hz: first.map(|t| t.tail_hz),
         gain_crossover_hz: gx.map(|x| x.0),
@@ -447,8 +452,12 @@ pub fn run(rig: &Rig, (step, max): (f64, f64)) -> Result<Margin, MarginError> {
         Err(e) => m.bound_error = Some(e.to_string()),
     }
     m.delay_study = stability::delay_study(&cfg, &rig.opts.plant);
-    // the suggestion is the set's, not the single plant's
-    m.suggested_gcf3_max_gain_ratio = m.bound.as_ref().map(|b| b.max_gain_ratio(&cfg));
+    // the suggestion is the set's, not the single plant's; none where the set leaves no room
+    m.suggested_gcf3_max_gain_ratio = m
+        .bound
+        .as_ref()
+        .map(|b| b.max_gain_ratio())
+        .filter(|r| *r >= 1.0);
     Ok(m)
 }
 
@@ -472,7 +481,7 @@ pub fn describe(m: &Margin) -> String {
         );
     }
     match (m.gain_margin, m.gain_margin_db, m.phase_crossover_hz) {
-        (Some(g), _, Some(hz)) if g <= 1.0 => {
+        (_, _, Some(hz)) if m.oscillates_at_own_gains => {
             s += &format!(
                 "no gain margin: the loop already oscillates at its own gains (~{hz:.0} Hz)\n"
             );
@@ -510,11 +519,11 @@ fn describe_set(m: &Margin) -> String {
     if let Some(b) = &m.bound {
         let room = match m.suggested_gcf3_max_gain_ratio {
             _ if b.allowed_factor < 1.0 => "no room for Gcf2 and Gcf3 at all".to_string(),
-            Some(r) if r >= 1.0 => format!("gcf3.max_gain_ratio up to {r:.3}"),
-            _ => "Gcf2's bound alone is above it".to_string(),
+            Some(r) => format!("gcf3.max_gain_ratio up to {r:.3}"),
+            None => "Gcf2's bound alone is above it".to_string(),
         };
         s += &format!(
-            "worst: {} at {:.2}; Gcf2 x Gcf3 may raise the loop gain by at most {:.3} (/ {}): {room}; this bench: {:.3} = gcf3.max_gain_ratio x (1 + gcf2.k_adapt_max_pa / (2 (p_s - p_0))): {}\n",
+            "worst (the smaller of sweep and model): {} at {:.2}; Gcf2 x Gcf3 may raise the loop gain by at most {:.3} (/ {}): {room}; this bench: {:.3} = gcf3.max_gain_ratio x (1 + gcf2.k_adapt_max_pa / (2 (p_s - p_0))): {}\n",
             b.worst,
             b.worst_margin,
             b.allowed_factor,
@@ -533,9 +542,10 @@ fn describe_set(m: &Margin) -> String {
             .filter_map(|v| v.model.map(|x| x.gain_margin))
             .reduce(f64::min);
         if let Some(w) = model_worst {
+            let allowed = w / stability::SET_RESERVE;
             s += &format!(
-                "`check` and `run` hold the bench to the model's column: at most {:.3}\n",
-                w / stability::SET_RESERVE
+                "`check` and `run` cannot sweep: they hold the bench to the model's column alone, Gcf2 x Gcf3 at most {allowed:.3} (gcf3.max_gain_ratio up to {:.3})\n",
+                allowed / b.gcf2_factor
             );
         }
     }
