@@ -41,38 +41,64 @@ pub struct Linear {
 /// Perturbation steps per state: position, velocity, pressures, spool, spool speed.
 const STEPS: [f64; 6] = [1e-8, 1e-6, 1e2, 1e2, 1e-9, 1e-6];
 
+const _: () = assert!(plant::T == 0, "state_jacobian starts at the tested block");
+
+/// The inputs at rest: both valves centred, the nominal supply, the imposed rod still.
+fn rest_inputs(p: &PlantParams) -> Inputs {
+    Inputs {
+        u_t_v: 0.0,
+        u_d_v: 0.0,
+        p_s_pa: p.fluid.p_s_pa,
+        x_d_imposed_m: 0.0,
+        v_d_imposed_m_s: 0.0,
+    }
+}
+
+/// ∂f/∂s at (s0, i0) by central differences over the first N states (`STEPS` per state,
+/// repeating per cylinder block; the tested block is the first).
+fn state_jacobian<const N: usize>(
+    f: &impl Fn(&State, &Inputs) -> SVector<f64, N>,
+    s0: &State,
+    i0: &Inputs,
+) -> SMatrix<f64, N, N> {
+    let mut a = SMatrix::<f64, N, N>::zeros();
+    for j in 0..N {
+        let h = STEPS[j % STEPS.len()];
+        let (mut up, mut dn) = (*s0, *s0);
+        up[j] += h;
+        dn[j] -= h;
+        a.set_column(j, &((f(&up, i0) - f(&dn, i0)) / (2.0 * h)));
+    }
+    a
+}
+
+/// ∂f/∂(an input) at (s0, i0) by a central difference of `h`, `g` moving that input.
+fn input_derivative<const N: usize>(
+    f: &impl Fn(&State, &Inputs) -> SVector<f64, N>,
+    s0: &State,
+    i0: &Inputs,
+    g: &dyn Fn(&mut Inputs, f64),
+    h: f64,
+) -> SVector<f64, N> {
+    let (mut up, mut dn) = (*i0, *i0);
+    g(&mut up, h);
+    g(&mut dn, -h);
+    (f(s0, &up) - f(s0, &dn)) / (2.0 * h)
+}
+
 /// Linearises the tested side of `p` at rest.
 pub fn linearise(p: &PlantParams) -> Linear {
     let mut p = *p;
     p.paper_mode = true;
     p.tested.friction.coulomb_n = 0.0;
     p.tested.friction.static_n = 0.0;
-    let s0 = plant::initial_state(&p);
-    let i0 = Inputs {
-        u_t_v: 0.0,
-        u_d_v: 0.0,
-        p_s_pa: p.fluid.p_s_pa,
-        x_d_imposed_m: 0.0,
-        v_d_imposed_m_s: 0.0,
-    };
+    let (s0, i0) = (plant::initial_state(&p), rest_inputs(&p));
     let tested = |s: &State, i: &Inputs| -> SVector<f64, 6> {
         plant::rhs(s, i, &p).fixed_rows::<6>(plant::T).into_owned()
     };
-    let mut a = SMatrix::<f64, 6, 6>::zeros();
-    for (j, h) in STEPS.iter().enumerate() {
-        let (mut up, mut dn) = (s0, s0);
-        up[plant::T + j] += h;
-        dn[plant::T + j] -= h;
-        a.set_column(j, &((tested(&up, &i0) - tested(&dn, &i0)) / (2.0 * h)));
-    }
-    let input = |f: &dyn Fn(&mut Inputs, f64), h: f64| {
-        let (mut up, mut dn) = (i0, i0);
-        f(&mut up, h);
-        f(&mut dn, -h);
-        (tested(&s0, &up) - tested(&s0, &dn)) / (2.0 * h)
-    };
+    let input = |g: &dyn Fn(&mut Inputs, f64), h: f64| input_derivative(&tested, &s0, &i0, g, h);
     Linear {
-        a,
+        a: state_jacobian(&tested, &s0, &i0),
         b_u: input(&|i, h| i.u_t_v += h, 1e-4),
         b_x: input(&|i, h| i.x_d_imposed_m += h, 1e-8),
         b_v: input(&|i, h| i.v_d_imposed_m_s += h, 1e-6),
@@ -118,31 +144,11 @@ pub fn linearise_bench(p: &PlantParams) -> BenchLinear {
         side.friction.coulomb_n = 0.0;
         side.friction.static_n = 0.0;
     }
-    let s0 = plant::initial_state(&p);
-    let i0 = Inputs {
-        u_t_v: 0.0,
-        u_d_v: 0.0,
-        p_s_pa: p.fluid.p_s_pa,
-        x_d_imposed_m: 0.0,
-        v_d_imposed_m_s: 0.0,
-    };
+    let (s0, i0) = (plant::initial_state(&p), rest_inputs(&p));
     let f = |s: &State, i: &Inputs| -> SVector<f64, 12> { plant::rhs(s, i, &p) };
-    let mut a = SMatrix::<f64, 12, 12>::zeros();
-    for j in 0..12 {
-        let h = STEPS[j % 6];
-        let (mut up, mut dn) = (s0, s0);
-        up[j] += h;
-        dn[j] -= h;
-        a.set_column(j, &((f(&up, &i0) - f(&dn, &i0)) / (2.0 * h)));
-    }
-    let input = |g: &dyn Fn(&mut Inputs, f64), h: f64| {
-        let (mut up, mut dn) = (i0, i0);
-        g(&mut up, h);
-        g(&mut dn, -h);
-        (f(&s0, &up) - f(&s0, &dn)) / (2.0 * h)
-    };
+    let input = |g: &dyn Fn(&mut Inputs, f64), h: f64| input_derivative(&f, &s0, &i0, g, h);
     BenchLinear {
-        a,
+        a: state_jacobian(&f, &s0, &i0),
         b_t: input(&|i, h| i.u_t_v += h, 1e-4),
         b_d: input(&|i, h| i.u_d_v += h, 1e-4),
         k_n_m: p.coupling.k_n_m,

@@ -44,9 +44,6 @@ fn out_folder(a: &RunArgs, p: &Prepared) -> (std::path::PathBuf, Reuse) {
 /// each run's own plant factors on that plant. `--beyond-margin` turns a refusal into a
 /// warning.
 fn margin_check(a: &RunArgs, p: &Prepared) -> Result<(), CliError> {
-    if let Some(why) = supply_problem(p) {
-        return Err(CliError::Input(format!("{}: {why}", p.plan.file.display())));
-    }
     let problem = bench_problem(p)
         .map(|why| format!("{}: {why}", p.texts.bench.1.display()))
         .or_else(|| run_plants_problem(p).map(|why| format!("{}: {why}", p.plan.file.display())));
@@ -96,25 +93,6 @@ fn bench_problem(p: &Prepared) -> Option<String> {
         b.worst_margin,
         stability::SET_RESERVE,
     ))
-}
-
-/// The first run whose plant factors put the supply below the supply limit: it could only
-/// stop the campaign at rest.
-fn supply_problem(p: &Prepared) -> Option<String> {
-    let supply_min_pa = p.plan.limits.supply_pressure_min_pa.bound;
-    p.plan.runs.iter().find_map(|r| {
-        let mut plant = p.plant;
-        let factors: Vec<(&str, f64)> = r.plant_factors().collect();
-        if factors.iter().any(|(k, f)| plant.scale(k, *f).is_err()) {
-            return None;
-        }
-        (plant.fluid.p_s_pa < supply_min_pa).then(|| {
-            format!(
-                "run {} ({}): its plant factors give a supply of {:.0} Pa, below the supply limit supply_pressure_min_pa = {:.0} Pa: it would stop the campaign at rest",
-                r.index, r.name, plant.fluid.p_s_pa, supply_min_pa
-            )
-        })
-    })
 }
 
 /// Runs whose own plant factors (a profile's `plant` / `plant_variations`) leave the loop

@@ -149,7 +149,8 @@ pub struct Prepared {
 
 /// Every run's plant (the configured one times the run's factors) validated for the loop
 /// period, as the plant file itself is: a factor must not make it one the emulator cannot
-/// integrate (the step count depends on the mass, friction and coupling).
+/// integrate (the step count depends on the mass, friction and coupling), nor put the supply
+/// below the supply limit (the run could only stop the campaign at rest).
 fn check_plant_factors(
     plan: &RunPlan,
     plant: &vcan_sim::PlantParams,
@@ -166,8 +167,13 @@ fn check_plant_factors(
         let applied = spec
             .plant_factors()
             .try_for_each(|(k, f)| scaled.scale(k, f));
+        let supply_min_pa = plan.limits.supply_pressure_min_pa.bound;
         let errors = match applied.map(|()| scaled) {
             Err(e) => e.to_string(),
+            Ok(p) if p.fluid.p_s_pa < supply_min_pa => format!(
+                "a supply of {:.0} Pa, below the supply limit supply_pressure_min_pa = {:.0} Pa: it would stop the campaign at rest",
+                p.fluid.p_s_pa, supply_min_pa
+            ),
             Ok(p) => match p.validate_for_period(period_s) {
                 Ok(()) => continue,
                 Err(e) => e
