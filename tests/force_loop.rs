@@ -6,6 +6,11 @@ use crate::common::*;
 
 /// A 3 s settle at `force_n`, then a short step (a run needs a disturbance).
 fn preload_profile(force_n: f64) -> String {
+    preload_profile_in(force_n, "none")
+}
+
+/// As `preload_profile`, the run in `mode`.
+fn preload_profile_in(force_n: f64, mode: &str) -> String {
     format!(
         r#"name = "preload"
 seed = 3
@@ -14,7 +19,7 @@ settle_s = 3.0
 force_setpoint_n = {force_n:.1}
 [[runs]]
 disturbance = {{ type = "step", amplitude_mm = 0.5, at_s = 0.2, hold_s = 0.2 }}
-mode = "none"
+mode = "{mode}"
 "#
     )
 }
@@ -77,6 +82,32 @@ fn a_preload_costs_no_static_error_with_the_leakage_feed_forward() {
         );
         let _ = std::fs::remove_dir_all(&with);
         let _ = std::fs::remove_dir_all(&without);
+    }
+}
+
+/// Bench-only `cross_ff` mirrors the disturbance valve's command; at a preload that
+/// command also holds the disturbance cylinder against its own leak, which moves nothing:
+/// mirrored whole it undid half the tested side's leakage term (43 N at 2 kN). Only the
+/// motion part is mirrored, so the preload costs what it costs in `none`.
+#[test]
+fn cross_feed_forward_keeps_the_preload_without_a_static_error() {
+    for force_n in [2000.0, -2000.0] {
+        let tag = format!("cross-preload-{}", force_n as i64);
+        let (o, dir) = run_profile(
+            &tag,
+            &preload_profile_in(force_n, "cross_ff"),
+            &["--lockstep"],
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let e = static_error_n(&dir);
+        let physics = p_control_static_error_n(force_n);
+        // `none` keeps 3.7 N, cross_ff 4.9 N (the disturbance side's own null leak and
+        // chambers); mirrored whole, its holding command left 43 N
+        assert!(
+            e.abs() < 0.1 * physics.abs(),
+            "{force_n} N: cross_ff static error {e:.2} N (P only: {physics:.1} N)"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
 

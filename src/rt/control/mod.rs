@@ -233,7 +233,13 @@ impl Controller {
             self.mode.uses_gcf2_gcf3() && i.closed,
         );
         let u_ff = match self.mode {
-            Mode::CrossFf => self.cross.step(u_d, i.p_l_d_pa, i.p_l_t_pa, i.p_s_pa),
+            Mode::CrossFf => {
+                // the disturbance valve's holding command (its own leak at the held force)
+                // moves nothing: mirrored, it would undo the tested side's leakage term
+                let u_hold_d = leak_ff::leakage_ff_v(&self.model, 1.0, i.force_ref_n, i.p_s_pa);
+                self.cross
+                    .step(u_d - u_hold_d, i.p_l_d_pa, i.p_l_t_pa, i.p_s_pa)
+            }
             _ => self.own.step(
                 i.x_t_m,
                 i.v_t_m_s,
