@@ -108,6 +108,10 @@ fn a_limit_cycling_run_is_invalid() {
     // the supervisor saw it while it happened: the shipped limit indicates
     let osc = vec!["oscillation_rms_n".to_string()];
     assert_eq!(indicated(&dir), vec![vec![], vec![], osc.clone(), osc]);
+    // the campaign says what it was let run past
+    let m = json(&dir.join("manifest.json"));
+    let past = m["beyond_margin"].as_str().unwrap_or_default();
+    assert!(past.contains("the plant set allows"), "{past:?}");
 }
 
 /// With the limit's action strengthened to `stop` (a real rig's setting), the first run that

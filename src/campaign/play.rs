@@ -32,6 +32,8 @@ pub struct Files {
     pub inputs: Vec<crate::output::manifest::InputCopy>,
     /// The operator's note.
     pub note: Option<String>,
+    /// What the stability check refused that `--beyond-margin` let run.
+    pub beyond_margin: Option<String>,
 }
 
 /// How to run a campaign.
@@ -526,6 +528,7 @@ fn first_manifest(plan: &RunPlan, cfg: &BenchConfig, opts: &Options) -> Manifest
         .unwrap_or_default(),
         cpus: std::thread::available_parallelism().map_or(1, |n| n.get()),
         note: opts.files.note.clone(),
+        beyond_margin: opts.files.beyond_margin.clone(),
         inputs: opts.files.inputs.clone(),
         bus: if cfg.is_sim() {
             "sim".into()

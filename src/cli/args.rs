@@ -446,6 +446,7 @@ impl RunArgs {
                 plant: self.plant_source().path(),
                 inputs,
                 note: self.note.clone(),
+                beyond_margin: None,
             },
             flags,
             jobs: self.jobs.map_or_else(default_jobs, |j| j as usize),

@@ -43,15 +43,15 @@ fn out_folder(a: &RunArgs, p: &Prepared) -> (std::path::PathBuf, Reuse) {
 /// around the plant; a profile without an adapting mode, its own plant with the reserve;
 /// each run's own plant factors on that plant. `--beyond-margin` turns a refusal into a
 /// warning.
-fn margin_check(a: &RunArgs, p: &Prepared) -> Result<(), CliError> {
+fn margin_check(a: &RunArgs, p: &Prepared) -> Result<Option<String>, CliError> {
     let problem = bench_problem(p)
         .map(|why| format!("{}: {why}", p.texts.bench.1.display()))
         .or_else(|| run_plants_problem(p).map(|why| format!("{}: {why}", p.plan.file.display())));
     match problem {
-        None => Ok(()),
+        None => Ok(None),
         Some(why) if a.beyond_margin => {
             say_err(&format!("warning: --beyond-margin: {why}"));
-            Ok(())
+            Ok(Some(why))
         }
         Some(why) => Err(CliError::Input(format!(
             "{why}; or pass --beyond-margin for a stability study"
@@ -150,16 +150,21 @@ fn run_plants_problem(p: &Prepared) -> Option<String> {
     })
 }
 
-/// The preflight `check` and `run` share (the same folder rules and disk arithmetic).
-fn preflight(a: &RunArgs, p: &Prepared) -> Result<outdir::DiskPlan, CliError> {
-    margin_check(a, p)?;
+/// The preflight `check` and `run` share (the same folder rules and disk arithmetic), and
+/// the stability check's refusal that `--beyond-margin` passed, if any.
+fn preflight(
+    a: &RunArgs,
+    p: &Prepared,
+) -> Result<(outdir::DiskPlan, Option<String>), CliError> {
+    let beyond = margin_check(a, p)?;
     let (out, reuse) = out_folder(a, p);
     let copies = [&p.texts.bench.0, &p.texts.plant.0, &p.texts.profile]
         .iter()
         .map(|t| t.len() as u64)
         .sum();
-    outdir::preflight(&out, reuse, &p.plan, a.csv_options(), a.candump, copies)
-        .map_err(CliError::input)
+    let disk = outdir::preflight(&out, reuse, &p.plan, a.csv_options(), a.candump, copies)
+        .map_err(CliError::input)?;
+    Ok((disk, beyond))
 }
 
 /// `check`: everything `run` would use, without moving anything.
@@ -173,7 +178,7 @@ pub fn check(a: &RunArgs) -> Result<(), CliError> {
         crate::buses::devices::description(&p.cfg, d).map_err(CliError::input)?;
     }
     warn(&p);
-    let disk = preflight(a, &p)?;
+    let (disk, _) = preflight(a, &p)?;
     let csv = a.csv_options();
     let written = if csv == CsvOptions::default() {
         String::new()
@@ -307,7 +312,7 @@ pub fn start(a: &RunArgs) -> Result<(Prepared, OutDir, Options), CliError> {
     }
     let p = inputs::prepare(&a.request()).map_err(CliError::input)?;
     warn(&p);
-    let disk = preflight(a, &p)?;
+    let (disk, beyond_margin) = preflight(a, &p)?;
     warn_disk(&disk);
     crate::buses::open::preflight(&p.cfg).map_err(CliError::input)?;
     if p.cfg.devices().check_identity {
@@ -328,7 +333,8 @@ pub fn start(a: &RunArgs) -> Result<(Prepared, OutDir, Options), CliError> {
     };
     let flags = crate::campaign::signals::arm(&p.cfg)
         .map_err(|e| CliError::Input(format!("cannot install signal handlers: {e}")))?;
-    let opts = a.options(&p, kept, flags);
+    let mut opts = a.options(&p, kept, flags);
+    opts.files.beyond_margin = beyond_margin;
     Ok((p, dir, opts))
 }
 

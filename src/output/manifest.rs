@@ -180,6 +180,10 @@ pub struct Manifest {
     pub cpus: usize,
     /// The operator's note (`--note`).
     pub note: Option<String>,
+    /// The stability check's refusal that `run --beyond-margin` let run (the bench's Gcf2 /
+    /// Gcf3 bounds or a run's plant beyond what `margin` allows), absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub beyond_margin: Option<String>,
     /// The input files as copied into `inputs/` of the out folder, with their digests.
     pub inputs: Vec<InputCopy>,
     pub bus: String,

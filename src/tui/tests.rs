@@ -809,3 +809,34 @@ fn replay_info(unplayable: Vec<(usize, String)>) -> super::state::ReplayInfo {
         unplayable,
     }
 }
+
+/// Nine limit detectors: on a screen of 30 rows or more each has its line (`osc` too); on a
+/// short one the panel says how many it leaves out, and never leaves out one that trips.
+#[test]
+fn the_limits_panel_shows_every_detector_or_says_what_it_leaves_out() {
+    let mut s = state();
+    s.started = true;
+    s.apply(TuiMsg::RunStarted {
+        index: 1,
+        expected_s: 4.0,
+    });
+    for k in 0..50 {
+        s.apply(sample(k, 12.0));
+    }
+    let tall = screen(&s, 120, 36);
+    for label in ["F ", "e ", "xTmm", "xDmm", "pCh", "pS ", "u V", "Fdot", "osc"] {
+        assert!(tall.contains(label), "`{label}` missing: {tall}");
+    }
+    assert!(!tall.contains("more"), "{tall}");
+    let short = screen(&s, 80, 24);
+    assert!(short.contains("+2 more"), "{short}");
+    // a line outside its bound is kept, whatever its place
+    let lines: Vec<String> = (0..9).map(|k| format!("l{k}")).collect();
+    let mut tripped = lines.clone();
+    tripped[8] = "osc  !30/20".into();
+    let fit = view::fit_limit_lines(tripped, 8);
+    assert_eq!(fit.len(), 8);
+    assert_eq!(fit[6], "osc  !30/20");
+    assert_eq!(fit[7], "+2 more");
+    assert_eq!(view::fit_limit_lines(lines.clone(), 9), lines);
+}

@@ -107,15 +107,42 @@ pub fn draw(f: &mut Frame, s: &TuiState) {
     }
 }
 
-/// Rows of the bottom panels: 10, or none when a short screen shows the charts (`c`), so
-/// that the charts get the rows.
+/// Rows of the bottom panels: 11 (every limit detector on its own line) from 30 rows up, 10
+/// below, or none when a short screen shows the charts (`c`), so that the charts get the rows.
 fn panel_rows(s: &TuiState, area: Rect) -> u16 {
     let small = area.width < 120 && area.height < 40;
     if small && s.charts_on_small && area.height < 30 {
         0
+    } else if area.height >= 30 {
+        11
     } else {
         10
     }
+}
+
+/// The lines that fit in `rows`: all of them if they fit, else those marked outside their
+/// bound (`!`) first, the rest in their order, the last row saying how many are not shown.
+/// A tripping limit is never the one cut off a short screen.
+pub(crate) fn fit_limit_lines(lines: Vec<String>, rows: usize) -> Vec<String> {
+    if lines.len() <= rows || rows == 0 {
+        return lines;
+    }
+    let keep = rows - 1;
+    let out: Vec<usize> = (0..lines.len()).filter(|&k| lines[k].contains('!')).collect();
+    let mut kept: Vec<usize> = out.iter().copied().take(keep).collect();
+    for k in 0..lines.len() {
+        if kept.len() == keep {
+            break;
+        }
+        if !kept.contains(&k) {
+            kept.push(k);
+        }
+    }
+    kept.sort_unstable();
+    let hidden = lines.len() - kept.len();
+    let mut v: Vec<String> = kept.into_iter().map(|k| lines[k].clone()).collect();
+    v.push(format!("+{hidden} more"));
+    v
 }
 
 /// The keys that act now, with their word for the footer: before the start, while a run
@@ -668,8 +695,10 @@ fn panels(f: &mut Frame, s: &TuiState, area: Rect) {
         Paragraph::new(text(device_lines(s))).block(box_("devices")),
         cols[first],
     );
+    let limit_rows = cols[first + 1].height.saturating_sub(2) as usize;
+    let limits = limit_lines(s).map(|l| fit_limit_lines(l, limit_rows));
     f.render_widget(
-        Paragraph::new(text(limit_lines(s))).block(box_("limits")),
+        Paragraph::new(text(limits)).block(box_("limits")),
         cols[first + 1],
     );
     let width = cols[first + 2].width.saturating_sub(2) as usize;
