@@ -55,6 +55,21 @@ fn the_stepped_gain_test_finds_the_margin_that_bounds_gcf3() {
         );
         assert!((model / sweep - 1.0).abs() < 0.2, "{v}");
     }
+    // each set plant's runs say in their manifest which plant of the set they played
+    for (k, v) in set.iter().enumerate().skip(1) {
+        let dir = std::fs::read_dir(&out)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .find(|p| {
+                let n = p.file_name().unwrap().to_string_lossy().into_owned();
+                n.starts_with(&format!("set-{k}-inject-"))
+            })
+            .unwrap_or_else(|| panic!("no folder for set plant {k}"));
+        let mf = json(&dir.join("manifest.json"));
+        assert_eq!(mf["plant_variation"], v["name"], "{}", dir.display());
+    }
+    let nominal = json(&out.join("inject-5hz").join("manifest.json"));
+    assert!(nominal.get("plant_variation").is_none());
     let b = &m["bound"];
     assert_eq!(b["worst"], "coupling.k_n_m x2", "{b}");
     // bench.toml's Gcf3 bound is the set's, with Gcf2's factor, rounded down to 0.05

@@ -78,7 +78,10 @@ fn a_profile_runs_from_any_folder_with_the_files_next_to_it() {
     assert_eq!(m["plant_file"], "(built-in plant.toml)");
     // traceability: the note, the effective gains, the commit, the host, the inputs kept
     assert_eq!(m["note"], note);
-    assert!(m.get("beyond_margin").is_none(), "a campaign inside its margin");
+    assert!(
+        m.get("beyond_margin").is_none(),
+        "a campaign inside its margin"
+    );
     assert_eq!(m["bench"]["force_loop"]["kp"], 0.2);
     assert!(
         m["git_commit"].as_str().unwrap().len() >= 7,

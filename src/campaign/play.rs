@@ -34,6 +34,9 @@ pub struct Files {
     pub note: Option<String>,
     /// What the stability check refused that `--beyond-margin` let run.
     pub beyond_margin: Option<String>,
+    /// A margin study's plant of its set, when the campaign plays one (`K × 2`): the plant
+    /// file scaled by it.
+    pub plant_variation: Option<String>,
 }
 
 /// How to run a campaign.
@@ -529,6 +532,7 @@ fn first_manifest(plan: &RunPlan, cfg: &BenchConfig, opts: &Options) -> Manifest
         cpus: std::thread::available_parallelism().map_or(1, |n| n.get()),
         note: opts.files.note.clone(),
         beyond_margin: opts.files.beyond_margin.clone(),
+        plant_variation: opts.files.plant_variation.clone(),
         inputs: opts.files.inputs.clone(),
         bus: if cfg.is_sim() {
             "sim".into()

@@ -447,6 +447,7 @@ impl RunArgs {
                 inputs,
                 note: self.note.clone(),
                 beyond_margin: None,
+                plant_variation: None,
             },
             flags,
             jobs: self.jobs.map_or_else(default_jobs, |j| j as usize),

@@ -152,10 +152,7 @@ fn run_plants_problem(p: &Prepared) -> Option<String> {
 
 /// The preflight `check` and `run` share (the same folder rules and disk arithmetic), and
 /// the stability check's refusal that `--beyond-margin` passed, if any.
-fn preflight(
-    a: &RunArgs,
-    p: &Prepared,
-) -> Result<(outdir::DiskPlan, Option<String>), CliError> {
+fn preflight(a: &RunArgs, p: &Prepared) -> Result<(outdir::DiskPlan, Option<String>), CliError> {
     let beyond = margin_check(a, p)?;
     let (out, reuse) = out_folder(a, p);
     let copies = [&p.texts.bench.0, &p.texts.plant.0, &p.texts.profile]

@@ -184,6 +184,10 @@ pub struct Manifest {
     /// Gcf3 bounds or a run's plant beyond what `margin` allows), absent otherwise.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub beyond_margin: Option<String>,
+    /// A margin study's run on a plant of its set (`K × 2`): `plant_file` scaled by it, as
+    /// `plant` holds it (absent in a campaign).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plant_variation: Option<String>,
     /// The input files as copied into `inputs/` of the out folder, with their digests.
     pub inputs: Vec<InputCopy>,
     pub bus: String,

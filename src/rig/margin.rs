@@ -397,18 +397,20 @@ impl Rig<'_> {
         Ok(trials)
     }
 
-    /// The loop-gain sweep at the nominal gains on `plant`, its runs in folders named
-    /// `prefix` + `inject-<f>hz`.
+    /// The loop-gain sweep at the nominal gains on `plant` (`variation` of the set, named in
+    /// the runs' manifests), its runs in folders named `prefix` + `inject-<f>hz`.
     fn sweep(
         &self,
         plant: &vcan_sim::PlantParams,
+        variation: Option<&str>,
         prefix: &str,
     ) -> Result<Vec<LoopGainPoint>, MarginError> {
         let cfg = self.config_for(1.0, plant.fluid.p_s_pa / self.opts.plant.fluid.p_s_pa)?;
-        let opts = crate::campaign::play::Options {
+        let mut opts = crate::campaign::play::Options {
             plant: *plant,
             ..self.opts.clone()
         };
+        opts.files.plant_variation = variation.map(str::to_string);
         let cols = ["u_pid_v", "u_cf1_v", "u_cf2_v", "u_ff_v", "u_t_v"];
         let mut raw = Vec::new();
         for f in SWEEP_HZ {
@@ -428,14 +430,14 @@ impl Rig<'_> {
 /// under `rig.out`.
 pub fn run(rig: &Rig, (step, max): (f64, f64)) -> Result<Margin, MarginError> {
     let trials = rig.stepped(step, max)?;
-    let sweep = rig.sweep(&rig.opts.plant, "")?;
+    let sweep = rig.sweep(&rig.opts.plant, None, "")?;
     let mut m = analyse(trials, sweep);
     let cfg = rig.config(1.0)?;
     for (k, (name, plant)) in stability::plants(&rig.opts.plant).into_iter().enumerate() {
         let measured = if k == 0 {
             crossovers(&m.loop_gain).1
         } else if cfg.is_sim() {
-            crossovers(&rig.sweep(&plant, &format!("set-{k}-"))?).1
+            crossovers(&rig.sweep(&plant, Some(&name), &format!("set-{k}-"))?).1
         } else {
             // a rig is the plant it is: only the model can vary it
             None

@@ -824,7 +824,9 @@ fn the_limits_panel_shows_every_detector_or_says_what_it_leaves_out() {
         s.apply(sample(k, 12.0));
     }
     let tall = screen(&s, 120, 36);
-    for label in ["F ", "e ", "xTmm", "xDmm", "pCh", "pS ", "u V", "Fdot", "osc"] {
+    for label in [
+        "F ", "e ", "xTmm", "xDmm", "pCh", "pS ", "u V", "Fdot", "osc",
+    ] {
         assert!(tall.contains(label), "`{label}` missing: {tall}");
     }
     assert!(!tall.contains("more"), "{tall}");

@@ -128,7 +128,9 @@ pub(crate) fn fit_limit_lines(lines: Vec<String>, rows: usize) -> Vec<String> {
         return lines;
     }
     let keep = rows - 1;
-    let out: Vec<usize> = (0..lines.len()).filter(|&k| lines[k].contains('!')).collect();
+    let out: Vec<usize> = (0..lines.len())
+        .filter(|&k| lines[k].contains('!'))
+        .collect();
     let mut kept: Vec<usize> = out.iter().copied().take(keep).collect();
     for k in 0..lines.len() {
         if kept.len() == keep {
