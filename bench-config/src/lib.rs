@@ -462,7 +462,42 @@ pub struct PdoConfig {
     /// (`vendor = { valve_t = [{ index = 0x3204, bits = 16, signed = true, quantity =
     /// "pressure_a", factor = 1000.0 }] }`).
     pub vendor: std::collections::BTreeMap<String, Vec<RawVendorObject>>,
+    /// When the valves act on their command (RPDO1's transmission type, 0x1400:2, written
+    /// at boot): `sync` at the next SYNC, one period after the sample it was computed from
+    /// (CiA 301 type 1); `on_receipt` as soon as it arrives, right after the computation
+    /// (type 255): the cycle's TPDOs, the controller's turnaround and the command frames
+    /// later (615 µs on the shipped two buses at 1 Mbit/s).
+    pub valve_rpdo: RpdoTiming,
 }
+
+/// When a valve acts on its RPDO (CiA 301 0x1400:2).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum RpdoTiming {
+    /// Transmission type 1: applied at the next SYNC.
+    #[default]
+    Sync,
+    /// Transmission type 255 (asynchronous): applied on receipt.
+    OnReceipt,
+}
+
+impl RpdoTiming {
+    /// RPDO1's transmission type (0x1400:2).
+    pub fn transmission_type(self) -> u8 {
+        match self {
+            RpdoTiming::Sync => 1,
+            RpdoTiming::OnReceipt => 255,
+        }
+    }
+}
+
+/// The controller's time from the last TPDO of a cycle to its commands on the bus (receive,
+/// compute, send): an allowance above the loop's measured compute p99 of 3–5 µs
+/// (docs/performance.md) for the kernel's socket path, used where the bench's timing is
+/// modelled (the emulator's lock-step arrival of the commands).
+pub const CONTROLLER_TURNAROUND_S: f64 = 50e-6;
 
 /// A vendor's object the bench maps: what it carries and how it scales
 /// (value = raw × factor + offset, in the quantity's SI unit).
@@ -527,6 +562,7 @@ impl Default for PdoConfig {
             layout: drivers::pdo::Preset::Hivc,
             tpdo: Default::default(),
             vendor: Default::default(),
+            valve_rpdo: RpdoTiming::Sync,
         }
     }
 }
@@ -977,6 +1013,20 @@ impl RawBench {
                 v.validate(&FieldPath::from("pdo.vendor").key(k).index(i), c);
             }
         }
+        if self.pdo.valve_rpdo == RpdoTiming::OnReceipt {
+            let latest_s = self
+                .command_arrival_s(self.bus_count())
+                .into_iter()
+                .fold(0.0, f64::max);
+            let period_s = 1.0 / self.loop_.rate_hz;
+            c.rule("pdo.valve_rpdo", latest_s < 0.9 * period_s, || {
+                format!(
+                    "`on_receipt`: the last valve command arrives {:.0} us after SYNC at worst, beyond 90 % of the {:.0} us period (the next cycle's TPDOs would meet it): put the valves on two buses, raise the bit rate or the period, or use `sync`",
+                    latest_s * 1e6,
+                    period_s * 1e6
+                )
+            });
+        }
         for k in dv
             .eds
             .keys()
@@ -1068,6 +1118,20 @@ impl RawBench {
         } else {
             self.bus.interfaces.len().clamp(1, 2)
         }
+    }
+
+    /// When after the SYNC each valve's command (tested, disturbance) arrives on `buses`
+    /// buses, sent as soon as the cycle's TPDOs are in (`drivers::busload::command_arrival_s`
+    /// with `CONTROLLER_TURNAROUND_S`).
+    pub fn command_arrival_s(&self, buses: usize) -> [f64; 2] {
+        drivers::busload::command_arrival_s(
+            &self.bus.map.fit(buses),
+            self.bus.bitrate_bps,
+            self.bus
+                .fd
+                .then(|| self.bus.data_bitrate_bps.unwrap_or(5e6)),
+            CONTROLLER_TURNAROUND_S,
+        )
     }
 
     /// Worst-case load of each bus in use (percent) at the loop rate.
@@ -1244,6 +1308,11 @@ impl BenchConfig {
     pub fn bus_map(&self) -> BusMap {
         self.raw.bus.map.fit(self.bus_count())
     }
+
+    /// When each valve's command arrives after SYNC on `buses` buses (`RawBench::command_arrival_s`).
+    pub fn command_arrival_s(&self, buses: usize) -> [f64; 2] {
+        self.raw.command_arrival_s(buses)
+    }
 }
 
 #[cfg(test)]
@@ -1336,6 +1405,33 @@ mod tests {
         fn bus_load_pct_len(&self) -> usize {
             self.raw.bus_load_pct().len()
         }
+    }
+
+    /// On one classic bus at 1 Mbit/s the cycle's frames leave no room: the tested valve's
+    /// command arrives 1000 us after SYNC at worst, the disturbance valve's 1095 us
+    /// (drivers::busload's test works the bits out), past the period: refused with why; on
+    /// the shipped two buses it arrives at 615 us and is taken.
+    #[test]
+    fn commands_on_receipt_must_arrive_inside_the_period() {
+        let two = DEFAULT_BENCH_TOML.replacen(
+            "layout = \"hivc\"",
+            "layout = \"hivc\"\nvalve_rpdo = \"on_receipt\"",
+            1,
+        );
+        let b = BenchConfig::parse(&two, Path::new("b.toml")).unwrap();
+        assert_eq!(b.raw().pdo.valve_rpdo, RpdoTiming::OnReceipt);
+        assert!((b.command_arrival_s(2)[0] - 615e-6).abs() < 1e-9);
+        let one = two
+            .replacen("valve_d = 1", "valve_d = 0", 1)
+            .replacen("position_d = 1", "position_d = 0", 1)
+            .replacen("supply = 1", "supply = 0", 1);
+        let e = BenchConfig::parse(&one, Path::new("b.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("pdo.valve_rpdo") && e.contains("1095 us after SYNC"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -70,6 +70,43 @@ pub fn bench_frames(map: &BusMap, loop_hz: f64, heartbeat_hz: f64) -> Vec<Period
     v
 }
 
+/// How long after the SYNC each valve's command (tested, disturbance) has arrived when the
+/// controller sends it as soon as it has computed, in the worst case the bus carries a
+/// cycle (`map` places the devices): on every bus the SYNC and then every device's TPDO
+/// there, all queued at the SYNC (the supply's too, though it sends every tenth); the
+/// controller's `turnaround_s` (receive, compute, send) once the last bus has carried its
+/// TPDOs; then the two commands, the tested valve's first where they share a bus. Worst-case
+/// bit stuffing, classic CAN at `bitrate_bps` or CAN FD with `fd_data_bps`; heartbeats,
+/// which come every 100 ms, are left out.
+pub fn command_arrival_s(
+    map: &BusMap,
+    bitrate_bps: f64,
+    fd_data_bps: Option<f64>,
+    turnaround_s: f64,
+) -> [f64; 2] {
+    let frame_s = |len: usize| match fd_data_bps {
+        Some(d) => fd_frame_time_s(len, bitrate_bps, d),
+        None => classic_frame_bits(len) as f64 / bitrate_bps,
+    };
+    let frames = bench_frames(map, 1.0, 1.0);
+    let mut busy_s = vec![0.0; map.bus_count().max(1)];
+    for f in &frames {
+        if !f.name.ends_with("_Heartbeat") && !f.name.ends_with("_Command") {
+            busy_s[f.bus] += frame_s(f.len);
+        }
+    }
+    let ready_s = busy_s.iter().fold(0.0f64, |a, &b| a.max(b)) + turnaround_s;
+    let mut t_s = vec![ready_s; busy_s.len()];
+    let mut arrival_s = [ready_s; 2];
+    for (i, name) in ["ValveT_Command", "ValveD_Command"].into_iter().enumerate() {
+        if let Some(f) = frames.iter().find(|f| f.name == name) {
+            t_s[f.bus] += frame_s(f.len);
+            arrival_s[i] = t_s[f.bus];
+        }
+    }
+    arrival_s
+}
+
 /// Load of each bus in percent (classic CAN at `bitrate_bps`).
 pub fn classic_load_pct(frames: &[PeriodicFrame], bitrate_bps: f64) -> Vec<f64> {
     let buses = frames.iter().map(|f| f.bus).max().map_or(0, |b| b + 1);
@@ -149,6 +186,39 @@ mod tests {
         assert_eq!(classic_frame_bits(0), 55);
         assert_eq!(classic_frame_bits(1), 65);
         assert_eq!(classic_frame_bits(8), 135);
+    }
+
+    /// The expectation from Davis, Burns, Bril and Lukkien (2007), "Controller Area Network
+    /// (CAN) schedulability analysis: refuted, revisited and revised", eq. (1): a standard
+    /// frame of s bytes takes at most 34 + 8s + 13 + ⌊(34 + 8s − 1)/4⌋ bit times, and the
+    /// DBC's lengths (SYNC 1, valve status 8, force sample 6, position and supply samples 8,
+    /// valve command 4 bytes).
+    #[test]
+    fn commands_arrive_after_the_cycle_s_tpdos_and_the_turnaround() {
+        let bits = |s: u64| (34 + 8 * s + 13 + (34 + 8 * s - 1) / 4) as f64;
+        let turnaround = 50e-6;
+        // shipped map: bus 0 SYNC, valve T status, force, position T; bus 1 SYNC, valve D
+        // status, position D, supply
+        let bus0 = bits(1) + bits(8) + bits(6) + bits(8);
+        let bus1 = bits(1) + bits(8) + bits(8) + bits(8);
+        let ready = bus0.max(bus1) / 1e6 + turnaround;
+        let a = command_arrival_s(&BusMap::default(), 1e6, None, turnaround);
+        let want = ready + bits(4) / 1e6;
+        assert!(
+            (a[0] - want).abs() < 1e-12 && (a[1] - want).abs() < 1e-12,
+            "{a:?}"
+        );
+        assert!((a[0] - 615e-6).abs() < 1e-12, "{a:?}");
+        // one bus: everything in a row, the disturbance valve's command behind the tested one's
+        let one = bits(1) + 2.0 * bits(8) + bits(6) + 3.0 * bits(8);
+        let s = command_arrival_s(&BusMap::SINGLE, 1e6, None, turnaround);
+        let first = one / 1e6 + turnaround + bits(4) / 1e6;
+        assert!((s[0] - first).abs() < 1e-12, "{s:?}");
+        assert!((s[1] - first - bits(4) / 1e6).abs() < 1e-12, "{s:?}");
+        // CAN FD at 1/5 Mbit/s with the same frames: the arbitration phases at 1 Mbit/s
+        // stay, the data phases shrink
+        let fd = command_arrival_s(&BusMap::SINGLE, 1e6, Some(5e6), turnaround);
+        assert!(fd[1] < 0.6 * s[1] && fd[0] < fd[1], "{fd:?}");
     }
 
     #[test]

@@ -232,7 +232,8 @@ fn pdo_set_up(
     if valve {
         let rpdo = [0x6040_0010, 0x6300_0110];
         let cob = kept(0x1400, n.rpdo(d));
-        v.extend(pdo_writes(0x1400, 0x1600, "RPDO1", cob, 1, &rpdo));
+        let timing = cfg.raw().pdo.valve_rpdo.transmission_type();
+        v.extend(pdo_writes(0x1400, 0x1600, "RPDO1", cob, timing, &rpdo));
     }
     for comm in PDO_COMMS {
         let used = comm == 0x1800 || (valve && comm == 0x1400);
@@ -327,7 +328,14 @@ fn pdo_writes(
         comm,
         2,
         &[every],
-        format!("{name} transmission type {every}, synchronous (0x{comm:04X}:2)"),
+        format!(
+            "{name} transmission type {every}, {} (0x{comm:04X}:2)",
+            if every >= 254 {
+                "asynchronous: acted on at receipt"
+            } else {
+                "synchronous"
+            }
+        ),
     ));
     v.push(w(
         comm,

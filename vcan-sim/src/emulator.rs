@@ -31,6 +31,11 @@ pub struct EmulatorConfig {
     /// The valves go to HOLD when the controller's heartbeat is older than this.
     pub controller_heartbeat_timeout_s: f64,
     pub lockstep: bool,
+    /// Lock-step: when after the SYNC each valve's command (tested, disturbance) arrives, as
+    /// the bus carries the cycle's frames (`drivers::busload::command_arrival_s`). It acts
+    /// then on a valve whose RPDO is asynchronous (0x1400:2 = 254/255, applied on receipt);
+    /// a synchronous one takes it at the next SYNC whatever this says.
+    pub command_arrival_s: [f64; 2],
 }
 
 impl EmulatorConfig {
@@ -43,6 +48,7 @@ impl EmulatorConfig {
             heartbeat_period_s: b.timeouts().device_heartbeat_period_s,
             controller_heartbeat_timeout_s: b.timeouts().heartbeat_timeout_s,
             lockstep,
+            command_arrival_s: b.command_arrival_s(buses),
         }
     }
 }
@@ -56,6 +62,7 @@ impl Default for EmulatorConfig {
             heartbeat_period_s: 0.1,
             controller_heartbeat_timeout_s: 0.35,
             lockstep: true,
+            command_arrival_s: [0.0; 2],
         }
     }
 }
@@ -77,6 +84,9 @@ struct ValveAmp {
     state: ValveState,
     /// The command received since the last SYNC, applied at the next.
     pending: Option<ValveCommand>,
+    /// Lock-step, an RPDO applied on receipt: the command received since the last SYNC,
+    /// acting from its arrival instant (`EmulatorConfig::command_arrival_s`).
+    on_receipt: Option<ValveCommand>,
     /// The command in force.
     active_cmd_v: f64,
     last_control: u16,
@@ -87,6 +97,7 @@ impl ValveAmp {
         Self {
             state: ValveState::NotReady,
             pending: None,
+            on_receipt: None,
             active_cmd_v: 0.0,
             last_control: 0,
         }
@@ -108,9 +119,13 @@ impl ValveAmp {
         if self.state == ValveState::FaultReaction {
             self.state = ValveState::FaultHold;
         }
-        let Some(cmd) = self.pending.take() else {
-            return;
-        };
+        if let Some(cmd) = self.pending.take() {
+            self.apply(cmd);
+        }
+    }
+
+    /// A command takes effect: its control word steps the state machine, its set-point acts.
+    fn apply(&mut self, cmd: ValveCommand) {
         self.state = self.state.next(cmd.control, self.last_control);
         self.active_cmd_v = cmd.spool_cmd_v;
         self.last_control = cmd.control;
@@ -159,6 +174,12 @@ pub struct Emulator {
     comm: PerDevice<Comm>,
     /// The device ignores this cycle's SYNC (its length is not what 0x1019 says).
     sync_ignored: PerDevice<bool>,
+    /// Lock-step with a valve on receipt: bench time not yet played (one period per cycle,
+    /// played at the next SYNC, once that cycle's commands are in).
+    owed_s: f64,
+    /// Lock-step with a valve on receipt over two buses: each bus's SYNC (its counter) held
+    /// until the other's is in.
+    sync_waiting: [Option<Option<u8>>; 2],
 }
 
 /// A device's communication set-up as its object dictionary has it now.
@@ -179,6 +200,9 @@ struct Comm {
     spool: SpoolScale,
     /// The SYNC counter overflow value the device expects (0x1019; 0: SYNC without data).
     sync_overflow: u8,
+    /// Valves: RPDO1 is asynchronous (0x1400:2 = 254 or 255, CiA 301): the command acts on
+    /// receipt, not at the next SYNC.
+    rpdo_on_receipt: bool,
 }
 
 impl Comm {
@@ -200,6 +224,7 @@ impl Comm {
                 ..SpoolScale::default()
             },
             sync_overflow: od.unsigned(0x1019, 0).unwrap_or(0) as u8,
+            rpdo_on_receipt: valve && od.unsigned(0x1400, 2).is_some_and(|t| t >= 254),
         }
     }
 }
@@ -272,8 +297,11 @@ impl Emulator {
                 setpoint_via_bus: false,
                 spool: SpoolScale::default(),
                 sync_overflow: 0,
+                rpdo_on_receipt: false,
             }),
             sync_ignored: PerDevice::splat(false),
+            owed_s: 0.0,
+            sync_waiting: [None; 2],
         };
         e.od = e.power_on.clone();
         for i in 0..6 {
@@ -436,12 +464,70 @@ impl Emulator {
             Ok(ToDevices::ValveCommand(d, cmd)) => {
                 let v = valve_index(d).expect("valve");
                 if self.nmt[dev_index(d)] == NmtState::Operational {
-                    self.valves[v].pending = Some(cmd);
+                    self.on_valve_command(d, v, cmd);
                 }
             }
             Ok(ToDevices::ControllerHeartbeat(_)) => self.last_controller_hb_s = Some(self.t_s),
             Err(drivers::router::RejectReason::UnknownId) => {} // other devices' traffic
             Err(r) => self.rejects.count(r),
+        }
+    }
+
+    /// A valve's RPDO: taken at the next SYNC (synchronous), or on receipt: at once in real
+    /// time, at its arrival instant in lock-step (the plant catches up to it at the next SYNC).
+    fn on_valve_command(&mut self, d: Device, v: usize, cmd: ValveCommand) {
+        if !self.comm[d].rpdo_on_receipt {
+            self.valves[v].pending = Some(cmd);
+        } else if self.cfg.lockstep {
+            self.valves[v].on_receipt = Some(cmd);
+        } else {
+            self.apply_now(d, v, cmd);
+        }
+    }
+
+    /// `cmd` takes effect on valve `v` now (a state change is an event).
+    fn apply_now(&mut self, d: Device, v: usize, cmd: ValveCommand) {
+        let before = self.valves[v].state;
+        self.valves[v].apply(cmd);
+        if self.valves[v].state != before {
+            self.event(Event::Valve(d, self.valves[v].state));
+        }
+    }
+
+    /// Whether a valve takes its commands on receipt (the lock-step plant then advances
+    /// when the next cycle begins, through the commands' arrival instants).
+    fn any_on_receipt(&self) -> bool {
+        self.comm[Device::ValveT].rpdo_on_receipt || self.comm[Device::ValveD].rpdo_on_receipt
+    }
+
+    /// Lock-step with a valve on receipt: the period since the last SYNC, played now that
+    /// every command of that cycle is in: up to each arrival instant with the command before
+    /// it, then with the new one.
+    fn catch_up(&mut self) {
+        let owed = std::mem::take(&mut self.owed_s);
+        if owed <= 0.0 {
+            return;
+        }
+        let arrival = self.cfg.command_arrival_s;
+        let order = if arrival[0] <= arrival[1] {
+            [0, 1]
+        } else {
+            [1, 0]
+        };
+        let mut done = 0.0;
+        for v in order {
+            let Some(cmd) = self.valves[v].on_receipt.take() else {
+                continue;
+            };
+            let at = arrival[v].clamp(0.0, owed);
+            if at > done {
+                self.advance(at - done);
+                done = at;
+            }
+            self.apply_now([Device::ValveT, Device::ValveD][v], v, cmd);
+        }
+        if owed > done {
+            self.advance(owed - done);
         }
     }
 
@@ -493,6 +579,8 @@ impl Emulator {
         self.sync_done = [false; 2];
         self.state = plant::initial_state(&self.params);
         self.t_s = 0.0;
+        self.owed_s = 0.0;
+        self.sync_waiting = [None; 2];
         self.syncs = 0;
         self.last_sync_s = 0.0;
         self.last_controller_hb_s = None;
@@ -503,6 +591,7 @@ impl Emulator {
         self.late = PerDevice::splat([None; LATE_RING]);
         for v in &mut self.valves {
             v.pending = None;
+            v.on_receipt = None;
             v.active_cmd_v = 0.0;
             v.last_control = 0;
         }
@@ -518,6 +607,29 @@ impl Emulator {
         if bus >= buses {
             return;
         }
+        // lock-step with a valve on receipt over two buses: the cycle begins once its SYNC is
+        // in on both, so that both valves' commands (each sent before its bus's SYNC) are in
+        // before the plant catches up through them, whatever order the buses deliver in
+        if self.cfg.lockstep && buses > 1 && self.any_on_receipt() {
+            if self.sync_waiting[bus].is_some() {
+                return; // a repeated SYNC on this bus
+            }
+            self.sync_waiting[bus] = Some(counter);
+            if self.sync_waiting[..buses].iter().any(Option::is_none) {
+                return;
+            }
+            for b in 0..buses {
+                let c = self.sync_waiting[b].take().flatten();
+                self.sync_on_bus(b, c);
+            }
+            return;
+        }
+        self.sync_on_bus(bus, counter);
+    }
+
+    /// The SYNC on `bus` as the devices there act on it.
+    fn sync_on_bus(&mut self, bus: usize, counter: Option<u8>) {
+        let buses = self.cfg.bus_map.bus_count().min(2);
         // a SYNC without a counter is the next cycle's once this bus had the current one's
         let counter = counter.unwrap_or_else(|| match self.sync_counter {
             Some(c) if !self.sync_done[bus] => c,
@@ -525,6 +637,7 @@ impl Emulator {
             None => 1,
         });
         if self.sync_counter != Some(counter) {
+            self.catch_up();
             self.begin_sync(counter);
         }
         if self.sync_done[bus] {
@@ -563,7 +676,11 @@ impl Emulator {
             }
         }
         if self.sync_done[..buses].iter().all(|&d| d) && self.cfg.lockstep {
-            self.advance(self.cfg.period_s);
+            if self.any_on_receipt() {
+                self.owed_s += self.cfg.period_s;
+            } else {
+                self.advance(self.cfg.period_s);
+            }
         }
     }
 
@@ -1169,6 +1286,74 @@ mod tests {
         command(&mut e, control_word::DISABLED, 0.2);
         both(&mut e, &sync_frame(5));
         assert_eq!(e.valve_states()[0], ValveState::Disabled);
+    }
+
+    /// RPDO1 asynchronous (0x1400:2 = 255): in lock-step the command acts from its arrival
+    /// instant after the SYNC, not at the next SYNC. The expectation is the valve's own
+    /// second-order lag (model notes §2: ω = 628 rad/s, ζ = 0.77, K_sv) from rest over the
+    /// rest of the period, written out: x_v(τ) = K_sv·u·(1 − e^{−ζωτ}(cos ω_d τ +
+    /// ζ/√(1−ζ²)·sin ω_d τ)). Two buses deliver in any order: bus 1's SYNC before bus 0's
+    /// command changes nothing.
+    #[test]
+    fn an_rpdo_on_receipt_acts_from_its_arrival_instant() {
+        let arrival_s = 0.6e-3;
+        let cfg = EmulatorConfig {
+            command_arrival_s: [arrival_s; 2],
+            ..EmulatorConfig::default()
+        };
+        let mut e = Emulator::new(PlantParams::default(), cfg, 3, FaultSchedule::default());
+        started(&mut e);
+        setpoint_via_bus(&mut e);
+        let n = NodeIds::default();
+        for (d, bus) in [(Device::ValveT, 0), (Device::ValveD, 1)] {
+            let mut c = drivers::sdo::SdoClient::new(n.of(d), 1_000_000);
+            e.on_frame(bus, &c.download(0x1400, 2, &[255], 0).unwrap());
+        }
+        let acks = e
+            .drain_outbox()
+            .filter(|(_, f)| f.data()[0] == 0x60)
+            .count();
+        assert_eq!(acks, 2, "both valves take transmission type 255");
+        let c = activate(&mut e, 2);
+        assert_eq!(e.valve_states(), [ValveState::Active; 2]);
+        let rest = e.state()[plant::T + plant::XV];
+        assert!(rest.abs() < 1e-12);
+        let u = 0.05; // below the input limit's knee (0.09 V): the lag is linear
+        // bus 1's SYNC first, then the tested valve's command and SYNC on bus 0
+        e.on_frame(
+            1,
+            &ValveCommand {
+                control: control_word::ACTIVE,
+                spool_cmd_v: 0.0,
+            }
+            .encode(n.rpdo(Device::ValveD), &SpoolScale::default())
+            .unwrap(),
+        );
+        e.on_frame(1, &sync_frame(c));
+        e.on_frame(
+            0,
+            &ValveCommand {
+                control: control_word::ACTIVE,
+                spool_cmd_v: u,
+            }
+            .encode(n.rpdo(Device::ValveT), &SpoolScale::default())
+            .unwrap(),
+        );
+        e.on_frame(0, &sync_frame(c));
+        let v = PlantParams::default().tested.valve;
+        let (w, z) = (v.omega_rad_s, v.zeta);
+        let tau = 1e-3 - arrival_s;
+        let wd = w * (1.0 - z * z).sqrt();
+        let want = v.k_sv_m_per_v
+            * u
+            * (1.0
+                - (-z * w * tau).exp()
+                    * ((wd * tau).cos() + z / (1.0 - z * z).sqrt() * (wd * tau).sin()));
+        let got = e.state()[plant::T + plant::XV];
+        assert!(
+            (got / want - 1.0).abs() < 0.01,
+            "spool {got:e} m after {tau} s, the lag says {want:e}"
+        );
     }
 
     /// Out of the box the set-point comes locally (0x6042 = 2): ACTIVE, the bus command does

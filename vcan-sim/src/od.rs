@@ -141,7 +141,13 @@ impl DeviceDictionary<'_> {
             {
                 Err(AbortCode::INVALID_VALUE) // CiA 301: invalidate before changing the COB-ID
             }
-            (0x1400 | 0x1800, 2) if v == 0 || v > 240 => Err(AbortCode::INVALID_VALUE),
+            // RPDO: synchronous (1..=240, applied at the next SYNC) or asynchronous (254,
+            // 255: applied on receipt); TPDO: synchronous only (the emulated devices send
+            // on SYNC, not on events)
+            (0x1400, 2) if v == 0 || (v > 240 && v < 254) || v > 255 => {
+                Err(AbortCode::INVALID_VALUE)
+            }
+            (0x1800, 2) if v == 0 || v > 240 => Err(AbortCode::INVALID_VALUE),
             (0x1A00, 0) if tpdo_valid => Err(AbortCode::DEVICE_STATE),
             (0x1A00, 0) => {
                 match PdoLayout::build(self.kind, &od.mapped(0x1A00, Some(v as u8)), false) {
