@@ -198,17 +198,29 @@ fn no_run_of_the_paper_tables_is_flagged_at_one_and_two_times_the_noise() {
 
 /// The shipped Gcf2/Gcf3 bounds hold over the whole plant set they were taken from
 /// (`analysis::stability::PLANT_SET`, each factor alone): no run of any adapting mode
-/// limit-cycles, none is flagged or indicated, on the fastest sine cell and a step.
+/// limit-cycles, none is flagged or indicated, on the fastest sine cell and a step. So does
+/// the higher Gcf3 bound (1.2) that the commands on receipt allow (`margin` with
+/// `pdo.valve_rpdo = "on_receipt"`: worst plant K x 2 at 1.41 instead of 1.29).
 #[test]
 fn no_limit_cycle_anywhere_in_the_plant_set() {
     // the set's lower supply (x 0.7 = 7 MPa) is that plant, not a failing pump
-    let bench = bench_with(
-        "osc-set",
-        &[(
-            "supply_pressure_min_pa = { min = 7.0e6,",
-            "supply_pressure_min_pa = { min = 6.0e6,",
-        )],
+    let supply = (
+        "supply_pressure_min_pa = { min = 7.0e6,",
+        "supply_pressure_min_pa = { min = 6.0e6,",
     );
+    no_limit_cycle_in_the_set_with("osc-set", &[supply]);
+    no_limit_cycle_in_the_set_with(
+        "osc-set-rx",
+        &[
+            supply,
+            ("valve_rpdo = \"sync\"", "valve_rpdo = \"on_receipt\""),
+            ("max_gain_ratio = 1.1 ", "max_gain_ratio = 1.2 "),
+        ],
+    );
+}
+
+fn no_limit_cycle_in_the_set_with(name: &str, edits: &[(&str, &str)]) {
+    let bench = bench_with(name, edits);
     let modes = r#"mode = ["none", "gcf2_gcf3", "compound", "cross_ff", "own_motion_ff"]"#;
     let variations = r#"plant_variations = [{}, { "coupling.k_n_m" = 0.5 }, { "fluid.beta_e_pa" = 0.6 }, { "fluid.beta_e_pa" = 1.2 }, { "fluid.p_s_pa" = 0.7 }, { "fluid.p_s_pa" = 1.2 }, { "tested.valve.k_sv_m_per_v" = 0.8 }, { "tested.valve.k_sv_m_per_v" = 1.2 }]"#;
     let profile = format!(
@@ -216,11 +228,12 @@ fn no_limit_cycle_anywhere_in_the_plant_set() {
     );
     // K x 2 is outside a profile's factors (0.5..1.5): its own plant file, which `check`
     // holds to a set of its own (up to K x 4, where the bounds do not hold): --beyond-margin
-    let stiff = plant_with("osc-set-k2", "k_n_m = 5.0e6 ", "k_n_m = 1.0e7 ");
+    let stiff = plant_with(&format!("{name}-k2"), "k_n_m = 5.0e6 ", "k_n_m = 1.0e7 ");
     let k2 = profile.replace(variations, "");
+    let tag_k2 = format!("{name}-k2");
     for (tag, text, plant) in [
-        ("osc-set", profile.as_str(), None),
-        ("osc-set-k2", k2.as_str(), Some(stiff.to_str().unwrap())),
+        (name, profile.as_str(), None),
+        (tag_k2.as_str(), k2.as_str(), Some(stiff.to_str().unwrap())),
     ] {
         let mut args = vec!["--csv", "none", "--bench", bench.to_str().unwrap()];
         if let Some(p) = plant {

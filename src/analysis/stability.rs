@@ -138,9 +138,21 @@ pub fn plants(plant: &PlantParams) -> Vec<(String, PlantParams)> {
 }
 
 /// The model's margin of the uncompensated loop (the bench's own gains) on `plant`, with
-/// the commands acting one period after their samples (CANopen's SYNC semantics).
+/// the commands acting when the bench's valves take them (`command_delay_periods`).
 pub fn model_margin(bench: &BenchConfig, plant: &PlantParams) -> Option<ModelMargin> {
-    model_margin_at(bench, plant, model::SYNC_DELAY_PERIODS)
+    model_margin_at(bench, plant, command_delay_periods(bench))
+}
+
+/// How long after its samples the tested valve acts on a command, in periods: one with
+/// synchronous RPDOs (CANopen's SYNC semantics), its arrival after the SYNC with
+/// `pdo.valve_rpdo = "on_receipt"` (the bus model's, 0.615 on the shipped two buses).
+pub fn command_delay_periods(bench: &BenchConfig) -> f64 {
+    match bench.raw().pdo.valve_rpdo {
+        bench_config::RpdoTiming::Sync => model::SYNC_DELAY_PERIODS,
+        bench_config::RpdoTiming::OnReceipt => {
+            bench.command_arrival_s(bench.bus_count())[0] / bench.period_s()
+        }
+    }
 }
 
 /// As `model_margin` with the commands acting `delay_periods` after their samples.
