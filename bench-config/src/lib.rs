@@ -312,9 +312,14 @@ pub struct OwnFfConfig {
     /// The impact reaction: volts per newton of force-error change per tick, while the
     /// error changes faster than `impact_rate_n_s` (0: off).
     pub impact_gain: f64,
-    /// How fast the force error must change for the impact reaction to fire (above the sines'
-    /// error rates and the noise).
+    /// How fast the force error must change for the impact reaction to fire, at least (above
+    /// the sines' error rates and the nominal sensor noise).
     pub impact_rate_n_s: f64,
+    /// The threshold also stays this many standard deviations above the force error's rate
+    /// noise, estimated online from the quiet ticks (0: the fixed threshold alone).
+    pub impact_noise_sigmas: f64,
+    /// Time constant of that noise estimate.
+    pub impact_noise_window_s: f64,
     /// After a kick the reaction rests this long (it must not answer its own effect).
     pub impact_refractory_s: f64,
 }
@@ -330,6 +335,8 @@ impl Default for OwnFfConfig {
             lead_s: 0.0,
             impact_gain: 0.01,
             impact_rate_n_s: 3.0e4,
+            impact_noise_sigmas: 5.0,
+            impact_noise_window_s: 0.5,
             impact_refractory_s: 0.1,
         }
     }
@@ -952,6 +959,19 @@ impl RawBench {
         c.range("own_ff.impact_gain", o.impact_gain, 0.0, 1.0);
         c.positive("own_ff.impact_rate_n_s", o.impact_rate_n_s, 1e9);
         c.range(
+            "own_ff.impact_noise_sigmas",
+            o.impact_noise_sigmas,
+            0.0,
+            50.0,
+        );
+        let period = 1.0 / self.loop_.rate_hz;
+        c.range(
+            "own_ff.impact_noise_window_s",
+            o.impact_noise_window_s,
+            10.0 * period,
+            100.0,
+        );
+        c.range(
             "own_ff.impact_refractory_s",
             o.impact_refractory_s,
             0.0,
@@ -1413,11 +1433,9 @@ mod tests {
     /// the shipped two buses it arrives at 615 us and is taken.
     #[test]
     fn commands_on_receipt_must_arrive_inside_the_period() {
-        let two = DEFAULT_BENCH_TOML.replacen(
-            "layout = \"hivc\"",
-            "layout = \"hivc\"\nvalve_rpdo = \"on_receipt\"",
-            1,
-        );
+        assert!(DEFAULT_BENCH_TOML.contains("valve_rpdo = \"sync\""));
+        let two =
+            DEFAULT_BENCH_TOML.replacen("valve_rpdo = \"sync\"", "valve_rpdo = \"on_receipt\"", 1);
         let b = BenchConfig::parse(&two, Path::new("b.toml")).unwrap();
         assert_eq!(b.raw().pdo.valve_rpdo, RpdoTiming::OnReceipt);
         assert!((b.command_arrival_s(2)[0] - 615e-6).abs() < 1e-9);

@@ -19,13 +19,26 @@ pub const MAX_LEAKAGE_FF_V: f64 = 0.1;
 /// p_L = F_r / A_p of the set-point `force_ref_n`, through the flow gain at that load and the
 /// measured supply `p_s_pa` (p_L clipped to ±0.9 of the pressure drop, as the flow gain).
 pub fn leakage_ff_v(k: &PlantConstants, gain: f64, force_ref_n: f64, p_s_pa: f64) -> f64 {
+    leakage_ff(k, gain, force_ref_n, p_s_pa).0
+}
+
+/// The flow (m³/s) that `leakage_ff_v` opens the valve for: the same bound in volts, so
+/// a feed-forward that adds it to other flows before inverting the orifice law asks no more.
+pub fn leakage_flow_m3_s(k: &PlantConstants, gain: f64, force_ref_n: f64, p_s_pa: f64) -> f64 {
+    let (u, k_q) = leakage_ff(k, gain, force_ref_n, p_s_pa);
+    u * k_q
+}
+
+/// The command and the flow gain it was computed with.
+fn leakage_ff(k: &PlantConstants, gain: f64, force_ref_n: f64, p_s_pa: f64) -> (f64, f64) {
     if gain == 0.0 || force_ref_n == 0.0 {
-        return 0.0;
+        return (0.0, 0.0);
     }
     let dp = (p_s_pa - k.p_0_pa).max(0.1 * (k.p_s_pa - k.p_0_pa));
     let p_l = (force_ref_n / k.a_p_m2).max(-0.9 * dp).min(0.9 * dp);
     let k_q = flow_gain(k, p_s_pa, p_l, p_l.signum(), FLOW_CONSTANT);
-    (gain * k.c_ip_m3_s_pa * p_l / k_q).clamp(-MAX_LEAKAGE_FF_V, MAX_LEAKAGE_FF_V)
+    let u = (gain * k.c_ip_m3_s_pa * p_l / k_q).clamp(-MAX_LEAKAGE_FF_V, MAX_LEAKAGE_FF_V);
+    (u, k_q)
 }
 
 #[cfg(test)]

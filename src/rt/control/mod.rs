@@ -246,6 +246,7 @@ impl Controller {
                 i.p_l_t_pa,
                 i.p_s_pa,
                 i.force_ref_n - i.force_n,
+                leak_ff::leakage_flow_m3_s(&self.model, self.leakage_ff, i.force_ref_n, i.p_s_pa),
             ),
         };
         let mut out = ControlOutputs {
@@ -265,7 +266,11 @@ impl Controller {
             out.u_ff_v = u_ff;
         }
         // in every mode: the force loop's own feed-forward, logged with the others (0 at 0 N)
-        let u_leak = leak_ff::leakage_ff_v(&self.model, self.leakage_ff, i.force_ref_n, i.p_s_pa);
+        // (own_motion_ff carries it as a flow, inverted with its own)
+        let u_leak = match self.mode {
+            Mode::OwnMotionFf => 0.0,
+            _ => leak_ff::leakage_ff_v(&self.model, self.leakage_ff, i.force_ref_n, i.p_s_pa),
+        };
         if u_leak != 0.0 {
             out.u_ff_v += u_leak;
         }
