@@ -71,8 +71,8 @@ fn every_profile_error_has_its_exact_message() {
         ("limit-min-on-upper", format!("name = \"x\"\n[limits]\nforce_abs_n = {{ min = 10.0, action = \"stop\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:23: limits.force_abs_n.min: `force_abs_n` is an upper limit: it takes `max`, not `min`"),
         ("limit-min-wider", format!("name = \"x\"\n[limits]\nsupply_pressure_min_pa = {{ min = 5e6, action = \"stop\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:34: limits.supply_pressure_min_pa.min: 5000000 is wider than the bench's 7000000; a profile may only narrow limits"),
         ("limit-weaker", format!("name = \"x\"\n[limits]\nforce_abs_n = {{ max = 5000.0, action = \"indicate\" }}\n[[runs]]\n{STEP}\nmode = \"none\"\n"), "3:40: limits.force_abs_n.action: `indicate` is weaker than the bench's `stop`; a profile may only strengthen actions"),
-        ("plant-unknown", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nplant = {{ \"fluid.viscosity\" = 1.1 }}\n"), "5:31: runs[#1].plant.\"fluid.viscosity\": unknown plant parameter `fluid.viscosity` (allowed: fluid.beta_e_pa, fluid.p_s_pa, coupling.k_n_m, coupling.b_n_s_m; and per side cylinder.a_p_m2, cylinder.v_g1_m3, cylinder.v_g2_m3, cylinder.c_ip_m3_s_pa, cylinder.mass_kg, valve.k_sv_m_per_v, valve.k_d, valve.omega_rad_s, valve.zeta, valve.u_sat_v, friction.coulomb_n, each also as `tested.<name>` or `disturbance.<name>`)"),
-        ("plant-range", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nplant = {{ \"fluid.beta_e_pa\" = 3.0 }}\n"), "5:31: runs[#1].plant.\"fluid.beta_e_pa\": plant factor fluid.beta_e_pa = 3 is outside 0.5..1.5"),
+        ("plant-unknown", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nplant = {{ \"fluid.viscosity\" = 1.1 }}\n"), "5:31: runs[#1].plant.\"fluid.viscosity\": unknown plant parameter `fluid.viscosity` (allowed: fluid.beta_e_pa, fluid.p_s_pa, coupling.k_n_m, coupling.b_n_s_m, sensors.noise; and per side cylinder.a_p_m2, cylinder.v_g1_m3, cylinder.v_g2_m3, cylinder.c_ip_m3_s_pa, cylinder.mass_kg, valve.k_sv_m_per_v, valve.k_d, valve.omega_rad_s, valve.zeta, valve.u_sat_v, friction.coulomb_n, each also as `tested.<name>` or `disturbance.<name>`)"),
+        ("plant-range", format!("name = \"x\"\n[[runs]]\n{STEP}\nmode = \"none\"\nplant = {{ \"fluid.beta_e_pa\" = 3.0 }}\n"), "5:31: runs[#1].plant.\"fluid.beta_e_pa\": plant factor fluid.beta_e_pa = 3 is outside 0.5..2"),
         ("matrix-freq", "name = \"x\"\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [1.0]\nmode = [\"none\"]\n".into(), "3:15: matrix[#1].disturbance: a sine matrix needs frequency_hz"),
         ("matrix-kind", "name = \"x\"\n[[matrix]]\ndisturbance = \"ramp\"\namplitude_mm = [1.0]\nmode = [\"none\"]\n".into(), "3:15: matrix[#1].disturbance: matrix disturbance `ramp`: only sine and step matrices exist; use [[runs]] for ramp, chirp and csv"),
         ("matrix-huge", format!("name = \"x\"\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [{}]\nfrequency_hz = [{}]\nmode = [\"none\", \"gcf1\", \"compound\", \"gcf2_gcf3\", \"cross_ff\"]\n", ["1.0"; 100].join(", "), ["1.0"; 400].join(", ")), "1:1: the profile expands to 200000 runs, more than caps.max_runs = 100000 of the bench"),
@@ -534,6 +534,7 @@ fn check_takes_the_options_of_run() {
         "bench-profiles/paper-table2.toml",
         "bench-profiles/paper-table3.toml",
         "bench-profiles/robustness.toml",
+        "bench-profiles/off-grid.toml",
     ] {
         let o = hivc(&["check", ok]);
         assert!(

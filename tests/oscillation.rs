@@ -222,12 +222,13 @@ fn no_limit_cycle_anywhere_in_the_plant_set() {
 fn no_limit_cycle_in_the_set_with(name: &str, edits: &[(&str, &str)]) {
     let bench = bench_with(name, edits);
     let modes = r#"mode = ["none", "gcf2_gcf3", "compound", "cross_ff", "own_motion_ff"]"#;
-    let variations = r#"plant_variations = [{}, { "coupling.k_n_m" = 0.5 }, { "fluid.beta_e_pa" = 0.6 }, { "fluid.beta_e_pa" = 1.2 }, { "fluid.p_s_pa" = 0.7 }, { "fluid.p_s_pa" = 1.2 }, { "tested.valve.k_sv_m_per_v" = 0.8 }, { "tested.valve.k_sv_m_per_v" = 1.2 }]"#;
+    let variations = r#"plant_variations = [{}, { "coupling.k_n_m" = 0.5 }, { "fluid.beta_e_pa" = 0.6 }, { "fluid.beta_e_pa" = 1.2 }, { "fluid.p_s_pa" = 0.72 }, { "fluid.p_s_pa" = 1.2 }, { "tested.valve.k_sv_m_per_v" = 0.8 }, { "tested.valve.k_sv_m_per_v" = 1.2 }]"#;
     let profile = format!(
         "name = \"osc-set\"\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [1.0]\nfrequency_hz = [2.0]\nduration_s = 4.0\n{modes}\n{variations}\n[[matrix]]\ndisturbance = \"step\"\namplitude_mm = [2.0]\nat_s = 0.3\nhold_s = 1.0\n{modes}\n{variations}\n"
     );
-    // K x 2 is outside a profile's factors (0.5..1.5): its own plant file, which `check`
-    // holds to a set of its own (up to K x 4, where the bounds do not hold): --beyond-margin
+    // K x 2 as a plant file of its own (a rig that is stiffer, not a factor of a run), which
+    // `check` holds to a set of its own (up to K x 4, where the bounds do not hold):
+    // --beyond-margin. (p_s x 0.72 above: x 0.7 is the supply limit itself, refused.)
     let stiff = plant_with(&format!("{name}-k2"), "k_n_m = 5.0e6 ", "k_n_m = 1.0e7 ");
     let k2 = profile.replace(variations, "");
     let tag_k2 = format!("{name}-k2");
@@ -286,19 +287,26 @@ fn check_holds_each_runs_plant_to_the_margin() {
     let o = hivc(&["check", ringing.to_str().unwrap(), "--beyond-margin"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stderr).contains("warning: --beyond-margin"));
-    // a supply factor below the supply limit: refused, --beyond-margin or not
-    let low = write(
-        "margin-run-supply",
-        format!(
-            "name = \"m\"\n[[runs]]\n{sine}\nmode = \"none\"\nplant = {{ \"fluid.p_s_pa\" = 0.6 }}\n"
-        ),
-    );
-    for extra in [None, Some("--beyond-margin")] {
-        let mut args = vec!["check", low.to_str().unwrap()];
-        args.extend(extra);
-        let o = hivc(&args);
-        assert_eq!(o.status.code(), Some(2), "{extra:?}");
-        assert!(String::from_utf8_lossy(&o.stderr).contains("below the supply limit"));
+    // a supply factor below the supply limit, or at it (7.0 MPa against 7 MPa: the pressure
+    // noise, σ 5 kPa, trips it in the first cycles): refused, --beyond-margin or not
+    for factor in ["0.6", "0.7"] {
+        let low = write(
+            "margin-run-supply",
+            format!(
+                "name = \"m\"\n[[runs]]\n{sine}\nmode = \"none\"\nplant = {{ \"fluid.p_s_pa\" = {factor} }}\n"
+            ),
+        );
+        for extra in [None, Some("--beyond-margin")] {
+            let mut args = vec!["check", low.to_str().unwrap()];
+            args.extend(extra);
+            let o = hivc(&args);
+            assert_eq!(o.status.code(), Some(2), "{factor} {extra:?}");
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert!(
+                err.contains("above the supply limit supply_pressure_min_pa"),
+                "{err}"
+            );
+        }
     }
     // a bench whose loop the stiff end of the set makes unstable still plays mode none on
     // its own plant (the set bounds Gcf2 and Gcf3 only)

@@ -137,15 +137,19 @@ fn runs_by_name(name: &str, profile: &str, extra: &[&str]) -> Vec<(String, Strin
 
 /// Under a 2 kN preload the valve holds the piston's leak open; the rod's motion only
 /// throttles that flow, so the two are inverted as one flow through one pair of metering
-/// edges (summed in volts, each through its own direction's gain, the sines fell to 71.5 %).
+/// edges (summed in volts, each through its own direction's gain, the sines fell to 71.5 %;
+/// `cross_ff`, which mirrors the disturbance valve's flow, to 47.6 %).
 #[test]
 fn a_2_kn_preload_keeps_every_sine_above_85_percent() {
     let head = HEAD.replace("force_setpoint_n = 0.0", "force_setpoint_n = 2000.0");
-    let runs = runs_by_name("preload", &format!("{head}{SINES}"), &[]);
-    let own: Vec<_> = runs.iter().filter(|r| r.1 == "own_motion_ff").collect();
-    assert_eq!(own.len(), 9);
-    for (cell, _, mean, _, _) in own {
-        assert!(*mean >= 85.0, "{cell}: mean {mean:.1} %");
+    let sines = SINES.replace("\"own_motion_ff\"]", "\"own_motion_ff\", \"cross_ff\"]");
+    let runs = runs_by_name("preload", &format!("{head}{sines}"), &[]);
+    for mode in ["own_motion_ff", "cross_ff"] {
+        let cells: Vec<_> = runs.iter().filter(|r| r.1 == mode).collect();
+        assert_eq!(cells.len(), 9);
+        for (cell, _, mean, _, _) in cells {
+            assert!(*mean >= 85.0, "{cell} {mode}: mean {mean:.1} %");
+        }
     }
 }
 

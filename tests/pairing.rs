@@ -137,3 +137,81 @@ fn repetitions_count_from_one_and_the_first_plays_the_seed() {
         "the second another"
     );
 }
+
+/// A matrix at a set-point of its own (the robustness campaign's preload): its cells are
+/// named with it, scored against the `none` run at the same set-point, summarised in a row
+/// of their own; a noise level scales the sensors' noise (the hold's spread grows with it,
+/// as Gaussian noise does: three times the σ, about three times the peak-to-peak).
+#[test]
+fn a_matrix_preload_and_a_noise_level_are_conditions_of_their_own() {
+    let cells = "disturbance = \"step\"\namplitude_mm = [1.0]\nat_s = 0.2\nhold_s = 0.5\nmode = [\"none\", \"gcf1\"]\n";
+    let profile = format!(
+        "name = \"preload-matrix\"\n[defaults]\nsettle_s = 0.3\n[[matrix]]\n{cells}plant_variations = [{{ \"sensors.noise\" = 3.0 }}]\n[[matrix]]\n{cells}force_setpoint_n = 2000.0\n"
+    );
+    let (o, dir) = run_profile("preload-matrix", &profile, &["--csv", "none"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = json(&dir.join("summary.json"));
+    let runs = s["runs"].as_array().unwrap();
+    let names: Vec<&str> = runs.iter().map(|r| r["name"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        [
+            "step-1mm-none",
+            "step-1mm-gcf1",
+            "step-1mm-none-sensors.noisex3",
+            "step-1mm-gcf1-sensors.noisex3",
+            "step-1mm-none-2000n",
+            "step-1mm-gcf1-2000n"
+        ]
+    );
+    for r in runs.iter().filter(|r| r["mode"] == "gcf1") {
+        let base = &runs[r["baseline"]["index"].as_u64().unwrap() as usize - 1];
+        assert_eq!(base["mode"], "none");
+        assert_eq!(
+            base["force_setpoint_n"], r["force_setpoint_n"],
+            "{}",
+            r["name"]
+        );
+        assert_eq!(
+            base["plant_overrides"], r["plant_overrides"],
+            "{}",
+            r["name"]
+        );
+    }
+    assert_eq!(runs[5]["force_setpoint_n"], 2000.0);
+    assert_eq!(runs[0]["force_setpoint_n"], 0.0);
+    let tail = |i: usize| runs[i]["tail_pp_n"].as_f64().unwrap();
+    assert!(
+        tail(2) > 2.0 * tail(0),
+        "noise x3: {} vs {} N",
+        tail(2),
+        tail(0)
+    );
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("\nat 2000.0 N "), "{out}");
+    assert!(out.contains("\nsensors.noise x3 "), "{out}");
+    // what a profile may do to the plant: the plant set's widest factor (K x 2), no noise up
+    // to ten times the shipped; beyond is refused with the range
+    for (factor, ok) in [
+        ("\"coupling.k_n_m\" = 2.0", true),
+        ("\"coupling.k_n_m\" = 2.1", false),
+        ("\"sensors.noise\" = 0.0", true),
+        ("\"sensors.noise\" = 10.5", false),
+    ] {
+        let p = tmp(&format!("factor-{ok}.toml"));
+        std::fs::write(
+            &p,
+            format!("name = \"f\"\n[[runs]]\n{STEP}\nmode = \"none\"\nplant = {{ {factor} }}\n"),
+        )
+        .unwrap();
+        let o = hivc(&["check", p.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.success(), ok, "{factor}: {err}");
+        if !ok {
+            assert!(
+                err.contains("is outside 0.5..2") || err.contains("is outside 0..10"),
+                "{err}"
+            );
+        }
+    }
+}

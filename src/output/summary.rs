@@ -148,6 +148,8 @@ pub struct SummaryEntry {
     pub mode: Mode,
     pub repetition: u32,
     pub plant_overrides: BTreeMap<String, f64>,
+    /// The force set-point the run held (N, or a sine about an offset).
+    pub force_setpoint_n: crate::rt::reference::ForceSetpoint,
     pub outcome: Outcome,
     pub valid: bool,
     pub invalid: Option<Invalid>,
@@ -334,6 +336,7 @@ fn entry(
         mode: spec.mode,
         repetition: spec.repetition,
         plant_overrides: spec.plant_overrides.clone(),
+        force_setpoint_n: spec.force_setpoint,
         outcome: res.outcome,
         valid: invalid.is_none(),
         invalid,

@@ -25,6 +25,10 @@ pub struct Row {
     pub mode: Mode,
     #[serde(default)]
     pub plant_overrides: std::collections::BTreeMap<String, f64>,
+    /// The set-point as the summary has it (a number, or the sine's table); absent in
+    /// summaries written before it was recorded.
+    #[serde(default)]
+    pub force_setpoint_n: serde_json::Value,
     pub mean_abs_error_n: Option<f64>,
     pub peak_abs_error_n: Option<f64>,
     pub mean_enhancement_pct: Option<f64>,
@@ -42,6 +46,7 @@ impl From<&SummaryEntry> for Row {
             disturbance: e.disturbance.clone(),
             mode: e.mode,
             plant_overrides: e.plant_overrides.clone(),
+            force_setpoint_n: serde_json::to_value(e.force_setpoint_n).unwrap_or_default(),
             mean_abs_error_n: e.mean_abs_error_n,
             peak_abs_error_n: e.peak_abs_error_n,
             mean_enhancement_pct: e.mean_enhancement_pct,
@@ -224,13 +229,20 @@ pub fn variation_table(entries: &[Row]) -> String {
 }
 
 fn variation_name(e: &Row) -> String {
-    if e.plant_overrides.is_empty() {
+    let mut parts: Vec<String> = e
+        .plant_overrides
+        .iter()
+        .map(|(k, v)| format!("{k} x{v}"))
+        .collect();
+    match &e.force_setpoint_n {
+        serde_json::Value::Null => {}
+        serde_json::Value::Number(n) if n.as_f64() == Some(0.0) => {}
+        serde_json::Value::Number(n) => parts.push(format!("at {n} N")),
+        other => parts.push(format!("at {other} N")),
+    }
+    if parts.is_empty() {
         "nominal".into()
     } else {
-        e.plant_overrides
-            .iter()
-            .map(|(k, v)| format!("{k} x{v}"))
-            .collect::<Vec<_>>()
-            .join(", ")
+        parts.join(", ")
     }
 }

@@ -147,6 +147,10 @@ pub struct Prepared {
     pub texts: Texts,
 }
 
+/// How far above the supply limit a run's supply must sit, in σ of the pressure noise: at
+/// the limit itself the noise trips it in the first cycles (p_s × 0.7 = 7.0 MPa did).
+const SUPPLY_NOISE_SIGMAS: f64 = 6.0;
+
 /// Every run's plant (the configured one times the run's factors) validated for the loop
 /// period, as the plant file itself is: a factor must not make it one the emulator cannot
 /// integrate (the step count depends on the mass, friction and coupling), nor put the supply
@@ -170,10 +174,15 @@ fn check_plant_factors(
         let supply_min_pa = plan.limits.supply_pressure_min_pa.bound;
         let errors = match applied.map(|()| scaled) {
             Err(e) => e.to_string(),
-            Ok(p) if p.fluid.p_s_pa < supply_min_pa => format!(
-                "a supply of {:.0} Pa, below the supply limit supply_pressure_min_pa = {:.0} Pa: it would stop the campaign at rest",
-                p.fluid.p_s_pa, supply_min_pa
-            ),
+            Ok(p)
+                if p.fluid.p_s_pa - SUPPLY_NOISE_SIGMAS * p.sensors.pressure_sigma_pa
+                    < supply_min_pa =>
+            {
+                format!(
+                    "a supply of {:.0} Pa, less than {SUPPLY_NOISE_SIGMAS} sigma of the pressure sensor's noise ({:.0} Pa) above the supply limit supply_pressure_min_pa = {:.0} Pa: it would stop the campaign at rest",
+                    p.fluid.p_s_pa, p.sensors.pressure_sigma_pa, supply_min_pa
+                )
+            }
             Ok(p) => match p.validate_for_period(period_s) {
                 Ok(()) => continue,
                 Err(e) => e

@@ -114,7 +114,8 @@ struct RawRun {
     #[serde(default)]
     paper: Option<PaperRef>,
     /// Plant factors for this run (`"fluid.beta_e_pa" = 1.1` multiplies it; `model.<constant>`
-    /// scales what the compensators assume instead).
+    /// scales what the compensators assume instead; `sensors.noise` every sensor's noise σ).
+    /// Each factor 0.5 … 2 (the stability bounds' plant set), `sensors.noise` 0 … 10.
     #[serde(default)]
     plant: BTreeMap<String, f64>,
     /// Faults to inject (emulator only), each a table or the `vcan-sim --fault` text.
@@ -156,12 +157,15 @@ struct RawMatrix {
     hold_s: Option<f64>,
     /// Modes, one cell each.
     mode: Vec<String>,
-    /// Plant factors for every cell.
+    /// Plant factors for every cell (as `runs[].plant`).
     #[serde(default)]
     plant: BTreeMap<String, f64>,
-    /// Sets of plant factors, one cell each (robustness).
+    /// Sets of plant factors, one cell each (robustness; as `runs[].plant`).
     #[serde(default)]
     plant_variations: Vec<BTreeMap<String, f64>>,
+    /// As `defaults.force_setpoint_n`, for every cell (a preload); the cells' names say it.
+    #[serde(default)]
+    force_setpoint_n: Option<ForceSetpoint>,
 }
 
 /// A paper value for one cell of a matrix.
@@ -817,6 +821,17 @@ struct Expand<'a> {
     paper: &'a [RawPaper],
 }
 
+/// What a profile may do to the emulated plant: each parameter within the plant set the
+/// stability bounds are computed over (K × 0.5–2 is its widest), the sensors' noise from none
+/// to ten times the shipped σ.
+fn factor_range(key: &str) -> (f64, f64) {
+    if key == vcan_sim::params::NOISE_FIELD {
+        (0.0, 10.0)
+    } else {
+        (0.5, 2.0)
+    }
+}
+
 impl Expand<'_> {
     fn mode(&self, m: &str, path: FieldPath, c: &mut Checker) -> Option<Mode> {
         Mode::parse(m)
@@ -846,8 +861,9 @@ impl Expand<'_> {
                     c.rule(p.clone(), false, || e.to_string());
                 }
             }
-            c.rule(p, (0.5..=1.5).contains(&v), || {
-                format!("plant factor {k} = {v} is outside 0.5..1.5")
+            let (lo, hi) = factor_range(k);
+            c.rule(p, (lo..=hi).contains(&v), || {
+                format!("plant factor {k} = {v} is outside {lo}..{hi}")
             });
             out.insert(k.clone(), v);
         }
@@ -1004,6 +1020,12 @@ impl Expand<'_> {
             p.extend(self.plant(v, &path.key("plant_variations").index(i), c));
             variations.push(p);
         }
+        let force = m.force_setpoint_n.unwrap_or(self.def.force);
+        if m.force_setpoint_n.is_some() {
+            let p = path.key("force_setpoint_n");
+            validate_setpoint(&force, self.bench, self.limits, &p, c);
+        }
+        let named = m.force_setpoint_n.is_some();
         // the kind and the frequencies were checked before counting
         let kind = m.disturbance.as_str();
         let freqs: Vec<Option<(usize, f64)>> = if kind == "sine" {
@@ -1029,8 +1051,13 @@ impl Expand<'_> {
                     };
                     self.check_transient(&traj, &dist.label(), c);
                     let traj = Arc::new(traj);
+                    let cells = Cells {
+                        force,
+                        named,
+                        frequency_hz: f.map(|f| f.1),
+                    };
                     for mode in modes.iter().flatten() {
-                        self.push_cell(runs, &dist, &traj, *mode, plant, f.map(|f| f.1));
+                        self.push_cell(runs, &dist, &traj, *mode, plant, cells);
                     }
                 }
             }
@@ -1064,8 +1091,9 @@ impl Expand<'_> {
         traj: &Arc<Trajectory>,
         mode: Mode,
         plant: &BTreeMap<String, f64>,
-        f: Option<f64>,
+        cells: Cells,
     ) {
+        let f = cells.frequency_hz;
         let paper = self
             .paper
             .iter()
@@ -1081,14 +1109,18 @@ impl Expand<'_> {
             });
         let d = &self.def;
         let timing = timing(self.bench, traj, d.settle_s, d.preload_s, d.transient_s);
+        let mut name = named(&dist.label(), mode, plant);
+        if cells.named {
+            name = sanitize_name(&format!("{name}-{}", setpoint_label(&cells.force)));
+        }
         for rep in 0..self.def.repetitions {
             runs.push(RunSpec {
                 index: 0,
-                name: named(&dist.label(), mode, plant),
+                name: name.clone(),
                 disturbance: dist.clone(),
                 trajectory: traj.clone(),
                 mode,
-                force_setpoint: self.def.force,
+                force_setpoint: cells.force,
                 preload_s: self.def.preload_s,
                 settle_s: self.def.settle_s,
                 transient_s: self.def.transient_s,
@@ -1103,6 +1135,27 @@ impl Expand<'_> {
                 injection: None,
             });
         }
+    }
+}
+
+/// A matrix cell's set-point, whether the matrix set it (then the cell's name carries it:
+/// the same cell at two set-points is two runs), and its sine frequency.
+#[derive(Clone, Copy)]
+struct Cells {
+    force: ForceSetpoint,
+    named: bool,
+    frequency_hz: Option<f64>,
+}
+
+/// A set-point in a run's name: `2000n`, or `sine-500n-100n-1hz` (offset, amplitude, rate).
+fn setpoint_label(f: &ForceSetpoint) -> String {
+    match *f {
+        ForceSetpoint::Constant(n) => format!("{n}n"),
+        ForceSetpoint::Sine {
+            offset_n,
+            amplitude_n,
+            frequency_hz,
+        } => format!("sine-{offset_n}n-{amplitude_n}n-{frequency_hz}hz"),
     }
 }
 

@@ -46,6 +46,7 @@ fn entry(index: usize, mode: Mode, mean: f64, peak: f64) -> TuiMsg {
         mode,
         repetition: 0,
         plant_overrides: Default::default(),
+        force_setpoint_n: crate::rt::reference::ForceSetpoint::Constant(0.0),
         outcome: Outcome::Completed,
         valid: true,
         invalid: None,

@@ -272,7 +272,11 @@ const BENCH_FIELDS: &[&str] = &[
     "fluid.p_s_pa",
     "coupling.k_n_m",
     "coupling.b_n_s_m",
+    NOISE_FIELD,
 ];
+
+/// Every sensor's noise σ at once (load cell, positions, speed, pressures): a noise level.
+pub const NOISE_FIELD: &str = "sensors.noise";
 
 impl SideParams {
     fn field_mut(&mut self, name: &str) -> Option<&mut f64> {
@@ -400,7 +404,17 @@ impl PlantParams {
         let unknown = || OverrideError::Unknown {
             name: name.to_string(),
         };
-        if let Some(f) = self.bench_field_mut(name) {
+        if name == NOISE_FIELD {
+            let sn = &mut self.sensors;
+            for sigma in [
+                &mut sn.force_sigma_n,
+                &mut sn.position_sigma_m,
+                &mut sn.speed_sigma_m_s,
+                &mut sn.pressure_sigma_pa,
+            ] {
+                *sigma *= factor;
+            }
+        } else if let Some(f) = self.bench_field_mut(name) {
             *f *= factor;
         } else if let Some(rest) = name.strip_prefix("tested.") {
             *self.tested.field_mut(rest).ok_or_else(unknown)? *= factor;
@@ -628,5 +642,19 @@ mod tests {
                 .starts_with("unknown plant parameter `fluid.viscosity`")
         );
         assert!(p.scale("tested.valve.color", 1.0).is_err());
+        // a noise level scales the four sensors' σ of plant.toml together
+        let mut n = PlantParams::default();
+        n.scale("sensors.noise", 4.0).unwrap();
+        let sn = n.sensors;
+        assert_eq!(
+            [
+                sn.force_sigma_n,
+                sn.position_sigma_m,
+                sn.speed_sigma_m_s,
+                sn.pressure_sigma_pa
+            ],
+            [8.0, 8.0e-6, 4.0e-4, 2.0e4]
+        );
+        assert!(n.scale("tested.sensors.noise", 2.0).is_err());
     }
 }

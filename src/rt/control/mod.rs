@@ -232,23 +232,7 @@ impl Controller {
             self.ts,
             self.mode.uses_gcf2_gcf3() && i.closed,
         );
-        let u_ff = match self.mode {
-            Mode::CrossFf => {
-                // the disturbance valve's holding command (its own leak at the held force)
-                // moves nothing: mirrored, it would undo the tested side's leakage term
-                let u_hold_d = leak_ff::leakage_ff_v(&self.model, 1.0, i.force_ref_n, i.p_s_pa);
-                self.cross
-                    .step(u_d - u_hold_d, i.p_l_d_pa, i.p_l_t_pa, i.p_s_pa)
-            }
-            _ => self.own.step(
-                i.x_t_m,
-                i.v_t_m_s,
-                i.p_l_t_pa,
-                i.p_s_pa,
-                i.force_ref_n - i.force_n,
-                leak_ff::leakage_flow_m3_s(&self.model, self.leakage_ff, i.force_ref_n, i.p_s_pa),
-            ),
-        };
+        let u_ff = self.feed_forward(i, u_d);
         let mut out = ControlOutputs {
             u_pid_v: u_pid,
             kp_gain: gains[0],
@@ -266,9 +250,9 @@ impl Controller {
             out.u_ff_v = u_ff;
         }
         // in every mode: the force loop's own feed-forward, logged with the others (0 at 0 N)
-        // (own_motion_ff carries it as a flow, inverted with its own)
+        // (own_motion_ff and cross_ff carry it as a flow, inverted with their own)
         let u_leak = match self.mode {
-            Mode::OwnMotionFf => 0.0,
+            Mode::OwnMotionFf | Mode::CrossFf => 0.0,
             _ => leak_ff::leakage_ff_v(&self.model, self.leakage_ff, i.force_ref_n, i.p_s_pa),
         };
         if u_leak != 0.0 {
@@ -292,6 +276,32 @@ impl Controller {
             *v = sane(*v, f64::MAX);
         }
         out
+    }
+
+    /// The feed-forward of `cross_ff` or `own_motion_ff` (computed in every mode, so that a
+    /// mode's first cycle starts from settled filters; used only by its own).
+    fn feed_forward(&mut self, i: &ControlInputs, u_d: f64) -> f64 {
+        match self.mode {
+            Mode::CrossFf => {
+                // the disturbance valve's holding flow (its own leak at the held force)
+                // moves nothing: mirrored, it would undo the tested side's leakage term
+                let m = &self.model;
+                let q_hold_d = leak_ff::leakage_flow_m3_s(m, 1.0, i.force_ref_n, i.p_s_pa);
+                let q_hold_t =
+                    leak_ff::leakage_flow_m3_s(m, self.leakage_ff, i.force_ref_n, i.p_s_pa);
+                let (p_l_d, p_l_t) = (i.p_l_d_pa, i.p_l_t_pa);
+                self.cross
+                    .step(u_d, q_hold_d, q_hold_t, p_l_d, p_l_t, i.p_s_pa)
+            }
+            _ => self.own.step(
+                i.x_t_m,
+                i.v_t_m_s,
+                i.p_l_t_pa,
+                i.p_s_pa,
+                i.force_ref_n - i.force_n,
+                leak_ff::leakage_flow_m3_s(&self.model, self.leakage_ff, i.force_ref_n, i.p_s_pa),
+            ),
+        }
     }
 }
 
