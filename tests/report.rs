@@ -53,7 +53,15 @@ fn png_stats(p: &Path) -> ((u32, u32), f64, usize) {
 
 fn assert_figure(p: &Path) {
     let (size, drawn, colours) = png_stats(p);
-    assert_eq!(size, (1000, 640), "{}", p.display());
+    // a condition's time series with an adapting mode (compound) has two rows more, each as
+    // high as the others: 640 × 5 / 3
+    let time = p
+        .file_name()
+        .unwrap()
+        .to_string_lossy()
+        .starts_with("time-");
+    let height = if time { 1066 } else { 640 };
+    assert_eq!(size, (1000, height), "{}", p.display());
     assert!(
         drawn > 0.02,
         "{}: only {drawn} of the plot area drawn",

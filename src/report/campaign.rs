@@ -130,6 +130,8 @@ struct Columns {
     force: usize,
     error: usize,
     x_d: usize,
+    kp_gain: Option<usize>,
+    k_adapt: Option<usize>,
     window: Option<usize>,
 }
 
@@ -142,6 +144,8 @@ impl Columns {
             force: col("force_n")?,
             error: col("force_error_n")?,
             x_d: col("x_d_m")?,
+            kp_gain: col("kp_gain"),
+            k_adapt: col("k_adapt_pa"),
             window: col("window"),
         })
     }
@@ -157,13 +161,16 @@ impl Columns {
                 .and_then(|x| x.parse::<f64>().ok())
                 .unwrap_or(f64::NAN)
         };
-        s.push(
+        let opt = |i: Option<usize>| i.map_or(f64::NAN, v);
+        s.push([
             v(self.t),
             v(self.force_ref),
             v(self.force),
             v(self.error),
             v(self.x_d) * 1e3,
-        );
+            opt(self.kp_gain),
+            opt(self.k_adapt) * 1e-6,
+        ]);
     }
 }
 

@@ -220,9 +220,19 @@ fn series(mode: &str, gain: f64) -> Series {
     for k in 0..4000 {
         let t = k as f64 * 2e-3;
         let x = (std::f64::consts::TAU * 2.0 * t).sin();
-        all.push(t, 0.0, gain * x, -gain * x, 4.0 * x);
+        // an adapting mode's gain follows its error's envelope
+        let row = [
+            t,
+            0.0,
+            gain * x,
+            -gain * x,
+            4.0 * x,
+            0.25 + 1e-4 * gain * x * x,
+            0.1,
+        ];
+        all.push(row);
         if (6.0..=7.0).contains(&t) {
-            zoom.push(t, 0.0, gain * x, -gain * x, 4.0 * x);
+            zoom.push(row);
         }
     }
     Series {
@@ -240,12 +250,21 @@ fn the_time_series_shades_the_window_zooms_and_has_a_legend_per_row() {
     let svg =
         draw(|a| timeplot::time_series(a, "sine", "zoom: the window's last 2 periods", &runs));
     let t = texts(&svg);
-    // a legend per row, in the column beside the data
-    for mode in ["none", "compound", "evaluation window"] {
+    // a legend per row, in the column beside the data: five rows, since compound adapts;
+    // the adaptation's two rows show the adapting mode only
+    for (mode, rows) in [("none", 3), ("compound", 5), ("evaluation window", 5)] {
         let at: Vec<&SvgText> = t.iter().filter(|x| x.text == mode).collect();
-        assert_eq!(at.len(), 3, "{mode}: {at:?}");
+        assert_eq!(at.len(), rows, "{mode}: {at:?}");
         assert!(at.iter().all(|x| x.x >= legend_x()), "{mode}: {at:?}");
     }
+    for label in ["Gcf3 Kp (V/V)", "Gcf2 K_ad (MPa)"] {
+        assert_eq!(t.iter().filter(|x| x.text == label).count(), 1, "{label}");
+    }
+    // without an adapting mode there are three rows and no adaptation's
+    let plain = [series("none", 600.0), series("gcf1", 300.0)];
+    let t3 = texts(&draw(|a| timeplot::time_series(a, "sine", "zoom", &plain)));
+    assert_eq!(t3.iter().filter(|x| x.text == "none").count(), 3);
+    assert!(!t3.iter().any(|x| x.text == "Gcf3 Kp (V/V)"));
     assert_eq!(t.iter().filter(|x| x.text == "set-point").count(), 1);
     // the window is shaded: a filled rectangle of its colour in each of the 6 panels
     let shades = svg

@@ -31,8 +31,23 @@ fn figure(
         &plotters::drawing::DrawingArea<plotters::backend::BitMapBackend, plotters::coord::Shift>,
     ) -> plots::PlotResult,
 ) -> Result<String, ReportError> {
+    figure_sized(c, name, plots::SIZE, svg, png)
+}
+
+/// As `figure`, `size` pixels.
+fn figure_sized(
+    c: &Campaign,
+    name: &str,
+    size: (u32, u32),
+    svg: &dyn Fn(
+        &plotters::drawing::DrawingArea<plotters::backend::SVGBackend, plotters::coord::Shift>,
+    ) -> plots::PlotResult,
+    png: &dyn Fn(
+        &plotters::drawing::DrawingArea<plotters::backend::BitMapBackend, plotters::coord::Shift>,
+    ) -> plots::PlotResult,
+) -> Result<String, ReportError> {
     let dir = bench_config::fsio::subdir(&c.dir, "plots")?;
-    plots::both(&dir.join(name), svg, png).map_err(plot_err(name))?;
+    plots::both_sized(&dir.join(name), size, svg, png).map_err(plot_err(name))?;
     Ok(format!("plots/{name}.png"))
 }
 
@@ -206,13 +221,18 @@ fn time_series_figure(
     if logs.is_empty() {
         return Ok(None);
     }
-    let title = format!("{cond}: force, error and disturbance per mode");
+    let title = if timeplot::size(&logs) == plots::SIZE {
+        format!("{cond}: force, error and disturbance per mode")
+    } else {
+        format!("{cond}: force, error, disturbance and the adaptation per mode")
+    };
     let zoom = runs
         .first()
         .map_or(String::new(), |r| super::campaign::zoom_caption(r));
-    let path = figure(
+    let path = figure_sized(
         c,
         name,
+        timeplot::size(&logs),
         &|a| timeplot::time_series(a, &title, &zoom, &logs),
         &|a| timeplot::time_series(a, &title, &zoom, &logs),
     )?;

@@ -263,6 +263,16 @@ pub type DrawPng<'a> = dyn for<'b> Fn(&DrawingArea<BitMapBackend<'b>, Shift>) ->
 /// Draws `draw` into `<stem>.svg` and `<stem>.png`; returns both paths. Both are drawn in
 /// memory and written atomically (never through a planted link, never half a figure).
 pub fn both(stem: &Path, draw: &DrawSvg, draw_png: &DrawPng) -> PlotResult<[PathBuf; 2]> {
+    both_sized(stem, SIZE, draw, draw_png)
+}
+
+/// As `both`, `size` pixels (a figure with more rows is taller, its rows as high as others').
+pub fn both_sized(
+    stem: &Path,
+    size: (u32, u32),
+    draw: &DrawSvg,
+    draw_png: &DrawPng,
+) -> PlotResult<[PathBuf; 2]> {
     font();
     // appended, not `with_extension`: a stem such as `time-sine-1mm-0.5hz` has a dot
     let with = |ext: &str| {
@@ -271,31 +281,35 @@ pub fn both(stem: &Path, draw: &DrawSvg, draw_png: &DrawPng) -> PlotResult<[Path
         PathBuf::from(name)
     };
     let (svg, png) = (with("svg"), with("png"));
-    let (svg_text, png_bytes) = draw_in_memory(draw, draw_png)?;
+    let (svg_text, png_bytes) = draw_in_memory(size, draw, draw_png)?;
     let write = |p: &Path, b: &[u8]| bench_config::fsio::write_atomic(p, b).map_err(e);
     write(&svg, svg_text.as_bytes())?;
     write(&png, &png_bytes)?;
     Ok([svg, png])
 }
 
-fn draw_in_memory(draw: &DrawSvg, draw_png: &DrawPng) -> PlotResult<(String, Vec<u8>)> {
+fn draw_in_memory(
+    size: (u32, u32),
+    draw: &DrawSvg,
+    draw_png: &DrawPng,
+) -> PlotResult<(String, Vec<u8>)> {
     let mut text = String::new();
     {
-        let root = SVGBackend::with_string(&mut text, SIZE).into_drawing_area();
+        let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
         root.fill(&WHITE).map_err(e)?;
         draw(&root)?;
         root.present().map_err(e)?;
     }
-    let mut rgb = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
+    let mut rgb = vec![0u8; (size.0 * size.1 * 3) as usize];
     {
-        let root = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
+        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
         root.fill(&WHITE).map_err(e)?;
         draw_png(&root)?;
         root.present().map_err(e)?;
     }
     let mut png_bytes = Vec::new();
     {
-        let mut enc = png::Encoder::new(&mut png_bytes, SIZE.0, SIZE.1);
+        let mut enc = png::Encoder::new(&mut png_bytes, size.0, size.1);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
         let mut w = enc.write_header().map_err(e)?;

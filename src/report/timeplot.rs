@@ -1,7 +1,8 @@
 //! A condition's time series, every mode overlaid (the paper's Figs. 6, 17, 18): force with
 //! the set-point, force error and disturbance position, each row with the evaluation window
 //! shaded, a zoom on the window's last periods beside it and its own legend in a column at
-//! the right (never over the data).
+//! the right (never over the data). Where an adapting mode played (Gcf2 + Gcf3), two more
+//! rows show how they adapted: Gcf3's Kp and Gcf2's K_ad, for those modes only.
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -11,7 +12,8 @@ use super::plots::{
     out_of_range, range,
 };
 
-/// A log's samples: time, set-point, force, error, disturbance position (mm).
+/// A log's samples: time, set-point, force, error, disturbance position (mm), Gcf3's Kp
+/// (V/V) and Gcf2's K_ad (MPa).
 #[derive(Debug, Clone, Default)]
 pub struct Samples {
     pub t_s: Vec<f64>,
@@ -19,27 +21,51 @@ pub struct Samples {
     pub force_n: Vec<f64>,
     pub error_n: Vec<f64>,
     pub x_d_mm: Vec<f64>,
+    pub kp_gain: Vec<f64>,
+    pub k_adapt_mpa: Vec<f64>,
 }
+
+/// One row of a log as drawn, in `Samples`' order.
+pub type SampleRow = [f64; 7];
 
 impl Samples {
     /// Appends one row.
-    pub fn push(&mut self, t_s: f64, force_ref_n: f64, force_n: f64, error_n: f64, x_d_mm: f64) {
-        self.t_s.push(t_s);
-        self.force_ref_n.push(force_ref_n);
-        self.force_n.push(force_n);
-        self.error_n.push(error_n);
-        self.x_d_mm.push(x_d_mm);
+    pub fn push(&mut self, row: SampleRow) {
+        for (col, v) in self.columns_mut().into_iter().zip(row) {
+            col.push(v);
+        }
     }
 
-    fn columns(&self) -> [&Vec<f64>; 5] {
+    fn columns_mut(&mut self) -> [&mut Vec<f64>; 7] {
+        [
+            &mut self.t_s,
+            &mut self.force_ref_n,
+            &mut self.force_n,
+            &mut self.error_n,
+            &mut self.x_d_mm,
+            &mut self.kp_gain,
+            &mut self.k_adapt_mpa,
+        ]
+    }
+
+    fn columns(&self) -> [&Vec<f64>; 7] {
         [
             &self.t_s,
             &self.force_ref_n,
             &self.force_n,
             &self.error_n,
             &self.x_d_mm,
+            &self.kp_gain,
+            &self.k_adapt_mpa,
         ]
     }
+}
+
+/// The modes whose Gcf2 and Gcf3 adapt (their rows are drawn for these only).
+const ADAPTING: [&str; 3] = ["gcf2_gcf3", "compound", "own_motion_ff"];
+
+fn adapts(r: &Series) -> bool {
+    ADAPTING.contains(&r.mode.as_str())
 }
 
 /// One mode's run as drawn: the whole log (decimated), the zoom's rows at full resolution,
@@ -58,9 +84,11 @@ pub struct Series {
 impl Series {
     /// Values of this log a figure cannot place.
     pub fn out_of_range(&self) -> usize {
+        // the adaptation's columns count only where they are drawn
+        let drawn = if adapts(self) { 7 } else { 5 };
         [&self.all, &self.zoom]
             .iter()
-            .flat_map(|s| s.columns())
+            .flat_map(|s| s.columns().into_iter().take(drawn))
             .map(|v| out_of_range(v.iter().copied()))
             .sum()
     }
@@ -71,12 +99,30 @@ const WINDOW_COLOUR: RGBColor = RGBColor(70, 130, 180);
 
 type Pick = fn(&Samples) -> &Vec<f64>;
 
-/// The three rows: axis label and the column drawn.
-const ROWS: [(&str, Pick); 3] = [
+/// The rows: axis label and the column drawn; the last two only with an adapting mode.
+const ROWS: [(&str, Pick); 5] = [
     ("force F (N)", |s| &s.force_n),
     ("force error e (N)", |s| &s.error_n),
     ("disturbance x_D (mm)", |s| &s.x_d_mm),
+    ("Gcf3 Kp (V/V)", |s| &s.kp_gain),
+    ("Gcf2 K_ad (MPa)", |s| &s.k_adapt_mpa),
 ];
+
+/// The rows a figure of `runs` has: the adaptation's only where a mode adapts.
+fn row_count(runs: &[Series]) -> usize {
+    if runs.iter().any(adapts) { 5 } else { 3 }
+}
+
+/// The figure's size: the report's, and as much taller as it has rows more than three.
+pub fn size(runs: &[Series]) -> (u32, u32) {
+    let (w, h) = super::plots::SIZE;
+    (w, h * row_count(runs) as u32 / 3)
+}
+
+/// The runs drawn in row `row`.
+fn in_row(runs: &[Series], row: usize) -> impl Iterator<Item = &Series> {
+    runs.iter().filter(move |r| row < 3 || adapts(r))
+}
 
 /// A condition's time series: a row per signal, each with the window shaded, a zoom on the
 /// window's last periods (`zoom_caption` says which) and a legend of its own.
@@ -90,11 +136,12 @@ pub fn time_series<DB: DrawingBackend>(
     let t = range(runs.iter().flat_map(|r| r.all.t_s.iter().copied()));
     let tz = range(runs.iter().flat_map(|r| r.zoom.t_s.iter().copied()));
     let has_zoom = runs.iter().any(|r| !r.zoom.t_s.is_empty());
-    for (i, row) in root.split_evenly((3, 1)).iter().enumerate() {
+    let rows = row_count(runs);
+    for (i, row) in root.split_evenly((rows, 1)).iter().enumerate() {
         let (data, legend) = legend_split(row);
         let w = data.dim_in_pixel().0;
         let (main, zoom) = data.split_horizontally((w * 70 / 100) as i32);
-        let last = i == 2;
+        let last = i == rows - 1;
         panel(&main, runs, i, &t, false, last, None)?;
         if has_zoom {
             let caption = (i == 0).then_some(zoom_caption);
@@ -108,7 +155,7 @@ pub fn time_series<DB: DrawingBackend>(
 /// Row `i`'s legend: the modes, the set-point (force row) and the window.
 fn row_legend(runs: &[Series], i: usize) -> Vec<Entry> {
     let mut v: Vec<Entry> = Vec::new();
-    for r in runs {
+    for r in in_row(runs, i) {
         if !v.iter().any(|x| x.label == r.mode) {
             v.push(Entry::new(
                 r.mode.clone(),
@@ -145,7 +192,7 @@ fn panel<DB: DrawingBackend>(
 ) -> PlotResult {
     let (label, pick) = ROWS[row];
     let samples = |r| picked(r, zoomed);
-    let y = range(runs.iter().flat_map(|r| {
+    let y = range(in_row(runs, row).flat_map(|r| {
         let s = samples(r);
         let extra = if row == 0 { &s.force_ref_n[..] } else { &[] };
         pick(s).iter().chain(extra).copied().collect::<Vec<_>>()
@@ -177,7 +224,7 @@ fn panel<DB: DrawingBackend>(
         )])
         .map_err(e)?;
     }
-    for r in runs {
+    for r in in_row(runs, row) {
         let s = samples(r);
         let pts = s
             .t_s
