@@ -113,13 +113,33 @@ fn cross_feed_forward_keeps_the_preload_without_a_static_error() {
 
 /// At a 0 N set-point (the paper's cells) the term acts only in the start-up ramp from the
 /// rest force (a few µV): every run's figures are the same to the bit with it on and off,
-/// and the force errors of the disturbance within 0.1 N.
+/// and the force errors of the disturbance within 0.1 N. Gcf2 and Gcf3 play without their
+/// noise dead zones here: with them they stay off their bounds and remember the ramp's
+/// slightly different error for their leakage's 2 s (up to 2 N in the disturbance, 0.6 % of a
+/// peak), which is the adaptation's memory, not the leakage term.
 #[test]
 fn at_zero_set_point_the_figures_are_bit_identical_with_and_without_it() {
     let profile = std::fs::read_to_string(repo("bench-profiles/smoke.toml")).unwrap();
-    let (o, on) = run_profile("leak-zero-on", &profile, &["--lockstep"]);
+    let no_dead_zones = [
+        (
+            "dead_zone_sigmas = 3.0        #",
+            "dead_zone_sigmas = 0.0        #",
+        ),
+        (
+            "dead_zone_sigmas = 3.0          #",
+            "dead_zone_sigmas = 0.0          #",
+        ),
+    ];
+    let on_bench = bench_with("leak-zero-on", &no_dead_zones);
+    let (o, on) = run_profile(
+        "leak-zero-on",
+        &profile,
+        &["--lockstep", "--bench", on_bench.to_str().unwrap()],
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let off = bench_with("leak-zero", &[("leakage_ff = 1.0 ", "leakage_ff = 0.0 ")]);
+    let mut edits = no_dead_zones.to_vec();
+    edits.push(("leakage_ff = 1.0 ", "leakage_ff = 0.0 "));
+    let off = bench_with("leak-zero", &edits);
     let (o, off_dir) = run_profile(
         "leak-zero-off",
         &profile,

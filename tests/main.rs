@@ -3,6 +3,7 @@
 
 mod common;
 
+mod adaptation;
 mod boot;
 mod browse;
 mod calibration;

@@ -37,7 +37,22 @@ fn indicated(dir: &std::path::Path) -> Vec<Vec<String>> {
 /// set (1.3): on the K x 2 plant it limit-cycles, which `check` refuses without
 /// `--beyond-margin` (that refusal is tested here too).
 fn beyond(name: &str) -> std::path::PathBuf {
-    let bench = bench_with(name, &[("max_gain_ratio = 1.1 ", "max_gain_ratio = 1.3 ")]);
+    // the adaptive laws without their noise dead zones, so that they reach the bound within
+    // the first second as they did before them: the ring these tests need to detect
+    let bench = bench_with(
+        name,
+        &[
+            ("max_gain_ratio = 1.1 ", "max_gain_ratio = 1.3 "),
+            (
+                "dead_zone_sigmas = 3.0        #",
+                "dead_zone_sigmas = 0.0        #",
+            ),
+            (
+                "dead_zone_sigmas = 3.0          #",
+                "dead_zone_sigmas = 0.0          #",
+            ),
+        ],
+    );
     let stiff = plant_with(&format!("{name}-check"), "k_n_m = 5.0e6 ", "k_n_m = 1.0e7 ");
     let o = hivc(&[
         "check",

@@ -253,6 +253,11 @@ pub struct Gcf2Config {
     pub k_adapt_initial_pa: f64,
     /// Upper bound of K_ad (projection onto [0, max]).
     pub k_adapt_max_pa: f64,
+    /// K_ad adapts only on the force error beyond this many standard deviations of its
+    /// noise, estimated online (0: on all of it, as a file without it): noise alone must not
+    /// drive it to its bound.
+    #[serde(default)]
+    pub dead_zone_sigmas: f64,
 }
 
 /// Gcf3 settings.
@@ -270,6 +275,10 @@ pub struct Gcf3Config {
     /// β: each gain stays within [K0, β·K0]; `hivc-bench margin` measures the gain margin it
     /// must stay below.
     pub max_gain_ratio: f64,
+    /// The gains adapt only on the force error beyond this many standard deviations of its
+    /// noise, estimated online (0: on all of it, as a file without it).
+    #[serde(default)]
+    pub dead_zone_sigmas: f64,
 }
 
 /// Disturbance-command feed-forward settings (bench-only).
@@ -949,7 +958,13 @@ impl RawBench {
         c.range("gcf3.gamma_d", g3.gamma_d, 0.0, 1e9);
         c.range("gcf3.leakage_per_s", g3.leakage_per_s, 0.0, 1e3);
         c.range("gcf3.max_gain_ratio", g3.max_gain_ratio, 1.0, 10.0);
+        c.range("gcf3.dead_zone_sigmas", g3.dead_zone_sigmas, 0.0, 20.0);
+        c.range("gcf2.dead_zone_sigmas", g2.dead_zone_sigmas, 0.0, 20.0);
         c.range("cross_ff.gain", self.cross_ff.gain, 0.0, 2.0);
+        self.check_own_ff(c);
+    }
+
+    fn check_own_ff(&self, c: &mut Checker) {
         let o = &self.own_ff;
         c.int("own_ff.filter_order", o.filter_order, 1, 8);
         c.positive("own_ff.cutoff_hz", o.cutoff_hz, 0.25 * self.loop_.rate_hz);

@@ -60,6 +60,7 @@ mod tests {
 
     fn make() -> Gcf2 {
         let c = Gcf2Config {
+            dead_zone_sigmas: 0.0,
             gamma: 3e15,
             leakage_per_s: 0.5,
             k_adapt_initial_pa: 0.0,
@@ -118,6 +119,7 @@ mod frequency_response {
     #[test]
     fn with_the_coefficient_held_it_is_the_static_gain_of_eq_14() {
         let c = Gcf2Config {
+            dead_zone_sigmas: 0.0,
             gamma: 0.0,
             leakage_per_s: 0.0,
             k_adapt_initial_pa: 4e5,

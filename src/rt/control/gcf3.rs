@@ -65,6 +65,7 @@ mod tests {
             gamma_d: 0.5,
             leakage_per_s: 0.5,
             max_gain_ratio: 1.25,
+            dead_zone_sigmas: 0.0,
         }
     }
 

@@ -6,6 +6,7 @@ pub mod gcf1;
 pub mod gcf2;
 pub mod gcf3;
 pub mod leak_ff;
+pub mod noise;
 pub mod own_ff;
 pub mod pid;
 
@@ -171,7 +172,14 @@ pub struct Controller {
     gcf3: gcf3::Gcf3,
     cross: cross_ff::CrossFf,
     own: own_ff::OwnFf,
+    /// The force error's noise (N), for the adaptive laws' dead zones.
+    noise: noise::NoiseFloor,
+    /// Those dead zones in σ of it: Gcf2's, Gcf3's.
+    dead_zone_sigmas: [f64; 2],
 }
+
+/// How long the force error's noise is averaged over.
+const NOISE_WINDOW_S: f64 = 0.5;
 
 impl Controller {
     /// A controller at rest for `mode` (allocates: build it before the cycle starts).
@@ -203,6 +211,8 @@ impl Controller {
             gcf3: gcf3::Gcf3::new(&cfg.gcf3, [fl.kp, fl.ki, fl.kd]),
             cross: cross_ff::CrossFf::new(&cfg.cross_ff, k),
             own: own_ff::OwnFf::new(&cfg.own_ff, k, ts)?,
+            noise: noise::NoiseFloor::new(NOISE_WINDOW_S, ts),
+            dead_zone_sigmas: [cfg.gcf2.dead_zone_sigmas, cfg.gcf3.dead_zone_sigmas],
         })
     }
 
@@ -211,8 +221,12 @@ impl Controller {
     pub fn step(&mut self, i: &ControlInputs) -> ControlOutputs {
         let i = &i.sanitized();
         let u_e = self.k_f * (i.force_ref_n - i.force_n);
+        self.noise.update(i.force_ref_n - i.force_n);
+        // what Gcf2 and Gcf3 learn from: the error beyond their dead zones in the noise
+        let noise_v = self.k_f * self.noise.sigma();
+        let [dz2, dz3] = self.dead_zone_sigmas.map(|k| k * noise_v);
         let gains = if self.mode.uses_gcf2_gcf3() && i.closed {
-            self.gcf3.step(u_e, self.ts)
+            self.gcf3.step(noise::beyond(u_e, dz3), self.ts)
         } else {
             self.gcf3.nominal()
         };
@@ -226,7 +240,7 @@ impl Controller {
         let u_cf1 = self.gcf1.step(-i.x_d_m, i.p_l_t_pa, i.p_s_pa);
         let u_cf2 = self.gcf2.step(
             u_pid,
-            u_e,
+            noise::beyond(u_e, dz2),
             i.p_l_t_pa,
             i.p_s_pa,
             self.ts,
