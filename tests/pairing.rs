@@ -188,14 +188,17 @@ fn a_matrix_preload_and_a_noise_level_are_conditions_of_their_own() {
         tail(0)
     );
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(out.contains("\nat 2000.0 N "), "{out}");
+    assert!(out.contains("\nat 2000 N "), "{out}");
     assert!(out.contains("\nsensors.noise x3 "), "{out}");
-    // what a profile may do to the plant: the plant set's widest factor (K x 2), no noise up
-    // to ten times the shipped; beyond is refused with the range
+    // what a profile may do to the plant: the plant set's widest factor (K x 2), the noise
+    // from half to ten times the shipped (none looks like a stuck sensor to its watchdog);
+    // beyond is refused with the range
     for (factor, ok) in [
         ("\"coupling.k_n_m\" = 2.0", true),
         ("\"coupling.k_n_m\" = 2.1", false),
-        ("\"sensors.noise\" = 0.0", true),
+        ("\"sensors.noise\" = 0.5", true),
+        ("\"sensors.noise\" = 0.0", false),
+        ("\"sensors.noise\" = 10.0", true),
         ("\"sensors.noise\" = 10.5", false),
     ] {
         let p = tmp(&format!("factor-{ok}.toml"));
@@ -209,9 +212,33 @@ fn a_matrix_preload_and_a_noise_level_are_conditions_of_their_own() {
         assert_eq!(o.status.success(), ok, "{factor}: {err}");
         if !ok {
             assert!(
-                err.contains("is outside 0.5..2") || err.contains("is outside 0..10"),
+                err.contains("is outside 0.5..2") || err.contains("is outside 0.5..10"),
                 "{err}"
             );
         }
     }
+    // the configured plant itself at the supply limit (7 MPa): refused, no factor needed
+    let mut plant = std::fs::read_to_string(repo("bench-profiles/plant.toml")).unwrap();
+    assert!(plant.contains("p_s_pa = 1.0e7 "));
+    plant = plant.replace("p_s_pa = 1.0e7 ", "p_s_pa = 7.0e6 ");
+    let low = tmp("supply-at-limit-plant.toml");
+    std::fs::write(&low, plant).unwrap();
+    let p = tmp("supply-at-limit.toml");
+    std::fs::write(
+        &p,
+        format!("name = \"s\"\n[[runs]]\n{STEP}\nmode = \"none\"\n"),
+    )
+    .unwrap();
+    let o = hivc(&[
+        "check",
+        p.to_str().unwrap(),
+        "--plant",
+        low.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("above the supply limit supply_pressure_min_pa"),
+        "{err}"
+    );
 }

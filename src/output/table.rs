@@ -160,6 +160,25 @@ pub fn busload_report(cfg: &BenchConfig) -> String {
     s
 }
 
+/// A set-point as summary.json records it, in words for a table or a figure: `at 2000 N`,
+/// `at 1000 ± 500 N, 1 Hz`; nothing for 0 N or a summary without it.
+pub fn setpoint_text(v: &serde_json::Value) -> Option<String> {
+    let num = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+    match v {
+        serde_json::Value::Number(n) => match n.as_f64() {
+            Some(f) if f != 0.0 => Some(format!("at {f} N")),
+            _ => None,
+        },
+        serde_json::Value::Object(_) => Some(format!(
+            "at {} ± {} N, {} Hz",
+            num("offset_n"),
+            num("amplitude_n"),
+            num("frequency_hz")
+        )),
+        _ => None,
+    }
+}
+
 /// Robustness summary: per plant variation and mode, the range of mean enhancement over the
 /// sine cells and of peak enhancement over the step cells, and whether all are positive.
 pub fn variation_table(entries: &[Row]) -> String {
@@ -234,12 +253,7 @@ fn variation_name(e: &Row) -> String {
         .iter()
         .map(|(k, v)| format!("{k} x{v}"))
         .collect();
-    match &e.force_setpoint_n {
-        serde_json::Value::Null => {}
-        serde_json::Value::Number(n) if n.as_f64() == Some(0.0) => {}
-        serde_json::Value::Number(n) => parts.push(format!("at {n} N")),
-        other => parts.push(format!("at {other} N")),
-    }
+    parts.extend(setpoint_text(&e.force_setpoint_n));
     if parts.is_empty() {
         "nominal".into()
     } else {

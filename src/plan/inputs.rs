@@ -36,6 +36,15 @@ pub enum InputError {
         plant: String,
         errors: String,
     },
+    /// The configured plant itself cannot play on this bench's limits (its supply at the
+    /// supply limit).
+    #[error("{plant}: {errors} (run {run} of {profile} plays it)")]
+    PlantForLimits {
+        profile: PathBuf,
+        run: String,
+        plant: String,
+        errors: String,
+    },
 }
 
 /// Where a configuration comes from: a file, or the shipped one built into the binary.
@@ -162,6 +171,20 @@ fn check_plant_factors(
     profile: &Path,
     period_s: f64,
 ) -> Result<(), InputError> {
+    // the configured plant itself, where a run plays it as it is
+    if let Some(spec) = plan
+        .runs
+        .iter()
+        .find(|s| s.plant_factors().next().is_none())
+        && let Some(errors) = unplayable(plan, plant)
+    {
+        return Err(InputError::PlantForLimits {
+            profile: profile.into(),
+            run: spec.name.clone(),
+            plant: plant_file.display().to_string(),
+            errors,
+        });
+    }
     for spec in plan
         .runs
         .iter()
@@ -171,25 +194,18 @@ fn check_plant_factors(
         let applied = spec
             .plant_factors()
             .try_for_each(|(k, f)| scaled.scale(k, f));
-        let supply_min_pa = plan.limits.supply_pressure_min_pa.bound;
         let errors = match applied.map(|()| scaled) {
             Err(e) => e.to_string(),
-            Ok(p)
-                if p.fluid.p_s_pa - SUPPLY_NOISE_SIGMAS * p.sensors.pressure_sigma_pa
-                    < supply_min_pa =>
-            {
-                format!(
-                    "a supply of {:.0} Pa, less than {SUPPLY_NOISE_SIGMAS} sigma of the pressure sensor's noise ({:.0} Pa) above the supply limit supply_pressure_min_pa = {:.0} Pa: it would stop the campaign at rest",
-                    p.fluid.p_s_pa, p.sensors.pressure_sigma_pa, supply_min_pa
-                )
-            }
-            Ok(p) => match p.validate_for_period(period_s) {
-                Ok(()) => continue,
-                Err(e) => e
-                    .iter()
-                    .map(|f| format!("{}: {}", f.path, f.message))
-                    .collect::<Vec<_>>()
-                    .join("; "),
+            Ok(p) => match unplayable(plan, &p) {
+                Some(e) => e,
+                None => match p.validate_for_period(period_s) {
+                    Ok(()) => continue,
+                    Err(e) => e
+                        .iter()
+                        .map(|f| format!("{}: {}", f.path, f.message))
+                        .collect::<Vec<_>>()
+                        .join("; "),
+                },
             },
         };
         return Err(InputError::PlantFactors {
@@ -200,6 +216,20 @@ fn check_plant_factors(
         });
     }
     Ok(())
+}
+
+/// Why plant `p` cannot play a run on the campaign's limits, if it cannot: a supply within
+/// the pressure noise of the supply limit trips it at rest. (A load cell noisier than the
+/// oscillation limit allows is not refused: a detector test sets that limit below the noise
+/// on purpose; such runs are flagged `oscillating`, docs/status.md.)
+fn unplayable(plan: &RunPlan, p: &vcan_sim::PlantParams) -> Option<String> {
+    let supply_min_pa = plan.limits.supply_pressure_min_pa.bound;
+    let (p_s, sigma_p) = (p.fluid.p_s_pa, p.sensors.pressure_sigma_pa);
+    (p_s - SUPPLY_NOISE_SIGMAS * sigma_p < supply_min_pa).then(|| {
+        format!(
+            "a supply of {p_s:.0} Pa, less than {SUPPLY_NOISE_SIGMAS} sigma of the pressure sensor's noise ({sigma_p:.0} Pa) above the supply limit supply_pressure_min_pa = {supply_min_pa:.0} Pa: its noise alone would trip that limit at rest"
+        )
+    })
 }
 
 /// The bench, plant and profile validated, every file's errors said at once: the plant and

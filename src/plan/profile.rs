@@ -115,7 +115,7 @@ struct RawRun {
     paper: Option<PaperRef>,
     /// Plant factors for this run (`"fluid.beta_e_pa" = 1.1` multiplies it; `model.<constant>`
     /// scales what the compensators assume instead; `sensors.noise` every sensor's noise σ).
-    /// Each factor 0.5 … 2 (the stability bounds' plant set), `sensors.noise` 0 … 10.
+    /// Each factor 0.5 … 2 (the stability bounds' plant set), `sensors.noise` 0.5 … 10.
     #[serde(default)]
     plant: BTreeMap<String, f64>,
     /// Faults to inject (emulator only), each a table or the `vcan-sim --fault` text.
@@ -822,11 +822,12 @@ struct Expand<'a> {
 }
 
 /// What a profile may do to the emulated plant: each parameter within the plant set the
-/// stability bounds are computed over (K × 0.5–2 is its widest), the sensors' noise from none
-/// to ten times the shipped σ.
+/// stability bounds are computed over (K × 0.5–2 is its widest), the sensors' noise from half
+/// to ten times the shipped σ (a noise-free load cell looks stuck to its watchdog; `check`
+/// also holds the noise to the oscillation limit).
 fn factor_range(key: &str) -> (f64, f64) {
     if key == vcan_sim::params::NOISE_FIELD {
-        (0.0, 10.0)
+        (0.5, 10.0)
     } else {
         (0.5, 2.0)
     }
@@ -1150,7 +1151,8 @@ struct Cells {
 /// A set-point in a run's name: `2000n`, or `sine-500n-100n-1hz` (offset, amplitude, rate).
 fn setpoint_label(f: &ForceSetpoint) -> String {
     match *f {
-        ForceSetpoint::Constant(n) => format!("{n}n"),
+        // −0 N is 0 N (the names must not tell them apart)
+        ForceSetpoint::Constant(n) => format!("{}n", n + 0.0),
         ForceSetpoint::Sine {
             offset_n,
             amplitude_n,

@@ -406,9 +406,13 @@ impl LogReader {
     }
 }
 
-/// The condition a run belongs to: its disturbance, repetition and plant factors.
+/// The condition a run belongs to: its disturbance, set-point (when not 0 N), repetition
+/// and plant factors.
 pub fn condition(run: &Value) -> String {
     let mut c = run["disturbance_label"].as_str().unwrap_or("?").to_string();
+    if let Some(sp) = crate::output::table::setpoint_text(&run["force_setpoint_n"]) {
+        c += &format!(" {sp}");
+    }
     // repetitions count from 1; the first is the run itself, the others say which they are
     if let Some(r) = run["repetition"].as_u64().filter(|r| *r > 1) {
         c += &format!(" rep {r}");
