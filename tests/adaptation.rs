@@ -33,18 +33,7 @@ fn kp_ratios(dir: &std::path::Path) -> Vec<(String, f64)> {
 
 #[test]
 fn noise_alone_does_not_drive_gcf3_to_its_bound() {
-    let mut plant = std::fs::read_to_string(repo("bench-profiles/plant.toml")).unwrap();
-    for (from, to) in [
-        ("force_sigma_n = 2.0 ", "force_sigma_n = 8.0 "),
-        ("position_sigma_m = 2.0e-6 ", "position_sigma_m = 8.0e-6 "),
-        ("speed_sigma_m_s = 1.0e-4 ", "speed_sigma_m_s = 4.0e-4 "),
-        ("pressure_sigma_pa = 5.0e3 ", "pressure_sigma_pa = 2.0e4 "),
-    ] {
-        assert!(plant.contains(from), "plant.toml has no `{from}`");
-        plant = plant.replace(from, to);
-    }
-    let plant_file = tmp("adapt-noise4-plant.toml");
-    std::fs::write(&plant_file, plant).unwrap();
+    let plant_file = plant_with_four_times_the_noise("adapt-noise4");
     let profile = "name = \"adapt\"\nseed = 1\n[defaults]\nsettle_s = 0.5\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [0.5]\nfrequency_hz = [0.2, 0.5]\nduration_s = 6.0\nmode = [\"none\", \"gcf2_gcf3\"]\n";
     let play = |name: &str, bench: Option<&std::path::Path>| {
         let mut args = vec!["--plant", plant_file.to_str().unwrap()];

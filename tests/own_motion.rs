@@ -162,18 +162,7 @@ fn a_2_kn_preload_keeps_every_sine_above_85_percent() {
 /// 1 mm 0.5 Hz and 4 mm 2 Hz cells miss it by 0.1).
 #[test]
 fn four_times_the_sensor_noise_keeps_the_steps_and_sines_near_what_the_noise_allows() {
-    let mut plant = std::fs::read_to_string(repo("bench-profiles/plant.toml")).unwrap();
-    for (from, to) in [
-        ("force_sigma_n = 2.0 ", "force_sigma_n = 8.0 "),
-        ("position_sigma_m = 2.0e-6 ", "position_sigma_m = 8.0e-6 "),
-        ("speed_sigma_m_s = 1.0e-4 ", "speed_sigma_m_s = 4.0e-4 "),
-        ("pressure_sigma_pa = 5.0e3 ", "pressure_sigma_pa = 2.0e4 "),
-    ] {
-        assert!(plant.contains(from), "plant.toml has no `{from}`");
-        plant = plant.replace(from, to);
-    }
-    let plant_file = tmp("noise4-plant.toml");
-    std::fs::write(&plant_file, plant).unwrap();
+    let plant_file = plant_with_four_times_the_noise("noise4");
     let runs = runs_by_name(
         "noise4",
         &format!("{HEAD}{SINES}{STEPS}"),

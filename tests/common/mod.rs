@@ -40,6 +40,24 @@ pub fn run_profile(name: &str, profile: &str, extra: &[&str]) -> (Output, PathBu
     (hivc(&args), out)
 }
 
+/// The shipped plant.toml with every sensor's noise σ four times the shipped (load cell 8 N,
+/// positions 8 µm, speed 0.4 mm/s, pressures 20 kPa), written to a temp file.
+pub fn plant_with_four_times_the_noise(name: &str) -> PathBuf {
+    let mut plant = std::fs::read_to_string(repo("bench-profiles/plant.toml")).unwrap();
+    for (from, to) in [
+        ("force_sigma_n = 2.0 ", "force_sigma_n = 8.0 "),
+        ("position_sigma_m = 2.0e-6 ", "position_sigma_m = 8.0e-6 "),
+        ("speed_sigma_m_s = 1.0e-4 ", "speed_sigma_m_s = 4.0e-4 "),
+        ("pressure_sigma_pa = 5.0e3 ", "pressure_sigma_pa = 2.0e4 "),
+    ] {
+        assert!(plant.contains(from), "plant.toml has no `{from}`");
+        plant = plant.replace(from, to);
+    }
+    let p = tmp(&format!("{name}-plant.toml"));
+    std::fs::write(&p, plant).unwrap();
+    p
+}
+
 /// The shipped bench.toml with `from` replaced by `to`, written to a temp file.
 pub fn bench_with(name: &str, edits: &[(&str, &str)]) -> PathBuf {
     let mut text = std::fs::read_to_string(repo("bench-profiles/bench.toml")).unwrap();

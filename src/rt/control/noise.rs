@@ -67,27 +67,31 @@ pub fn beyond(e: f64, dz: f64) -> f64 {
     }
 }
 
+/// Unit Gaussian samples for the controller's tests: Box–Muller on a xorshift64*, seeded,
+/// independent of the emulator's generator (a test's noise must not be the code's own).
+#[cfg(test)]
+pub(crate) fn gaussian(mut seed: u64) -> impl FnMut() -> f64 {
+    move || {
+        let mut uniform = || {
+            seed ^= seed >> 12;
+            seed ^= seed << 25;
+            seed ^= seed >> 27;
+            ((seed.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let (u1, u2) = (uniform(), uniform());
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// Gaussian noise of σ (a xorshift and Box–Muller, independent of the emulator's
-    /// generator): the estimate is σ within 5 %, with a slow sine under it too, and a
+    /// Gaussian noise of σ (`gaussian`): the estimate is σ within 5 %, with a slow sine under it too, and a
     /// step of 100 σ does not move it.
     #[test]
     fn the_estimate_is_the_noise_sigma_and_ignores_slow_signals_and_impacts() {
-        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut gauss = move || {
-            let mut uniform = || {
-                seed ^= seed >> 12;
-                seed ^= seed << 25;
-                seed ^= seed >> 27;
-                ((seed.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 + 0.5)
-                    / (1u64 << 53) as f64
-            };
-            let (u1, u2) = (uniform(), uniform());
-            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-        };
+        let mut gauss = gaussian(0x9e37_79b9_7f4a_7c15);
         for (sigma, sine) in [(2.0, 0.0), (8.0, 0.0), (2.0, 40.0)] {
             let mut n = NoiseFloor::new(0.5, 1e-3);
             for k in 0..20_000 {

@@ -219,19 +219,7 @@ mod tests {
     /// An impact far above the noise still fires.
     #[test]
     fn the_impact_threshold_rises_with_the_noise_it_measures() {
-        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
-        let mut gauss = move || {
-            // Box–Muller on a xorshift64*: independent of the emulator's generator
-            let mut uniform = || {
-                seed ^= seed >> 12;
-                seed ^= seed << 25;
-                seed ^= seed >> 27;
-                ((seed.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 + 0.5)
-                    / (1u64 << 53) as f64
-            };
-            let (u1, u2) = (uniform(), uniform());
-            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-        };
+        let mut gauss = super::super::noise::gaussian(0x2545_f491_4f6c_dd1d);
         for (sigma_n, want_n_s) in [(8.0, 5.0 * 2f64.sqrt() * 8.0 / 1e-3), (2.0, 3.0e4)] {
             let mut o = own(OwnFfConfig::default());
             for _ in 0..5000 {
