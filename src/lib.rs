@@ -10,6 +10,7 @@
 //! - `output`: a campaign's folder and files, scoring, tables, shards.
 //! - `campaign`: playing a campaign: loop and recorder threads, signals, progress.
 //! - `report`: report.md / report.html and figures from a campaign's files.
+//! - `replay`: a recorded CAN log fed back to the controller, its commands compared.
 //! - `tui`: the operator's screen.
 //! - `rig`: tools for the rig outside a campaign (tare, margin, loopbench).
 //! - `cli`: the command line, one file per command (`main.rs` only dispatches).
@@ -23,6 +24,7 @@ pub mod campaign;
 pub mod cli;
 pub mod output;
 pub mod plan;
+pub mod replay;
 pub mod report;
 pub mod rig;
 pub mod rt;

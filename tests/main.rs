@@ -29,6 +29,7 @@ mod parallel;
 mod paths;
 mod preflight;
 mod reference;
+mod replay;
 mod report;
 mod results;
 mod run_ends;

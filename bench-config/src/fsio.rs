@@ -34,6 +34,8 @@ pub enum Kind {
     Summary,
     /// A run log (CSV, plain or gzip, as stored).
     RunLog,
+    /// A CAN log in candump's format (`run --candump`, `candump -L`).
+    CanLog,
     /// A short system file (`/proc/...`).
     System,
 }
@@ -47,6 +49,7 @@ impl Kind {
             Kind::Trajectory => MAX_CONFIG_BYTES,
             Kind::Summary => 64 << 20,
             Kind::RunLog => 4 << 30,
+            Kind::CanLog => 4 << 30,
             Kind::System => 64 << 10,
         }
     }
@@ -58,6 +61,7 @@ impl Kind {
             Kind::Trajectory => "trajectory",
             Kind::Summary => "manifest or summary",
             Kind::RunLog => "run log",
+            Kind::CanLog => "CAN log",
             Kind::System => "system file",
         }
     }

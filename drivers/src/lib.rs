@@ -4,6 +4,7 @@
 
 pub mod bus;
 pub mod busload;
+pub mod candump;
 pub mod canopen;
 pub mod cia408;
 pub mod dbc;

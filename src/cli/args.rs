@@ -254,6 +254,11 @@ pub enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Feeds a run's recorded CAN log (`run --candump`) back to the controller cycle by cycle
+    /// (the recorded SYNCs set the cycles; open loop) and compares the commands it computes
+    /// with the recorded ones: replay.json, replay.csv (per cycle) and a figure in a new
+    /// folder. The run's profile, bench and plant are the campaign folder's copies.
+    Replay(ReplayArgs),
     /// Every configured CANopen node over SDO: device type and profile, identity (vendor,
     /// product, revision, serial), name, heartbeat, TPDO1 mapping and NMT state.
     Devices {
@@ -461,6 +466,31 @@ impl RunArgs {
 /// One job per core.
 fn default_jobs() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// `replay`'s arguments.
+#[derive(clap::Args, Clone)]
+pub struct ReplayArgs {
+    /// The CAN log (candump's log format).
+    pub log: PathBuf,
+    /// The campaign folder the log was recorded in (default: the log's folder).
+    #[arg(long)]
+    pub campaign: Option<PathBuf>,
+    /// The run's index in the campaign (default: the run whose CAN log it is).
+    #[arg(long)]
+    pub run: Option<usize>,
+    /// A bench file in place of the campaign's (another controller: gains, bounds).
+    #[arg(long)]
+    pub bench: Option<PathBuf>,
+    /// A mode in place of the run's (none, gcf1, ..., compound).
+    #[arg(long)]
+    pub mode: Option<String>,
+    /// The replay's folder (new or empty).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Exit 1 unless every frame the controller sends is the recorded bytes.
+    #[arg(long)]
+    pub identical: bool,
 }
 
 #[cfg(test)]

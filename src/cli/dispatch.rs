@@ -45,6 +45,7 @@ pub fn dispatch(cmd: Cmd) -> Result<(), CliError> {
         Cmd::Show { dir } => super::browse::show(&dir),
         Cmd::Report { dir } => super::report::report(&dir, None),
         Cmd::Compare { a, b, out } => super::report::report(&out, Some((&a, &b))),
+        Cmd::Replay(a) => super::replay::replay(&a),
         Cmd::Dbc {
             bench,
             out,

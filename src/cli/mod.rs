@@ -1,7 +1,7 @@
 //! The command line: the arguments (`args`), one file per command, and the typed error whose
 //! kind is the exit code (`error`). `main.rs` only parses, dispatches and exits.
 //!
-//! May use: rt, plan, buses, campaign, output, analysis, report, tui, rig.
+//! May use: rt, plan, buses, campaign, output, analysis, report, tui, rig, replay.
 
 pub mod args;
 pub mod browse;
@@ -15,6 +15,7 @@ pub mod loopbench;
 pub mod manual;
 pub mod margin;
 pub mod merge;
+pub mod replay;
 pub mod report;
 pub mod run;
 pub mod schema;

@@ -214,6 +214,30 @@ pub fn fresh_folder(parent: &Path, prefix: &str) -> PathBuf {
         .unwrap_or_else(|| parent.join(base))
 }
 
+/// A folder for a command's outputs that is new or empty (nothing in it is overwritten): a
+/// file, a link or a folder with anything in it is refused.
+pub fn new_or_empty(out: &Path) -> io::Result<()> {
+    let Ok(meta) = fs::symlink_metadata(out) else {
+        return Ok(());
+    };
+    let refuse = |why: &str| {
+        Err(io::Error::new(
+            io::ErrorKind::AlreadyExists,
+            why.to_string(),
+        ))
+    };
+    if !meta.is_dir() {
+        return refuse("not a folder (a file or a link); choose a new folder");
+    }
+    if fs::read_dir(out)
+        .map(|mut d| d.next().is_some())
+        .unwrap_or(true)
+    {
+        return refuse("the folder is not empty; choose a new one");
+    }
+    Ok(())
+}
+
 /// What the manifest at `p` says of its campaign, and whether a `running` one is stale.
 pub fn describe_manifest(p: &Path) -> String {
     let Ok(text) = bench_config::fsio::read_text(p, bench_config::fsio::Kind::Summary) else {

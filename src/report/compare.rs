@@ -323,28 +323,10 @@ fn outcome(c: &Campaign) -> String {
 /// folder is refused: nothing in it is overwritten).
 pub fn write(a: &Path, b: &Path, out: &Path) -> Result<Written, ReportError> {
     let (ca, cb) = (load(a)?, load(b)?);
-    if out.exists() && !out.is_dir() {
-        return Err(ReportError::Write {
-            path: out.into(),
-            source: std::io::Error::new(
-                std::io::ErrorKind::AlreadyExists,
-                "a file, not a folder; choose a new folder",
-            ),
-        });
-    }
-    if out.exists()
-        && std::fs::read_dir(out)
-            .map(|mut d| d.next().is_some())
-            .unwrap_or(true)
-    {
-        return Err(ReportError::Write {
-            path: out.into(),
-            source: std::io::Error::new(
-                std::io::ErrorKind::AlreadyExists,
-                "the folder is not empty; choose a new one",
-            ),
-        });
-    }
+    crate::output::outdir::new_or_empty(out).map_err(|source| ReportError::Write {
+        path: out.into(),
+        source,
+    })?;
     bench_config::fsio::create_dirs(out)?;
     let pairing = pairs(&ca, &cb);
     let p = &pairing.pairs;

@@ -25,7 +25,7 @@ pub(super) fn font() {
 /// A drawing error, in words.
 pub type PlotResult<T = ()> = Result<T, String>;
 
-pub(super) fn e<E: std::fmt::Display>(x: E) -> String {
+pub fn e<E: std::fmt::Display>(x: E) -> String {
     x.to_string()
 }
 
@@ -342,7 +342,7 @@ pub fn out_of_range_note(n: usize) -> Option<String> {
 /// An axis range that always has a finite, non-zero width: from the finite, not absurd
 /// values, padded by 5 % (and by a millionth of its magnitude, so that one value repeated
 /// still spans something).
-pub(super) fn range(v: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
+pub fn range(v: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
     let (lo, hi) = v
         .filter(|x| x.is_finite() && x.abs() <= PLOT_LIMIT)
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
