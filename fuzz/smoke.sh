@@ -12,7 +12,7 @@ run_secs=${2:-60}
 folder_secs=${3:-30}
 command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked --quiet
 export RUSTC_BOOTSTRAP=1
-for t in frame_decode profile_parse sdo run_campaign campaign_folder; do
+for t in frame_decode profile_parse sdo replay_log run_campaign campaign_folder; do
     [ "$t" = run_campaign ] && secs=$run_secs
     [ "$t" = campaign_folder ] && secs=$folder_secs
     mkdir -p "fuzz/corpus/$t" "fuzz/seeds/$t"
@@ -28,4 +28,4 @@ for t in frame_decode profile_parse sdo run_campaign campaign_folder; do
     grep -E "stat::number_of_executed_units|stat::new_units_added|^Done" "$log" || true
     rm -f "$log"
 done
-rm -rf "${TMPDIR:-/tmp}"/hivc-fuzz-folder-* "${TMPDIR:-/tmp}"/hivc-fuzz-[0-9]*
+rm -rf "${TMPDIR:-/tmp}"/hivc-fuzz-folder-* "${TMPDIR:-/tmp}"/hivc-fuzz-replay-* "${TMPDIR:-/tmp}"/hivc-fuzz-[0-9]*
