@@ -34,7 +34,7 @@ fn bash_completes(line: &[&str]) -> Vec<String> {
 #[test]
 fn bash_completes_commands_and_their_flags() {
     let commands = bash_completes(&["hivc-bench", "re"]);
-    assert_eq!(commands, ["report"], "{commands:?}");
+    assert_eq!(commands, ["report", "replay"], "{commands:?}");
     let flags = bash_completes(&["hivc-bench", "run", "--cs"]);
     assert_eq!(flags, ["--csv"], "{flags:?}");
     let values = bash_completes(&["hivc-bench", "completions", "z"]);

@@ -237,7 +237,7 @@ fn no_limit_cycle_anywhere_in_the_plant_set() {
 fn no_limit_cycle_in_the_set_with(name: &str, edits: &[(&str, &str)]) {
     let bench = bench_with(name, edits);
     let modes = r#"mode = ["none", "gcf2_gcf3", "compound", "cross_ff", "own_motion_ff"]"#;
-    let variations = r#"plant_variations = [{}, { "coupling.k_n_m" = 0.5 }, { "fluid.beta_e_pa" = 0.6 }, { "fluid.beta_e_pa" = 1.2 }, { "fluid.p_s_pa" = 0.72 }, { "fluid.p_s_pa" = 1.2 }, { "tested.valve.k_sv_m_per_v" = 0.8 }, { "tested.valve.k_sv_m_per_v" = 1.2 }]"#;
+    let variations = r#"plant_variations = [{ "coupling.k_n_m" = 0.5 }, { "fluid.beta_e_pa" = 0.6 }, { "fluid.beta_e_pa" = 1.2 }, { "fluid.p_s_pa" = 0.72 }, { "fluid.p_s_pa" = 1.2 }, { "tested.valve.k_sv_m_per_v" = 0.8 }, { "tested.valve.k_sv_m_per_v" = 1.2 }]"#;
     let profile = format!(
         "name = \"osc-set\"\n[[matrix]]\ndisturbance = \"sine\"\namplitude_mm = [1.0]\nfrequency_hz = [2.0]\nduration_s = 4.0\n{modes}\n{variations}\n[[matrix]]\ndisturbance = \"step\"\namplitude_mm = [2.0]\nat_s = 0.3\nhold_s = 1.0\n{modes}\n{variations}\n"
     );

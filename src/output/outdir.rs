@@ -227,7 +227,7 @@ pub fn new_or_empty(out: &Path) -> io::Result<()> {
         ))
     };
     if !meta.is_dir() {
-        return refuse("not a folder (a file or a link); choose a new folder");
+        return refuse("a file, not a folder (or a link to one); choose a new folder");
     }
     if fs::read_dir(out)
         .map(|mut d| d.next().is_some())

@@ -31,6 +31,17 @@ const COLUMNS: &[(&str, Cell)] = &[
     ("frequency_hz", |r| plain(&r["frequency_hz"])),
     ("mode", |r| plain(&r["mode"])),
     ("repetition", |r| plain(&r["repetition"])),
+    // the force set-point: a constant, or a sine's offset with its amplitude and frequency
+    ("force_setpoint_n", |r| match &r["force_setpoint_n"] {
+        Value::Object(o) => o.get("offset_n").map_or(String::new(), plain),
+        v => plain(v),
+    }),
+    ("force_setpoint_amplitude_n", |r| {
+        plain(&r["force_setpoint_n"]["amplitude_n"])
+    }),
+    ("force_setpoint_frequency_hz", |r| {
+        plain(&r["force_setpoint_n"]["frequency_hz"])
+    }),
     // `key=factor` pairs joined by `;` (empty: the nominal plant)
     ("plant_overrides", |r| {
         r["plant_overrides"].as_object().map_or(String::new(), |o| {

@@ -52,6 +52,20 @@ fn validate_setpoint(
             located::num(peak)
         )
     });
+    // what the tested cylinder can push at all: the whole supply across the piston (the
+    // bench's [control.plant]); beyond it the force saturates and the loop winds up
+    let k = bench.plant_constants();
+    let stall_n = (k.p_s_pa - k.p_0_pa) * k.a_p_m2;
+    c.rule(path.clone(), peak.is_nan() || peak > bound || peak <= stall_n, || {
+        format!(
+            "the set-point reaches {} N, more than the tested cylinder can hold: (p_s - p_0) * A_p = {} N with the bench's [control.plant] (p_s {} Pa, p_0 {} Pa, A_p {} m2)",
+            located::num(peak),
+            located::num(stall_n.round()),
+            located::num(k.p_s_pa),
+            located::num(k.p_0_pa),
+            located::num(k.a_p_m2),
+        )
+    });
 }
 
 /// The paper's reference ratios for a cell.
@@ -160,7 +174,8 @@ struct RawMatrix {
     /// Plant factors for every cell (as `runs[].plant`).
     #[serde(default)]
     plant: BTreeMap<String, f64>,
-    /// Sets of plant factors, one cell each (robustness; as `runs[].plant`).
+    /// Sets of plant factors, one cell each (robustness; as `runs[].plant`), beside the
+    /// matrix's own plant, which is always played (`{}` would play it twice: refused).
     #[serde(default)]
     plant_variations: Vec<BTreeMap<String, f64>>,
     /// As `defaults.force_setpoint_n`, for every cell (a preload); the cells' names say it.
@@ -620,11 +635,17 @@ fn expand(
         paper: &raw.paper,
     };
     let mut runs = Vec::with_capacity(count as usize);
+    // each run's entry in the file, for what is said of it
+    let mut origin: Vec<FieldPath> = Vec::with_capacity(count as usize);
     for (i, r) in raw.runs.iter().enumerate() {
-        cx.run(r, &root().key("runs").index(i), &mut runs, &mut c);
+        let p = root().key("runs").index(i);
+        cx.run(r, &p, &mut runs, &mut c);
+        origin.resize(runs.len(), p);
     }
     for (i, m) in raw.matrix.iter().enumerate() {
-        cx.matrix(m, &root().key("matrix").index(i), &mut runs, &mut c);
+        let p = root().key("matrix").index(i);
+        cx.matrix(m, &p, &mut runs, &mut c);
+        origin.resize(runs.len(), p);
     }
     let mut keys: Vec<String> = Vec::new();
     for (i, r) in runs.iter_mut().enumerate() {
@@ -642,6 +663,7 @@ fn expand(
             keys.len() - 1
         });
     }
+    refuse_duplicates(&runs, &origin, &mut c);
     let budget = budget::of(bench, runs.iter().map(|r| &r.timing));
     c.extend(budget.check(bench));
     c.finish(RunPlan {
@@ -654,6 +676,39 @@ fn expand(
         budget,
         shard: None,
     })
+}
+
+/// Two runs of one condition, mode and repetition (two identical entries, or one entry
+/// twice): their baselines and any comparison could not tell them apart. Said once per entry,
+/// at the later one.
+fn refuse_duplicates(runs: &[RunSpec], origin: &[FieldPath], c: &mut Checker) {
+    let mut seen: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
+    let mut said: Vec<&FieldPath> = Vec::new();
+    for (i, r) in runs.iter().enumerate() {
+        let key = format!("{}|{}|{}", r.condition_key(), r.mode.name(), r.repetition);
+        let Some(&first) = seen.get(&key) else {
+            seen.insert(key, i);
+            continue;
+        };
+        let Some(at) = origin.get(i) else { continue };
+        if said.contains(&at) {
+            continue;
+        }
+        said.push(at);
+        let f = &runs[first];
+        c.rule(at.clone(), false, || {
+            format!(
+                "run {} ({}) plays run {} ({}{}) again: the same condition, mode and repetition; for repeats give repetitions = N",
+                r.index,
+                r.name,
+                f.index,
+                f.name,
+                origin
+                    .get(first)
+                    .map_or(String::new(), |p| format!(", from {p}"))
+            )
+        });
+    }
 }
 
 /// The `[defaults]` of every run, validated.
@@ -975,10 +1030,10 @@ impl Expand<'_> {
         if !c.ok() {
             return;
         }
-        let name = r
-            .name
-            .clone()
-            .unwrap_or_else(|| named(&r.disturbance.label(), mode, &plant));
+        let name = r.name.clone().unwrap_or_else(|| {
+            let name = named(&r.disturbance.label(), mode, &plant);
+            with_setpoint(name, &force, r.force_setpoint_n.is_some())
+        });
         self.check_transient(&traj, &r.disturbance.label(), c);
         let timing = timing(self.bench, &traj, settle_s, preload_s, self.def.transient_s);
         faults_within(&r.faults, &timing, self.bench.period_s(), path, c);
@@ -1110,10 +1165,7 @@ impl Expand<'_> {
             });
         let d = &self.def;
         let timing = timing(self.bench, traj, d.settle_s, d.preload_s, d.transient_s);
-        let mut name = named(&dist.label(), mode, plant);
-        if cells.named {
-            name = sanitize_name(&format!("{name}-{}", setpoint_label(&cells.force)));
-        }
+        let name = with_setpoint(named(&dist.label(), mode, plant), &cells.force, cells.named);
         for rep in 0..self.def.repetitions {
             runs.push(RunSpec {
                 index: 0,
@@ -1161,6 +1213,16 @@ fn setpoint_label(f: &ForceSetpoint) -> String {
     }
 }
 
+/// A generated name with its set-point when it is not 0 N, or when the entry (a run, a
+/// matrix) sets it itself: two set-points of one disturbance are two names.
+fn with_setpoint(name: String, force: &ForceSetpoint, set_here: bool) -> String {
+    if set_here || *force != ForceSetpoint::Constant(0.0) {
+        sanitize_name(&format!("{name}-{}", setpoint_label(force)))
+    } else {
+        name
+    }
+}
+
 /// A generated run name: the disturbance's label, the mode and the plant factors.
 fn named(label: &str, mode: Mode, plant: &BTreeMap<String, f64>) -> String {
     let mut name = format!("{label}-{}", mode.name());
@@ -1174,6 +1236,51 @@ fn named(label: &str, mode: Mode, plant: &BTreeMap<String, f64>) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Two set-points of one disturbance are two names wherever the set-point comes from: a
+    /// run's own, the defaults' (when not 0 N), a matrix's.
+    #[test]
+    fn a_runs_name_says_its_set_point() {
+        let text = r#"name = "n"
+[defaults]
+force_setpoint_n = 500.0
+[[runs]]
+disturbance = { type = "step", amplitude_mm = 1.0, at_s = 0.5, hold_s = 1.0 }
+mode = "none"
+[[runs]]
+disturbance = { type = "step", amplitude_mm = 1.0, at_s = 0.5, hold_s = 1.0 }
+mode = "none"
+force_setpoint_n = 0.0
+[[runs]]
+disturbance = { type = "step", amplitude_mm = 1.0, at_s = 0.5, hold_s = 1.0 }
+mode = "none"
+force_setpoint_n = { offset_n = 1000.0, amplitude_n = 200.0, frequency_hz = 1.0 }
+"#;
+        let cfg = BenchConfig::shipped();
+        let plan = parse(text, Path::new("n.toml"), &cfg).unwrap();
+        let names: Vec<&str> = plan.runs.iter().map(|r| r.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "step-1mm-none-500n",
+                "step-1mm-none-0n",
+                "step-1mm-none-sine-1000n-200n-1hz"
+            ]
+        );
+        // at 0 N from the defaults the name is as it always was (Table 2's names)
+        // (and the run that says 0 N itself is then the same run twice: refused)
+        let plain = text.replace("force_setpoint_n = 500.0", "force_setpoint_n = 0.0");
+        let err = parse(&plain, Path::new("n.toml"), &cfg)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("plays run 1 (step-1mm-none, from runs[#1]) again"),
+            "{err}"
+        );
+        let first = &plain[..plain.find("[[runs]]\ndisturbance = { type = \"step\", amplitude_mm = 1.0, at_s = 0.5, hold_s = 1.0 }\nmode = \"none\"\nforce_setpoint_n = 0.0").unwrap()];
+        let plan = parse(first, Path::new("n.toml"), &cfg).unwrap();
+        assert_eq!(plan.runs[0].name, "step-1mm-none");
+    }
 
     #[test]
     fn names_are_safe_or_made_safe() {
