@@ -151,27 +151,34 @@ fn a_cut_gapped_foreign_or_empty_log_is_said() {
         ]);
         (o, d)
     };
-    // cut in the middle of a line: read to the last whole line, said; the controller goes
-    // on past the log and its watchdog stops it
+    // cut in the middle of a line: read to the last whole line, said; the cut cycle is left
+    // out, what there is replays as recorded, and the controller is stopped where the log
+    // ends (no made-up watchdog trip after it)
     let cut = write("cut.log", &text[..text.len() / 2 + 7]);
     let (o, d) = go(&cut, "cut");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let said = String::from_utf8_lossy(&o.stdout).to_string();
     assert!(said.contains("the log is cut in line"), "{said}");
-    assert!(said.contains("went on past the log's end"), "{said}");
+    assert!(said.contains("its last cycle, cut, is left out"), "{said}");
+    assert!(said.contains("the log ends before the run does"), "{said}");
     let s = json(&d.join("replay.json"));
     assert!(s["log_read"]["cut_line"].as_u64().is_some());
-    assert_eq!(s["replayed_outcome"], "aborted");
-    // a gap (lines left out): where it is, how many cycles
+    assert_eq!(s["replayed_outcome"], "log_ended");
+    assert!(s["replayed_trip"].is_null(), "{}", s["replayed_trip"]);
+    assert_eq!(s["comparison"]["bit_identical"], true);
+    // a gap (lines left out): replayed up to it, said where
     let mut gapped = lines[..3000].join(&b'\n');
     gapped.push(b'\n');
     gapped.extend(lines[3200..].join(&b'\n'));
     let (o, d) = go(&write("gap.log", &gapped), "gap");
     assert!(o.status.success());
-    let u = json(&d.join("replay.json"))["unusable"].clone();
-    assert_eq!(u["gaps"], 1, "{u}");
-    assert!(u["cycles_missing"].as_u64().unwrap() >= 15, "{u}");
-    assert!(String::from_utf8_lossy(&o.stdout).contains("frames missing after cycle"));
+    let s = json(&d.join("replay.json"));
+    let b = &s["unusable"]["sync_break"];
+    assert!(b["after_cycle"].as_u64().unwrap() > 200, "{b}");
+    assert!(s["unusable"]["lines_after_break"].as_u64().unwrap() > 10_000);
+    assert_eq!(s["comparison"]["bit_identical"], true);
+    assert_eq!(s["replayed_outcome"], "log_ended");
+    assert!(String::from_utf8_lossy(&o.stdout).contains("the SYNC counter breaks after cycle"));
     // a second master's SYNC and command, a frame of no device, lines that are not frames
     let mut foreign = lines[..2000].join(&b'\n');
     foreign.extend_from_slice(
@@ -202,7 +209,11 @@ fn a_cut_gapped_foreign_or_empty_log_is_said() {
             "no frame on the bench's interfaces",
         ),
         ("nodes.log", moved.as_bytes(), "of no device of this bench"),
-        ("empty.log", &b""[..], "no frame on the bench's interfaces"),
+        (
+            "empty.log",
+            &b""[..],
+            "the log has no CAN frame (0 whole lines read)",
+        ),
     ] {
         let (o, d) = go(&write(file, bytes), file);
         assert_eq!(o.status.code(), Some(2), "{file}");
@@ -210,6 +221,20 @@ fn a_cut_gapped_foreign_or_empty_log_is_said() {
         assert!(err.contains(why), "{file}: {err}");
         assert!(!d.exists(), "{file}: nothing written");
     }
+    // the same log on other interfaces replays when it is told them, as `run --bus` was
+    let d = tmp("rp-bad-bus");
+    let _ = std::fs::remove_dir_all(&d);
+    let o = replay(&[
+        out.join("ifaces.log").to_str().unwrap(),
+        "--run",
+        "2",
+        "--bus",
+        "can0,can1",
+        "--out",
+        d.to_str().unwrap(),
+        "--identical",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // a log the manifest does not name needs --run; a non-empty --out is refused untouched
     let o = replay(&[
         cut.to_str().unwrap(),
@@ -218,6 +243,45 @@ fn a_cut_gapped_foreign_or_empty_log_is_said() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--run N"));
+    // --run that is not the run the manifest names for this log is refused
+    let o = replay(&[
+        out.join(name).to_str().unwrap(),
+        "--run",
+        "1",
+        "--out",
+        tmp("rp-bad-y").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("the manifest says this is run 2's CAN log"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    // a copy of the inputs edited since the campaign is said (and used as it is)
+    let bench = out.join("inputs/bench.toml");
+    let mut text = std::fs::read_to_string(&bench).unwrap();
+    text.push_str("# edited\n");
+    std::fs::write(&bench, text).unwrap();
+    let d = tmp("rp-bad-edited");
+    let _ = std::fs::remove_dir_all(&d);
+    let o = replay(&[
+        out.join(name).to_str().unwrap(),
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("inputs/bench.toml is not what the campaign recorded"),
+        "{err}"
+    );
+    assert_eq!(
+        json(&d.join("replay.json"))["notes"]
+            .as_array()
+            .unwrap()
+            .len(),
+        1
+    );
     let full = tmp("rp-bad-full");
     std::fs::create_dir_all(&full).unwrap();
     std::fs::write(full.join("keep"), b"keep me").unwrap();

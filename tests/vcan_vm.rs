@@ -179,6 +179,18 @@ fn two_process_bench_on_vcan_matches_in_process() {
         assert!(t > 1.7e9, "wall clock: {t}");
         println!("real-time run {}: candump {c}", r["name"]);
     }
+    // the real-time recording (vcan-sim as its own process) replayed on the host: the same
+    // frames handed over in the cycles they came in; the loop's own timing is not replayed
+    let c = replayed(
+        &results.join("realtime"),
+        &rt_m,
+        &top.join("bench-profiles/bench-vm-realtime.toml"),
+    );
+    let (same, all) = (
+        c["cycles_identical"].as_u64().unwrap(),
+        c["cycles_recorded"].as_u64().unwrap(),
+    );
+    assert!(all > 100 && same * 100 >= all * 99, "{c}");
 
     // 5b. on a hardware bus, a burst of overruns stops the run, saying what was measured
     assert_eq!(
@@ -286,8 +298,55 @@ fn canopen_peers(results: &Path) {
         let man = json(&results.join(format!("canopen-{k}/manifest.json")));
         assert_eq!(man["outcome"], "completed");
         assert_eq!(man["pdo"]["layout"], "cia");
+        // the recording of real SocketCAN with another CANopen stack's devices, replayed
+        // on the host: the controller sends the recorded bytes again, boot included
+        let bench = read(&results.join("bench-vendor.toml")).replace(
+            "/bench/vendor-eds/",
+            concat!(env!("CARGO_MANIFEST_DIR"), "/tests/vcan-vm/vendor-eds/"),
+        );
+        let host_bench = results.join(format!("bench-vendor-host-{k}.toml"));
+        std::fs::write(&host_bench, bench).unwrap();
+        let c = replayed(&results.join(format!("canopen-{k}")), &man, &host_bench);
+        assert_eq!(c["bit_identical"], true, "canopen campaign {k}: {c}");
     }
     strict_devices(results, &json(&results.join("canopen-devices.json")));
+}
+
+/// Replays every run's CAN log of the campaign in `dir` on the host with `bench` on the VM's
+/// interfaces; the last
+/// run's comparison.
+fn replayed(dir: &Path, manifest: &serde_json::Value, bench: &Path) -> serde_json::Value {
+    // as the VM's `run` was given them
+    let bus = "vcan0,vcan1";
+    let mut last = serde_json::Value::Null;
+    for r in manifest["runs"].as_array().unwrap() {
+        let log = dir.join(r["candump"]["file"].as_str().unwrap());
+        let out = dir.join(format!("replay-{}", r["index"]));
+        let _ = std::fs::remove_dir_all(&out);
+        let o = Command::new(env!("CARGO_BIN_EXE_hivc-bench"))
+            .arg("replay")
+            .arg(&log)
+            .arg("--out")
+            .arg(&out)
+            .arg("--bench")
+            .arg(bench)
+            .args(["--bus", bus])
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "replay of {}: {}",
+            log.display(),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        println!(
+            "replay of {}: {}",
+            log.display(),
+            String::from_utf8_lossy(&o.stdout)
+        );
+        last = json(&out.join("replay.json"))["comparison"].clone();
+    }
+    last
 }
 
 /// What the strict python-canopen devices saw. Every expected value is written here from the

@@ -485,6 +485,10 @@ pub struct ReplayArgs {
     /// A mode in place of the run's (none, gcf1, ..., compound).
     #[arg(long)]
     pub mode: Option<String>,
+    /// The interfaces the log was recorded on, `IFACE[,IFACE2]`, as `run --bus` was given
+    /// (default: the bench file's; `sim0`, `sim1` in process).
+    #[arg(long)]
+    pub bus: Option<String>,
     /// The replay's folder (new or empty).
     #[arg(long)]
     pub out: PathBuf,

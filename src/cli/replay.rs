@@ -19,7 +19,8 @@ use crate::replay::script::{Script, bus_of_iface, script};
 use crate::replay::transport::ReplayTransport;
 use crate::rt::cycle::{self, Flags, RunContext, RunResult, Sinks};
 
-/// `replay`: exit 0 when it replayed (1 with `--identical` and a difference, 2 on bad input).
+/// `replay`: exit 0 when it replayed (1 with `--identical` and a difference, or when its
+/// results could not be written; 2 on bad input, nothing written).
 pub fn replay(a: &ReplayArgs) -> Result<(), CliError> {
     crate::output::outdir::new_or_empty(&a.out)
         .map_err(|e| CliError::Input(format!("--out {}: {e}", a.out.display())))?;
@@ -29,26 +30,27 @@ pub fn replay(a: &ReplayArgs) -> Result<(), CliError> {
         .or_else(|| a.log.parent().map(Path::to_path_buf))
         .unwrap_or_else(|| PathBuf::from("."));
     let manifest = read_manifest(&dir)?;
-    let index = run_of_log(&manifest, &a.log, a.run, &dir)?;
-    let p = prepare(&manifest, &dir, a.bench.as_ref())?;
-    let mut spec = p
-        .plan
-        .runs
-        .iter()
-        .find(|r| r.index == index)
-        .cloned()
-        .ok_or_else(|| CliError::Input(format!("the campaign's profile has no run {index}")))?;
-    let recorded_mode = spec.mode;
-    if let Some(m) = &a.mode {
-        spec.mode = crate::rt::control::Mode::parse(m).map_err(CliError::input)?;
-        crate::rt::control::Controller::new(&p.cfg.control(), spec.mode)
-            .map_err(CliError::input)?;
-    }
+    let (index, mut notes) = run_of_log(&manifest, &a.log, a.run, &dir)?;
+    notes.extend(inputs_edited(&manifest, &dir));
+    let p = prepare(&manifest, &dir, a.bench.as_ref(), a.bus.as_deref())?;
+    let (spec, recorded_mode) = run_spec(&p, index, a.mode.as_deref())?;
     let bytes = bench_config::fsio::read(&a.log, bench_config::fsio::Kind::CanLog)
         .map_err(CliError::input)?;
-    let log = drivers::candump::parse(&bytes);
+    let mut log = drivers::candump::parse(&bytes);
+    drop(bytes);
+    if let Some(n) = recorded_frames(&manifest, index).filter(|n| *n != log.lines) {
+        notes.push(format!(
+            "the log has {} lines where the manifest recorded {n} frames for run {index}: it was edited or cut since",
+            log.lines
+        ));
+    }
     let bus_of = bus_of_iface(&log, &bench_ifaces(&p)).map_err(|e| bad_log(&a.log, e))?;
     let sc = script(&log, &bus_of, &p.cfg.nodes()).map_err(|e| bad_log(&a.log, e))?;
+    let frames = log.frames.len();
+    log.frames = Vec::new(); // the script holds them now
+    for n in &notes {
+        say_err(&format!("warning: {n}"));
+    }
     let played = play(&p, &spec, sc)?;
     let found = compare(
         played.tr.script(),
@@ -58,12 +60,14 @@ pub fn replay(a: &ReplayArgs) -> Result<(), CliError> {
     );
     let about = About {
         log: &log,
+        frames,
         index,
         name: &spec.name,
         recorded_mode: recorded_mode.name(),
         mode: spec.mode.name(),
         bench: a.bench.as_ref(),
         period_s: p.cfg.period_s(),
+        notes: &notes,
     };
     let summary = summary(&about, &played, &found, &a.log, &dir);
     write_out(&a.out, &summary, &found, p.cfg.period_s())?;
@@ -74,6 +78,65 @@ pub fn replay(a: &ReplayArgs) -> Result<(), CliError> {
         ));
     }
     Ok(())
+}
+
+/// The run's spec, in `mode` where one is given; and the mode it was recorded in.
+fn run_spec(
+    p: &Prepared,
+    index: usize,
+    mode: Option<&str>,
+) -> Result<(RunSpec, crate::rt::control::Mode), CliError> {
+    let mut spec = p
+        .plan
+        .runs
+        .iter()
+        .find(|r| r.index == index)
+        .cloned()
+        .ok_or_else(|| CliError::Input(format!("the campaign's profile has no run {index}")))?;
+    let recorded = spec.mode;
+    if let Some(m) = mode {
+        spec.mode = crate::rt::control::Mode::parse(m).map_err(CliError::input)?;
+        crate::rt::control::Controller::new(&p.cfg.control(), spec.mode)
+            .map_err(CliError::input)?;
+    }
+    Ok((spec, recorded))
+}
+
+/// The frames the manifest recorded for run `index`'s CAN log.
+fn recorded_frames(manifest: &Value, index: usize) -> Option<u64> {
+    manifest["runs"]
+        .as_array()?
+        .iter()
+        .find(|r| r["index"].as_u64() == Some(index as u64))?["candump"]["frames"]
+        .as_u64()
+}
+
+/// The campaign's copies of its inputs that differ from what the manifest recorded.
+fn inputs_edited(manifest: &Value, dir: &Path) -> Vec<String> {
+    use sha2::Digest;
+    let mut notes = Vec::new();
+    for i in manifest["inputs"].as_array().into_iter().flatten() {
+        let (Some(copy), Some(sha)) = (i["copy"].as_str(), i["sha256"].as_str()) else {
+            continue;
+        };
+        if !crate::output::outdir::stays_inside(copy) {
+            continue;
+        }
+        let Ok(bytes) = bench_config::fsio::read(&dir.join(copy), bench_config::fsio::Kind::Config)
+        else {
+            continue; // said when it is read
+        };
+        let now: String = sha2::Sha256::digest(&bytes)
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        if now != sha {
+            notes.push(format!(
+                "{copy} is not what the campaign recorded (its SHA-256 differs from the manifest's): edited since; the replay uses it as it is now"
+            ));
+        }
+    }
+    notes
 }
 
 fn bad_log(log: &Path, e: impl std::fmt::Display) -> CliError {
@@ -99,29 +162,50 @@ fn run_of_log(
     log: &Path,
     run: Option<usize>,
     dir: &Path,
-) -> Result<usize, CliError> {
-    if let Some(i) = run {
-        return Ok(i);
-    }
+) -> Result<(usize, Vec<String>), CliError> {
     let name = log.file_name().and_then(|n| n.to_str()).unwrap_or("");
-    manifest["runs"]
+    let here = |p: &Path| std::fs::canonicalize(p).ok();
+    let in_folder = log
+        .parent()
+        .and_then(here)
+        .is_some_and(|p| Some(p) == here(dir));
+    let named = manifest["runs"]
         .as_array()
         .into_iter()
         .flatten()
+        .filter(|_| in_folder)
         .find(|r| r["candump"]["file"].as_str() == Some(name))
         .and_then(|r| r["index"].as_u64())
-        .map(|i| i as usize)
-        .ok_or_else(|| {
-            CliError::Input(format!(
-                "{}: not a CAN log the manifest of {} names (run --candump writes them); give the run with --run N",
+        .map(|i| i as usize);
+    match (run, named) {
+        (Some(i), Some(j)) if i != j => Err(CliError::Input(format!(
+            "{}: the manifest says this is run {j}'s CAN log, not run {i}'s (leave --run out, or give run {i}'s log)",
+            log.display()
+        ))),
+        (_, Some(j)) => Ok((j, Vec::new())),
+        (Some(i), None) => Ok((
+            i,
+            vec![format!(
+                "{} is not one of the CAN logs the manifest of {} names: it is replayed as run {i}, as --run says",
                 log.display(),
                 dir.display()
-            ))
-        })
+            )],
+        )),
+        (None, None) => Err(CliError::Input(format!(
+            "{}: not a CAN log the manifest of {} names (run --candump writes them); give the run with --run N",
+            log.display(),
+            dir.display()
+        ))),
+    }
 }
 
 /// The campaign's inputs from its folder's copies; `bench` in place of its bench.
-fn prepare(manifest: &Value, dir: &Path, bench: Option<&PathBuf>) -> Result<Prepared, CliError> {
+fn prepare(
+    manifest: &Value,
+    dir: &Path,
+    bench: Option<&PathBuf>,
+    bus: Option<&str>,
+) -> Result<Prepared, CliError> {
     let copy = |role: &str| -> Result<PathBuf, CliError> {
         manifest["inputs"]
             .as_array()
@@ -143,7 +227,7 @@ fn prepare(manifest: &Value, dir: &Path, bench: Option<&PathBuf>) -> Result<Prep
             None => copy("bench")?,
         }),
         plant: Source::File(copy("plant")?),
-        bus: None,
+        bus: bus.map(str::to_string),
         shard: None,
         seed: None,
         lockstep: Some(true),
@@ -176,12 +260,12 @@ fn play(p: &Prepared, spec: &RunSpec, sc: Script) -> Result<Played, CliError> {
         let mut quiet = |_: &str| {};
         crate::buses::boot::boot(&p.cfg, &mut tr, &mut quiet, &|| None).map_err(|e| {
             CliError::Input(format!(
-                "the boot in the log does not answer this controller's boot: {e} (a log of another bench, or a bench file with other devices)"
+                "the boot in the log does not answer this controller's boot (a log of another bench, or a bench file with other devices or node IDs): {e}"
             ))
         })?
     } else {
         say_err(
-            "warning: the log has no boot (no NMT reset before its first SYNC): the valves' spool scaling is taken as CiA 408's default",
+            "warning: the log has no boot (no NMT reset before its first SYNC): the boot is not compared, and the valves' spool scaling is taken as CiA 408's default",
         );
         Default::default()
     };
@@ -189,11 +273,9 @@ fn play(p: &Prepared, spec: &RunSpec, sc: Script) -> Result<Played, CliError> {
     spec_rt.io.spool = report.spool;
     let (mut records, drained) = rtrb::RingBuffer::new(1 << 12);
     tr.drain(drained);
-    let (flags, writer_failed, panicked) = (
-        Flags::default(),
-        AtomicBool::new(false),
-        AtomicBool::new(false),
-    );
+    let flags = std::sync::Arc::new(Flags::default());
+    tr.stop_at_end(flags.clone());
+    let (writer_failed, panicked) = (AtomicBool::new(false), AtomicBool::new(false));
     let ctx = RunContext {
         spec: &spec_rt,
         flags: &flags,
@@ -216,12 +298,24 @@ fn play(p: &Prepared, spec: &RunSpec, sc: Script) -> Result<Played, CliError> {
 /// What the summary and the words say of the run.
 struct About<'a> {
     log: &'a drivers::candump::Log,
+    frames: usize,
     index: usize,
     name: &'a str,
     recorded_mode: &'a str,
     mode: &'a str,
     bench: Option<&'a PathBuf>,
     period_s: f64,
+    notes: &'a [String],
+}
+
+/// The replayed run's own trip: one after the log's end is the end of the recording (the
+/// replay asked it to stop there), not the controller's.
+fn own_trip(p: &Played) -> Option<crate::rt::trip::Trip> {
+    let t = p.result.ending.trip?;
+    match p.tr.log_ended_at_cycle {
+        Some(end) if t.cycle >= end => None,
+        _ => Some(t),
+    }
 }
 
 fn summary(a: &About, p: &Played, c: &Comparison, log: &Path, dir: &Path) -> Value {
@@ -231,6 +325,9 @@ fn summary(a: &About, p: &Played, c: &Comparison, log: &Path, dir: &Path) -> Val
         .iter()
         .map(|s| json!({"reason": s.reason.to_string(), "lines": s.count, "first_line": s.first_line}))
         .collect();
+    let trip = own_trip(p).map(
+        |t| json!({"cycle": t.cycle, "time_s": t.cycle as f64 * a.period_s, "what": t.to_string()}),
+    );
     json!({
         "log": log.display().to_string(),
         "campaign": dir.display().to_string(),
@@ -238,18 +335,20 @@ fn summary(a: &About, p: &Played, c: &Comparison, log: &Path, dir: &Path) -> Val
         "mode_recorded": a.recorded_mode,
         "mode_replayed": a.mode,
         "bench": a.bench.map_or("the campaign's (inputs/bench.toml)".to_string(), |b| b.display().to_string()),
+        "notes": a.notes,
         "log_read": {
             "lines": a.log.lines,
-            "frames": a.log.frames.len(),
+            "frames": a.frames,
             "skipped": skipped,
             "cut_line": a.log.cut_line,
         },
         "boot_replayed": p.booted,
         "unusable": p.tr.script().unusable,
         "received_frames_unread": p.tr.unread,
+        "log_ended_at_cycle": p.tr.log_ended_at_cycle,
         "frames_sent_past_the_log": p.tr.sent_past_end,
-        "replayed_outcome": p.result.outcome,
-        "replayed_trip": p.result.ending.trip.map(|t| json!({"cycle": t.cycle, "time_s": t.cycle as f64 * a.period_s, "what": t.to_string()})),
+        "replayed_outcome": if trip.is_none() && p.tr.log_ended_at_cycle.is_some() { json!("log_ended") } else { json!(p.result.outcome) },
+        "replayed_trip": trip,
         "replayed_cycles": p.result.cycles,
         "comparison": c,
     })
@@ -267,7 +366,7 @@ fn words(a: &About, p: &Played, c: &Comparison, out: &Path) -> String {
         } else {
             String::new()
         },
-        a.log.frames.len(),
+        a.frames,
         a.log.lines
     );
     if a.log.skipped_lines() > 0 {
@@ -282,18 +381,31 @@ fn words(a: &About, p: &Played, c: &Comparison, out: &Path) -> String {
     if let Some(l) = a.log.cut_line {
         s += &format!("; the log is cut in line {l} (read up to the last whole line)");
     }
+    s + &log_words(p) + &outcome_words(p, c) + &format!("\n{}\n", out.display())
+}
+
+/// What of the log could not be used as recorded.
+fn log_words(p: &Played) -> String {
     let u = p.tr.script().unusable;
-    if let Some((cycle, line)) = u.first_gap {
+    let mut s = String::new();
+    if let Some(b) = u.sync_break {
         s += &format!(
-            "; frames missing after cycle {cycle} (log line {line}): {} cycles in {} gaps (the controller then rejects TPDOs whose SYNC echo is not its own cycle's)",
-            u.cycles_missing, u.gaps
+            "; the SYNC counter breaks after cycle {} (log line {}: {} follows {}; frames missing, repeated or out of order): replayed up to there, the {} lines after it are not",
+            b.after_cycle, b.line, b.counter_at, b.counter_before, u.lines_after_break
         );
+    }
+    if u.cut_cycle_left_out {
+        s += "; its last cycle, cut, is left out";
     }
     for (n, what) in [
         (u.unknown_ids, "frames with IDs of no device of this bench"),
         (
             u.second_master,
             "frames of a second master (SYNC or valve command)",
+        ),
+        (
+            u.other_interfaces,
+            "frames on interfaces the bench does not have (not used)",
         ),
         (
             p.tr.unread,
@@ -304,59 +416,84 @@ fn words(a: &About, p: &Played, c: &Comparison, out: &Path) -> String {
             s += &format!("; {n} {what}");
         }
     }
-    s + &outcome_words(p, c) + &format!("\n{}\n", out.display())
+    s
 }
 
 /// What the comparison found, and how the replayed run ended.
 fn outcome_words(p: &Played, c: &Comparison) -> String {
+    let boot = if p.booted {
+        format!(
+            "{} of {} boot frames the same",
+            c.boot.recorded - c.boot.differing.min(c.boot.recorded),
+            c.boot.recorded
+        )
+    } else {
+        "no boot in the log".to_string()
+    };
     let mut s = format!(
-        "\n{} of {} cycles identical ({} of {} boot frames); ",
-        c.cycles_identical,
-        c.cycles_recorded,
-        c.boot.recorded - c.boot.differing.min(c.boot.recorded),
-        c.boot.recorded
+        "\n{} of {} cycles identical ({boot}); ",
+        c.cycles_identical, c.cycles_recorded
     );
     s += &if c.bit_identical {
         "every frame the controller sent is the recorded bytes".to_string()
     } else {
+        let first = match c.first_difference {
+            Some((cycle, line)) => format!("first difference in cycle {cycle} (log line {line})"),
+            None => "the cycles are the same, the boot differs".to_string(),
+        };
         format!(
-            "first difference in cycle {} (log line {}); command difference max {:.4} / {:.4} V, rms {:.4} / {:.4} V (tested / disturbance valve)",
-            c.first_difference.map_or(0, |d| d.0),
-            c.first_difference.map_or(0, |d| d.1),
-            c.max_abs_du_v[0],
-            c.max_abs_du_v[1],
-            c.rms_du_v[0],
-            c.rms_du_v[1]
+            "{first}; command difference max {:.4} / {:.4} V, rms {:.4} / {:.4} V (tested / disturbance valve)",
+            c.max_abs_du_v[0], c.max_abs_du_v[1], c.rms_du_v[0], c.rms_du_v[1]
         )
     };
-    if let Some(t) = p.result.ending.trip {
+    if let Some(t) = own_trip(p) {
         s += &format!(
             "\nthe replayed controller stopped at cycle {}: {t}",
             t.cycle
         );
     }
-    if p.tr.sent_past_end > 0 {
+    if let Some(end) = p.tr.log_ended_at_cycle {
         s += &format!(
-            "\nthe controller went on past the log's end ({} frames sent after it)",
+            "\nthe log ends before the run does: the controller was stopped at cycle {end} ({} frames sent after the log's last cycle, not compared)",
             p.tr.sent_past_end
         );
     }
     s
 }
 
-/// replay.json, replay.csv (per cycle) and the figure.
+/// replay.csv (per cycle), the figure, then replay.json (the result: last, so that a replay
+/// cut short leaves no summary that looks whole); what was written is taken back on a
+/// failure.
 fn write_out(out: &Path, summary: &Value, c: &Comparison, period_s: f64) -> Result<(), CliError> {
-    let fail = |e: &dyn std::fmt::Display| CliError::Aborted(format!("{}: {e}", out.display()));
+    let fail = |e: &dyn std::fmt::Display| {
+        CliError::Aborted(format!("cannot write the replay's results: {e}"))
+    };
+    let made = std::fs::symlink_metadata(out).is_err();
     bench_config::fsio::create_dirs(out).map_err(|e| fail(&e))?;
+    let undo = || {
+        for f in ["replay.csv", "replay.svg", "replay.png", "replay.json"] {
+            let _ = std::fs::remove_file(out.join(f));
+        }
+        if made {
+            let _ = std::fs::remove_dir(out);
+        }
+    };
     let text = serde_json::to_string_pretty(summary).map_err(|e| fail(&e))? + "\n";
-    bench_config::fsio::write_atomic(&out.join("replay.json"), text.as_bytes())
-        .map_err(|e| fail(&e))?;
-    bench_config::fsio::write_atomic(&out.join("replay.csv"), &per_cycle_csv(c, period_s))
-        .map_err(|e| fail(&e))?;
-    crate::replay::plot::write(&out.join("replay"), c, period_s).map_err(|e| fail(&e))?;
-    Ok(())
+    let written =
+        bench_config::fsio::write_atomic(&out.join("replay.csv"), &per_cycle_csv(c, period_s))
+            .map_err(|e| fail(&e))
+            .and_then(|()| {
+                crate::replay::plot::write(&out.join("replay"), c, period_s).map_err(|e| fail(&e))
+            })
+            .and_then(|()| {
+                bench_config::fsio::write_atomic(&out.join("replay.json"), text.as_bytes())
+                    .map_err(|e| fail(&e))
+            });
+    if written.is_err() {
+        undo();
+    }
+    written
 }
-
 /// One row per cycle: the commands as recorded and as replayed.
 fn per_cycle_csv(c: &Comparison, period_s: f64) -> Vec<u8> {
     let mut w = csv::Writer::from_writer(Vec::new());

@@ -60,7 +60,7 @@ fn validate_setpoint(
         format!(
             "the set-point reaches {} N, more than the tested cylinder can hold: (p_s - p_0) * A_p = {} N with the bench's [control.plant] (p_s {} Pa, p_0 {} Pa, A_p {} m2)",
             located::num(peak),
-            located::num(stall_n.round()),
+            located::num((stall_n * 10.0).floor() / 10.0),
             located::num(k.p_s_pa),
             located::num(k.p_0_pa),
             located::num(k.a_p_m2),
@@ -634,19 +634,7 @@ fn expand(
         def,
         paper: &raw.paper,
     };
-    let mut runs = Vec::with_capacity(count as usize);
-    // each run's entry in the file, for what is said of it
-    let mut origin: Vec<FieldPath> = Vec::with_capacity(count as usize);
-    for (i, r) in raw.runs.iter().enumerate() {
-        let p = root().key("runs").index(i);
-        cx.run(r, &p, &mut runs, &mut c);
-        origin.resize(runs.len(), p);
-    }
-    for (i, m) in raw.matrix.iter().enumerate() {
-        let p = root().key("matrix").index(i);
-        cx.matrix(m, &p, &mut runs, &mut c);
-        origin.resize(runs.len(), p);
-    }
+    let (mut runs, origin) = cx.all_runs(raw, count as usize, &mut c);
     let mut keys: Vec<String> = Vec::new();
     for (i, r) in runs.iter_mut().enumerate() {
         // One numbering for people: runs and conditions count from 1 everywhere (screen,
@@ -663,7 +651,9 @@ fn expand(
             keys.len() - 1
         });
     }
-    refuse_duplicates(&runs, &origin, &mut c);
+    if c.ok() {
+        refuse_duplicates(&runs, &origin, &mut c);
+    }
     let budget = budget::of(bench, runs.iter().map(|r| &r.timing));
     c.extend(budget.check(bench));
     c.finish(RunPlan {
@@ -986,6 +976,28 @@ impl Expand<'_> {
         });
     }
 
+    /// Every entry's runs, in the file's order, and each run's entry (for what is said of it).
+    fn all_runs(
+        &self,
+        raw: &RawProfile,
+        count: usize,
+        c: &mut Checker,
+    ) -> (Vec<RunSpec>, Vec<FieldPath>) {
+        let mut runs = Vec::with_capacity(count);
+        let mut origin: Vec<FieldPath> = Vec::with_capacity(count);
+        for (i, r) in raw.runs.iter().enumerate() {
+            let p = root().key("runs").index(i);
+            self.run(r, &p, &mut runs, c);
+            origin.resize(runs.len(), p);
+        }
+        for (i, m) in raw.matrix.iter().enumerate() {
+            let p = root().key("matrix").index(i);
+            self.matrix(m, &p, &mut runs, c);
+            origin.resize(runs.len(), p);
+        }
+        (runs, origin)
+    }
+
     fn run(&self, r: &RawRun, path: &FieldPath, runs: &mut Vec<RunSpec>, c: &mut Checker) {
         let mode = self.mode(&r.mode, path.key("mode"), c);
         let traj = r.disturbance.validate(
@@ -1072,6 +1084,9 @@ impl Expand<'_> {
         let base = self.plant(&m.plant, &path.key("plant"), c);
         let mut variations = vec![base.clone()];
         for (i, v) in m.plant_variations.iter().enumerate() {
+            c.rule(path.key("plant_variations").index(i), v.values().any(|f| *f != 1.0), || {
+                "the matrix's own plant again (no factor other than 1): it is always played; leave this variation out".to_string()
+            });
             let mut p = base.clone();
             p.extend(self.plant(v, &path.key("plant_variations").index(i), c));
             variations.push(p);

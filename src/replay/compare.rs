@@ -79,7 +79,12 @@ pub fn compare(
             .map(|e| (e.bus, e.frame))
             .collect()
     };
-    let boot = count(&recorded(0), &sent.first().unwrap_or(&empty).frames);
+    // a log without its boot has nothing to compare the controller's NMT start with
+    let boot = if script.has_boot {
+        count(&recorded(0), &sent.first().unwrap_or(&empty).frames)
+    } else {
+        FrameCount::default()
+    };
     let mut cycles = FrameCount::default();
     let mut per_cycle = Vec::with_capacity(script.segments.len().saturating_sub(1));
     let mut first_difference = None;

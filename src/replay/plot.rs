@@ -70,7 +70,7 @@ pub fn write(stem: &Path, c: &Comparison, period_s: f64) -> Result<(), String> {
 fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, title: &str, d: &Drawn) -> PlotResult {
     let root = root.titled(title, ("sans-serif", 20)).map_err(e)?;
     let rows = root.split_evenly((4, 1));
-    let names = ["tested valve", "disturbance valve"];
+    let names = ["tested", "disturbance"];
     for v in 0..2 {
         let label = format!("{}: command, V", names[v]);
         let series = [
@@ -78,7 +78,7 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, title: &str, d: &Draw
             (&d.replayed[v], REPLAYED, "replayed"),
         ];
         panel(&rows[2 * v], &d.t_s, &label, &series)?;
-        let label = format!("{}: replayed − recorded, V", names[v]);
+        let label = format!("{}: difference, V", names[v]);
         panel(
             &rows[2 * v + 1],
             &d.t_s,
@@ -104,12 +104,15 @@ fn panel<DB: DrawingBackend>(
         .margin(8)
         .x_label_area_size(28)
         .y_label_area_size(70)
-        .build_cartesian_2d(t, y)
+        .build_cartesian_2d(t, y.clone())
         .map_err(e)?;
+    let span = y.end - y.start;
+    let decimals = (-span.log10()).ceil().clamp(0.0, 6.0) as usize + 1;
     chart
         .configure_mesh()
         .x_desc("time, s")
         .y_desc(label)
+        .y_label_formatter(&|v| format!("{:.*}", decimals, v + 0.0))
         .draw()
         .map_err(e)?;
     for (values, colour, name) in series {

@@ -45,10 +45,18 @@ pub struct Unusable {
     /// (handed to the controller as recorded; it rejects them as it did then).
     pub unknown_ids: u64,
     /// Jumps of the SYNC counter (frames left out of the log), and the cycles they skip.
-    pub gaps: u64,
-    pub cycles_missing: u64,
-    /// The first gap: the cycle after which frames are missing, and the log's line there.
-    pub first_gap: Option<(u64, u32)>,
+    /// The first break in the SYNC counter (frames missing, repeated or out of order): the
+    /// last cycle replayed (the one before the break is left out: it may have lost frames
+    /// too), the log's line of the SYNC that breaks it, the counters before
+    /// and at it. The replay stops there: the controller cannot skip cycles, and after a break
+    /// every TPDO's SYNC echo would be another cycle's.
+    pub sync_break: Option<SyncBreak>,
+    /// Lines of the log after the break, not replayed.
+    pub lines_after_break: u64,
+    /// The log was cut inside its last cycle: that cycle is left out.
+    pub cut_cycle_left_out: bool,
+    /// Frames on interfaces the bench does not have (not handed over).
+    pub other_interfaces: u64,
     /// A second SYNC on one bus, or a second command to one valve, in one cycle: another
     /// master on the bus (handed to the controller as received frames).
     pub second_master: u64,
@@ -63,11 +71,22 @@ pub struct Script {
     pub has_boot: bool,
 }
 
+/// Where the SYNC counter breaks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct SyncBreak {
+    pub after_cycle: u64,
+    pub line: u32,
+    pub counter_before: u8,
+    pub counter_at: u8,
+}
+
 /// A log this bench cannot replay.
 #[derive(Debug, thiserror::Error)]
 pub enum ScriptError {
+    #[error("the log has no CAN frame ({lines} whole lines read{})", cut.map_or(String::new(), |l| format!("; line {l} is cut")))]
+    Empty { lines: u64, cut: Option<u32> },
     #[error(
-        "the log has no frame on the bench's interfaces ({bench}; the log has {log}): a log from another bench, or give the bench file it was recorded with (--bench)"
+        "the log has no frame on the bench's interfaces ({bench}; the log has {log}): give the interfaces it was recorded on (--bus {log}, as `run --bus` was), or the bench file it was recorded with (--bench); else it is a log of another bench"
     )]
     Interfaces { bench: String, log: String },
     #[error(
@@ -95,14 +114,16 @@ pub fn bus_of_iface(log: &Log, bench_ifaces: &[String]) -> Result<Vec<Option<u8>
         .iter()
         .map(|i| bench_ifaces.iter().position(|b| b == i).map(|b| b as u8))
         .collect();
+    if log.frames.is_empty() {
+        return Err(ScriptError::Empty {
+            lines: log.lines,
+            cut: log.cut_line,
+        });
+    }
     if map.iter().all(Option::is_none) {
         return Err(ScriptError::Interfaces {
             bench: bench_ifaces.join(", "),
-            log: if log.ifaces.is_empty() {
-                "none".into()
-            } else {
-                log.ifaces.join(", ")
-            },
+            log: log.ifaces.join(","),
         });
     }
     Ok(map)
@@ -169,8 +190,13 @@ pub fn script(log: &Log, bus_of: &[Option<u8>], nodes: &NodeIds) -> Result<Scrip
     let mut unknown: Vec<(u32, u64)> = Vec::new();
     for f in &log.frames {
         let Some(bus) = bus_of.get(f.iface as usize).copied().flatten() else {
+            b.unusable.other_interfaces += 1;
             continue;
         };
+        if b.unusable.sync_break.is_some() {
+            b.unusable.lines_after_break += 1;
+            continue;
+        }
         any_device |= Device::ALL.iter().any(|&d| f.frame.id == nodes.tpdo(d));
         if b.push(bus, f, nodes) {
             match unknown.iter_mut().find(|(id, _)| *id == f.frame.id) {
@@ -178,6 +204,10 @@ pub fn script(log: &Log, bus_of: &[Option<u8>], nodes: &NodeIds) -> Result<Scrip
                 None => unknown.push((f.frame.id, 1)),
             }
         }
+    }
+    if log.cut_line.is_some() && b.unusable.sync_break.is_none() && b.segments.len() > 2 {
+        b.segments.pop();
+        b.unusable.cut_cycle_left_out = true;
     }
     if b.segments.len() < 2 {
         let iface = bus_of
@@ -246,7 +276,10 @@ impl Builder {
         let mut foreign = false;
         let master = match kind {
             Some(MasterKind::Sync) if bus == 0 => {
-                self.next_cycle(&frame, f.line);
+                if !self.next_cycle(&frame, f.line) {
+                    self.unusable.lines_after_break += 1;
+                    return false;
+                }
                 true
             }
             Some(MasterKind::Sync) => {
@@ -281,18 +314,24 @@ impl Builder {
         foreign
     }
 
-    /// The master's SYNC on the first bus: a new cycle; its counter against the last one.
-    fn next_cycle(&mut self, sync: &Frame, line: u32) {
+    /// The master's SYNC on the first bus: a new cycle, unless its counter breaks the
+    /// sequence (false: the replay stops before it).
+    fn next_cycle(&mut self, sync: &Frame, line: u32) -> bool {
         if let Some(c) = drivers::canopen::parse_sync_any(sync).flatten() {
             if let Some(last) = self.last_counter
                 && drivers::canopen::next_sync_counter(last) != c
             {
-                self.unusable.gaps += 1;
-                let jump = (c as i32 - last as i32 - 1)
-                    .rem_euclid(drivers::canopen::SYNC_COUNTER_MAX as i32);
-                self.unusable.cycles_missing += jump.max(1) as u64;
-                let cycle = self.segments.len().saturating_sub(2) as u64;
-                self.unusable.first_gap.get_or_insert((cycle, line));
+                // the cycle before the break may have lost frames too: left out
+                if self.segments.len() > 2 {
+                    self.segments.pop();
+                }
+                self.unusable.sync_break = Some(SyncBreak {
+                    after_cycle: self.segments.len().saturating_sub(2) as u64,
+                    line,
+                    counter_before: last,
+                    counter_at: c,
+                });
+                return false;
             }
             self.last_counter = Some(c);
         }
@@ -300,5 +339,6 @@ impl Builder {
         self.seen = Seen::default();
         self.seen.sync[0] = true;
         self.sent = 0;
+        true
     }
 }

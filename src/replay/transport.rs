@@ -30,6 +30,10 @@ pub struct ReplayTransport {
     /// The loop's records, drained at each SYNC (the cycle pushed them before it; lock-step
     /// on one thread, so the ring never fills).
     records: Option<rtrb::Consumer<crate::rt::record::CycleRecord>>,
+    /// Asked to stop (as an operator would) when the log has no more cycles.
+    stop_at_end: Option<std::sync::Arc<crate::rt::cycle::Flags>>,
+    /// The first cycle the log has no recording of (the controller was asked to stop then).
+    pub log_ended_at_cycle: Option<u64>,
 }
 
 impl ReplayTransport {
@@ -45,7 +49,15 @@ impl ReplayTransport {
             sent_past_end: 0,
             unread: 0,
             records: None,
+            stop_at_end: None,
+            log_ended_at_cycle: None,
         }
+    }
+
+    /// Asks the loop to stop through `flags` when the log's cycles are used up: what the
+    /// controller does past the recording is not the recording's (no made-up watchdog trip).
+    pub fn stop_at_end(&mut self, flags: std::sync::Arc<crate::rt::cycle::Flags>) {
+        self.stop_at_end = Some(flags);
     }
 
     /// Drains the loop's records ring at each SYNC.
@@ -68,6 +80,12 @@ impl ReplayTransport {
         self.seg += 1;
         self.next = 0;
         self.sent_here = 0;
+        if self.seg == self.script.segments.len() {
+            self.log_ended_at_cycle = Some(self.seg as u64 - 1);
+            if let Some(f) = &self.stop_at_end {
+                f.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+        }
     }
 
     /// Past the log's last cycle.

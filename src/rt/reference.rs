@@ -93,7 +93,8 @@ impl<'de> serde::de::Visitor<'de> for SetpointVisitor {
     }
 
     fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<Self::Value, E> {
-        Ok(ForceSetpoint::Constant(v))
+        // −0 N is 0 N: one condition, one name
+        Ok(ForceSetpoint::Constant(v + 0.0))
     }
 
     fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<Self::Value, E> {
@@ -118,7 +119,7 @@ impl<'de> serde::de::Visitor<'de> for SetpointVisitor {
         }
         let get = |i: usize| fields[i].ok_or_else(|| A::Error::missing_field(SINE_FIELDS[i]));
         Ok(ForceSetpoint::Sine {
-            offset_n: get(0)?,
+            offset_n: get(0)? + 0.0,
             amplitude_n: get(1)?,
             frequency_hz: get(2)?,
         })

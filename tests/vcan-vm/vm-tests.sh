@@ -114,7 +114,7 @@ d0=$!
 py=$!
 for i in $(seq 1 120); do grep -q "canopen devices up" /out/canopen-devices.txt 2>/dev/null && break; sleep 0.5; done
 for k in 1 2; do
-    hivc-bench run /tmp/canopen.toml --bench /tmp/bench-vendor.toml --bus vcan0,vcan1 --lockstep --out /out/canopen-$k > /out/hivc-canopen-$k.txt 2>&1
+    hivc-bench run /tmp/canopen.toml --bench /tmp/bench-vendor.toml --bus vcan0,vcan1 --lockstep --candump --out /out/canopen-$k > /out/hivc-canopen-$k.txt 2>&1
     echo $? > /out/canopen-$k.exit
 done
 kill_bg $py $d0
