@@ -97,7 +97,8 @@ fn panel<DB: DrawingBackend>(
 ) -> PlotResult {
     let t = range(t_s.iter().copied());
     let mut y = range(series.iter().flat_map(|s| s.0.iter().copied()));
-    if y.end - y.start < 1e-9 {
+    // flat (no difference): a millivolt each way, well below one increment of the set-point
+    if y.end - y.start < 1e-5 {
         y = (y.start - 1e-3)..(y.end + 1e-3);
     }
     let mut chart = ChartBuilder::on(area)
