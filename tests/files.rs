@@ -190,6 +190,43 @@ fn a_gzip_log_cut_after_its_last_flush_is_read_to_its_last_whole_line() {
     );
 }
 
+/// A plain log cut exactly at a line boundary has no torn line to show it: the summary's
+/// `csv_rows` (the rows the run wrote) does, and the report says so. Mutation: without the
+/// count the whole-looking log is drawn as whole.
+#[test]
+fn a_plain_log_cut_at_a_line_boundary_is_said_by_its_row_count() {
+    let dir = campaign("files-rows", &[]);
+    let csv = file_names(&dir, ".csv")
+        .into_iter()
+        .find(|n| n.starts_with("run-"))
+        .unwrap();
+    let summary = json(&dir.join("summary.json"));
+    let run = summary["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["csv"] == csv.as_str())
+        .unwrap()
+        .clone();
+    let text = std::fs::read_to_string(dir.join(&csv)).unwrap();
+    let lines = text.lines().count() as u64;
+    assert_eq!(
+        run["csv_rows"].as_u64(),
+        Some(lines - 1),
+        "the header is not a row"
+    );
+    // the last third of the rows gone, every line whole
+    let keep: Vec<&str> = text.lines().take((lines * 2 / 3) as usize).collect();
+    std::fs::write(dir.join(&csv), keep.join("\n") + "\n").unwrap();
+    let o = hivc(&["report", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(
+        md.contains("a log was cut; drawn to its last whole line"),
+        "{md}"
+    );
+}
+
 #[test]
 fn tare_write_keeps_the_bench_files_mode() {
     let bench = bench_with("files-tare", &[]);

@@ -186,6 +186,9 @@ pub struct SummaryEntry {
     pub paper_peak_pct: Option<f64>,
     /// The run's CSV in the folder (none with `--csv none`).
     pub csv: Option<String>,
+    /// The rows written to it (header not counted): a report tells a log cut at a line
+    /// boundary from a whole one by it.
+    pub csv_rows: Option<u64>,
     #[serde(rename = "loop")]
     pub loop_stats: LoopStats,
 }
@@ -358,6 +361,7 @@ fn entry(
         paper_mean_pct: spec.paper.and_then(|p| p.mean_pct),
         paper_peak_pct: spec.paper.and_then(|p| p.peak_pct),
         csv: f.csv.clone(),
+        csv_rows: f.csv.as_ref().map(|_| f.report.rows),
         loop_stats: LoopStats {
             cycles: res.cycles,
             lateness_us: res.lateness,

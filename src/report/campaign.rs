@@ -207,9 +207,13 @@ pub fn series(dir: &Path, run: &Value) -> Result<Option<Series>, ReportError> {
         });
     };
     let scan = scan(&mut log, &cols)?;
+    // fewer rows than the run wrote: cut at a line boundary (no torn last line to show it)
+    let short = run["csv_rows"]
+        .as_u64()
+        .is_some_and(|n| (scan.rows as u64) < n);
     let mut s = Series {
         mode: run["mode"].as_str().unwrap_or("?").into(),
-        cut: log.cut,
+        cut: log.cut || short,
         ..Default::default()
     };
     let step = scan.rows.div_ceil(MAX_POINTS).max(1);

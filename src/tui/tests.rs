@@ -65,6 +65,7 @@ fn entry(index: usize, mode: Mode, mean: f64, peak: f64) -> TuiMsg {
         paper_mean_pct: None,
         paper_peak_pct: None,
         csv: None,
+        csv_rows: None,
         loop_stats: LoopStats {
             cycles: 0,
             lateness_us: Default::default(),
