@@ -68,6 +68,114 @@ fn validate_setpoint(
     });
 }
 
+/// Plant factors as TOML writes them: `"fluid.beta_e_pa" = 0.6` (a quoted key) and
+/// `fluid.beta_e_pa = 0.6` (a dotted key, which TOML makes a nested table) are the same
+/// factor; anything but a number at the end is said with what it is.
+mod factors {
+    use std::collections::BTreeMap;
+
+    use serde::de::{Deserializer, MapAccess, SeqAccess, Visitor};
+
+    struct Flat;
+
+    impl<'de> Visitor<'de> for Flat {
+        type Value = BTreeMap<String, f64>;
+
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("a table of plant factors such as { \"fluid.beta_e_pa\" = 0.6 }")
+        }
+
+        fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Self::Value, A::Error> {
+            let mut out = BTreeMap::new();
+            while let Some(key) = map.next_key::<String>()? {
+                match map.next_value::<Factor>()? {
+                    Factor::One(x) => {
+                        out.insert(key, x);
+                    }
+                    Factor::Nested(inner) => {
+                        for (k, x) in inner {
+                            out.insert(format!("{key}.{k}"), x);
+                        }
+                    }
+                }
+            }
+            Ok(out)
+        }
+    }
+
+    /// A factor, or a table of them under a dotted key's first parts.
+    enum Factor {
+        One(f64),
+        Nested(BTreeMap<String, f64>),
+    }
+
+    impl<'de> serde::Deserialize<'de> for Factor {
+        fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+            d.deserialize_any(FactorVisitor)
+        }
+    }
+
+    struct FactorVisitor;
+
+    impl<'de> Visitor<'de> for FactorVisitor {
+        type Value = Factor;
+
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("a plant factor (a number such as 0.6)")
+        }
+
+        fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<Factor, E> {
+            Ok(Factor::One(v))
+        }
+
+        fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<Factor, E> {
+            Ok(Factor::One(v as f64))
+        }
+
+        fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<Factor, E> {
+            Ok(Factor::One(v as f64))
+        }
+
+        fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<Factor, A::Error> {
+            Flat.visit_map(map).map(Factor::Nested)
+        }
+    }
+
+    pub fn one<'de, D: Deserializer<'de>>(d: D) -> Result<BTreeMap<String, f64>, D::Error> {
+        d.deserialize_map(Flat)
+    }
+
+    struct List;
+
+    impl<'de> Visitor<'de> for List {
+        type Value = Vec<BTreeMap<String, f64>>;
+
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("a list of tables of plant factors")
+        }
+
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Self::Value, A::Error> {
+            let mut out = Vec::new();
+            while let Some(m) = seq.next_element::<Table>()? {
+                out.push(m.0);
+            }
+            Ok(out)
+        }
+    }
+
+    struct Table(BTreeMap<String, f64>);
+
+    impl<'de> serde::Deserialize<'de> for Table {
+        fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+            one(d).map(Table)
+        }
+    }
+
+    pub fn list<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<BTreeMap<String, f64>>, D::Error> {
+        d.deserialize_seq(List)
+    }
+}
+
 /// The paper's reference ratios for a cell.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -127,10 +235,10 @@ struct RawRun {
     /// The paper's values to print beside this run's ratios.
     #[serde(default)]
     paper: Option<PaperRef>,
-    /// Plant factors for this run (`"fluid.beta_e_pa" = 1.1` multiplies it; `model.<constant>`
+    /// Plant factors for this run (`"fluid.beta_e_pa" = 1.1` multiplies it, quoted or as a dotted key; `model.<constant>`
     /// scales what the compensators assume instead; `sensors.noise` every sensor's noise σ).
     /// Each factor 0.5 … 2 (the stability bounds' plant set), `sensors.noise` 0.5 … 10.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "factors::one")]
     plant: BTreeMap<String, f64>,
     /// Faults to inject (emulator only), each a table or the `vcan-sim --fault` text.
     #[serde(default)]
@@ -172,11 +280,11 @@ struct RawMatrix {
     /// Modes, one cell each.
     mode: Vec<String>,
     /// Plant factors for every cell (as `runs[].plant`).
-    #[serde(default)]
+    #[serde(default, deserialize_with = "factors::one")]
     plant: BTreeMap<String, f64>,
     /// Sets of plant factors, one cell each (robustness; as `runs[].plant`), beside the
     /// matrix's own plant, which is always played (`{}` would play it twice: refused).
-    #[serde(default)]
+    #[serde(default, deserialize_with = "factors::list")]
     plant_variations: Vec<BTreeMap<String, f64>>,
     /// As `defaults.force_setpoint_n`, for every cell (a preload); the cells' names say it.
     #[serde(default)]
@@ -1295,6 +1403,50 @@ force_setpoint_n = { offset_n = 1000.0, amplitude_n = 200.0, frequency_hz = 1.0 
         let first = &plain[..plain.find("[[runs]]\ndisturbance = { type = \"step\", amplitude_mm = 1.0, at_s = 0.5, hold_s = 1.0 }\nmode = \"none\"\nforce_setpoint_n = 0.0").unwrap()];
         let plan = parse(first, Path::new("n.toml"), &cfg).unwrap();
         assert_eq!(plan.runs[0].name, "step-1mm-none");
+    }
+
+    /// A dotted key is a nested table in TOML: the same factor as the quoted key, in a run,
+    /// a matrix and its variations.
+    #[test]
+    fn dotted_and_quoted_plant_keys_are_the_same_factor() {
+        let quoted = r#"name = "f"
+[[runs]]
+disturbance = { type = "step", amplitude_mm = 1.0, at_s = 0.5, hold_s = 1.0 }
+mode = "none"
+plant = { "sensors.noise" = 2.0, "tested.valve.k_sv_m_per_v" = 0.8 }
+[[matrix]]
+disturbance = "sine"
+amplitude_mm = [1.0]
+frequency_hz = [1.0]
+cycles = 1
+mode = ["none"]
+plant = { "fluid.beta_e_pa" = 0.6 }
+plant_variations = [{ "coupling.k_n_m" = 2 }]
+"#;
+        let dotted = quoted
+            .replace(r#""sensors.noise""#, "sensors.noise")
+            .replace(
+                r#""tested.valve.k_sv_m_per_v""#,
+                "tested.valve.k_sv_m_per_v",
+            )
+            .replace(r#""fluid.beta_e_pa""#, "fluid.beta_e_pa")
+            .replace(r#""coupling.k_n_m""#, "coupling.k_n_m");
+        assert_ne!(quoted, dotted);
+        let cfg = BenchConfig::shipped();
+        let plant = |t: &str| -> Vec<BTreeMap<String, f64>> {
+            parse(t, Path::new("f.toml"), &cfg)
+                .unwrap()
+                .runs
+                .iter()
+                .map(|r| r.plant_overrides.clone())
+                .collect()
+        };
+        let (a, b) = (plant(quoted), plant(&dotted));
+        assert_eq!(a, b);
+        assert_eq!(a.len(), 3);
+        assert_eq!(a[0]["tested.valve.k_sv_m_per_v"], 0.8);
+        assert_eq!(a[2]["coupling.k_n_m"], 2.0);
+        assert_eq!(a[2]["fluid.beta_e_pa"], 0.6);
     }
 
     #[test]
