@@ -286,11 +286,18 @@ fn every_stop_signal_stops_the_run_safely_and_loses_nothing() {
         let runs = m["runs"].as_array().unwrap();
         let last = runs.last().unwrap();
         if m["reason"]["kind"] == "stopped_between_runs" {
-            // the signal came between two runs: the next one never started
-            assert_eq!(
-                m["reason"]["next_index"].as_u64(),
-                Some(runs.len() as u64),
-                "{name}"
+            // the signal came between two runs: the next one never started. With two jobs
+            // the runs before it are all listed (next = listed + 1), or the other job's run in
+            // flight was listed as it stopped (next = listed); seen both ways
+            let next = m["reason"]["next_index"].as_u64().unwrap();
+            let listed = runs.len() as u64;
+            assert!(
+                next == listed || next == listed + 1,
+                "{name}: next {next}, {listed} listed"
+            );
+            assert!(
+                runs.iter().all(|r| r["index"].as_u64().unwrap() <= next),
+                "{name}: no run after the one that never started"
             );
         } else {
             assert_eq!(last["trip"]["action"], "stop", "{name}");
