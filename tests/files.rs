@@ -17,6 +17,17 @@ fn campaign(name: &str, extra: &[&str]) -> PathBuf {
     dir
 }
 
+/// `report DIR` succeeds and its time series say a log was cut.
+fn report_says_a_log_was_cut(dir: &Path) {
+    let o = hivc(&["report", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(
+        md.contains("a log was cut; drawn to its last whole line"),
+        "{md}"
+    );
+}
+
 fn victim(name: &str) -> PathBuf {
     let v = tmp(&format!("{name}-victim"));
     std::fs::write(&v, "precious").unwrap();
@@ -181,13 +192,7 @@ fn a_gzip_log_cut_after_its_last_flush_is_read_to_its_last_whole_line() {
     let bytes = std::fs::read(dir.join(&gz)).unwrap();
     // what a full disk leaves: the stream without its end (the last 200 bytes gone)
     std::fs::write(dir.join(&gz), &bytes[..bytes.len() - 200]).unwrap();
-    let o = hivc(&["report", dir.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
-    assert!(
-        md.contains("a log was cut; drawn to its last whole line"),
-        "{md}"
-    );
+    report_says_a_log_was_cut(&dir);
 }
 
 /// A plain log cut exactly at a line boundary has no torn line to show it: the summary's
@@ -218,13 +223,7 @@ fn a_plain_log_cut_at_a_line_boundary_is_said_by_its_row_count() {
     // the last third of the rows gone, every line whole
     let keep: Vec<&str> = text.lines().take((lines * 2 / 3) as usize).collect();
     std::fs::write(dir.join(&csv), keep.join("\n") + "\n").unwrap();
-    let o = hivc(&["report", dir.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
-    assert!(
-        md.contains("a log was cut; drawn to its last whole line"),
-        "{md}"
-    );
+    report_says_a_log_was_cut(&dir);
 }
 
 #[test]

@@ -49,7 +49,7 @@ impl Kind {
             Kind::Trajectory => MAX_CONFIG_BYTES,
             Kind::Summary => 64 << 20,
             Kind::RunLog => 4 << 30,
-            // a replay holds the frames in memory, about four times the log's bytes: 1 GiB is
+            // a replay holds the frames in memory, about six times the log's bytes: 1 GiB is
             // some 50 minutes of a 1 kHz run
             Kind::CanLog => 1 << 30,
             Kind::System => 64 << 10,

@@ -36,6 +36,16 @@ pub fn run_plant(
 
 /// The transport of one run: the in-process emulator (with the run's plant factors and
 /// faults) or the configured SocketCAN interfaces.
+/// The interface names a bench's frames are logged under: the configured SocketCAN ones, or
+/// `sim0`, `sim1` for the in-process emulator (one per bus it opens).
+pub fn log_interfaces(cfg: &BenchConfig) -> Vec<String> {
+    if cfg.is_sim() {
+        (0..cfg.bus_count()).map(|b| format!("sim{b}")).collect()
+    } else {
+        cfg.bus().interfaces.clone()
+    }
+}
+
 pub fn make_transport(
     cfg: &BenchConfig,
     spec: &RunSpec,

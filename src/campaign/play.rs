@@ -787,13 +787,7 @@ fn tap(
         TapClock::Wall
     };
     let tap = Tap::new(tr, tx, clock);
-    let ifaces = if cfg.is_sim() {
-        (0..drivers::bus::Bus::bus_count(&tap))
-            .map(|b| format!("sim{b}"))
-            .collect()
-    } else {
-        cfg.bus().interfaces.clone()
-    };
+    let ifaces = crate::buses::open::log_interfaces(cfg);
     let h = crate::campaign::candump::spawn(rx, file, name.clone(), ifaces, tap.dropped.clone())
         .map_err(|source| SetupError::Thread {
             what: "CAN log writer",

@@ -44,7 +44,8 @@ pub fn replay(a: &ReplayArgs) -> Result<(), CliError> {
             log.lines
         ));
     }
-    let bus_of = bus_of_iface(&log, &bench_ifaces(&p)).map_err(|e| bad_log(&a.log, e))?;
+    let bus_of = bus_of_iface(&log, &crate::buses::open::log_interfaces(&p.cfg))
+        .map_err(|e| bad_log(&a.log, e))?;
     let sc = script(&log, &bus_of, &p.cfg.nodes()).map_err(|e| bad_log(&a.log, e))?;
     let frames = log.frames.len();
     log.frames = Vec::new(); // the script holds them now
@@ -207,18 +208,12 @@ fn prepare(
     bus: Option<&str>,
 ) -> Result<Prepared, CliError> {
     let copy = |role: &str| -> Result<PathBuf, CliError> {
-        manifest["inputs"]
-            .as_array()
-            .and_then(|v| v.iter().find(|i| i["role"] == role))
-            .and_then(|i| i["copy"].as_str())
-            .filter(|c| crate::output::outdir::stays_inside(c))
-            .map(|c| dir.join(c))
-            .ok_or_else(|| {
-                CliError::Input(format!(
-                    "{}: the manifest names no copy of its {role}",
-                    dir.display()
-                ))
-            })
+        crate::output::inputs::kept_copy(manifest, dir, role).ok_or_else(|| {
+            CliError::Input(format!(
+                "{}: the manifest names no copy of its {role}",
+                dir.display()
+            ))
+        })
     };
     let request = Request {
         profile: copy("profile")?,
@@ -233,15 +228,6 @@ fn prepare(
         lockstep: Some(true),
     };
     crate::plan::inputs::prepare(&request).map_err(CliError::input)
-}
-
-/// The interface names the bench's logs carry (`sim0`, `sim1` in process).
-fn bench_ifaces(p: &Prepared) -> Vec<String> {
-    if p.cfg.is_sim() {
-        (0..p.cfg.bus_count()).map(|b| format!("sim{b}")).collect()
-    } else {
-        p.cfg.bus().interfaces.clone()
-    }
 }
 
 /// The replayed run.

@@ -81,6 +81,22 @@ fn files(profile: &Path, p: &Prepared) -> Vec<Kept> {
     files
 }
 
+/// The campaign folder `dir`'s copy of its input `role` (profile, bench, plant) as its
+/// manifest names it; none where it names none or a path that leaves the folder.
+pub fn kept_copy(
+    manifest: &serde_json::Value,
+    dir: &Path,
+    role: &str,
+) -> Option<std::path::PathBuf> {
+    manifest["inputs"]
+        .as_array()?
+        .iter()
+        .find(|i| i["role"] == role)?["copy"]
+        .as_str()
+        .filter(|c| crate::output::outdir::stays_inside(c))
+        .map(|c| dir.join(c))
+}
+
 /// Copies the inputs of `p` (read from `profile`) into `out/inputs/`.
 pub fn keep(profile: &Path, p: &Prepared, out: &Path) -> Result<Vec<InputCopy>, KeepError> {
     let dir = out.join("inputs");

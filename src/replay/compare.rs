@@ -141,22 +141,16 @@ fn commands(
     nodes: &NodeIds,
     spool: &[SpoolScale; 2],
 ) -> [Option<Command>; 2] {
-    [Device::ValveT, Device::ValveD]
-        .into_iter()
-        .enumerate()
-        .map(|(i, d)| {
-            let f = frames
-                .iter()
-                .find(|(_, f)| f.id == nodes.rpdo(d) && !f.extended)?;
-            let c = ValveCommand::decode(&f.1, &spool[i]).ok()?;
-            Some(Command {
-                control_word: c.control,
-                spool_v: c.spool_cmd_v,
-            })
+    [(0, Device::ValveT), (1, Device::ValveD)].map(|(i, d)| {
+        let f = frames
+            .iter()
+            .find(|(_, f)| f.id == nodes.rpdo(d) && !f.extended)?;
+        let c = ValveCommand::decode(&f.1, &spool[i]).ok()?;
+        Some(Command {
+            control_word: c.control,
+            spool_v: c.spool_cmd_v,
         })
-        .collect::<Vec<_>>()
-        .try_into()
-        .unwrap_or([None, None])
+    })
 }
 
 fn command_stats(per_cycle: &[CycleDiff]) -> ([f64; 2], [f64; 2], u64) {

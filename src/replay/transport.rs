@@ -87,11 +87,6 @@ impl ReplayTransport {
             }
         }
     }
-
-    /// Past the log's last cycle.
-    pub fn ended(&self) -> bool {
-        self.seg >= self.script.segments.len()
-    }
 }
 
 impl Bus for ReplayTransport {

@@ -24,12 +24,8 @@ fn plot_err(name: &str) -> impl Fn(String) -> ReportError + '_ {
 fn figure(
     c: &Campaign,
     name: &str,
-    svg: &dyn Fn(
-        &plotters::drawing::DrawingArea<plotters::backend::SVGBackend, plotters::coord::Shift>,
-    ) -> plots::PlotResult,
-    png: &dyn Fn(
-        &plotters::drawing::DrawingArea<plotters::backend::BitMapBackend, plotters::coord::Shift>,
-    ) -> plots::PlotResult,
+    svg: &plots::DrawSvg,
+    png: &plots::DrawPng,
 ) -> Result<String, ReportError> {
     figure_sized(c, name, plots::SIZE, svg, png)
 }
@@ -39,12 +35,8 @@ fn figure_sized(
     c: &Campaign,
     name: &str,
     size: (u32, u32),
-    svg: &dyn Fn(
-        &plotters::drawing::DrawingArea<plotters::backend::SVGBackend, plotters::coord::Shift>,
-    ) -> plots::PlotResult,
-    png: &dyn Fn(
-        &plotters::drawing::DrawingArea<plotters::backend::BitMapBackend, plotters::coord::Shift>,
-    ) -> plots::PlotResult,
+    svg: &plots::DrawSvg,
+    png: &plots::DrawPng,
 ) -> Result<String, ReportError> {
     let dir = bench_config::fsio::subdir(&c.dir, "plots")?;
     plots::both_sized(&dir.join(name), size, svg, png).map_err(plot_err(name))?;

@@ -73,12 +73,7 @@ pub fn open(
     let manifest = read_json(dir, "manifest.json")?;
     let summary = read_json(dir, "summary.json")?;
     let copy = |role: &str| -> Result<PathBuf, String> {
-        manifest["inputs"]
-            .as_array()
-            .and_then(|v| v.iter().find(|i| i["role"] == role))
-            .and_then(|i| i["copy"].as_str())
-            .filter(|c| crate::output::outdir::stays_inside(c))
-            .map(|c| dir.join(c))
+        crate::output::inputs::kept_copy(&manifest, dir, role)
             .ok_or_else(|| bad(dir, &format!("the manifest names no copy of its {role}")))
     };
     let request = crate::plan::inputs::Request {
