@@ -22,6 +22,7 @@ pub mod analysis;
 pub mod buses;
 pub mod campaign;
 pub mod cli;
+pub mod identify;
 pub mod output;
 pub mod plan;
 pub mod replay;

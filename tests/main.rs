@@ -18,6 +18,7 @@ mod files;
 mod force_loop;
 mod frequency_response;
 mod hostile;
+mod identify;
 mod layout;
 mod limits;
 mod manual;

@@ -259,6 +259,12 @@ pub enum Cmd {
     /// with the recorded ones: replay.json, replay.csv (per cycle) and a figure in a new
     /// folder. The run's profile, bench and plant are the campaign folder's copies.
     Replay(ReplayArgs),
+    /// Fits the plant's parameters (valve flow gains, knees and bandwidths, β, leakage,
+    /// friction, the coupling's stiffness, the load cell's offset) to recorded campaigns by
+    /// simulating the emulator's plant on the recorded valve commands, segment by segment;
+    /// writes a plant.toml that `run --plant` takes, with each parameter's 95 % interval (or
+    /// "not identifiable") and the fit on held-out runs in a report beside it.
+    Identify(IdentifyArgs),
     /// Every configured CANopen node over SDO: device type and profile, identity (vendor,
     /// product, revision, serial), name, heartbeat, TPDO1 mapping and NMT state.
     Devices {
@@ -495,6 +501,38 @@ pub struct ReplayArgs {
     /// Exit 1 unless every frame the controller sends is the recorded bytes.
     #[arg(long)]
     pub identical: bool,
+}
+
+/// `identify DIR... --out plant.toml`
+#[derive(Debug, clap::Args)]
+pub struct IdentifyArgs {
+    /// Campaign folders recorded on the rig (their run logs, manifests and input copies).
+    #[arg(required = true)]
+    pub dirs: Vec<PathBuf>,
+    /// The plant file to write (new; its report goes to a folder beside it, `<stem>-identify`).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The plant to start from and to keep for what the data cannot determine (default: the
+    /// shipped bench-profiles/plant.toml; never the campaign's own copy).
+    #[arg(long)]
+    pub prior: Option<PathBuf>,
+    /// Hold every N-th run out of the fit and validate on it (0: none held out).
+    #[arg(long, default_value_t = 4)]
+    pub hold_out: usize,
+    /// Length of a shooting segment, s: each starts from the recorded state.
+    #[arg(long, default_value_t = 0.2)]
+    pub segment_s: f64,
+    /// Threads for the simulations (default: the machine's cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Most segments the fit simulates (evenly spread over the runs; 0: all). Every segment
+    /// is still used to measure the fit.
+    #[arg(long, default_value_t = 60)]
+    pub max_segments: usize,
+    /// Parameters kept at the prior's value, not fitted (`NAME[,NAME...]`, as the report
+    /// names them): what you measured another way.
+    #[arg(long, value_delimiter = ',')]
+    pub fix: Vec<String>,
 }
 
 #[cfg(test)]

@@ -46,6 +46,7 @@ pub fn dispatch(cmd: Cmd) -> Result<(), CliError> {
         Cmd::Report { dir } => super::report::report(&dir, None),
         Cmd::Compare { a, b, out } => super::report::report(&out, Some((&a, &b))),
         Cmd::Replay(a) => super::replay::replay(&a),
+        Cmd::Identify(a) => super::identify::identify(&a),
         Cmd::Dbc {
             bench,
             out,

@@ -11,6 +11,7 @@ pub mod devices;
 pub mod dispatch;
 pub mod eds;
 pub mod error;
+pub mod identify;
 pub mod loopbench;
 pub mod manual;
 pub mod margin;

@@ -326,18 +326,19 @@ fn zoom_rows(sc: &Scan, w: Window, run: &Value) -> (usize, usize, usize) {
 /// gzip stream can hold far more than its size; a larger log is refused, not cut). A last
 /// line without its end, or a gzip stream that stops early, is a cut (what a kill or a full
 /// disk leaves): the lines before it are read and `cut` says so; a damaged stream is refused.
-struct LogReader {
+pub(crate) struct LogReader {
     path: PathBuf,
     reader: std::io::BufReader<Box<dyn Read>>,
     buf: Vec<u8>,
     read: u64,
     cap: u64,
     gz: bool,
-    cut: bool,
+    /// The log ended inside a line (or a gzip stream was cut): read to its last whole line.
+    pub(crate) cut: bool,
 }
 
 impl LogReader {
-    fn open(path: &Path, gz: bool, cap: u64) -> Result<Self, ReportError> {
+    pub(crate) fn open(path: &Path, gz: bool, cap: u64) -> Result<Self, ReportError> {
         let mut file = bench_config::fsio::open_inside(path, bench_config::fsio::Kind::RunLog)?;
         file.set_limit(cap.saturating_add(1));
         let raw: Box<dyn Read> = if gz {
@@ -365,7 +366,7 @@ impl LogReader {
     }
 
     /// The next whole line without its end; none at the end or at a cut.
-    fn next_line(&mut self) -> Result<Option<&str>, ReportError> {
+    pub(crate) fn next_line(&mut self) -> Result<Option<&str>, ReportError> {
         use std::io::BufRead;
         if self.cut {
             return Ok(None);

@@ -264,6 +264,8 @@ const SIDE_FIELDS: &[&str] = &[
     "valve.zeta",
     "valve.u_sat_v",
     "friction.coulomb_n",
+    "friction.static_n",
+    "friction.viscous_n_s_m",
 ];
 
 /// The bench-wide parameters a profile may scale.
@@ -293,6 +295,8 @@ impl SideParams {
             "valve.zeta" => &mut v.zeta,
             "valve.u_sat_v" => &mut v.u_sat_v,
             "friction.coulomb_n" => &mut f.coulomb_n,
+            "friction.static_n" => &mut f.static_n,
+            "friction.viscous_n_s_m" => &mut f.viscous_n_s_m,
             _ => return None,
         })
     }

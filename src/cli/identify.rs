@@ -1,0 +1,473 @@
+//! `identify DIR... --out plant.toml`: the shell around `crate::identify`. Reads each
+//! campaign's run logs and its copy of the bench file (the period and when the valves take
+//! their commands), holds every N-th run out, fits, and writes the plant file and its report
+//! (identify.json, identify.md) only when the optimiser converged.
+
+use std::path::{Path, PathBuf};
+
+use serde_json::{Value, json};
+use vcan_sim::PlantParams;
+
+use super::args::IdentifyArgs;
+use super::error::CliError;
+use crate::identify::record::{self, CHANNEL_NAMES, Recording};
+use crate::identify::shoot::{CommandTiming, Shooting};
+use crate::identify::{Determination, Identification, Options, identify as fit_plant};
+use crate::output::terminal::{say, say_err};
+
+/// `identify`: exit 0 with a plant written, 1 when the fit did not converge (nothing
+/// written), 2 on bad input.
+pub fn identify(a: &IdentifyArgs) -> Result<(), CliError> {
+    if !(a.segment_s.is_finite() && (0.02..=10.0).contains(&a.segment_s)) {
+        return Err(CliError::Input(format!(
+            "--segment-s {}: give 0.02 to 10 s",
+            a.segment_s
+        )));
+    }
+    let report_dir = report_dir(&a.out)?;
+    if std::fs::symlink_metadata(&a.out).is_ok() {
+        return Err(CliError::Input(format!(
+            "--out {}: exists; give a new file (an identified plant never overwrites one)",
+            a.out.display()
+        )));
+    }
+    crate::output::outdir::new_or_empty(&report_dir)
+        .map_err(|e| CliError::Input(format!("{}: {e}", report_dir.display())))?;
+    let (prior_text, prior) = prior(a.prior.as_deref())?;
+    let mut notes = Vec::new();
+    let (recs, shooting) = recordings(&a.dirs, &prior, &mut notes)?;
+    let (fit_recs, held): (Vec<_>, Vec<_>) = split(recs, a.hold_out);
+    if held.is_empty() {
+        notes.push("no run held out: the fit is not validated on data it did not see (--hold-out N, with at least two runs)".into());
+    }
+    for n in &notes {
+        say_err(&format!("note: {n}"));
+    }
+    let fixed = fixed(&a.fix)?;
+    let opts = Options {
+        fixed: &fixed,
+        segment_rows: ((a.segment_s / shooting.period_s).round() as usize).max(10),
+        max_segments: a.max_segments,
+        threads: a
+            .threads
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+    };
+    let started = std::time::Instant::now();
+    let found = fit_plant(&fit_recs, &held, &prior, shooting, opts).map_err(|e| match e {
+        crate::identify::IdentifyError::NotConverged { .. } => CliError::aborted(e),
+        e => CliError::input(e),
+    })?;
+    let seconds = started.elapsed().as_secs_f64();
+    let text = plant_file(&prior_text, &found, &a.dirs)?;
+    let report = report_json(&found, a, &notes, seconds, &fit_recs, &held);
+    write_all(
+        &a.out,
+        &text,
+        &report_dir,
+        &report,
+        &markdown(&found, a, seconds),
+    )?;
+    say(&words(&found, &a.out, &report_dir, seconds));
+    Ok(())
+}
+
+/// The candidates `--fix` names, as indices.
+fn fixed(names: &[String]) -> Result<Vec<usize>, CliError> {
+    use crate::identify::catalogue::CANDIDATES;
+    names
+        .iter()
+        .map(|n| {
+            CANDIDATES.iter().position(|c| c.name == n).ok_or_else(|| {
+                let all: Vec<&str> = CANDIDATES.iter().map(|c| c.name).collect();
+                CliError::Input(format!(
+                    "--fix {n}: not a parameter identify fits; these are: {}",
+                    all.join(", ")
+                ))
+            })
+        })
+        .collect()
+}
+
+/// `<out's stem>-identify` beside `--out`.
+fn report_dir(out: &Path) -> Result<PathBuf, CliError> {
+    let stem = out
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .filter(|s| !s.is_empty())
+        .ok_or_else(|| CliError::Input(format!("--out {}: give a file name", out.display())))?;
+    Ok(out.with_file_name(format!("{stem}-identify")))
+}
+
+/// The prior's text and plant: `--prior`, or the shipped plant.
+fn prior(file: Option<&Path>) -> Result<(String, PlantParams), CliError> {
+    let Some(file) = file else {
+        return Ok((
+            vcan_sim::params::DEFAULT_PLANT_TOML.to_string(),
+            PlantParams::default(),
+        ));
+    };
+    let text = bench_config::fsio::read_text(file, bench_config::fsio::Kind::Config)
+        .map_err(CliError::input)?;
+    let p = PlantParams::parse(&text, file, 1e-3).map_err(CliError::input)?;
+    Ok((text, p))
+}
+
+fn read_json(path: &Path) -> Result<Value, CliError> {
+    let text = bench_config::fsio::read_text(path, bench_config::fsio::Kind::Summary)
+        .map_err(CliError::input)?;
+    serde_json::from_str(&text)
+        .map_err(|e| CliError::Input(format!("{}: not JSON: {e}", path.display())))
+}
+
+/// Every usable run of every campaign, and how they are simulated (the same in all).
+fn recordings(
+    dirs: &[PathBuf],
+    prior: &PlantParams,
+    notes: &mut Vec<String>,
+) -> Result<(Vec<Recording>, Shooting), CliError> {
+    let mut recs = Vec::new();
+    let mut shooting: Option<(Shooting, PathBuf)> = None;
+    for dir in dirs {
+        let manifest = read_json(&dir.join("manifest.json"))?;
+        let sh = timing_of(&manifest, dir, prior)?;
+        match &shooting {
+            Some((s, first)) if (s.period_s, s.timing) != (sh.period_s, sh.timing) => {
+                return Err(CliError::Input(format!(
+                    "{} runs at {} s with {:?}, {} at {} s with {:?}: identify campaigns of one bench setting together",
+                    first.display(),
+                    s.period_s,
+                    s.timing,
+                    dir.display(),
+                    sh.period_s,
+                    sh.timing
+                )));
+            }
+            Some(_) => {}
+            None => shooting = Some((sh, dir.clone())),
+        }
+        recs.extend(campaign_runs(dir, &manifest, sh.period_s, notes)?);
+    }
+    let (sh, _) = shooting.ok_or_else(|| CliError::Input("no campaign folder given".into()))?;
+    if recs.is_empty() {
+        return Err(CliError::Input(
+            "no run log with rows the fit can use in the folders given".into(),
+        ));
+    }
+    Ok((recs, sh))
+}
+
+/// The period and command timing of a campaign, from its copy of the bench file.
+fn timing_of(manifest: &Value, dir: &Path, prior: &PlantParams) -> Result<Shooting, CliError> {
+    let copy = crate::output::inputs::kept_copy(manifest, dir, "bench").ok_or_else(|| {
+        CliError::Input(format!(
+            "{}: the manifest names no copy of the bench file (inputs/bench.toml)",
+            dir.display()
+        ))
+    })?;
+    let cfg = bench_config::BenchConfig::load(&copy).map_err(CliError::input)?;
+    let period_s = cfg.period_s();
+    let timing = match cfg.raw().pdo.valve_rpdo {
+        bench_config::RpdoTiming::Sync => CommandTiming::NextSync,
+        bench_config::RpdoTiming::OnReceipt => CommandTiming::OnReceipt {
+            arrival_s: cfg.command_arrival_s(cfg.bus_count()),
+        },
+    };
+    Ok(Shooting {
+        period_s,
+        timing,
+        substeps: stiffest_substeps(prior, period_s),
+        // the valves' own 0x6311 is read at boot and not kept in the campaign: CiA 408's
+        // default, which the shipped valves and the emulator use
+        spool: Default::default(),
+    })
+}
+
+/// RK4 steps per period for the whole fit: the prior's count with its friction, β and
+/// coupling 30 % stiffer, so that the step count does not jump between nearby candidates
+/// (a jump is a step in the cost that a finite-difference Jacobian reads as a slope).
+fn stiffest_substeps(prior: &PlantParams, period_s: f64) -> u32 {
+    let mut p = *prior;
+    for f in [
+        "friction.coulomb_n",
+        "friction.static_n",
+        "fluid.beta_e_pa",
+        "coupling.k_n_m",
+    ] {
+        let _ = p.scale(f, 1.3);
+    }
+    p.substeps(period_s).max(prior.substeps(period_s))
+}
+
+/// The runs of one campaign whose logs can be read, in the order of its summary.
+fn campaign_runs(
+    dir: &Path,
+    manifest: &Value,
+    period_s: f64,
+    notes: &mut Vec<String>,
+) -> Result<Vec<Recording>, CliError> {
+    let summary = read_json(&dir.join("summary.json"))?;
+    let mut out = Vec::new();
+    for run in summary["runs"].as_array().into_iter().flatten() {
+        let Some(csv) = run["csv"].as_str() else {
+            continue;
+        };
+        let label = format!("{}/{csv}", dir.display());
+        if !crate::output::outdir::stays_inside(csv) {
+            notes.push(format!(
+                "{label}: the log's name leaves the folder; left out"
+            ));
+            continue;
+        }
+        let faults = manifest["runs"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .find(|r| r["index"] == run["index"])
+            .and_then(|r| r["faults"].as_array())
+            .is_some_and(|f| !f.is_empty());
+        if faults {
+            notes.push(format!("{label}: played with injected faults; left out"));
+            continue;
+        }
+        let rec = read_log(dir, csv, &label, period_s)?;
+        if rec.bad_lines > 0 {
+            notes.push(format!(
+                "{label}: {} line(s) not whole rows (a cut log is read to its last whole line)",
+                rec.bad_lines
+            ));
+        }
+        out.push(rec);
+    }
+    Ok(out)
+}
+
+fn read_log(dir: &Path, csv: &str, label: &str, period_s: f64) -> Result<Recording, CliError> {
+    let path = dir.join(csv);
+    let cap = bench_config::fsio::Kind::RunLog.cap_bytes();
+    let mut log = crate::report::campaign::LogReader::open(&path, csv.ends_with(".gz"), cap)
+        .map_err(CliError::input)?;
+    let mut lines = Vec::new();
+    while let Some(l) = log.next_line().map_err(CliError::input)? {
+        lines.push(l.to_string());
+    }
+    let mut rec = record::parse(label, lines.iter().map(String::as_str), period_s)
+        .map_err(|e| CliError::Input(format!("{label}: {e}")))?;
+    rec.bad_lines += usize::from(log.cut);
+    Ok(rec)
+}
+
+/// Every `every`-th run held out (the 4th, 8th, … of all the folders' runs in order); none
+/// when `every` is 0 or only one run was given.
+fn split(recs: Vec<Recording>, every: usize) -> (Vec<Recording>, Vec<Recording>) {
+    if every == 0 || recs.len() < 2 {
+        return (recs, Vec::new());
+    }
+    let every = every.max(2);
+    let (mut fit, mut held) = (Vec::new(), Vec::new());
+    for (i, r) in recs.into_iter().enumerate() {
+        if (i + 1) % every == 0 {
+            &mut held
+        } else {
+            &mut fit
+        }
+        .push(r);
+    }
+    if held.is_empty() {
+        held.push(fit.pop().expect("two runs or more"));
+    }
+    (fit, held)
+}
+
+/// The plant file: the prior's text with every fitted value set (its comments kept), a
+/// header saying where the values came from; read back and checked to be the fitted plant.
+fn plant_file(
+    prior_text: &str,
+    found: &Identification,
+    dirs: &[PathBuf],
+) -> Result<String, CliError> {
+    let mut doc: toml_edit::DocumentMut = prior_text
+        .parse()
+        .map_err(|e| CliError::Input(format!("the prior plant file: {e}")))?;
+    if doc.get("disturbance").is_none() {
+        let side = toml::to_string(&found.plant.disturbance)
+            .map_err(|e| CliError::Aborted(format!("the disturbance side: {e}")))?;
+        let table: toml_edit::DocumentMut = side
+            .parse()
+            .map_err(|e| CliError::Aborted(format!("the disturbance side: {e}")))?;
+        doc["disturbance"] = toml_edit::Item::Table(table.as_table().clone());
+    }
+    for e in found.estimates.iter().filter(|e| e.value.is_some()) {
+        for field in crate::identify::catalogue::CANDIDATES
+            .iter()
+            .find(|c| c.name == e.name)
+            .map_or(&[][..], |c| c.fields)
+        {
+            let v = crate::identify::catalogue::value(&found.plant, field);
+            let mut item = &mut doc[field.split('.').next().unwrap_or_default()];
+            for key in field.split('.').skip(1) {
+                item = &mut item[key];
+            }
+            *item = toml_edit::value(v);
+        }
+    }
+    let sources: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
+    let text = format!(
+        "# Identified by `hivc-bench identify` from {} ({} rounds, {} evaluations); the report\n# with each value's 95 % interval is in the folder beside this file. Values the data\n# could not determine are the prior's.\n{doc}",
+        sources.join(", "),
+        found.rounds,
+        found.evaluations
+    );
+    let back = PlantParams::parse(&text, Path::new("identified plant"), 1e-3)
+        .map_err(|e| CliError::Aborted(format!("the written plant does not read back: {e}")))?;
+    if back != found.plant {
+        return Err(CliError::Aborted(
+            "the written plant reads back different from the fitted one".into(),
+        ));
+    }
+    Ok(text)
+}
+
+fn report_json(
+    found: &Identification,
+    a: &IdentifyArgs,
+    notes: &[String],
+    seconds: f64,
+    fit_recs: &[Recording],
+    held: &[Recording],
+) -> Value {
+    let runs = |r: &[crate::identify::RunFit]| -> Vec<Value> {
+        r.iter()
+            .map(|f| {
+                json!({
+                    "name": f.name,
+                    "rows": f.rows,
+                    "nrmse": CHANNEL_NAMES.iter().zip(f.nrmse).map(|(c, v)| (c.to_string(), json!(v))).collect::<serde_json::Map<_, _>>(),
+                })
+            })
+            .collect()
+    };
+    json!({
+        "plant_file": a.out.display().to_string(),
+        "campaigns": a.dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>(),
+        "prior": a.prior.as_ref().map_or("the shipped bench-profiles/plant.toml".to_string(), |p| p.display().to_string()),
+        "segment_s": a.segment_s,
+        "segments": found.segments,
+        "runs_fitted": fit_recs.len(),
+        "runs_held_out": held.len(),
+        "rounds": found.rounds,
+        "evaluations": found.evaluations,
+        "cost_start": found.cost_start,
+        "cost": found.cost,
+        "residual_correlation": found.residual_correlation,
+        "seconds": seconds,
+        "parameters": found.estimates,
+        "fit": runs(&found.fit_runs),
+        "held_out": runs(&found.held_out),
+        "notes": notes,
+    })
+}
+
+fn markdown(found: &Identification, a: &IdentifyArgs, seconds: f64) -> String {
+    let mut s = format!(
+        "# Plant identification\n\nFrom {}; {} segments of {} s, {} rounds, {} plant evaluations, {seconds:.1} s. Residuals' correlation between samples {:.3} (the intervals are widened for it).\n\n| parameter | prior | identified | 95 % interval | |\n|---|---|---|---|---|\n",
+        a.dirs
+            .iter()
+            .map(|d| d.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
+        found.segments,
+        a.segment_s,
+        found.rounds,
+        found.evaluations,
+        found.residual_correlation
+    );
+    for e in &found.estimates {
+        let (v, ci) = match (e.value, e.ci95) {
+            (Some(v), Some((lo, hi))) => (format!("{v:.4e}"), format!("{lo:.4e} … {hi:.4e}")),
+            _ if e.determination == Determination::Fixed => ("fixed".into(), "—".into()),
+            _ => ("not identifiable".into(), "—".into()),
+        };
+        let tag = match e.determination {
+            Determination::Identified => "identified",
+            Determination::Weak => "weak: the data says little",
+            Determination::NotIdentifiable => "prior kept",
+            Determination::Fixed => "fixed (--fix): prior kept",
+        };
+        s += &format!("| `{}` | {:.4e} | {v} | {ci} | {tag} |\n", e.name, e.prior);
+    }
+    s += "\nNRMSE per channel (rms of prediction − recording over rms of the recording about its mean):\n\n| run | set | ";
+    s += &CHANNEL_NAMES.join(" | ");
+    s += " |\n|---|---|";
+    s += &"---|".repeat(CHANNEL_NAMES.len());
+    s += "\n";
+    for (set, runs) in [("fit", &found.fit_runs), ("held out", &found.held_out)] {
+        for r in runs {
+            let cells: Vec<String> = r
+                .nrmse
+                .iter()
+                .map(|v| format!("{:.1} %", 100.0 * v))
+                .collect();
+            s += &format!("| {} | {set} | {} |\n", r.name, cells.join(" | "));
+        }
+    }
+    s
+}
+
+/// The report folder's files and the plant file; all or nothing.
+fn write_all(
+    out: &Path,
+    plant: &str,
+    dir: &Path,
+    report: &Value,
+    md: &str,
+) -> Result<(), CliError> {
+    let fail = |e: &dyn std::fmt::Display| {
+        CliError::Aborted(format!("cannot write the identification: {e}"))
+    };
+    let made = std::fs::symlink_metadata(dir).is_err();
+    bench_config::fsio::create_dirs(dir).map_err(|e| fail(&e))?;
+    let json = serde_json::to_string_pretty(report).map_err(|e| fail(&e))? + "\n";
+    let written = bench_config::fsio::write_atomic(&dir.join("identify.md"), md.as_bytes())
+        .and_then(|()| {
+            bench_config::fsio::write_atomic(&dir.join("identify.json"), json.as_bytes())
+        })
+        .and_then(|()| bench_config::fsio::write_atomic(out, plant.as_bytes()))
+        .map_err(|e| fail(&e));
+    if written.is_err() {
+        for f in ["identify.md", "identify.json"] {
+            let _ = std::fs::remove_file(dir.join(f));
+        }
+        if made {
+            let _ = std::fs::remove_dir(dir);
+        }
+    }
+    written
+}
+
+fn words(found: &Identification, out: &Path, dir: &Path, seconds: f64) -> String {
+    let n = |d: Determination| {
+        found
+            .estimates
+            .iter()
+            .filter(|e| e.determination == d)
+            .count()
+    };
+    let worst_force = found
+        .held_out
+        .iter()
+        .map(|r| r.nrmse[0])
+        .fold(f64::NAN, f64::max);
+    format!(
+        "identified {} parameters ({} weakly), {} not identifiable from this data, in {seconds:.1} s; held-out force NRMSE {}\nplant: {}\nreport: {}",
+        n(Determination::Identified),
+        n(Determination::Weak),
+        n(Determination::NotIdentifiable),
+        if worst_force.is_finite() {
+            format!("{:.1} % at worst", 100.0 * worst_force)
+        } else {
+            "— (no run held out)".into()
+        },
+        out.display(),
+        dir.display()
+    )
+}
