@@ -60,13 +60,33 @@ pub fn identify(a: &IdentifyArgs) -> Result<(), CliError> {
     let seconds = started.elapsed().as_secs_f64();
     let text = plant_file(&prior_text, &found, &a.dirs)?;
     let report = report_json(&found, a, &notes, seconds, &fit_recs, &held);
-    write_all(
-        &a.out,
-        &text,
-        &report_dir,
-        &report,
-        &markdown(&found, a, seconds),
-    )?;
+    let drawn: Vec<(String, &Recording)> = held
+        .iter()
+        .take(4)
+        .enumerate()
+        .map(|(i, r)| (format!("held-out-{}", i + 1), r))
+        .chain(fit_recs.first().map(|r| ("fit-1".to_string(), r)))
+        .collect();
+    let figures = |dir: &Path| -> Result<Vec<String>, String> {
+        let mut names = Vec::new();
+        for (stem, rec) in &drawn {
+            let title = format!("{stem}: {}, recorded and the twin", rec.name);
+            let path = dir.join(stem);
+            crate::identify::plot::write(
+                &path,
+                rec,
+                &found.plant,
+                &shooting,
+                opts.segment_rows,
+                &title,
+            )?;
+            names.extend([format!("{stem}.svg"), format!("{stem}.png")]);
+        }
+        Ok(names)
+    };
+    let stems: Vec<String> = drawn.iter().map(|d| d.0.clone()).collect();
+    let md = markdown(&found, a, seconds, &stems);
+    write_all(&a.out, &text, &report_dir, &report, &md, &figures)?;
     say(&words(&found, &a.out, &report_dir, seconds));
     Ok(())
 }
@@ -367,7 +387,7 @@ fn report_json(
     })
 }
 
-fn markdown(found: &Identification, a: &IdentifyArgs, seconds: f64) -> String {
+fn markdown(found: &Identification, a: &IdentifyArgs, seconds: f64, figures: &[String]) -> String {
     let mut s = format!(
         "# Plant identification\n\nFrom {}; {} segments of {} s, {} rounds, {} plant evaluations, {seconds:.1} s. Residuals' correlation between samples {:.3} (the intervals are widened for it).\n\n| parameter | prior | identified | 95 % interval | |\n|---|---|---|---|---|\n",
         a.dirs
@@ -410,16 +430,25 @@ fn markdown(found: &Identification, a: &IdentifyArgs, seconds: f64) -> String {
             s += &format!("| {} | {set} | {} |\n", r.name, cells.join(" | "));
         }
     }
+    s += "\nOnly the force and the rods' positions are fitted; the pressures' NRMSE is the twin's prediction of channels it was not fitted to. The intervals assume the model and the segments' initial states taken from the recording: on emulated rigs the fitted values were up to 7 % off with intervals of ±0.1–2 % (docs/real-bench.md).\n\n";
+    for f in figures {
+        s += &format!("![{f}]({f}.svg)\n\n");
+    }
     s
 }
 
-/// The report folder's files and the plant file; all or nothing.
+/// The figures drawn into a folder, returning the files written.
+type Figures<'a> = dyn Fn(&Path) -> Result<Vec<String>, String> + 'a;
+
+/// The report folder's files (figures, identify.md, identify.json, in that order) and then
+/// the plant file; all or nothing: a failed write takes back what this call wrote.
 fn write_all(
     out: &Path,
     plant: &str,
     dir: &Path,
     report: &Value,
     md: &str,
+    figures: &Figures,
 ) -> Result<(), CliError> {
     let fail = |e: &dyn std::fmt::Display| {
         CliError::Aborted(format!("cannot write the identification: {e}"))
@@ -427,14 +456,25 @@ fn write_all(
     let made = std::fs::symlink_metadata(dir).is_err();
     bench_config::fsio::create_dirs(dir).map_err(|e| fail(&e))?;
     let json = serde_json::to_string_pretty(report).map_err(|e| fail(&e))? + "\n";
-    let written = bench_config::fsio::write_atomic(&dir.join("identify.md"), md.as_bytes())
-        .and_then(|()| {
-            bench_config::fsio::write_atomic(&dir.join("identify.json"), json.as_bytes())
+    let mut wrote = Vec::new();
+    let written = figures(dir)
+        .map_err(|e| fail(&e))
+        .and_then(|names| {
+            wrote.extend(names);
+            wrote.push("identify.md".to_string());
+            bench_config::fsio::write_atomic(&dir.join("identify.md"), md.as_bytes())
+                .map_err(|e| fail(&e))
         })
-        .and_then(|()| bench_config::fsio::write_atomic(out, plant.as_bytes()))
-        .map_err(|e| fail(&e));
+        .and_then(|()| {
+            wrote.push("identify.json".to_string());
+            bench_config::fsio::write_atomic(&dir.join("identify.json"), json.as_bytes())
+                .map_err(|e| fail(&e))
+        })
+        .and_then(|()| {
+            bench_config::fsio::write_atomic(out, plant.as_bytes()).map_err(|e| fail(&e))
+        });
     if written.is_err() {
-        for f in ["identify.md", "identify.json"] {
+        for f in &wrote {
             let _ = std::fs::remove_file(dir.join(f));
         }
         if made {

@@ -1,7 +1,7 @@
 //! The command line: the arguments (`args`), one file per command, and the typed error whose
 //! kind is the exit code (`error`). `main.rs` only parses, dispatches and exits.
 //!
-//! May use: rt, plan, buses, campaign, output, analysis, report, tui, rig, replay.
+//! May use: rt, plan, buses, campaign, output, analysis, report, tui, rig, replay, identify.
 
 pub mod args;
 pub mod browse;

@@ -6,9 +6,12 @@
 //! 95 % interval is too wide is reported as not identifiable and keeps the prior's value;
 //! the fit is then repeated without it. Pure: recordings and a prior in, a plant and its
 //! report out; the files are the shell's (`cli::identify`).
+//!
+//! May use: report.
 
 pub mod catalogue;
 pub mod fit;
+pub mod plot;
 pub mod record;
 pub mod shoot;
 
