@@ -222,7 +222,7 @@ fn bad_input_is_refused_with_why_and_nothing_is_written() {
             vec![c, "--out", o_, "--fix", "fluid.colour"],
             "not a parameter identify fits",
         ),
-        (vec!["/nonexistent-campaign", "--out", o_], "manifest.json"),
+        (vec!["/nonexistent-campaign", "--out", o_], "No such file"),
         (vec![c, "--out", o_, "--segment-s", "5"], "no segment"),
     ] {
         let o = identify(&args);
@@ -234,6 +234,12 @@ fn bad_input_is_refused_with_why_and_nothing_is_written() {
             "{args:?} wrote"
         );
     }
+    // the same folder twice (here by another name) would fit and hold out the same runs
+    let other = format!("{c}/.");
+    let o = identify(&[c, &other, "--out", o_]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("given twice"));
+    assert!(!out.exists() && !dir.exists(), "a refusal wrote");
     // a cut log is read to its last whole line, and said
     let log = csvs(&camp)[0].clone();
     let text = std::fs::read_to_string(&log).unwrap();
@@ -241,4 +247,48 @@ fn bad_input_is_refused_with_why_and_nothing_is_written() {
     let o = identify(&[c, "--out", o_, "--max-segments", "20"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("not whole rows"), "{err}");
+}
+
+#[test]
+fn a_tared_bench_gives_the_twin_the_load_cells_own_zero() {
+    // The bench subtracts a 25 N tare from the reading: the logs' force is 25 N low, and the
+    // fit's offset is -25 N in their terms. The emulator's load cell reads true (offset 0):
+    // the twin's plant must say 0, or a twin on the same bench reads 25 N lower again.
+    let bench = std::fs::read_to_string(repo("bench-profiles/bench.toml")).unwrap();
+    assert!(
+        !bench.contains("[tare]"),
+        "the shipped bench has no tare of its own"
+    );
+    let tared = format!("{bench}\n[tare]\nforce_offset_n = 25.0\n");
+    let bench_file = tmp("id-tare-bench.toml");
+    std::fs::write(&bench_file, tared).unwrap();
+    let (o, camp) = run_profile(
+        "id-tare",
+        "name = \"t\"\n[[runs]]\nmode = \"none\"\ndisturbance = { type = \"sine\", amplitude_mm = 2.0, frequency_hz = 1.0, cycles = 3 }\n",
+        &["--bench", bench_file.to_str().unwrap()],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = tmp("id-tare-plant.toml");
+    let _ = std::fs::remove_file(&out);
+    let _ = std::fs::remove_dir_all(tmp("id-tare-plant-identify"));
+    let o = identify(&[
+        camp.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--max-segments",
+        "20",
+        "--hold-out",
+        "0",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = json(&tmp("id-tare-plant-identify").join("identify.json"));
+    let offset = parameters(&report)
+        .into_iter()
+        .find(|p| p.0 == "sensors.force_zero_offset_n")
+        .and_then(|p| p.2)
+        .expect("the offset is identified");
+    assert!(
+        offset.abs() < 2.0,
+        "the twin's load cell offset {offset} N (the rig's is 0)"
+    );
 }

@@ -309,6 +309,36 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FileError> {
     r.map_err(err)
 }
 
+/// Writes `bytes` to `path`, which must not exist (not even when it appears while this
+/// writes): a temp file, synced, then linked to `path` (which fails on an existing name,
+/// where a rename would replace it) and the temp name removed.
+pub fn write_new(path: &Path, bytes: &[u8]) -> Result<(), FileError> {
+    let err = |e| FileError::io(path, e);
+    let name = path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .ok_or_else(|| err(io::Error::other("no file name")))?;
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let (tmp, mut f) = temp_file(dir, name).map_err(err)?;
+    let r = (|| {
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        fs::hard_link(&tmp, path)?;
+        File::open(dir).and_then(|d| d.sync_all())
+    })();
+    let _ = fs::remove_file(&tmp);
+    r.map_err(err)
+}
+
+/// Renames the folder `from` to `to` (which must not exist, or be an empty folder: the
+/// kernel refuses a folder with anything in it).
+pub fn rename_dir(from: &Path, to: &Path) -> Result<(), FileError> {
+    fs::rename(from, to).map_err(|e| FileError::io(to, e))
+}
+
 /// Creates `path` and its missing parents (the user's own folders above may be links).
 pub fn create_dirs(path: &Path) -> Result<(), FileError> {
     fs::create_dir_all(path).map_err(|e| FileError::io(path, e))?;

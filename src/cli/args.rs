@@ -516,7 +516,8 @@ pub struct IdentifyArgs {
     /// shipped bench-profiles/plant.toml; never the campaign's own copy).
     #[arg(long)]
     pub prior: Option<PathBuf>,
-    /// Hold every N-th run out of the fit and validate on it (0: none held out).
+    /// Hold every N-th run out of the fit and validate on it (N of at least 2: 1 is taken as
+    /// 2; with fewer runs than N the last one is held out; 0: none held out).
     #[arg(long, default_value_t = 4)]
     pub hold_out: usize,
     /// Length of a shooting segment, s: each starts from the recorded state.

@@ -33,9 +33,15 @@ pub fn identify(a: &IdentifyArgs) -> Result<(), CliError> {
     }
     crate::output::outdir::new_or_empty(&report_dir)
         .map_err(|e| CliError::Input(format!("{}: {e}", report_dir.display())))?;
+    // the report is written here first and renamed into place: made now, so that a folder
+    // that cannot be written is said before the fit, and taken away on every way out
+    let staging = Staging::new(&report_dir)?;
     let (prior_text, prior) = prior(a.prior.as_deref())?;
     let mut notes = Vec::new();
-    let (recs, shooting) = recordings(&a.dirs, &prior, &mut notes)?;
+    let (recs, shooting, tare_n) = recordings(&a.dirs, &prior, &mut notes)?;
+    // the logs' force is the reading less the tare: the fit's offset is in their terms
+    let mut prior_in_logs = prior;
+    prior_in_logs.sensors.force_zero_offset_n -= tare_n;
     let (fit_recs, held): (Vec<_>, Vec<_>) = split(recs, a.hold_out);
     if held.is_empty() {
         notes.push("no run held out: the fit is not validated on data it did not see (--hold-out N, with at least two runs)".into());
@@ -53,42 +59,97 @@ pub fn identify(a: &IdentifyArgs) -> Result<(), CliError> {
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
     };
     let started = std::time::Instant::now();
-    let found = fit_plant(&fit_recs, &held, &prior, shooting, opts).map_err(|e| match e {
-        crate::identify::IdentifyError::NotConverged { .. } => CliError::aborted(e),
-        e => CliError::input(e),
-    })?;
+    let found =
+        fit_plant(&fit_recs, &held, &prior_in_logs, shooting, opts).map_err(|e| match e {
+            crate::identify::IdentifyError::NotConverged { .. } => CliError::aborted(e),
+            e => CliError::input(e),
+        })?;
+    let found = with_tare(found, tare_n);
     let seconds = started.elapsed().as_secs_f64();
     let text = plant_file(&prior_text, &found, &a.dirs)?;
     let report = report_json(&found, a, &notes, seconds, &fit_recs, &held);
-    let drawn: Vec<(String, &Recording)> = held
-        .iter()
+    let drawn = drawn_runs(&held, &fit_recs);
+    // the figures compare with the logs: the twin's force in their terms (less the tare)
+    let mut in_logs = found.plant;
+    in_logs.sensors.force_zero_offset_n -= tare_n;
+    let figures = |dir: &Path| draw(dir, &drawn, &in_logs, &shooting, opts.segment_rows);
+    let stems: Vec<String> = drawn.iter().map(|d| d.0.clone()).collect();
+    let md = markdown(&found, a, seconds, &stems);
+    write_all(&a.out, &text, staging, &report_dir, &report, &md, &figures)?;
+    say(&words(&found, &a.out, &report_dir, seconds));
+    Ok(())
+}
+
+/// The runs drawn: the first four held out and the first fitted, with their figures' names.
+fn drawn_runs<'a>(held: &'a [Recording], fit: &'a [Recording]) -> Vec<(String, &'a Recording)> {
+    held.iter()
         .take(4)
         .enumerate()
         .map(|(i, r)| (format!("held-out-{}", i + 1), r))
-        .chain(fit_recs.first().map(|r| ("fit-1".to_string(), r)))
-        .collect();
-    let figures = |dir: &Path| -> Result<Vec<String>, String> {
-        let mut names = Vec::new();
-        for (stem, rec) in &drawn {
-            let title = format!("{stem}: {}, recorded and the twin", rec.name);
-            let path = dir.join(stem);
-            crate::identify::plot::write(
-                &path,
-                rec,
-                &found.plant,
-                &shooting,
-                opts.segment_rows,
-                &title,
-            )?;
-            names.extend([format!("{stem}.svg"), format!("{stem}.png")]);
+        .chain(fit.first().map(|r| ("fit-1".to_string(), r)))
+        .collect()
+}
+
+/// Draws `drawn` into `dir`; the files written.
+fn draw(
+    dir: &Path,
+    drawn: &[(String, &Recording)],
+    plant: &PlantParams,
+    shooting: &Shooting,
+    segment_rows: usize,
+) -> Result<Vec<String>, String> {
+    let mut names = Vec::new();
+    for (stem, rec) in drawn {
+        let title = format!("{stem}: {}, recorded and the twin", rec.name);
+        crate::identify::plot::write(&dir.join(stem), rec, plant, shooting, segment_rows, &title)?;
+        names.extend([format!("{stem}.svg"), format!("{stem}.png")]);
+    }
+    Ok(names)
+}
+
+/// The fit's plant and offset in the plant's terms: the load cell's reading, before the
+/// bench's tare (which the twin's bench subtracts again).
+fn with_tare(mut found: Identification, tare_n: f64) -> Identification {
+    found.plant.sensors.force_zero_offset_n += tare_n;
+    for e in found
+        .estimates
+        .iter_mut()
+        .filter(|e| e.name == "sensors.force_zero_offset_n")
+    {
+        e.prior += tare_n;
+        e.value = e.value.map(|v| v + tare_n);
+        e.ci95 = e.ci95.map(|(lo, hi)| (lo + tare_n, hi + tare_n));
+    }
+    found
+}
+
+/// The report's folder while it is written (`.<name>.<pid>.tmp` beside it), removed with
+/// everything in it unless it was renamed into place.
+struct Staging {
+    path: PathBuf,
+    armed: bool,
+}
+
+impl Staging {
+    fn new(report_dir: &Path) -> Result<Self, CliError> {
+        let name = report_dir
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or("identify");
+        let path = report_dir.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+        let _ = std::fs::remove_dir_all(&path); // a dead process's of this pid
+        bench_config::fsio::create_dirs(&path)
+            .map_err(|e| CliError::Input(format!("the report's folder: {e}")))?;
+        Ok(Self { path, armed: true })
+    }
+}
+
+impl Drop for Staging {
+    fn drop(&mut self) {
+        if self.armed {
+            let _ = std::fs::remove_dir_all(&self.path);
         }
-        Ok(names)
-    };
-    let stems: Vec<String> = drawn.iter().map(|d| d.0.clone()).collect();
-    let md = markdown(&found, a, seconds, &stems);
-    write_all(&a.out, &text, &report_dir, &report, &md, &figures)?;
-    say(&words(&found, &a.out, &report_dir, seconds));
-    Ok(())
+    }
 }
 
 /// The candidates `--fix` names, as indices.
@@ -144,14 +205,38 @@ fn recordings(
     dirs: &[PathBuf],
     prior: &PlantParams,
     notes: &mut Vec<String>,
-) -> Result<(Vec<Recording>, Shooting), CliError> {
+) -> Result<(Vec<Recording>, Shooting, f64), CliError> {
     let mut recs = Vec::new();
-    let mut shooting: Option<(Shooting, PathBuf)> = None;
+    let mut shooting: Option<(Shooting, PathBuf, f64)> = None;
+    let mut seen = std::collections::BTreeSet::new();
+    let mut logs = std::collections::BTreeSet::new();
     for dir in dirs {
+        let real = std::fs::canonicalize(dir)
+            .map_err(|e| CliError::Input(format!("{}: {e}", dir.display())))?;
+        if !seen.insert(real) {
+            return Err(CliError::Input(format!(
+                "{}: given twice (the same folder by another name too): its runs would count twice and be fitted and held out at once",
+                dir.display()
+            )));
+        }
         let manifest = read_json(&dir.join("manifest.json"))?;
-        let sh = timing_of(&manifest, dir, prior)?;
+        notes.extend(
+            super::replay::inputs_edited(&manifest, dir)
+                .into_iter()
+                .map(|n| format!("{}: {n}", dir.display())),
+        );
+        let (sh, tare_n) = timing_of(&manifest, dir, prior)?;
+        if let Some((_, first, t)) = &shooting
+            && *t != tare_n
+        {
+            return Err(CliError::Input(format!(
+                "{} was recorded with the load cell tared at {t} N, {} at {tare_n} N: their forces are not on one zero; identify them apart",
+                first.display(),
+                dir.display()
+            )));
+        }
         match &shooting {
-            Some((s, first)) if (s.period_s, s.timing) != (sh.period_s, sh.timing) => {
+            Some((s, first, _)) if (s.period_s, s.timing) != (sh.period_s, sh.timing) => {
                 return Err(CliError::Input(format!(
                     "{} runs at {} s with {:?}, {} at {} s with {:?}: identify campaigns of one bench setting together",
                     first.display(),
@@ -163,21 +248,33 @@ fn recordings(
                 )));
             }
             Some(_) => {}
-            None => shooting = Some((sh, dir.clone())),
+            None => shooting = Some((sh, dir.clone(), tare_n)),
         }
-        recs.extend(campaign_runs(dir, &manifest, sh.period_s, notes)?);
+        recs.extend(campaign_runs(
+            dir,
+            &manifest,
+            sh.period_s,
+            notes,
+            &mut logs,
+        )?);
     }
-    let (sh, _) = shooting.ok_or_else(|| CliError::Input("no campaign folder given".into()))?;
+    let (sh, _, tare_n) =
+        shooting.ok_or_else(|| CliError::Input("no campaign folder given".into()))?;
     if recs.is_empty() {
         return Err(CliError::Input(
             "no run log with rows the fit can use in the folders given".into(),
         ));
     }
-    Ok((recs, sh))
+    Ok((recs, sh, tare_n))
 }
 
-/// The period and command timing of a campaign, from its copy of the bench file.
-fn timing_of(manifest: &Value, dir: &Path, prior: &PlantParams) -> Result<Shooting, CliError> {
+/// The period and command timing of a campaign, from its copy of the bench file; and the
+/// load cell's tare offset its logs' forces were taken with (N, subtracted from the reading).
+fn timing_of(
+    manifest: &Value,
+    dir: &Path,
+    prior: &PlantParams,
+) -> Result<(Shooting, f64), CliError> {
     let copy = crate::output::inputs::kept_copy(manifest, dir, "bench").ok_or_else(|| {
         CliError::Input(format!(
             "{}: the manifest names no copy of the bench file (inputs/bench.toml)",
@@ -185,6 +282,14 @@ fn timing_of(manifest: &Value, dir: &Path, prior: &PlantParams) -> Result<Shooti
         ))
     })?;
     let cfg = bench_config::BenchConfig::load(&copy).map_err(CliError::input)?;
+    let tare = cfg.raw().tare;
+    if tare.force_sign != 1.0 {
+        return Err(CliError::Input(format!(
+            "{}: the bench's load cell is read with force_sign {} (identify fits logs whose force has the emulator's sign)",
+            dir.display(),
+            tare.force_sign
+        )));
+    }
     let period_s = cfg.period_s();
     let timing = match cfg.raw().pdo.valve_rpdo {
         bench_config::RpdoTiming::Sync => CommandTiming::NextSync,
@@ -192,14 +297,15 @@ fn timing_of(manifest: &Value, dir: &Path, prior: &PlantParams) -> Result<Shooti
             arrival_s: cfg.command_arrival_s(cfg.bus_count()),
         },
     };
-    Ok(Shooting {
+    let sh = Shooting {
         period_s,
         timing,
         substeps: stiffest_substeps(prior, period_s),
         // the valves' own 0x6311 is read at boot and not kept in the campaign: CiA 408's
         // default, which the shipped valves and the emulator use
         spool: Default::default(),
-    })
+    };
+    Ok((sh, tare.force_offset_n))
 }
 
 /// RK4 steps per period for the whole fit: the prior's count with its friction, β and
@@ -224,6 +330,7 @@ fn campaign_runs(
     manifest: &Value,
     period_s: f64,
     notes: &mut Vec<String>,
+    logs: &mut std::collections::BTreeSet<PathBuf>,
 ) -> Result<Vec<Recording>, CliError> {
     let summary = read_json(&dir.join("summary.json"))?;
     let mut out = Vec::new();
@@ -249,16 +356,51 @@ fn campaign_runs(
             notes.push(format!("{label}: played with injected faults; left out"));
             continue;
         }
+        if let Ok(real) = std::fs::canonicalize(dir.join(csv))
+            && !logs.insert(real)
+        {
+            return Err(CliError::Input(format!(
+                "{label}: the summary names this log for a second run: it would count twice"
+            )));
+        }
         let rec = read_log(dir, csv, &label, period_s)?;
-        if rec.bad_lines > 0 {
-            notes.push(format!(
-                "{label}: {} line(s) not whole rows (a cut log is read to its last whole line)",
-                rec.bad_lines
-            ));
+        notes.extend(log_notes(&rec, &label, period_s));
+        if rec.usable_rows() == 0 {
+            continue;
         }
         out.push(rec);
     }
     Ok(out)
+}
+
+/// What a log's reading found that the user should know.
+fn log_notes(rec: &Recording, label: &str, period_s: f64) -> Vec<String> {
+    let mut notes = Vec::new();
+    if rec.bad_lines > 0 {
+        notes.push(format!(
+            "{label}: {} line(s) not whole rows of the log (cut, or edited): left out",
+            rec.bad_lines
+        ));
+    }
+    if rec.bad_values > 0 {
+        notes.push(format!(
+            "{label}: {} row(s) with a reading that is not finite or a command beyond the valves' full scale: left out",
+            rec.bad_values
+        ));
+    }
+    if rec.gaps > 0 && rec.gaps * 2 >= rec.y.len() {
+        notes.push(format!(
+            "{label}: its rows are further apart than the loop's {period_s} s period (a thinned log, `--csv every:N`?): identify needs every cycle (`--csv full`)"
+        ));
+    } else if rec.gaps > 0 {
+        notes.push(format!("{label}: {} break(s) in its time base", rec.gaps));
+    }
+    if rec.usable_rows() == 0 {
+        notes.push(format!(
+            "{label}: no row the fit can use (valves active, fresh finite readings): left out"
+        ));
+    }
+    notes
 }
 
 fn read_log(dir: &Path, csv: &str, label: &str, period_s: f64) -> Result<Recording, CliError> {
@@ -270,8 +412,14 @@ fn read_log(dir: &Path, csv: &str, label: &str, period_s: f64) -> Result<Recordi
     while let Some(l) = log.next_line().map_err(CliError::input)? {
         lines.push(l.to_string());
     }
-    let mut rec = record::parse(label, lines.iter().map(String::as_str), period_s)
-        .map_err(|e| CliError::Input(format!("{label}: {e}")))?;
+    let full_scale_v = drivers::devices::SpoolScale::default().full_scale_v;
+    let mut rec = record::parse(
+        label,
+        lines.iter().map(String::as_str),
+        period_s,
+        full_scale_v,
+    )
+    .map_err(|e| CliError::Input(format!("{label}: {e}")))?;
     rec.bad_lines += usize::from(log.cut);
     Ok(rec)
 }
@@ -327,12 +475,16 @@ fn plant_file(
             for key in field.split('.').skip(1) {
                 item = &mut item[key];
             }
+            let decor = item.as_value().map(|old| old.decor().clone());
             *item = toml_edit::value(v);
+            if let (Some(d), Some(new)) = (decor, item.as_value_mut()) {
+                *new.decor_mut() = d;
+            }
         }
     }
     let sources: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
     let text = format!(
-        "# Identified by `hivc-bench identify` from {} ({} rounds, {} evaluations); the report\n# with each value's 95 % interval is in the folder beside this file. Values the data\n# could not determine are the prior's.\n{doc}",
+        "# Identified by `hivc-bench identify` from {} ({} round(s), {} evaluations); the report\n# with each value's 95 % interval is in the folder beside this file. Values the data\n# could not determine are the prior's.\n{doc}",
         sources.join(", "),
         found.rounds,
         found.evaluations
@@ -389,7 +541,7 @@ fn report_json(
 
 fn markdown(found: &Identification, a: &IdentifyArgs, seconds: f64, figures: &[String]) -> String {
     let mut s = format!(
-        "# Plant identification\n\nFrom {}; {} segments of {} s, {} rounds, {} plant evaluations, {seconds:.1} s. Residuals' correlation between samples {:.3} (the intervals are widened for it).\n\n| parameter | prior | identified | 95 % interval | |\n|---|---|---|---|---|\n",
+        "# Plant identification\n\nFrom {}; {} segments of {} s, {} round(s), {} plant evaluations, {seconds:.1} s. Residuals' correlation between consecutive samples {:.3}.\n\n| parameter | prior | identified | 95 % interval (of the noise only, see below) | |\n|---|---|---|---|---|\n",
         a.dirs
             .iter()
             .map(|d| d.display().to_string())
@@ -440,11 +592,13 @@ fn markdown(found: &Identification, a: &IdentifyArgs, seconds: f64, figures: &[S
 /// The figures drawn into a folder, returning the files written.
 type Figures<'a> = dyn Fn(&Path) -> Result<Vec<String>, String> + 'a;
 
-/// The report folder's files (figures, identify.md, identify.json, in that order) and then
-/// the plant file; all or nothing: a failed write takes back what this call wrote.
+/// The report (figures, identify.md, identify.json) into the staging folder, renamed into
+/// place, then the plant file, written new (never over a file, not even one made while the
+/// fit ran); all or nothing: a failure takes the report away again.
 fn write_all(
     out: &Path,
     plant: &str,
+    mut staging: Staging,
     dir: &Path,
     report: &Value,
     md: &str,
@@ -453,35 +607,20 @@ fn write_all(
     let fail = |e: &dyn std::fmt::Display| {
         CliError::Aborted(format!("cannot write the identification: {e}"))
     };
-    let made = std::fs::symlink_metadata(dir).is_err();
-    bench_config::fsio::create_dirs(dir).map_err(|e| fail(&e))?;
     let json = serde_json::to_string_pretty(report).map_err(|e| fail(&e))? + "\n";
-    let mut wrote = Vec::new();
-    let written = figures(dir)
-        .map_err(|e| fail(&e))
-        .and_then(|names| {
-            wrote.extend(names);
-            wrote.push("identify.md".to_string());
-            bench_config::fsio::write_atomic(&dir.join("identify.md"), md.as_bytes())
-                .map_err(|e| fail(&e))
-        })
+    let stage = staging.path.clone();
+    figures(&stage).map_err(|e| fail(&e))?;
+    bench_config::fsio::write_atomic(&stage.join("identify.md"), md.as_bytes())
         .and_then(|()| {
-            wrote.push("identify.json".to_string());
-            bench_config::fsio::write_atomic(&dir.join("identify.json"), json.as_bytes())
-                .map_err(|e| fail(&e))
+            bench_config::fsio::write_atomic(&stage.join("identify.json"), json.as_bytes())
         })
-        .and_then(|()| {
-            bench_config::fsio::write_atomic(out, plant.as_bytes()).map_err(|e| fail(&e))
-        });
-    if written.is_err() {
-        for f in &wrote {
-            let _ = std::fs::remove_file(dir.join(f));
-        }
-        if made {
-            let _ = std::fs::remove_dir(dir);
-        }
-    }
-    written
+        .and_then(|()| bench_config::fsio::rename_dir(&stage, dir))
+        .map_err(|e| fail(&e))?;
+    staging.armed = false;
+    bench_config::fsio::write_new(out, plant.as_bytes()).map_err(|e| {
+        let _ = std::fs::remove_dir_all(dir);
+        fail(&e)
+    })
 }
 
 fn words(found: &Identification, out: &Path, dir: &Path, seconds: f64) -> String {

@@ -113,7 +113,7 @@ fn recorded_frames(manifest: &Value, index: usize) -> Option<u64> {
 }
 
 /// The campaign's copies of its inputs that differ from what the manifest recorded.
-fn inputs_edited(manifest: &Value, dir: &Path) -> Vec<String> {
+pub(crate) fn inputs_edited(manifest: &Value, dir: &Path) -> Vec<String> {
     use sha2::Digest;
     let mut notes = Vec::new();
     for i in manifest["inputs"].as_array().into_iter().flatten() {

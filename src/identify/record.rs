@@ -64,6 +64,12 @@ pub struct Recording {
     pub spans: Vec<(usize, usize)>,
     /// Lines that were not whole rows (a cut log's last) or had unreadable numbers.
     pub bad_lines: usize,
+    /// Rows with a reading that is not finite or a command beyond the valves' full scale
+    /// (no controller sends one): left out of the spans.
+    pub bad_values: usize,
+    /// Breaks in the time base (rows further apart than a period): a thinned log has one
+    /// at every row.
+    pub gaps: usize,
 }
 
 impl Recording {
@@ -79,6 +85,7 @@ pub fn parse<'a>(
     name: &str,
     mut lines: impl Iterator<Item = &'a str>,
     period_s: f64,
+    max_command_v: f64,
 ) -> Result<Recording, RecordError> {
     let header = lines.next().ok_or(RecordError::Empty)?;
     let names: Vec<&str> = header.split(',').collect();
@@ -96,6 +103,8 @@ pub fn parse<'a>(
         p_s_pa: Vec::new(),
         spans: Vec::new(),
         bad_lines: 0,
+        bad_values: 0,
+        gaps: 0,
     };
     let mut usable = Vec::new();
     let mut prev_t = f64::NAN;
@@ -115,9 +124,12 @@ pub fn parse<'a>(
             }
             usable.push(false); // a gap: the row after it starts a new span
             rec.push_hole();
+            rec.gaps += 1;
         }
         prev_t = row.t_s;
-        usable.push(row.usable);
+        let sane = row.finite && row.u_v.iter().all(|u| u.abs() <= max_command_v);
+        rec.bad_values += usize::from(!sane);
+        usable.push(row.usable && sane);
         rec.u_v.push(row.u_v);
         rec.y.push(row.y);
         rec.p_s_pa.push(row.p_s_pa);
@@ -142,6 +154,7 @@ struct Row {
     y: Sample,
     p_s_pa: f64,
     usable: bool,
+    finite: bool,
 }
 
 impl Row {
@@ -170,7 +183,8 @@ impl Row {
             },
             y,
             p_s_pa,
-            usable: active && !tripped && fresh && finite,
+            usable: active && !tripped && fresh,
+            finite,
         })
     }
 }
@@ -214,8 +228,9 @@ mod tests {
             lines.push(line(k, "ramp", force, u32::from(k == 7)));
         }
         lines.push(line(10, "disable", "1", 0));
-        let rec = parse("t", lines.iter().map(String::as_str), 1e-3).unwrap();
+        let rec = parse("t", lines.iter().map(String::as_str), 1e-3, 10.0).unwrap();
         assert_eq!(rec.spans, vec![(1, 5), (6, 7), (8, 10)]);
+        assert_eq!(rec.bad_values, 1, "the NaN force");
         assert_eq!(rec.u_v[3], [0.01, -0.02]);
         assert_eq!(rec.y[3][1], -0.001, "x_t_m is the second channel");
         assert_eq!(rec.y[3][2], 0.001);
@@ -228,17 +243,18 @@ mod tests {
             lines.push(line(k, "settle", "2", 0));
         }
         lines.push("9,0.009,sett".into());
-        let rec = parse("t", lines.iter().map(String::as_str), 1e-3).unwrap();
+        let rec = parse("t", lines.iter().map(String::as_str), 1e-3, 10.0).unwrap();
         assert_eq!(rec.bad_lines, 1);
         assert_eq!(rec.spans, vec![(1, 5), (6, 8)]);
         assert!(rec.y[5][0].is_nan(), "the gap's row is a hole");
+        assert_eq!(rec.gaps, 1);
     }
 
     #[test]
     fn a_log_without_a_needed_column_or_going_back_in_time_is_refused() {
         let lines = ["cycle,time_s,phase", "0,0,ramp"];
         assert_eq!(
-            parse("t", lines.into_iter(), 1e-3),
+            parse("t", lines.into_iter(), 1e-3, 10.0),
             Err(RecordError::MissingColumn("force_n"))
         );
         let back = [
@@ -247,11 +263,11 @@ mod tests {
             line(1, "ramp", "1", 0),
         ];
         assert!(matches!(
-            parse("t", back.iter().map(String::as_str), 1e-3),
+            parse("t", back.iter().map(String::as_str), 1e-3, 10.0),
             Err(RecordError::Time { line: 3, .. })
         ));
         assert_eq!(
-            parse("t", std::iter::empty(), 1e-3),
+            parse("t", std::iter::empty(), 1e-3, 10.0),
             Err(RecordError::Empty)
         );
     }

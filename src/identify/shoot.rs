@@ -272,6 +272,8 @@ mod tests {
             p_s_pa: Vec::new(),
             spans: vec![(1, rows)],
             bad_lines: 0,
+            bad_values: 0,
+            gaps: 0,
         };
         for j in 0..rows {
             let t = j as f64 * 1e-3;
