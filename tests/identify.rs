@@ -240,6 +240,22 @@ fn bad_input_is_refused_with_why_and_nothing_is_written() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("given twice"));
     assert!(!out.exists() && !dir.exists(), "a refusal wrote");
+    // a campaign that did not complete is used, and said
+    let manifest_path = camp.join("manifest.json");
+    let m = std::fs::read_to_string(&manifest_path).unwrap();
+    std::fs::write(
+        &manifest_path,
+        m.replace("\"outcome\": \"completed\"", "\"outcome\": \"aborted\""),
+    )
+    .unwrap();
+    let o = identify(&[c, "--out", o_, "--max-segments", "5"]);
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("ended aborted"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let _ = std::fs::remove_file(&out);
+    let _ = std::fs::remove_dir_all(&dir);
     // a cut log is read to its last whole line, and said
     let log = csvs(&camp)[0].clone();
     let text = std::fs::read_to_string(&log).unwrap();

@@ -220,6 +220,12 @@ fn recordings(
             )));
         }
         let manifest = read_json(&dir.join("manifest.json"))?;
+        if let Some(outcome) = manifest["outcome"].as_str().filter(|o| *o != "completed") {
+            notes.push(format!(
+                "{}: the campaign ended {outcome}, not completed: its runs' logs are used as recorded",
+                dir.display()
+            ));
+        }
         notes.extend(
             super::replay::inputs_edited(&manifest, dir)
                 .into_iter()
