@@ -277,18 +277,24 @@ fn temp_file(dir: &Path, name: &str) -> io::Result<(PathBuf, File)> {
     }
 }
 
-/// Writes `bytes` to `path` atomically (see the module's doc); an existing file's
-/// permissions are kept.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FileError> {
-    let err = |e| FileError::io(path, e);
+/// A file path's name and its folder (`.` for a bare name).
+fn name_and_dir(path: &Path) -> io::Result<(&str, &Path)> {
     let name = path
         .file_name()
         .and_then(|n| n.to_str())
-        .ok_or_else(|| err(io::Error::other("no file name")))?;
+        .ok_or_else(|| io::Error::other("no file name"))?;
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
     };
+    Ok((name, dir))
+}
+
+/// Writes `bytes` to `path` atomically (see the module's doc); an existing file's
+/// permissions are kept.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FileError> {
+    let err = |e| FileError::io(path, e);
+    let (name, dir) = name_and_dir(path).map_err(err)?;
     let mode = fs::symlink_metadata(path)
         .ok()
         .filter(|m| m.is_file())
@@ -314,14 +320,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FileError> {
 /// where a rename would replace it) and the temp name removed.
 pub fn write_new(path: &Path, bytes: &[u8]) -> Result<(), FileError> {
     let err = |e| FileError::io(path, e);
-    let name = path
-        .file_name()
-        .and_then(|n| n.to_str())
-        .ok_or_else(|| err(io::Error::other("no file name")))?;
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
+    let (name, dir) = name_and_dir(path).map_err(err)?;
     let (tmp, mut f) = temp_file(dir, name).map_err(err)?;
     let r = (|| {
         f.write_all(bytes)?;
